@@ -1,0 +1,60 @@
+"""Rotor allocation (9) and rotor sufficiency (end of Section 5).
+
+``[T; τ] = A [T1..T4]`` with rows ``[1 1 1 1]``, ``[L -L -L L]``,
+``[-L -L L L]``, ``[c1 -c2 c3 -c4]``: body frame FLU, rotor 1 at
+(+L, +L), rotor 2 at (+L, -L), rotor 3 at (-L, -L), rotor 4 at (-L, +L)
+(x forward, y left); ``L`` is the distance of each rotor to the body x and
+y axes, ``ci`` the yaw-moment to thrust ratio of rotor i (m). Rotor
+thrusts live in ``[0, Ti,max]``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Allocation:
+    arm_length: float                 # L, m
+    yaw_coefficients: tuple           # (c1, c2, c3, c4), m
+    rotor_thrust_max: tuple           # (T1max..T4max), N
+
+    @property
+    def matrix(self) -> np.ndarray:
+        """A of (9)."""
+        L = self.arm_length
+        c1, c2, c3, c4 = self.yaw_coefficients
+        return np.array([[1.0, 1.0, 1.0, 1.0],
+                         [L, -L, -L, L],
+                         [-L, -L, L, L],
+                         [c1, -c2, c3, -c4]])
+
+    def rotors_from_wrench(self, thrust: float, torque) -> np.ndarray:
+        """Unclipped rotor thrusts A⁻¹[T; τ] (N)."""
+        return np.linalg.solve(self.matrix, np.concatenate(([thrust], np.asarray(torque, float))))
+
+    def wrench_from_rotors(self, rotors):
+        """(T, τ) = A [T1..T4]."""
+        w = self.matrix @ np.asarray(rotors, float)
+        return float(w[0]), w[1:]
+
+    def saturate(self, rotors) -> np.ndarray:
+        """Clip each rotor thrust to [0, Ti,max]."""
+        return np.clip(np.asarray(rotors, float), 0.0, np.asarray(self.rotor_thrust_max, float))
+
+    def sufficiency(self, thrust_max: float, torque_max) -> list[tuple[str, float, float]]:
+        """Rotor sufficiency relations as ``(name, lhs, rhs)`` with lhs ≤ rhs required."""
+        T = np.asarray(self.rotor_thrust_max, float)
+        c = np.asarray(self.yaw_coefficients, float)
+        L = self.arm_length
+        return [
+            ("rotor_thrust: Tmax <= sum Ti,max", float(thrust_max), float(T.sum())),
+            ("rotor_roll: tau_phi,max <= L min(T1+T4, T2+T3)", float(torque_max[0]),
+             L * min(T[0] + T[3], T[1] + T[2])),
+            ("rotor_pitch: tau_theta,max <= L min(T1+T2, T3+T4)", float(torque_max[1]),
+             L * min(T[0] + T[1], T[2] + T[3])),
+            ("rotor_yaw: tau_psi,max <= min(c1 T1 + c3 T3, c2 T2 + c4 T4)", float(torque_max[2]),
+             min(c[0] * T[0] + c[2] * T[2], c[1] * T[1] + c[3] * T[3])),
+        ]

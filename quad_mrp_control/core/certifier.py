@@ -1,0 +1,212 @@
+r"""Bounds certifier: the conditions of Sections 3–5 and the bounds they guarantee.
+
+Given the gains, levels, saturation family, δ, the vehicle, the actuator
+limits and the trajectory envelope (Ka12, Ka3, Kj, Ks, Kω, Kω̇), it
+evaluates every inequality by name with both sides:
+
+- (10a)–(10e) trajectory feasibility; (22a)–(22d) ISS of the position loop;
+  the capacity of the integrals (``‖dp/m‖∞ < Mζ``, ``Mϵ > dMϑ``);
+  Lemma 5's denominator; (40) thrust and (51a)–(51c) torque against the
+  actuator limits; rotor sufficiency.
+- the bounds the law guarantees: ``thrust_max`` of (40) and ``torque_max``
+  of (60), and Lemma 5's ``Λu̇, Λü, Λω, Λω̇``.
+
+Reconstructions of garbled formulas
+-----------------------------------
+Lemma 5, ``Λü``. The proof bounds ``‖üp‖/‖up‖`` term by term in (44)'s
+derivative with ``σv, σζ`` unsaturated (where the ratio is largest) over the
+smallest ``‖up‖ ≥ D = g - Ka3 - σv(Mv) - σζ(Mζ)``. With
+``c = σv(Mv)/2 + kp αp`` (the bound of ``|ż2|/kv``-type terms) the printed
+four-term numerator reads
+
+    T1 = kv² (βv + 2 φv c + c²/Mv)               from kv² σ''v ż2²
+    T2 = kp² (Mv max(2φp, 1) + kv max(αp, βp)) + kp Mv²/(2 kv Mp)
+    T3 = (kv² + kv kζ)(αv + c) + kζ kv αv        from kv σ'v z̈2 and ζ̈
+    T4 = kζ² σv(Mv)²/Mζ + kζ kv (αζ - Mζ) + Ks   from kζ² σ''ζ ζ̇² and pd⁽⁴⁾
+
+``Λü = (T1 + T2 + T3 + T4)/D``. In T2 the text shows ``Mv²`` in the first
+product; ``Mv`` is read (dimensionally consistent, and it reproduces the
+paper's ``τψ = 0.73``; ``Mv²`` would give 0.743). This printed bound omits
+the cross term ``kv kp σ'v ⊙ σ'p ⊙ ṽ̇`` of ``üp`` (at most
+``kv kp (αv + σv(Mv)/2)``); ``lambda_ddot='complete'`` adds it and is the
+bound that really holds; ``'printed'`` (default) reproduces the paper's
+Table 1 figures. Every report says which one it used.
+
+(10), ``Λ*u̇`` and ``Λ*ü``. These pre-allocate actuation margins from the
+infimum of the admissible levels (σv(Mv) → 2 bMp, unit gains), with the
+family constant ``ρ = M/σ(M)``. The legible fragments of the print give
+
+    Λ*u̇ = (2 ρ² bMp + bMp + Kj) / (g - Ka3 - 2 bMp)
+    Λ*ü = (2 ρ² bMp (2 ρ³ + 2 + 4 ρ) + Ks) / (g - Ka3 - 2 bMp)
+
+which is the literal reading of the fragments (the print is dimensionally
+loose: unit gains are implicit). (10c)–(10e) are necessary conditions only;
+the certificate of the torque bound is (51), which uses Lemma 5's constants.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .allocation import Allocation
+from .saturation import Saturation
+from .trajectory import Envelope, certified_envelope, make_trajectory
+
+
+@dataclass(frozen=True)
+class Condition:
+    """One inequality ``lhs <relation> rhs``."""
+
+    name: str
+    lhs: float
+    rhs: float
+    relation: str            # '<' or '<='
+    description: str
+
+    @property
+    def holds(self) -> bool:
+        if not (math.isfinite(self.lhs) and math.isfinite(self.rhs)):
+            return False
+        return self.lhs < self.rhs if self.relation == "<" else self.lhs <= self.rhs * (1 + 1e-12)
+
+    def as_dict(self) -> dict:
+        return {"name": self.name, "lhs": self.lhs, "rhs": self.rhs, "relation": self.relation,
+                "holds": self.holds, "description": self.description}
+
+
+@dataclass(frozen=True)
+class Certificate:
+    certified: bool
+    thrust_max: float                 # (40), N
+    torque_max: tuple                 # (60), N m per body axis
+    lambdas: dict                     # Λu̇, Λü, Λω, Λω̇ and the (10) constants
+    envelope: Envelope
+    conditions: list = field(default_factory=list)
+    lambda_ddot: str = "printed"
+
+    @property
+    def failing(self) -> list:
+        return [c for c in self.conditions if not c.holds]
+
+    def condition(self, name: str) -> Condition:
+        for c in self.conditions:
+            if c.name == name:
+                return c
+        raise KeyError(name)
+
+    def as_dict(self) -> dict:
+        return {"certified": self.certified, "thrust_max": self.thrust_max,
+                "torque_max": list(self.torque_max), "lambda_ddot": self.lambda_ddot,
+                "lambdas": self.lambdas, "envelope": self.envelope.as_dict(),
+                "conditions": [c.as_dict() for c in self.conditions]}
+
+
+def lemma5_constants(cfg, env: Envelope, lambda_ddot: str | None = None) -> dict:
+    """Λu̇, Λü, Λω, Λω̇ of Lemma 5 (see the module docstring)."""
+    c = cfg.controller
+    fam = c.saturation
+    sp, sv, sz = Saturation(c.M_p, fam), Saturation(c.M_v, fam), Saturation(c.M_zeta, fam)
+    g = cfg.vehicle.gravity
+    kp, kv, kz = c.k_p, c.k_v, c.k_zeta
+    D = g - env.K_a3 - sv.sigma_M - sz.sigma_M
+    lu = (kv * (sv.alpha + sv.sigma_M / 2 + kp * sp.alpha) + kz * sv.sigma_M + env.K_j) / D
+    cc = sv.sigma_M / 2 + kp * sp.alpha
+    T1 = kv ** 2 * (sv.beta + 2 * sv.phi * cc + cc ** 2 / c.M_v)
+    T2 = kp ** 2 * (c.M_v * max(2 * sp.phi, 1.0) + kv * max(sp.alpha, sp.beta)) \
+        + kp * c.M_v ** 2 / (2 * kv * c.M_p)
+    T3 = (kv ** 2 + kv * kz) * (sv.alpha + cc) + kz * kv * sv.alpha
+    T4 = kz ** 2 * sv.sigma_M ** 2 / c.M_zeta + kz * kv * (sz.alpha - c.M_zeta) + env.K_s
+    mode = lambda_ddot or c.lambda_ddot
+    extra = kv * kp * (sv.alpha + sv.sigma_M / 2) if mode == "complete" else 0.0
+    lu2 = (T1 + T2 + T3 + T4 + extra) / D
+    lw = math.sqrt(3 * lu ** 2 + env.K_omega ** 2)
+    lwd = math.sqrt(3 * (lu2 + lu * env.K_omega) ** 2 + env.K_omega_dot ** 2)
+    return {"D": D, "Lambda_u_dot": lu, "Lambda_u_ddot": lu2, "Lambda_omega": lw,
+            "Lambda_omega_dot": lwd}
+
+
+def certify(cfg, lambda_ddot: str | None = None) -> Certificate:
+    """Evaluate every condition for ``cfg``; see the module docstring."""
+    c, veh = cfg.controller, cfg.vehicle
+    fam = c.saturation
+    sp, sv, sz = Saturation(c.M_p, fam), Saturation(c.M_v, fam), Saturation(c.M_zeta, fam)
+    g, m = veh.gravity, veh.mass
+    J = np.asarray(veh.inertia, float)
+    env = certified_envelope(cfg)
+    own = make_trajectory(cfg).envelope()
+    rho = sv.ratio
+    bMp = c.b_Mp
+    Ka = math.hypot(env.K_a12, env.K_a3)
+    conds: list[Condition] = []
+
+    def add(name, lhs, rhs, rel, desc):
+        conds.append(Condition(name, float(lhs), float(rhs), rel, desc))
+
+    outside = env.covers(own)
+    add("envelope", float(len(outside)), 0.0, "<=",
+        "the configured trajectory lies inside the certified envelope"
+        + (f" (exceeds: {', '.join(outside)})" if outside else ""))
+
+    # (10) trajectory feasibility, with the reconstructed Λ*u̇, Λ*ü
+    Ds = g - env.K_a3 - 2 * bMp
+    lus = (2 * rho ** 2 * bMp + bMp + env.K_j) / Ds
+    lu2s = (2 * rho ** 2 * bMp * (2 * rho ** 3 + 2 + 4 * rho) + env.K_s) / Ds
+    nu_w = (3 * lus ** 2 + env.K_omega ** 2) / 2
+    nu_wd = math.sqrt(3 * (lu2s + lus * env.K_omega) ** 2 + env.K_omega_dot ** 2)
+    add("10a", 2 * bMp * rho, g - env.K_a3, "<", "2 bMp M/σ(M) < g - Ka3")
+    add("10b", m * (g + Ka + 2 * math.sqrt(3) * bMp * rho), veh.thrust_max, "<",
+        "m(g + (Ka12²+Ka3²)^½ + 2√3 bMp M/σ(M)) < Tmax (actuator)")
+    axes = ("phi", "theta", "psi")
+    for i, (lbl, ax) in enumerate(zip(("10c", "10d", "10e"), axes)):
+        j, k = [a for a in range(3) if a != i]
+        add(lbl, J[i] * nu_wd + abs(J[k] - J[j]) * nu_w + c.d_Mtheta, veh.torque_max[i], "<",
+            f"J{i+1} ν*ω̇ + |J{k+1} - J{j+1}| ν*ω + dMϑ < τ{ax},max (actuator)")
+
+    # (22) ISS of the position loop
+    add("22a", c.M_p, c.M_v, "<", "Mp < Mv")
+    add("22b", 2 * max(bMp + c.M_zeta, c.k_p * (c.M_v / c.k_v + c.M_p)), sv.sigma_M, "<",
+        "2 max(bMp + Mζ, kp(Mv/kv + Mp)) < σv(Mv)")
+    add("22c", max(4 * c.k_p * c.M_p ** 2 / sp.sigma_M, c.M_v) / sp.sigma_M, c.k_v, "<",
+        "max(4 kp Mp²/σp(Mp), Mv)/σp(Mp) < kv")
+    add("22d_vertical", c.M_v + c.M_zeta, g - env.K_a3, "<",
+        "Mv + Mζ < ρa1 = g - Ka3 (positive vertical thrust)")
+    rho_a2 = veh.thrust_max - m * (g + Ka)
+    add("22d_thrust", c.M_v + c.M_zeta, rho_a2 / (math.sqrt(3) * m), "<",
+        "Mv + Mζ < ρa2/(√3 m), ρa2 = Tmax - m(g + (Ka12²+Ka3²)^½)")
+
+    # integral capacities
+    dp = np.asarray(cfg.simulation.force_disturbance, float)
+    dth = np.asarray(cfg.simulation.torque_disturbance, float)
+    add("zeta_capacity", float(np.max(np.abs(dp))) / m, c.M_zeta, "<",
+        "‖dp/m‖∞ < Mζ (the position integral absorbs the modelled force disturbance)")
+    add("eps_capacity", c.d_Mtheta, c.M_eps, "<", "dMϑ < Mϵ")
+    add("d_Mtheta_covers_model", float(np.max(np.abs(dth))), c.d_Mtheta, "<=",
+        "‖dϑ‖∞ of the modelled torque disturbance <= dMϑ")
+
+    # Lemma 5 and the bounds (40), (60)
+    lam = lemma5_constants(cfg, env, lambda_ddot)
+    add("lemma5_denominator", 0.0, lam["D"], "<", "0 < D = g - Ka3 - σv(Mv) - σζ(Mζ)")
+    thrust_bound = m * (g + math.sqrt(3) * (c.M_v + c.M_zeta) + Ka)             # (40)
+    add("40_thrust", thrust_bound, veh.thrust_max, "<",
+        "m(g + √3(Mv + Mζ) + (Ka12²+Ka3²)^½) < Tmax (actuator)")
+    iota = (1 + (1 + c.delta) ** 2) * c.M_theta / 4 + c.M_omega + c.M_eps
+    torque_bound = []
+    for i, (lbl, ax) in enumerate(zip(("51a", "51b", "51c"), axes)):
+        j, k = [a for a in range(3) if a != i]
+        b = J[i] * lam["Lambda_omega_dot"] + 0.5 * abs(J[k] - J[j]) * lam["Lambda_omega"] ** 2 + iota  # (60)
+        torque_bound.append(b)
+        add(lbl, b, veh.torque_max[i], "<",
+            f"J{i+1} Λω̇ + ½|J{k+1} - J{j+1}| Λω² + ι < τ{ax},max (actuator)")
+
+    alloc = Allocation(veh.arm_length, tuple(veh.yaw_coefficients), tuple(veh.rotor_thrust_max))
+    for name, lhs, rhs in alloc.sufficiency(veh.thrust_max, veh.torque_max):
+        add(name.split(":")[0], lhs, rhs, "<=", name.split(": ", 1)[1])
+
+    lam.update({"iota": iota, "Lambda_u_dot_star": lus, "Lambda_u_ddot_star": lu2s,
+                "nu_omega_star": nu_w, "nu_omega_dot_star": nu_wd})
+    certified = all(cd.holds for cd in conds)
+    return Certificate(certified, thrust_bound, tuple(torque_bound), lam, env, conds,
+                       lambda_ddot or c.lambda_ddot)

@@ -1,0 +1,342 @@
+"""One loader for the YAML files in ``config/``.
+
+The files are ROS 2 parameter files (``node_name: ros__parameters: ...``)
+so that the nodes read the same files; nested keys are the dotted parameter
+names (``controller.k_p``). The loader takes the ``/**`` entry (or the one
+named by ``node``), validates every value and raises one :class:`ConfigError`
+that names the key, the value and the rule. Units are SI; angles in the
+``simulation`` section that end in ``_deg`` are degrees.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import yaml
+
+from .attitude import ATTITUDE_INTEGRALS
+from .saturation import FAMILIES
+
+
+class ConfigError(ValueError):
+    """A bad configuration value: names the key, the value and the rule."""
+
+    def __init__(self, key: str, value, rule: str):
+        self.key, self.value, self.rule = key, value, rule
+        super().__init__(f"config key '{key}' = {value!r}: {rule}")
+
+
+TRAJECTORY_TYPES = ("paper", "hover", "lissajous")
+YAW_PROFILES = ("constant", "rate", "tanh_turn")
+
+
+@dataclass(frozen=True)
+class ControllerParams:
+    """Gains, levels and options of the control law (Table 1 names)."""
+
+    saturation: str = "tanh"
+    k_p: float = 0.75
+    k_v: float = 6.0
+    k_zeta: float = 0.5
+    k_theta: float = 12.0
+    k_omega: float = 0.05
+    k_eps: float = 0.001
+    M_p: float = 1.0
+    M_v: float = 4.0
+    M_zeta: float = 1.5
+    M_theta: float = 0.3
+    M_omega: float = 0.05
+    M_eps: float = 0.02
+    delta: float = 0.06            # hysteresis of the hybrid MRP jump
+    alpha_l: float = 0.5           # lifting threshold of the memory quaternion
+    b_Mp: float = 0.02             # bound on the attitude interconnection term Γ, m/s²
+    d_Mtheta: float = 0.017        # bound on ‖dϑ‖∞, N m
+    yaw_rate: str = "exact"        # 'exact' twist of Rs, or 'paper' (ωd3 = ωr3)
+    attitude_integral: str = "rate"  # 'rate' (paper) or 'rate_mrp' (remedy)
+    c_eps: float = 0.0             # MRP weight of the 'rate_mrp' integral, rad/s
+    lambda_ddot: str = "printed"   # Λü: 'printed' (paper's figures) or 'complete'
+
+
+@dataclass(frozen=True)
+class VehicleParams:
+    mass: float = 0.46
+    inertia: tuple = (2.24e-3, 2.90e-3, 5.30e-3)   # diag(J), kg m²
+    gravity: float = 9.81
+    arm_length: float = 0.1                        # L, m
+    yaw_coefficients: tuple = (0.02, 0.02, 0.02, 0.02)   # ci, m
+    rotor_thrust_max: tuple = (4.0, 4.0, 4.0, 4.0)      # Ti,max, N
+    thrust_max: float = 10.0                       # actuator limit Tmax, N
+    torque_max: tuple = (0.6, 0.6, 0.8)            # actuator limits, N m
+    rotor_time_constant: float = 0.01              # first-order rotor lag, s
+
+
+@dataclass(frozen=True)
+class TrajectoryParams:
+    type: str = "paper"
+    # paper: pd = (r cos ft, r sin ft, z̄ - r cos ft)
+    frequency: float = 2.0 * math.pi / 15.0        # f, rad/s
+    radius: float = 1.0
+    z_bar: float = 4.5
+    # hover
+    position: tuple = (0.0, 0.0, 1.0)
+    # lissajous: pd = center + A ⊙ sin(ω t + φ)
+    center: tuple = (0.0, 0.0, 1.5)
+    amplitude: tuple = (1.0, 1.0, 0.0)
+    angular_frequency: tuple = (0.5, 0.5, 0.5)
+    phase: tuple = (math.pi / 2.0, 0.0, 0.0)
+    # yaw ψd(t)
+    yaw_profile: str = "constant"
+    yaw0: float = 0.0                              # rad
+    yaw_rate: float = 0.0                          # rad/s ('rate')
+    yaw_turn_time: float = 30.0                    # s ('tanh_turn')
+    yaw_turn_gain: float = 1.1 * math.pi           # 1/s ('tanh_turn')
+
+
+@dataclass(frozen=True)
+class EnvelopeParams:
+    """Trajectory envelope of Assumption 2; ``None`` = from the trajectory."""
+
+    K_a12: float | None = None
+    K_a3: float | None = None
+    K_j: float | None = None
+    K_s: float | None = None
+    K_omega: float | None = None
+    K_omega_dot: float | None = None
+
+
+@dataclass(frozen=True)
+class SimulationParams:
+    duration: float = 45.0
+    control_rate: float = 100.0                     # Hz
+    physics_rate: float = 1000.0                    # Hz, RK4 substeps
+    initial_position: tuple = (0.0, 0.0, 5.0)
+    initial_velocity: tuple = (0.0, 0.0, 0.0)
+    initial_rpy_deg: tuple = (-179.0, 0.0, 100.0)   # roll, pitch, yaw (ZYX)
+    initial_angular_velocity: tuple = (0.0, 0.0, 0.0)
+    force_disturbance: tuple = (0.0, 0.0, 0.0)      # dp, N (world)
+    torque_disturbance: tuple = (0.0, 0.0, 0.0)     # dϑ, N m (body)
+    rotor_lag: bool = True
+    noise: bool = True
+    position_noise: float = 0.002                   # m, 1σ
+    attitude_noise: float = 0.002                   # rad, 1σ (rotation vector)
+    velocity_noise: float = 0.01                    # m/s, 1σ
+    angular_velocity_noise: float = 0.01            # rad/s, 1σ
+    seed: int = 1
+    flip_times: tuple = ()                          # s
+    flip_duration: float = 1.5                      # s
+    flip_axis: str = "roll"
+
+
+@dataclass(frozen=True)
+class Config:
+    controller: ControllerParams = field(default_factory=ControllerParams)
+    vehicle: VehicleParams = field(default_factory=VehicleParams)
+    trajectory: TrajectoryParams = field(default_factory=TrajectoryParams)
+    envelope: EnvelopeParams = field(default_factory=EnvelopeParams)
+    simulation: SimulationParams = field(default_factory=SimulationParams)
+    name: str = "default"
+
+    def with_(self, **sections) -> "Config":
+        """A copy with some fields of some sections replaced: ``cfg.with_(controller={'k_p': 1.0})``."""
+        out = self
+        for sec, values in sections.items():
+            if isinstance(values, dict):
+                out = replace(out, **{sec: replace(getattr(out, sec), **values)})
+            else:
+                out = replace(out, **{sec: values})
+        validate(out)
+        return out
+
+
+_SECTIONS = {
+    "controller": ControllerParams,
+    "vehicle": VehicleParams,
+    "trajectory": TrajectoryParams,
+    "envelope": EnvelopeParams,
+    "simulation": SimulationParams,
+}
+
+_VECTOR_LENGTHS = {
+    "vehicle.inertia": 3, "vehicle.yaw_coefficients": 4, "vehicle.rotor_thrust_max": 4,
+    "vehicle.torque_max": 3, "trajectory.position": 3, "trajectory.center": 3,
+    "trajectory.amplitude": 3, "trajectory.angular_frequency": 3, "trajectory.phase": 3,
+    "simulation.initial_position": 3, "simulation.initial_velocity": 3,
+    "simulation.initial_rpy_deg": 3, "simulation.initial_angular_velocity": 3,
+    "simulation.force_disturbance": 3, "simulation.torque_disturbance": 3,
+}
+_CHOICES = {
+    "controller.saturation": FAMILIES,
+    "controller.yaw_rate": ("exact", "paper"),
+    "controller.attitude_integral": ATTITUDE_INTEGRALS,
+    "controller.lambda_ddot": ("printed", "complete"),
+    "trajectory.type": TRAJECTORY_TYPES,
+    "trajectory.yaw_profile": YAW_PROFILES,
+    "simulation.flip_axis": ("roll", "pitch"),
+}
+_POSITIVE = {
+    "controller": ("k_p", "k_v", "k_zeta", "k_theta", "k_omega", "k_eps", "M_p", "M_v",
+                   "M_zeta", "M_theta", "M_omega", "M_eps", "delta"),
+    "vehicle": ("mass", "gravity", "arm_length", "thrust_max", "rotor_time_constant"),
+    "simulation": ("duration", "control_rate", "physics_rate", "flip_duration"),
+}
+_NONNEGATIVE = {
+    "controller": ("b_Mp", "d_Mtheta", "c_eps"),
+    "simulation": ("position_noise", "attitude_noise", "velocity_noise", "angular_velocity_noise"),
+}
+REQUIRED_KEYS = tuple(
+    [f"controller.{k}" for k in ("saturation", "k_p", "k_v", "k_zeta", "k_theta", "k_omega",
+                                 "k_eps", "M_p", "M_v", "M_zeta", "M_theta", "M_omega",
+                                 "M_eps", "delta")]
+    + [f"vehicle.{k}" for k in ("mass", "inertia", "arm_length", "yaw_coefficients",
+                                "rotor_thrust_max", "thrust_max", "torque_max")]
+    + ["trajectory.type"])
+
+_POSITIVE_VECTORS = ("vehicle.inertia", "vehicle.yaw_coefficients", "vehicle.rotor_thrust_max",
+                     "vehicle.torque_max")
+
+
+def _is_number(x) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool)
+
+
+def _coerce(key: str, default, value):
+    """Check the type of one value against its default; return it coerced."""
+    if isinstance(default, bool):
+        if not isinstance(value, bool):
+            raise ConfigError(key, value, "must be true or false")
+        return value
+    if isinstance(default, str):
+        if not isinstance(value, str):
+            raise ConfigError(key, value, "must be a string")
+        return value
+    if isinstance(default, int) and not isinstance(default, bool):
+        if not (isinstance(value, int) and not isinstance(value, bool)):
+            raise ConfigError(key, value, "must be an integer")
+        return value
+    if isinstance(default, tuple):
+        if not isinstance(value, (list, tuple)) or not all(_is_number(v) for v in value):
+            raise ConfigError(key, value, "must be a list of numbers")
+        value = tuple(float(v) for v in value)
+        n = _VECTOR_LENGTHS.get(key)
+        if n is not None and len(value) != n:
+            raise ConfigError(key, list(value), f"must have exactly {n} elements")
+        if not all(math.isfinite(v) for v in value):
+            raise ConfigError(key, list(value), "must be finite")
+        return value
+    # float or Optional[float]
+    if not _is_number(value):
+        raise ConfigError(key, value, "must be a number")
+    value = float(value)
+    if not math.isfinite(value):
+        raise ConfigError(key, value, "must be finite")
+    return value
+
+
+def validate(cfg: Config) -> None:
+    """Check the rules that span values; raise :class:`ConfigError` on the first break."""
+    for key, choices in _CHOICES.items():
+        sec, name = key.split(".")
+        v = getattr(getattr(cfg, sec), name)
+        if v not in choices:
+            raise ConfigError(key, v, f"must be one of {list(choices)}")
+    for sec, names in _POSITIVE.items():
+        for name in names:
+            v = getattr(getattr(cfg, sec), name)
+            if not (v > 0.0):
+                raise ConfigError(f"{sec}.{name}", v, "must be > 0")
+    for sec, names in _NONNEGATIVE.items():
+        for name in names:
+            v = getattr(getattr(cfg, sec), name)
+            if not (v >= 0.0):
+                raise ConfigError(f"{sec}.{name}", v, "must be >= 0")
+    for key in _POSITIVE_VECTORS:
+        sec, name = key.split(".")
+        v = getattr(getattr(cfg, sec), name)
+        if not all(x > 0.0 for x in v):
+            raise ConfigError(key, list(v), "every element must be > 0")
+    for name in EnvelopeParams.__dataclass_fields__:
+        v = getattr(cfg.envelope, name)
+        if v is not None and not v >= 0.0:
+            raise ConfigError(f"envelope.{name}", v, "must be >= 0")
+    c = cfg.controller
+    if not c.M_v > c.M_p:
+        raise ConfigError("controller.M_v", c.M_v, f"must be > controller.M_p = {c.M_p} (22a)")
+    if not 0.0 < c.alpha_l < 1.0:
+        raise ConfigError("controller.alpha_l", c.alpha_l, "must be in (0, 1)")
+    if c.attitude_integral == "rate_mrp" and not c.c_eps > 0.0:
+        raise ConfigError("controller.c_eps", c.c_eps, "must be > 0 when attitude_integral is 'rate_mrp'")
+    s = cfg.simulation
+    if s.physics_rate < s.control_rate:
+        raise ConfigError("simulation.physics_rate", s.physics_rate,
+                          f"must be >= simulation.control_rate = {s.control_rate}")
+    if not all(t >= 0.0 for t in s.flip_times):
+        raise ConfigError("simulation.flip_times", list(s.flip_times), "times must be >= 0")
+
+
+def _flatten(d: dict, prefix: str = "") -> dict:
+    out = {}
+    for k, v in d.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, dict):
+            out.update(_flatten(v, key + "."))
+        else:
+            out[key] = v
+    return out
+
+
+def config_from_dict(params: dict, name: str = "config") -> Config:
+    """Build a :class:`Config` from ``ros__parameters`` content (nested or dotted keys)."""
+    flat = _flatten(params)
+    sections: dict[str, dict] = {s: {} for s in _SECTIONS}
+    for key, value in flat.items():
+        parts = key.split(".")
+        if len(parts) != 2 or parts[0] not in _SECTIONS:
+            if parts[0] in ("use_sim_time", "allow_uncertified", "node", "topics") or len(parts) == 1:
+                continue   # node-level parameters, not the core's
+            raise ConfigError(key, value, f"unknown key (sections: {list(_SECTIONS)})")
+        sec, fname = parts
+        cls = _SECTIONS[sec]
+        fields = cls.__dataclass_fields__
+        if fname not in fields:
+            raise ConfigError(key, value, f"unknown key in section '{sec}' (known: {sorted(fields)})")
+        default = cls()
+        d = getattr(default, fname)
+        if sec == "envelope":
+            d = 0.0
+        sections[sec][fname] = _coerce(key, d, value)
+    for key in REQUIRED_KEYS:
+        sec, fname = key.split(".")
+        if fname not in sections[sec]:
+            raise ConfigError(key, None, "missing: this key is required")
+    cfg = Config(**{sec: _SECTIONS[sec](**vals) for sec, vals in sections.items()}, name=name)
+    validate(cfg)
+    return cfg
+
+
+def load_config(path, node: str | None = None) -> Config:
+    """Load a ROS 2 parameter file into a validated :class:`Config`."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as e:
+        raise ConfigError("<file>", str(path), f"cannot be read ({e.strerror})") from None
+    try:
+        doc = yaml.safe_load(text)
+    except yaml.YAMLError as e:
+        raise ConfigError("<file>", str(path), f"is not valid YAML ({e})") from None
+    if not isinstance(doc, dict) or not doc:
+        raise ConfigError("<file>", str(path), "must map a node name to 'ros__parameters'")
+    keys = [node] if node else ["/**"] + [k for k in doc if k != "/**"]
+    entry = None
+    for k in keys:
+        if k in doc:
+            entry = doc[k]
+            break
+    if not isinstance(entry, dict) or "ros__parameters" not in entry:
+        raise ConfigError(f"{keys[0]}.ros__parameters", None, "missing: the file must be a ROS 2 parameter file")
+    params = entry["ros__parameters"]
+    if not isinstance(params, dict):
+        raise ConfigError("ros__parameters", params, "must be a mapping")
+    return config_from_dict(params, name=path.stem)

@@ -1,0 +1,97 @@
+"""Desired attitude (11)–(12) and its exact body rate and acceleration (42)–(43).
+
+``Rd = Rs Rr`` with ``Rs = I + [β]× + [β]×²/(1 + cos θ)``,
+``β = (Rr e3) × α``, ``cos θ = (Rr e3)·α``, ``α = up/‖up‖`` (world frame).
+Then ``Rd e3 = α`` and ``Rd`` is the rotation closest to ``Rr`` with that
+thrust axis. ``ωd`` and ``ω̇d`` are body-frame (of ``Rd``) and satisfy
+``Ṙd = Rd [ωd]×`` exactly.
+
+With ``n = ‖up‖``, ``x = Rdᵀu̇p/n``, ``ṅ = n x3``, ``y = Rdᵀüp/n``:
+
+- (42) ``(ωd1, ωd2) = (-x2, x1)``;
+- (43), corrected (the printed form loses a sign and a term):
+  ``(ω̇d1, ω̇d2) = (-w2, w1) - 2 (ṅ/n)(ωd1, ωd2)`` with ``w = y - [ωd]×² e3``;
+- third components: the exact body z rate ``ωd3 = e3ᵀωr + (Rr e3)·Ωs`` with
+  ``[Ωs]× = RsᵀṘs`` and its exact derivative. The paper prints
+  ``ωd3 = e3ᵀωr``, ``ω̇d3 = e3ᵀω̇r``, which drops the twist of ``Rs``; that
+  form is kept as the option ``exact_yaw_rate=False``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .rotation import E3, skew, vee
+
+
+class DesiredAttitudeError(ValueError):
+    """Raised when the thrust direction is opposite to Rr e3 (Assumption 2)."""
+
+
+def _unit_derivatives(u, u_dot, u_ddot):
+    """α = u/‖u‖ with its first and second time derivatives."""
+    n = float(np.linalg.norm(u))
+    a = u / n
+    n_dot = a @ u_dot
+    a_dot = u_dot / n - u * n_dot / n ** 2
+    n_ddot = a_dot @ u_dot + a @ u_ddot
+    a_ddot = (u_ddot / n - 2.0 * u_dot * n_dot / n ** 2 - u * n_ddot / n ** 2
+              + 2.0 * u * n_dot ** 2 / n ** 3)
+    return n, n_dot, a, a_dot, a_ddot
+
+
+def desired_attitude(u_p, u_p_dot, u_p_ddot, R_r, omega_r, omega_r_dot,
+                     exact_yaw_rate: bool = True):
+    """Return ``(Rd, ωd, ω̇d)`` from up and its derivatives and the attitude reference.
+
+    ``R_r`` is body→world, ``omega_r`` and ``omega_r_dot`` are in the body
+    frame of ``Rr`` (``Ṙr = Rr[ωr]×``).
+    """
+    n, n_dot, a, a_dot, a_ddot = _unit_derivatives(np.asarray(u_p, float),
+                                                   np.asarray(u_p_dot, float),
+                                                   np.asarray(u_p_ddot, float))
+    b = R_r @ E3                                            # Rr e3
+    b_dot = R_r @ np.cross(omega_r, E3)
+    b_ddot = R_r @ (np.cross(omega_r, np.cross(omega_r, E3)) + np.cross(omega_r_dot, E3))
+    c = float(b @ a)                                        # cos θ
+    if 1.0 + c < 1e-9:
+        raise DesiredAttitudeError(
+            f"thrust direction {a.tolist()} is opposite to Rr e3 {b.tolist()} (cos θ = {c:.3g})")
+    beta = np.cross(b, a)                                   # (12) rotation axis · sin θ
+    beta_dot = np.cross(b_dot, a) + np.cross(b, a_dot)
+    beta_ddot = np.cross(b_ddot, a) + 2.0 * np.cross(b_dot, a_dot) + np.cross(b, a_ddot)
+    c_dot = b_dot @ a + b @ a_dot
+    c_ddot = b_ddot @ a + 2.0 * b_dot @ a_dot + b @ a_ddot
+    B, Bd, Bdd = skew(beta), skew(beta_dot), skew(beta_ddot)
+    h = 1.0 / (1.0 + c)
+    h_dot = -c_dot * h ** 2
+    h_ddot = 2.0 * c_dot ** 2 * h ** 3 - c_ddot * h ** 2
+    B2 = B @ B
+    B2_dot = Bd @ B + B @ Bd
+    B2_ddot = Bdd @ B + 2.0 * Bd @ Bd + B @ Bdd
+    R_s = np.eye(3) + B + h * B2                            # (12) Rodrigues
+    R_s_dot = Bd + h_dot * B2 + h * B2_dot
+    R_s_ddot = Bdd + h_ddot * B2 + 2.0 * h_dot * B2_dot + h * B2_ddot
+    R_d = R_s @ R_r                                         # (12)
+
+    # Exact rates of Rd: [Ωs]× = RsᵀṘs, ωd = RrᵀΩs + ωr
+    Om_s = vee(R_s.T @ R_s_dot)
+    Om_s_dot = vee(R_s_dot.T @ R_s_dot + R_s.T @ R_s_ddot)
+    omega_tw = R_r.T @ Om_s
+    omega_tw_dot = -np.cross(omega_r, omega_tw) + R_r.T @ Om_s_dot
+
+    # third components: exact twist of Rs, or the printed e3ᵀωr, e3ᵀω̇r
+    if exact_yaw_rate:
+        wd3 = omega_r[2] + omega_tw[2]
+        wd3_dot = omega_r_dot[2] + omega_tw_dot[2]
+    else:
+        wd3, wd3_dot = omega_r[2], omega_r_dot[2]
+
+    x = R_d.T @ u_p_dot / n
+    y = R_d.T @ u_p_ddot / n
+    omega_d = np.array([-x[1], x[0], wd3])                  # (42)
+    w = y - skew(omega_d) @ skew(omega_d) @ E3
+    omega_d_dot = np.array([-w[1] - 2.0 * (n_dot / n) * omega_d[0],
+                            w[0] - 2.0 * (n_dot / n) * omega_d[1],
+                            wd3_dot])                       # (43), corrected
+    return R_d, omega_d, omega_d_dot

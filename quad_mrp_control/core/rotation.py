@@ -1,0 +1,150 @@
+"""Rotation and modified-Rodrigues-parameter (MRP) toolkit (Section 2).
+
+Conventions: quaternions are scalar first, ``q = (q0, q1)`` with
+``q1 ∈ R³`` (ROS messages order them x, y, z, w: convert at the boundary
+only). A rotation matrix ``R`` maps body (FLU) coordinates to world (ENU)
+coordinates, as in REP-103; angular velocities are in the body frame and
+``Ṙ = R [ω]×``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+E3 = np.array([0.0, 0.0, 1.0])
+
+
+def skew(x) -> np.ndarray:
+    """[x]×, so that ``skew(x) @ s == np.cross(x, s)``."""
+    x0, x1, x2 = x
+    return np.array([[0.0, -x2, x1], [x2, 0.0, -x0], [-x1, x0, 0.0]])
+
+
+def vee(S) -> np.ndarray:
+    """Inverse of :func:`skew` applied to the skew part of ``S``."""
+    return 0.5 * np.array([S[2, 1] - S[1, 2], S[0, 2] - S[2, 0], S[1, 0] - S[0, 1]])
+
+
+def quat_multiply(a, b) -> np.ndarray:
+    """Hamilton product ``a ⊗ b`` (scalar first)."""
+    a0, a1 = a[0], np.asarray(a[1:])
+    b0, b1 = b[0], np.asarray(b[1:])
+    return np.concatenate(([a0 * b0 - a1 @ b1], a0 * b1 + b0 * a1 + np.cross(a1, b1)))
+
+
+def quat_to_rot(q) -> np.ndarray:
+    """R(q) = I + 2 q0 [q1]× + 2 [q1]×² for a unit quaternion."""
+    q = np.asarray(q, dtype=float)
+    S = skew(q[1:])
+    return np.eye(3) + 2.0 * q[0] * S + 2.0 * S @ S
+
+
+def rot_to_quat(R) -> np.ndarray:
+    """A unit quaternion of ``R`` (Shepperd's method), with ``q0 ≥ 0``."""
+    R = np.asarray(R, dtype=float)
+    tr = np.trace(R)
+    d = np.array([tr, R[0, 0], R[1, 1], R[2, 2]])
+    i = int(np.argmax(d))
+    if i == 0:
+        s = 2.0 * math.sqrt(max(1.0 + tr, 0.0))
+        q = np.array([0.25 * s, (R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s])
+    elif i == 1:
+        s = 2.0 * math.sqrt(max(1.0 + 2.0 * R[0, 0] - tr, 0.0))
+        q = np.array([(R[2, 1] - R[1, 2]) / s, 0.25 * s, (R[0, 1] + R[1, 0]) / s, (R[0, 2] + R[2, 0]) / s])
+    elif i == 2:
+        s = 2.0 * math.sqrt(max(1.0 + 2.0 * R[1, 1] - tr, 0.0))
+        q = np.array([(R[0, 2] - R[2, 0]) / s, (R[0, 1] + R[1, 0]) / s, 0.25 * s, (R[1, 2] + R[2, 1]) / s])
+    else:
+        s = 2.0 * math.sqrt(max(1.0 + 2.0 * R[2, 2] - tr, 0.0))
+        q = np.array([(R[1, 0] - R[0, 1]) / s, (R[0, 2] + R[2, 0]) / s, (R[1, 2] + R[2, 1]) / s, 0.25 * s])
+    q /= np.linalg.norm(q)
+    return q if q[0] >= 0.0 else -q
+
+
+def quat_to_mrp(q) -> np.ndarray:
+    """ϑ = ϕ(q) = q1/(1 + q0) (2a); undefined at q0 = -1."""
+    q = np.asarray(q, dtype=float)
+    den = 1.0 + q[0]
+    if den <= 0.0:
+        raise ValueError("MRP undefined at q0 = -1 (use the shadow set)")
+    return q[1:] / den
+
+
+def quat_to_mrp_shadow(q) -> np.ndarray:
+    """ϑs = ϕ(-q) = -q1/(1 - q0) (2b); undefined at q0 = +1."""
+    return quat_to_mrp(-np.asarray(q, dtype=float))
+
+
+def mrp_to_quat(theta) -> np.ndarray:
+    """Inverse of ϕ: q0 = (1-‖ϑ‖²)/(1+‖ϑ‖²), q1 = 2ϑ/(1+‖ϑ‖²)."""
+    theta = np.asarray(theta, dtype=float)
+    n2 = theta @ theta
+    return np.concatenate(([(1.0 - n2) / (1.0 + n2)], 2.0 * theta / (1.0 + n2)))
+
+
+def shadow(theta) -> np.ndarray:
+    """Shadow map Υ(ϑ) = -ϑ/‖ϑ‖² (same rotation, Rϑ(ϑ) = Rϑ(Υ(ϑ)))."""
+    theta = np.asarray(theta, dtype=float)
+    n2 = theta @ theta
+    if n2 == 0.0:
+        raise ValueError("shadow map undefined at ϑ = 0")
+    return -theta / n2
+
+
+def mrp_to_rot(theta) -> np.ndarray:
+    """Rϑ(ϑ) = I + (8[ϑ]×² + 4(1-‖ϑ‖²)[ϑ]×)/(1+‖ϑ‖²)²   (5)."""
+    theta = np.asarray(theta, dtype=float)
+    n2 = theta @ theta
+    S = skew(theta)
+    return np.eye(3) + (8.0 * S @ S + 4.0 * (1.0 - n2) * S) / (1.0 + n2) ** 2
+
+
+def mrp_kinematics(theta) -> np.ndarray:
+    """T(ϑ) = ¼[(1-‖ϑ‖²) I + 2[ϑ]× + 2ϑϑᵀ], with ϑ̇ = T(ϑ) ω   (4)."""
+    theta = np.asarray(theta, dtype=float)
+    n2 = theta @ theta
+    return 0.25 * ((1.0 - n2) * np.eye(3) + 2.0 * skew(theta) + 2.0 * np.outer(theta, theta))
+
+
+def rot_x(a: float) -> np.ndarray:
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+
+
+def rot_y(a: float) -> np.ndarray:
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+
+
+def rot_z(a: float) -> np.ndarray:
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def euler_zyx_to_rot(roll: float, pitch: float, yaw: float) -> np.ndarray:
+    """R = Rz(yaw) Ry(pitch) Rx(roll) (body→world), angles in rad."""
+    return rot_z(yaw) @ rot_y(pitch) @ rot_x(roll)
+
+
+def rot_to_euler_zyx(R) -> np.ndarray:
+    """(roll, pitch, yaw) in rad of ``R = Rz Ry Rx``, for reporting only."""
+    R = np.asarray(R, dtype=float)
+    pitch = math.asin(max(-1.0, min(1.0, -R[2, 0])))
+    roll = math.atan2(R[2, 1], R[2, 2])
+    yaw = math.atan2(R[1, 0], R[0, 0])
+    return np.array([roll, pitch, yaw])
+
+
+def orthonormalize(R) -> np.ndarray:
+    """Nearest rotation matrix to ``R`` (polar decomposition by SVD)."""
+    U, _, Vt = np.linalg.svd(np.asarray(R, dtype=float))
+    D = np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt))])
+    return U @ D @ Vt
+
+
+def rotation_angle(R) -> float:
+    """Principal angle in [0, π] of a rotation matrix."""
+    c = 0.5 * (np.trace(R) - 1.0)
+    return math.acos(max(-1.0, min(1.0, c)))

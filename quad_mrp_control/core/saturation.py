@@ -1,0 +1,169 @@
+"""Saturation functions of Definition 1 and the constants of Lemma 5.
+
+A saturation ``σ`` with level ``M > 0`` is smooth, odd, strictly increasing
+and satisfies, per component (Definition 1 of the paper):
+
+    (1a) σ(0) = 0                      (1b) s σ(s) > 0 for s ≠ 0
+    (1c) σ(±∞) = ±M                    (1d) 0 < σ'(s) ≤ min(1, M/|2s|)
+    (1e) σ''(s) ≤ 0 for s ≥ 0          (1f) |σ''(s)| ≤ 1/M
+
+Families (all scale as ``σ(s) = M f(s/M)`` so that ``M/σ(M)`` is a property
+of the family, not of the level):
+
+- ``tanh``      ``σ(s) = M tanh(s/M)`` (the paper's choice).
+- ``algebraic`` ``σ(s) = s / sqrt(1 + (s/M)²)``.
+- ``arctan``    ``σ(s) = (2M/π) atan(π s/(2 k M))`` with
+  ``k =`` :data:`ARCTAN_STRETCH`: the plain scaled arctangent (k = 1)
+  ``(2M/π) atan(π s/(2M))`` has ``max|σ''| = 1.02/M`` and so breaks (1f) by
+  2 %; stretching its argument by ``k = 1.05`` (slope 1/k at the origin)
+  makes it admissible.
+
+Lemma 5 constants: ``α = max|σ'σ|``, ``β = max|σ''σ²|``, ``φ = max|σ''σ|``.
+For tanh the closed forms are ``α = 2M/(3√3)``, ``β = 12√3 M/(25√5)``,
+``φ = 1/2``; the other families are maximised numerically (dense grid then
+golden-section refinement), which the tests compare against the tanh closed
+forms.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+FAMILIES = ("tanh", "algebraic", "arctan")
+
+#: argument stretch of the arctan family that makes it satisfy (1f)
+ARCTAN_STRETCH = 1.05
+
+
+def _unit(family: str):
+    """Return (f, f', f'') of the unit-level family (M = 1)."""
+    if family == "tanh":
+        def f(x):
+            return np.tanh(x)
+
+        def d1(x):
+            c = np.cosh(np.clip(x, -350.0, 350.0))
+            return 1.0 / (c * c)
+
+        def d2(x):
+            return -2.0 * np.tanh(x) * d1(x)
+    elif family == "algebraic":
+        def f(x):
+            return x / np.sqrt(1.0 + x * x)
+
+        def d1(x):
+            return (1.0 + x * x) ** -1.5
+
+        def d2(x):
+            return -3.0 * x * (1.0 + x * x) ** -2.5
+    elif family == "arctan":
+        k = ARCTAN_STRETCH
+        a = 2.0 / math.pi
+        b = math.pi / (2.0 * k)
+
+        def f(x):
+            return a * np.arctan(b * x)
+
+        def d1(x):
+            y = b * x
+            return a * b / (1.0 + y * y)
+
+        def d2(x):
+            y = b * x
+            return -2.0 * a * b * b * y / (1.0 + y * y) ** 2
+    else:
+        raise ValueError(f"unknown saturation family {family!r}; choose one of {FAMILIES}")
+    return f, d1, d2
+
+
+def _maximise(fun) -> float:
+    """max over s ≥ 0 of a smooth unimodal-ish scalar function (unit level)."""
+    x = np.linspace(0.0, 12.0, 24001)
+    y = fun(x)
+    i = int(np.argmax(y))
+    lo, hi = x[max(i - 1, 0)], x[min(i + 1, len(x) - 1)]
+    g = (math.sqrt(5.0) - 1.0) / 2.0
+    for _ in range(80):
+        a = hi - g * (hi - lo)
+        b = lo + g * (hi - lo)
+        if fun(np.array(a)) > fun(np.array(b)):
+            hi = b
+        else:
+            lo = a
+    return float(max(y[i], fun(np.array(0.5 * (lo + hi)))))
+
+
+@lru_cache(maxsize=None)
+def _unit_constants(family: str) -> tuple[float, float, float]:
+    """(α/M, β/M, φ) of the unit family, so that α = M·α₁ etc."""
+    if family == "tanh":
+        return (2.0 / (3.0 * math.sqrt(3.0)),
+                12.0 * math.sqrt(3.0) / (25.0 * math.sqrt(5.0)),
+                0.5)
+    f, d1, d2 = _unit(family)
+    a1 = _maximise(lambda x: np.abs(d1(x) * f(x)))
+    b1 = _maximise(lambda x: np.abs(d2(x) * f(x) ** 2))
+    p1 = _maximise(lambda x: np.abs(d2(x) * f(x)))
+    return a1, b1, p1
+
+
+@dataclass(frozen=True)
+class Saturation:
+    """Component-wise saturation ``σ`` of level ``M`` from one family.
+
+    ``value``, ``d1`` and ``d2`` accept scalars or arrays and apply per
+    component. In the level-``M`` function, ``σ(s) = M f(s/M)``,
+    ``σ'(s) = f'(s/M)``, ``σ''(s) = f''(s/M)/M``.
+    """
+
+    M: float
+    family: str = "tanh"
+
+    def __post_init__(self):
+        if self.family not in FAMILIES:
+            raise ValueError(f"unknown saturation family {self.family!r}; choose one of {FAMILIES}")
+        if not (math.isfinite(self.M) and self.M > 0.0):
+            raise ValueError(f"saturation level M must be finite and > 0, got {self.M!r}")
+
+    def value(self, s):
+        f, _, _ = _unit(self.family)
+        return self.M * f(np.asarray(s, dtype=float) / self.M)
+
+    __call__ = value
+
+    def d1(self, s):
+        _, d1, _ = _unit(self.family)
+        return d1(np.asarray(s, dtype=float) / self.M)
+
+    def d2(self, s):
+        _, _, d2 = _unit(self.family)
+        return d2(np.asarray(s, dtype=float) / self.M) / self.M
+
+    @property
+    def alpha(self) -> float:
+        """α = max|σ'(s) σ(s)| (units of M)."""
+        return self.M * _unit_constants(self.family)[0]
+
+    @property
+    def beta(self) -> float:
+        """β = max|σ''(s) σ(s)²| (units of M)."""
+        return self.M * _unit_constants(self.family)[1]
+
+    @property
+    def phi(self) -> float:
+        """φ = max|σ''(s) σ(s)| (dimensionless, level independent)."""
+        return _unit_constants(self.family)[2]
+
+    @property
+    def sigma_M(self) -> float:
+        """σ(M), the value at the saturation level."""
+        return float(self.value(self.M))
+
+    @property
+    def ratio(self) -> float:
+        """M/σ(M), a constant of the family (1/tanh 1 for tanh)."""
+        return self.M / self.sigma_M
