@@ -1,0 +1,139 @@
+"""Controller and simulator in closed loop, without ROS (the paper's scenarios).
+
+The controller runs at ``simulation.control_rate`` on noisy measurements; the
+vehicle integrates with RK4 at ``simulation.physics_rate`` holding the rotor
+commands in between. Flips at ``simulation.flip_times`` bypass the position
+loop (see :mod:`.flip`). The log holds the true state, the measurement, the
+reference, the commands and the diagnostics at every control step.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .certifier import certify
+from .controller import TrackingController, VehicleState
+from .dynamics import Quadrotor
+from .flip import Flip
+from .rotation import rot_to_euler_zyx, rotation_angle
+from .trajectory import make_trajectory
+
+
+def simulate(cfg, duration: float | None = None) -> dict:
+    """Run the configured scenario; return the log as a dict of arrays."""
+    s, v = cfg.simulation, cfg.vehicle
+    duration = s.duration if duration is None else float(duration)
+    dt = 1.0 / s.control_rate
+    n = int(round(duration * s.control_rate)) + 1
+    ctrl = TrackingController(cfg)
+    quad = Quadrotor.from_config(cfg)
+    traj = make_trajectory(cfg)
+    flips_pending = sorted(s.flip_times)
+    flip: Flip | None = None
+    last_Rd = None
+    keys3 = ("p", "v", "w", "rpy", "p_meas", "pd", "vd", "p_err", "theta_err", "omega_err",
+             "torque", "sigma_p", "sigma_theta", "sigma_v", "sigma_omega", "sigma_zeta",
+             "sigma_eps", "omega_d", "omega_d_dot", "zeta", "eps", "rpy_d", "rpy_r")
+    log = {k: np.zeros((n, 3)) for k in keys3}
+    log.update({k: np.zeros(n) for k in ("t", "thrust", "mrp_set", "jumps", "mode", "yaw_err",
+                                          "att_err_angle", "rotor_saturated")})
+    log["rotors"] = np.zeros((n, 4))
+    log["R"] = np.zeros((n, 3, 3))
+    log["R_d"] = np.zeros((n, 3, 3))
+    for k in range(n):
+        t = k * dt
+        p, vel, R, w = quad.measure()
+        x = quad.state
+        ref = traj.sample(t)
+        if flip is None and flips_pending and t >= flips_pending[0] - 1e-9 and last_Rd is not None:
+            flip = Flip(flips_pending.pop(0), s.flip_duration, last_Rd, s.flip_axis)
+        meas = VehicleState(p, vel, R, w)
+        if flip is not None and flip.active(t):
+            Rd, wd, wdd, T = flip.sample(t, v.mass, v.gravity)
+            cmd = ctrl.update_attitude(t, meas, Rd, wd, wdd, T, ref)
+        else:
+            flip = None
+            cmd = ctrl.update(t, meas, ref)
+            last_Rd = cmd.R_d
+        Rtrue = x.R
+        log["t"][k] = t
+        log["p"][k], log["v"][k], log["w"][k] = x.p, x.v, x.w
+        log["R"][k], log["R_d"][k] = Rtrue, cmd.R_d
+        log["rpy"][k] = rot_to_euler_zyx(Rtrue)
+        log["rpy_d"][k] = rot_to_euler_zyx(cmd.R_d)
+        log["rpy_r"][k] = rot_to_euler_zyx(ref.rotation)
+        log["p_meas"][k] = p
+        log["pd"][k], log["vd"][k] = ref.position, ref.velocity
+        log["p_err"][k] = x.p - ref.position
+        for f in ("theta_err", "omega_err", "torque", "sigma_p", "sigma_theta", "sigma_v",
+                  "sigma_omega", "sigma_zeta", "sigma_eps", "omega_d", "omega_d_dot", "zeta", "eps"):
+            log[f][k] = getattr(cmd, f)
+        log["thrust"][k] = cmd.thrust
+        log["rotors"][k] = cmd.rotor_thrusts
+        log["rotor_saturated"][k] = cmd.rotor_saturated
+        log["mrp_set"][k] = cmd.mrp_set
+        log["jumps"][k] = cmd.jumps
+        log["mode"][k] = 0 if cmd.mode == "tracking" else 1
+        log["yaw_err"][k] = math.remainder(log["rpy"][k][2] - log["rpy_r"][k][2], 2 * math.pi)
+        log["att_err_angle"][k] = rotation_angle(cmd.R_d.T @ Rtrue)
+        quad.step(dt, rotor_cmd=cmd.rotor_thrusts)
+    return log
+
+
+def _stats(x):
+    x = np.asarray(x)
+    if x.size == 0:
+        return {"rms": None, "max": None}
+    return {"rms": float(np.sqrt(np.mean(x ** 2))), "max": float(np.max(np.abs(x)))}
+
+
+def phases(cfg, duration: float) -> list[tuple[str, float, float]]:
+    """Named intervals between the scenario's events (flips)."""
+    s = cfg.simulation
+    edges, names = [0.0], []
+    for i, tf in enumerate(sorted(s.flip_times)):
+        if tf < duration:
+            names.append("start" if i == 0 else f"after_flip_{i}")
+            edges.append(tf)
+    names.append("start" if not names else f"after_flip_{len(names)}")
+    edges.append(duration + 1e-9)
+    return list(zip(names, edges[:-1], edges[1:]))
+
+
+def summarize(cfg, log: dict) -> dict:
+    """Summary figures of a run (SI units, angles in rad unless named _deg)."""
+    t = log["t"]
+    duration = float(t[-1])
+    cert = certify(cfg)
+    pe = np.linalg.norm(log["p_err"], axis=1)
+    th = np.linalg.norm(log["theta_err"], axis=1)
+    tracking = log["mode"] == 0
+    out = {"config": cfg.name, "duration": duration, "certified": cert.certified,
+           "lambda_ddot": cert.lambda_ddot, "phases": {}}
+    for name, a, b in phases(cfg, duration):
+        m = (t >= a) & (t < b) & tracking
+        out["phases"][name] = {"t0": a, "t1": min(b, duration),
+                               "position_error": _stats(pe[m]), "mrp_error": _stats(th[m]),
+                               "yaw_error": _stats(log["yaw_err"][m])}
+    last5 = t >= duration - 5.0
+    out["mean_position_error_last_5s"] = float(np.mean(pe[last5]))
+    out["max_position_error_last_5s"] = float(np.max(pe[last5]))
+    out["mean_mrp_error_last_5s"] = float(np.mean(th[last5]))
+    out["max_abs_yaw_error_last_5s_deg"] = float(np.degrees(np.max(np.abs(log["yaw_err"][last5]))))
+    out["thrust"] = {"max": float(np.max(log["thrust"])), "min": float(np.min(log["thrust"])),
+                     "certified_bound": cert.thrust_max, "actuator_limit": cfg.vehicle.thrust_max}
+    out["torque"] = {"max_abs": [float(x) for x in np.max(np.abs(log["torque"]), axis=0)],
+                     "certified_bound": list(cert.torque_max),
+                     "actuator_limit": list(cfg.vehicle.torque_max)}
+    out["within_certified_bounds"] = bool(
+        np.all(log["thrust"] < cert.thrust_max)
+        and np.all(np.abs(log["torque"]) <= np.asarray(cert.torque_max)))
+    out["rotor_saturated_steps"] = int(np.sum(log["rotor_saturated"]))
+    out["hybrid_jumps"] = int(log["jumps"][-1])
+    # attitude recovery: first time the attitude error angle falls below 10°
+    ok = np.nonzero(log["att_err_angle"] < math.radians(10.0))[0]
+    out["attitude_recovery_time"] = float(t[ok[0]]) if ok.size else None
+    out["initial_attitude_error_deg"] = float(np.degrees(log["att_err_angle"][0]))
+    return out

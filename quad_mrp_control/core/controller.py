@@ -1,0 +1,228 @@
+"""The full tracking controller: position loop → Rd, ωd, ω̇d → attitude loop.
+
+Public API (users embed the controller in their own loop)::
+
+    cfg = load_config("config/paper_sim.yaml")
+    ctrl = TrackingController(cfg)
+    traj = make_trajectory(cfg)
+    cmd = ctrl.update(t, VehicleState(position=p, velocity=v, rotation=R,
+                                      angular_velocity=w), traj.sample(t))
+
+Frames: position and velocity in the world frame (ENU), ``rotation`` the
+body (FLU) → world matrix, ``angular_velocity`` in the body frame. The
+integral states ``ζ`` (world) and ``ϵ̃`` (body) are advanced by forward
+Euler over the interval since the previous update (``ẋ`` of the previous
+step held), so the first call integrates nothing.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .allocation import Allocation
+from .attitude import attitude_law
+from .desired_attitude import desired_attitude
+from .hybrid_mrp import HybridMRP
+from .position import position_law
+from .rotation import E3
+from .saturation import Saturation
+from .trajectory import Reference
+
+
+class InputError(ValueError):
+    """A non-finite or inconsistent input; the controller state is left unchanged."""
+
+
+@dataclass(frozen=True)
+class VehicleState:
+    position: np.ndarray           # p, world, m
+    velocity: np.ndarray           # v, world, m/s
+    rotation: np.ndarray           # R, body → world
+    angular_velocity: np.ndarray   # ω, body, rad/s
+
+
+@dataclass(frozen=True)
+class Command:
+    """Control output and diagnostics at time ``t``."""
+
+    t: float
+    mode: str                      # 'tracking' or 'attitude'
+    thrust: float                  # T (16), N
+    torque: np.ndarray             # τ (47), N m, body
+    rotor_thrusts: np.ndarray      # allocation (9), clipped to [0, Ti,max], N
+    rotor_saturated: bool          # True when the clip changed a rotor thrust
+    sigma_p: np.ndarray            # σp(kp p̃)
+    sigma_theta: np.ndarray        # σϑ(kϑ ϑ̃)
+    sigma_v: np.ndarray            # σv(kv z2)
+    sigma_omega: np.ndarray        # σω(kω ω̃)
+    sigma_zeta: np.ndarray         # σζ(kζ ζ)
+    sigma_eps: np.ndarray          # σϵ(kϵ ϵ̃)
+    p_err: np.ndarray              # p̃, m
+    v_err: np.ndarray              # ṽ, m/s
+    theta_err: np.ndarray          # ϑ̃ (hybrid MRP error)
+    omega_err: np.ndarray          # ω̃, rad/s
+    mrp_set: int                   # m: +1 original, -1 shadow
+    jumps: int                     # hybrid jumps so far
+    R_d: np.ndarray
+    omega_d: np.ndarray
+    omega_d_dot: np.ndarray
+    u_p: np.ndarray
+    zeta: np.ndarray
+    eps: np.ndarray
+
+
+def _check(name: str, x, shape) -> np.ndarray:
+    a = np.asarray(x, dtype=float)
+    if a.shape != shape:
+        raise InputError(f"{name} must have shape {shape}, got {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise InputError(f"{name} must be finite, got {a.tolist()}")
+    return a
+
+
+def check_state(state: VehicleState) -> VehicleState:
+    R = _check("state.rotation", state.rotation, (3, 3))
+    err = float(np.max(np.abs(R.T @ R - np.eye(3))))
+    if err > 1e-6 or np.linalg.det(R) < 0.0:
+        raise InputError(f"state.rotation is not a rotation matrix (‖RᵀR - I‖max = {err:.3g})")
+    return VehicleState(_check("state.position", state.position, (3,)),
+                        _check("state.velocity", state.velocity, (3,)), R,
+                        _check("state.angular_velocity", state.angular_velocity, (3,)))
+
+
+def check_reference(ref: Reference) -> Reference:
+    vals = {}
+    for f in ("position", "velocity", "acceleration", "jerk", "snap", "angular_velocity",
+              "angular_acceleration"):
+        vals[f] = _check(f"reference.{f}", getattr(ref, f), (3,))
+    R = _check("reference.rotation", ref.rotation, (3, 3))
+    if float(np.max(np.abs(R.T @ R - np.eye(3)))) > 1e-6:
+        raise InputError("reference.rotation is not a rotation matrix")
+    if R[2, 2] < 0.0:
+        raise InputError(f"reference.rotation violates Assumption 2: e3ᵀ Rr e3 = {R[2, 2]:.3g} < 0")
+    return Reference(rotation=R, **vals)
+
+
+class TrackingController:
+    """Saturated MRP-based hybrid tracking controller of the paper."""
+
+    def __init__(self, cfg):
+        self.cfg = cfg
+        c, v = cfg.controller, cfg.vehicle
+        fam = c.saturation
+        self.sat_p, self.sat_v, self.sat_zeta = (Saturation(c.M_p, fam), Saturation(c.M_v, fam),
+                                                 Saturation(c.M_zeta, fam))
+        self.sat_theta, self.sat_omega, self.sat_eps = (Saturation(c.M_theta, fam),
+                                                        Saturation(c.M_omega, fam),
+                                                        Saturation(c.M_eps, fam))
+        self.J = np.asarray(v.inertia, float)
+        self.allocation = Allocation(v.arm_length, tuple(v.yaw_coefficients), tuple(v.rotor_thrust_max))
+        self.hybrid = HybridMRP(c.delta, c.alpha_l)
+        self.reset()
+
+    def reset(self) -> None:
+        """Clear the integral states ζ, ϵ̃ and the hybrid state."""
+        self.zeta = np.zeros(3)
+        self.eps = np.zeros(3)
+        self._zeta_dot = np.zeros(3)
+        self._eps_dot = np.zeros(3)
+        self.t_last: float | None = None
+        self.hybrid.reset()
+
+    # -- internals ---------------------------------------------------------
+    def _advance(self, t: float):
+        if not math.isfinite(t):
+            raise InputError(f"t must be finite, got {t!r}")
+        if self.t_last is None:
+            return self.zeta.copy(), self.eps.copy()
+        dt = t - self.t_last
+        if not dt > 0.0:
+            raise InputError(f"t must increase: got t = {t!r} after t = {self.t_last!r}")
+        return self.zeta + dt * self._zeta_dot, self.eps + dt * self._eps_dot
+
+    def _attitude(self, state, R_d, omega_d, omega_d_dot, eps):
+        c = self.cfg.controller
+        R_tilde = R_d.T @ state.rotation                                 # (45)
+        saved = self.hybrid.copy_state()
+        try:
+            theta = self.hybrid.update(R_tilde)
+            att = attitude_law(theta, R_tilde, state.angular_velocity, omega_d, omega_d_dot, eps,
+                               self.J, c.k_theta, c.k_omega, c.k_eps, self.sat_theta,
+                               self.sat_omega, self.sat_eps, c.attitude_integral, c.c_eps)
+        except Exception:
+            self.hybrid.restore_state(saved)
+            raise
+        return theta, att
+
+    def _allocate(self, thrust, torque):
+        raw = self.allocation.rotors_from_wrench(thrust, torque)
+        rot = self.allocation.saturate(raw)
+        return rot, bool(np.any(np.abs(rot - raw) > 1e-12))
+
+    # -- public ------------------------------------------------------------
+    def update(self, t: float, state: VehicleState, ref: Reference) -> Command:
+        """Full tracking law at time ``t`` (s): returns thrust, torque, rotors and diagnostics."""
+        state = check_state(state)
+        ref = check_reference(ref)
+        zeta, eps = self._advance(float(t))
+        c, v = self.cfg.controller, self.cfg.vehicle
+        pos = position_law(state.position, state.velocity, zeta, ref.position, ref.velocity,
+                           ref.acceleration, ref.jerk, ref.snap, c.k_p, c.k_v, c.k_zeta,
+                           self.sat_p, self.sat_v, self.sat_zeta, v.mass, v.gravity)
+        if pos.u_p[2] <= 0.0:
+            raise InputError(f"up has no upward component ({pos.u_p.tolist()}): reference outside "
+                             "the feasible envelope (10a)/(22d)")
+        try:
+            R_d, omega_d, omega_d_dot = desired_attitude(pos.u_p, pos.u_p_dot, pos.u_p_ddot,
+                                                         ref.rotation, ref.angular_velocity,
+                                                         ref.angular_acceleration,
+                                                         exact_yaw_rate=(c.yaw_rate == "exact"))
+        except ValueError as e:
+            raise InputError(str(e)) from None
+        theta, att = self._attitude(state, R_d, omega_d, omega_d_dot, eps)
+        rotors, sat = self._allocate(pos.thrust, att.torque)
+        cmd = Command(float(t), "tracking", pos.thrust, att.torque, rotors, sat,
+                      pos.sigma_p, att.sigma_theta, pos.sigma_v, att.sigma_omega, pos.sigma_zeta,
+                      att.sigma_eps, pos.p_err, pos.v_err, theta, att.omega_err, self.hybrid.m,
+                      self.hybrid.jumps, R_d, omega_d, omega_d_dot, pos.u_p, zeta, eps)
+        self._commit(t, zeta, eps, pos.zeta_dot, att.eps_dot)
+        return cmd
+
+    def update_attitude(self, t: float, state: VehicleState, R_d, omega_d, omega_d_dot,
+                        thrust: float, ref: Reference | None = None) -> Command:
+        """Attitude loop only (the position loop bypassed, ζ frozen), as in the flips.
+
+        ``R_d`` body→world, ``omega_d`` and ``omega_d_dot`` in the body frame of
+        ``R_d`` and exact (``Ṙd = Rd[ωd]×``); ``thrust`` in N is clipped to
+        ``[0, m(g + √3(Mv + Mζ) + Ka)]``, the bound (40). ``ref``, when given,
+        only fills the position-error diagnostics.
+        """
+        state = check_state(state)
+        R_d = _check("R_d", R_d, (3, 3))
+        omega_d = _check("omega_d", omega_d, (3,))
+        omega_d_dot = _check("omega_d_dot", omega_d_dot, (3,))
+        if not math.isfinite(thrust):
+            raise InputError(f"thrust must be finite, got {thrust!r}")
+        zeta, eps = self._advance(float(t))
+        c, v = self.cfg.controller, self.cfg.vehicle
+        theta, att = self._attitude(state, R_d, omega_d, omega_d_dot, eps)
+        T_bound = v.mass * (v.gravity + math.sqrt(3.0) * (c.M_v + c.M_zeta))
+        thrust = float(min(max(thrust, 0.0), T_bound))
+        rotors, sat = self._allocate(thrust, att.torque)
+        p_err = state.position - ref.position if ref is not None else np.zeros(3)
+        v_err = state.velocity - ref.velocity if ref is not None else np.zeros(3)
+        z = np.zeros(3)
+        cmd = Command(float(t), "attitude", thrust, att.torque, rotors, sat, z, att.sigma_theta,
+                      z.copy(), att.sigma_omega, self.sat_zeta(c.k_zeta * zeta), att.sigma_eps,
+                      p_err, v_err, theta, att.omega_err, self.hybrid.m, self.hybrid.jumps,
+                      R_d, omega_d, omega_d_dot, R_d @ E3 * thrust / v.mass, zeta, eps)
+        self._commit(t, zeta, eps, np.zeros(3), att.eps_dot)
+        return cmd
+
+    def _commit(self, t, zeta, eps, zeta_dot, eps_dot):
+        self.t_last = float(t)
+        self.zeta, self.eps = zeta, eps
+        self._zeta_dot, self._eps_dot = zeta_dot, eps_dot
