@@ -61,5 +61,5 @@
       angular_velocity_noise: 0.01
       seed: 1
       flip_times: [10.0, 20.0]                # s: 360 deg roll flips, position loop bypassed
-      flip_duration: 1.5                      # s
+      flip_duration: 1.0                      # s (peak rate 11.8 rad/s < Λω = 12.9)
       flip_axis: roll

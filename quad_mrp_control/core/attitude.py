@@ -10,7 +10,10 @@ Remedy option ``attitude_integral='rate_mrp'``: ``ϵ̃̇ = kϑ (ω̃ + c_ϵ ϑ̃
 The paper's integral remembers the rotation travelled, not the attitude
 error, so any (ϑ̃, ϵ̃) with ``T(ϑ̃)ᵀσϑ(kϑϑ̃) + σϵ(kϵϵ̃) = dϑ`` is at rest on
 ``{ω̃ = 0}`` and the attitude can settle with an offset; the added
-``c_ϵ ϑ̃`` term makes ``ϑ̃ = 0`` the only rest point. Both keep the same
+``c_ϵ ϑ̃`` term makes ``ϑ̃ = 0`` the only rest point. Option
+``attitude_integral='mrp'``: ``ϵ̃̇ = kϑ c_ϵ ϑ̃``, an integral of the attitude
+error alone, which neither remembers rotations (flips) nor integrates the
+mismatch between ωd and the true rate of Rd. Both keep the same
 ``σϵ`` saturation, so the torque bound ``ι`` of (60) is unchanged.
 """
 
@@ -23,7 +26,7 @@ import numpy as np
 from .rotation import mrp_kinematics
 from .saturation import Saturation
 
-ATTITUDE_INTEGRALS = ("rate", "rate_mrp")
+ATTITUDE_INTEGRALS = ("rate", "rate_mrp", "mrp")
 
 
 @dataclass(frozen=True)
@@ -55,6 +58,8 @@ def attitude_law(theta, R_tilde, omega, omega_d, omega_d_dot, eps, J,
         eps_dot = k_theta * omega_err                        # paper: ϵ̃̇ = kϑ ω̃
     elif attitude_integral == "rate_mrp":
         eps_dot = k_theta * (omega_err + c_eps * theta)
+    elif attitude_integral == "mrp":
+        eps_dot = k_theta * c_eps * theta
     else:
         raise ValueError(f"unknown attitude_integral {attitude_integral!r}; choose one of {ATTITUDE_INTEGRALS}")
     return AttitudeOutput(torque, s_th, s_om, s_ep, tau_f, omega_err, omega_bar, eps_dot)

@@ -265,8 +265,8 @@ def validate(cfg: Config) -> None:
         raise ConfigError("controller.M_v", c.M_v, f"must be > controller.M_p = {c.M_p} (22a)")
     if not 0.0 < c.alpha_l < 1.0:
         raise ConfigError("controller.alpha_l", c.alpha_l, "must be in (0, 1)")
-    if c.attitude_integral == "rate_mrp" and not c.c_eps > 0.0:
-        raise ConfigError("controller.c_eps", c.c_eps, "must be > 0 when attitude_integral is 'rate_mrp'")
+    if c.attitude_integral in ("rate_mrp", "mrp") and not c.c_eps > 0.0:
+        raise ConfigError("controller.c_eps", c.c_eps, "must be > 0 when attitude_integral is 'rate_mrp' or 'mrp'")
     s = cfg.simulation
     if s.physics_rate < s.control_rate:
         raise ConfigError("simulation.physics_rate", s.physics_rate,

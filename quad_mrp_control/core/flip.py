@@ -7,8 +7,10 @@ rate and acceleration at both ends). Since the rotation is right-multiplied,
 ``ωd = φ̇ e_axis`` and ``ω̇d = φ̈ e_axis`` in the body frame, exactly.
 Peak rate ``1.875·2π/D``, peak acceleration ``5.77·2π/D²``: choose D so that
 they stay inside the certified Λω, Λω̇ (the certifier's bounds hold only
-there). The thrust is ``m g max(cos φ, c_min)``: full hover thrust when
-upright, little when inverted, so the flip loses less height.
+there). The thrust holds the height while the body is within 60° of
+upright, ``T = m g / cos φ`` for ``cos φ ≥ ½`` (at most 2 m g, clipped to
+the bound (40) by the controller), and is ``c_min m g`` otherwise, so the
+inverted part of the flip is a short free fall.
 """
 
 from __future__ import annotations
@@ -49,7 +51,8 @@ class Flip:
         e = np.zeros(3)
         e[AXES[self.axis]] = 1.0
         R = rot_x(phi) if self.axis == "roll" else rot_y(phi)
-        thrust = mass * g * max(math.cos(phi), self.min_thrust_fraction)
+        c = math.cos(phi)
+        thrust = mass * g * (1.0 / c if c >= 0.5 else self.min_thrust_fraction)
         return self.R_d0 @ R, dphi * e, ddphi * e, thrust
 
     @staticmethod
