@@ -67,6 +67,8 @@ class Quadrotor:
         self.state = RigidBodyState(np.zeros(3), np.zeros(3), np.array([1.0, 0, 0, 0]),
                                     np.zeros(3), np.zeros(4))
         self.t = 0.0
+        self._A = allocation.matrix if allocation is not None else None
+        self._accel_const = -self.g * E3 + self.dp / self.m
 
     @classmethod
     def from_config(cls, cfg) -> "Quadrotor":
@@ -94,33 +96,35 @@ class Quadrotor:
             raise ValueError("no allocation: give thrust and torque directly")
         return self.alloc.wrench_from_rotors(rotors)
 
-    def _deriv(self, x: RigidBodyState, rotor_cmd, wrench):
+    def _deriv(self, x: np.ndarray, rotor_cmd, wrench) -> np.ndarray:
+        """ẋ for the flat state x = (p, v, q, ω, rotors) of length 17."""
+        q0, q1, q2, q3 = x[6:10]
+        w = x[10:13]
         if wrench is None:
-            T, tau = self.wrench(x.rotors)
-            drot = (rotor_cmd - x.rotors) / self.tau_r if self.tau_r > 0 else np.zeros(4)
+            wr = self._A @ x[13:17]
+            T, tau = wr[0], wr[1:]
+            drot = (rotor_cmd - x[13:17]) / self.tau_r if self.tau_r > 0 else np.zeros(4)
         else:
             T, tau = wrench
             drot = np.zeros(4)
-        R = quat_to_rot(x.q)
-        dv = -self.g * E3 + R @ E3 * (T / self.m) + self.dp / self.m
-        dq = 0.5 * quat_multiply(x.q, np.concatenate(([0.0], x.w)))
-        dw = (np.cross(self.J * x.w, x.w) + tau + self.dth) / self.J
-        return RigidBodyState(x.v, dv, dq, dw, drot)
+        # R e3 of q (third column of R(q))
+        Re3 = np.array([2 * (q1 * q3 + q0 * q2), 2 * (q2 * q3 - q0 * q1), 1 - 2 * (q1 * q1 + q2 * q2)])
+        dv = Re3 * (T / self.m) + self._accel_const
+        wx, wy, wz = w
+        dq = 0.5 * np.array([-q1 * wx - q2 * wy - q3 * wz,
+                             q0 * wx + q2 * wz - q3 * wy,
+                             q0 * wy + q3 * wx - q1 * wz,
+                             q0 * wz + q1 * wy - q2 * wx])
+        dw = (np.cross(self.J * w, w) + tau + self.dth) / self.J
+        return np.concatenate((x[3:6], dv, dq, dw, drot))
 
-    @staticmethod
-    def _axpy(x: RigidBodyState, h, d: RigidBodyState) -> RigidBodyState:
-        return RigidBodyState(x.p + h * d.p, x.v + h * d.v, x.q + h * d.q, x.w + h * d.w,
-                              x.rotors + h * d.rotors)
-
-    def _rk4(self, x, h, rotor_cmd, wrench):
+    def _rk4(self, x: np.ndarray, h: float, rotor_cmd, wrench) -> np.ndarray:
         k1 = self._deriv(x, rotor_cmd, wrench)
-        k2 = self._deriv(self._axpy(x, h / 2, k1), rotor_cmd, wrench)
-        k3 = self._deriv(self._axpy(x, h / 2, k2), rotor_cmd, wrench)
-        k4 = self._deriv(self._axpy(x, h, k3), rotor_cmd, wrench)
-        out = RigidBodyState(*(getattr(x, f) + h / 6 * (getattr(k1, f) + 2 * getattr(k2, f)
-                                                        + 2 * getattr(k3, f) + getattr(k4, f))
-                               for f in ("p", "v", "q", "w", "rotors")))
-        out.q = out.q / np.linalg.norm(out.q)
+        k2 = self._deriv(x + (h / 2) * k1, rotor_cmd, wrench)
+        k3 = self._deriv(x + (h / 2) * k2, rotor_cmd, wrench)
+        k4 = self._deriv(x + h * k3, rotor_cmd, wrench)
+        out = x + (h / 6) * (k1 + 2 * k2 + 2 * k3 + k4)
+        out[6:10] /= np.linalg.norm(out[6:10])
         return out
 
     def step(self, dt: float, rotor_cmd=None, wrench=None) -> None:
@@ -137,8 +141,13 @@ class Quadrotor:
             wrench = (float(wrench[0]), np.asarray(wrench[1], float))
         n = max(1, int(math.ceil(dt / self.h_max - 1e-9)))
         h = dt / n
+        st = self.state
+        x = np.concatenate((st.p, st.v, st.q, st.w, st.rotors))
+        self._accel_const = -self.g * E3 + self.dp / self.m
         for _ in range(n):
-            self.state = self._rk4(self.state, h, cmd, wrench)
+            x = self._rk4(x, h, cmd, wrench)
+        self.state = RigidBodyState(x[0:3].copy(), x[3:6].copy(), x[6:10].copy(),
+                                    x[10:13].copy(), x[13:17].copy())
         self.t += dt
 
     # -- sensing ----------------------------------------------------------

@@ -1,0 +1,109 @@
+"""Run one of the paper's scenarios in closed loop, without ROS.
+
+    python3 -m quad_mrp_control.scenario paper_sim --out DIR [--duration S] [--config FILE] [--format npz|csv]
+
+Scenarios are the config files shipped in ``config/`` (``paper_sim``,
+``paper_experiment``, ``hover``); ``--config`` runs any other file. Writes
+``DIR/log.npz`` (or ``log.csv``) with time, state, reference, commands and
+diagnostics at every control step, and ``DIR/summary.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from .core.closed_loop import simulate, summarize
+from .core.config import ConfigError, load_config
+
+
+def config_dirs() -> list[Path]:
+    """Where the shipped configs are: the source tree, then installed share dirs."""
+    dirs = [Path(__file__).resolve().parent.parent / "config",
+            Path(sys.prefix) / "share" / "quad_mrp_control" / "config"]
+    for prefix in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep):
+        if prefix:
+            dirs.append(Path(prefix) / "share" / "quad_mrp_control" / "config")
+    return dirs
+
+
+def scenario_names() -> list[str]:
+    names = set()
+    for d in config_dirs():
+        if d.is_dir():
+            names.update(p.stem for p in d.glob("*.yaml"))
+    return sorted(names)
+
+
+def find_config(name: str) -> Path:
+    for d in config_dirs():
+        p = d / f"{name}.yaml"
+        if p.is_file():
+            return p
+    raise ConfigError("scenario", name, f"no config/{name}.yaml found (known: {scenario_names()})")
+
+
+def write_csv(path: Path, log: dict) -> None:
+    cols, data = [], []
+    for k, v in log.items():
+        a = np.asarray(v)
+        if a.ndim == 1:
+            cols.append(k)
+            data.append(a[:, None])
+        else:
+            flat = a.reshape(a.shape[0], -1)
+            cols += [f"{k}_{i}" for i in range(flat.shape[1])]
+            data.append(flat)
+    np.savetxt(path, np.hstack(data), delimiter=",", header=",".join(cols), comments="", fmt="%.9g")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="scenario", description=__doc__.split("\n\n")[0])
+    ap.add_argument("scenario", nargs="?", default="paper_sim",
+                    help="scenario name (a config in config/): paper_sim, paper_experiment, hover")
+    ap.add_argument("--config", help="config file to use instead of the scenario's")
+    ap.add_argument("--duration", type=float, help="seconds (default: simulation.duration)")
+    ap.add_argument("--out", default=None, help="output directory (default: out/<scenario>)")
+    ap.add_argument("--format", choices=("npz", "csv"), default="npz")
+    args = ap.parse_args(argv)
+    try:
+        path = Path(args.config) if args.config else find_config(args.scenario)
+        cfg = load_config(path)
+    except ConfigError as e:
+        print(f"scenario: {e}", file=sys.stderr)
+        return 2
+    if args.duration is not None and not args.duration > 0:
+        print(f"scenario: --duration must be > 0, got {args.duration}", file=sys.stderr)
+        return 2
+    out = Path(args.out or Path("out") / cfg.name)
+    out.mkdir(parents=True, exist_ok=True)
+    log = simulate(cfg, args.duration)
+    summary = summarize(cfg, log)
+    if args.format == "npz":
+        np.savez_compressed(out / "log.npz", **log)
+    else:
+        write_csv(out / "log.csv", log)
+    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    print(f"{cfg.name}: {summary['duration']:.1f} s, certified={summary['certified']}, "
+          f"attitude recovered (<10°) at {summary['attitude_recovery_time']} s, "
+          f"hybrid jumps {summary['hybrid_jumps']}")
+    for name, ph in summary["phases"].items():
+        pe, th = ph["position_error"], ph["mrp_error"]
+        if pe["rms"] is not None:
+            print(f"  {name:<14} t {ph['t0']:5.1f}-{ph['t1']:5.1f} s  |p~| rms {pe['rms']:.3f} max {pe['max']:.3f} m"
+                  f"  |theta~| rms {th['rms']:.4f}")
+    print(f"  mean |p~| last 5 s {summary['mean_position_error_last_5s']:.4f} m; "
+          f"max thrust {summary['thrust']['max']:.3f} < {summary['thrust']['certified_bound']:.3f} N; "
+          f"max |tau| {np.round(summary['torque']['max_abs'], 3).tolist()} <= "
+          f"{np.round(summary['torque']['certified_bound'], 3).tolist()} N m")
+    print(f"wrote {out}/log.{args.format} and {out}/summary.json")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
