@@ -21,8 +21,8 @@
       b_Mp: 0.02              # bound on Γ = (R - Rd)‖up‖e3 used by (10), (22b), m/s²
       d_Mtheta: 0.017         # bound on ‖dϑ‖∞, N m (must be < M_eps)
       yaw_rate: exact         # exact | paper (ωd3 = ωr3 as printed in (42))
-      attitude_integral: rate # rate (paper, ϵ̇ = kϑ ω̃) | rate_mrp (remedy)
-      c_eps: 0.0              # MRP weight of rate_mrp, rad/s
+      attitude_integral: rate # rate (paper, ϵ̇ = kϑ ω̃) | rate_mrp | mrp (remedies, README)
+      c_eps: 0.0              # MRP weight of rate_mrp / mrp, rad/s
       lambda_ddot: printed    # printed (paper's figures) | complete (adds the omitted term)
     vehicle:
       mass: 0.46
@@ -33,7 +33,7 @@
       rotor_thrust_max: [3.0, 3.0, 3.0, 3.0]
       thrust_max: 10.0
       torque_max: [0.55, 0.65, 0.80]
-      rotor_time_constant: 0.01
+      rotor_time_constant: 0.005
     trajectory:
       type: hover
       position: [0.0, 0.0, 1.5]

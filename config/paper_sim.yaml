@@ -21,8 +21,8 @@
       b_Mp: 0.02              # bound on Γ = (R - Rd)‖up‖e3 used by (10), (22b), m/s²
       d_Mtheta: 0.017         # bound on ‖dϑ‖∞, N m (must be < M_eps)
       yaw_rate: exact         # exact | paper (ωd3 = ωr3 as printed in (42))
-      attitude_integral: rate # rate (paper, ϵ̇ = kϑ ω̃) | rate_mrp (remedy)
-      c_eps: 0.0              # MRP weight of rate_mrp, rad/s
+      attitude_integral: rate # rate (paper, ϵ̇ = kϑ ω̃) | rate_mrp | mrp (remedies, README)
+      c_eps: 0.0              # MRP weight of rate_mrp / mrp, rad/s
       lambda_ddot: printed    # printed (paper's figures) | complete (adds the omitted term)
     vehicle:
       mass: 0.46
@@ -33,7 +33,7 @@
       rotor_thrust_max: [4.0, 4.0, 4.0, 4.0]
       thrust_max: 10.0                        # bound (40): 9.01 N
       torque_max: [0.90, 1.10, 1.30]          # the yaw turn (peak 1.1 pi^2 rad/s) raises bounds (60)
-      rotor_time_constant: 0.01
+      rotor_time_constant: 0.005
     trajectory:
       type: paper
       frequency: 0.41887902047863906          # 2 pi / 15 rad/s

@@ -1,0 +1,96 @@
+"""Closed loop, paper_sim (Section 6): recovery, flips, yaw turn, bounds, rejection.
+
+The published law (config/paper_sim.yaml) and the remedy for its attitude
+integral (config/paper_sim_remedy.yaml) run once each per test session.
+Thresholds are the acceptance figures of the issue, except where the
+published law cannot reach them: there the test asserts what the law does
+(measured, see README) and the remedy is held to the acceptance figure.
+"""
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from quad_mrp_control.core import certify, load_config
+from quad_mrp_control.core.closed_loop import simulate, summarize
+
+CONFIG = Path(__file__).resolve().parent.parent / "config"
+
+
+@pytest.fixture(scope="module", params=["paper_sim", "paper_sim_remedy"])
+def run(request):
+    cfg = load_config(CONFIG / f"{request.param}.yaml")
+    log = simulate(cfg)
+    return request.param, cfg, log, summarize(cfg, log)
+
+
+def test_scenario_is_certified_and_long_enough(run):
+    _, cfg, log, s = run
+    assert s["certified"]
+    assert log["t"][-1] >= 45.0
+    assert list(cfg.simulation.flip_times) == [10.0, 20.0]
+
+
+def test_attitude_recovered_from_upside_down_within_3s(run):
+    _, cfg, log, s = run
+    assert s["initial_attitude_error_deg"] > 170.0
+    assert s["attitude_recovery_time"] is not None and s["attitude_recovery_time"] <= 3.0
+
+
+def test_both_flips_roll_through_360_degrees_and_reconverge(run):
+    _, cfg, log, _ = run
+    t, D = log["t"], cfg.simulation.flip_duration
+    dt = 1.0 / cfg.simulation.control_rate
+    for tf in cfg.simulation.flip_times:
+        during = (t >= tf) & (t < tf + D)
+        assert np.all(log["mode"][during] == 1), "position loop bypassed during the flip"
+        rolled = float(np.sum(log["w"][during, 0]) * dt)
+        assert abs(rolled - 2 * math.pi) < 0.2, f"flip at {tf} s rolled {rolled:.3f} rad"
+        after = (t >= tf + D + 8.0) & (t < tf + D + 8.5)
+        assert np.all(np.degrees(log["att_err_angle"][after]) < 10.0)
+    last = cfg.simulation.flip_times[-1] + D
+    late = (t >= last + 7.0) & (t < 29.5)
+    assert np.max(np.linalg.norm(log["p_err"][late], axis=1)) < 0.1
+
+
+def test_yaw_turn_at_30s_is_tracked(run):
+    _, _, log, _ = run
+    t, ye = log["t"], np.degrees(np.abs(log["yaw_err"]))
+    assert log["rpy_r"][np.searchsorted(t, 29.0), 2] == pytest.approx(0.0, abs=0.02)
+    assert np.max(ye[(t >= 29.0) & (t < 34.0)]) < 8.0
+    assert np.max(ye[t >= 34.0]) < 2.0
+
+
+def test_thrust_and_torques_inside_certified_bounds_at_every_step(run):
+    _, cfg, log, _ = run
+    cert = certify(cfg)
+    assert np.all(log["thrust"] > 0.0)
+    assert np.all(log["thrust"] < cert.thrust_max)
+    assert np.all(np.abs(log["torque"]) <= np.asarray(cert.torque_max))
+    assert np.all(log["rotors"] >= 0.0)
+    assert np.all(log["rotors"] <= np.asarray(cfg.vehicle.rotor_thrust_max))
+    assert np.all(np.isfinite(log["torque"])) and np.all(np.isfinite(log["thrust"]))
+
+
+def test_constant_disturbances_rejected_by_the_integrals(run):
+    name, cfg, log, s = run
+    t = log["t"]
+    last5 = t >= t[-1] - 5.0
+    zeta = log["sigma_zeta"][last5].mean(axis=0)
+    dp_over_m = np.asarray(cfg.simulation.force_disturbance) / cfg.vehicle.mass
+    if name == "paper_sim_remedy":
+        # acceptance figure: mean ‖p̃‖ over the last 5 s below 2 cm
+        assert s["mean_position_error_last_5s"] < 0.02
+        assert s["mean_mrp_error_last_5s"] < 0.02
+        # σζ carries the vertical force disturbance; horizontally it also
+        # compensates the small residual tilt, so only z is compared
+        assert zeta[2] == pytest.approx(dp_over_m[2], abs=0.1)
+    else:
+        # The published law settles with an attitude offset (its ϵ̃ integrates
+        # the rate error and saturates after the upside-down start), which σζ
+        # must compensate at its level: measured 2.8 cm / ‖ϑ̃‖ 0.028 here.
+        assert s["mean_position_error_last_5s"] < 0.035
+        assert s["mean_mrp_error_last_5s"] < 0.035
+        assert np.max(np.abs(log["sigma_eps"][last5])) > 0.9 * cfg.controller.M_eps
