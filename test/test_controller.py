@@ -1,0 +1,127 @@
+"""TrackingController public API: hover thrust, input errors leave state unchanged, reset."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from quad_mrp_control.core import load_config, make_trajectory
+from quad_mrp_control.core.controller import InputError, TrackingController, VehicleState
+from quad_mrp_control.core.rotation import rot_z
+
+CONFIG = Path(__file__).resolve().parent.parent / "config"
+
+
+@pytest.fixture()
+def cfg():
+    return load_config(CONFIG / "hover.yaml")
+
+
+def at_reference(cfg, t=0.0):
+    ref = make_trajectory(cfg).sample(t)
+    return VehicleState(ref.position.copy(), ref.velocity.copy(), ref.rotation.copy(), np.zeros(3)), ref
+
+
+def test_hover_at_the_reference_commands_m_g_and_no_torque(cfg):
+    ctrl = TrackingController(cfg)
+    state, ref = at_reference(cfg)
+    cmd = ctrl.update(0.0, state, ref)
+    m, g = cfg.vehicle.mass, cfg.vehicle.gravity
+    assert cmd.thrust == pytest.approx(m * g, rel=1e-12)
+    assert np.allclose(cmd.torque, 0.0, atol=1e-12)
+    assert np.allclose(cmd.rotor_thrusts, m * g / 4)
+    assert np.allclose(cmd.R_d, ref.rotation)
+    assert cmd.mode == "tracking" and cmd.mrp_set == 1 and cmd.jumps == 0
+
+
+def test_rotated_vehicle_gets_a_restoring_torque(cfg):
+    ctrl = TrackingController(cfg)
+    state, ref = at_reference(cfg)
+    state = VehicleState(state.position, state.velocity, rot_z(0.5), state.angular_velocity)
+    cmd = ctrl.update(0.0, state, ref)
+    assert cmd.torque[2] < 0.0          # yawed +0.5 rad: torque back about -z
+    assert cmd.theta_err[2] == pytest.approx(np.tan(0.5 / 4), rel=1e-9)
+
+
+@pytest.mark.parametrize("field,value", [
+    ("position", [np.nan, 0, 0]), ("velocity", [0, np.inf, 0]),
+    ("angular_velocity", [0, 0, np.nan]), ("rotation", np.full((3, 3), 0.5)),
+])
+def test_bad_state_raises_naming_the_field_and_leaves_state_unchanged(cfg, field, value):
+    ctrl = TrackingController(cfg)
+    state, ref = at_reference(cfg)
+    ctrl.update(0.0, state, ref)
+    before = (ctrl.zeta.copy(), ctrl.eps.copy(), ctrl.t_last, ctrl.hybrid.copy_state()[1:])
+    bad = VehicleState(**{**state.__dict__, field: np.asarray(value, float)})
+    with pytest.raises(InputError, match=f"state.{field}"):
+        ctrl.update(0.01, bad, ref)
+    after = (ctrl.zeta, ctrl.eps, ctrl.t_last, ctrl.hybrid.copy_state()[1:])
+    assert np.array_equal(before[0], after[0]) and np.array_equal(before[1], after[1])
+    assert before[2:] == after[2:]
+
+
+def test_non_increasing_time_raises_and_leaves_state_unchanged(cfg):
+    ctrl = TrackingController(cfg)
+    state, ref = at_reference(cfg)
+    off = VehicleState(state.position + [0.3, 0, 0], state.velocity, state.rotation, state.angular_velocity)
+    ctrl.update(0.0, off, ref)
+    ctrl.update(0.01, off, ref)
+    zeta = ctrl.zeta.copy()
+    for t in (0.01, 0.0, float("nan")):
+        with pytest.raises(InputError, match="t must"):
+            ctrl.update(t, off, ref)
+    assert np.array_equal(ctrl.zeta, zeta) and ctrl.t_last == 0.01
+
+
+def test_reference_violating_assumption_2_is_rejected(cfg):
+    ctrl = TrackingController(cfg)
+    state, ref = at_reference(cfg)
+    flipped = ref.__class__(**{**ref.__dict__, "rotation": np.diag([1.0, -1.0, -1.0])})
+    with pytest.raises(InputError, match="Assumption 2"):
+        ctrl.update(0.0, state, flipped)
+
+
+def test_integral_state_accumulates_and_reset_clears_it(cfg):
+    ctrl = TrackingController(cfg)
+    state, ref = at_reference(cfg)
+    off = VehicleState(state.position + [0.5, 0, 0], state.velocity, state.rotation, state.angular_velocity)
+    for k in range(10):
+        ctrl.update(0.01 * k, off, ref)
+    assert ctrl.zeta[0] > 0.0            # ζ̇ = σv(kv z2) > 0 for p̃x > 0
+    ctrl.reset()
+    assert np.all(ctrl.zeta == 0) and np.all(ctrl.eps == 0) and ctrl.t_last is None
+    assert ctrl.hybrid.q_hat is None
+
+
+def test_attitude_only_update_freezes_zeta_and_clips_thrust(cfg):
+    ctrl = TrackingController(cfg)
+    state, ref = at_reference(cfg)
+    off = VehicleState(state.position + [0.5, 0, 0], state.velocity, state.rotation, state.angular_velocity)
+    ctrl.update(0.0, off, ref)
+    ctrl.update(0.01, off, ref)
+    zeta = ctrl.zeta.copy()
+    cmd = ctrl.update_attitude(0.02, off, np.eye(3), np.zeros(3), np.zeros(3), 1e3)
+    cmd2 = ctrl.update_attitude(0.03, off, np.eye(3), np.zeros(3), np.zeros(3), 1e3)
+    assert cmd.mode == "attitude"
+    assert np.allclose(ctrl.zeta, cmd.zeta) and not np.allclose(zeta, 0)
+    assert np.array_equal(cmd2.zeta, cmd.zeta)       # frozen
+    c, v = cfg.controller, cfg.vehicle
+    assert cmd.thrust == pytest.approx(v.mass * (v.gravity + np.sqrt(3) * (c.M_v + c.M_zeta)))
+
+
+def test_large_errors_keep_thrust_and_torque_bounded(cfg):
+    from quad_mrp_control.core import certify
+    cert = certify(cfg)
+    ctrl = TrackingController(cfg)
+    rng = np.random.default_rng(0)
+    ref = make_trajectory(cfg).sample(0.0)
+    from quad_mrp_control.core.rotation import quat_to_rot
+    for k in range(300):
+        q = rng.normal(size=4)
+        state = VehicleState(rng.normal(scale=50, size=3), rng.normal(scale=20, size=3),
+                             quat_to_rot(q / np.linalg.norm(q)), rng.normal(scale=20, size=3))
+        cmd = ctrl.update(0.01 * k, state, ref)
+        assert 0.0 < cmd.thrust < cert.thrust_max
+        # Lemma 5 bounds ωd, ω̇d for every state, so (60) holds everywhere
+        assert np.all(np.abs(cmd.torque) <= np.asarray(cert.torque_max))
+        assert np.all(cmd.rotor_thrusts >= 0) and np.all(cmd.rotor_thrusts <= 3.0)

@@ -1,0 +1,45 @@
+"""python -m quad_mrp_control.scenario: writes a log and a summary a person can use."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def run(*args, cwd):
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    return subprocess.run([sys.executable, "-m", "quad_mrp_control.scenario", *args], cwd=cwd,
+                          env=env, capture_output=True, text=True, timeout=300)
+
+
+def test_hover_scenario_writes_npz_log_and_summary(tmp_path):
+    r = run("hover", "--duration", "3", "--out", str(tmp_path / "h"), cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    log = np.load(tmp_path / "h" / "log.npz")
+    assert log["t"][-1] == 3.0 and log["p"].shape == (301, 3)
+    for key in ("thrust", "torque", "rotors", "pd", "sigma_theta", "theta_err", "mrp_set"):
+        assert key in log.files
+    s = json.loads((tmp_path / "h" / "summary.json").read_text())
+    assert s["certified"] and s["within_certified_bounds"]
+    assert set(s["phases"]["start"]) >= {"position_error", "mrp_error", "yaw_error"}
+    assert "mean |p~| last 5 s" in r.stdout
+
+
+def test_csv_format_has_a_header_and_one_row_per_step(tmp_path):
+    r = run("paper_experiment", "--duration", "1", "--format", "csv", "--out", str(tmp_path), cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    lines = (tmp_path / "log.csv").read_text().splitlines()
+    assert lines[0].startswith("p_0,p_1,p_2") or "t" in lines[0].split(",")
+    assert len(lines) == 1 + 101
+
+
+def test_unknown_scenario_and_bad_duration_exit_2(tmp_path):
+    r = run("no_such_scenario", cwd=tmp_path)
+    assert r.returncode == 2 and "no_such_scenario" in r.stderr
+    r = run("hover", "--duration", "-1", cwd=tmp_path)
+    assert r.returncode == 2 and "--duration" in r.stderr
