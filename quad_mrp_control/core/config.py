@@ -143,7 +143,14 @@ class Config:
         out = self
         for sec, values in sections.items():
             if isinstance(values, dict):
-                out = replace(out, **{sec: replace(getattr(out, sec), **values)})
+                cls = _SECTIONS[sec]
+                checked = {}
+                for k, v in values.items():
+                    if k not in cls.__dataclass_fields__:
+                        raise ConfigError(f"{sec}.{k}", v, f"unknown key in section '{sec}'")
+                    d = 0.0 if sec == "envelope" else getattr(cls(), k)
+                    checked[k] = None if (sec == "envelope" and v is None) else _coerce(f"{sec}.{k}", d, v)
+                out = replace(out, **{sec: replace(getattr(out, sec), **checked)})
             else:
                 out = replace(out, **{sec: values})
         validate(out)
@@ -322,6 +329,8 @@ def load_config(path, node: str | None = None) -> Config:
         text = path.read_text()
     except OSError as e:
         raise ConfigError("<file>", str(path), f"cannot be read ({e.strerror})") from None
+    except UnicodeDecodeError:
+        raise ConfigError("<file>", str(path), "is not UTF-8 text") from None
     try:
         doc = yaml.safe_load(text)
     except yaml.YAMLError as e:

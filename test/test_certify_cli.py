@@ -1,0 +1,152 @@
+"""``python -m quad_mrp_control.certify CONFIG [--json]``: a table for a
+person, JSON for a program; exit 0 certified, 1 not certified, 2 bad config."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+CONFIG_DIR = ROOT / "config"
+EXPERIMENT = CONFIG_DIR / "paper_experiment.yaml"
+
+
+def run_cli(*args, cwd=None):
+    env = dict(os.environ)
+    env["PYTHONPATH"] = str(ROOT)
+    return subprocess.run([sys.executable, "-m", "quad_mrp_control.certify", *map(str, args)],
+                          capture_output=True, text=True, env=env, cwd=cwd, timeout=60)
+
+
+def _variant(tmp_path, section, key, value, name="variant.yaml"):
+    doc = yaml.safe_load(EXPERIMENT.read_text())
+    doc["/**"]["ros__parameters"][section][key] = value
+    path = tmp_path / name
+    path.write_text(yaml.safe_dump(doc))
+    return path
+
+
+@pytest.fixture(scope="module")
+def experiment_json():
+    proc = run_cli(EXPERIMENT, "--json")
+    assert proc.returncode == 0, proc.stderr
+    return json.loads(proc.stdout)
+
+
+def test_table_for_a_certified_config_exits_0(tmp_path):
+    proc = run_cli(EXPERIMENT, cwd=tmp_path)          # PYTHONPATH, not the cwd, finds the package
+    assert proc.returncode == 0, proc.stderr
+    out = proc.stdout
+    for name in ("10a", "22a", "22b", "22c", "22d_vertical", "22d_thrust", "40_thrust",
+                 "51a", "51b", "51c", "eps_capacity"):
+        assert name in out
+    assert "CERTIFIED" in out and "NOT CERTIFIED" not in out
+    assert "9.0088" in out                             # thrust bound (40)
+    assert "0.4922" in out and "0.5685" in out and "0.7314" in out   # torque bounds (60)
+    with pytest.raises(json.JSONDecodeError):
+        json.loads(out)                                # a table, not JSON
+
+
+def test_json_has_the_documented_keys_and_types(experiment_json):
+    d = experiment_json
+    assert isinstance(d["thrust_max"], float) and round(d["thrust_max"], 2) == 9.01
+    assert isinstance(d["torque_max"], list) and len(d["torque_max"]) == 3
+    assert [round(x, 2) for x in d["torque_max"]] == [0.49, 0.57, 0.73]
+    assert d["certified"] is True
+    assert isinstance(d["conditions"], list) and d["conditions"]
+    for c in d["conditions"]:
+        assert {"name", "lhs", "rhs", "holds"} <= set(c)
+        assert isinstance(c["name"], str) and isinstance(c["holds"], bool)
+        assert isinstance(c["lhs"], (int, float)) and isinstance(c["rhs"], (int, float))
+    assert all(c["holds"] for c in d["conditions"])
+
+
+def test_json_matches_the_library_certificate(experiment_json):
+    from quad_mrp_control.core.certifier import certify
+    from quad_mrp_control.core.config import load_config
+
+    cert = certify(load_config(EXPERIMENT))
+    d = experiment_json
+    assert d["thrust_max"] == pytest.approx(cert.thrust_max, rel=1e-12)
+    assert d["torque_max"] == pytest.approx(list(cert.torque_max), rel=1e-12)
+    assert [c["name"] for c in d["conditions"]] == [c.name for c in cert.conditions]
+    for c, ref in zip(d["conditions"], cert.conditions):
+        assert c["lhs"] == pytest.approx(ref.lhs, rel=1e-12) and c["holds"] == ref.holds
+
+
+@pytest.mark.parametrize("name", ["paper_sim.yaml", "hover.yaml"])
+def test_other_shipped_configs_are_certified(name):
+    proc = run_cli(CONFIG_DIR / name, "--json")
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads(proc.stdout)["certified"] is True
+
+
+def test_uncertified_config_exits_1_and_names_the_failing_condition(tmp_path):
+    path = _variant(tmp_path, "vehicle", "torque_max", [0.48, 0.65, 0.80])
+    proc = run_cli(path)
+    assert proc.returncode == 1, proc.stderr
+    assert "NOT CERTIFIED" in proc.stdout and "51a" in proc.stdout
+    proc = run_cli(path, "--json")
+    assert proc.returncode == 1
+    d = json.loads(proc.stdout)
+    assert d["certified"] is False
+    failing = [c["name"] for c in d["conditions"] if not c["holds"]]
+    assert failing == ["51a"]
+
+
+def test_complete_lambda_ddot_option(tmp_path):
+    proc = run_cli(EXPERIMENT, "--json", "--lambda-ddot", "complete")
+    assert proc.returncode == 0, proc.stderr
+    d = json.loads(proc.stdout)
+    assert [round(x, 2) for x in d["torque_max"]] == [0.50, 0.58, 0.75]
+
+
+def test_missing_file_exits_2(tmp_path):
+    missing = tmp_path / "nope.yaml"
+    proc = run_cli(missing)
+    assert proc.returncode == 2
+    assert str(missing) in proc.stderr
+    assert proc.stdout == ""
+
+
+def test_broken_yaml_exits_2(tmp_path):
+    path = tmp_path / "broken.yaml"
+    path.write_text("/**:\n  ros__parameters:\n    controller: {k_p: [1, 2\n")
+    proc = run_cli(path, "--json")
+    assert proc.returncode == 2
+    assert "YAML" in proc.stderr and proc.stdout == ""
+
+
+@pytest.mark.parametrize("section, key, value", [
+    ("controller", "k_v", -6.0),
+    ("controller", "M_v", 1.0),
+    ("controller", "saturation", "sigmoid"),
+    ("vehicle", "inertia", [2.24e-3, 2.9e-3]),
+])
+def test_invalid_value_exits_2_and_names_the_key(tmp_path, section, key, value):
+    proc = run_cli(_variant(tmp_path, section, key, value), "--json")
+    assert proc.returncode == 2
+    assert f"{section}.{key}" in proc.stderr
+    assert proc.stdout == ""
+
+
+def test_binary_file_exits_2_not_1(tmp_path):
+    """A non-UTF-8 file is a bad config (2); an uncaught exception would exit
+    1, which a caller reads as "not certified"."""
+    path = tmp_path / "binary.yaml"
+    path.write_bytes(b"\xff\xfe\x00\x01binary")
+    proc = run_cli(path)
+    assert proc.returncode == 2, proc.stderr
+    assert "Traceback" not in proc.stderr
+
+
+def test_missing_argument_is_a_usage_error():
+    proc = run_cli()
+    assert proc.returncode == 2
+    assert "usage" in proc.stderr.lower()
