@@ -1,4 +1,4 @@
-# Section 6 scenario with the remedy for the attitude-integral offset (attitude_integral: mrp, c_eps 0.5); otherwise identical to paper_sim.yaml. The simulation (upside-down start, disturbances, two roll flips, yaw turn at 30 s).
+# Section 6 scenario with the remedy for the attitude-integral offset (attitude_integral: mrp, c_eps 0.25); otherwise identical to paper_sim.yaml. The simulation (upside-down start, disturbances, two roll flips, yaw turn at 30 s).
 # ROS 2 parameter file: read by quad_mrp_control.core.load_config and by every node.
 /**:
   ros__parameters:
@@ -22,7 +22,7 @@
       d_Mtheta: 0.017         # bound on ‖dϑ‖∞, N m (must be < M_eps)
       yaw_rate: exact         # exact | paper (ωd3 = ωr3 as printed in (42))
       attitude_integral: mrp  # remedy: ϵ̇ = kϑ c_eps ϑ̃ (paper: rate)
-      c_eps: 0.5              # measured stable up to about 1.0 rad/s (README)
+      c_eps: 0.25             # 0.5 oscillates for some noise seeds, 1.0 always (README)
       lambda_ddot: printed    # printed (paper's figures) | complete (adds the omitted term)
     vehicle:
       mass: 0.46
