@@ -7,19 +7,12 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from quad_mrp_control.core.hybrid_mrp import HybridMRP
-from quad_mrp_control.core.rotation import mrp_to_rot, quat_to_rot, rot_to_quat, shadow, skew
+from quad_mrp_control.core.rotation import exp_so3, mrp_to_rot, quat_to_rot, rot_to_quat, shadow, skew
 
 DT = 0.01
 
 
-def expm_so3(w):
-    """Rodrigues' formula for exp([w]×)."""
-    w = np.asarray(w, dtype=float)
-    th = np.linalg.norm(w)
-    K = skew(w)
-    if th < 1e-8:
-        return np.eye(3) + K + 0.5 * K @ K
-    return np.eye(3) + math.sin(th) / th * K + (1.0 - math.cos(th)) / th**2 * K @ K
+expm_so3 = exp_so3
 
 
 def angle_between(Ra, Rb):

@@ -7,6 +7,7 @@ import pytest
 from hypothesis import assume, given, settings, strategies as st
 
 from quad_mrp_control.core.rotation import (
+    exp_so3,
     euler_zyx_to_rot,
     mrp_kinematics,
     mrp_to_quat,
@@ -62,14 +63,7 @@ def is_rotation(R, tol=1e-10):
     return (np.allclose(R.T @ R, np.eye(3), atol=tol) and abs(np.linalg.det(R) - 1.0) < tol)
 
 
-def expm_so3(w):
-    """Rodrigues' formula for exp([w]×)."""
-    w = np.asarray(w, dtype=float)
-    th = np.linalg.norm(w)
-    K = skew(w)
-    if th < 1e-8:
-        return np.eye(3) + K + 0.5 * K @ K
-    return np.eye(3) + math.sin(th) / th * K + (1.0 - math.cos(th)) / th**2 * K @ K
+expm_so3 = exp_so3
 
 
 # ----------------------------------------------------------- MRP and shadow

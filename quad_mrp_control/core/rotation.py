@@ -108,6 +108,16 @@ def mrp_kinematics(theta) -> np.ndarray:
     return 0.25 * ((1.0 - n2) * np.eye(3) + 2.0 * skew(theta) + 2.0 * np.outer(theta, theta))
 
 
+def exp_so3(w) -> np.ndarray:
+    """exp([w]×) by Rodrigues' formula: the rotation by |w| rad about w."""
+    w = np.asarray(w, dtype=float)
+    th = float(np.linalg.norm(w))
+    K = skew(w)
+    if th < 1e-8:
+        return np.eye(3) + K + 0.5 * K @ K
+    return np.eye(3) + math.sin(th) / th * K + (1.0 - math.cos(th)) / th ** 2 * K @ K
+
+
 def rot_x(a: float) -> np.ndarray:
     c, s = math.cos(a), math.sin(a)
     return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
