@@ -125,3 +125,13 @@ def test_large_errors_keep_thrust_and_torque_bounded(cfg):
         # Lemma 5 bounds ωd, ω̇d for every state, so (60) holds everywhere
         assert np.all(np.abs(cmd.torque) <= np.asarray(cert.torque_max))
         assert np.all(cmd.rotor_thrusts >= 0) and np.all(cmd.rotor_thrusts <= 3.0)
+
+
+def test_public_api_of_the_issue_runs_as_documented():
+    from quad_mrp_control.core import TrackingController as TC, VehicleState as VS, load_config as lc, make_trajectory as mt
+    cfg = lc(CONFIG / "paper_sim.yaml")
+    ctrl, traj = TC(cfg), mt(cfg)
+    ref = traj.sample(0.0)
+    cmd = ctrl.update(0.0, VS(position=ref.position, velocity=ref.velocity, rotation=ref.rotation,
+                              angular_velocity=np.zeros(3)), ref)
+    assert cmd.thrust > 0 and cmd.torque.shape == (3,) and cmd.rotor_thrusts.shape == (4,)
