@@ -36,10 +36,6 @@ class RigidBodyState:
     def R(self) -> np.ndarray:
         return quat_to_rot(self.q)
 
-    def copy(self) -> "RigidBodyState":
-        return RigidBodyState(self.p.copy(), self.v.copy(), self.q.copy(), self.w.copy(),
-                              self.rotors.copy())
-
 
 def _exp_quat(rv) -> np.ndarray:
     a = float(np.linalg.norm(rv))
@@ -92,8 +88,7 @@ class Quadrotor:
 
     # -- dynamics -------------------------------------------------------
     def wrench(self, rotors):
-        if self.alloc is None:
-            raise ValueError("no allocation: give thrust and torque directly")
+        """(T, τ) produced by the rotor thrusts ``rotors`` (N), by (9)."""
         return self.alloc.wrench_from_rotors(rotors)
 
     def _deriv(self, x: np.ndarray, rotor_cmd, wrench) -> np.ndarray:
