@@ -104,6 +104,13 @@ class Certificate:
                 "conditions": [c.as_dict() for c in self.conditions]}
 
 
+def thrust_bound(cfg, env: Envelope | None = None) -> float:
+    """(40): ``T < m(g + √3(Mv + Mζ) + (Ka12² + Ka3²)^½)`` for the certified envelope."""
+    c, veh = cfg.controller, cfg.vehicle
+    env = certified_envelope(cfg) if env is None else env
+    return veh.mass * (veh.gravity + math.sqrt(3) * (c.M_v + c.M_zeta) + math.hypot(env.K_a12, env.K_a3))
+
+
 def lemma5_constants(cfg, env: Envelope, lambda_ddot: str | None = None) -> dict:
     """Λu̇, Λü, Λω, Λω̇ of Lemma 5 (see the module docstring)."""
     c = cfg.controller
@@ -132,7 +139,7 @@ def certify(cfg, lambda_ddot: str | None = None) -> Certificate:
     """Evaluate every condition for ``cfg``; see the module docstring."""
     c, veh = cfg.controller, cfg.vehicle
     fam = c.saturation
-    sp, sv, sz = Saturation(c.M_p, fam), Saturation(c.M_v, fam), Saturation(c.M_zeta, fam)
+    sp, sv = Saturation(c.M_p, fam), Saturation(c.M_v, fam)
     g, m = veh.gravity, veh.mass
     J = np.asarray(veh.inertia, float)
     env = certified_envelope(cfg)
@@ -189,8 +196,8 @@ def certify(cfg, lambda_ddot: str | None = None) -> Certificate:
     # Lemma 5 and the bounds (40), (60)
     lam = lemma5_constants(cfg, env, lambda_ddot)
     add("lemma5_denominator", 0.0, lam["D"], "<", "0 < D = g - Ka3 - σv(Mv) - σζ(Mζ)")
-    thrust_bound = m * (g + math.sqrt(3) * (c.M_v + c.M_zeta) + Ka)             # (40)
-    add("40_thrust", thrust_bound, veh.thrust_max, "<",
+    T_bound = thrust_bound(cfg, env)                                            # (40)
+    add("40_thrust", T_bound, veh.thrust_max, "<",
         "m(g + √3(Mv + Mζ) + (Ka12²+Ka3²)^½) < Tmax (actuator)")
     iota = (1 + (1 + c.delta) ** 2) * c.M_theta / 4 + c.M_omega + c.M_eps
     torque_bound = []
@@ -208,5 +215,5 @@ def certify(cfg, lambda_ddot: str | None = None) -> Certificate:
     lam.update({"iota": iota, "Lambda_u_dot_star": lus, "Lambda_u_ddot_star": lu2s,
                 "nu_omega_star": nu_w, "nu_omega_dot_star": nu_wd})
     certified = all(cd.holds for cd in conds)
-    return Certificate(certified, thrust_bound, tuple(torque_bound), lam, env, conds,
+    return Certificate(certified, T_bound, tuple(torque_bound), lam, env, conds,
                        lambda_ddot or c.lambda_ddot)

@@ -24,6 +24,7 @@ import numpy as np
 
 from .allocation import Allocation
 from .attitude import attitude_law
+from .certifier import thrust_bound
 from .desired_attitude import desired_attitude
 from .hybrid_mrp import HybridMRP
 from .position import position_law
@@ -121,6 +122,7 @@ class TrackingController:
         self.J = np.asarray(v.inertia, float)
         self.allocation = Allocation(v.arm_length, tuple(v.yaw_coefficients), tuple(v.rotor_thrust_max))
         self.hybrid = HybridMRP(c.delta, c.alpha_l)
+        self.thrust_bound = thrust_bound(cfg)          # (40), N
         self.reset()
 
     def reset(self) -> None:
@@ -209,8 +211,7 @@ class TrackingController:
         zeta, eps = self._advance(float(t))
         c, v = self.cfg.controller, self.cfg.vehicle
         theta, att = self._attitude(state, R_d, omega_d, omega_d_dot, eps)
-        T_bound = v.mass * (v.gravity + math.sqrt(3.0) * (c.M_v + c.M_zeta))
-        thrust = float(min(max(thrust, 0.0), T_bound))
+        thrust = float(min(max(thrust, 0.0), self.thrust_bound))
         rotors, sat = self._allocate(thrust, att.torque)
         p_err = state.position - ref.position if ref is not None else np.zeros(3)
         v_err = state.velocity - ref.velocity if ref is not None else np.zeros(3)

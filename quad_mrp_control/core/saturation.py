@@ -39,6 +39,7 @@ FAMILIES = ("tanh", "algebraic", "arctan")
 ARCTAN_STRETCH = 1.05
 
 
+@lru_cache(maxsize=None)
 def _unit(family: str):
     """Return (f, f', f'') of the unit-level family (M = 1)."""
     if family == "tanh":
