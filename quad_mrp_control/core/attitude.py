@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .rotation import mrp_kinematics
+from .rotation import cross, mrp_kinematics
 from .saturation import Saturation
 
 ATTITUDE_INTEGRALS = ("rate", "rate_mrp", "mrp")
@@ -49,7 +49,7 @@ def attitude_law(theta, R_tilde, omega, omega_d, omega_d_dot, eps, J,
     omega_bar = R_tilde.T @ omega_d                          # (46)
     omega_err = omega - omega_bar                            # (46)
     Jd = np.diag(J)
-    tau_f = np.cross(Jd @ omega_bar, omega_bar) - Jd @ (R_tilde.T @ omega_d_dot)   # (48)
+    tau_f = cross(Jd @ omega_bar, omega_bar) - Jd @ (R_tilde.T @ omega_d_dot)   # (48)
     s_th = sat_theta(k_theta * theta)
     s_om = sat_omega(k_omega * omega_err)
     s_ep = sat_eps(k_eps * eps)

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .rotation import E3, skew, vee
+from .rotation import E3, cross, skew, vee
 
 
 class DesiredAttitudeError(ValueError):
@@ -51,15 +51,15 @@ def desired_attitude(u_p, u_p_dot, u_p_ddot, R_r, omega_r, omega_r_dot,
                                                    np.asarray(u_p_dot, float),
                                                    np.asarray(u_p_ddot, float))
     b = R_r @ E3                                            # Rr e3
-    b_dot = R_r @ np.cross(omega_r, E3)
-    b_ddot = R_r @ (np.cross(omega_r, np.cross(omega_r, E3)) + np.cross(omega_r_dot, E3))
+    b_dot = R_r @ cross(omega_r, E3)
+    b_ddot = R_r @ (cross(omega_r, cross(omega_r, E3)) + cross(omega_r_dot, E3))
     c = float(b @ a)                                        # cos θ
     if 1.0 + c < 1e-9:
         raise DesiredAttitudeError(
             f"thrust direction {a.tolist()} is opposite to Rr e3 {b.tolist()} (cos θ = {c:.3g})")
-    beta = np.cross(b, a)                                   # (12) rotation axis · sin θ
-    beta_dot = np.cross(b_dot, a) + np.cross(b, a_dot)
-    beta_ddot = np.cross(b_ddot, a) + 2.0 * np.cross(b_dot, a_dot) + np.cross(b, a_ddot)
+    beta = cross(b, a)                                   # (12) rotation axis · sin θ
+    beta_dot = cross(b_dot, a) + cross(b, a_dot)
+    beta_ddot = cross(b_ddot, a) + 2.0 * cross(b_dot, a_dot) + cross(b, a_ddot)
     c_dot = b_dot @ a + b @ a_dot
     c_ddot = b_ddot @ a + 2.0 * b_dot @ a_dot + b @ a_ddot
     B, Bd, Bdd = skew(beta), skew(beta_dot), skew(beta_ddot)
@@ -78,7 +78,7 @@ def desired_attitude(u_p, u_p_dot, u_p_ddot, R_r, omega_r, omega_r_dot,
     Om_s = vee(R_s.T @ R_s_dot)
     Om_s_dot = vee(R_s_dot.T @ R_s_dot + R_s.T @ R_s_ddot)
     omega_tw = R_r.T @ Om_s
-    omega_tw_dot = -np.cross(omega_r, omega_tw) + R_r.T @ Om_s_dot
+    omega_tw_dot = -cross(omega_r, omega_tw) + R_r.T @ Om_s_dot
 
     # third components: exact twist of Rs, or the printed e3ᵀωr, e3ᵀω̇r
     if exact_yaw_rate:

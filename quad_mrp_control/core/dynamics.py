@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .allocation import Allocation
-from .rotation import E3, euler_zyx_to_rot, quat_multiply, quat_to_rot, rot_to_quat
+from .rotation import E3, cross, euler_zyx_to_rot, quat_multiply, quat_to_rot, rot_to_quat
 
 
 @dataclass
@@ -110,7 +110,7 @@ class Quadrotor:
                              q0 * wx + q2 * wz - q3 * wy,
                              q0 * wy + q3 * wx - q1 * wz,
                              q0 * wz + q1 * wy - q2 * wx])
-        dw = (np.cross(self.J * w, w) + tau + self.dth) / self.J
+        dw = (cross(self.J * w, w) + tau + self.dth) / self.J
         return np.concatenate((x[3:6], dv, dq, dw, drot))
 
     def _rk4(self, x: np.ndarray, h: float, rotor_cmd, wrench) -> np.ndarray:

@@ -16,8 +16,15 @@ import numpy as np
 E3 = np.array([0.0, 0.0, 1.0])
 
 
+def cross(a, b) -> np.ndarray:
+    """``a × b`` for 3-vectors (``np.cross`` costs ~10× more on short vectors)."""
+    a0, a1, a2 = a
+    b0, b1, b2 = b
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+
+
 def skew(x) -> np.ndarray:
-    """[x]×, so that ``skew(x) @ s == np.cross(x, s)``."""
+    """[x]×, so that ``skew(x) @ s == cross(x, s)``."""
     x0, x1, x2 = x
     return np.array([[0.0, -x2, x1], [x2, 0.0, -x0], [-x1, x0, 0.0]])
 
@@ -31,7 +38,7 @@ def quat_multiply(a, b) -> np.ndarray:
     """Hamilton product ``a ⊗ b`` (scalar first)."""
     a0, a1 = a[0], np.asarray(a[1:])
     b0, b1 = b[0], np.asarray(b[1:])
-    return np.concatenate(([a0 * b0 - a1 @ b1], a0 * b1 + b0 * a1 + np.cross(a1, b1)))
+    return np.concatenate(([a0 * b0 - a1 @ b1], a0 * b1 + b0 * a1 + cross(a1, b1)))
 
 
 def quat_to_rot(q) -> np.ndarray:
