@@ -28,6 +28,10 @@ setup(
         'console_scripts': [
             'certify = quad_mrp_control.certify:main',
             'scenario = quad_mrp_control.scenario:main',
+            'controller_node = quad_mrp_control.controller_node:main',
+            'reference_node = quad_mrp_control.reference_node:main',
+            'sim_node = sim_node.node:main',
+            'quad_mrp_launch = quad_mrp_control.launch:main',
         ],
     },
 )

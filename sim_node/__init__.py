@@ -1,1 +1,5 @@
-"""ROS 2 simulator node package (dynamics simulator standing in for motion capture); the node itself is built on quad_mrp_control.core.dynamics."""
+"""sim_node: the dynamics simulator that stands in for the motion-capture rig.
+
+The physics is :mod:`quad_mrp_control.core.dynamics`; this package is the
+ROS 2 shell around it (see :mod:`sim_node.node`).
+"""

@@ -349,3 +349,97 @@ def load_config(path, node: str | None = None) -> Config:
     if not isinstance(params, dict):
         raise ConfigError("ros__parameters", params, "must be a mapping")
     return config_from_dict(params, name=path.stem)
+
+
+# One line per key, for ROS parameter descriptors and ``--help`` texts.
+PARAMETER_DOCS = {
+    "controller.saturation": "saturation family of every σ: tanh (paper) | algebraic | arctan",
+    "controller.k_p": "kp, position gain of σp(kp p̃), 1/s",
+    "controller.k_v": "kv, velocity gain of σv(kv z2), 1/s",
+    "controller.k_zeta": "kζ, gain of the position integral σζ(kζ ζ), 1/s",
+    "controller.k_theta": "kϑ, MRP attitude gain of σϑ(kϑ ϑ̃), N m",
+    "controller.k_omega": "kω, rate gain of σω(kω ω̃), N m s",
+    "controller.k_eps": "kϵ, gain of the attitude integral σϵ(kϵ ϵ̃)",
+    "controller.M_p": "Mp, level of σp, m/s",
+    "controller.M_v": "Mv, level of σv, m/s² (> Mp, (22a))",
+    "controller.M_zeta": "Mζ, level of σζ, m/s²",
+    "controller.M_theta": "Mϑ, level of σϑ, N m",
+    "controller.M_omega": "Mω, level of σω, N m",
+    "controller.M_eps": "Mϵ, level of σϵ, N m",
+    "controller.delta": "δ, hysteresis of the hybrid MRP jump",
+    "controller.alpha_l": "αl, lifting threshold of the memory quaternion, in (0, 1)",
+    "controller.b_Mp": "bound on the attitude interconnection Γ used by (10), (22b), m/s²",
+    "controller.d_Mtheta": "bound on the torque disturbance ‖dϑ‖∞, N m (< Mϵ)",
+    "controller.yaw_rate": "ωd3: exact (twist of Rs) | paper (ωd3 = ωr3 as printed)",
+    "controller.attitude_integral": "ϵ̃ law: rate (paper) | rate_mrp | mrp (remedies)",
+    "controller.c_eps": "MRP weight of the rate_mrp / mrp integral, rad/s",
+    "controller.lambda_ddot": "Λü of the certifier: printed (paper's figures) | complete",
+    "vehicle.mass": "m, kg",
+    "vehicle.inertia": "diag(J), kg m² (body FLU)",
+    "vehicle.gravity": "g, m/s²",
+    "vehicle.arm_length": "L, rotor arm of the allocation (9), m",
+    "vehicle.yaw_coefficients": "ci, torque-to-thrust ratio of each rotor (9), m",
+    "vehicle.rotor_thrust_max": "Ti,max, thrust limit of each rotor, N",
+    "vehicle.thrust_max": "actuator limit on the total thrust, N (the certifier checks (40) against it)",
+    "vehicle.torque_max": "actuator limits on the body torques, N m (the certifier checks (60) against them)",
+    "vehicle.rotor_time_constant": "first-order rotor lag of the simulator, s",
+    "trajectory.type": "reference: paper | hover | lissajous",
+    "trajectory.frequency": "f of the paper trajectory, rad/s",
+    "trajectory.radius": "r of the paper trajectory, m",
+    "trajectory.z_bar": "z̄ of the paper trajectory, m",
+    "trajectory.position": "hover position, m (world ENU)",
+    "trajectory.center": "lissajous center, m (world ENU)",
+    "trajectory.amplitude": "lissajous amplitude per axis, m",
+    "trajectory.angular_frequency": "lissajous angular frequency per axis, rad/s",
+    "trajectory.phase": "lissajous phase per axis, rad",
+    "trajectory.yaw_profile": "ψd(t): constant | rate | tanh_turn",
+    "trajectory.yaw0": "ψ0, rad",
+    "trajectory.yaw_rate": "ψ̇d of the 'rate' profile, rad/s",
+    "trajectory.yaw_turn_time": "time of the tanh yaw turn, s",
+    "trajectory.yaw_turn_gain": "gain of the tanh yaw turn, 1/s",
+    "envelope.K_a12": "Ka12, bound on ‖(p̈d1, p̈d2)‖, m/s² (negative: the trajectory's own)",
+    "envelope.K_a3": "Ka3, bound on |p̈d3|, m/s² (negative: the trajectory's own)",
+    "envelope.K_j": "Kj, bound on ‖pd⁽³⁾‖, m/s³ (negative: the trajectory's own)",
+    "envelope.K_s": "Ks, bound on ‖pd⁽⁴⁾‖, m/s⁴ (negative: the trajectory's own)",
+    "envelope.K_omega": "Kω, bound on ‖ωr‖, rad/s (negative: the trajectory's own)",
+    "envelope.K_omega_dot": "Kω̇, bound on ‖ω̇r‖, rad/s² (negative: the trajectory's own)",
+    "simulation.duration": "scenario length, s",
+    "simulation.control_rate": "controller rate of the in-process simulation, Hz",
+    "simulation.physics_rate": "RK4 rate of the dynamics, Hz",
+    "simulation.initial_position": "p(0), m (world ENU)",
+    "simulation.initial_velocity": "v(0), m/s (world)",
+    "simulation.initial_rpy_deg": "initial roll, pitch, yaw (ZYX), degrees",
+    "simulation.initial_angular_velocity": "ω(0), rad/s (body)",
+    "simulation.force_disturbance": "dp, constant force, N (world)",
+    "simulation.torque_disturbance": "dϑ, constant torque, N m (body)",
+    "simulation.rotor_lag": "apply the first-order rotor lag",
+    "simulation.noise": "add measurement noise to the odometry",
+    "simulation.position_noise": "position noise, m (1σ)",
+    "simulation.attitude_noise": "attitude noise, rad (1σ, rotation vector)",
+    "simulation.velocity_noise": "velocity noise, m/s (1σ)",
+    "simulation.angular_velocity_noise": "body-rate noise, rad/s (1σ)",
+    "simulation.seed": "noise seed",
+    "simulation.flip_times": "times of the 360° flips of a scenario, s",
+    "simulation.flip_duration": "duration of a flip, s",
+    "simulation.flip_axis": "flip axis: roll | pitch",
+}
+
+
+def parameter_items(cfg: Config | None = None):
+    """``(dotted_name, value, description)`` for every key of ``cfg`` (defaults if None)."""
+    cfg = Config() if cfg is None else cfg
+    for sec, cls in _SECTIONS.items():
+        obj = getattr(cfg, sec)
+        for name in cls.__dataclass_fields__:
+            key = f"{sec}.{name}"
+            yield key, getattr(obj, name), PARAMETER_DOCS.get(key, "")
+
+
+def positive_keys() -> set:
+    """Keys that must be > 0 (scalars) or have every element > 0 (vectors)."""
+    out = {f"{s}.{n}" for s, names in _POSITIVE.items() for n in names}
+    return out | set(_POSITIVE_VECTORS)
+
+
+def choices(key: str):
+    return _CHOICES.get(key)

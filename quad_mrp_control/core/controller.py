@@ -34,7 +34,15 @@ from .trajectory import Reference
 
 
 class InputError(ValueError):
-    """A non-finite or inconsistent input; the controller state is left unchanged."""
+    """A non-finite or inconsistent input; the controller state is left unchanged.
+
+    ``field`` names the offending input (``state.rotation``,
+    ``pose.pose.orientation``, ...) so that callers can count rejections.
+    """
+
+    def __init__(self, message: str, field: str | None = None):
+        super().__init__(message)
+        self.field = field
 
 
 @dataclass(frozen=True)
@@ -78,9 +86,9 @@ class Command:
 def _check(name: str, x, shape) -> np.ndarray:
     a = np.asarray(x, dtype=float)
     if a.shape != shape:
-        raise InputError(f"{name} must have shape {shape}, got {a.shape}")
+        raise InputError(f"{name} must have shape {shape}, got {a.shape}", field=name)
     if not np.all(np.isfinite(a)):
-        raise InputError(f"{name} must be finite, got {a.tolist()}")
+        raise InputError(f"{name} must be finite, got {a.tolist()}", field=name)
     return a
 
 
@@ -88,7 +96,8 @@ def check_state(state: VehicleState) -> VehicleState:
     R = _check("state.rotation", state.rotation, (3, 3))
     err = float(np.max(np.abs(R.T @ R - np.eye(3))))
     if err > 1e-6 or np.linalg.det(R) < 0.0:
-        raise InputError(f"state.rotation is not a rotation matrix (‖RᵀR - I‖max = {err:.3g})")
+        raise InputError(f"state.rotation is not a rotation matrix (‖RᵀR - I‖max = {err:.3g})",
+                         field="state.rotation")
     return VehicleState(_check("state.position", state.position, (3,)),
                         _check("state.velocity", state.velocity, (3,)), R,
                         _check("state.angular_velocity", state.angular_velocity, (3,)))
@@ -101,9 +110,10 @@ def check_reference(ref: Reference) -> Reference:
         vals[f] = _check(f"reference.{f}", getattr(ref, f), (3,))
     R = _check("reference.rotation", ref.rotation, (3, 3))
     if float(np.max(np.abs(R.T @ R - np.eye(3)))) > 1e-6:
-        raise InputError("reference.rotation is not a rotation matrix")
+        raise InputError("reference.rotation is not a rotation matrix", field="reference.rotation")
     if R[2, 2] < 0.0:
-        raise InputError(f"reference.rotation violates Assumption 2: e3ᵀ Rr e3 = {R[2, 2]:.3g} < 0")
+        raise InputError(f"reference.rotation violates Assumption 2: e3ᵀ Rr e3 = {R[2, 2]:.3g} < 0",
+                         field="reference.rotation")
     return Reference(rotation=R, **vals)
 
 
@@ -176,14 +186,14 @@ class TrackingController:
                            self.sat_p, self.sat_v, self.sat_zeta, v.mass, v.gravity)
         if pos.u_p[2] <= 0.0:
             raise InputError(f"up has no upward component ({pos.u_p.tolist()}): reference outside "
-                             "the feasible envelope (10a)/(22d)")
+                             "the feasible envelope (10a)/(22d)", field="u_p")
         try:
             R_d, omega_d, omega_d_dot = desired_attitude(pos.u_p, pos.u_p_dot, pos.u_p_ddot,
                                                          ref.rotation, ref.angular_velocity,
                                                          ref.angular_acceleration,
                                                          exact_yaw_rate=(c.yaw_rate == "exact"))
         except ValueError as e:
-            raise InputError(str(e)) from None
+            raise InputError(str(e), field="R_d") from None
         theta, att = self._attitude(state, R_d, omega_d, omega_d_dot, eps)
         rotors, sat = self._allocate(pos.thrust, att.torque)
         cmd = Command(float(t), "tracking", pos.thrust, att.torque, rotors, sat,

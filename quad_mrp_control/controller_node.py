@@ -1,0 +1,363 @@
+"""controller_node: odometry and reference in, thrust and torque out.
+
+    ros2 run quad_mrp_control controller_node --ros-args --params-file config/paper_sim.yaml
+
+Subscribes ``odom`` (nav_msgs/Odometry) and ``reference``
+(trajectory_msgs/MultiDOFJointTrajectory); publishes ``cmd_wrench``
+(geometry_msgs/WrenchStamped, body frame) and ``cmd_rotor_thrusts``
+(sensor_msgs/JointState, effort = rotor thrust in N), both stamped with the
+odometry they answer; the flight's internals on ``~/`` topics; a
+DiagnosticArray on ``/diagnostics``. Services ``~/reset``, ``~/enable``,
+``~/flip``. All control decisions are in :mod:`quad_mrp_control.core`
+(:class:`~quad_mrp_control.core.supervisor.Supervisor`); this node converts
+messages, holds the parameters, timers and QoS.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import QuaternionStamped, Vector3Stamped, WrenchStamped
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Int8, String, UInt32
+from std_srvs.srv import SetBool, Trigger
+from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+from .core.certifier import certify
+from .core.config import ConfigError
+from .core.controller import InputError
+from .core.reference_buffer import ReferenceError
+from .core.supervisor import FAILSAFES, Supervisor, SupervisorParams
+from .ros import convert
+from .ros.run import StartupError, run_node
+from .ros.params import changed_config, declare_config, is_config_key
+
+# name: (default, description, read_only)
+NODE_PARAMETERS = {
+    "allow_uncertified": (False, "start (and accept changes) even if the certifier fails", False),
+    "world_frame": ("world", "frame_id of odometry poses and references (world ENU)", True),
+    "body_frame": ("base_link", "child_frame_id of odometry, frame of the commands (body FLU)", True),
+    "odom_timeout": (0.2, "odometry older than this (s) engages the failsafe", False),
+    "cut_timeout": (1.0, "time in the hover failsafe before the thrust is cut, s", False),
+    "failsafe": ("hover_then_cut", "failsafe: hover_then_cut | cut", False),
+    "envelope_tolerance": (0.05, "relative slack of the reference envelope checks", False),
+    "start_enabled": (True, "armed at start; false: zero thrust until ~/enable", True),
+    "control_rate": (0.0, "Hz; 0: run the law on each new odometry (event-driven)", True),
+    "diagnostics_rate": (1.0, "Hz of /diagnostics", True),
+    "publish_debug": (True, "publish the ~/ diagnostic topics", True),
+    "odom_reliability": ("best_effort", "QoS of the odom subscription: best_effort | reliable", True),
+    "reference_durability": ("transient_local", "QoS of the reference subscription: "
+                             "transient_local | volatile", True),
+}
+_SUPERVISOR_KEYS = ("odom_timeout", "cut_timeout", "failsafe", "envelope_tolerance")
+_SIGMAS = ("sigma_p", "sigma_theta", "sigma_v", "sigma_omega", "sigma_zeta", "sigma_eps")
+
+
+def _failure(c) -> str:
+    return f"({c.name}) {c.description}: {c.lhs:.6g} {c.relation} {c.rhs:.6g} fails"
+
+
+class _Throttle:
+    """At most one warning per key per ``period`` s (wall time), with the count in between."""
+
+    def __init__(self, logger, period: float = 1.0):
+        self.logger, self.period, self._last, self._n = logger, period, {}, {}
+
+    def warn(self, key: str, text: str) -> None:
+        now = time.monotonic()
+        self._n[key] = self._n.get(key, 0) + 1
+        if now - self._last.get(key, -1e9) >= self.period:
+            extra = f" ({self._n[key]} since the last warning)" if self._n[key] > 1 else ""
+            self.logger.warning(f"rejected {text}{extra}")
+            self._last[key], self._n[key] = now, 0
+
+
+class ControllerNode(Node):
+    def __init__(self, **node_kwargs):
+        super().__init__("controller_node", **node_kwargs)
+        for name, (default, text, ro) in NODE_PARAMETERS.items():
+            self.declare_parameter(name, default, ParameterDescriptor(description=text, read_only=ro))
+        if self._p("failsafe") not in FAILSAFES:
+            raise StartupError(f"parameter 'failsafe' = {self._p('failsafe')!r}: must be one of {list(FAILSAFES)}")
+        try:
+            cfg = declare_config(self)
+        except ConfigError as e:
+            raise StartupError(f"parameter {e}") from None
+        cert = certify(cfg)
+        self._log_certificate(cert)
+        if not cert.certified and not self._p("allow_uncertified"):
+            raise StartupError("not certified: " + "; ".join(
+                _failure(c) for c in cert.failing)
+                + " (set allow_uncertified:=true to fly anyway)")
+        try:
+            self.sup = Supervisor(cfg, self._supervisor_params(), cert)
+        except InputError as e:
+            raise StartupError(f"parameter {e}") from None
+        self.world, self.body = self._p("world_frame"), self._p("body_frame")
+        self.epoch: int | None = None
+        self.warn = _Throttle(self.get_logger())
+
+        rel = self._p("odom_reliability")
+        dur = self._p("reference_durability")
+        if rel not in ("best_effort", "reliable") or dur not in ("transient_local", "volatile"):
+            raise StartupError(f"odom_reliability = {rel!r} / reference_durability = {dur!r}: "
+                               "must be best_effort|reliable / transient_local|volatile")
+        odom_qos = QoSProfile(depth=5, reliability=(ReliabilityPolicy.BEST_EFFORT if rel == "best_effort"
+                                                    else ReliabilityPolicy.RELIABLE))
+        ref_qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=(DurabilityPolicy.TRANSIENT_LOCAL if dur == "transient_local"
+                                         else DurabilityPolicy.VOLATILE))
+        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.pub_wrench = self.create_publisher(WrenchStamped, "cmd_wrench", 5)
+        self.pub_rotors = self.create_publisher(JointState, "cmd_rotor_thrusts", 5)
+        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.pub_mode = self.create_publisher(String, "~/mode", latched)
+        self.debug = bool(self._p("publish_debug"))
+        if self.debug:
+            self.pub_vec = {k: self.create_publisher(Vector3Stamped, f"~/{k}", 5) for k in
+                            _SIGMAS + ("position_error", "mrp_error", "desired_angular_velocity")}
+            self.pub_Rd = self.create_publisher(QuaternionStamped, "~/desired_attitude", 5)
+            self.pub_mrp_set = self.create_publisher(Int8, "~/mrp_set", 5)
+            self.pub_jumps = self.create_publisher(UInt32, "~/jumps", 5)
+        self.create_subscription(Odometry, "odom", self._on_odom, odom_qos)
+        self.create_subscription(MultiDOFJointTrajectory, "reference", self._on_reference, ref_qos)
+        self.create_service(Trigger, "~/reset", self._srv_reset)
+        self.create_service(SetBool, "~/enable", self._srv_enable)
+        self.create_service(Trigger, "~/flip", self._srv_flip)
+
+        rate = float(self._p("control_rate"))
+        self._pending = None
+        if rate > 0:
+            self.create_timer(1.0 / rate, self._on_control_timer)
+        self.create_timer(0.02, self._on_tick)
+        self.create_timer(1.0 / max(float(self._p("diagnostics_rate")), 1e-3), self._publish_diagnostics)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self._mode_sent = None
+        self._window_reset()
+        self.n_odom = self.n_cmd = 0
+        self.get_logger().info(f"ready: mode '{self.sup.mode}', "
+                               f"{'event-driven' if rate <= 0 else f'{rate} Hz timer'}")
+
+    # -- helpers ---------------------------------------------------------------
+    def _p(self, name):
+        return self.get_parameter(name).value
+
+    def _epoch_of(self, sec: int) -> int:
+        """Integer second subtracted from every time given to the core (see convert.stamp_to_sec)."""
+        if self.epoch is None:
+            self.epoch = int(sec)
+        return self.epoch
+
+    def _now(self) -> float:
+        ns = self.get_clock().now().nanoseconds
+        return (ns - self._epoch_of(ns // 1_000_000_000) * 1_000_000_000) * 1e-9
+
+    def _supervisor_params(self, **changes) -> SupervisorParams:
+        vals = {k: self._p(k) for k in _SUPERVISOR_KEYS}
+        vals.update(changes)
+        return SupervisorParams(start_enabled=bool(self._p("start_enabled")), **vals)
+
+    def _log_certificate(self, cert) -> None:
+        tq = ", ".join(f"{x:.3f}" for x in cert.torque_max)
+        text = (f"certifier: {'CERTIFIED' if cert.certified else 'NOT CERTIFIED'}: "
+                f"thrust < {cert.thrust_max:.3f} N, |τ| ≤ ({tq}) N m")
+        (self.get_logger().info if cert.certified else self.get_logger().error)(text)
+        for c in cert.failing:
+            self.get_logger().error(f"  fails {_failure(c)}")
+
+    def _window_reset(self) -> None:
+        self._w_t0 = time.monotonic()
+        self._w_odom = 0
+        self._w_thrust = 0.0
+        self._w_torque = np.zeros(3)
+        self._w_compute = []
+        self._w_rejected = sum(self.sup.rejected.values())
+
+    # -- inputs ---------------------------------------------------------------
+    def _on_odom(self, msg: Odometry) -> None:
+        self.n_odom += 1
+        self._w_odom += 1
+        try:
+            t, state = convert.odometry_to_state(msg, self.world, self.body,
+                                                 self._epoch_of(msg.header.stamp.sec))
+        except InputError as e:
+            self.sup.reject(e, "odom")
+            self.warn.warn(f"odom.{e.field}", f"odom: {e}")
+            return
+        if self._pending is not None or float(self._p("control_rate")) > 0:
+            self._pending = (t, state, msg.header.stamp)
+            return
+        self._run(t, state, msg.header.stamp)
+
+    def _on_control_timer(self) -> None:
+        if self._pending is not None:
+            t, state, stamp = self._pending
+            self._pending = None
+            self._run(t, state, stamp)
+
+    def _run(self, t, state, stamp) -> None:
+        c0 = time.perf_counter()
+        try:
+            cmd = self.sup.on_odometry(t, state, self._now())
+        except InputError as e:
+            self.warn.warn(f"odom.{e.field}", f"odom: {e}")
+            return
+        if cmd is None:
+            return
+        self._publish(cmd, stamp)
+        self._w_compute.append(time.perf_counter() - c0)
+
+    def _on_reference(self, msg: MultiDOFJointTrajectory) -> None:
+        try:
+            pts = convert.trajectory_to_points(msg, self.world, self._epoch_of(msg.header.stamp.sec))
+            self.sup.on_reference(pts)
+        except (ReferenceError, InputError) as e:
+            self.sup.reject(e, "reference")
+            self.warn.warn(f"reference.{getattr(e, 'field', '')}", f"reference: {e}")
+
+    def _on_tick(self) -> None:
+        cmd = self.sup.on_tick(self._now())
+        if cmd is not None:
+            self._publish(cmd, convert.sec_to_stamp(cmd.t, self.epoch))
+        elif self.sup.mode != self._mode_sent:
+            self._send_mode()
+
+    # -- outputs ----------------------------------------------------------------
+    def _send_mode(self) -> None:
+        self._mode_sent = self.sup.mode
+        self.pub_mode.publish(String(data=self.sup.mode))
+        self.get_logger().info(f"mode: {self.sup.mode}")
+
+    def _publish(self, cmd, stamp) -> None:
+        self.pub_wrench.publish(convert.command_to_wrench(cmd, stamp, self.body))
+        self.pub_rotors.publish(convert.command_to_rotors(cmd, stamp, self.body))
+        self.n_cmd += 1
+        self._w_thrust = max(self._w_thrust, cmd.thrust)
+        self._w_torque = np.maximum(self._w_torque, np.abs(cmd.torque))
+        if self.sup.mode != self._mode_sent:
+            self._send_mode()
+        if not self.debug:
+            return
+        for k in _SIGMAS:
+            self.pub_vec[k].publish(convert.vector3_stamped(getattr(cmd, k), stamp, self.body))
+        self.pub_vec["position_error"].publish(convert.vector3_stamped(cmd.p_err, stamp, self.world))
+        self.pub_vec["mrp_error"].publish(convert.vector3_stamped(cmd.theta_err, stamp, self.body))
+        self.pub_vec["desired_angular_velocity"].publish(
+            convert.vector3_stamped(cmd.omega_d, stamp, self.body))
+        self.pub_Rd.publish(convert.quaternion_stamped(cmd.R_d, stamp, self.world))
+        self.pub_mrp_set.publish(Int8(data=int(cmd.mrp_set)))
+        self.pub_jumps.publish(UInt32(data=int(cmd.jumps)))
+
+    def status(self) -> DiagnosticStatus:
+        """The controller's DiagnosticStatus (also published on /diagnostics)."""
+        sup, cert = self.sup, self.sup.certificate
+        now = self._now()
+        dt = max(time.monotonic() - self._w_t0, 1e-9)
+        age = sup.odometry_age(now)
+        mode = sup.mode
+        rejected = sum(sup.rejected.values())
+        comp = np.asarray(self._w_compute) * 1e3
+        tq = np.asarray(cert.torque_max, float)
+        act_tq = np.asarray(sup.cfg.vehicle.torque_max, float)
+        values = {
+            "mode": mode, "enabled": sup.enabled, "certified": cert.certified,
+            "thrust_bound_N": cert.thrust_max, "torque_bound_Nm": list(tq),
+            "thrust_limit_N": sup.cfg.vehicle.thrust_max, "torque_limit_Nm": list(act_tq),
+            "odometry_age_s": -1.0 if age is None else age,
+            "odometry_rate_hz": self._w_odom / dt,
+            "odometry_received": self.n_odom, "commands_published": self.n_cmd,
+            "rejected_total": rejected, "duplicates": sup.duplicates,
+            "thrust_margin_N": cert.thrust_max - self._w_thrust,
+            "torque_margin_Nm": list(tq - self._w_torque),
+            "thrust_limit_margin_N": sup.cfg.vehicle.thrust_max - self._w_thrust,
+            "torque_limit_margin_Nm": list(act_tq - self._w_torque),
+            "hybrid_jumps": sup.ctrl.hybrid.jumps, "flips": sup.flips_done,
+            "reference_points": len(sup.buffer),
+            "compute_ms_p50": float(np.median(comp)) if comp.size else 0.0,
+            "compute_ms_max": float(np.max(comp)) if comp.size else 0.0,
+        }
+        for k, n in sorted(sup.rejected.items()):
+            values[f"rejected.{k}"] = n
+        if mode.startswith("failsafe"):
+            level, msg = DiagnosticStatus.ERROR, f"{mode}: odometry is {age:.2f} s old"
+        elif not cert.certified:
+            level, msg = DiagnosticStatus.WARN, f"{mode}: flying UNCERTIFIED (allow_uncertified)"
+        elif rejected > self._w_rejected:
+            level, msg = DiagnosticStatus.WARN, f"{mode}: {rejected - self._w_rejected} inputs rejected"
+        elif mode in ("waiting", "disarmed"):
+            level, msg = DiagnosticStatus.WARN, mode
+        else:
+            level, msg = DiagnosticStatus.OK, mode
+        return convert.diagnostic_status(f"{self.get_fully_qualified_name()}: controller",
+                                         self.body, level, msg, values)
+
+    def _publish_diagnostics(self) -> None:
+        arr = DiagnosticArray()
+        arr.header.stamp = self.get_clock().now().to_msg()
+        arr.status = [self.status()]
+        self.pub_diag.publish(arr)
+        self._window_reset()
+
+    # -- services -----------------------------------------------------------------
+    def _srv_reset(self, req, resp):
+        self.sup.reset()
+        resp.success, resp.message = True, "integral and hybrid states cleared"
+        self.get_logger().info("reset: " + resp.message)
+        return resp
+
+    def _srv_enable(self, req, resp):
+        resp.message = self.sup.set_enabled(bool(req.data))
+        resp.success = True
+        if not req.data:
+            self._publish(self.sup.disarmed_command(self._now()), self.get_clock().now().to_msg())
+        self.get_logger().info(f"enable({req.data}): {resp.message}")
+        return resp
+
+    def _srv_flip(self, req, resp):
+        resp.success, resp.message = self.sup.request_flip()
+        (self.get_logger().info if resp.success else self.get_logger().warning)(resp.message)
+        return resp
+
+    # -- parameters -----------------------------------------------------------------
+    def _on_set_parameters(self, params) -> SetParametersResult:
+        cfg_changed = [p for p in params if is_config_key(p.name)]
+        node_changes = {p.name: p.value for p in params if p.name in _SUPERVISOR_KEYS}
+        allow = next((p.value for p in params if p.name == "allow_uncertified"),
+                     self._p("allow_uncertified"))
+        try:
+            sp = self._supervisor_params(**node_changes)
+            sp.check()
+            cfg = changed_config(self, cfg_changed) if cfg_changed else None
+        except (ConfigError, InputError) as e:
+            return self._refuse(f"parameter {e}")
+        cert = None
+        if cfg is not None:
+            cert = certify(cfg)
+            if not cert.certified and not allow:
+                return self._refuse("not certified: " + "; ".join(
+                    _failure(c) for c in cert.failing))
+        self.sup.set_params(sp)
+        if cfg is not None:
+            self.sup.reconfigure(cfg, cert)
+            self._log_certificate(cert)
+        return SetParametersResult(successful=True)
+
+    def _refuse(self, reason: str) -> SetParametersResult:
+        self.get_logger().warning(f"parameter change refused: {reason}")
+        return SetParametersResult(successful=False, reason=reason)
+
+
+def main(args=None) -> int:
+    return run_node(ControllerNode, "controller_node", args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

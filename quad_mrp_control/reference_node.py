@@ -1,0 +1,95 @@
+"""reference_node: publishes the configured trajectory for the controller.
+
+    ros2 run quad_mrp_control reference_node --ros-args --params-file config/paper_sim.yaml
+
+On ``reference`` (trajectory_msgs/MultiDOFJointTrajectory, reliable,
+transient-local, depth 1): the whole trajectory sampled at ``sample_rate``
+over ``horizon`` seconds once at start, then a moving window of ``window``
+seconds every ``1/window_rate`` s while it runs, so that a controller that
+starts late still gets the reference (the latest window) and a long run
+never runs out. Trajectory time τ = 0 is at ``start_time`` on the node's
+clock (sim time with ``use_sim_time``); a negative ``start_time`` means "when
+the node starts". The samples come from the core's trajectories
+(:func:`quad_mrp_control.core.trajectory.make_trajectory`), exactly.
+"""
+
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+from .core.config import ConfigError
+from .core.trajectory import make_trajectory
+from .ros import convert
+from .ros.run import StartupError, run_node
+from .ros.params import declare_config
+
+NODE_PARAMETERS = {
+    "sample_rate": (50.0, "Hz of the published samples"),
+    "horizon": (-1.0, "s of trajectory in the first, whole message (negative: simulation.duration)"),
+    "window": (3.0, "s ahead in each moving-window message"),
+    "window_rate": (1.0, "Hz of the moving-window messages (0: none)"),
+    "start_time": (0.0, "node-clock time of τ = 0, s (negative: when the node starts)"),
+    "world_frame": ("world", "frame_id of the trajectory (world ENU)"),
+    "body_frame": ("base_link", "joint name of the trajectory (the body)"),
+}
+
+
+class ReferenceNode(Node):
+    def __init__(self, **node_kwargs):
+        super().__init__("reference_node", **node_kwargs)
+        for name, (default, text) in NODE_PARAMETERS.items():
+            self.declare_parameter(name, default, ParameterDescriptor(description=text, read_only=True))
+        try:
+            self.cfg = declare_config(self)
+        except ConfigError as e:
+            raise StartupError(f"parameter {e}") from None
+        self.p = {k: self.get_parameter(k).value for k in NODE_PARAMETERS}
+        for k in ("sample_rate", "window"):
+            if not self.p[k] > 0:
+                raise StartupError(f"parameter '{k}' = {self.p[k]!r}: must be > 0")
+        if not self.p["window_rate"] >= 0:
+            raise StartupError(f"parameter 'window_rate' = {self.p['window_rate']!r}: must be >= 0")
+        self.traj = make_trajectory(self.cfg)
+        st = float(self.p["start_time"])
+        self.t0 = st if st >= 0 else self.get_clock().now().nanoseconds * 1e-9
+        horizon = float(self.p["horizon"])
+        self.horizon = horizon if horizon > 0 else self.cfg.simulation.duration
+        qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.pub = self.create_publisher(MultiDOFJointTrajectory, "reference", qos)
+        self.n_published = 0
+        self.publish_span(0.0, self.horizon)
+        if self.p["window_rate"] > 0:
+            self.create_timer(1.0 / self.p["window_rate"], self._on_window)
+        self.get_logger().info(f"{self.cfg.trajectory.type} trajectory from t = {self.t0:.3f} s, "
+                               f"{self.horizon:.1f} s at {self.p['sample_rate']} Hz")
+
+    def publish_span(self, tau0: float, tau1: float) -> MultiDOFJointTrajectory:
+        """Publish samples at τ = k/sample_rate in [tau0, tau1] (trajectory time)."""
+        h = 1.0 / self.p["sample_rate"]
+        k0, k1 = int(np.floor(max(tau0, 0.0) / h)), int(np.ceil(tau1 / h))
+        taus = np.arange(k0, k1 + 1) * h
+        refs = [self.traj.sample(tau) for tau in taus]
+        msg = convert.references_to_trajectory(convert.sec_to_stamp(self.t0), self.t0, self.t0 + taus,
+                                               refs, self.p["world_frame"], self.p["body_frame"])
+        self.pub.publish(msg)
+        self.n_published += 1
+        return msg
+
+    def _on_window(self) -> None:
+        tau = self.get_clock().now().nanoseconds * 1e-9 - self.t0
+        self.publish_span(tau - 0.1, tau + self.p["window"])
+
+
+def main(args=None) -> int:
+    return run_node(ReferenceNode, "reference_node", args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,114 @@
+"""Every key of the core :class:`Config` as a ROS 2 parameter, with descriptors.
+
+The parameter names are the dotted config keys (``controller.k_p``), so the
+files in ``config/`` load unchanged with ``--ros-args --params-file``. An
+``envelope.*`` value below zero means "the configured trajectory's own
+bound" (the core's ``None``).
+"""
+
+from __future__ import annotations
+
+import sys
+
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, ParameterType
+from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
+                              ParameterUninitializedException)
+from rclpy.parameter import Parameter
+
+from ..core.config import Config, ConfigError, choices, config_from_dict, parameter_items, positive_keys
+
+_BIG = sys.float_info.max
+
+
+def _ros_type(default) -> int:
+    if isinstance(default, bool):
+        return ParameterType.PARAMETER_BOOL
+    if isinstance(default, int):
+        return ParameterType.PARAMETER_INTEGER
+    if isinstance(default, float) or default is None:
+        return ParameterType.PARAMETER_DOUBLE
+    if isinstance(default, str):
+        return ParameterType.PARAMETER_STRING
+    return ParameterType.PARAMETER_DOUBLE_ARRAY
+
+
+_TYPE_NAMES = {ParameterType.PARAMETER_BOOL: "a bool", ParameterType.PARAMETER_INTEGER: "an integer",
+               ParameterType.PARAMETER_DOUBLE: "a double (write 1.0, not 1)",
+               ParameterType.PARAMETER_STRING: "a string",
+               ParameterType.PARAMETER_DOUBLE_ARRAY: "a list of doubles (write [1.0, 2.0])"}
+
+
+def descriptor(key: str, default, description: str) -> ParameterDescriptor:
+    d = ParameterDescriptor(name=key, type=_ros_type(default), description=description)
+    opts = choices(key)
+    if opts:
+        d.additional_constraints = "one of: " + ", ".join(opts)
+    if key in positive_keys() and d.type == ParameterType.PARAMETER_DOUBLE:
+        d.floating_point_range = [FloatingPointRange(from_value=0.0, to_value=_BIG, step=0.0)]
+        d.additional_constraints = "> 0"
+    return d
+
+
+def declare(node, key: str, default, desc: ParameterDescriptor):
+    """Declare one parameter; a bad override becomes a :class:`ConfigError` naming it."""
+    try:
+        if isinstance(default, tuple) and not default:
+            return node.declare_parameter(key, Parameter.Type.DOUBLE_ARRAY, desc)
+        value = list(default) if isinstance(default, tuple) else default
+        return node.declare_parameter(key, value, desc)
+    except InvalidParameterTypeException as e:
+        raise ConfigError(key, getattr(e, "parameter", None) and e.parameter.value,
+                          f"must be {_TYPE_NAMES.get(desc.type, 'of the declared type')}") from None
+    except InvalidParameterValueException as e:
+        raise ConfigError(key, getattr(e, "value", None),
+                          f"rejected ({desc.additional_constraints or e})") from None
+
+
+def declare_config(node) -> Config:
+    """Declare every config key on ``node`` and return the validated :class:`Config`."""
+    for key, default, text in parameter_items():
+        if key.startswith("envelope."):
+            default = -1.0
+        declare(node, key, default, descriptor(key, default, text))
+    return config_from_node(node)
+
+
+def config_values(node) -> dict:
+    """The node's current config parameter values as ``{dotted_key: value}``."""
+    out = {}
+    for key, _, _ in parameter_items():
+        try:
+            v = node.get_parameter(key).value
+        except ParameterUninitializedException:
+            continue
+        out[key] = v
+    return out
+
+
+def config_from_values(values: dict, name: str = "ros_parameters") -> Config:
+    """:class:`Config` from dotted values (negative envelope bounds → the trajectory's own)."""
+    flat = {}
+    for key, v in values.items():
+        if key.startswith("envelope.") and isinstance(v, (int, float)) and v < 0:
+            continue
+        if isinstance(v, (list, tuple)) or type(v).__name__ == "array":
+            v = [float(x) for x in v]
+        flat[key] = v
+    return config_from_dict(flat, name=name)
+
+
+def config_from_node(node) -> Config:
+    return config_from_values(config_values(node), name=node.get_name())
+
+
+def changed_config(node, params) -> Config:
+    """The config the node would have after ``params`` (a list of rclpy Parameters)."""
+    values = config_values(node)
+    for p in params:
+        if is_config_key(p.name):
+            values[p.name] = p.value
+    return config_from_values(values, name=node.get_name())
+
+
+def is_config_key(name: str) -> bool:
+    return name.split(".")[0] in Config.__dataclass_fields__ and "." in name

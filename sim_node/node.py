@@ -1,0 +1,247 @@
+"""sim_node: integrates the core dynamics and publishes what motion capture would.
+
+    ros2 run quad_mrp_control sim_node --ros-args --params-file config/paper_sim.yaml -p mode:=lockstep
+
+Publishes ``odom`` (noisy nav_msgs/Odometry at ``odom_rate``),
+``ground_truth/odom`` (the true state) and ``/clock`` (so that every other
+node runs with ``use_sim_time:=true``); subscribes ``cmd_rotor_thrusts``
+(sensor_msgs/JointState, default) or ``cmd_wrench`` (``command_input:=wrench``).
+Rotor lag and limits, disturbances, noise and seed come from the same config
+as the controller's.
+
+Timing (``mode``):
+
+``realtime``  one step of ``1/odom_rate`` s every ``1/(odom_rate·real_time_factor)``
+              s of wall time, with the latest command held (zero-order hold).
+``lockstep``  odometry for step k is published; the simulation integrates
+              to k+1 only when the command stamped with step k arrives (or
+              after ``lockstep_timeout`` wall seconds, counted), so a run is
+              deterministic and as fast as the loop allows.
+
+In both modes the simulation waits, re-publishing step 0, until the first
+command arrives (``wait_for_command``), so that a late controller finds the
+vehicle where the scenario starts. Wall-time latency from each odometry to the
+command that answers it (matched by stamp) and missed cycles are reported on
+``/diagnostics``. ``~/reset`` restarts from the initial state (the clock goes on).
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import WrenchStamped
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
+
+from quad_mrp_control.core.config import ConfigError
+from quad_mrp_control.core.controller import InputError
+from quad_mrp_control.core.dynamics import Quadrotor
+from quad_mrp_control.ros import convert
+from quad_mrp_control.ros.run import StartupError, run_node
+from quad_mrp_control.ros.params import declare_config
+
+MODES = ("realtime", "lockstep")
+COMMAND_INPUTS = ("rotors", "wrench")
+
+NODE_PARAMETERS = {
+    "mode": ("realtime", "realtime | lockstep"),
+    "real_time_factor": (1.0, "sim seconds per wall second in realtime mode"),
+    "odom_rate": (100.0, "Hz of the odometry (and of the simulation step)"),
+    "command_input": ("rotors", "rotors: cmd_rotor_thrusts | wrench: cmd_wrench (ideal actuators)"),
+    "lockstep_timeout": (0.5, "wall s to wait for the command of a step in lockstep mode"),
+    "wait_for_command": (True, "hold step 0 until the first command arrives"),
+    "world_frame": ("world", "frame_id of the odometry (world ENU)"),
+    "body_frame": ("base_link", "child_frame_id of the odometry (body FLU)"),
+    "diagnostics_rate": (1.0, "Hz of /diagnostics (wall time)"),
+}
+
+
+class SimNode(Node):
+    def __init__(self, **node_kwargs):
+        super().__init__("sim_node", **node_kwargs)
+        for name, (default, text) in NODE_PARAMETERS.items():
+            self.declare_parameter(name, default, ParameterDescriptor(description=text, read_only=True))
+        try:
+            self.cfg = declare_config(self)
+        except ConfigError as e:
+            raise StartupError(f"parameter {e}") from None
+        p = {k: self.get_parameter(k).value for k in NODE_PARAMETERS}
+        if p["mode"] not in MODES:
+            raise StartupError(f"parameter 'mode' = {p['mode']!r}: must be one of {list(MODES)}")
+        if p["command_input"] not in COMMAND_INPUTS:
+            raise StartupError(f"parameter 'command_input' = {p['command_input']!r}: "
+                               f"must be one of {list(COMMAND_INPUTS)}")
+        for k in ("real_time_factor", "odom_rate", "lockstep_timeout", "diagnostics_rate"):
+            if not p[k] > 0:
+                raise StartupError(f"parameter '{k}' = {p[k]!r}: must be > 0")
+        if self.get_parameter("use_sim_time").value:
+            raise StartupError("parameter 'use_sim_time' = True: sim_node publishes /clock itself")
+        self.p = p
+        self.lockstep = p["mode"] == "lockstep"
+        self.dt = 1.0 / p["odom_rate"]
+        self.world, self.body = p["world_frame"], p["body_frame"]
+        self.quad = Quadrotor.from_config(self.cfg)
+        self.k = 0
+        self.rotor_cmd = self.quad.state.rotors.copy()
+        v = self.cfg.vehicle
+        self.wrench_cmd = (v.mass * v.gravity, np.zeros(3))
+        self.started = not p["wait_for_command"]
+        self.answered = False            # the pending step got its command
+        self.t_pub_wall = 0.0            # wall time the pending step was published
+        self.latencies: list[float] = []  # wall s from odometry k to the command stamped k
+        self.missed = self.timeouts = self.rejected = self.late = 0
+        self.wall0 = None
+
+        reliable = QoSProfile(depth=5, reliability=ReliabilityPolicy.RELIABLE)
+        self.pub_clock = self.create_publisher(ClockMsg, "/clock", 10)
+        self.pub_odom = self.create_publisher(Odometry, "odom", reliable)
+        self.pub_truth = self.create_publisher(Odometry, "ground_truth/odom", reliable)
+        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        if p["command_input"] == "rotors":
+            self.create_subscription(JointState, "cmd_rotor_thrusts", self._on_rotors, reliable)
+        else:
+            self.create_subscription(WrenchStamped, "cmd_wrench", self._on_wrench, reliable)
+        self.create_service(Trigger, "~/reset", self._srv_reset)
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        if self.lockstep:
+            self.create_timer(0.01, self._on_lockstep_watchdog, clock=steady)
+        else:
+            self.create_timer(self.dt / p["real_time_factor"], self._on_realtime_tick, clock=steady)
+        self.create_timer(1.0 / p["diagnostics_rate"], self._publish_diagnostics, clock=steady)
+        self._publish_step()
+        self.get_logger().info(f"{p['mode']} at {p['odom_rate']} Hz, commands from "
+                               f"{'cmd_rotor_thrusts' if p['command_input'] == 'rotors' else 'cmd_wrench'}")
+
+    # -- stepping ---------------------------------------------------------------
+    @property
+    def t(self) -> float:
+        return self.k * self.dt
+
+    def _stamp_ns(self) -> int:
+        return int(round(self.t * 1e9))
+
+    def _publish_step(self) -> None:
+        stamp = convert.sec_to_stamp(self.t)
+        self.pub_clock.publish(ClockMsg(clock=stamp))
+        p, v, R, w = self.quad.measure()
+        self.pub_odom.publish(convert.state_to_odometry(stamp, p, v, R, w, self.world, self.body))
+        x = self.quad.state
+        self.pub_truth.publish(convert.state_to_odometry(stamp, x.p, x.v, x.R, x.w, self.world, self.body))
+        self.t_pub_wall = time.perf_counter()
+        self.answered = False
+
+    def _advance(self) -> None:
+        if not self.answered:
+            self.missed += 1
+        if self.p["command_input"] == "rotors":
+            self.quad.step(self.dt, rotor_cmd=self.rotor_cmd)
+        else:
+            self.quad.step(self.dt, wrench=self.wrench_cmd)
+        self.k += 1
+        self._publish_step()
+
+    def _on_command(self, stamp, apply) -> None:
+        ns = stamp.sec * 1_000_000_000 + stamp.nanosec
+        apply()
+        if not self.started:
+            self.started = True
+            self.wall0 = time.perf_counter()
+            self.get_logger().info("first command: simulation running")
+            self.answered = True
+            if self.lockstep:
+                self._advance()
+            return
+        if ns == self._stamp_ns() and not self.answered:
+            lat = time.perf_counter() - self.t_pub_wall
+            self.latencies.append(lat)
+            self.answered = True
+            if self.lockstep:
+                self._advance()
+        elif ns < self._stamp_ns():
+            self.late += 1
+
+    def _on_rotors(self, msg: JointState) -> None:
+        try:
+            rot = convert.rotors_from_msg(msg)
+        except InputError as e:
+            self.rejected += 1
+            self.get_logger().warning(f"rejected cmd_rotor_thrusts: {e}", throttle_duration_sec=1.0)
+            return
+        self._on_command(msg.header.stamp, lambda: setattr(self, "rotor_cmd", rot))
+
+    def _on_wrench(self, msg: WrenchStamped) -> None:
+        try:
+            w = convert.wrench_from_msg(msg)
+        except InputError as e:
+            self.rejected += 1
+            self.get_logger().warning(f"rejected cmd_wrench: {e}", throttle_duration_sec=1.0)
+            return
+        self._on_command(msg.header.stamp, lambda: setattr(self, "wrench_cmd", w))
+
+    def _on_realtime_tick(self) -> None:
+        if not self.started:
+            self._publish_step()          # step 0 again until the controller answers
+            return
+        self._advance()
+
+    def _on_lockstep_watchdog(self) -> None:
+        age = time.perf_counter() - self.t_pub_wall
+        if not self.started:
+            if age > 0.05:
+                self._publish_step()
+            return
+        if age > self.p["lockstep_timeout"]:
+            self.timeouts += 1
+            self.get_logger().warning(f"lockstep: no command for step {self.k} in "
+                                      f"{self.p['lockstep_timeout']} s; stepping with the last one",
+                                      throttle_duration_sec=1.0)
+            self._advance()
+
+    # -- services, diagnostics ---------------------------------------------------------
+    def _srv_reset(self, req, resp):
+        self.quad = Quadrotor.from_config(self.cfg)
+        resp.success, resp.message = True, f"vehicle reset to the initial state at t = {self.t:.3f} s"
+        self.get_logger().info(resp.message)
+        return resp
+
+    def stats(self) -> dict:
+        lat = np.asarray(self.latencies) * 1e3
+        wall = time.perf_counter() - self.wall0 if self.wall0 else 0.0
+        return {
+            "mode": self.p["mode"], "running": self.started, "steps": self.k, "sim_time_s": self.t,
+            "real_time_factor": (self.t / wall) if wall > 0 else 0.0,
+            "latency_ms_p50": float(np.percentile(lat, 50)) if lat.size else -1.0,
+            "latency_ms_p99": float(np.percentile(lat, 99)) if lat.size else -1.0,
+            "latency_ms_max": float(np.max(lat)) if lat.size else -1.0,
+            "answered": int(lat.size), "missed_cycles": self.missed,
+            "late_commands": self.late, "lockstep_timeouts": self.timeouts,
+            "rejected_commands": self.rejected,
+        }
+
+    def _publish_diagnostics(self) -> None:
+        s = self.stats()
+        level = DiagnosticStatus.OK if s["running"] and not s["lockstep_timeouts"] else DiagnosticStatus.WARN
+        msg = (f"{s['mode']}: t = {s['sim_time_s']:.2f} s" if s["running"]
+               else "waiting for the first command")
+        arr = DiagnosticArray()
+        arr.header.stamp = convert.sec_to_stamp(self.t)
+        arr.status = [convert.diagnostic_status(f"{self.get_fully_qualified_name()}: simulator", self.body,
+                                                level, msg, s)]
+        self.pub_diag.publish(arr)
+
+
+def main(args=None) -> int:
+    return run_node(SimNode, "sim_node", args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
