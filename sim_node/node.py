@@ -99,7 +99,7 @@ class SimNode(Node):
         self.t_pub_wall = 0.0            # wall time the pending step was published
         self.latencies: list[float] = []  # wall s from odometry k to the command stamped k
         self.missed = self.timeouts = self.rejected = self.late = 0
-        self.wall0 = None
+        self.wall0 = time.perf_counter() if self.started else None
 
         reliable = QoSProfile(depth=5, reliability=ReliabilityPolicy.RELIABLE)
         self.pub_clock = self.create_publisher(ClockMsg, "/clock", 10)
@@ -129,13 +129,20 @@ class SimNode(Node):
     def _stamp_ns(self) -> int:
         return int(round(self.t * 1e9))
 
-    def _publish_step(self) -> None:
-        stamp = convert.sec_to_stamp(self.t)
-        self.pub_clock.publish(ClockMsg(clock=stamp))
-        p, v, R, w = self.quad.measure()
-        self.pub_odom.publish(convert.state_to_odometry(stamp, p, v, R, w, self.world, self.body))
-        x = self.quad.state
-        self.pub_truth.publish(convert.state_to_odometry(stamp, x.p, x.v, x.R, x.w, self.world, self.body))
+    def _publish_step(self, again: bool = False) -> None:
+        """Publish clock, odometry and ground truth of step k; ``again`` re-sends the
+        same messages (no new noise draw, so a run does not depend on start-up timing)."""
+        if not again:
+            stamp = convert.sec_to_stamp(self.t)
+            p, v, R, w = self.quad.measure()
+            x = self.quad.state
+            self._msgs = (ClockMsg(clock=stamp),
+                          convert.state_to_odometry(stamp, p, v, R, w, self.world, self.body),
+                          convert.state_to_odometry(stamp, x.p, x.v, x.R, x.w, self.world, self.body))
+        clock, odom, truth = self._msgs
+        self.pub_clock.publish(clock)
+        self.pub_odom.publish(odom)
+        self.pub_truth.publish(truth)
         self.t_pub_wall = time.perf_counter()
         self.answered = False
 
@@ -189,7 +196,7 @@ class SimNode(Node):
 
     def _on_realtime_tick(self) -> None:
         if not self.started:
-            self._publish_step()          # step 0 again until the controller answers
+            self._publish_step(again=True)   # step 0 again until the controller answers
             return
         self._advance()
 
@@ -197,7 +204,7 @@ class SimNode(Node):
         age = time.perf_counter() - self.t_pub_wall
         if not self.started:
             if age > 0.05:
-                self._publish_step()
+                self._publish_step(again=True)
             return
         if age > self.p["lockstep_timeout"]:
             self.timeouts += 1
@@ -209,6 +216,7 @@ class SimNode(Node):
     # -- services, diagnostics ---------------------------------------------------------
     def _srv_reset(self, req, resp):
         self.quad = Quadrotor.from_config(self.cfg)
+        self.rotor_cmd = self.quad.state.rotors.copy()
         resp.success, resp.message = True, f"vehicle reset to the initial state at t = {self.t:.3f} s"
         self.get_logger().info(resp.message)
         return resp

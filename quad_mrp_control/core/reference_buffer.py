@@ -75,7 +75,8 @@ def _fmt(x) -> str:
     """A one-line rendering of a scalar or array for error messages."""
     if not np.ndim(x):
         return f"{float(x):.6g}"
-    return np.array2string(np.asarray(x), precision=6, separator=", ", max_line_width=10 ** 6).replace("\n", "")
+    text = np.array2string(np.asarray(x), precision=6, separator=", ", max_line_width=10 ** 6)
+    return text.replace("\n", "")
 
 
 def _as_array(name: str, x, shape: tuple) -> np.ndarray:
@@ -128,7 +129,8 @@ def check_points(pts: ReferencePoints, envelope: Envelope | None = None,
         raise ReferenceError("rotation", i, R[i], f"is not a rotation matrix: det = {det[i]:.6g} <= 0")
     if (R[:, 2, 2] < 0).any():
         i = int(np.argmax(R[:, 2, 2] < 0))
-        raise ReferenceError("rotation", i, R[i], f"violates Assumption 2: e3ᵀ Rr e3 = {R[i, 2, 2]:.6g} < 0")
+        raise ReferenceError("rotation", i, R[i],
+                             f"violates Assumption 2: e3ᵀ Rr e3 = {R[i, 2, 2]:.6g} < 0")
     out = ReferencePoints(t=t, rotation=R, **arrays)
     if envelope is not None:
         _check_envelope(out, envelope, tolerance)

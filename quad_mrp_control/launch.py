@@ -1,0 +1,362 @@
+"""quad_mrp_launch: run a scenario with sim_node, controller_node and reference_node.
+
+    python3 -m quad_mrp_control.launch --scenario paper_sim --mode lockstep --out runs/demo
+    quad_mrp_launch --scenario hover --duration 10 --mode realtime
+
+Starts the three nodes as separate processes with the scenario's config file
+(``config/<scenario>.yaml``, or ``--config``), on a ROS_DOMAIN_ID of their
+own unless one is given (environment or ``--domain-id``), waits until each is
+up, runs the scenario for its duration on sim time (lockstep: as fast as the
+loop allows, deterministic; realtime: at ``--real-time-factor``), calls
+``controller_node/flip`` at the scenario's ``simulation.flip_times``, then
+stops every process with SIGINT and waits. Exit status: 0 when every node
+ran and exited cleanly, 1 when a node died, failed to start or did not stop,
+2 for bad arguments or a bad config. Prints a summary (tracking error from
+the ground truth, bound margins, loop rate and latency from the stamps) and,
+with ``--out``, writes ``summary.json``, the config used and the node logs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import random
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .core.certifier import certify
+from .core.config import ConfigError, load_config
+from .core.trajectory import make_trajectory
+from .scenario import find_config
+
+NODES = (("sim_node", "sim_node.node"), ("controller_node", "quad_mrp_control.controller_node"),
+         ("reference_node", "quad_mrp_control.reference_node"))
+
+
+class LaunchError(RuntimeError):
+    pass
+
+
+def node_command(exe: str, module: str) -> list[str]:
+    """The installed executable when this launcher runs from an install prefix, else ``python -m``."""
+    here = Path(__file__).resolve()
+    for prefix in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep):
+        if prefix and Path(prefix).resolve() in here.parents:
+            cand = Path(prefix) / "lib" / "quad_mrp_control" / exe
+            if cand.is_file() and os.access(cand, os.X_OK):
+                return [str(cand)]
+    return [sys.executable, "-m", module]
+
+
+def _ros_args(node: str, args, config: Path) -> list[str]:
+    out = ["--ros-args", "--params-file", str(config)]
+    if args.namespace:
+        out += ["-r", f"__ns:={args.namespace}"]
+    if node == "sim_node":
+        out += ["-p", f"mode:={args.mode}", "-p", f"real_time_factor:={float(args.real_time_factor)}"]
+        if args.odom_rate:
+            out += ["-p", f"odom_rate:={float(args.odom_rate)}"]
+    else:
+        out += ["-p", "use_sim_time:=true"]
+    if node == "controller_node":
+        out += ["-p", "odom_reliability:=reliable"]
+    return out
+
+
+class Monitor:
+    """The launcher's own node: waits for the others, calls the flips, collects the summary."""
+
+    def __init__(self, cfg, args, domain_id: int):
+        import rclpy
+        from diagnostic_msgs.msg import DiagnosticArray
+        from geometry_msgs.msg import WrenchStamped
+        from nav_msgs.msg import Odometry
+        from rclpy.context import Context
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        from rclpy.signals import SignalHandlerOptions
+        from rosgraph_msgs.msg import Clock
+        from std_srvs.srv import Trigger
+
+        self.rclpy, self.Trigger = rclpy, Trigger
+        self.ctx = Context()
+        rclpy.init(context=self.ctx, domain_id=domain_id,
+                   signal_handler_options=SignalHandlerOptions.NO)
+        ns = args.namespace.rstrip("/") if args.namespace else ""
+        self.ns = ns
+        self.node = rclpy.create_node("quad_mrp_launch", context=self.ctx)
+        self.ex = SingleThreadedExecutor(context=self.ctx)
+        self.ex.add_node(self.node)
+        rel = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
+        self.t_sim = -1.0
+        self.truth: list = []
+        self.cmds: list = []
+        self.diag: dict = {}
+        self.traj = make_trajectory(cfg)
+        n = self.node
+        n.create_subscription(Clock, "/clock", self._on_clock, 10)
+        n.create_subscription(Odometry, f"{ns}/ground_truth/odom", self._on_truth, rel)
+        n.create_subscription(WrenchStamped, f"{ns}/cmd_wrench", self._on_cmd, rel)
+        n.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, 50)
+        self.flip_client = n.create_client(Trigger, f"{ns}/controller_node/flip")
+        self.services = {name: n.create_client(Trigger, f"{ns}/{name}/{srv}") for name, srv in
+                         (("sim_node", "reset"), ("controller_node", "reset"))}
+
+    def _on_clock(self, msg):
+        self.t_sim = msg.clock.sec + 1e-9 * msg.clock.nanosec
+
+    def _on_truth(self, m):
+        t = m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec
+        p = m.pose.pose.position
+        self.truth.append((t, p.x, p.y, p.z))
+
+    def _on_cmd(self, m):
+        t = m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec
+        w = m.wrench
+        self.cmds.append((t, time.perf_counter(), w.force.z, w.torque.x, w.torque.y, w.torque.z))
+
+    def _on_diag(self, msg):
+        for s in msg.status:
+            self.diag[s.name] = {"level": int.from_bytes(s.level, "little") if isinstance(s.level, bytes)
+                                 else int(s.level), "message": s.message,
+                                 **{kv.key: kv.value for kv in s.values}}
+
+    def spin(self, seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while True:
+            left = end - time.monotonic()
+            if left <= 0:
+                return
+            self.ex.spin_once(timeout_sec=min(left, 0.05))
+
+    def wait_up(self, procs, timeout: float) -> None:
+        """Until every node answers: the services of sim and controller, the reference publisher."""
+        end = time.monotonic() + timeout
+        pending = set(self.services) | {"reference_node"}
+        while pending:
+            for name, p in procs.items():
+                if p.poll() is not None:
+                    raise LaunchError(f"{name} exited with code {p.returncode} during start-up")
+            for name in list(pending):
+                if name == "reference_node":
+                    if self.node.count_publishers(f"{self.ns}/reference") > 0:
+                        pending.discard(name)
+                elif self.services[name].service_is_ready():
+                    pending.discard(name)
+            if time.monotonic() > end:
+                raise LaunchError(f"not up after {timeout} s: {sorted(pending)}")
+            self.spin(0.05)
+
+    def flip(self) -> str:
+        fut = self.flip_client.call_async(self.Trigger.Request())
+        end = time.monotonic() + 5.0
+        while not fut.done() and time.monotonic() < end:
+            self.spin(0.01)
+        if not fut.done():
+            return "no answer"
+        r = fut.result()
+        return ("ok: " if r.success else "refused: ") + r.message
+
+    def close(self) -> None:
+        self.node.destroy_node()
+        self.rclpy.try_shutdown(context=self.ctx)
+
+    def summary(self, cfg, duration: float) -> dict:
+        cert = certify(cfg)
+        out: dict = {"duration_s": duration, "sim_time_reached_s": self.t_sim}
+        truth = np.asarray(self.truth) if self.truth else np.zeros((0, 4))
+        if truth.size:
+            pd = np.array([self.traj.sample(t).position for t in truth[:, 0]])
+            err = np.linalg.norm(truth[:, 1:] - pd, axis=1)
+            last = truth[:, 0] >= truth[-1, 0] - 5.0
+            out["tracking"] = {"mean_position_error_last_5s_m": float(np.mean(err[last])),
+                               "max_position_error_last_5s_m": float(np.max(err[last])),
+                               "rms_position_error_m": float(np.sqrt(np.mean(err ** 2)))}
+        cmds = np.asarray(self.cmds) if self.cmds else np.zeros((0, 6))
+        if cmds.size:
+            tq = np.asarray(cert.torque_max, float)
+            out["bounds"] = {
+                "thrust_max_N": float(np.max(cmds[:, 2])), "thrust_bound_N": cert.thrust_max,
+                "thrust_margin_N": float(cert.thrust_max - np.max(cmds[:, 2])),
+                "torque_max_abs_Nm": np.max(np.abs(cmds[:, 3:6]), axis=0).tolist(),
+                "torque_bound_Nm": tq.tolist(),
+                "torque_margin_Nm": (tq - np.max(np.abs(cmds[:, 3:6]), axis=0)).tolist(),
+                "within_certified_bounds": bool(np.all(cmds[:, 2] < cert.thrust_max)
+                                                and np.all(np.abs(cmds[:, 3:6]) <= tq)),
+                "all_finite": bool(np.all(np.isfinite(cmds[:, 2:]))),
+            }
+            span_sim = cmds[-1, 0] - cmds[0, 0]
+            span_wall = cmds[-1, 1] - cmds[0, 1]
+            out["loop"] = {"commands": int(len(cmds)),
+                           "rate_hz_sim": float((len(cmds) - 1) / span_sim) if span_sim > 0 else None,
+                           "real_time_factor": float(span_sim / span_wall) if span_wall > 0 else None}
+        for name, d in self.diag.items():
+            if name.endswith("simulator"):
+                out["simulator"] = {k: d.get(k) for k in ("latency_ms_p50", "latency_ms_p99",
+                                                         "latency_ms_max", "missed_cycles",
+                                                         "late_commands", "lockstep_timeouts",
+                                                         "real_time_factor", "steps")}
+            if name.endswith("controller"):
+                out["controller"] = {k: v for k, v in d.items()
+                                     if k in ("mode", "rejected_total", "hybrid_jumps", "flips",
+                                              "compute_ms_p50", "compute_ms_max", "duplicates")
+                                     or k.startswith("rejected.")}
+        return out
+
+
+def _stop(procs, timeout: float = 10.0) -> dict:
+    """SIGINT every process, wait, escalate; return the exit codes."""
+    for p in procs.values():
+        if p.poll() is None:
+            p.send_signal(signal.SIGINT)
+    end = time.monotonic() + timeout
+    for p in procs.values():
+        try:
+            p.wait(timeout=max(end - time.monotonic(), 0.1))
+        except subprocess.TimeoutExpired:
+            p.terminate()
+            try:
+                p.wait(timeout=3.0)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+    return {name: p.returncode for name, p in procs.items()}
+
+
+def _print_summary(s: dict) -> None:
+    print(f"scenario: sim time {s.get('sim_time_reached_s', -1):.2f} s of {s['duration_s']:.2f} s")
+    tr = s.get("tracking")
+    if tr:
+        print(f"  tracking: mean ‖p̃‖ over the last 5 s {100 * tr['mean_position_error_last_5s_m']:.2f} cm, "
+              f"max {100 * tr['max_position_error_last_5s_m']:.2f} cm")
+    b = s.get("bounds")
+    if b:
+        print(f"  thrust: max {b['thrust_max_N']:.3f} N < bound {b['thrust_bound_N']:.3f} N; |τ| max "
+              f"({', '.join(f'{x:.3f}' for x in b['torque_max_abs_Nm'])}) ≤ "
+              f"({', '.join(f'{x:.3f}' for x in b['torque_bound_Nm'])}) N m; "
+              f"within bounds: {b['within_certified_bounds']}")
+    lp, sm = s.get("loop"), s.get("simulator")
+    if lp:
+        rate = lp['rate_hz_sim'] or float('nan')
+        rtf = lp['real_time_factor'] or float('nan')
+        print(f"  loop: {lp['commands']} commands, {rate:.1f} Hz (sim), real-time factor {rtf:.2f}")
+    if sm:
+        print(f"  latency odometry → command: p50 {sm['latency_ms_p50']} ms, p99 {sm['latency_ms_p99']} ms; "
+              f"missed cycles {sm['missed_cycles']}, lockstep timeouts {sm['lockstep_timeouts']}")
+    c = s.get("controller")
+    if c:
+        print(f"  controller: mode {c.get('mode')}, rejected {c.get('rejected_total')}, "
+              f"hybrid jumps {c.get('hybrid_jumps')}, flips {c.get('flips')}")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="quad_mrp_launch", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--scenario", default="paper_sim", help="config/<name>.yaml: paper_sim, paper_experiment, hover, ...")
+    ap.add_argument("--config", help="config file to use instead of the scenario's")
+    ap.add_argument("--duration", type=float, help="sim seconds (default: simulation.duration)")
+    ap.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
+    ap.add_argument("--real-time-factor", type=float, default=1.0)
+    ap.add_argument("--odom-rate", type=float, help="Hz of the simulated odometry (default 100)")
+    ap.add_argument("--out", help="directory for summary.json, the config used and the node logs")
+    ap.add_argument("--domain-id", type=int, help="ROS_DOMAIN_ID (default: $ROS_DOMAIN_ID, else a random one)")
+    ap.add_argument("--namespace", default="", help="namespace of the vehicle's nodes, e.g. /uav1")
+    ap.add_argument("--startup-timeout", type=float, default=60.0, help="wall s for the nodes to come up")
+    args = ap.parse_args(argv)
+    try:
+        config = Path(args.config) if args.config else find_config(args.scenario)
+        cfg = load_config(config)
+    except ConfigError as e:
+        print(f"quad_mrp_launch: {e}", file=sys.stderr)
+        return 2
+    duration = cfg.simulation.duration if args.duration is None else args.duration
+    if not (math.isfinite(duration) and duration > 0):
+        print(f"quad_mrp_launch: --duration {duration!r}: must be > 0", file=sys.stderr)
+        return 2
+    if args.real_time_factor <= 0 or (args.odom_rate is not None and args.odom_rate <= 0):
+        print("quad_mrp_launch: --real-time-factor and --odom-rate must be > 0", file=sys.stderr)
+        return 2
+    domain = args.domain_id
+    if domain is None:
+        env_id = os.environ.get("ROS_DOMAIN_ID")
+        domain = int(env_id) if env_id else random.randint(100, 199)
+    out = Path(args.out) if args.out else Path(tempfile.mkdtemp(prefix="quad_mrp_launch_"))
+    (out / "logs").mkdir(parents=True, exist_ok=True)
+    shutil.copy(config, out / "config.yaml")
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain),
+               ROS_AUTOMATIC_DISCOVERY_RANGE=os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST"))
+    pkg_root = str(Path(__file__).resolve().parent.parent)
+    env["PYTHONPATH"] = pkg_root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+    print(f"quad_mrp_launch: {args.scenario if not args.config else config} for {duration} s, {args.mode}, "
+          f"ROS_DOMAIN_ID={domain}, logs in {out / 'logs'}")
+
+    procs: dict[str, subprocess.Popen] = {}
+    monitor = None
+    failed: list[str] = []
+    flips_log: list = []
+    summary: dict = {}
+    interrupted = False
+    try:
+        monitor = Monitor(cfg, args, domain)
+        for name, module in NODES:
+            log = open(out / "logs" / f"{name}.log", "w")
+            procs[name] = subprocess.Popen(node_command(name, module) + _ros_args(name, args, out / "config.yaml"),
+                                           stdout=log, stderr=subprocess.STDOUT, env=env,
+                                           start_new_session=True)
+            log.close()
+        monitor.wait_up(procs, args.startup_timeout)
+        print("quad_mrp_launch: all nodes up")
+        flips = sorted(t for t in cfg.simulation.flip_times if t < duration)
+        wall_limit = time.monotonic() + max(120.0, 20.0 * duration / args.real_time_factor)
+        while monitor.t_sim < duration:
+            monitor.spin(0.02)
+            if flips and monitor.t_sim >= flips[0]:
+                tf = flips.pop(0)
+                res = monitor.flip()
+                flips_log.append({"time_s": tf, "called_at_s": monitor.t_sim, "result": res})
+                print(f"quad_mrp_launch: flip at t = {monitor.t_sim:.3f} s: {res}")
+            dead = [n for n, p in procs.items() if p.poll() is not None]
+            if dead:
+                failed += [f"{n} died (exit {procs[n].returncode})" for n in dead]
+                break
+            if time.monotonic() > wall_limit:
+                failed.append(f"sim time stuck at {monitor.t_sim:.3f} s")
+                break
+        monitor.spin(0.3)                 # the last diagnostics
+        summary = monitor.summary(cfg, duration)
+    except LaunchError as e:
+        failed.append(str(e))
+    except KeyboardInterrupt:
+        interrupted = True
+        failed.append("interrupted")
+    finally:
+        codes = _stop(procs)
+        if monitor is not None:
+            monitor.close()
+    for name, code in codes.items():
+        if code != 0 and not (interrupted and code in (-signal.SIGINT, 130)):
+            failed.append(f"{name} exited with code {code}")
+    summary.update({"scenario": args.scenario, "config": str(config), "mode": args.mode,
+                    "domain_id": domain, "flips": flips_log, "exit_codes": codes, "failures": failed})
+    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    if "duration_s" in summary:
+        _print_summary(summary)
+    for f in failed:
+        print(f"quad_mrp_launch: FAILED: {f}", file=sys.stderr)
+    if failed:
+        for name in procs:
+            text = (out / "logs" / f"{name}.log").read_text(errors="replace").splitlines()
+            print(f"--- last lines of {name}.log ---\n" + "\n".join(text[-15:]), file=sys.stderr)
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

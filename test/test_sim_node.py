@@ -1,0 +1,182 @@
+"""sim_node in-process: physics equal to the core's, lockstep, determinism, reset."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import rclpy
+from geometry_msgs.msg import WrenchStamped
+from nav_msgs.msg import Odometry
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
+
+from conftest import config_overrides
+from node_helpers import Harness
+from quad_mrp_control.core import load_config
+from quad_mrp_control.core.dynamics import Quadrotor
+from quad_mrp_control.ros import convert
+from sim_node.node import SimNode
+
+from conftest import CONFIG_DIR
+
+QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
+QUIET = dict(**{"simulation.noise": False, "simulation.rotor_lag": False})
+
+
+class Driver:
+    """A test node that answers every odometry with a command from ``policy(odom)``."""
+
+    def __init__(self, ctx, policy, wrench=False, answer=True):
+        self.node = rclpy.create_node("sim_test_driver", context=ctx)
+        self.odom: list[Odometry] = []
+        self.truth: list[Odometry] = []
+        self.policy, self.answer = policy, answer
+        if wrench:
+            self.pub = self.node.create_publisher(WrenchStamped, "cmd_wrench", QOS)
+        else:
+            self.pub = self.node.create_publisher(JointState, "cmd_rotor_thrusts", QOS)
+        self.node.create_subscription(Odometry, "odom", self._on_odom, QOS)
+        self.node.create_subscription(Odometry, "ground_truth/odom", self.truth.append, QOS)
+        self.wrench = wrench
+
+    def _on_odom(self, msg):
+        if self.odom and self.odom[-1].header.stamp == msg.header.stamp:
+            return                         # a re-sent step 0
+        self.odom.append(msg)
+        if not self.answer:
+            return
+        cmd = self.policy(msg)
+        if self.wrench:
+            m = WrenchStamped()
+            m.header.stamp = msg.header.stamp
+            m.wrench.force.z = float(cmd[0])
+            m.wrench.torque.x, m.wrench.torque.y, m.wrench.torque.z = (float(x) for x in cmd[1])
+        else:
+            m = JointState(name=list(convert.ROTOR_NAMES), effort=[float(x) for x in cmd])
+            m.header.stamp = msg.header.stamp
+        self.pub.publish(m)
+
+
+def _run(ctx, overrides, policy, steps, wrench=False):
+    sim = SimNode(context=ctx, parameter_overrides=overrides)
+    drv = Driver(ctx, policy, wrench)
+    h = Harness(ctx, sim, drv.node)
+    try:
+        assert h.spin_until(lambda: len(drv.truth) > steps, timeout=60.0), sim.stats()
+        return sim, drv
+    finally:
+        h.close()
+
+
+def _truth_arrays(msgs):
+    p = np.array([[m.pose.pose.position.x, m.pose.pose.position.y, m.pose.pose.position.z] for m in msgs])
+    w = np.array([[m.twist.twist.angular.x, m.twist.twist.angular.y, m.twist.twist.angular.z] for m in msgs])
+    t = np.array([convert.stamp_to_sec(m.header.stamp) for m in msgs])
+    return t, p, w
+
+
+def test_free_fall_matches_the_core_dynamics(ros_context):
+    steps = 50
+    ov = config_overrides("hover", mode="lockstep", **QUIET)
+    sim, drv = _run(ros_context, ov, lambda m: np.zeros(4), steps)
+    t, p, _ = _truth_arrays(drv.truth[: steps + 1])
+    cfg = load_config(CONFIG_DIR / "hover.yaml").with_(simulation={"noise": False, "rotor_lag": False})
+    quad = Quadrotor.from_config(cfg)
+    expect = [quad.state.p.copy()]
+    for _ in range(steps):
+        quad.step(0.01, rotor_cmd=np.zeros(4))
+        expect.append(quad.state.p.copy())
+    np.testing.assert_allclose(t, np.arange(steps + 1) * 0.01, atol=1e-9)
+    np.testing.assert_allclose(p, np.array(expect), atol=1e-12)
+    # and it is free fall: z = z0 - g t²/2
+    np.testing.assert_allclose(p[:, 2], p[0, 2] - 0.5 * 9.81 * t ** 2, atol=1e-9)
+    assert sim.stats()["lockstep_timeouts"] == 0
+
+
+def test_known_torque_response_matches_the_core(ros_context):
+    steps = 40
+    tau = np.array([0.004, 0.0, 0.0])
+    ov = config_overrides("hover", mode="lockstep", command_input="wrench",
+                          **{"simulation.initial_rpy_deg": [0.0, 0.0, 0.0]}, **QUIET)
+    sim, drv = _run(ros_context, ov, lambda m: (0.0, tau), steps, wrench=True)
+    t, _, w = _truth_arrays(drv.truth[: steps + 1])
+    J = load_config(CONFIG_DIR / "hover.yaml").vehicle.inertia
+    # one axis, from rest: ω̇ = τ/J exactly (no gyroscopic term)
+    np.testing.assert_allclose(w[:, 0], tau[0] / J[0] * t, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(w[:, 1:], 0.0, atol=1e-12)
+
+
+def test_lockstep_runs_are_identical(ros_context):
+    """Noise on, rotor lag on: two lockstep runs give bit-identical odometry."""
+    steps = 60
+
+    def policy(msg):   # a deterministic answer that depends on the odometry
+        z = msg.pose.pose.position.z
+        return np.full(4, 1.2 + 0.1 * (1.0 - z))
+
+    runs = []
+    for _ in range(2):
+        _, drv = _run(ros_context, config_overrides("hover", mode="lockstep"), policy, steps)
+        runs.append([(m.header.stamp.sec, m.header.stamp.nanosec, m.pose.pose.position.x,
+                      m.pose.pose.position.z, m.pose.pose.orientation.w, m.twist.twist.angular.y)
+                     for m in drv.odom[:steps]])
+    assert len(runs[0]) == steps
+    assert runs[0] == runs[1]
+
+
+def test_waits_for_the_first_command_then_counts_lockstep_timeouts(ros_context):
+    ov = config_overrides("hover", mode="lockstep", lockstep_timeout=0.05, **QUIET)
+    sim = SimNode(context=ros_context, parameter_overrides=ov)
+    drv = Driver(ros_context, lambda m: np.zeros(4), answer=False)
+    h = Harness(ros_context, sim, drv.node)
+    try:
+        h.spin_for(0.5)
+        assert sim.k == 0 and not sim.started           # no command: holds step 0
+        m = JointState(name=list(convert.ROTOR_NAMES), effort=[1.0] * 4)
+        m.header.stamp = convert.sec_to_stamp(0.0)
+        drv.pub.publish(m)
+        assert h.spin_until(lambda: sim.k >= 5, timeout=20.0)
+        assert sim.stats()["lockstep_timeouts"] >= 3    # later steps were never answered
+    finally:
+        h.close()
+
+
+def test_reset_service_restores_the_initial_state(ros_context):
+    ov = config_overrides("hover", mode="lockstep", **QUIET)
+    sim = SimNode(context=ros_context, parameter_overrides=ov)
+    drv = Driver(ros_context, lambda m: np.zeros(4))
+    h = Harness(ros_context, sim, drv.node)
+    cli = drv.node.create_client(Trigger, "sim_node/reset")
+    try:
+        assert h.spin_until(lambda: sim.k >= 30, timeout=30.0)
+        z_fallen = sim.quad.state.p[2]
+        fut = cli.call_async(Trigger.Request())
+        assert h.spin_until(fut.done, timeout=10.0) and fut.result().success
+        assert sim.quad.state.p[2] > z_fallen + 0.03
+        assert sim.t > 0.29                              # the clock goes on
+    finally:
+        h.close()
+
+
+def test_bad_parameters_refuse_to_start(ros_context):
+    from quad_mrp_control.ros.run import StartupError
+    with pytest.raises(StartupError, match="mode"):
+        SimNode(context=ros_context, parameter_overrides=config_overrides("hover", mode="fast"))
+    with pytest.raises(StartupError, match="vehicle.mass"):
+        SimNode(context=ros_context, parameter_overrides=config_overrides("hover", **{"vehicle.mass": -1.0}))
+
+
+def test_malformed_command_is_rejected_and_counted(ros_context):
+    ov = config_overrides("hover", mode="lockstep", **QUIET)
+    sim = SimNode(context=ros_context, parameter_overrides=ov)
+    drv = Driver(ros_context, lambda m: np.zeros(4), answer=False)
+    h = Harness(ros_context, sim, drv.node)
+    try:
+        for eff in ([1.0, 2.0], [float("nan")] * 4):
+            m = JointState(name=list(convert.ROTOR_NAMES), effort=eff)
+            drv.pub.publish(m)
+        assert h.spin_until(lambda: sim.rejected == 2, timeout=10.0)
+        assert not sim.started and np.all(np.isfinite(sim.rotor_cmd))
+    finally:
+        h.close()
