@@ -46,6 +46,16 @@ class LaunchError(RuntimeError):
     pass
 
 
+def _number(text: str):
+    """A diagnostic value as int or float where it is one, else the text."""
+    for cast in (int, float):
+        try:
+            return cast(text)
+        except ValueError:
+            pass
+    return {"True": True, "False": False}.get(text, text)
+
+
 def node_command(exe: str, module: str) -> list[str]:
     """The installed executable when this launcher runs from an install prefix, else ``python -m``."""
     here = Path(__file__).resolve()
@@ -62,7 +72,8 @@ def _ros_args(node: str, args, config: Path) -> list[str]:
     if args.namespace:
         out += ["-r", f"__ns:={args.namespace}"]
     if node == "sim_node":
-        out += ["-p", f"mode:={args.mode}", "-p", f"real_time_factor:={float(args.real_time_factor)}"]
+        out += ["-p", f"mode:={args.mode}", "-p", f"real_time_factor:={float(args.real_time_factor)}",
+                "-p", "wait_for_start:=true"]
         if args.odom_rate:
             out += ["-p", f"odom_rate:={float(args.odom_rate)}"]
     else:
@@ -108,6 +119,7 @@ class Monitor:
         n.create_subscription(WrenchStamped, f"{ns}/cmd_wrench", self._on_cmd, rel)
         n.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, 50)
         self.flip_client = n.create_client(Trigger, f"{ns}/controller_node/flip")
+        self.start_client = n.create_client(Trigger, f"{ns}/sim_node/start")
         self.services = {name: n.create_client(Trigger, f"{ns}/{name}/{srv}") for name, srv in
                          (("sim_node", "reset"), ("controller_node", "reset"))}
 
@@ -127,8 +139,18 @@ class Monitor:
     def _on_diag(self, msg):
         for s in msg.status:
             self.diag[s.name] = {"level": int.from_bytes(s.level, "little") if isinstance(s.level, bytes)
-                                 else int(s.level), "message": s.message,
-                                 **{kv.key: kv.value for kv in s.values}}
+                                 else int(s.level), "message": s.message, "received": time.monotonic(),
+                                 **{kv.key: _number(kv.value) for kv in s.values}}
+
+    def wait_diagnostics(self, since: float, timeout: float = 3.0) -> None:
+        """Until every node's status has been received after ``since`` (monotonic)."""
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            fresh = [d for n, d in self.diag.items() if d["received"] > since
+                     and (n.endswith("simulator") or n.endswith("controller"))]
+            if len(fresh) >= 2:
+                return
+            self.spin(0.05)
 
     def spin(self, seconds: float) -> None:
         end = time.monotonic() + seconds
@@ -139,16 +161,18 @@ class Monitor:
             self.ex.spin_once(timeout_sec=min(left, 0.05))
 
     def wait_up(self, procs, timeout: float) -> None:
-        """Until every node answers: the services of sim and controller, the reference publisher."""
+        """Until every node answers (services, the reference publisher) and the monitor's
+        subscriptions have their publishers."""
         end = time.monotonic() + timeout
-        pending = set(self.services) | {"reference_node"}
+        pending = set(self.services) | {"reference_node", "cmd_wrench", "ground_truth/odom"}
         while pending:
             for name, p in procs.items():
                 if p.poll() is not None:
                     raise LaunchError(f"{name} exited with code {p.returncode} during start-up")
             for name in list(pending):
-                if name == "reference_node":
-                    if self.node.count_publishers(f"{self.ns}/reference") > 0:
+                if name in ("reference_node", "cmd_wrench", "ground_truth/odom"):
+                    topic = "reference" if name == "reference_node" else name
+                    if self.node.count_publishers(f"{self.ns}/{topic}") > 0:
                         pending.discard(name)
                 elif self.services[name].service_is_ready():
                     pending.discard(name)
@@ -157,7 +181,10 @@ class Monitor:
             self.spin(0.05)
 
     def flip(self) -> str:
-        fut = self.flip_client.call_async(self.Trigger.Request())
+        return self.call(self.flip_client)
+
+    def call(self, client) -> str:
+        fut = client.call_async(self.Trigger.Request())
         end = time.monotonic() + 5.0
         while not fut.done() and time.monotonic() < end:
             self.spin(0.01)
@@ -299,6 +326,7 @@ def main(argv=None) -> int:
           f"ROS_DOMAIN_ID={domain}, logs in {out / 'logs'}")
 
     procs: dict[str, subprocess.Popen] = {}
+    codes: dict = {}
     monitor = None
     failed: list[str] = []
     flips_log: list = []
@@ -313,7 +341,8 @@ def main(argv=None) -> int:
                                            start_new_session=True)
             log.close()
         monitor.wait_up(procs, args.startup_timeout)
-        print("quad_mrp_launch: all nodes up")
+        monitor.spin(0.5)                 # let the monitor's readers match their writers
+        print(f"quad_mrp_launch: all nodes up; sim_node/start: {monitor.call(monitor.start_client)}")
         flips = sorted(t for t in cfg.simulation.flip_times if t < duration)
         wall_limit = time.monotonic() + max(120.0, 20.0 * duration / args.real_time_factor)
         while monitor.t_sim < duration:
@@ -330,7 +359,7 @@ def main(argv=None) -> int:
             if time.monotonic() > wall_limit:
                 failed.append(f"sim time stuck at {monitor.t_sim:.3f} s")
                 break
-        monitor.spin(0.3)                 # the last diagnostics
+        monitor.wait_diagnostics(time.monotonic())
         summary = monitor.summary(cfg, duration)
     except LaunchError as e:
         failed.append(str(e))
@@ -345,7 +374,8 @@ def main(argv=None) -> int:
         if code != 0 and not (interrupted and code in (-signal.SIGINT, 130)):
             failed.append(f"{name} exited with code {code}")
     summary.update({"scenario": args.scenario, "config": str(config), "mode": args.mode,
-                    "domain_id": domain, "flips": flips_log, "exit_codes": codes, "failures": failed})
+                    "domain_id": domain, "flips": flips_log, "exit_codes": codes,
+                    "pids": {n: p.pid for n, p in procs.items()}, "failures": failed})
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     if "duration_s" in summary:
         _print_summary(summary)

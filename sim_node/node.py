@@ -20,7 +20,9 @@ Timing (``mode``):
 
 In both modes the simulation waits, re-publishing step 0, until the first
 command arrives (``wait_for_command``), so that a late controller finds the
-vehicle where the scenario starts. Wall-time latency from each odometry to the
+vehicle where the scenario starts; with ``wait_for_start`` it also waits for
+``~/start`` (the launcher opens this gate once every node and its own
+monitor are connected). Wall-time latency from each odometry to the
 command that answers it (matched by stamp) and missed cycles are reported on
 ``/diagnostics``. ``~/reset`` restarts from the initial state (the clock goes on).
 """
@@ -59,6 +61,7 @@ NODE_PARAMETERS = {
     "command_input": ("rotors", "rotors: cmd_rotor_thrusts | wrench: cmd_wrench (ideal actuators)"),
     "lockstep_timeout": (0.5, "wall s to wait for the command of a step in lockstep mode"),
     "wait_for_command": (True, "hold step 0 until the first command arrives"),
+    "wait_for_start": (False, "also hold step 0 until ~/start is called (the launcher's gate)"),
     "world_frame": ("world", "frame_id of the odometry (world ENU)"),
     "body_frame": ("base_link", "child_frame_id of the odometry (body FLU)"),
     "diagnostics_rate": (1.0, "Hz of /diagnostics (wall time)"),
@@ -94,12 +97,14 @@ class SimNode(Node):
         self.rotor_cmd = self.quad.state.rotors.copy()
         v = self.cfg.vehicle
         self.wrench_cmd = (v.mass * v.gravity, np.zeros(3))
-        self.started = not p["wait_for_command"]
+        self.gate_open = not p["wait_for_start"]
+        self.have_command = not p["wait_for_command"]
+        self.started = False
         self.answered = False            # the pending step got its command
         self.t_pub_wall = 0.0            # wall time the pending step was published
         self.latencies: list[float] = []  # wall s from odometry k to the command stamped k
         self.missed = self.timeouts = self.rejected = self.late = 0
-        self.wall0 = time.perf_counter() if self.started else None
+        self.wall0 = None
 
         reliable = QoSProfile(depth=5, reliability=ReliabilityPolicy.RELIABLE)
         self.pub_clock = self.create_publisher(ClockMsg, "/clock", 10)
@@ -111,6 +116,7 @@ class SimNode(Node):
         else:
             self.create_subscription(WrenchStamped, "cmd_wrench", self._on_wrench, reliable)
         self.create_service(Trigger, "~/reset", self._srv_reset)
+        self.create_service(Trigger, "~/start", self._srv_start)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         if self.lockstep:
             self.create_timer(0.01, self._on_lockstep_watchdog, clock=steady)
@@ -118,6 +124,7 @@ class SimNode(Node):
             self.create_timer(self.dt / p["real_time_factor"], self._on_realtime_tick, clock=steady)
         self.create_timer(1.0 / p["diagnostics_rate"], self._publish_diagnostics, clock=steady)
         self._publish_step()
+        self._maybe_start()
         self.get_logger().info(f"{p['mode']} at {p['odom_rate']} Hz, commands from "
                                f"{'cmd_rotor_thrusts' if p['command_input'] == 'rotors' else 'cmd_wrench'}")
 
@@ -160,12 +167,8 @@ class SimNode(Node):
         ns = stamp.sec * 1_000_000_000 + stamp.nanosec
         apply()
         if not self.started:
-            self.started = True
-            self.wall0 = time.perf_counter()
-            self.get_logger().info("first command: simulation running")
-            self.answered = True
-            if self.lockstep:
-                self._advance()
+            self.have_command = True
+            self._maybe_start()
             return
         if ns == self._stamp_ns() and not self.answered:
             lat = time.perf_counter() - self.t_pub_wall
@@ -213,7 +216,24 @@ class SimNode(Node):
                                       throttle_duration_sec=1.0)
             self._advance()
 
+    def _maybe_start(self) -> None:
+        if self.started or not (self.gate_open and self.have_command):
+            return
+        self.started = True
+        self.wall0 = time.perf_counter()
+        self.get_logger().info("simulation running")
+        self.answered = True
+        if self.lockstep:
+            self._advance()
+
     # -- services, diagnostics ---------------------------------------------------------
+    def _srv_start(self, req, resp):
+        self.gate_open = True
+        self._maybe_start()
+        resp.success = True
+        resp.message = "running" if self.started else "started: waiting for the first command"
+        return resp
+
     def _srv_reset(self, req, resp):
         self.quad = Quadrotor.from_config(self.cfg)
         self.rotor_cmd = self.quad.state.rotors.copy()
