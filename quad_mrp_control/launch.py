@@ -327,6 +327,7 @@ def main(argv=None) -> int:
 
     procs: dict[str, subprocess.Popen] = {}
     codes: dict = {}
+    commands: dict[str, list[str]] = {}
     monitor = None
     failed: list[str] = []
     flips_log: list = []
@@ -336,7 +337,8 @@ def main(argv=None) -> int:
         monitor = Monitor(cfg, args, domain)
         for name, module in NODES:
             log = open(out / "logs" / f"{name}.log", "w")
-            procs[name] = subprocess.Popen(node_command(name, module) + _ros_args(name, args, out / "config.yaml"),
+            commands[name] = node_command(name, module) + _ros_args(name, args, out / "config.yaml")
+            procs[name] = subprocess.Popen(commands[name],
                                            stdout=log, stderr=subprocess.STDOUT, env=env,
                                            start_new_session=True)
             log.close()
@@ -375,7 +377,8 @@ def main(argv=None) -> int:
             failed.append(f"{name} exited with code {code}")
     summary.update({"scenario": args.scenario, "config": str(config), "mode": args.mode,
                     "domain_id": domain, "flips": flips_log, "exit_codes": codes,
-                    "pids": {n: p.pid for n, p in procs.items()}, "failures": failed})
+                    "pids": {n: p.pid for n, p in procs.items()}, "commands": commands,
+                    "failures": failed})
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     if "duration_s" in summary:
         _print_summary(summary)
