@@ -169,7 +169,11 @@ class ControllerNode(Node):
         tq = ", ".join(f"{x:.3f}" for x in cert.torque_max)
         text = (f"certifier: {'CERTIFIED' if cert.certified else 'NOT CERTIFIED'}: "
                 f"thrust < {cert.thrust_max:.3f} N, |τ| ≤ ({tq}) N m")
-        (self.get_logger().info if cert.certified else self.get_logger().error)(text)
+        # one call site per severity: rclpy refuses a call site that changes its severity
+        if cert.certified:
+            self.get_logger().info(text)
+        else:
+            self.get_logger().error(text)
         for c in cert.failing:
             self.get_logger().error(f"  fails {_failure(c)}")
 
@@ -323,7 +327,10 @@ class ControllerNode(Node):
 
     def _srv_flip(self, req, resp):
         resp.success, resp.message = self.sup.request_flip()
-        (self.get_logger().info if resp.success else self.get_logger().warning)(resp.message)
+        if resp.success:
+            self.get_logger().info(resp.message)
+        else:
+            self.get_logger().warning(resp.message)
         return resp
 
     # -- parameters -----------------------------------------------------------------

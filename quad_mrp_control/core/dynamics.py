@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .allocation import Allocation
-from .rotation import E3, euler_zyx_to_rot, quat_multiply, quat_to_rot, rot_to_quat
+from .rotation import euler_zyx_to_rot, quat_multiply, quat_to_rot, rot_to_quat
 
 
 @dataclass
@@ -124,16 +124,18 @@ class Quadrotor:
         Called by ``__init__`` and at the start of every :meth:`step`, so
         parameters changed between steps (``m``, ``J``, ``dp``, ``dth``,
         ``tau_r``, ...) take effect at the next step, as before."""
-        self._accel_const = -self.g * E3 + self.dp / self.m
+        m, g = float(self.m), float(self.g)
+        dp0, dp1, dp2 = np.asarray(self.dp, float).tolist()
         A = self._A
-        self._k = (float(self.m), *np.asarray(self.J, float).tolist(),
-                   *np.asarray(self.dth, float).tolist(), *self._accel_const.tolist(),
+        # -g e3 + dp/m, exactly as the vector expression rounds it (-0.0 + x == x)
+        self._k = (m, *np.asarray(self.J, float).tolist(), *np.asarray(self.dth, float).tolist(),
+                   dp0 / m, dp1 / m, -g + dp2 / m,
                    float(self.tau_r), None if A is None else np.asarray(A, float).ravel().tolist())
 
     def _deriv(self, x, rotor_cmd, wrench) -> np.ndarray:
         """ẋ for the flat state x = (p, v, q, ω, rotors) of length 17."""
         x = [float(s) for s in x]
-        m, J0, J1, J2, e0, e1, e2, g0, g1, g2, tau_r, A = self._k
+        tau_r, A = self._k[10], self._k[11]
         r = x[13:17]
         if wrench is None:
             T, t0, t1, t2 = _alloc(*r, A)
@@ -277,13 +279,14 @@ class Quadrotor:
         n = max(1, int(math.ceil(dt / self.h_max - 1e-9)))
         h = dt / n
         st = self.state
-        x = np.concatenate((st.p, st.v, st.q, st.w, st.rotors)).astype(float, copy=False).tolist()
+        x = st.p.tolist() + st.v.tolist() + st.q.tolist() + st.w.tolist() + st.rotors.tolist()
         self._refresh()
         rk4 = self._rk4
         for _ in range(n):
             x = rk4(x, h, cmd, wrench)
-        self.state = RigidBodyState(np.array(x[0:3]), np.array(x[3:6]), np.array(x[6:10]),
-                                    np.array(x[10:13]), np.array(x[13:17]))
+        self.state = RigidBodyState(np.array(x[0:3], float), np.array(x[3:6], float),
+                                    np.array(x[6:10], float), np.array(x[10:13], float),
+                                    np.array(x[13:17], float))
         self.t += dt
 
     # -- sensing ----------------------------------------------------------

@@ -1,0 +1,634 @@
+"""In-process tests of controller_node: real DDS topics and services, no launch_testing.
+
+Each test builds a :class:`ControllerNode` (parameter overrides from
+``config/*.yaml``) and a test node in the ``ros_context`` of conftest.py,
+spins both in one SingleThreadedExecutor and waits on conditions with a wall
+timeout. The controller runs on simulated time (``use_sim_time``) driven by
+``/clock`` messages published here: the clock stays put unless a test moves
+it, so the failsafe engages only where a test advances the time, and the
+failsafe timing is exact. Odometry stamps are set explicitly.
+
+Expected commands come from the core (``TrackingController``) fed with the
+same states and references, so the node is checked for conversion, frames,
+timing and mode logic, not for the control law again.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import pytest
+import rclpy
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import WrenchStamped
+from nav_msgs.msg import Odometry
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+from std_srvs.srv import SetBool, Trigger
+from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+from conftest import CONFIG_DIR, config_overrides
+from quad_mrp_control.controller_node import ControllerNode
+from quad_mrp_control.core import (Reference, TrackingController, VehicleState, load_config,
+                                   make_trajectory)
+from quad_mrp_control.core.reference_buffer import ReferenceBuffer
+from quad_mrp_control.core.rotation import euler_zyx_to_rot, quat_to_rot, rot_to_quat, rot_x, rot_z
+from quad_mrp_control.ros import convert
+from quad_mrp_control.ros.run import StartupError
+
+T0 = 100            # s: the simulated clock starts here (the node's epoch)
+WAIT = 10.0         # s: generous wall timeout of every wait (loaded 2-core CI machines)
+HOVER = load_config(CONFIG_DIR / "hover.yaml")
+MG = HOVER.vehicle.mass * HOVER.vehicle.gravity
+P_HOVER = np.asarray(HOVER.trajectory.position, float)
+Z3 = np.zeros(3)
+
+
+# -- helpers -------------------------------------------------------------------------
+def stamp(t: float) -> Time:
+    return convert.sec_to_stamp(t)
+
+
+def stamp_key(s) -> tuple:
+    return (s.sec, s.nanosec)
+
+
+def make_odom(t, p, R=np.eye(3), v_body=Z3, w_body=Z3, frame="world", child="base_link",
+              quat_wxyz=None) -> Odometry:
+    """An Odometry built field by field: twist given in the body frame."""
+    m = Odometry()
+    m.header.stamp, m.header.frame_id, m.child_frame_id = stamp(t), frame, child
+    pp = m.pose.pose
+    pp.position.x, pp.position.y, pp.position.z = (float(x) for x in p)
+    q = rot_to_quat(R) if quat_wxyz is None else quat_wxyz
+    pp.orientation.w, pp.orientation.x, pp.orientation.y, pp.orientation.z = (float(x) for x in q)
+    tw = m.twist.twist
+    tw.linear.x, tw.linear.y, tw.linear.z = (float(x) for x in v_body)
+    tw.angular.x, tw.angular.y, tw.angular.z = (float(x) for x in w_body)
+    return m
+
+
+def hover_reference_msg(cfg=HOVER, frame="world") -> MultiDOFJointTrajectory:
+    """The configured hover point as a one-point reference at T0."""
+    return convert.references_to_trajectory(Time(sec=T0), float(T0), [float(T0)],
+                                            [make_trajectory(cfg).sample(0.0)], frame, "base_link")
+
+
+def overrides(name="hover", **extra):
+    extra.setdefault("use_sim_time", True)
+    return config_overrides(name, **extra)
+
+
+def finite_command(w: WrenchStamped) -> bool:
+    f, t = w.wrench.force, w.wrench.torque
+    return all(math.isfinite(x) for x in (f.x, f.y, f.z, t.x, t.y, t.z))
+
+
+def wrench_values(w: WrenchStamped):
+    f, t = w.wrench.force, w.wrench.torque
+    return np.array([f.x, f.y, f.z]), np.array([t.x, t.y, t.z])
+
+
+class Harness:
+    """A ControllerNode, a test node with the topics around it, and one executor."""
+
+    def __init__(self, ctx, params, clock=True):
+        self.ctx = ctx
+        self.node = ControllerNode(context=ctx, parameter_overrides=params)
+        self.io = rclpy.create_node("controller_node_test_io", context=ctx)
+        self.ex = SingleThreadedExecutor(context=ctx)
+        self.ex.add_node(self.node)
+        self.ex.add_node(self.io)
+        io = self.io
+        self.pub_odom = io.create_publisher(Odometry, "odom", 10)          # reliable
+        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.pub_ref = io.create_publisher(MultiDOFJointTrajectory, "reference", latched)
+        self.pub_clock = io.create_publisher(Clock, "/clock", 10) if clock else None
+        self.wrenches: list[WrenchStamped] = []
+        self.rotors: list[JointState] = []
+        self.diags: list[DiagnosticStatus] = []
+        self.modes: list[str] = []
+        self._subs = [
+            io.create_subscription(WrenchStamped, "cmd_wrench", self.wrenches.append, 100),
+            io.create_subscription(JointState, "cmd_rotor_thrusts", self.rotors.append, 100),
+            io.create_subscription(DiagnosticArray, "/diagnostics",
+                                   lambda m: self.diags.extend(m.status), 100),
+            io.create_subscription(String, "controller_node/mode", lambda m: self.modes.append(m.data),
+                                   QoSProfile(depth=20, reliability=ReliabilityPolicy.RELIABLE,
+                                              durability=DurabilityPolicy.TRANSIENT_LOCAL)),
+        ]
+        self._wait_matched()
+
+    def close(self):
+        self.ex.shutdown(timeout_sec=1.0)
+        self.io.destroy_node()
+        self.node.destroy_node()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    # -- spinning ----------------------------------------------------------------------
+    def spin_until(self, cond, timeout=WAIT) -> bool:
+        deadline = time.monotonic() + timeout
+        while not cond():
+            if time.monotonic() > deadline:
+                return cond()
+            self.ex.spin_once(timeout_sec=0.005)
+        return True
+
+    def wait(self, cond, what: str, timeout=WAIT):
+        assert self.spin_until(cond, timeout), f"timed out ({timeout} s) waiting for {what}"
+
+    def _wait_matched(self):
+        pubs = [self.pub_odom, self.pub_ref] + ([self.pub_clock] if self.pub_clock else [])
+        node_pubs = [self.node.pub_wrench, self.node.pub_rotors, self.node.pub_diag, self.node.pub_mode]
+        self.wait(lambda: all(p.get_subscription_count() > 0 for p in pubs + node_pubs)
+                  and all(s.get_publisher_count() > 0 for s in self._subs), "discovery")
+
+    # -- time ----------------------------------------------------------------------------
+    def set_clock(self, t: float):
+        """Publish /clock = t and wait until the controller's clock reads it."""
+        ns = int(round(t * 1e9))
+        msg = Clock(clock=stamp(t))
+        self.pub_clock.publish(msg)
+        last = time.monotonic()
+
+        def reached():
+            nonlocal last
+            if time.monotonic() - last > 0.5:          # /clock is best effort on the node side
+                self.pub_clock.publish(msg)
+                last = time.monotonic()
+            return self.node.get_clock().now().nanoseconds == ns
+        self.wait(reached, f"the node clock at {t}")
+
+    # -- inputs ----------------------------------------------------------------------------
+    def command_for(self, st) -> tuple[WrenchStamped, JointState] | None:
+        k = stamp_key(st)
+        w = next((m for m in self.wrenches if stamp_key(m.header.stamp) == k), None)
+        r = next((m for m in self.rotors if stamp_key(m.header.stamp) == k), None)
+        return None if w is None or r is None else (w, r)
+
+    def send_odom(self, msg: Odometry) -> tuple[WrenchStamped, JointState]:
+        """Publish good odometry; return the (wrench, rotors) commands stamped with it.
+
+        The controller's odom subscription is best effort: resend if nothing
+        came back (a repeat of a processed stamp is only counted as a duplicate).
+        """
+        self.pub_odom.publish(msg)
+        last = time.monotonic()
+
+        def answered():
+            nonlocal last
+            if time.monotonic() - last > 1.0:
+                self.pub_odom.publish(msg)
+                last = time.monotonic()
+            return self.command_for(msg.header.stamp) is not None
+        self.wait(answered, f"the command answering odometry at {stamp_key(msg.header.stamp)}")
+        return self.command_for(msg.header.stamp)
+
+    def send_bad_odom(self, msg: Odometry, key: str):
+        """Publish odometry that must be rejected under ``key``; wait until it is counted."""
+        before = self.node.sup.rejected[key]
+        self.pub_odom.publish(msg)
+        last = time.monotonic()
+
+        def counted():
+            nonlocal last
+            if time.monotonic() - last > 1.0:
+                self.pub_odom.publish(msg)
+                last = time.monotonic()
+            return self.node.sup.rejected[key] > before
+        self.wait(counted, f"odometry rejected as {key}")
+        assert self.node.sup.rejected[key] == before + 1
+
+    def send_reference(self, msg: MultiDOFJointTrajectory, accepted=None, rejected_key=None):
+        """Publish a reference (latched, reliable) and wait until it is buffered or rejected."""
+        sup = self.node.sup
+        before = sup.rejected[rejected_key] if rejected_key else None
+        span = sup.buffer.span()
+        self.pub_ref.publish(msg)
+        if rejected_key:
+            self.wait(lambda: sup.rejected[rejected_key] > before, f"reference rejected as {rejected_key}")
+            assert sup.rejected[rejected_key] == before + 1
+        else:
+            self.wait(lambda: sup.buffer.span() != span, "the reference buffered")
+
+    def call(self, srv_type, name: str, request):
+        client = self.io.create_client(srv_type, name)
+        try:
+            self.wait(client.service_is_ready, f"service {name}")
+            future = client.call_async(request)
+            self.wait(future.done, f"the answer of {name}")
+            return future.result()
+        finally:
+            self.io.destroy_client(client)
+
+
+@pytest.fixture
+def harness(ros_context, request):
+    made = []
+
+    def make(params, **kw):
+        h = Harness(ros_context, params, **kw)
+        made.append(h)
+        return h
+    yield make
+    for h in made:
+        h.close()
+
+
+def core_command(ctrl: TrackingController, t, p, v_world, R, w_body, ref: Reference):
+    return ctrl.update(t, VehicleState(np.asarray(p, float), np.asarray(v_world, float),
+                                       np.asarray(R, float), np.asarray(w_body, float)), ref)
+
+
+def assert_matches_core(wrench, rotors, cmd, atol=1e-9):
+    f, tq = wrench_values(wrench)
+    np.testing.assert_allclose(f, [0.0, 0.0, cmd.thrust], rtol=1e-9, atol=atol)
+    np.testing.assert_allclose(tq, cmd.torque, rtol=1e-9, atol=atol)
+    np.testing.assert_allclose(rotors.effort, cmd.rotor_thrusts, rtol=1e-9, atol=atol)
+
+
+def hold_ref(p, yaw) -> Reference:
+    return Reference(np.asarray(p, float), Z3, Z3, Z3, Z3, rot_z(yaw), Z3, Z3)
+
+
+# -- 1 -----------------------------------------------------------------------------------
+def test_hover_thrust_is_mg_with_zero_torque_and_answers_the_odometry_stamp(harness):
+    h = harness(overrides("hover"))
+    h.set_clock(T0)
+    h.send_reference(hover_reference_msg())
+    odom = make_odom(T0 + 0.25, P_HOVER)
+    w, r = h.send_odom(odom)
+    assert h.node.sup.mode == "tracking"
+    assert w.header.frame_id == "base_link" and r.header.frame_id == "base_link"
+    assert stamp_key(w.header.stamp) == stamp_key(odom.header.stamp) == stamp_key(r.header.stamp)
+    f, tq = wrench_values(w)
+    assert f[2] == pytest.approx(MG, rel=1e-6)
+    assert f[0] == 0.0 and f[1] == 0.0
+    np.testing.assert_allclose(tq, Z3, atol=1e-9)
+    assert list(r.name) == convert.ROTOR_NAMES
+    np.testing.assert_allclose(r.effort, [MG / 4] * 4, rtol=1e-6)
+    h.wait(lambda: h.modes and h.modes[-1] == "tracking", "mode 'tracking' on ~/mode")
+
+
+# -- 2 -----------------------------------------------------------------------------------
+def test_body_frame_twist_is_rotated_to_the_world_like_the_core_expects(harness):
+    h = harness(overrides("hover"))
+    h.set_clock(T0)
+    h.send_reference(hover_reference_msg())
+    traj = make_trajectory(HOVER)
+    core = TrackingController(HOVER)
+    v_world = np.array([1.0, 0.0, 0.0])
+    cases = [  # (t, position, R, body rates)
+        (0.10, P_HOVER + [0.1, -0.2, 0.05], rot_z(math.pi / 2), np.array([0.0, 0.0, 0.3])),
+        (0.12, P_HOVER + [0.12, -0.2, 0.05], euler_zyx_to_rot(0.35, -0.25, 2.0), np.array([0.2, -0.1, 0.4])),
+        (0.14, P_HOVER + [0.14, -0.2, 0.05], euler_zyx_to_rot(-0.5, 0.3, -1.2), np.array([-0.3, 0.2, 0.1])),
+    ]
+    for i, (t, p, R, wb) in enumerate(cases):
+        q = rot_to_quat(R)
+        R = quat_to_rot(q)                     # the rotation the node decodes
+        v_body = R.T @ v_world
+        if i == 0:                             # yawed 90°: world +x is body -y
+            np.testing.assert_allclose(v_body, [0.0, -1.0, 0.0], atol=1e-12)
+        w, r = h.send_odom(make_odom(T0 + t, p, R, v_body, wb, quat_wxyz=q))
+        expected = core_command(core, t, p, v_world, R, wb, traj.sample(t))
+        assert_matches_core(w, r, expected)
+        # the test can tell: reading the body twist as a world velocity gives another thrust
+        wrong = core_command(TrackingController(HOVER), t, p, v_body, R, wb, traj.sample(t))
+        assert abs(wrong.thrust - expected.thrust) > 1e-3 or i > 0
+    assert h.node.sup.mode == "tracking"
+    # the conversion helper agrees with the hand-built message
+    m = convert.state_to_odometry(stamp(T0), P_HOVER, v_world, rot_z(math.pi / 2), Z3, "world", "base_link")
+    lin = m.twist.twist.linear
+    np.testing.assert_allclose([lin.x, lin.y, lin.z], [0.0, -1.0, 0.0], atol=1e-12)
+
+
+# -- 3 -----------------------------------------------------------------------------------
+def test_hold_before_reference_keeps_the_first_position_and_yaw(harness):
+    h = harness(overrides("hover"))
+    h.set_clock(T0)
+    p0, yaw0 = np.array([0.3, -0.2, 1.0]), 0.6
+    R0 = quat_to_rot(rot_to_quat(rot_z(yaw0)))
+    w, r = h.send_odom(make_odom(T0 + 0.5, p0, R0))
+    sup = h.node.sup
+    assert sup.mode == "hold"
+    np.testing.assert_allclose(sup._hold.position, p0)
+    assert sup._hold.yaw == pytest.approx(yaw0, abs=1e-12)
+    f, tq = wrench_values(w)
+    assert f[2] == pytest.approx(MG, rel=1e-6)
+    np.testing.assert_allclose(tq, Z3, atol=1e-9)
+    np.testing.assert_allclose(r.effort, [MG / 4] * 4, rtol=1e-6)
+    # displaced and turned: still pulled back to the first pose (as the core with that hold)
+    core = TrackingController(HOVER)
+    core_command(core, 0.5, p0, Z3, R0, Z3, hold_ref(p0, yaw0))
+    p1, R1 = p0 + [0.2, 0.1, -0.1], quat_to_rot(rot_to_quat(rot_z(yaw0 + 0.4)))
+    w, r = h.send_odom(make_odom(T0 + 0.52, p1, R1))
+    assert sup.mode == "hold"
+    assert_matches_core(w, r, core_command(core, 0.52, p1, Z3, R1, Z3, hold_ref(p0, yaw0)))
+    assert wrench_values(w)[0][2] > MG                # below the held height: more thrust
+    h.wait(lambda: h.modes and h.modes[-1] == "hold", "mode 'hold' on ~/mode")
+
+
+# -- 4 -----------------------------------------------------------------------------------
+def test_odometry_timeout_engages_hover_failsafe_then_cut_then_recovers(harness):
+    h = harness(overrides("hover", odom_timeout=0.2, cut_timeout=0.3, diagnostics_rate=20.0))
+    sup = h.node.sup
+    h.set_clock(T0)
+    h.send_reference(hover_reference_msg())
+    h.send_odom(make_odom(T0, P_HOVER))
+    assert sup.mode == "tracking"
+
+    def diag_with_age(age):
+        return lambda: any(abs(float(convert.diagnostic_values(s)["odometry_age_s"]) - age) < 1e-6
+                           for s in h.diags)
+    # within odom_timeout: no failsafe (the diagnostics prove the node has seen the clock)
+    for t in (0.07, 0.14):
+        h.set_clock(T0 + t)
+        h.wait(diag_with_age(t), f"diagnostics at odometry age {t}")
+        assert sup.mode == "tracking"
+    n0 = len(h.wrenches)
+    h.set_clock(T0 + 0.21)
+    h.wait(lambda: sup.mode == "failsafe_hover" and len(h.wrenches) > n0, "failsafe_hover")
+    w = h.wrenches[n0]
+    f, tq = wrench_values(w)
+    assert f[2] == pytest.approx(MG, rel=1e-12)
+    np.testing.assert_array_equal(tq, Z3)
+    assert stamp_key(w.header.stamp) == stamp_key(stamp(T0 + 0.21))
+    h.wait(lambda: len(h.rotors) > n0, "rotor thrusts of the failsafe")
+    np.testing.assert_allclose(h.rotors[n0].effort, [MG / 4] * 4, rtol=1e-9)
+    # the cut comes cut_timeout after the failsafe engaged (at +0.21 s)
+    for t in (0.28, 0.35, 0.42, 0.49):
+        h.set_clock(T0 + t)
+        h.wait(diag_with_age(t), f"diagnostics at odometry age {t}")
+        assert sup.mode == "failsafe_hover"
+    n1 = len(h.wrenches)
+    h.set_clock(T0 + 0.56)
+    h.wait(lambda: sup.mode == "failsafe_cut" and len(h.wrenches) > n1
+           and wrench_values(h.wrenches[-1])[0][2] == 0.0, "failsafe_cut")
+    f, tq = wrench_values(h.wrenches[-1])
+    assert f[2] == 0.0 and not tq.any()
+    h.wait(lambda: len(h.rotors) >= len(h.wrenches), "rotor thrusts of the cut")
+    assert h.rotors[-1].effort.tolist() == [0.0] * 4 if hasattr(h.rotors[-1].effort, "tolist") \
+        else list(h.rotors[-1].effort) == [0.0] * 4
+    h.set_clock(T0 + 0.63)
+    h.wait(lambda: any(s.level == DiagnosticStatus.ERROR and s.message.startswith("failsafe_cut")
+                       for s in h.diags), "an ERROR diagnostic naming failsafe_cut")
+    assert any(s.level == DiagnosticStatus.ERROR and s.message.startswith("failsafe_hover")
+               for s in h.diags)
+    err = next(s for s in h.diags if s.level == DiagnosticStatus.ERROR)
+    assert convert.diagnostic_values(err)["mode"].startswith("failsafe")
+    h.wait(lambda: "failsafe_hover" in h.modes and "failsafe_cut" in h.modes, "failsafe modes on ~/mode")
+    # odometry returns: tracking again, normal commands, no integration over the gap
+    w, r = h.send_odom(make_odom(T0 + 0.7, P_HOVER))
+    assert sup.mode == "tracking"
+    f, tq = wrench_values(w)
+    assert f[2] == pytest.approx(MG, rel=1e-6)
+    np.testing.assert_allclose(tq, Z3, atol=1e-9)
+    np.testing.assert_allclose(r.effort, [MG / 4] * 4, rtol=1e-6)
+    h.wait(lambda: h.modes[-1] == "tracking", "mode 'tracking' again on ~/mode")
+    h.set_clock(T0 + 0.75)
+    h.wait(lambda: h.diags[-1].level == DiagnosticStatus.OK, "an OK diagnostic after recovery")
+
+
+# -- 5 -----------------------------------------------------------------------------------
+def test_bad_inputs_are_rejected_counted_and_never_commanded(harness):
+    h = harness(overrides("hover"))
+    sup = h.node.sup
+    h.set_clock(T0)                                   # the clock stays: no failsafe in this test
+    good = [h.send_odom(make_odom(T0 + 0.10, P_HOVER))[0]]
+    assert sup.mode == "hold"
+    nan, inf = float("nan"), float("inf")
+    bad_odom = [
+        ("odom.pose.pose.position", make_odom(T0 + 0.11, [0.0, nan, 1.5])),
+        ("odom.twist.twist.linear", make_odom(T0 + 0.12, P_HOVER, v_body=[inf, 0.0, 0.0])),
+        ("odom.pose.pose.orientation", make_odom(T0 + 0.13, P_HOVER, quat_wxyz=[0.0, 0.0, 0.0, 0.0])),
+        ("odom.pose.pose.orientation", make_odom(T0 + 0.14, P_HOVER, quat_wxyz=[1.1, 0.0, 0.0, 0.0])),
+        ("odom.header.frame_id", make_odom(T0 + 0.15, P_HOVER, frame="map")),
+        ("odom.child_frame_id", make_odom(T0 + 0.16, P_HOVER, child="base_footprint")),
+        ("odom.header.stamp", make_odom(T0 + 0.05, P_HOVER)),          # before the last (0.10)
+    ]
+    expected = {}
+    for key, msg in bad_odom:
+        h.send_bad_odom(msg, key)
+        expected[key] = expected.get(key, 0) + 1
+    good.append(h.send_odom(make_odom(T0 + 0.20, P_HOVER))[0])       # still working
+    # a repeated stamp is a duplicate: counted apart, no command
+    dup0 = sup.duplicates
+    h.pub_odom.publish(make_odom(T0 + 0.20, P_HOVER))
+    h.wait(lambda: sup.duplicates > dup0, "the duplicate counted")
+    good.append(h.send_odom(make_odom(T0 + 0.30, P_HOVER))[0])
+    assert {k: sup.rejected[k] for k in expected} == expected
+    # only the good odometry was answered, each once
+    assert [stamp_key(w.header.stamp) for w in h.wrenches] == [stamp_key(w.header.stamp) for w in good]
+
+    # references: NaN, upside-down Rr, acceleration outside the (hover: zero) envelope, frame
+    traj = make_trajectory(HOVER)
+    r0 = traj.sample(0.0)
+    t_ref = [T0 + 0.0, T0 + 0.5]
+    ok = Reference(r0.position, Z3, Z3, Z3, Z3, r0.rotation, Z3, Z3)
+
+    def ref_msg(refs, frame="world"):
+        return convert.references_to_trajectory(Time(sec=T0), float(T0), t_ref, refs, frame, "base_link")
+    nan_p = Reference(np.array([nan, 0.0, 1.5]), Z3, Z3, Z3, Z3, r0.rotation, Z3, Z3)
+    flipped = Reference(r0.position, Z3, Z3, Z3, Z3, rot_x(math.pi), Z3, Z3)
+    accel = Reference(r0.position, Z3, np.array([0.5, 0.0, 0.0]), Z3, Z3, r0.rotation, Z3, Z3)
+    bad_refs = [
+        ("reference.position", ref_msg([ok, nan_p])),
+        ("reference.rotation", ref_msg([flipped, ok])),
+        ("reference.acceleration", ref_msg([ok, accel])),
+        ("reference.header.frame_id", ref_msg([ok, ok], frame="map")),
+    ]
+    for key, msg in bad_refs:
+        h.send_reference(msg, rejected_key=key)
+        assert sup.buffer.empty()
+        expected[key] = expected.get(key, 0) + 1
+    good.append(h.send_odom(make_odom(T0 + 0.40, P_HOVER))[0])
+    assert sup.mode == "hold"                        # nothing was buffered
+    h.send_reference(ref_msg([ok, ok]))
+    good.append(h.send_odom(make_odom(T0 + 0.50, P_HOVER))[0])
+    assert sup.mode == "tracking"
+    assert {k: v for k, v in sup.rejected.items() if k.startswith(("odom.", "reference."))} == expected
+    assert [stamp_key(w.header.stamp) for w in h.wrenches] == [stamp_key(w.header.stamp) for w in good]
+    assert all(finite_command(w) for w in h.wrenches)
+    assert all(all(math.isfinite(x) for x in r.effort) for r in h.rotors)
+    assert wrench_values(h.wrenches[-1])[0][2] == pytest.approx(MG, rel=1e-6)
+
+
+# -- 6 -----------------------------------------------------------------------------------
+@pytest.mark.parametrize("extra, condition", [
+    ({"vehicle.torque_max": [0.01, 0.01, 0.01]}, "51a"),
+    ({"controller.M_eps": 0.01}, "eps_capacity"),
+])
+def test_uncertified_parameters_are_refused_at_start(ros_context, harness, extra, condition):
+    with pytest.raises(StartupError) as e:
+        ControllerNode(context=ros_context, parameter_overrides=config_overrides("hover", **extra))
+    text = str(e.value)
+    assert "not certified" in text and f"({condition})" in text and "allow_uncertified" in text
+    h = harness(config_overrides("hover", allow_uncertified=True, diagnostics_rate=20.0, **extra),
+                clock=False)                         # wall time: diagnostics at 20 Hz
+    assert not h.node.sup.certificate.certified
+    h.wait(lambda: bool(h.diags), "diagnostics")
+    s = h.diags[-1]
+    assert s.level == DiagnosticStatus.WARN and "UNCERTIFIED" in s.message
+    assert convert.diagnostic_values(s)["certified"] == "False"
+
+
+@pytest.mark.parametrize("extra, key", [
+    ({"controller.k_p": "fast"}, "controller.k_p"),
+    ({"controller.M_v": 0.5}, "controller.M_v"),
+    ({"failsafe": "panic"}, "failsafe"),
+])
+def test_bad_parameter_values_are_refused_at_start_naming_the_key(ros_context, extra, key):
+    with pytest.raises(StartupError) as e:
+        ControllerNode(context=ros_context, parameter_overrides=config_overrides("hover", **extra))
+    assert key in str(e.value)
+
+
+# -- 7 -----------------------------------------------------------------------------------
+def test_runtime_parameter_changes_are_recertified(ros_context):
+    node = ControllerNode(context=ros_context, parameter_overrides=config_overrides("hover"))
+    try:
+        sup = node.sup
+        [res] = node.set_parameters([Parameter("controller.k_p", value=0.8)])
+        assert res.successful, res.reason
+        assert sup.cfg.controller.k_p == 0.8 and sup.ctrl.cfg.controller.k_p == 0.8
+        assert node.get_parameter("controller.k_p").value == 0.8
+        tq = tuple(sup.cfg.vehicle.torque_max)
+        cfg_before = sup.cfg
+
+        [res] = node.set_parameters([Parameter("vehicle.torque_max", value=[0.01, 0.01, 0.01])])
+        assert not res.successful
+        assert "not certified" in res.reason and "(51a)" in res.reason
+        assert sup.cfg is cfg_before and tuple(sup.cfg.vehicle.torque_max) == tq
+        assert tuple(node.get_parameter("vehicle.torque_max").value) == tq
+
+        [res] = node.set_parameters([Parameter("controller.M_v", value=0.5)])   # below M_p = 1
+        assert not res.successful and "controller.M_v" in res.reason
+        assert sup.cfg is cfg_before and node.get_parameter("controller.M_v").value == 4.0
+
+        [res] = node.set_parameters([Parameter("odom_timeout", value=-1.0)])
+        assert not res.successful and "odom_timeout" in res.reason
+        assert sup.params.odom_timeout == 0.2
+
+        [res] = node.set_parameters([Parameter("odom_timeout", value=0.3)])
+        assert res.successful and sup.params.odom_timeout == 0.3
+        assert sup.cfg is cfg_before                  # no config key: not reconfigured
+    finally:
+        node.destroy_node()
+
+
+# -- 8 -----------------------------------------------------------------------------------
+def test_flip_service_runs_a_flip_then_returns_to_hold_and_is_refused_disarmed(harness):
+    # hover.yaml's Λω (6.7 rad/s) is below the peak rate of a 1 s flip (11.8 rad/s)
+    h = harness(overrides("hover", **{"simulation.flip_duration": 1.0}))
+    sup = h.node.sup
+    h.set_clock(T0)
+    h.send_odom(make_odom(T0 + 0.0, P_HOVER))
+    res = h.call(Trigger, "controller_node/flip", Trigger.Request())
+    assert not res.success and "Λω" in res.message
+    [p] = h.node.set_parameters([Parameter("simulation.flip_duration", value=2.0)])
+    assert p.successful, p.reason
+
+    res = h.call(Trigger, "controller_node/flip", Trigger.Request())
+    assert res.success, res.message
+    res2 = h.call(Trigger, "controller_node/flip", Trigger.Request())
+    assert not res2.success and "already" in res2.message
+    dt, duration = 0.05, 2.0
+    modes = []
+    for k in range(1, int(round(duration / dt)) + 3):
+        w, r = h.send_odom(make_odom(T0 + k * dt, P_HOVER))
+        modes.append((k * dt, sup.mode))
+        assert finite_command(w)
+    flipping = [t for t, m in modes if m == "flip"]
+    assert flipping[0] == pytest.approx(dt) and flipping[-1] == pytest.approx(duration)
+    assert all(m == "flip" for t, m in modes if t <= duration + 1e-9)
+    assert all(m == "hold" for t, m in modes if t > duration + 1e-9)
+    assert sup.flips_done == 1
+    h.wait(lambda: h.modes[-3:] == ["hold", "flip", "hold"], "hold, flip, hold on ~/mode")
+
+    assert h.call(SetBool, "controller_node/enable", SetBool.Request(data=False)).success
+    res = h.call(Trigger, "controller_node/flip", Trigger.Request())
+    assert not res.success and "disarmed" in res.message
+    w, r = h.send_odom(make_odom(T0 + 3.0, P_HOVER))
+    assert sup.mode == "disarmed" and sup.flip is None
+
+
+# -- 9 -----------------------------------------------------------------------------------
+def test_reset_clears_integrals_and_hybrid_state_and_enable_gates_the_thrust(harness):
+    h = harness(overrides("hover"))
+    sup = h.node.sup
+    h.set_clock(T0)
+    p0 = P_HOVER
+    h.send_odom(make_odom(T0 + 0.00, p0))
+    # off the held point, rolling through 180°: ζ, ϵ̃ integrate and the MRP set jumps
+    for k, roll_deg in enumerate((60.0, 130.0, 200.0, 200.0), start=1):
+        R = rot_x(math.radians(roll_deg))
+        h.send_odom(make_odom(T0 + 0.02 * k, p0 + [0.3, 0.0, -0.2], R, w_body=[1.0, 0.0, 0.0]))
+    ctrl = sup.ctrl
+    assert np.abs(ctrl.zeta).max() > 0 and np.abs(ctrl.eps).max() > 0 and ctrl.hybrid.jumps >= 1
+    res = h.call(Trigger, "controller_node/reset", Trigger.Request())
+    assert res.success
+    assert not sup.ctrl.zeta.any() and not sup.ctrl.eps.any()
+    assert sup.ctrl.hybrid.jumps == 0 and sup.ctrl.hybrid.m == 1 and sup.ctrl.hybrid.q_hat is None
+    p1 = p0 + [0.5, 0.5, 0.0]
+    w, r = h.send_odom(make_odom(T0 + 0.20, p1))            # the hold is re-taken here
+    assert wrench_values(w)[0][2] == pytest.approx(MG, rel=1e-6)
+    np.testing.assert_allclose(sup._hold.position, p1)
+
+    n = len(h.wrenches)
+    assert h.call(SetBool, "controller_node/enable", SetBool.Request(data=False)).success
+    h.wait(lambda: len(h.wrenches) > n, "the disarm command")
+    for k in range(3):
+        w, r = h.send_odom(make_odom(T0 + 0.3 + 0.02 * k, p1 + [0.0, 0.0, -0.3]))
+        assert sup.mode == "disarmed"
+    assert all(wrench_values(m)[0][2] == 0.0 and not wrench_values(m)[1].any() for m in h.wrenches[n:])
+    h.wait(lambda: len(h.rotors) >= len(h.wrenches), "rotor thrusts")
+    assert all(list(m.effort) == [0.0] * 4 for m in h.rotors[n:])
+
+    assert h.call(SetBool, "controller_node/enable", SetBool.Request(data=True)).success
+    w, r = h.send_odom(make_odom(T0 + 0.5, p1))
+    assert sup.mode == "hold"
+    assert wrench_values(w)[0][2] == pytest.approx(MG, rel=1e-6)
+    np.testing.assert_allclose(r.effort, [MG / 4] * 4, rtol=1e-6)
+
+
+# -- 10 ----------------------------------------------------------------------------------
+def test_sampled_paper_trajectory_is_tracked_like_the_core_with_the_same_samples(harness):
+    cfg = load_config(CONFIG_DIR / "paper_sim.yaml")
+    h = harness(overrides("paper_sim"))
+    h.set_clock(T0)
+    traj = make_trajectory(cfg)
+    taus = np.arange(0, 101) * 0.02                              # 2 s at 50 Hz
+    msg = convert.references_to_trajectory(Time(sec=T0), float(T0), T0 + taus,
+                                           [traj.sample(float(s)) for s in taus], "world", "base_link")
+    h.send_reference(msg)
+    assert len(h.node.sup.buffer) == taus.size
+    buf = ReferenceBuffer()
+    buf.insert(convert.trajectory_to_points(msg, "world", T0))
+    core_buf, core_exact = TrackingController(cfg), TrackingController(cfg)
+    for k in range(5):
+        tau = 0.5 + 0.013 * k                                    # between knots
+        ref = traj.sample(tau)
+        p = ref.position + [0.05, -0.03, 0.02]
+        v = ref.velocity + [0.01, 0.0, -0.02]
+        R = quat_to_rot(rot_to_quat(euler_zyx_to_rot(0.05, -0.04, 0.1)))
+        wb = np.array([0.02, -0.01, 0.03])
+        w, r = h.send_odom(make_odom(T0 + tau, p, R, R.T @ v, wb))
+        assert h.node.sup.mode == "tracking" and h.node.epoch == T0
+        assert_matches_core(w, r, core_command(core_buf, tau, p, v, R, wb, buf.sample(tau)), atol=1e-9)
+        exact = core_command(core_exact, tau, p, v, R, wb, ref)
+        f, tq = wrench_values(w)
+        assert f[2] == pytest.approx(exact.thrust, rel=1e-6)
+        np.testing.assert_allclose(tq, exact.torque, atol=1e-5)
