@@ -52,12 +52,17 @@ NODE_PARAMETERS = {
     "control_rate": (0.0, "Hz; 0: run the law on each new odometry (event-driven)", True),
     "diagnostics_rate": (1.0, "Hz of /diagnostics", True),
     "publish_debug": (True, "publish the ~/ diagnostic topics", True),
+    "debug_decimation": (1, "publish the ~/ topics with every n-th command (1: all; "
+                         "5 at 500 Hz gives 100 Hz plots for a fifth of the cost)", False),
     "odom_reliability": ("best_effort", "QoS of the odom subscription: best_effort | reliable", True),
     "reference_durability": ("transient_local", "QoS of the reference subscription: "
                              "transient_local | volatile", True),
 }
 _SUPERVISOR_KEYS = ("odom_timeout", "cut_timeout", "failsafe", "envelope_tolerance")
 _SIGMAS = ("sigma_p", "sigma_theta", "sigma_v", "sigma_omega", "sigma_zeta", "sigma_eps")
+# ~/ topic: Command attribute
+_DEBUG_VECTORS = {**{k: k for k in _SIGMAS}, "position_error": "p_err", "mrp_error": "theta_err",
+                  "desired_angular_velocity": "omega_d"}
 
 
 def _failure(c) -> str:
@@ -121,10 +126,19 @@ class ControllerNode(Node):
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.pub_mode = self.create_publisher(String, "~/mode", latched)
         self.debug = bool(self._p("publish_debug"))
+        self.debug_decimation = self._p("debug_decimation")
+        if self.debug_decimation < 1:
+            raise StartupError(f"parameter 'debug_decimation' = {self.debug_decimation}: must be ≥ 1")
+        self._n_debug = 0
         if self.debug:
-            self.pub_vec = {k: self.create_publisher(Vector3Stamped, f"~/{k}", 5) for k in
-                            _SIGMAS + ("position_error", "mrp_error", "desired_angular_velocity")}
+            # messages built once and refilled per command (the constructors cost more than publish)
+            self.pub_vec = {k: self.create_publisher(Vector3Stamped, f"~/{k}", 5) for k in _DEBUG_VECTORS}
+            self.msg_vec = {k: Vector3Stamped() for k in _DEBUG_VECTORS}
+            for k, m in self.msg_vec.items():
+                m.header.frame_id = self.world if k == "position_error" else self.body
             self.pub_Rd = self.create_publisher(QuaternionStamped, "~/desired_attitude", 5)
+            self.msg_Rd = QuaternionStamped()
+            self.msg_Rd.header.frame_id = self.world
             self.pub_mrp_set = self.create_publisher(Int8, "~/mrp_set", 5)
             self.pub_jumps = self.create_publisher(UInt32, "~/jumps", 5)
         self.create_subscription(Odometry, "odom", self._on_odom, odom_qos)
@@ -133,7 +147,7 @@ class ControllerNode(Node):
         self.create_service(SetBool, "~/enable", self._srv_enable)
         self.create_service(Trigger, "~/flip", self._srv_flip)
 
-        rate = float(self._p("control_rate"))
+        rate = self._rate = float(self._p("control_rate"))
         self._pending = None
         if rate > 0:
             self.create_timer(1.0 / rate, self._on_control_timer)
@@ -196,7 +210,7 @@ class ControllerNode(Node):
             self.sup.reject(e, "odom")
             self.warn.warn(f"odom.{e.field}", f"odom: {e}")
             return
-        if self._pending is not None or float(self._p("control_rate")) > 0:
+        if self._pending is not None or self._rate > 0:
             self._pending = (t, state, msg.header.stamp)
             return
         self._run(t, state, msg.header.stamp)
@@ -241,8 +255,9 @@ class ControllerNode(Node):
         self.get_logger().info(f"mode: {self.sup.mode}")
 
     def _publish(self, cmd, stamp) -> None:
-        self.pub_wrench.publish(convert.command_to_wrench(cmd, stamp, self.body))
+        # rotor thrusts first: the simulator (and most rigs) act on them, the wrench is for people
         self.pub_rotors.publish(convert.command_to_rotors(cmd, stamp, self.body))
+        self.pub_wrench.publish(convert.command_to_wrench(cmd, stamp, self.body))
         self.n_cmd += 1
         self._w_thrust = max(self._w_thrust, cmd.thrust)
         self._w_torque = np.maximum(self._w_torque, np.abs(cmd.torque))
@@ -250,13 +265,18 @@ class ControllerNode(Node):
             self._send_mode()
         if not self.debug:
             return
-        for k in _SIGMAS:
-            self.pub_vec[k].publish(convert.vector3_stamped(getattr(cmd, k), stamp, self.body))
-        self.pub_vec["position_error"].publish(convert.vector3_stamped(cmd.p_err, stamp, self.world))
-        self.pub_vec["mrp_error"].publish(convert.vector3_stamped(cmd.theta_err, stamp, self.body))
-        self.pub_vec["desired_angular_velocity"].publish(
-            convert.vector3_stamped(cmd.omega_d, stamp, self.body))
-        self.pub_Rd.publish(convert.quaternion_stamped(cmd.R_d, stamp, self.world))
+        self._n_debug += 1
+        if self._n_debug < self.debug_decimation:
+            return
+        self._n_debug = 0
+        for k, attr in _DEBUG_VECTORS.items():
+            m = self.msg_vec[k]
+            m.header.stamp = stamp
+            convert.fill_vector3(m.vector, getattr(cmd, attr))
+            self.pub_vec[k].publish(m)
+        self.msg_Rd.header.stamp = stamp
+        convert.fill_quaternion(self.msg_Rd.quaternion, cmd.R_d)
+        self.pub_Rd.publish(self.msg_Rd)
         self.pub_mrp_set.publish(Int8(data=int(cmd.mrp_set)))
         self.pub_jumps.publish(UInt32(data=int(cmd.jumps)))
 
@@ -279,6 +299,7 @@ class ControllerNode(Node):
             "odometry_rate_hz": self._w_odom / dt,
             "odometry_received": self.n_odom, "commands_published": self.n_cmd,
             "rejected_total": rejected, "duplicates": sup.duplicates,
+            "callback_errors": getattr(self, "callback_errors", 0),
             "thrust_margin_N": cert.thrust_max - self._w_thrust,
             "torque_margin_Nm": list(tq - self._w_torque),
             "thrust_limit_margin_N": sup.cfg.vehicle.thrust_max - self._w_thrust,
@@ -339,6 +360,9 @@ class ControllerNode(Node):
         node_changes = {p.name: p.value for p in params if p.name in _SUPERVISOR_KEYS}
         allow = next((p.value for p in params if p.name == "allow_uncertified"),
                      self._p("allow_uncertified"))
+        dec = next((p.value for p in params if p.name == "debug_decimation"), None)
+        if dec is not None and dec < 1:
+            return self._refuse(f"parameter 'debug_decimation' = {dec}: must be ≥ 1")
         try:
             sp = self._supervisor_params(**node_changes)
             sp.check()
@@ -352,6 +376,8 @@ class ControllerNode(Node):
                 return self._refuse("not certified: " + "; ".join(
                     _failure(c) for c in cert.failing))
         self.sup.set_params(sp)
+        if dec is not None:
+            self.debug_decimation = dec
         if cfg is not None:
             self.sup.reconfigure(cfg, cert)
             self._log_certificate(cert)

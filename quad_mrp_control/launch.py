@@ -231,13 +231,18 @@ class Monitor:
                 out["simulator"] = {k: d.get(k) for k in ("latency_ms_p50", "latency_ms_p99",
                                                          "latency_ms_max", "missed_cycles",
                                                          "late_commands", "lockstep_timeouts",
-                                                         "real_time_factor", "steps")}
+                                                         "real_time_factor", "steps", "callback_errors")}
             if name.endswith("controller"):
                 out["controller"] = {k: v for k, v in d.items()
                                      if k in ("mode", "rejected_total", "hybrid_jumps", "flips",
-                                              "compute_ms_p50", "compute_ms_max", "duplicates")
+                                              "compute_ms_p50", "compute_ms_max", "duplicates",
+                                              "callback_errors")
                                      or k.startswith("rejected.")}
         return out
+
+
+def _raise_interrupt(signum, frame):
+    raise KeyboardInterrupt(f"signal {signum}")
 
 
 def _stop(procs, timeout: float = 10.0) -> dict:
@@ -283,6 +288,9 @@ def _print_summary(s: dict) -> None:
     if c:
         print(f"  controller: mode {c.get('mode')}, rejected {c.get('rejected_total')}, "
               f"hybrid jumps {c.get('hybrid_jumps')}, flips {c.get('flips')}")
+    for who, d in (("controller", c), ("simulator", sm)):
+        if d and d.get("callback_errors"):
+            print(f"  WARNING: {who}: {d['callback_errors']} callbacks failed (see its log)")
 
 
 def main(argv=None) -> int:
@@ -325,6 +333,9 @@ def main(argv=None) -> int:
     print(f"quad_mrp_launch: {args.scenario if not args.config else config} for {duration} s, {args.mode}, "
           f"ROS_DOMAIN_ID={domain}, logs in {out / 'logs'}")
 
+    # SIGTERM (a `timeout`, a CI runner, systemd) stops the nodes like Ctrl-C does,
+    # instead of leaving them running without the launcher
+    signal.signal(signal.SIGTERM, _raise_interrupt)
     procs: dict[str, subprocess.Popen] = {}
     codes: dict = {}
     commands: dict[str, list[str]] = {}

@@ -137,21 +137,29 @@ class SimNode(Node):
         return int(round(self.t * 1e9))
 
     def _publish_step(self, again: bool = False) -> None:
-        """Publish clock, odometry and ground truth of step k; ``again`` re-sends the
-        same messages (no new noise draw, so a run does not depend on start-up timing)."""
-        if not again:
+        """Publish odometry, clock and ground truth of step k; ``again`` re-sends the
+        same messages (no new noise draw, so a run does not depend on start-up timing).
+
+        Odometry first, built before the others: the controller computes while the
+        clock and ground truth are built and sent (it stamps its answer with the
+        odometry's stamp, not with its clock)."""
+        self.answered = False
+        if again:
+            clock, odom, truth = self._msgs
+            self.t_pub_wall = time.perf_counter()
+            self.pub_odom.publish(odom)
+        else:
             stamp = convert.sec_to_stamp(self.t)
             p, v, R, w = self.quad.measure()
+            odom = convert.state_to_odometry(stamp, p, v, R, w, self.world, self.body)
+            self.t_pub_wall = time.perf_counter()
+            self.pub_odom.publish(odom)
             x = self.quad.state
-            self._msgs = (ClockMsg(clock=stamp),
-                          convert.state_to_odometry(stamp, p, v, R, w, self.world, self.body),
-                          convert.state_to_odometry(stamp, x.p, x.v, x.R, x.w, self.world, self.body))
-        clock, odom, truth = self._msgs
+            clock = ClockMsg(clock=stamp)
+            truth = convert.state_to_odometry(stamp, x.p, x.v, x.R, x.w, self.world, self.body)
+            self._msgs = (clock, odom, truth)
         self.pub_clock.publish(clock)
-        self.pub_odom.publish(odom)
         self.pub_truth.publish(truth)
-        self.t_pub_wall = time.perf_counter()
-        self.answered = False
 
     def _advance(self) -> None:
         if not self.answered:
@@ -253,6 +261,7 @@ class SimNode(Node):
             "answered": int(lat.size), "missed_cycles": self.missed,
             "late_commands": self.late, "lockstep_timeouts": self.timeouts,
             "rejected_commands": self.rejected,
+            "callback_errors": getattr(self, "callback_errors", 0),
         }
 
     def _publish_diagnostics(self) -> None:

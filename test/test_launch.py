@@ -63,3 +63,32 @@ def test_bad_arguments_exit_with_code_2(tmp_path):
     assert r.returncode == 2 and "no_such_scenario" in r.stderr
     r = _launch(tmp_path, "--scenario", "hover", "--duration", "-1")
     assert r.returncode == 2 and "--duration" in r.stderr
+
+
+def test_sigterm_stops_every_node_and_reports_the_interruption(tmp_path):
+    """A `timeout` or a CI runner sends SIGTERM: the nodes go down with the launcher."""
+    import signal
+    import time
+
+    out = tmp_path / "run"
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    env.pop("ROS_DOMAIN_ID", None)
+    p = subprocess.Popen([sys.executable, "-m", "quad_mrp_control.launch", "--scenario", "hover",
+                          "--duration", "600", "--mode", "realtime", "--out", str(out)],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, cwd=tmp_path)
+    try:
+        deadline = time.monotonic() + 120
+        seen = ""
+        while "all nodes up" not in seen and time.monotonic() < deadline and p.poll() is None:
+            seen += p.stdout.readline()
+        assert "all nodes up" in seen, seen
+        p.send_signal(signal.SIGTERM)
+        stdout, stderr = p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert p.returncode == 1, stdout + stderr
+    assert "interrupted" in stderr
+    s = json.loads((out / "summary.json").read_text())
+    assert all(_gone(pid) for pid in s["pids"].values())
+    assert set(s["exit_codes"]) == {"sim_node", "controller_node", "reference_node"}

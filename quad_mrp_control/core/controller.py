@@ -87,7 +87,7 @@ def _check(name: str, x, shape) -> np.ndarray:
     a = np.asarray(x, dtype=float)
     if a.shape != shape:
         raise InputError(f"{name} must have shape {shape}, got {a.shape}", field=name)
-    if not np.all(np.isfinite(a)):
+    if not np.isfinite(a).all():
         raise InputError(f"{name} must be finite, got {a.tolist()}", field=name)
     return a
 

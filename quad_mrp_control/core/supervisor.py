@@ -57,7 +57,7 @@ def state_from_odometry(position, quaternion_wxyz, linear_body, angular_body) ->
     arrs = []
     for name, x, n in fields:
         a = np.asarray(x, dtype=float)
-        if a.shape != (n,) or not np.all(np.isfinite(a)):
+        if a.shape != (n,) or not np.isfinite(a).all():
             raise InputError(f"{name} must be {n} finite numbers, got {np.asarray(x).tolist()}",
                              field=name)
         arrs.append(a)
@@ -273,7 +273,7 @@ class Supervisor:
         tmax = np.asarray(cert.torque_max, float)
         tau = np.clip(cmd.torque, -tmax, tmax)
         rot = self.ctrl.allocation.saturate(cmd.rotor_thrusts)
-        if not (math.isfinite(T) and np.all(np.isfinite(tau)) and np.all(np.isfinite(rot))):
+        if not (math.isfinite(T) and np.isfinite(tau).all() and np.isfinite(rot).all()):
             self.rejected["non_finite_command"] += 1
             return self._open_loop(cmd.t, "failsafe_hover", self.cfg.vehicle.mass * self.cfg.vehicle.gravity)
         if T != cmd.thrust or np.any(tau != cmd.torque):

@@ -72,6 +72,19 @@ def _quat_msg(R) -> Quaternion:
     return Quaternion(w=float(q[0]), x=float(q[1]), y=float(q[2]), z=float(q[3]))
 
 
+def fill_vector3(m: Vector3, a) -> Vector3:
+    """Set a Vector3 in place (reused messages: no constructor per publish)."""
+    m.x, m.y, m.z = float(a[0]), float(a[1]), float(a[2])
+    return m
+
+
+def fill_quaternion(m: Quaternion, R) -> Quaternion:
+    """Set a Quaternion in place from a rotation matrix."""
+    q = rot_to_quat(R)
+    m.w, m.x, m.y, m.z = float(q[0]), float(q[1]), float(q[2]), float(q[3])
+    return m
+
+
 def vector3_stamped(v, stamp: Time, frame_id: str) -> Vector3Stamped:
     m = Vector3Stamped()
     m.header.stamp, m.header.frame_id = stamp, frame_id
@@ -135,7 +148,7 @@ def trajectory_to_points(msg: MultiDOFJointTrajectory, world_frame: str | None =
         tf = pt.transforms[0]
         arr["p"][i] = _xyz(tf.translation)
         q = np.array(_quat_wxyz(tf.rotation), float)
-        nq = math.sqrt(float(q @ q)) if np.all(np.isfinite(q)) else float("nan")
+        nq = math.sqrt(float(q @ q)) if np.isfinite(q).all() else float("nan")
         if not abs(nq - 1.0) <= 1e-3:
             raise ReferenceError("points.transforms.rotation", i, nq,
                                  f"must be a unit quaternion, got norm {nq:.6g}")
@@ -188,7 +201,7 @@ def rotors_from_msg(msg: JointState) -> np.ndarray:
         raise InputError(f"effort must hold 4 rotor thrusts, got {len(msg.effort)}", field="effort")
     if msg.name and list(msg.name) != ROTOR_NAMES:
         raise InputError(f"name must be {ROTOR_NAMES} (paper order), got {list(msg.name)}", field="name")
-    if not np.all(np.isfinite(eff)):
+    if not np.isfinite(eff).all():
         raise InputError(f"effort must be finite, got {eff.tolist()}", field="effort")
     return eff
 
@@ -197,7 +210,7 @@ def wrench_from_msg(msg: WrenchStamped):
     """(T, τ) from a body-frame WrenchStamped; :class:`InputError` names the bad field."""
     w = msg.wrench
     f, tau = np.array(_xyz(w.force)), np.array(_xyz(w.torque))
-    if not (np.all(np.isfinite(f)) and np.all(np.isfinite(tau))):
+    if not (np.isfinite(f).all() and np.isfinite(tau).all()):
         raise InputError("wrench must be finite", field="wrench")
     return float(f[2]), tau
 
