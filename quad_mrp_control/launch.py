@@ -79,8 +79,16 @@ def _ros_args(node: str, args, config: Path) -> list[str]:
     else:
         out += ["-p", "use_sim_time:=true"]
     if node == "controller_node":
-        out += ["-p", "odom_reliability:=reliable"]
+        out += ["-p", "odom_reliability:=reliable",
+                "-p", f"debug_decimation:={debug_decimation(args)}"]
     return out
+
+
+def debug_decimation(args) -> int:
+    """--debug-decimation, or by default the ~/ topics at about 100 Hz whatever the odometry rate."""
+    if args.debug_decimation:
+        return args.debug_decimation
+    return max(1, round((args.odom_rate or 100.0) / 100.0))
 
 
 class Monitor:
@@ -115,8 +123,11 @@ class Monitor:
         self.traj = make_trajectory(cfg)
         n = self.node
         n.create_subscription(Clock, "/clock", self._on_clock, 10)
-        n.create_subscription(Odometry, f"{ns}/ground_truth/odom", self._on_truth, rel)
-        n.create_subscription(WrenchStamped, f"{ns}/cmd_wrench", self._on_cmd, rel)
+        # raw: the bytes are kept and decoded once for the summary, so that the monitor
+        # costs the loop little CPU at 500 Hz (a Python message per sample costs ~50 µs)
+        self.Odometry, self.WrenchStamped = Odometry, WrenchStamped
+        n.create_subscription(Odometry, f"{ns}/ground_truth/odom", self.truth.append, rel, raw=True)
+        n.create_subscription(WrenchStamped, f"{ns}/cmd_wrench", self._on_cmd, rel, raw=True)
         n.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, 50)
         self.flip_client = n.create_client(Trigger, f"{ns}/controller_node/flip")
         self.start_client = n.create_client(Trigger, f"{ns}/sim_node/start")
@@ -126,15 +137,24 @@ class Monitor:
     def _on_clock(self, msg):
         self.t_sim = msg.clock.sec + 1e-9 * msg.clock.nanosec
 
-    def _on_truth(self, m):
-        t = m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec
-        p = m.pose.pose.position
-        self.truth.append((t, p.x, p.y, p.z))
+    def _on_cmd(self, raw: bytes):
+        self.cmds.append((raw, time.perf_counter()))
 
-    def _on_cmd(self, m):
-        t = m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec
-        w = m.wrench
-        self.cmds.append((t, time.perf_counter(), w.force.z, w.torque.x, w.torque.y, w.torque.z))
+    def _decoded(self):
+        """(truth rows t, x, y, z; command rows t, wall, T, τ) from the raw samples."""
+        from rclpy.serialization import deserialize_message
+        truth = []
+        for raw in self.truth:
+            m = deserialize_message(raw, self.Odometry)
+            p = m.pose.pose.position
+            truth.append((m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec, p.x, p.y, p.z))
+        cmds = []
+        for raw, wall in self.cmds:
+            m = deserialize_message(raw, self.WrenchStamped)
+            w = m.wrench
+            cmds.append((m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec, wall,
+                         w.force.z, w.torque.x, w.torque.y, w.torque.z))
+        return truth, cmds
 
     def _on_diag(self, msg):
         for s in msg.status:
@@ -200,7 +220,8 @@ class Monitor:
     def summary(self, cfg, duration: float) -> dict:
         cert = certify(cfg)
         out: dict = {"duration_s": duration, "sim_time_reached_s": self.t_sim}
-        truth = np.asarray(self.truth) if self.truth else np.zeros((0, 4))
+        truth_rows, cmd_rows = self._decoded()
+        truth = np.asarray(truth_rows) if truth_rows else np.zeros((0, 4))
         if truth.size:
             pd = np.array([self.traj.sample(t).position for t in truth[:, 0]])
             err = np.linalg.norm(truth[:, 1:] - pd, axis=1)
@@ -208,7 +229,7 @@ class Monitor:
             out["tracking"] = {"mean_position_error_last_5s_m": float(np.mean(err[last])),
                                "max_position_error_last_5s_m": float(np.max(err[last])),
                                "rms_position_error_m": float(np.sqrt(np.mean(err ** 2)))}
-        cmds = np.asarray(self.cmds) if self.cmds else np.zeros((0, 6))
+        cmds = np.asarray(cmd_rows) if cmd_rows else np.zeros((0, 6))
         if cmds.size:
             tq = np.asarray(cert.torque_max, float)
             out["bounds"] = {
@@ -301,6 +322,8 @@ def main(argv=None) -> int:
     ap.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
     ap.add_argument("--real-time-factor", type=float, default=1.0)
     ap.add_argument("--odom-rate", type=float, help="Hz of the simulated odometry (default 100)")
+    ap.add_argument("--debug-decimation", type=int,
+                    help="controller ~/ topics with every n-th command (default: about 100 Hz)")
     ap.add_argument("--out", help="directory for summary.json, the config used and the node logs")
     ap.add_argument("--domain-id", type=int, help="ROS_DOMAIN_ID (default: $ROS_DOMAIN_ID, else a random one)")
     ap.add_argument("--namespace", default="", help="namespace of the vehicle's nodes, e.g. /uav1")
@@ -315,6 +338,9 @@ def main(argv=None) -> int:
     duration = cfg.simulation.duration if args.duration is None else args.duration
     if not (math.isfinite(duration) and duration > 0):
         print(f"quad_mrp_launch: --duration {duration!r}: must be > 0", file=sys.stderr)
+        return 2
+    if args.debug_decimation is not None and args.debug_decimation < 1:
+        print(f"quad_mrp_launch: --debug-decimation {args.debug_decimation}: must be ≥ 1", file=sys.stderr)
         return 2
     if args.real_time_factor <= 0 or (args.odom_rate is not None and args.odom_rate <= 0):
         print("quad_mrp_launch: --real-time-factor and --odom-rate must be > 0", file=sys.stderr)

@@ -65,6 +65,8 @@ NODE_PARAMETERS = {
     "world_frame": ("world", "frame_id of the odometry (world ENU)"),
     "body_frame": ("base_link", "child_frame_id of the odometry (body FLU)"),
     "diagnostics_rate": (1.0, "Hz of /diagnostics (wall time)"),
+    "clock_rate": (100.0, "Hz (sim time) of /clock, at most one per step; every node with "
+                   "use_sim_time wakes for each, so 500 Hz odometry does not need a 500 Hz clock"),
 }
 
 
@@ -83,7 +85,7 @@ class SimNode(Node):
         if p["command_input"] not in COMMAND_INPUTS:
             raise StartupError(f"parameter 'command_input' = {p['command_input']!r}: "
                                f"must be one of {list(COMMAND_INPUTS)}")
-        for k in ("real_time_factor", "odom_rate", "lockstep_timeout", "diagnostics_rate"):
+        for k in ("real_time_factor", "odom_rate", "lockstep_timeout", "diagnostics_rate", "clock_rate"):
             if not p[k] > 0:
                 raise StartupError(f"parameter '{k}' = {p[k]!r}: must be > 0")
         if self.get_parameter("use_sim_time").value:
@@ -91,6 +93,8 @@ class SimNode(Node):
         self.p = p
         self.lockstep = p["mode"] == "lockstep"
         self.dt = 1.0 / p["odom_rate"]
+        # /clock on every n-th step (the steps whose time is a multiple of 1/clock_rate, or all)
+        self.clock_every = max(1, int(round(p["odom_rate"] / p["clock_rate"])))
         self.world, self.body = p["world_frame"], p["body_frame"]
         self.quad = Quadrotor.from_config(self.cfg)
         self.k = 0
@@ -158,7 +162,8 @@ class SimNode(Node):
             clock = ClockMsg(clock=stamp)
             truth = convert.state_to_odometry(stamp, x.p, x.v, x.R, x.w, self.world, self.body)
             self._msgs = (clock, odom, truth)
-        self.pub_clock.publish(clock)
+        if self.k % self.clock_every == 0:
+            self.pub_clock.publish(clock)
         self.pub_truth.publish(truth)
 
     def _advance(self) -> None:
