@@ -1,0 +1,366 @@
+"""Metrics of a flight: pure functions on arrays (numpy only; no rosbags, no rclpy).
+
+The same functions serve a recorded bag and the core's in-memory log: both
+arrive as a :class:`~quad_mrp_control.analysis.series.Series` (duck-typed
+here: ``channels``, ``levels``, ``diagnostics``, ``latency`` ...).
+
+Definitions (all times are message stamps, s since the first odometry):
+
+* position error ``p̃ = p − pd``: ``p`` from the ground truth when the bag
+  has it, else from the odometry; ``pd`` from the reference, interpolated
+  at the position's stamps (cubic Hermite with ṗd). Without a reference,
+  the controller's own ``~/position_error`` (odometry − reference).
+* attitude error ``‖ϑ̃‖``: the controller's MRP error ``~/mrp_error``; else
+  the principal MRP of ``R_dᵀR`` from ``~/desired_attitude`` (``tan(angle/4)``).
+* yaw error: ZYX yaw of the vehicle − yaw of ``Rr`` (the controller's ψd), wrapped to (−π, π].
+* convergence time: the first time after which ‖p̃‖ stays below the
+  threshold to the end of the record (``None`` if it ends above it).
+* "after convergence": samples with ``t ≥`` the convergence time, or
+  ``t ≥ after`` when ``after`` is given (``--after``).
+* margins: certified bound (40)/(60) or actuator limit minus the largest
+  thrust / |torque| over the whole flight (negative: exceeded).
+* command latency: receive time of the command stamped k − receive time of
+  the odometry stamped k (the latest re-send before it).
+* odometry gaps: intervals between consecutive stamps above twice the
+  nominal (median) interval.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+# -- small pure functions ------------------------------------------------------------------
+def wrap_pi(a):
+    """Angles wrapped to (−π, π]."""
+    a = np.asarray(a, float)
+    return np.pi - np.mod(np.pi - a, 2.0 * np.pi)
+
+
+def hermite(t, tk, yk, dyk=None, max_gap: float | None = None) -> np.ndarray:
+    """Interpolate samples ``yk`` (n, ...) at times ``tk`` (increasing) to ``t``.
+
+    Cubic Hermite with the derivatives ``dyk`` when given, else linear. NaN
+    outside ``[tk[0], tk[-1]]`` and inside intervals longer than ``max_gap``.
+    """
+    t, tk = np.asarray(t, float), np.asarray(tk, float)
+    yk = np.asarray(yk, float)
+    shape = (len(t),) + yk.shape[1:]
+    out = np.full(shape, np.nan)
+    if len(tk) == 0 or len(t) == 0:
+        return out
+    if len(tk) == 1:
+        out[t == tk[0]] = yk[0]
+        return out
+    i = np.clip(np.searchsorted(tk, t, side="right") - 1, 0, len(tk) - 2)
+    h = tk[i + 1] - tk[i]
+    s = (t - tk[i]) / h
+    inside = (t >= tk[0]) & (t <= tk[-1])
+    if max_gap is not None:
+        inside &= h <= max_gap
+    ex = (slice(None),) + (None,) * (yk.ndim - 1)
+    s_, h_ = s[ex], h[ex]
+    y0, y1 = yk[i], yk[i + 1]
+    if dyk is None:
+        val = y0 + s_ * (y1 - y0)
+    else:
+        dyk = np.asarray(dyk, float)
+        d0, d1 = dyk[i], dyk[i + 1]
+        s2, s3 = s_ * s_, s_ * s_ * s_
+        val = ((2 * s3 - 3 * s2 + 1) * y0 + (s3 - 2 * s2 + s_) * h_ * d0
+               + (-2 * s3 + 3 * s2) * y1 + (s3 - s2) * h_ * d1)
+    out[inside] = val[inside]
+    return out
+
+
+def convergence_time(t, e, threshold: float):
+    """First time after which ``e`` stays below ``threshold`` (None if the record ends above it)."""
+    t, e = np.asarray(t, float), np.asarray(e, float)
+    ok = np.isfinite(e)
+    t, e = t[ok], e[ok]
+    if not len(t):
+        return None
+    above = np.nonzero(e >= threshold)[0]
+    if not above.size:
+        return float(t[0])
+    j = above[-1] + 1
+    return float(t[j]) if j < len(t) else None
+
+
+def error_stats(x) -> dict:
+    """RMS, max |x|, mean |x| and count of the finite samples."""
+    x = np.asarray(x, float)
+    x = np.abs(x[np.isfinite(x)])
+    if not x.size:
+        return {"rms": None, "max": None, "mean": None, "n": 0}
+    return {"rms": float(np.sqrt(np.mean(x * x))), "max": float(np.max(x)), "mean": float(np.mean(x)),
+            "n": int(x.size)}
+
+
+def latency_stats(lat_s) -> dict | None:
+    if lat_s is None or len(lat_s) == 0:
+        return None
+    ms = np.asarray(lat_s, float) * 1e3
+    return {"p50": float(np.percentile(ms, 50)), "p99": float(np.percentile(ms, 99)),
+            "max": float(np.max(ms)), "min": float(np.min(ms)), "n": int(ms.size)}
+
+
+def interval_stats(t, nominal: float | None = None, max_gaps: int = 20) -> dict:
+    """Rate and gaps of a stamp sequence (s): nominal = median interval unless given; the
+    first ``max_gaps`` gaps (intervals > 2× nominal) are listed."""
+    t = np.sort(np.asarray(t, float))
+    if len(t) < 2:
+        return {"messages": int(len(t)), "rate_hz": None, "nominal_interval_s": None,
+                "max_interval_s": None, "max_interval_at_s": None, "gaps_over_2x_nominal": 0, "gaps": []}
+    dt = np.diff(t)
+    nom = float(np.median(dt)) if nominal is None else float(nominal)
+    k = int(np.argmax(dt))
+    span = float(t[-1] - t[0])
+    big = np.nonzero(dt > 2.0 * nom)[0]
+    return {"messages": int(len(t)), "rate_hz": (len(t) - 1) / span if span > 0 else None,
+            "nominal_interval_s": nom, "max_interval_s": float(dt[k]), "max_interval_at_s": float(t[k]),
+            "gaps_over_2x_nominal": int(big.size),
+            "gaps": [{"after_s": float(t[j]), "interval_s": float(dt[j])} for j in big[:max_gaps]]}
+
+
+def rotation_angles(R) -> np.ndarray:
+    """Principal angles (n,) in [0, π] of rotation matrices (n,3,3)."""
+    R = np.asarray(R, float)
+    c = 0.5 * (np.trace(R, axis1=1, axis2=2) - 1.0)
+    return np.arccos(np.clip(c, -1.0, 1.0))
+
+
+def match_nearest(t_query, t_src, tol: float) -> np.ndarray:
+    """Index into ``t_src`` (increasing) of the sample nearest each query, −1 if farther than ``tol``."""
+    tq, ts = np.asarray(t_query, float), np.asarray(t_src, float)
+    if not len(ts):
+        return np.full(len(tq), -1)
+    j = np.clip(np.searchsorted(ts, tq), 0, len(ts) - 1)
+    jl = np.clip(j - 1, 0, len(ts) - 1)
+    pick = np.where(np.abs(tq - ts[jl]) <= np.abs(tq - ts[j]), jl, j)
+    return np.where(np.abs(tq - ts[pick]) <= tol, pick, -1)
+
+
+def margins(values, bound) -> dict | None:
+    """Bound minus the largest |value| per column (values (n,) or (n,k))."""
+    if values is None or bound is None or len(values) == 0:
+        return None
+    v = np.abs(np.asarray(values, float))
+    mx = np.nanmax(v, axis=0)
+    b = np.asarray(bound, float)
+    m = b - mx
+    return {"max_abs": mx.tolist() if m.ndim else float(mx), "bound": b.tolist() if b.ndim else float(b),
+            "margin": m.tolist() if m.ndim else float(m), "min_margin": float(np.min(m))}
+
+
+# -- the shared derived signals ----------------------------------------------------------------
+def _median_dt(t) -> float:
+    d = np.diff(np.asarray(t, float))
+    d = d[d > 0]
+    return float(np.median(d)) if d.size else 0.0
+
+
+def derived(series) -> dict:
+    """The error signals the metrics and the figures share (see the module docstring)."""
+    out: dict = {"notes": []}
+    att_name, att = series.attitude_channel()
+    out["attitude_source"] = {"truth": "ground truth", "odom": "odometry"}.get(att_name)
+    out["position"] = (att.t, att["p"]) if att is not None else None
+    ref = series.channels.get("reference") if series.has("reference") else None
+    out["reference"] = ref
+    # position error
+    pe = None
+    if att is not None and ref is not None and len(ref) >= 2:
+        gap = 10.0 * max(_median_dt(ref.t), 1e-9)
+        pd = hermite(att.t, ref.t, ref["p"], ref["v"], max_gap=gap)
+        e = att["p"] - pd
+        ok = np.all(np.isfinite(e), axis=1)
+        if ok.any():
+            pe = {"t": att.t[ok], "vec": e[ok], "norm": np.linalg.norm(e[ok], axis=1),
+                  "source": f"{out['attitude_source']} − reference"}
+            if not ok.all():
+                out["notes"].append(f"{int((~ok).sum())} position samples outside the reference's span")
+    if pe is None and series.has("position_error"):
+        c = series.channels["position_error"]
+        pe = {"t": c.t, "vec": c["value"], "norm": np.linalg.norm(c["value"], axis=1),
+              "source": "controller ~/position_error (odometry − reference)"}
+    out["position_error"] = pe
+    # attitude (MRP) error
+    th = None
+    if series.has("mrp_error"):
+        c = series.channels["mrp_error"]
+        th = {"t": c.t, "vec": c["value"], "norm": np.linalg.norm(c["value"], axis=1),
+              "source": "controller ~/mrp_error"}
+    ang = None
+    if att is not None and series.has("desired_attitude"):
+        d = series.channels["desired_attitude"]
+        j = match_nearest(d.t, att.t, tol=0.5 * max(_median_dt(att.t), 1e-6))
+        ok = j >= 0
+        if ok.any():
+            Rerr = np.einsum("nji,njk->nik", d["R"][ok], att["R"][j[ok]])
+            a = rotation_angles(Rerr)
+            ang = {"t": d.t[ok], "angle": a, "source": f"R_dᵀR, R from the {out['attitude_source']}"}
+            if th is None:
+                th = {"t": d.t[ok], "vec": None, "norm": np.tan(a / 4.0),
+                      "source": f"principal MRP of R_dᵀR ({out['attitude_source']})"}
+    out["mrp_error"] = th
+    out["attitude_angle_error"] = ang
+    # yaw
+    ye = None
+    if att is not None and ref is not None and len(ref) >= 2:
+        gap = 10.0 * max(_median_dt(ref.t), 1e-9)
+        psi_d = hermite(att.t, ref.t, ref["yaw"], ref["yaw_rate"], max_gap=gap)
+        e = wrap_pi(att["rpy"][:, 2] - psi_d)
+        ok = np.isfinite(e)
+        if ok.any():
+            ye = {"t": att.t[ok], "err": e[ok], "yaw_d": psi_d[ok]}
+    out["yaw_error"] = ye
+    return out
+
+
+def _after(d: dict | None, key: str, t_start):
+    if d is None or t_start is None:
+        return None
+    m = d["t"] >= t_start - 1e-9
+    return d[key][m]
+
+
+def _clean(x):
+    """JSON-safe: numpy scalars and arrays to Python, NaN/inf to None."""
+    if isinstance(x, dict):
+        return {str(k): _clean(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_clean(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return _clean(x.tolist())
+    if isinstance(x, (np.bool_,)):
+        return bool(x)
+    if isinstance(x, (np.integer,)):
+        return int(x)
+    if isinstance(x, (float, np.floating)):
+        return float(x) if math.isfinite(float(x)) else None
+    return x
+
+
+def compute_metrics(series, converge_threshold: float = 0.1, after: float | None = None,
+                    d: dict | None = None) -> dict:
+    """Every metric of one flight as a JSON-ready dict (see the module docstring)."""
+    d = derived(series) if d is None else d
+    lv = series.levels or {}
+    pe, th, ye, ang = d["position_error"], d["mrp_error"], d["yaw_error"], d["attitude_angle_error"]
+    att_name, att = series.attitude_channel()
+    out: dict = {"label": series.label, "source": series.source, "run_dir": getattr(series, "run_dir", None),
+                 "namespace": series.namespace or "/",
+                 "duration_s": float(att.t[-1] - att.t[0]) if att is not None and len(att) else None,
+                 "position_error_source": pe["source"] if pe else None,
+                 "attitude_error_source": th["source"] if th else None,
+                 "attitude_source": d["attitude_source"], "levels_source": series.levels_source}
+    # convergence and the window after it
+    t_conv = convergence_time(pe["t"], pe["norm"], converge_threshold) if pe else None
+    t_start = float(after) if after is not None else t_conv
+    out["convergence"] = {"threshold_m": float(converge_threshold), "time_s": t_conv,
+                          "window_start_s": t_start,
+                          "window_from": "--after" if after is not None else "convergence time"}
+    if pe is not None:
+        st = error_stats(_after(pe, "norm", t_start)) if t_start is not None else error_stats([])
+        last = pe["t"] >= pe["t"][-1] - 5.0
+        out["position_error_m"] = {"rms": st["rms"], "max": st["max"], "mean": st["mean"], "samples": st["n"],
+                                   "max_whole_flight": float(np.max(pe["norm"])),
+                                   "mean_last_5s": float(np.mean(pe["norm"][last]))}
+    else:
+        out["position_error_m"] = None
+    if th is not None:
+        st = error_stats(_after(th, "norm", t_start)) if t_start is not None else error_stats([])
+        out["attitude_error_mrp"] = {"rms": st["rms"], "max": st["max"], "mean": st["mean"], "samples": st["n"],
+                                     "max_whole_flight": float(np.max(th["norm"]))}
+    else:
+        out["attitude_error_mrp"] = None
+    if ang is not None and t_start is not None:
+        st = error_stats(np.degrees(_after(ang, "angle", t_start)))
+        out["attitude_error_angle_deg"] = {"rms": st["rms"], "max": st["max"]}
+    else:
+        out["attitude_error_angle_deg"] = None
+    if ye is not None:
+        st = error_stats(np.degrees(_after(ye, "err", t_start))) if t_start is not None else error_stats([])
+        out["yaw_error_deg"] = {"rms": st["rms"], "max": st["max"], "samples": st["n"]}
+    else:
+        out["yaw_error_deg"] = None
+    if t_start is None and pe is not None:
+        out.setdefault("notes_metrics", []).append(
+            f"‖p̃‖ does not stay below {converge_threshold} m: no after-convergence statistics "
+            "(raise --converge-threshold or give --after)")
+    # bounds and limits
+    w = series.channels.get("wrench") if series.has("wrench") else None
+    mg: dict = {}
+    if w is not None:
+        T, tau = w["thrust"], w["torque"]
+        mg["thrust_max_N"], mg["thrust_min_N"] = float(np.max(T)), float(np.min(T))
+        mg["torque_max_abs_Nm"] = np.max(np.abs(tau), axis=0).tolist()
+        mg["thrust_certified"] = margins(T, lv.get("thrust_bound"))
+        mg["torque_certified"] = margins(tau, lv.get("torque_bound"))
+        mg["thrust_actuator"] = margins(T, lv.get("thrust_limit"))
+        mg["torque_actuator"] = margins(tau, lv.get("torque_limit"))
+        if lv.get("thrust_bound") is not None and lv.get("torque_bound") is not None:
+            mg["within_certified_bounds"] = bool(np.all(T < lv["thrust_bound"]) and
+                                                 np.all(np.abs(tau) <= np.asarray(lv["torque_bound"])))
+    if series.has("rotors") and lv.get("rotor_limit") is not None:
+        mg["rotor_actuator"] = margins(series.channels["rotors"]["thrust"], lv["rotor_limit"])
+    out["margins"] = mg or None
+    # hybrid jumps
+    ctrl = (series.diagnostics or {}).get("controller", {})
+    if series.has("jumps"):
+        out["hybrid_jumps"] = int(np.max(series.channels["jumps"]["value"]))
+        out["hybrid_jumps_source"] = "~/jumps"
+    elif "hybrid_jumps" in ctrl:
+        out["hybrid_jumps"], out["hybrid_jumps_source"] = ctrl["hybrid_jumps"], "/diagnostics"
+    else:
+        out["hybrid_jumps"], out["hybrid_jumps_source"] = None, None
+    if series.has("mrp_set"):
+        out["mrp_set_changes"] = int(np.sum(np.diff(series.channels["mrp_set"]["value"]) != 0))
+    # timing
+    lat = latency_stats(series.latency)
+    notes = []
+    if lat is not None:
+        lat["unmatched_commands"] = int(series.latency_unmatched)
+        neg = int(np.sum(np.asarray(series.latency) < 0))
+        lat["negative"] = neg
+        if neg:
+            notes.append(f"{neg} commands were received by the recorder before the odometry they answer "
+                         "(delivery order differs per topic): the latency from receive times is the "
+                         "recorder's view, not the controller's")
+    out["command_latency_ms"] = lat
+    od_name = "odom" if series.has("odom") else att_name
+    od = series.channels.get(od_name)
+    out["odometry"] = interval_stats(od.t) if od is not None else None
+    if out["odometry"] is not None:
+        out["odometry"]["topic"] = od_name
+        out["odometry"]["duplicate_stamps"] = int(series.odom_duplicates)
+        if series.odom_receive_t is not None and len(series.odom_receive_t) > 1:
+            out["odometry"]["max_receive_interval_s"] = float(np.max(np.diff(np.sort(series.odom_receive_t))))
+    # diagnostics
+    if ctrl:
+        out["rejected"] = {"total": ctrl.get("rejected_total"),
+                           "by_field": {k[len("rejected."):]: v for k, v in ctrl.items()
+                                        if k.startswith("rejected.")}}
+        out["controller"] = {k: ctrl[k] for k in ("mode", "certified", "flips", "hybrid_jumps",
+                                                  "compute_ms_p50", "compute_ms_max", "duplicates",
+                                                  "odometry_rate_hz", "commands_published") if k in ctrl}
+        out["controller"]["worst_level"] = ctrl.get("_level_max")
+    else:
+        out["rejected"] = None
+        out["controller"] = None
+    sim = (series.diagnostics or {}).get("simulator", {})
+    out["simulator"] = {k: sim[k] for k in ("latency_ms_p50", "latency_ms_p99", "latency_ms_max",
+                                             "missed_cycles", "late_commands", "lockstep_timeouts",
+                                             "rejected_commands", "real_time_factor", "steps") if k in sim} or None
+    out["modes"] = [{"t_s": t, "mode": m} for t, m in series.modes]
+    out["messages_per_topic"] = dict(series.topic_counts)
+    out["missing_topics"] = list(series.missing_topics)
+    if out["odometry"] and out["odometry"]["gaps_over_2x_nominal"]:
+        g = out["odometry"]["gaps"][0]
+        notes.append(f"odometry has {out['odometry']['gaps_over_2x_nominal']} gaps over twice the nominal "
+                     f"interval (first after t = {g['after_s']:.3f} s: {g['interval_s'] * 1e3:.0f} ms)")
+    out["notes"] = list(series.notes) + d["notes"] + out.pop("notes_metrics", []) + notes
+    return _clean(out)

@@ -1,0 +1,304 @@
+"""analyze: bags written from core closed-loop runs give the core's own metrics, the figures, and
+clear failures (no DDS: the bags are written with rosbags, see bag_fixtures.py)."""
+
+from __future__ import annotations
+
+import json
+import os
+import struct
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("rosbags")
+pytest.importorskip("matplotlib")
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from bag_fixtures import LATENCY_S, REJECTED, bare_file, write_bag, write_run_dir  # noqa: E402
+
+from quad_mrp_control import analyze  # noqa: E402
+from quad_mrp_control.analysis import metrics as M  # noqa: E402
+from quad_mrp_control.analysis.figures import DPI, FIGURES  # noqa: E402
+from quad_mrp_control.analysis.series import (merge_reference_points, parse_diagnostic_value,  # noqa: E402
+                                              quats_to_rots, rots_to_euler, series_from_bag,
+                                              series_from_core_log)
+from quad_mrp_control.core.certifier import certify  # noqa: E402
+from quad_mrp_control.core.closed_loop import simulate  # noqa: E402
+from quad_mrp_control.core.config import load_config  # noqa: E402
+from quad_mrp_control.core.rotation import quat_to_rot, rot_to_euler_zyx  # noqa: E402
+
+ROOT = Path(__file__).resolve().parent.parent
+CONFIG = ROOT / "config"
+
+
+def png_size(path) -> tuple[int, int]:
+    data = Path(path).read_bytes()[:24]
+    assert data[:8] == b"\x89PNG\r\n\x1a\n" and data[12:16] == b"IHDR", path
+    return struct.unpack(">II", data[16:24])
+
+
+def expected_size(name) -> tuple[int, int]:
+    w, h = FIGURES[name][1]
+    return int(round(w * DPI)), int(round(h * DPI))
+
+
+@pytest.fixture(scope="module")
+def hover():
+    cfg = load_config(CONFIG / "hover.yaml")
+    return cfg, simulate(cfg, 6.0)
+
+
+@pytest.fixture(scope="module")
+def paper():
+    cfg = load_config(CONFIG / "paper_sim.yaml")
+    return cfg, simulate(cfg, 11.5)          # the upside-down start and the first flip (10 s)
+
+
+@pytest.fixture(scope="module")
+def hover_bag(hover, tmp_path_factory):
+    cfg, log = hover
+    return write_bag(tmp_path_factory.mktemp("hover") / "bag", log, cfg)
+
+
+@pytest.fixture(scope="module")
+def paper_run(paper, tmp_path_factory):
+    cfg, log = paper
+    return write_run_dir(tmp_path_factory.mktemp("runs") / "paper_sim-20260101T000000", log, cfg,
+                         CONFIG / "paper_sim.yaml")
+
+
+def close(a, b, tol=1e-6):
+    if a is None or b is None:
+        return a is b
+    return np.allclose(np.asarray(a, float), np.asarray(b, float), rtol=tol, atol=tol)
+
+
+# -- pure pieces ---------------------------------------------------------------------------------
+def test_vectorised_rotations_equal_the_core():
+    rng = np.random.default_rng(0)
+    q = rng.normal(size=(50, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    R = quats_to_rots(q)
+    for i in range(50):
+        assert np.allclose(R[i], quat_to_rot(q[i]), atol=1e-12)
+        assert np.allclose(rots_to_euler(R[i:i + 1])[0], rot_to_euler_zyx(R[i]), atol=1e-12)
+
+
+def test_hermite_convergence_intervals_and_wrap():
+    tk = np.linspace(0.0, 2.0, 11)
+    y, dy = tk ** 3 - tk, 3 * tk ** 2 - 1           # a cubic: Hermite is exact
+    t = np.linspace(-0.5, 2.5, 301)
+    out = M.hermite(t, tk, y, dy)
+    inside = (t >= 0) & (t <= 2)
+    assert np.allclose(out[inside], t[inside] ** 3 - t[inside], atol=1e-12)
+    assert np.all(np.isnan(out[~inside]))
+    assert not np.isnan(M.hermite([1.05], np.array([0.0, 1.0, 1.1, 5.0]), np.arange(4.0), max_gap=1.0)[0])
+    assert np.isnan(M.hermite([3.0], np.array([0.0, 1.0, 1.1, 5.0]), np.arange(4.0), max_gap=1.0)[0])
+    tt = np.arange(10.0)
+    assert M.convergence_time(tt, [5, 4, 0.05, 0.2, 0.05, 0.01, 0.01, 0.01, 0.01, 0.01], 0.1) == 4.0
+    assert M.convergence_time(tt, np.full(10, 0.01), 0.1) == 0.0
+    assert M.convergence_time(tt, np.r_[np.zeros(9), 1.0], 0.1) is None
+    st = M.interval_stats(np.r_[np.arange(0, 1, 0.01), np.arange(1.04, 2, 0.01)])
+    assert st["gaps_over_2x_nominal"] == 1 and abs(st["max_interval_s"] - 0.05) < 1e-9
+    assert abs(st["nominal_interval_s"] - 0.01) < 1e-9
+    assert np.allclose(M.wrap_pi([3 * np.pi / 2, -3 * np.pi / 2, 0.1]), [-np.pi / 2, np.pi / 2, 0.1])
+    assert M.margins([1.0, -3.0], 4.0)["margin"] == 1.0
+
+
+def test_reference_points_merge_by_time_later_wins():
+    a = (np.array([0, 10, 20]), {"x": np.array([[0.0], [1.0], [2.0]])})
+    b = (np.array([20, 30, 10]), {"x": np.array([[22.0], [33.0], [11.0]])})
+    t, out = merge_reference_points([a, b])
+    assert t.tolist() == [0, 10, 20, 30]
+    assert out["x"][:, 0].tolist() == [0.0, 11.0, 22.0, 33.0]
+
+
+def test_diagnostic_values_parse_as_printed():
+    assert parse_diagnostic_value("[0.806, 0.972, 1.18]") == [0.806, 0.972, 1.18]
+    assert parse_diagnostic_value("9.00905") == 9.00905
+    assert parse_diagnostic_value("3") == 3 and parse_diagnostic_value("True") is True
+    assert parse_diagnostic_value("tracking") == "tracking" and parse_diagnostic_value("[]") == []
+
+
+def test_metrics_and_series_import_no_rosbags_or_rclpy():
+    code = ("import sys; import quad_mrp_control.analysis.metrics, quad_mrp_control.analysis.series, "
+            "quad_mrp_control.analysis.figures; "
+            "bad = [m for m in ('rosbags', 'rclpy') if m in sys.modules]; assert not bad, bad")
+    r = subprocess.run([sys.executable, "-c", code], env=dict(os.environ, PYTHONPATH=str(ROOT)),
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+
+
+# -- a bag against the core log ---------------------------------------------------------------------
+KEYS = ("position_error_m", "attitude_error_mrp", "attitude_error_angle_deg", "yaw_error_deg")
+
+
+def test_bag_metrics_equal_the_core_logs(hover, hover_bag):
+    cfg, log = hover
+    bag = M.compute_metrics(series_from_bag(hover_bag, config=cfg), 0.1)
+    core = M.compute_metrics(series_from_core_log(log, cfg), 0.1)
+    assert bag["convergence"]["time_s"] is not None
+    assert bag["convergence"] == core["convergence"]
+    for k in KEYS:
+        for f in core[k]:
+            assert close(bag[k][f], core[k][f]), (k, f, bag[k][f], core[k][f])
+    assert bag["position_error_source"] == "ground truth − reference"
+    for k in ("thrust_certified", "torque_certified", "thrust_actuator", "torque_actuator", "rotor_actuator"):
+        assert close(bag["margins"][k]["margin"], core["margins"][k]["margin"], 1e-9), k
+    assert bag["margins"]["within_certified_bounds"] is True
+    assert bag["hybrid_jumps"] == core["hybrid_jumps"] == int(log["jumps"][-1])
+    # against the log directly: the definitions, not just the same code twice
+    pe = np.linalg.norm(log["p_err"], axis=1)
+    after = log["t"] >= bag["convergence"]["time_s"] - 1e-9
+    assert close(bag["position_error_m"]["rms"], np.sqrt(np.mean(pe[after] ** 2)))
+    assert close(bag["yaw_error_deg"]["max"], np.degrees(np.max(np.abs(log["yaw_err"][after]))))
+    assert np.all(pe[after] < 0.1) and pe[np.nonzero(~after)[0][-1]] >= 0.1
+    # what only a bag has
+    lat = bag["command_latency_ms"]
+    assert abs(lat["p50"] - (LATENCY_S * 1e3 + 0.2)) < 1e-3 and abs(lat["max"] - (LATENCY_S * 1e3 + 0.4)) < 1e-3
+    assert lat["n"] == len(log["t"]) and lat["unmatched_commands"] == 0
+    od = bag["odometry"]
+    assert od["messages"] == len(log["t"]) and abs(od["rate_hz"] - 100.0) < 1e-6
+    assert od["gaps_over_2x_nominal"] == 0 and od["duplicate_stamps"] == 2
+    assert bag["rejected"] == {"total": sum(REJECTED.values()), "by_field": REJECTED}
+    assert bag["missing_topics"] == []
+    assert bag["messages_per_topic"]["/odom"] == len(log["t"]) + 2
+    assert bag["simulator"]["latency_ms_p50"] == 1.4
+
+
+def test_cli_on_a_run_directory_writes_the_figures_and_metrics(paper, paper_run, tmp_path, capsys):
+    cfg, log = paper
+    out = tmp_path / "out"
+    assert analyze.main([str(paper_run), "--out", str(out), "--after", "3"]) == 0
+    text = capsys.readouterr().out
+    for name in FIGURES:
+        f = out / FIGURES[name][0]
+        assert f.stat().st_size > 10_000, f
+        assert png_size(f) == expected_size(name), f
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["label"] == "paper_sim-20260101T000000" and m["run_dir"] == str(paper_run)
+    assert m["levels_source"].startswith("config") and m["levels_source"].endswith("config.yaml")
+    assert m["convergence"]["window_from"] == "--after" and m["convergence"]["window_start_s"] == 3.0
+    assert m["convergence"]["time_s"] is None            # 1.5 s after the flip it is still off the path
+    core = M.compute_metrics(series_from_core_log(log, cfg), 0.1, after=3.0)
+    for k in KEYS:
+        for f in core[k]:
+            assert close(m[k][f], core[k][f]), (k, f)
+    cert = certify(cfg)
+    assert close(m["margins"]["thrust_certified"]["bound"], cert.thrust_max, 1e-12)
+    flips = [x for x in m["modes"] if x["mode"] == "flip"]
+    assert len(flips) == 1 and abs(flips[0]["t_s"] - 10.0) < 0.02
+    assert m["figures"]["skipped"] == {} and len(m["figures"]["written"]) == 5
+    md = (out / "metrics.md").read_text()
+    assert "| metric | value |" in md and "convergence time" in md and "not converged" in md
+    assert "not converged" in text and "wrote 5 figures" in text
+    # default --out of a run directory
+    assert analyze.main([str(paper_run)]) == 0
+    assert (paper_run / "analysis" / "metrics.json").is_file()
+
+
+def test_bag_without_ground_truth_and_debug_topics(hover, tmp_path, capsys):
+    cfg, log = hover
+    bag = write_bag(tmp_path / "rig", log, cfg, namespace="/uav1", drop_odom=(200, 201, 202),
+                    groups=("odom", "reference", "commands", "clock"))
+    out = tmp_path / "out"
+    assert analyze.main([str(bag), "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["namespace"] == "/uav1"
+    for t in ("/uav1/ground_truth/odom", "/uav1/controller_node/sigma_p", "/uav1/controller_node/mrp_error",
+              "/diagnostics"):
+        assert t in m["missing_topics"] and t in text
+    assert "/uav1/odom" not in m["missing_topics"]
+    assert m["position_error_source"] == "odometry − reference"
+    assert m["attitude_error_mrp"] is None and m["rejected"] is None and m["hybrid_jumps"] is None
+    assert m["odometry"]["gaps_over_2x_nominal"] == 1 and abs(m["odometry"]["max_interval_s"] - 0.04) < 1e-9
+    assert m["levels_source"] == "none" and m["margins"]["thrust_certified"] is None
+    assert set(m["figures"]["skipped"]) == {"fig6_saturations.png"}
+    assert "skipped fig6_saturations.png" in text
+    for name in ("fig5", "fig7", "fig8", "fig9"):
+        assert png_size(out / FIGURES[name][0]) == expected_size(name)
+    # odometry − reference equals the core's measured position error
+    pe = np.linalg.norm(log["p_meas"] - log["pd"], axis=1)
+    assert abs(m["position_error_m"]["max_whole_flight"] - pe.max()) < 1e-6
+    # --config supplies the levels and limits such a bag lacks
+    assert analyze.main([str(bag), "--out", str(out), "--config", str(CONFIG / "hover.yaml")]) == 0
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["levels_source"] == f"config {CONFIG / 'hover.yaml'}"
+    assert close(m["margins"]["thrust_certified"]["bound"], certify(cfg).thrust_max, 1e-12)
+
+
+def test_levels_from_diagnostics_without_a_config(hover, hover_bag):
+    cfg, _ = hover
+    s = series_from_bag(hover_bag)
+    assert s.levels_source.startswith("diagnostics")
+    cert = certify(cfg)
+    assert close(s.levels["thrust_bound"], cert.thrust_max, 1e-5)
+    assert close(s.levels["torque_bound"], cert.torque_max, 1e-5)
+    assert s.levels["M_p"] is None
+
+
+def test_bare_mcap_and_sqlite3_bags_read_alike(hover, hover_bag, tmp_path):
+    cfg, log = hover
+    ref = M.compute_metrics(series_from_bag(hover_bag, config=cfg), 0.1)
+    bare = bare_file(hover_bag, tmp_path / "flight.mcap")
+    sq = write_bag(tmp_path / "sq", log, cfg, storage="sqlite3", stamp0_ns=1_765_000_000_123_456_789)
+    assert list(sq.glob("*.db3"))
+    bare_db = bare_file(sq, tmp_path / "alone" / "flight.db3")
+    for path in (bare, sq, bare_db):
+        s = series_from_bag(path, config=cfg)
+        assert s.channels["odom"].t[0] == 0.0 and abs(s.channels["odom"].t[-1] - 6.0) < 1e-9
+        m = M.compute_metrics(s, 0.1)
+        assert m["convergence"] == ref["convergence"], path
+        for k in KEYS:
+            for f in ref[k]:
+                assert close(m[k][f], ref[k][f], 1e-8), (path, k, f)
+        assert m["missing_topics"] == []
+    assert series_from_bag(bare, config=cfg).label == "flight"
+
+
+def test_compare_overlays_two_runs(hover, tmp_path):
+    cfg, _ = hover
+    runs = []
+    for name, kp in (("hover-kp075", 0.75), ("hover-kp050", 0.5)):
+        c = cfg.with_(controller={"k_p": kp})
+        cfile = tmp_path / f"{name}.yaml"
+        cfile.write_text((CONFIG / "hover.yaml").read_text().replace("k_p: 0.75", f"k_p: {kp}"))
+        runs.append(write_run_dir(tmp_path / "runs" / name, simulate(c, 4.0), c, cfile))
+    out = tmp_path / "cmp"
+    assert analyze.main(["--compare", str(runs[0]), str(runs[1]), "--out", str(out)]) == 0
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["compare"] == ["hover-kp075", "hover-kp050"]
+    a, b = m["runs"]["hover-kp075"], m["runs"]["hover-kp050"]
+    assert a["position_error_m"]["max_whole_flight"] != b["position_error_m"]["max_whole_flight"]
+    for name in FIGURES:
+        assert png_size(out / FIGURES[name][0]) == expected_size(name)
+    md = (out / "metrics.md").read_text()
+    assert "`hover-kp075`" in md and "`hover-kp050`" in md
+
+
+def test_bad_inputs_exit_2_with_a_message(hover, tmp_path, capsys):
+    cfg, log = hover
+    (tmp_path / "notes.txt").write_text("not a bag")
+    (tmp_path / "empty").mkdir()
+    (tmp_path / "junk.mcap").write_bytes(b"\x00" * 64)
+    for p, words in ((tmp_path / "notes.txt", "not a bag"), (tmp_path / "empty", "not a bag"),
+                     (tmp_path / "missing", "no such file"), (tmp_path / "junk.mcap", "not a readable bag")):
+        assert analyze.main([str(p), "--out", str(tmp_path / "o")]) == 2, p
+        assert words in capsys.readouterr().err, p
+    nodom = write_bag(tmp_path / "nodom", log, cfg, groups=("commands", "diagnostics"))
+    assert analyze.main([str(nodom), "--out", str(tmp_path / "o")]) == 2
+    assert "no odometry" in capsys.readouterr().err
+    assert analyze.main(["--out", str(tmp_path / "o")]) == 2
+    assert analyze.main([str(nodom), "--namespace", "/uav9", "--out", str(tmp_path / "o")]) == 2
+    assert "no odometry" in capsys.readouterr().err
+    assert analyze.main([str(nodom), "--config", str(tmp_path / "notes.txt"), "--out", str(tmp_path / "o")]) == 2
+    assert "config" in capsys.readouterr().err
+    # the module runs as a script with the same exit status
+    r = subprocess.run([sys.executable, "-m", "quad_mrp_control.analyze", str(tmp_path / "notes.txt")],
+                       env=dict(os.environ, PYTHONPATH=str(ROOT)), capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "not a bag" in r.stderr
