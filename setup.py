@@ -32,6 +32,8 @@ setup(
             'reference_node = quad_mrp_control.reference_node:main',
             'sim_node = sim_node.node:main',
             'quad_mrp_launch = quad_mrp_control.launch:main',
+            'recorder = quad_mrp_control.recorder_node:main',
+            'analyze = quad_mrp_control.analyze:main',
         ],
     },
 )

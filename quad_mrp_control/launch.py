@@ -1,19 +1,24 @@
-"""quad_mrp_launch: run a scenario with sim_node, controller_node and reference_node.
+"""quad_mrp_launch: run a scenario with sim_node, controller_node, reference_node and a recorder.
 
-    python3 -m quad_mrp_control.launch --scenario paper_sim --mode lockstep --out runs/demo
-    quad_mrp_launch --scenario hover --duration 10 --mode realtime
+    python3 -m quad_mrp_control.launch --scenario paper_sim --mode lockstep
+    quad_mrp_launch --scenario hover --duration 10 --mode realtime --out runs/hover-test
 
-Starts the three nodes as separate processes with the scenario's config file
-(``config/<scenario>.yaml``, or ``--config``), on a ROS_DOMAIN_ID of their
-own unless one is given (environment or ``--domain-id``), waits until each is
-up, runs the scenario for its duration on sim time (lockstep: as fast as the
+Starts the recorder and the three nodes as separate processes with the
+scenario's config file (``config/<scenario>.yaml``, or ``--config``), on a
+ROS_DOMAIN_ID of their own unless one is given (environment or
+``--domain-id``), waits until each is up and the recorder has subscribed,
+runs the scenario for its duration on sim time (lockstep: as fast as the
 loop allows, deterministic; realtime: at ``--real-time-factor``), calls
 ``controller_node/flip`` at the scenario's ``simulation.flip_times``, then
-stops every process with SIGINT and waits. Exit status: 0 when every node
-ran and exited cleanly, 1 when a node died, failed to start or did not stop,
-2 for bad arguments or a bad config. Prints a summary (tracking error from
-the ground truth, bound margins, loop rate and latency from the stamps) and,
-with ``--out``, writes ``summary.json``, the config used and the node logs.
+stops every process with SIGINT (the recorder last) and waits. Exit status:
+0 when every node ran and exited cleanly, 1 when a node died, failed to start
+or did not stop, or the run was interrupted (SIGINT, SIGTERM), 2 for bad
+arguments or a bad config. Prints a summary (tracking error from the ground
+truth, bound margins, loop rate and latency from the stamps) and writes the
+run directory (``--out``, default ``runs/<scenario>-<YYYYmmdd-HHMMSS>/``):
+``bag/`` (rosbag2, MCAP; ``--no-record`` for none), ``summary.json``, the
+``config.yaml`` used and ``logs/``. ``python3 -m quad_mrp_control.analyze
+RUN_DIR`` turns it into the paper's figures.
 """
 
 from __future__ import annotations
@@ -27,7 +32,6 @@ import shutil
 import signal
 import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -40,6 +44,7 @@ from .scenario import find_config
 
 NODES = (("sim_node", "sim_node.node"), ("controller_node", "quad_mrp_control.controller_node"),
          ("reference_node", "quad_mrp_control.reference_node"))
+RECORDER = ("recorder", "quad_mrp_control.recorder_node")
 
 
 class LaunchError(RuntimeError):
@@ -71,6 +76,8 @@ def _ros_args(node: str, args, config: Path) -> list[str]:
     out = ["--ros-args", "--params-file", str(config)]
     if args.namespace:
         out += ["-r", f"__ns:={args.namespace}"]
+    if node == "recorder":
+        return out + ["-p", f"output:={Path(args.out) / 'bag'}", "-p", f"segment_s:={float(args.segment_s)}"]
     if node == "sim_node":
         out += ["-p", f"mode:={args.mode}", "-p", f"real_time_factor:={float(args.real_time_factor)}",
                 "-p", "wait_for_start:=true"]
@@ -180,22 +187,45 @@ class Monitor:
                 return
             self.ex.spin_once(timeout_sec=min(left, 0.05))
 
+    def _recorded_topics(self) -> list[str]:
+        """The recorder's default topics that have a publisher now."""
+        from .recorder_node import DEFAULT_TOPICS
+        out = []
+        for t in DEFAULT_TOPICS:
+            name = t if t.startswith("/") else f"{self.ns}/{t}"
+            if any(i.node_name != "quad_mrp_launch" for i in self.node.get_publishers_info_by_topic(name)):
+                out.append(t)
+        return out
+
+    def recorder_has(self, topic: str) -> bool:
+        name = topic if topic.startswith("/") else f"{self.ns}/{topic}"
+        return any(i.node_name == "recorder" for i in self.node.get_subscriptions_info_by_topic(name))
+
     def wait_up(self, procs, timeout: float) -> None:
-        """Until every node answers (services, the reference publisher) and the monitor's
-        subscriptions have their publishers."""
+        """Until every node answers (services, the reference publisher), the monitor's
+        subscriptions have their publishers and the recorder (if any) has subscribed."""
         end = time.monotonic() + timeout
         pending = set(self.services) | {"reference_node", "cmd_wrench", "ground_truth/odom"}
+        recording = "recorder" in procs
         while pending:
             for name, p in procs.items():
                 if p.poll() is not None:
                     raise LaunchError(f"{name} exited with code {p.returncode} during start-up")
             for name in list(pending):
-                if name in ("reference_node", "cmd_wrench", "ground_truth/odom"):
+                if name.startswith("recorder:"):
+                    if self.recorder_has(name.split(":", 1)[1]):
+                        pending.discard(name)
+                elif name in ("reference_node", "cmd_wrench", "ground_truth/odom"):
                     topic = "reference" if name == "reference_node" else name
                     if self.node.count_publishers(f"{self.ns}/{topic}") > 0:
                         pending.discard(name)
                 elif self.services[name].service_is_ready():
                     pending.discard(name)
+            if not pending and recording:
+                # every node is up, so every topic it publishes has its publisher: the
+                # simulation starts only once the recorder has subscribed to all of them
+                pending = {f"recorder:{t}" for t in self._recorded_topics()}
+                recording = False
             if time.monotonic() > end:
                 raise LaunchError(f"not up after {timeout} s: {sorted(pending)}")
             self.spin(0.05)
@@ -324,7 +354,12 @@ def main(argv=None) -> int:
     ap.add_argument("--odom-rate", type=float, help="Hz of the simulated odometry (default 100)")
     ap.add_argument("--debug-decimation", type=int,
                     help="controller ~/ topics with every n-th command (default: about 100 Hz)")
-    ap.add_argument("--out", help="directory for summary.json, the config used and the node logs")
+    ap.add_argument("--out", help="run directory: bag/, summary.json, config.yaml, logs/ "
+                                  "(default runs/<scenario>-<YYYYmmdd-HHMMSS>)")
+    ap.add_argument("--no-record", dest="record", action="store_false",
+                    help="do not start the recorder (no bag)")
+    ap.add_argument("--segment-s", type=float, default=10.0,
+                    help="bag segment length, s (a hard kill loses at most one)")
     ap.add_argument("--domain-id", type=int, help="ROS_DOMAIN_ID (default: $ROS_DOMAIN_ID, else a random one)")
     ap.add_argument("--namespace", default="", help="namespace of the vehicle's nodes, e.g. /uav1")
     ap.add_argument("--startup-timeout", type=float, default=60.0, help="wall s for the nodes to come up")
@@ -349,7 +384,13 @@ def main(argv=None) -> int:
     if domain is None:
         env_id = os.environ.get("ROS_DOMAIN_ID")
         domain = int(env_id) if env_id else random.randint(100, 199)
-    out = Path(args.out) if args.out else Path(tempfile.mkdtemp(prefix="quad_mrp_launch_"))
+    if not args.out:
+        args.out = str(Path("runs") / f"{args.scenario if not args.config else config.stem}-"
+                                      f"{time.strftime('%Y%m%d-%H%M%S')}")
+    out = Path(args.out)
+    if args.record and (out / "bag").exists():
+        print(f"quad_mrp_launch: --out {out}: already holds a bag; choose a new directory", file=sys.stderr)
+        return 2
     (out / "logs").mkdir(parents=True, exist_ok=True)
     shutil.copy(config, out / "config.yaml")
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain),
@@ -372,7 +413,7 @@ def main(argv=None) -> int:
     interrupted = False
     try:
         monitor = Monitor(cfg, args, domain)
-        for name, module in NODES:
+        for name, module in ((RECORDER,) if args.record else ()) + NODES:
             log = open(out / "logs" / f"{name}.log", "w")
             commands[name] = node_command(name, module) + _ros_args(name, args, out / "config.yaml")
             procs[name] = subprocess.Popen(commands[name],
@@ -406,7 +447,10 @@ def main(argv=None) -> int:
         interrupted = True
         failed.append("interrupted")
     finally:
-        codes = _stop(procs)
+        # the recorder last, so that it has what the nodes sent until they stopped
+        codes = _stop({n: p for n, p in procs.items() if n != "recorder"})
+        if "recorder" in procs:
+            codes.update(_stop({"recorder": procs["recorder"]}, timeout=30.0))
         if monitor is not None:
             monitor.close()
     for name, code in codes.items():
@@ -415,6 +459,7 @@ def main(argv=None) -> int:
     summary.update({"scenario": args.scenario, "config": str(config), "mode": args.mode,
                     "domain_id": domain, "flips": flips_log, "exit_codes": codes,
                     "pids": {n: p.pid for n, p in procs.items()}, "commands": commands,
+                    "bag": str(out / "bag") if args.record else None,
                     "failures": failed})
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     if "duration_s" in summary:

@@ -20,9 +20,10 @@ Timing (``mode``):
 
 In both modes the simulation waits, re-publishing step 0, until the first
 command arrives (``wait_for_command``), so that a late controller finds the
-vehicle where the scenario starts; with ``wait_for_start`` it also waits for
-``~/start`` (the launcher opens this gate once every node and its own
-monitor are connected). Wall-time latency from each odometry to the
+vehicle where the scenario starts; with ``wait_for_start`` it publishes
+nothing until ``~/start`` is called (the launcher opens this gate once every
+node, its own monitor and the recorder are connected, so the bag holds the
+run from step 0 and the first command on). Wall-time latency from each odometry to the
 command that answers it (matched by stamp) and missed cycles are reported on
 ``/diagnostics``. ``~/reset`` restarts from the initial state (the clock goes on).
 """
@@ -127,7 +128,7 @@ class SimNode(Node):
         else:
             self.create_timer(self.dt / p["real_time_factor"], self._on_realtime_tick, clock=steady)
         self.create_timer(1.0 / p["diagnostics_rate"], self._publish_diagnostics, clock=steady)
-        self._publish_step()
+        self._publish_step(build_only=not self.gate_open)
         self._maybe_start()
         self.get_logger().info(f"{p['mode']} at {p['odom_rate']} Hz, commands from "
                                f"{'cmd_rotor_thrusts' if p['command_input'] == 'rotors' else 'cmd_wrench'}")
@@ -140,7 +141,7 @@ class SimNode(Node):
     def _stamp_ns(self) -> int:
         return int(round(self.t * 1e9))
 
-    def _publish_step(self, again: bool = False) -> None:
+    def _publish_step(self, again: bool = False, build_only: bool = False) -> None:
         """Publish odometry, clock and ground truth of step k; ``again`` re-sends the
         same messages (no new noise draw, so a run does not depend on start-up timing).
 
@@ -150,18 +151,23 @@ class SimNode(Node):
         self.answered = False
         if again:
             clock, odom, truth = self._msgs
+            if not self.gate_open:          # behind the start gate nothing goes out (see ~/start)
+                return
             self.t_pub_wall = time.perf_counter()
             self.pub_odom.publish(odom)
         else:
             stamp = convert.sec_to_stamp(self.t)
             p, v, R, w = self.quad.measure()
             odom = convert.state_to_odometry(stamp, p, v, R, w, self.world, self.body)
-            self.t_pub_wall = time.perf_counter()
-            self.pub_odom.publish(odom)
+            if not build_only:
+                self.t_pub_wall = time.perf_counter()
+                self.pub_odom.publish(odom)
             x = self.quad.state
             clock = ClockMsg(clock=stamp)
             truth = convert.state_to_odometry(stamp, x.p, x.v, x.R, x.w, self.world, self.body)
             self._msgs = (clock, odom, truth)
+            if build_only:
+                return
         if self.k % self.clock_every == 0:
             self.pub_clock.publish(clock)
         self.pub_truth.publish(truth)
@@ -241,7 +247,11 @@ class SimNode(Node):
 
     # -- services, diagnostics ---------------------------------------------------------
     def _srv_start(self, req, resp):
-        self.gate_open = True
+        if not self.gate_open:
+            # nothing was published behind the gate: step 0 goes out now, so that a
+            # recorder started with the gate sees the whole run, the first command included
+            self.gate_open = True
+            self._publish_step(again=True)
         self._maybe_start()
         resp.success = True
         resp.message = "running" if self.started else "started: waiting for the first command"

@@ -91,4 +91,4 @@ def test_sigterm_stops_every_node_and_reports_the_interruption(tmp_path):
     assert "interrupted" in stderr
     s = json.loads((out / "summary.json").read_text())
     assert all(_gone(pid) for pid in s["pids"].values())
-    assert set(s["exit_codes"]) == {"sim_node", "controller_node", "reference_node"}
+    assert set(s["exit_codes"]) == {"sim_node", "controller_node", "reference_node", "recorder"}

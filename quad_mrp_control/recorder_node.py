@@ -1,0 +1,335 @@
+"""recorder: a rosbag2 (MCAP, version 9) recorder of the flight's topics, usable beside a real rig.
+
+    ros2 run quad_mrp_control recorder --ros-args -p output:=/path/bag [-p topics:="[odom, /clock]"]
+    python -m quad_mrp_control.recorder_node --ros-args -r __ns:=/uav1 -p segment_s:=5.0
+
+Subscribes each topic of ``topics`` (relative names resolve in the node's
+namespace, so ``-r __ns:=/uav1`` records that vehicle) once a publisher of it
+is discovered, with ``raw=True``: the CDR bytes go to the bag unchanged,
+stamped with the wall-clock receive time (the middleware's
+``received_timestamp``, system clock, like ``ros2 bag record`` without
+``--use-sim-time``; ``time.time_ns()`` where the middleware gives none). The type comes from the
+publishers, the subscription QoS from their offers (reliable / transient_local
+only if all of them are; latched topics are recorded), the offers themselves
+go into the bag's metadata. A timer repeats the discovery, so topics that
+appear later are picked up.
+
+The bag is written in closed segments of ``segment_s`` seconds
+(:mod:`quad_mrp_control.recording` explains the layout): on SIGINT or
+SIGTERM the node takes what the middleware already received, then closes the
+bag completely; a hard kill loses at most the open segment. An unknown
+type, publishers that disagree on the type, a write error: a throttled
+warning naming the topic, never a crash. On shutdown the node logs what it
+wrote per topic, and where.
+
+Signals: run as a program, the node replaces rclpy's SIGINT/SIGTERM handling
+with its own. With rclpy's (7.1.6), SIGINT also raises KeyboardInterrupt in
+the main thread, which then tears down (and closes the bag) while rclpy's
+signal thread is still at work; about half of such runs here died with
+SIGSEGV in a native thread during the close (SIGTERM, which raises nothing,
+never did). Here a signal only sets a flag and triggers a guard condition;
+the executor runs the shutdown in the main thread, ``run_node`` then destroys
+the node, which closes the bag: one thread does it all. A Python signal
+handler runs once the executor wakes, which a timer bounds to 0.1 s. A second
+signal during the close changes nothing.
+"""
+
+from __future__ import annotations
+
+import importlib
+import math
+import signal
+import sys
+import time
+from pathlib import Path
+
+import rclpy
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.event_handler import SubscriptionEventCallbacks
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import uninstall_signal_handlers
+
+from .recording import (RecordingError, SegmentedBag, TopicInfo, TypeCatalog, UnknownType,
+                        check_output, qos_from_profile, requested_qos)
+from .ros.run import StartupError, run_node
+
+DEFAULT_TOPICS = [
+    "odom", "ground_truth/odom", "reference", "cmd_wrench", "cmd_rotor_thrusts",
+    "controller_node/sigma_p", "controller_node/sigma_theta", "controller_node/sigma_v",
+    "controller_node/sigma_omega", "controller_node/sigma_zeta", "controller_node/sigma_eps",
+    "controller_node/position_error", "controller_node/mrp_error",
+    "controller_node/desired_angular_velocity", "controller_node/desired_attitude",
+    "controller_node/mrp_set", "controller_node/jumps", "controller_node/mode",
+    "/diagnostics", "/clock",
+]
+
+# name: (default, description)
+PARAMETERS = {
+    "topics": (DEFAULT_TOPICS, "topics to record; relative names resolve in the node's namespace"),
+    "output": ("", "bag directory (absent or empty); default bag_<YYYYmmdd_HHMMSS> in the cwd"),
+    "segment_s": (10.0, "s; the bag is closed and re-listed every segment_s (a hard kill loses at most one)"),
+    "discovery_period": (0.25, "s between graph discoveries of the topics not yet recorded"),
+    "depth": (1000, "queue depth of each subscription (KEEP_LAST)"),
+}
+WARN_PERIOD = 10.0
+
+
+def message_class(msgtype: str):
+    """The Python class of ``pkg/msg/Name`` (what rosidl_runtime_py.get_message does)."""
+    pkg, kind, name = msgtype.split("/")
+    return getattr(importlib.import_module(f"{pkg}.{kind}"), name)
+
+
+class _Throttle:
+    """At most one warning per key per ``period`` s (wall time), with the count in between."""
+
+    def __init__(self, logger, period: float = WARN_PERIOD):
+        self.logger, self.period, self._last, self._n = logger, period, {}, {}
+
+    def warn(self, key: str, text: str) -> None:
+        now = time.monotonic()
+        self._n[key] = self._n.get(key, 0) + 1
+        if now - self._last.get(key, -1e9) >= self.period:
+            extra = f" ({self._n[key]} times since the last warning)" if self._n[key] > 1 else ""
+            self.logger.warning(text + extra)
+            self._last[key], self._n[key] = now, 0
+
+
+class RecorderNode(Node):
+    def __init__(self, **node_kwargs):
+        super().__init__("recorder", **node_kwargs)
+        for name, (default, text) in PARAMETERS.items():
+            self.declare_parameter(name, default, ParameterDescriptor(
+                description=text, read_only=True, dynamic_typing=True))
+        self.segment_s = self._positive("segment_s")
+        self.discovery_period = self._positive("discovery_period")
+        depth = self.get_parameter("depth").value
+        if isinstance(depth, bool) or not isinstance(depth, int) or depth < 1:
+            raise StartupError(f"parameter 'depth' = {depth!r}: must be an integer >= 1")
+        self.depth = depth
+        self.wanted = self._resolve_topics()
+        out = self.get_parameter("output").value
+        if not isinstance(out, str):
+            raise StartupError(f"parameter 'output' = {out!r}: must be a directory path (string)")
+        path = Path(out or time.strftime("bag_%Y%m%d_%H%M%S")).expanduser().absolute()
+        try:
+            check_output(path)
+        except RecordingError as e:
+            raise StartupError(f"parameter 'output' = {str(path)!r}: {e}; refusing to overwrite") from None
+
+        self.warn = _Throttle(self.get_logger())
+        self.catalog = TypeCatalog()
+        self.problems: dict[str, str] = {}       # topic -> why it is not (fully) recorded
+        self.write_errors: dict[str, int] = {}
+        self.subs: dict = {}                     # topic -> Subscription
+        self.bag = SegmentedBag(path, self.segment_s, on_error=self._on_bag_error)
+        try:
+            self.bag.open()
+        except RecordingError as e:
+            raise StartupError(f"parameter 'output' = {str(path)!r}: {e}") from None
+        self._closed = False
+        self._stop_signal: int | None = None
+        self._stop_gc = self.create_guard_condition(self._on_stop)
+        self.create_timer(self.discovery_period, self._discover)
+        # also bounds how long a signal waits for the executor to wake (see the module docstring)
+        self.create_timer(max(0.01, min(0.1, self.segment_s / 4)), self.bag.rotate_if_due)
+        self.get_logger().info(f"recording {len(self.wanted)} topics into {path} "
+                               f"(segments of {self.segment_s:g} s)")
+        self._discover()
+
+    # -- parameters --------------------------------------------------------------
+    def _positive(self, name: str) -> float:
+        v = self.get_parameter(name).value
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+            raise StartupError(f"parameter '{name}' = {v!r}: must be a number > 0 (seconds)")
+        return float(v)
+
+    def _resolve_topics(self) -> list[str]:
+        given = self.get_parameter("topics").value
+        if given is None:                      # `topics:=[]` arrives untyped
+            given = []
+        if isinstance(given, str):
+            given = [given]
+        if not isinstance(given, (list, tuple)) or not given or not all(isinstance(t, str) for t in given):
+            raise StartupError(f"parameter 'topics' = {given!r}: must be a non-empty list of topic names")
+        out = []
+        for t in given:
+            try:
+                name = self.resolve_topic_name(t)
+            except Exception as e:
+                raise StartupError(f"parameter 'topics': {t!r} is not a valid topic name ({e})") from None
+            if name not in out:
+                out.append(name)
+        return out
+
+    # -- discovery and subscriptions ----------------------------------------------
+    def _problem(self, topic: str, text: str) -> None:
+        self.problems[topic] = text
+        self.warn.warn(topic, f"{topic}: {text}")
+
+    def _discover(self) -> None:
+        if self._closed:
+            return
+        present = dict(self.get_topic_names_and_types())
+        for topic in self.wanted:
+            if topic not in present:
+                continue
+            try:
+                if topic in self.subs:
+                    self._check_types(topic, present[topic])
+                    continue
+                infos = self.get_publishers_info_by_topic(topic)
+                if infos:                      # only subscribers so far: no offer to match yet
+                    self._subscribe(topic, infos)
+            except Exception as e:             # never let one topic stop the recording
+                self._problem(topic, f"not recorded: {type(e).__name__}: {e}")
+
+    def _check_types(self, topic: str, types) -> None:
+        mine = self.bag.topics[topic].msgtype
+        if set(types) <= {mine}:
+            return
+        others = sorted({i.topic_type for i in self.get_publishers_info_by_topic(topic)} - {mine})
+        if others:
+            self._problem(topic, f"publishers disagree on the type: {[mine] + others}; "
+                          f"recording {mine} only")
+
+    def _subscribe(self, topic: str, infos) -> None:
+        types = sorted({i.topic_type for i in infos})
+        if len(types) > 1:
+            return self._problem(topic, f"publishers disagree on the type: {types}; "
+                                 "not recorded until they agree")
+        msgtype = types[0]
+        hashes = sorted({str(i.topic_type_hash) for i in infos if i.topic_type_hash.version > 0})
+        if len(hashes) > 1:
+            return self._problem(topic, f"publishers of {msgtype} disagree on its definition "
+                                 f"(hashes {hashes}); not recorded")
+        try:
+            msgdef, rihs01 = self.catalog.resolve(msgtype, hashes[0] if hashes else None)
+            cls = message_class(msgtype)
+        except UnknownType as e:
+            return self._problem(topic, f"unknown type, not recorded: {e}")
+        except (ImportError, AttributeError, ValueError) as e:
+            return self._problem(topic, f"unknown type, not recorded: no Python type support "
+                                 f"for {msgtype} ({e})")
+        offered = tuple(qos_from_profile(i.qos_profile) for i in infos)
+        req = requested_qos(offered)
+        qos = QoSProfile(
+            history=HistoryPolicy.KEEP_LAST, depth=self.depth,
+            reliability=(ReliabilityPolicy.RELIABLE if req.reliability == "reliable"
+                         else ReliabilityPolicy.BEST_EFFORT),
+            durability=(DurabilityPolicy.TRANSIENT_LOCAL if req.durability == "transient_local"
+                        else DurabilityPolicy.VOLATILE))
+        events = SubscriptionEventCallbacks(
+            incompatible_qos=lambda ev, t=topic: self._problem(
+                t, f"a publisher's QoS is incompatible with the recording subscription "
+                   f"({req.reliability}, {req.durability}); its messages are not recorded "
+                   f"({ev.total_count} incompatible so far)"))
+        sub = self.create_subscription(
+            cls, topic, lambda data, info, t=topic: self._write(t, data, info), qos, raw=True,
+            event_callbacks=events)
+        self.bag.add_topic(TopicInfo(topic, msgtype, msgdef, rihs01, offered))
+        self.subs[topic] = sub                 # no callback runs before this method returns
+        self.problems.pop(topic, None)
+        if req.note:
+            self.warn.warn(topic, f"{topic}: {req.note}")
+        self.get_logger().info(f"recording {topic} [{msgtype}] {req.reliability}, {req.durability}, "
+                               f"{len(infos)} publisher(s)")
+
+    # -- writing ---------------------------------------------------------------------
+    def _write(self, topic: str, data: bytes, info=None) -> None:
+        # the middleware's arrival time (system clock, ns), not the callback's: a callback
+        # that runs late (a busy executor) must not reorder a command before its odometry
+        ts = info.get("received_timestamp", 0) if info else 0
+        try:
+            self.bag.write(topic, ts if ts > 0 else time.time_ns(), data)
+        except RecordingError as e:
+            self.write_errors[topic] = self.write_errors.get(topic, 0) + 1
+            self.warn.warn(f"write {topic}", f"write error, message dropped: {e}")
+
+    def _on_bag_error(self, key: str, text: str) -> None:
+        self.warn.warn(f"bag {key}", text)
+
+    def _drain(self) -> int:
+        """Take what the middleware already holds for us (works after a signal shut the context down)."""
+        n = 0
+        for topic, sub in self.subs.items():
+            for _ in range(self.depth):
+                try:
+                    with sub.handle:
+                        got = sub.handle.take_message(sub.msg_type, sub.raw)
+                except Exception:
+                    break
+                if got is None:
+                    break
+                self._write(topic, got[0], got[1] if len(got) > 1 else None)
+                n += 1
+        return n
+
+    # -- shutdown --------------------------------------------------------------------
+    def request_stop(self, signum=None, frame=None) -> None:
+        """A signal handler: ask the executor to shut down (never raises, idempotent)."""
+        try:
+            if self._stop_signal is None:
+                self._stop_signal = signum if signum is not None else 0
+            self._stop_gc.trigger()
+        except Exception:        # the node may be half destroyed already: nothing left to stop
+            pass
+
+    def _on_stop(self) -> None:
+        try:
+            name = signal.Signals(self._stop_signal).name
+        except ValueError:
+            name = "stop request"
+        self.get_logger().info(f"{name}: closing the bag {self.bag.path}")
+        self.context.try_shutdown()           # spin returns; run_node then destroys the node
+
+    def close(self) -> None:
+        """Write what is pending, close the bag, log what it holds; idempotent."""
+        if self._closed:
+            return
+        self._closed = True
+        drained = self._drain()
+        self.bag.close()
+        # after a signal the context is gone, and rcl would complain that the node's rosout publisher
+        # is invalid: log under a name that has no rosout publisher then
+        log = (self.get_logger() if self.context.ok()
+               else rclpy.logging.get_logger(self.get_logger().name + ".summary"))
+        b = self.bag
+        lines = [f"bag {b.path}: {sum(s.message_count for s in b.segments)} messages in "
+                 f"{len(b.segments)} file(s)" + (f" ({drained} taken at shutdown)" if drained else "")]
+        for topic in self.wanted:
+            if topic in b.topics:
+                extra = "".join(f", {n} {what}" for what, n in
+                                (("lost with a segment", b.lost.get(topic, 0)),
+                                 ("write errors", self.write_errors.get(topic, 0))) if n)
+                if topic in self.problems:
+                    extra += f" ({self.problems[topic]})"
+                lines.append(f"  {topic}: {b.written.get(topic, 0) - b.lost.get(topic, 0)}{extra}")
+            elif topic in self.problems:
+                lines.append(f"  {topic}: not recorded ({self.problems[topic]})")
+            else:
+                lines.append(f"  {topic}: not recorded (no publisher seen)")
+        log.info("\n".join(lines))
+
+    def destroy_node(self):
+        try:
+            self.close()
+        finally:
+            super().destroy_node()
+
+
+def _make_node() -> RecorderNode:
+    node = RecorderNode()
+    uninstall_signal_handlers()               # stops rclpy's signal thread (module docstring)
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, node.request_stop)
+    return node
+
+
+def main(args=None) -> int:
+    return run_node(_make_node, "recorder", args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,449 @@
+"""Bag recording without ROS: segmented rosbag2 (MCAP, version 9) writing, metadata, QoS, types.
+
+The recorder node (:mod:`quad_mrp_control.recorder_node`) hands raw CDR bytes
+to :class:`SegmentedBag`; everything that decides what goes on disk is here,
+without an rclpy import, so it can be tested with a fake clock.
+
+Layout on disk (a multi-file rosbag2 bag, as ``ros2 bag record`` writes
+splits)::
+
+    output/
+      metadata.yaml          version 9, storage mcap, lists the CLOSED segments only
+      output_0.mcap          each segment a complete MCAP file (footer, summary, index)
+      output_1.mcap
+      .open_segment/output_2/output_2.mcap   the segment being written (no footer yet)
+
+Why this design:
+
+- **A hard kill loses at most the open segment.** rosbags' writer keeps the
+  current chunk (up to 1 MiB) in memory and writes the MCAP summary only on
+  close, so an unclosed file is not readable by ``ros2 bag``/rosbags. Each
+  segment is therefore written by its own :class:`rosbags.rosbag2.Writer` in
+  a staging directory and closed every ``segment_s`` seconds (or at shutdown);
+  only then is its ``.mcap`` fsynced and moved (``os.replace``, same file
+  system) into the bag directory, and ``metadata.yaml`` rewritten atomically
+  (temporary file, fsync, ``os.replace``, fsync of the directory). At every
+  instant ``metadata.yaml`` lists complete files only; an interrupted rename
+  leaves at most an unlisted file, never a listed broken one. The staging
+  directory is hidden inside the bag so the bag stays one directory; rosbag2
+  reads ``metadata.yaml`` and never looks into it. A killed recorder leaves
+  the partial file there (``mcap recover`` can salvage its flushed chunks).
+- **Segments open lazily** (at their first message) so an idle recorder does
+  not produce empty files; a segment's age is measured from its first
+  message, and the node's timer closes it when due even if no further message
+  arrives.
+- **One QoS list per topic for the whole bag.** rosbags' multi-file reader
+  matches each file's channel to the ``metadata.yaml`` topic by name, type
+  *and* offered QoS; a file whose channel QoS differed would be skipped
+  silently. The offered profiles are fixed when the topic is added (the
+  publishers present at subscription time, which is what ``ros2 bag record``
+  stores too) and every segment writes exactly those.
+- **Metadata as rosbag2 Jazzy writes it**: the v9 QoS form (policy names,
+  ``history: unknown``/``depth: 0`` for remote endpoints, infinite durations
+  as ``9223372036 s 854775807 ns``), ``type_description_hash`` per topic,
+  per-file ``starting_time``/``duration``/``message_count``, empty
+  compression, ``custom_data: null``, ``ros_distro: jazzy``. Topics that got
+  no message are listed with count 0, as rosbag2 lists subscribed topics.
+- Message definitions and RIHS01 hashes come from rosbags' Jazzy typestore
+  (identical to rclpy's); a type missing there is parsed from its ``.msg``
+  file in the ament index (``share/<pkg>/msg/<Name>.msg`` under
+  ``AMENT_PREFIX_PATH``), dependencies included. The hash must equal the one
+  the publishers announce, else the topic is refused (its bytes could not be
+  decoded with the stored definition).
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import time
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import yaml
+from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
+from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+from rosbags.typesys.base import Nodetype
+
+BAG_VERSION = 9
+ROS_DISTRO = "jazzy"
+STAGING_DIR = ".open_segment"
+
+
+class RecordingError(RuntimeError):
+    """A recording step failed; the text names what (topic, file) and why."""
+
+
+class UnknownType(RecordingError):
+    """No usable message definition for a topic's type."""
+
+
+# -- QoS ----------------------------------------------------------------------
+
+def _policy(enum, value):
+    """rclpy policy (IntEnum, or anything with ``.name``) -> the rosbags enum of the same name."""
+    name = getattr(value, "name", None)
+    if name is None:
+        return enum(int(value))
+    return enum.__members__.get(name.upper(), enum.UNKNOWN)
+
+
+def _time(duration) -> QosTime:
+    ns = duration if isinstance(duration, int) else int(duration.nanoseconds)
+    sec, nsec = divmod(ns, 10 ** 9)
+    return QosTime(sec, nsec)
+
+
+def qos_from_profile(profile) -> Qos:
+    """An endpoint's QoS (an rclpy ``QoSProfile``) as rosbags stores it.
+
+    rclpy's infinite duration (2^63 - 1 ns) becomes ``9223372036 s
+    854775807 ns``, which is ``RMW_DURATION_INFINITE`` and what rosbag2 Jazzy
+    writes for it.
+    """
+    return Qos(
+        history=_policy(QosHistory, profile.history),
+        depth=int(profile.depth),
+        reliability=_policy(QosReliability, profile.reliability),
+        durability=_policy(QosDurability, profile.durability),
+        deadline=_time(profile.deadline),
+        lifespan=_time(profile.lifespan),
+        liveliness=_policy(QosLiveliness, profile.liveliness),
+        liveliness_lease_duration=_time(profile.liveliness_lease_duration),
+        avoid_ros_namespace_conventions=bool(profile.avoid_ros_namespace_conventions),
+    )
+
+
+def qos_to_v9(q: Qos) -> dict:
+    """One offered profile as rosbag2 Jazzy (bag version 9) writes it in metadata.yaml."""
+    def t(x: QosTime) -> dict:
+        return {"sec": x.sec, "nsec": x.nsec}
+    return {"history": q.history.name.lower(), "depth": q.depth,
+            "reliability": q.reliability.name.lower(), "durability": q.durability.name.lower(),
+            "deadline": t(q.deadline), "lifespan": t(q.lifespan),
+            "liveliness": q.liveliness.name.lower(),
+            "liveliness_lease_duration": t(q.liveliness_lease_duration),
+            "avoid_ros_namespace_conventions": q.avoid_ros_namespace_conventions}
+
+
+@dataclass(frozen=True)
+class RequestedQos:
+    """What a recording subscription asks for, given the publishers' offers."""
+
+    reliability: str          # "reliable" | "best_effort"
+    durability: str           # "transient_local" | "volatile"
+    note: str = ""            # why a mixed set of offers was resolved this way
+
+
+def requested_qos(offered: Sequence[Qos]) -> RequestedQos:
+    """Reliable if every publisher is, transient_local if every publisher is (as rosbag2 does).
+
+    Asking for more than one publisher offers makes the pair incompatible and
+    that publisher's messages would not arrive; asking for less only loses the
+    guarantee.
+    """
+    rel = all(q.reliability == QosReliability.RELIABLE for q in offered) and bool(offered)
+    tl = all(q.durability == QosDurability.TRANSIENT_LOCAL for q in offered) and bool(offered)
+    notes = []
+    if not rel and any(q.reliability == QosReliability.RELIABLE for q in offered):
+        notes.append("some publishers are best effort: subscribing best effort")
+    if not tl and any(q.durability == QosDurability.TRANSIENT_LOCAL for q in offered):
+        notes.append("some publishers are volatile: subscribing volatile, latched samples are not replayed")
+    return RequestedQos("reliable" if rel else "best_effort",
+                        "transient_local" if tl else "volatile", "; ".join(notes))
+
+
+# -- message types ------------------------------------------------------------
+
+def _names_in(node) -> Iterable[str]:
+    kind, arg = node
+    if kind == Nodetype.NAME:
+        yield arg
+    elif kind in (Nodetype.ARRAY, Nodetype.SEQUENCE):
+        yield from _names_in(arg[0])
+
+
+def ament_prefixes() -> list[str]:
+    return [p for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
+
+
+class TypeCatalog:
+    """Message definition and RIHS01 hash of a type name, as stored in a rosbag2 bag."""
+
+    def __init__(self, prefixes: Sequence[str] | None = None):
+        self.store = get_typestore(Stores.ROS2_JAZZY)       # a private copy: register() is local
+        self.prefixes = list(ament_prefixes() if prefixes is None else prefixes)
+        self.source: dict[str, str] = {}                    # type -> .msg file it was read from
+
+    def resolve(self, msgtype: str, expected_hash: str | None = None) -> tuple[str, str]:
+        """``(msgdef, rihs01)``; raises :class:`UnknownType` with the reason."""
+        if msgtype not in self.store.fielddefs:
+            self._load(msgtype)
+        rihs01 = self.store.hash_rihs01(msgtype)
+        if expected_hash and rihs01 != expected_hash:
+            where = self.source.get(msgtype, "rosbags' Jazzy typestore")
+            raise UnknownType(f"type {msgtype}: the publishers' definition (hash {expected_hash}) "
+                              f"differs from the one known here ({rihs01}, from {where})")
+        msgdef, _ = self.store.generate_msgdef(msgtype, ros_version=2)
+        return msgdef, rihs01
+
+    def _find_msg(self, msgtype: str) -> Path:
+        parts = msgtype.split("/")
+        if len(parts) != 3 or parts[1] != "msg":
+            raise UnknownType(f"type {msgtype}: not a message type (pkg/msg/Name)")
+        pkg, _, name = parts
+        for prefix in self.prefixes:
+            f = Path(prefix) / "share" / pkg / "msg" / f"{name}.msg"
+            if f.is_file():
+                return f
+        raise UnknownType(f"type {msgtype}: not in rosbags' Jazzy typestore and no {pkg}/msg/{name}.msg "
+                          f"in the ament index ({os.pathsep.join(self.prefixes) or 'AMENT_PREFIX_PATH empty'})")
+
+    def _load(self, msgtype: str) -> None:
+        typs: dict = {}
+        pending = [msgtype]
+        while pending:
+            t = pending.pop()
+            if t in typs or t in self.store.fielddefs:
+                continue
+            f = self._find_msg(t)
+            try:
+                parsed = get_types_from_msg(f.read_text(), t)
+            except Exception as e:           # a parse error of someone's .msg file
+                raise UnknownType(f"type {t}: cannot parse {f}: {e}") from None
+            typs.update(parsed)
+            self.source[t] = str(f)
+            for _consts, fields in parsed.values():
+                for _name, node in fields:
+                    pending.extend(_names_in(node))
+        try:
+            self.store.register(typs)
+        except Exception as e:
+            raise UnknownType(f"type {msgtype}: cannot register its definition: {e}") from None
+
+
+# -- the segmented bag ----------------------------------------------------------
+
+@dataclass(frozen=True)
+class TopicInfo:
+    name: str
+    msgtype: str
+    msgdef: str
+    rihs01: str
+    offered_qos: tuple[Qos, ...]
+
+
+@dataclass(frozen=True)
+class SegmentInfo:
+    path: str                      # file name, relative to the bag directory
+    starting_time: int             # ns since epoch, earliest message
+    duration: int                  # ns, latest - earliest
+    message_count: int
+    topic_counts: dict[str, int] = field(default_factory=dict)
+
+
+def bag_metadata(topics: Iterable[TopicInfo], segments: Sequence[SegmentInfo]) -> dict:
+    """The ``metadata.yaml`` document of a bag made of ``segments`` (rosbag2 Jazzy, version 9)."""
+    counts: dict[str, int] = {}
+    for s in segments:
+        for t, n in s.topic_counts.items():
+            counts[t] = counts.get(t, 0) + n
+    total = sum(s.message_count for s in segments)
+    start = min((s.starting_time for s in segments), default=0)
+    end = max((s.starting_time + s.duration for s in segments), default=0)
+    return {"rosbag2_bagfile_information": {
+        "version": BAG_VERSION,
+        "storage_identifier": "mcap",
+        "duration": {"nanoseconds": end - start},
+        "starting_time": {"nanoseconds_since_epoch": start},
+        "message_count": total,
+        "topics_with_message_count": [
+            {"topic_metadata": {"name": t.name, "type": t.msgtype, "serialization_format": "cdr",
+                                "offered_qos_profiles": [qos_to_v9(q) for q in t.offered_qos],
+                                "type_description_hash": t.rihs01},
+             "message_count": counts.get(t.name, 0)}
+            for t in topics],
+        "compression_format": "",
+        "compression_mode": "",
+        "relative_file_paths": [s.path for s in segments],
+        "files": [{"path": s.path,
+                   "starting_time": {"nanoseconds_since_epoch": s.starting_time},
+                   "duration": {"nanoseconds": s.duration},
+                   "message_count": s.message_count} for s in segments],
+        "custom_data": None,
+        "ros_distro": ROS_DISTRO,
+    }}
+
+
+def _fsync(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def check_output(path: Path) -> None:
+    """Raise :class:`RecordingError` unless ``path`` is absent or an empty directory."""
+    if path.exists() and not path.is_dir():
+        raise RecordingError(f"{path} exists and is not a directory")
+    if path.is_dir() and any(path.iterdir()):
+        raise RecordingError(f"{path} exists and is not empty")
+
+
+class SegmentedBag:
+    """A rosbag2 directory written as a sequence of closed MCAP segments.
+
+    ``write`` rotates when the open segment is ``segment_s`` old (by
+    ``clock``, monotonic seconds); call :meth:`rotate_if_due` periodically so
+    a quiet topic set still closes its segment on time. Failures to close a
+    segment are reported through ``on_error(key, text)`` and recording goes on
+    in a new segment; a failure to write one message raises
+    :class:`RecordingError` (the caller decides how loudly to say so).
+    """
+
+    def __init__(self, path: str | Path, segment_s: float, *,
+                 clock: Callable[[], float] = time.monotonic,
+                 on_error: Callable[[str, str], None] | None = None,
+                 fsync: bool = True):
+        if not segment_s > 0:
+            raise ValueError(f"segment_s must be > 0, got {segment_s!r}")
+        self.path = Path(path).absolute()
+        self.name = self.path.name
+        self.segment_s = float(segment_s)
+        self.clock = clock
+        self.on_error = on_error or (lambda key, text: None)
+        self.fsync = fsync
+        self.topics: dict[str, TopicInfo] = {}
+        self.segments: list[SegmentInfo] = []
+        self.written: dict[str, int] = {}      # per topic, into any segment (closed or open)
+        self.lost: dict[str, int] = {}         # per topic, in segments that failed to close
+        self._index = 0
+        self._writer: Writer | None = None
+        self._conns: dict = {}
+        self._opened_at = 0.0
+        self._is_open = False
+
+    # -- lifecycle ---------------------------------------------------------
+    def open(self) -> None:
+        check_output(self.path)
+        try:
+            (self.path / STAGING_DIR).mkdir(parents=True, exist_ok=True)
+            self._write_metadata()
+        except OSError as e:
+            raise RecordingError(f"cannot create the bag {self.path}: {e}") from None
+        self._is_open = True
+
+    def close(self) -> None:
+        """Close the open segment and write the final metadata; idempotent."""
+        if not self._is_open:
+            return
+        self._is_open = False
+        self._close_segment()
+        try:
+            self._write_metadata()
+        except OSError as e:
+            self.on_error("metadata", f"cannot write {self.path / 'metadata.yaml'}: {e}")
+        try:
+            (self.path / STAGING_DIR).rmdir()      # only if empty: a failed segment stays for inspection
+        except OSError:
+            pass
+
+    @property
+    def is_open(self) -> bool:
+        return self._is_open
+
+    # -- topics and messages -------------------------------------------------
+    def add_topic(self, info: TopicInfo) -> None:
+        if info.name in self.topics:
+            raise RecordingError(f"topic {info.name} added twice")
+        self.topics[info.name] = info
+        self.written.setdefault(info.name, 0)
+
+    def write(self, topic: str, timestamp: int, data: bytes) -> None:
+        if not self._is_open:
+            raise RecordingError(f"{topic}: the bag {self.path} is closed")
+        info = self.topics.get(topic)
+        if info is None:
+            raise RecordingError(f"{topic}: not a topic of this bag")
+        self.rotate_if_due()
+        try:
+            if self._writer is None:
+                self._open_segment()
+            conn = self._conns.get(topic)
+            if conn is None:
+                conn = self._conns[topic] = self._writer.add_connection(
+                    info.name, info.msgtype, msgdef=info.msgdef, rihs01=info.rihs01,
+                    serialization_format="cdr", offered_qos_profiles=info.offered_qos)
+            self._writer.write(conn, timestamp, data)
+        except Exception as e:
+            raise RecordingError(f"{topic}: cannot write to segment {self._index} of {self.path}: {e}") from None
+        self.written[topic] += 1
+
+    def rotate_if_due(self) -> bool:
+        """Close the open segment if it is ``segment_s`` old; True if one was closed."""
+        if self._writer is not None and self.clock() - self._opened_at >= self.segment_s:
+            self._close_segment()
+            try:
+                self._write_metadata()
+            except OSError as e:
+                self.on_error("metadata", f"cannot write {self.path / 'metadata.yaml'}: {e}")
+            return True
+        return False
+
+    # -- internals ---------------------------------------------------------
+    def _segment_name(self, index: int) -> str:
+        return f"{self.name}_{index}"
+
+    def _open_segment(self) -> None:
+        staging = self.path / STAGING_DIR / self._segment_name(self._index)
+        if staging.exists():                   # left by an earlier failure of this index
+            shutil.rmtree(staging, ignore_errors=True)
+        w = Writer(staging, version=BAG_VERSION, storage_plugin=StoragePlugin.MCAP)
+        w.open()
+        self._writer, self._conns, self._opened_at = w, {}, self.clock()
+
+    def _close_segment(self) -> None:
+        w, self._writer = self._writer, None
+        if w is None:
+            return
+        name = self._segment_name(self._index)
+        self._index += 1
+        counts = {c.topic: w.counts[c.id] for c in w.connections}
+        staging = self.path / STAGING_DIR / name
+        try:
+            w.close()
+            src = staging / f"{name}.mcap"
+            if self.fsync:
+                _fsync(src)
+            os.replace(src, self.path / f"{name}.mcap")
+            shutil.rmtree(staging, ignore_errors=True)
+        except Exception as e:
+            try:
+                w.abort()
+            except Exception:
+                pass
+            for t, n in counts.items():
+                self.lost[t] = self.lost.get(t, 0) + n
+            self.on_error("segment", f"segment {name}.mcap of {self.path} could not be closed, "
+                          f"{sum(counts.values())} messages lost: {e}")
+            return
+        self.segments.append(SegmentInfo(
+            path=f"{name}.mcap", starting_time=w.min_timestamp,
+            duration=max(0, w.max_timestamp - w.min_timestamp),
+            message_count=sum(counts.values()), topic_counts=counts))
+
+    def _write_metadata(self) -> None:
+        doc = bag_metadata(self.topics.values(), self.segments)
+        target = self.path / "metadata.yaml"
+        tmp = self.path / "metadata.yaml.tmp"
+        with open(tmp, "w", encoding="utf-8") as f:
+            yaml.safe_dump(doc, f, sort_keys=False, default_flow_style=False)
+            f.flush()
+            if self.fsync:
+                os.fsync(f.fileno())
+        os.replace(tmp, target)
+        if self.fsync:
+            _fsync(self.path)

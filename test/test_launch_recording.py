@@ -1,0 +1,115 @@
+"""A launcher run records a bag that Jazzy's tools and both decoders read, with nothing lost.
+
+One short lockstep hover run (module fixture) in subprocesses, as a user runs it; then the
+bag is read back with rosbags (AnyReader) and every message also with rclpy's
+deserialize_message, and checked against what the nodes say they sent.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+ROOT = Path(__file__).resolve().parent.parent
+DURATION = 3.0
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("launch_recording")
+    out = tmp / "run"
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    env.pop("ROS_DOMAIN_ID", None)
+    r = subprocess.run([sys.executable, "-m", "quad_mrp_control.launch", "--scenario", "hover",
+                        "--duration", str(DURATION), "--mode", "lockstep", "--segment-s", "1.0",
+                        "--out", str(out)], capture_output=True, text=True, timeout=300, env=env, cwd=tmp)
+    assert r.returncode == 0, r.stdout + r.stderr
+    return out
+
+
+def _read(bag: Path):
+    """{topic: [(log_time_ns, msgtype, raw bytes, rosbags message)]} of the whole bag."""
+    from rosbags.highlevel import AnyReader
+    out: dict = {}
+    with AnyReader([bag]) as reader:
+        for conn, ts, raw in reader.messages():
+            out.setdefault(conn.topic, []).append((ts, conn.msgtype, raw, reader.deserialize(raw, conn.msgtype)))
+    return out
+
+
+def _rclpy_type(msgtype: str):
+    import importlib
+    pkg, _, name = msgtype.split("/")
+    return getattr(importlib.import_module(f"{pkg}.msg"), name)
+
+
+def _ns(stamp) -> int:
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+def test_the_run_directory_holds_a_jazzy_mcap_bag_with_config_and_summary(run_dir):
+    meta = yaml.safe_load((run_dir / "bag" / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert meta["version"] == 9 and meta["storage_identifier"] == "mcap"
+    assert len(meta["relative_file_paths"]) >= 2                     # segments of 1 s
+    assert all((run_dir / "bag" / f).is_file() for f in meta["relative_file_paths"])
+    topics = {t["topic_metadata"]["name"]: t for t in meta["topics_with_message_count"]}
+    for name in ("/odom", "/ground_truth/odom", "/reference", "/cmd_wrench", "/cmd_rotor_thrusts",
+                 "/controller_node/sigma_p", "/controller_node/desired_attitude", "/controller_node/mode",
+                 "/diagnostics", "/clock"):
+        assert name in topics and topics[name]["message_count"] > 0, name
+        assert topics[name]["topic_metadata"]["offered_qos_profiles"], name
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert summary["bag"] == str(run_dir / "bag") and summary["failures"] == []
+    assert summary["exit_codes"]["recorder"] == 0
+    assert (run_dir / "config.yaml").is_file()
+
+
+def test_every_message_decodes_alike_with_rclpy_and_rosbags(run_dir):
+    from rclpy.serialization import deserialize_message
+    msgs = _read(run_dir / "bag")
+    meta = yaml.safe_load((run_dir / "bag" / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    counts = {t["topic_metadata"]["name"]: t["message_count"] for t in meta["topics_with_message_count"]}
+    assert {k: len(v) for k, v in msgs.items()} == {k: v for k, v in counts.items() if v}
+    for topic, rows in msgs.items():
+        cls = _rclpy_type(rows[0][1])
+        for ts, _, raw, m in rows:
+            r = deserialize_message(bytes(raw), cls)
+            if hasattr(r, "header"):
+                assert _ns(r.header.stamp) == m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
+    odom_r = deserialize_message(bytes(msgs["/odom"][-1][2]), _rclpy_type("nav_msgs/msg/Odometry"))
+    odom_b = msgs["/odom"][-1][3]
+    assert (odom_r.pose.pose.position.x, odom_r.pose.pose.orientation.w, odom_r.twist.twist.angular.z) == \
+        (odom_b.pose.pose.position.x, odom_b.pose.pose.orientation.w, odom_b.twist.twist.angular.z)
+    assert odom_r.child_frame_id == odom_b.child_frame_id == "base_link"
+
+
+def test_nothing_the_loop_sent_is_missing_from_the_bag(run_dir):
+    msgs = _read(run_dir / "bag")
+    summary = json.loads((run_dir / "summary.json").read_text())
+    dt_ns = 10_000_000                                              # 100 Hz
+    odom = sorted({_ns(m.header.stamp) for *_, m in msgs["/odom"]})
+    truth = sorted({_ns(m.header.stamp) for *_, m in msgs["/ground_truth/odom"]})
+    # every step from 0 to the last one, no gap, in both the measured and the true odometry
+    # (the sim may be stopped between the odometry and the ground truth of its last step)
+    assert odom == list(range(0, odom[-1] + 1, dt_ns))
+    assert truth == odom or truth == odom[:-1]
+    assert odom[-1] >= DURATION * 1e9
+    # one command per step, each stamped with the odometry it answers
+    for topic in ("/cmd_wrench", "/cmd_rotor_thrusts"):
+        stamps = [_ns(m.header.stamp) for *_, m in msgs[topic]]
+        assert len(stamps) == len(set(stamps))
+        assert set(stamps) <= set(odom)
+        assert len(stamps) >= len(odom) - 1                         # the last step may be unanswered
+        assert stamps[0] == 0                                       # the first command is there too
+    # the launcher's monitor stops counting at the summary, the nodes run on until SIGINT
+    assert len(msgs["/cmd_wrench"]) >= summary["loop"]["commands"] > 0
+    # debug topics: one sample per command (hover: debug_decimation 1 at 100 Hz)
+    # (the controller may be stopped between its last command and its debug topics)
+    assert len(msgs["/cmd_wrench"]) - 1 <= len(msgs["/controller_node/sigma_p"]) <= len(msgs["/cmd_wrench"])
+    assert [m.data for *_, m in msgs["/controller_node/mode"]][-1] == "tracking"

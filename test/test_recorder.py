@@ -1,0 +1,509 @@
+"""The bag recorder: what was published comes back from the bag unchanged; SIGINT/SIGTERM close
+the bag completely, SIGKILL loses at most the open segment; bad parameters refuse to start."""
+
+from __future__ import annotations
+
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import rclpy
+import yaml
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PoseStamped, WrenchStamped
+from nav_msgs.msg import Goals, Odometry
+from rclpy.context import Context
+from rclpy.duration import Duration
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message, serialize_message
+from rosbags.highlevel import AnyReader
+from rosbags.rosbag2 import Writer
+from rosgraph_msgs.msg import Clock
+from std_msgs.msg import Int8, String
+
+from node_helpers import Harness
+from quad_mrp_control import recorder_node
+from quad_mrp_control.recorder_node import RecorderNode
+from quad_mrp_control.recording import (SegmentedBag, TopicInfo, TypeCatalog, qos_from_profile,
+                                        requested_qos)
+from quad_mrp_control.ros.run import StartupError
+
+ROOT = Path(__file__).resolve().parent.parent
+RELIABLE = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE)
+BEST_EFFORT = QoSProfile(depth=200, reliability=ReliabilityPolicy.BEST_EFFORT)
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+# -- messages with distinct contents --------------------------------------------------
+
+def _odom(i: int) -> Odometry:
+    m = Odometry()
+    m.header.stamp.sec, m.header.stamp.nanosec = 1000 + i, 1000 * i + 7
+    m.header.frame_id, m.child_frame_id = "world", "base_link"
+    m.pose.pose.position.x, m.pose.pose.position.z = 0.25 * i, 5.0 - 0.01 * i
+    m.pose.pose.orientation.w = 1.0
+    m.twist.twist.angular.y = -0.125 * i
+    m.pose.covariance[7] = float(i)
+    return m
+
+
+def _wrench(i: int) -> WrenchStamped:
+    m = WrenchStamped()
+    m.header.stamp.sec = i
+    m.wrench.force.z, m.wrench.torque.x = 4.5 + i, 1e-3 * i
+    return m
+
+
+def _diag(i: int) -> DiagnosticArray:
+    st = DiagnosticStatus(level=DiagnosticStatus.WARN, name=f"controller_node: {i}", message="ok",
+                          hardware_id="uav", values=[KeyValue(key="n", value=str(i))])
+    m = DiagnosticArray(status=[st])
+    m.header.stamp.sec = i
+    return m
+
+
+def _clock(i: int) -> Clock:
+    m = Clock()
+    m.clock.sec, m.clock.nanosec = i // 100, (i % 100) * 10_000_000
+    return m
+
+
+# -- reading a bag back ---------------------------------------------------------------------
+
+def _meta(bag: Path) -> dict:
+    return yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+
+
+def _read(bag: Path) -> dict[str, list[tuple[int, bytes, object]]]:
+    """topic -> [(log time, raw CDR, rosbags-decoded message)], every message decoded."""
+    out: dict[str, list] = {}
+    with AnyReader([bag]) as r:
+        for conn, t, raw in r.messages():
+            out.setdefault(conn.topic, []).append((t, raw, r.deserialize(raw, conn.msgtype)))
+    return out
+
+
+def _topic_meta(meta: dict) -> dict[str, dict]:
+    return {x["topic_metadata"]["name"]: x for x in meta["topics_with_message_count"]}
+
+
+def _wait_matched(h: Harness, pubs, timeout=30.0):
+    assert h.spin_until(lambda: all(p.get_subscription_count() >= 1 for p in pubs), timeout=timeout), \
+        [(p.topic_name, p.get_subscription_count()) for p in pubs]
+
+
+# -- in process ------------------------------------------------------------------------------
+
+def test_recorded_messages_decode_equal_to_the_published_ones(ros_context, tmp_path):
+    bag = tmp_path / "flight"
+    src = rclpy.create_node("rec_test_source", context=ros_context)
+    mode = src.create_publisher(String, "controller_node/mode", LATCHED)
+    mode.publish(String(data="tracking"))                    # latched, before the recorder exists
+    pubs = {"/odom": (src.create_publisher(Odometry, "odom", BEST_EFFORT), _odom),
+            "/cmd_wrench": (src.create_publisher(WrenchStamped, "cmd_wrench", RELIABLE), _wrench),
+            "/diagnostics": (src.create_publisher(DiagnosticArray, "/diagnostics", RELIABLE), _diag)}
+    rec = RecorderNode(context=ros_context, parameter_overrides=[
+        Parameter("output", value=str(bag)), Parameter("discovery_period", value=0.2)])
+    wire = []                                                # the bytes as they arrive, for comparison
+    src.create_subscription(WrenchStamped, "cmd_wrench", wire.append, RELIABLE, raw=True)
+    h = Harness(ros_context, src, rec)
+    n = 30
+    try:
+        assert h.spin_until(lambda: set(pubs) | {"/controller_node/mode"} <= set(rec.subs), timeout=30.0)
+        # a topic that appears after the recorder started is found by the discovery timer
+        pubs["/clock"] = (src.create_publisher(Clock, "/clock", RELIABLE), _clock)
+        assert h.spin_until(lambda: "/clock" in rec.subs, timeout=30.0)
+        _wait_matched(h, [p for p, _ in pubs.values()] + [mode])
+        assert h.spin_until(lambda: pubs["/cmd_wrench"][0].get_subscription_count() == 2, timeout=30.0)
+        t0 = time.time_ns()
+        for i in range(n):
+            for pub, make in pubs.values():
+                pub.publish(make(i))
+            h.spin_for(0.005)
+        want = {t: n for t in pubs} | {"/controller_node/mode": 1}
+        assert h.spin_until(lambda: all(rec.bag.written.get(t, 0) >= c for t, c in want.items())
+                            and len(wire) == n, timeout=20.0), rec.bag.written
+        t1 = time.time_ns()
+        hashes = {t: str(src.get_publishers_info_by_topic(t)[0].topic_type_hash) for t in want}
+    finally:
+        h.close()                                            # destroys the recorder: bag closed
+
+    meta = _meta(bag)
+    assert meta["version"] == 9 and meta["storage_identifier"] == "mcap" and meta["ros_distro"] == "jazzy"
+    assert meta["compression_format"] == "" and meta["compression_mode"] == ""
+    assert meta["relative_file_paths"] == [f["path"] for f in meta["files"]]
+    assert meta["message_count"] == sum(want.values()) == sum(f["message_count"] for f in meta["files"])
+    tmeta = _topic_meta(meta)
+    for topic, count in want.items():
+        assert tmeta[topic]["message_count"] == count
+        offered = tmeta[topic]["topic_metadata"]["offered_qos_profiles"]
+        assert len(offered) == 1 and offered[0]["history"] == "unknown"
+        assert tmeta[topic]["topic_metadata"]["type_description_hash"] == hashes[topic]   # rclpy's
+    assert tmeta["/odom"]["topic_metadata"]["offered_qos_profiles"][0]["reliability"] == "best_effort"
+    assert tmeta["/cmd_wrench"]["topic_metadata"]["offered_qos_profiles"][0]["reliability"] == "reliable"
+    latched_qos = tmeta["/controller_node/mode"]["topic_metadata"]["offered_qos_profiles"][0]
+    assert latched_qos["durability"] == "transient_local"
+    assert latched_qos["deadline"] == {"sec": 9223372036, "nsec": 854775807}      # infinite, as Jazzy writes it
+
+    got = _read(bag)
+    assert {t: len(v) for t, v in got.items()} == want
+    for topic, (pub, make) in pubs.items():
+        cls = type(make(0))
+        for i, (t, raw, msg) in enumerate(got[topic]):
+            assert deserialize_message(raw, cls) == make(i), (topic, i)
+            assert t0 <= t <= t1                              # wall-clock receive time
+    assert [raw for _, raw, _ in got["/cmd_wrench"]] == wire  # the CDR bytes unchanged, padding included
+    (_, raw, msg), = got["/controller_node/mode"]
+    assert msg.data == "tracking" and deserialize_message(raw, String).data == "tracking"
+    odom = [m for _, _, m in got["/odom"]]
+    assert [(m.header.stamp.sec, m.pose.pose.position.x) for m in odom] == [(1000 + i, 0.25 * i) for i in range(n)]
+    assert got["/diagnostics"][3][2].status[0].values[0].value == "3"
+
+
+def test_type_missing_from_the_typestore_is_read_from_the_ament_index(ros_context, tmp_path):
+    """nav_msgs/msg/Goals is installed but not in rosbags' Jazzy typestore."""
+    bag = tmp_path / "goals"
+    src = rclpy.create_node("rec_test_goals", context=ros_context)
+    pub = src.create_publisher(Goals, "goals", RELIABLE)
+    rec = RecorderNode(context=ros_context, parameter_overrides=[
+        Parameter("output", value=str(bag)), Parameter("topics", value=["goals"]),
+        Parameter("discovery_period", value=0.2)])
+    h = Harness(ros_context, src, rec)
+    msgs = []
+    for i in range(3):
+        g = Goals(goals=[PoseStamped() for _ in range(i + 1)])
+        g.header.frame_id = f"map{i}"
+        g.goals[-1].pose.position.y = float(i)
+        msgs.append(g)
+    try:
+        _wait_matched(h, [pub])
+        for m in msgs:
+            pub.publish(m)
+        assert h.spin_until(lambda: rec.bag.written["/goals"] == 3, timeout=20.0)
+    finally:
+        h.close()
+    got = _read(bag)["/goals"]
+    assert [deserialize_message(raw, Goals) for _, raw, _ in got] == msgs
+    assert [m.header.frame_id for _, _, m in got] == ["map0", "map1", "map2"]
+
+
+def test_unrecordable_topics_warn_and_the_others_are_recorded(ros_context, tmp_path, monkeypatch):
+    """An unknown type and publishers that disagree on the type: named in a warning, no crash."""
+    monkeypatch.setattr(recorder_node, "TypeCatalog", lambda: TypeCatalog(prefixes=[]))
+    bag = tmp_path / "partial"
+    src = rclpy.create_node("rec_test_bad", context=ros_context)
+    goals = src.create_publisher(Goals, "goals", RELIABLE)               # unknown without the ament index
+    other = Context()                        # one participant cannot hold a topic under two types
+    rclpy.init(context=other, domain_id=int(os.environ["ROS_DOMAIN_ID"]))
+    src2 = rclpy.create_node("rec_test_bad2", context=other)
+    clash = [src.create_publisher(String, "clash", RELIABLE), src2.create_publisher(Int8, "clash", RELIABLE)]
+    odom = src.create_publisher(Odometry, "odom", RELIABLE)
+    end = time.monotonic() + 30.0               # both clashing publishers known before the recorder looks
+    while len(src.get_publishers_info_by_topic("/clash")) < 2 and time.monotonic() < end:
+        time.sleep(0.05)
+    rec = RecorderNode(context=ros_context, parameter_overrides=[
+        Parameter("output", value=str(bag)), Parameter("topics", value=["goals", "clash", "odom"]),
+        Parameter("discovery_period", value=0.2)])
+    h = Harness(ros_context, src, rec)
+    try:
+        _wait_matched(h, [odom])
+        assert h.spin_until(lambda: {"/goals", "/clash"} <= set(rec.problems), timeout=20.0), rec.problems
+        for i in range(5):
+            odom.publish(_odom(i))
+            goals.publish(Goals())
+            clash[0].publish(String(data="x"))
+        assert h.spin_until(lambda: rec.bag.written["/odom"] == 5, timeout=20.0)
+        # a best-effort publisher joins the reliably recorded topic: it cannot be matched, and says so
+        late = src.create_publisher(Odometry, "odom", BEST_EFFORT)
+        assert h.spin_until(lambda: "/odom" in rec.problems, timeout=20.0)
+        late.publish(_odom(99))
+        h.spin_for(0.5)                                   # a few more discoveries: still no crash
+    finally:
+        h.close()
+        src2.destroy_node()
+        rclpy.try_shutdown(context=other)
+    assert "unknown type" in rec.problems["/goals"] and "nav_msgs/msg/Goals" in rec.problems["/goals"]
+    assert "disagree" in rec.problems["/clash"] and "std_msgs/msg/Int8" in rec.problems["/clash"]
+    assert "not recorded until they agree" in rec.problems["/clash"]
+    assert "incompatible" in rec.problems["/odom"] and set(rec.subs) == {"/odom"}
+    got = _read(bag)
+    assert set(got) == {"/odom"} and len(got["/odom"]) == 5
+
+
+def test_messages_not_yet_taken_are_written_at_close(ros_context, tmp_path):
+    """What the middleware already holds when the recorder stops (a signal) goes into the bag."""
+    src = rclpy.create_node("rec_test_drain", context=ros_context)
+    pub = src.create_publisher(WrenchStamped, "cmd_wrench", RELIABLE)
+    rec = RecorderNode(context=ros_context, parameter_overrides=[
+        Parameter("output", value=str(tmp_path / "drain")), Parameter("topics", value=["cmd_wrench"]),
+        Parameter("discovery_period", value=0.2)])
+    h = Harness(ros_context, src, rec)
+    try:
+        _wait_matched(h, [pub])
+        h.ex.remove_node(rec)                                # nobody takes the messages any more
+        h.nodes.remove(rec)
+        for i in range(25):
+            pub.publish(_wrench(i))
+        assert pub.wait_for_all_acked(Duration(seconds=20))
+        assert rec.bag.written["/cmd_wrench"] == 0
+        rec.destroy_node()
+    finally:
+        h.close()
+    got = _read(tmp_path / "drain")["/cmd_wrench"]
+    assert [m.wrench.force.z for _, _, m in got] == [4.5 + i for i in range(25)]
+
+
+def test_write_errors_are_named_throttled_and_recording_goes_on(ros_context, tmp_path, monkeypatch):
+    failures = [3]
+    real_write = Writer.write
+
+    def flaky_write(self, conn, timestamp, data):
+        if failures[0] > 0:
+            failures[0] -= 1
+            raise OSError(28, "No space left on device")
+        return real_write(self, conn, timestamp, data)
+
+    monkeypatch.setattr(Writer, "write", flaky_write)
+    src = rclpy.create_node("rec_test_werr", context=ros_context)
+    pub = src.create_publisher(Odometry, "odom", RELIABLE)
+    rec = RecorderNode(context=ros_context, parameter_overrides=[
+        Parameter("output", value=str(tmp_path / "werr")), Parameter("topics", value=["odom"]),
+        Parameter("discovery_period", value=0.2)])
+    warnings = []
+    rec.warn.logger = type("L", (), {"warning": lambda self, text: warnings.append(text)})()
+    h = Harness(ros_context, src, rec)
+    try:
+        _wait_matched(h, [pub])
+        for i in range(10):
+            pub.publish(_odom(i))
+        assert h.spin_until(lambda: rec.bag.written["/odom"] == 7, timeout=20.0)
+    finally:
+        h.close()
+    assert rec.write_errors == {"/odom": 3}
+    assert len(warnings) == 1 and "/odom" in warnings[0] and "No space left" in warnings[0]
+    got = _read(tmp_path / "werr")["/odom"]
+    assert [m.header.stamp.sec - 1000 for _, _, m in got] == list(range(3, 10))
+
+
+def test_relative_topics_resolve_in_the_namespace(ros_context, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    rec = RecorderNode(context=ros_context, namespace="/uav1")
+    try:
+        assert "/uav1/odom" in rec.wanted and "/uav1/controller_node/mode" in rec.wanted
+        assert "/clock" in rec.wanted and "/diagnostics" in rec.wanted
+        assert len(rec.wanted) == len(recorder_node.DEFAULT_TOPICS)
+    finally:
+        rec.destroy_node()
+    bag, = tmp_path.iterdir()                                 # the default output: bag_<date>_<time>
+    assert re.fullmatch(r"bag_\d{8}_\d{6}", bag.name)
+    assert _meta(bag)["message_count"] == 0                   # an empty bag is still a valid bag
+    empty = tmp_path / "empty"
+    empty.mkdir()                                             # an existing empty directory is used
+    RecorderNode(context=ros_context, parameter_overrides=[Parameter("output", value=str(empty))]).destroy_node()
+    assert (empty / "metadata.yaml").is_file()
+
+
+@pytest.mark.parametrize("name, value, match", [
+    ("segment_s", 0.0, "'segment_s' = 0.0"),
+    ("segment_s", -2, "'segment_s' = -2"),
+    ("discovery_period", float("inf"), "'discovery_period' = inf"),
+    ("depth", 0, "'depth' = 0"),
+    ("topics", ["odom", "bad topic!"], "'bad topic!'"),
+])
+def test_bad_parameters_refuse_to_start(ros_context, tmp_path, name, value, match):
+    with pytest.raises(StartupError, match=match):
+        RecorderNode(context=ros_context, parameter_overrides=[
+            Parameter("output", value=str(tmp_path / "b")), Parameter(name, value=value)])
+    assert not (tmp_path / "b").exists()
+
+
+# -- the pure part -------------------------------------------------------------------------------
+
+def test_segments_rotate_and_the_metadata_lists_only_closed_ones(tmp_path):
+    cat = TypeCatalog()
+    msgdef, rihs = cat.resolve("std_msgs/msg/String")
+    qos = qos_from_profile(LATCHED)
+    now = [0.0]
+    bag = SegmentedBag(tmp_path / "seg", 1.0, clock=lambda: now[0])
+    bag.open()
+    bag.add_topic(TopicInfo("/s", "std_msgs/msg/String", msgdef, rihs, (qos,)))
+    for i in range(7):                     # 0.0 .. 1.8 s: segment 0 gets 4, segment 1 is open
+        bag.write("/s", 10 + i, serialize_message(String(data=str(i))))
+        now[0] += 0.3
+    meta = _meta(tmp_path / "seg")         # what a hard kill now would leave
+    assert meta["relative_file_paths"] == ["seg_0.mcap"] and meta["message_count"] == 4
+    assert [m.data for _, _, m in _read(tmp_path / "seg")["/s"]] == ["0", "1", "2", "3"]
+    now[0] += 1.0
+    assert bag.rotate_if_due()             # a quiet second: the timer closes segment 1
+    bag.write("/s", 20, serialize_message(String(data="7")))
+    bag.close()
+    meta = _meta(tmp_path / "seg")
+    assert meta["relative_file_paths"] == ["seg_0.mcap", "seg_1.mcap", "seg_2.mcap"]
+    assert [f["message_count"] for f in meta["files"]] == [4, 3, 1]
+    assert meta["files"][1]["starting_time"]["nanoseconds_since_epoch"] == 14
+    assert meta["files"][1]["duration"]["nanoseconds"] == 2
+    assert meta["starting_time"]["nanoseconds_since_epoch"] == 10 and meta["duration"]["nanoseconds"] == 10
+    assert [m.data for _, _, m in _read(tmp_path / "seg")["/s"]] == [str(i) for i in range(8)]
+    assert sorted(p.name for p in (tmp_path / "seg").iterdir()) == [
+        "metadata.yaml", "seg_0.mcap", "seg_1.mcap", "seg_2.mcap"]
+
+
+def test_a_segment_that_fails_to_close_is_left_out_and_recording_goes_on(tmp_path, monkeypatch):
+    real_close = Writer.close
+    calls = [0]
+
+    def close_once_failing(self):
+        calls[0] += 1
+        if calls[0] == 2:
+            raise OSError(5, "Input/output error")
+        return real_close(self)
+
+    monkeypatch.setattr(Writer, "close", close_once_failing)
+    msgdef, rihs = TypeCatalog().resolve("std_msgs/msg/String")
+    now, errors = [0.0], []
+    bag = SegmentedBag(tmp_path / "io", 1.0, clock=lambda: now[0], on_error=lambda k, t: errors.append(t))
+    bag.open()
+    bag.add_topic(TopicInfo("/s", "std_msgs/msg/String", msgdef, rihs, (qos_from_profile(RELIABLE),)))
+    for i in range(6):                                  # segments of 2 messages; the second fails
+        bag.write("/s", i, serialize_message(String(data=str(i))))
+        now[0] += 0.5
+    bag.close()
+    assert len(errors) == 1 and "io_1.mcap" in errors[0] and "2 messages lost" in errors[0]
+    assert bag.lost == {"/s": 2}
+    assert _meta(tmp_path / "io")["relative_file_paths"] == ["io_0.mcap", "io_2.mcap"]
+    assert [m.data for _, _, m in _read(tmp_path / "io")["/s"]] == ["0", "1", "4", "5"]
+
+
+def test_requested_qos_follows_the_weakest_publisher():
+    rel, be = qos_from_profile(LATCHED), qos_from_profile(BEST_EFFORT)
+    assert (requested_qos([rel]).reliability, requested_qos([rel]).durability) == ("reliable", "transient_local")
+    mixed = requested_qos([rel, be])
+    assert (mixed.reliability, mixed.durability) == ("best_effort", "volatile") and "best effort" in mixed.note
+
+
+# -- subprocesses ---------------------------------------------------------------------------------
+
+def _env():
+    return dict(os.environ, PYTHONPATH=os.pathsep.join(
+        [str(ROOT)] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p]))
+
+
+def _start_recorder(tmp_path, bag: Path, *params: str) -> subprocess.Popen:
+    args = [sys.executable, "-m", "quad_mrp_control.recorder_node", "--ros-args",
+            "-p", f"output:={bag}", "-p", "discovery_period:=0.2"]
+    for p in params:
+        args += ["-p", p]
+    log = open(tmp_path / "recorder.log", "w")
+    return subprocess.Popen(args, env=_env(), cwd=tmp_path, stdout=log, stderr=subprocess.STDOUT)
+
+
+def _log(tmp_path) -> str:
+    return (tmp_path / "recorder.log").read_text()
+
+
+def _stop(proc: subprocess.Popen, sig) -> int:
+    if proc.poll() is None:
+        proc.send_signal(sig)
+    try:
+        return proc.wait(timeout=30)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
+        raise
+
+
+@pytest.mark.parametrize("sig, times", [(signal.SIGINT, 1), (signal.SIGTERM, 1), (signal.SIGINT, 2)],
+                         ids=["SIGINT", "SIGTERM", "SIGINT-twice"])
+def test_signal_closes_a_complete_bag_with_every_message(ros_context, tmp_path, sig, times):
+    bag = tmp_path / "sig"
+    src = rclpy.create_node("rec_test_sig", context=ros_context)
+    mode = src.create_publisher(String, "controller_node/mode", LATCHED)
+    mode.publish(String(data="hover"))
+    odom = src.create_publisher(Odometry, "odom", RELIABLE)
+    wrench = src.create_publisher(WrenchStamped, "cmd_wrench", RELIABLE)
+    proc = _start_recorder(tmp_path, bag)
+    h = Harness(ros_context, src)
+    n = 60
+    try:
+        _wait_matched(h, [odom, wrench, mode], timeout=60.0)
+        for i in range(n):
+            odom.publish(_odom(i))
+            wrench.publish(_wrench(i))
+            time.sleep(0.002)
+        # every message is in the recorder's reader queue (reliable, acknowledged) before the signal
+        for p in (odom, wrench, mode):
+            assert p.wait_for_all_acked(Duration(seconds=20))
+        for _ in range(times - 1):                           # an impatient user: the close is not cut short
+            proc.send_signal(sig)
+            time.sleep(0.05)
+        rc = _stop(proc, sig)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        h.close()
+    assert rc == 0, _log(tmp_path)
+    got = _read(bag)
+    assert {t: len(v) for t, v in got.items()} == {"/odom": n, "/cmd_wrench": n, "/controller_node/mode": 1}
+    assert [deserialize_message(raw, Odometry) for _, raw, _ in got["/odom"]] == [_odom(i) for i in range(n)]
+    assert [m.wrench.force.z for _, _, m in got["/cmd_wrench"]] == [4.5 + i for i in range(n)]
+    assert _topic_meta(_meta(bag))["/odom"]["message_count"] == n
+    assert not (bag / ".open_segment").exists()
+    assert "/odom: 60" in _log(tmp_path)                     # the shutdown summary
+
+
+def test_sigkill_loses_at_most_the_open_segment(ros_context, tmp_path):
+    bag = tmp_path / "kill"
+    src = rclpy.create_node("rec_test_kill", context=ros_context)
+    odom = src.create_publisher(Odometry, "odom", RELIABLE)
+    proc = _start_recorder(tmp_path, bag, "segment_s:=0.5")
+    h = Harness(ros_context, src)
+    sent = 0
+    try:
+        _wait_matched(h, [odom], timeout=60.0)
+        end = time.monotonic() + 3.0
+        while time.monotonic() < end:
+            odom.publish(_odom(sent))
+            sent += 1
+            time.sleep(0.005)
+        proc.kill()
+        proc.wait(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        h.close()
+    meta = _meta(bag)
+    assert len(meta["files"]) >= 2, (meta["files"], _log(tmp_path))
+    assert all((bag / f).is_file() for f in meta["relative_file_paths"])
+    got = _read(bag)["/odom"]
+    assert len(got) == meta["message_count"] == sum(f["message_count"] for f in meta["files"])
+    stamps = [m.header.stamp.sec - 1000 for _, _, m in got]
+    assert stamps == list(range(len(got))) and len(got) <= sent       # a prefix: no gaps
+    assert [deserialize_message(raw, Odometry) for _, raw, _ in got[:5]] == [_odom(i) for i in range(5)]
+
+
+@pytest.mark.parametrize("case", ["segment_s", "output"])
+def test_bad_parameter_exits_non_zero_naming_it(tmp_path, case):
+    bag = tmp_path / "full"
+    bag.mkdir()
+    (bag / "precious.mcap").write_text("x")
+    if case == "segment_s":
+        args = ["-p", f"output:={tmp_path / 'new'}", "-p", "segment_s:=0.0"]
+        expect = ["'segment_s' = 0.0"]
+    else:
+        args = ["-p", f"output:={bag}"]
+        expect = ["'output'", str(bag), "not empty"]
+    r = subprocess.run([sys.executable, "-m", "quad_mrp_control.recorder_node", "--ros-args", *args],
+                       env=_env(), cwd=tmp_path, capture_output=True, text=True, timeout=60)
+    assert r.returncode == 1, r.stdout + r.stderr
+    for e in expect:
+        assert e in r.stderr, r.stderr
+    assert (bag / "precious.mcap").read_text() == "x" and not (tmp_path / "new").exists()
