@@ -52,6 +52,8 @@ NODE_PARAMETERS = {
     "control_rate": (0.0, "Hz; 0: run the law on each new odometry (event-driven)", True),
     "diagnostics_rate": (1.0, "Hz of /diagnostics", True),
     "publish_debug": (True, "publish the ~/ diagnostic topics", True),
+    "flip_start_time": (-1.0, "time (s, of the node's clock) at which ~/flip starts the flip; "
+                        "in the past or negative: at the next odometry", False),
     "debug_decimation": (1, "publish the ~/ topics with every n-th command (1: all; "
                          "5 at 500 Hz gives 100 Hz plots for a fifth of the cost)", False),
     "odom_reliability": ("best_effort", "QoS of the odom subscription: best_effort | reliable", True),
@@ -347,7 +349,11 @@ class ControllerNode(Node):
         return resp
 
     def _srv_flip(self, req, resp):
-        resp.success, resp.message = self.sup.request_flip()
+        st = float(self._p("flip_start_time"))
+        start = None
+        if st >= 0.0:               # through a stamp, as the odometry times are
+            start = convert.stamp_to_sec(convert.sec_to_stamp(st), self._epoch_of(int(st)))
+        resp.success, resp.message = self.sup.request_flip(start)
         if resp.success:
             self.get_logger().info(resp.message)
         else:

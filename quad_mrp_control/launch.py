@@ -45,6 +45,7 @@ from .scenario import find_config
 NODES = (("sim_node", "sim_node.node"), ("controller_node", "quad_mrp_control.controller_node"),
          ("reference_node", "quad_mrp_control.reference_node"))
 RECORDER = ("recorder", "quad_mrp_control.recorder_node")
+FLIP_LEAD_S = 0.5     # sim s before a flip time at which the launcher schedules it
 
 
 class LaunchError(RuntimeError):
@@ -136,7 +137,10 @@ class Monitor:
         n.create_subscription(Odometry, f"{ns}/ground_truth/odom", self.truth.append, rel, raw=True)
         n.create_subscription(WrenchStamped, f"{ns}/cmd_wrench", self._on_cmd, rel, raw=True)
         n.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, 50)
+        from rcl_interfaces.srv import SetParameters
+        self.SetParameters = SetParameters
         self.flip_client = n.create_client(Trigger, f"{ns}/controller_node/flip")
+        self.param_client = n.create_client(SetParameters, f"{ns}/controller_node/set_parameters")
         self.start_client = n.create_client(Trigger, f"{ns}/sim_node/start")
         self.services = {name: n.create_client(Trigger, f"{ns}/{name}/{srv}") for name, srv in
                          (("sim_node", "reset"), ("controller_node", "reset"))}
@@ -230,8 +234,24 @@ class Monitor:
                 raise LaunchError(f"not up after {timeout} s: {sorted(pending)}")
             self.spin(0.05)
 
-    def flip(self) -> str:
+    def flip(self, start: float) -> str:
+        """Schedule the controller's flip at sim time ``start`` (its ``flip_start_time``), then
+        call ``~/flip``: the flip starts at the odometry stamped ``start``, whenever the call lands."""
+        from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+        req = self.SetParameters.Request(parameters=[Parameter(
+            name="flip_start_time",
+            value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=float(start)))])
+        res = self._call(self.param_client, req)
+        if res is None or not res.results[0].successful:
+            return f"refused: flip_start_time not set ({'no answer' if res is None else res.results[0].reason})"
         return self.call(self.flip_client)
+
+    def _call(self, client, request):
+        fut = client.call_async(request)
+        end = time.monotonic() + 5.0
+        while not fut.done() and time.monotonic() < end:
+            self.spin(0.01)
+        return fut.result() if fut.done() else None
 
     def call(self, client) -> str:
         fut = client.call_async(self.Trigger.Request())
@@ -427,9 +447,9 @@ def main(argv=None) -> int:
         wall_limit = time.monotonic() + max(120.0, 20.0 * duration / args.real_time_factor)
         while monitor.t_sim < duration:
             monitor.spin(0.02)
-            if flips and monitor.t_sim >= flips[0]:
+            if flips and monitor.t_sim >= flips[0] - FLIP_LEAD_S:
                 tf = flips.pop(0)
-                res = monitor.flip()
+                res = monitor.flip(tf)
                 flips_log.append({"time_s": tf, "called_at_s": monitor.t_sim, "result": res})
                 print(f"quad_mrp_launch: flip at t = {monitor.t_sim:.3f} s: {res}")
             dead = [n for n, p in procs.items() if p.poll() is not None]

@@ -632,3 +632,31 @@ def test_sampled_paper_trajectory_is_tracked_like_the_core_with_the_same_samples
         f, tq = wrench_values(w)
         assert f[2] == pytest.approx(exact.thrust, rel=1e-6)
         np.testing.assert_allclose(tq, exact.torque, atol=1e-5)
+
+
+# -- 11 ----------------------------------------------------------------------------------
+def test_a_flip_scheduled_by_flip_start_time_starts_at_that_odometry(harness):
+    """What the launcher does in lockstep: the flip starts at the stamp it names, not when
+    the service call happens to land, so a run with flips stays deterministic."""
+    h = harness(overrides("hover", **{"simulation.flip_duration": 2.0}))
+    sup = h.node.sup
+    h.set_clock(T0)
+    h.send_reference(hover_reference_msg())
+    h.send_odom(make_odom(T0 + 0.0, P_HOVER))
+    [p] = h.node.set_parameters([Parameter("flip_start_time", value=T0 + 0.2)])
+    assert p.successful, p.reason
+    res = h.call(Trigger, "controller_node/flip", Trigger.Request())
+    assert res.success and "scheduled at t = 0.200" in res.message, res.message
+    assert not h.call(Trigger, "controller_node/flip", Trigger.Request()).success   # one at a time
+    modes = []
+    for k in range(1, 8):
+        h.send_odom(make_odom(T0 + 0.05 * k, P_HOVER))
+        modes.append(sup.mode)
+    assert modes == ["tracking"] * 3 + ["flip"] * 4                  # from t = 0.20 exactly
+    assert sup.flip.t0 == pytest.approx(0.2, abs=1e-12)
+    # a start time in the past: at the next odometry, as without the parameter
+    h.call(Trigger, "controller_node/reset", Trigger.Request())
+    h.send_odom(make_odom(T0 + 0.40, P_HOVER))
+    assert h.call(Trigger, "controller_node/flip", Trigger.Request()).success
+    h.send_odom(make_odom(T0 + 0.45, P_HOVER))
+    assert sup.mode == "flip"

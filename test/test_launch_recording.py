@@ -113,3 +113,35 @@ def test_nothing_the_loop_sent_is_missing_from_the_bag(run_dir):
     # (the controller may be stopped between its last command and its debug topics)
     assert len(msgs["/cmd_wrench"]) - 1 <= len(msgs["/controller_node/sigma_p"]) <= len(msgs["/cmd_wrench"])
     assert [m.data for *_, m in msgs["/controller_node/mode"]][-1] == "tracking"
+
+
+def test_analysis_of_the_recorded_run_matches_the_core_run_and_draws_the_figures(run_dir, tmp_path):
+    import numpy as np
+
+    from quad_mrp_control.analysis import compute_metrics, series_from_bag, series_from_core_log
+    from quad_mrp_control.analyze import main as analyze
+    from quad_mrp_control.core import load_config
+    from quad_mrp_control.core.closed_loop import simulate
+
+    out = tmp_path / "figures"
+    assert analyze([str(run_dir), "--out", str(out)]) == 0
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["missing_topics"] == [] and m["position_error_source"] == "ground truth − reference"
+    for png in ("fig5_position_attitude", "fig6_saturations", "fig7_thrust_torque", "fig8_path3d", "fig9_errors"):
+        head = (out / f"{png}.png").read_bytes()[:24]
+        assert head[:8] == b"\x89PNG\r\n\x1a\n"
+        w, h = int.from_bytes(head[16:20], "big"), int.from_bytes(head[20:24], "big")
+        assert w >= 800 and h >= 500, (png, w, h)
+    assert (out / "metrics.md").read_text().strip()
+
+    # the same scenario in the core alone (same seed, same steps) gives the same metrics
+    cfg = load_config(run_dir / "config.yaml")
+    bag = series_from_bag(run_dir / "bag", config=cfg)
+    t_end = float(np.round(bag.channels["truth"].t[-1], 2))       # the nodes run on until SIGINT
+    core_log = simulate(cfg, duration=t_end)
+    mb = compute_metrics(bag, 0.1, after=1.0)
+    mc = compute_metrics(series_from_core_log(core_log, cfg), 0.1, after=1.0)
+    assert abs(mb["position_error_m"]["rms"] - mc["position_error_m"]["rms"]) < 1e-3
+    assert abs(mb["position_error_m"]["max"] - mc["position_error_m"]["max"]) < 2e-3
+    assert abs(mb["margins"]["thrust_certified"]["margin"] - mc["margins"]["thrust_certified"]["margin"]) < 1e-3
+    assert mb["margins"]["within_certified_bounds"] is True

@@ -115,6 +115,7 @@ class Supervisor:
         self.rejected: Counter = Counter()     # field → count
         self.duplicates = 0
         self.flip: Flip | None = None
+        self.flip_pending: float | None = None  # start time of a scheduled flip
         self.flips_done = 0
         self._hold: Reference | None = None
         self._t_odom: float | None = None      # stamp of the last accepted odometry
@@ -179,9 +180,14 @@ class Supervisor:
             return self._store(self._open_loop(t, "disarmed", 0.0))
         if recovering:
             self.ctrl.t_last = None            # do not integrate over the gap
-            self.flip = None
+            self.flip = self.flip_pending = None
         if self._hold is None:
             self._hold = hold_reference(state)
+        if self.flip_pending is not None and t >= self.flip_pending - 1e-9 and self._last_Rd is not None:
+            # as the core's closed loop does: Rd of the last tracking step, start at the set time
+            self.flip = Flip(min(self.flip_pending, t), self.cfg.simulation.flip_duration, self._last_Rd.copy(),
+                             self.cfg.simulation.flip_axis)
+            self.flip_pending = None
         try:
             if self.flip is not None and self.flip.active(t):
                 self.mode = "flip"
@@ -211,7 +217,7 @@ class Supervisor:
             return None
         if self._failsafe_since is None:
             self._failsafe_since = now
-            self.flip = None
+            self.flip = self.flip_pending = None
         cut = (self.params.failsafe == "cut"
                or now - self._failsafe_since > self.params.cut_timeout)
         self.mode = "failsafe_cut" if cut else "failsafe_hover"
@@ -220,18 +226,23 @@ class Supervisor:
         return self._store(self._open_loop(t, self.mode, 0.0 if cut else v.mass * v.gravity))
 
     # -- services --------------------------------------------------------------
-    def request_flip(self) -> tuple[bool, str]:
-        """Start a 360° flip at the next odometry (position loop bypassed)."""
+    def request_flip(self, start: float | None = None) -> tuple[bool, str]:
+        """A 360° flip (position loop bypassed) from the next odometry, or, with ``start``
+        later than the last odometry, from the first odometry stamped ``start`` or later
+        (so that a lockstep run flips at the same step whenever the request arrived)."""
         s = self.cfg.simulation
         if self.mode not in ("tracking", "hold") or self._last_Rd is None:
             return False, f"flip refused: mode is '{self.mode}' (needs 'tracking' or 'hold')"
-        if self.flip is not None:
-            return False, "flip refused: a flip is already running"
+        if self.flip is not None or self.flip_pending is not None:
+            return False, "flip refused: a flip is already running or scheduled"
         peak = Flip.peak_rate(s.flip_duration)
         lam = self.certificate.lambdas["Lambda_omega"]
         if peak > lam:
             return False, (f"flip refused: peak rate {peak:.3g} rad/s of a {s.flip_duration} s flip "
                            f"exceeds the certified Λω = {lam:.3g} rad/s (raise simulation.flip_duration)")
+        if start is not None and math.isfinite(start) and start > self._t_odom:
+            self.flip_pending = float(start)
+            return True, f"{s.flip_axis} flip of {s.flip_duration} s scheduled at t = {start:.3f} s"
         t0 = self._t_odom + 1e-9
         self.flip = Flip(t0, s.flip_duration, self._last_Rd.copy(), s.flip_axis)
         return True, f"{s.flip_axis} flip of {s.flip_duration} s started at t = {t0:.3f} s"
@@ -241,7 +252,7 @@ class Supervisor:
             self.reset()
         self.enabled = bool(enabled)
         if not enabled:
-            self.flip = None
+            self.flip = self.flip_pending = None
             self.mode = "disarmed"
         else:
             self.mode = "waiting" if self._t_odom is None else self.mode
@@ -250,7 +261,7 @@ class Supervisor:
     def reset(self) -> None:
         """Clear ζ, ϵ̃ and the hybrid state; hold the next odometry's pose until a reference."""
         self.ctrl.reset()
-        self.flip = None
+        self.flip = self.flip_pending = None
         self._hold = None
 
     # -- internals ---------------------------------------------------------------
