@@ -39,6 +39,8 @@ from .ros import convert
 from .ros.run import StartupError, run_node
 from .ros.params import changed_config, declare_config, is_config_key
 
+STREAM_DEPTH = 200     # history of the per-command topics (see __init__)
+
 # name: (default, description, read_only)
 NODE_PARAMETERS = {
     "allow_uncertified": (False, "start (and accept changes) even if the certifier fails", False),
@@ -123,8 +125,10 @@ class ControllerNode(Node):
                                          else DurabilityPolicy.VOLATILE))
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self.pub_wrench = self.create_publisher(WrenchStamped, "cmd_wrench", 5)
-        self.pub_rotors = self.create_publisher(JointState, "cmd_rotor_thrusts", 5)
+        # reliable KEEP_LAST writers overwrite what a slow reader has not acknowledged: a
+        # history of STREAM_DEPTH (1 s at 200 Hz) keeps a recorder that lags from losing samples
+        self.pub_wrench = self.create_publisher(WrenchStamped, "cmd_wrench", STREAM_DEPTH)
+        self.pub_rotors = self.create_publisher(JointState, "cmd_rotor_thrusts", STREAM_DEPTH)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.pub_mode = self.create_publisher(String, "~/mode", latched)
         self.debug = bool(self._p("publish_debug"))
@@ -134,15 +138,15 @@ class ControllerNode(Node):
         self._n_debug = 0
         if self.debug:
             # messages built once and refilled per command (the constructors cost more than publish)
-            self.pub_vec = {k: self.create_publisher(Vector3Stamped, f"~/{k}", 5) for k in _DEBUG_VECTORS}
+            self.pub_vec = {k: self.create_publisher(Vector3Stamped, f"~/{k}", STREAM_DEPTH) for k in _DEBUG_VECTORS}
             self.msg_vec = {k: Vector3Stamped() for k in _DEBUG_VECTORS}
             for k, m in self.msg_vec.items():
                 m.header.frame_id = self.world if k == "position_error" else self.body
-            self.pub_Rd = self.create_publisher(QuaternionStamped, "~/desired_attitude", 5)
+            self.pub_Rd = self.create_publisher(QuaternionStamped, "~/desired_attitude", STREAM_DEPTH)
             self.msg_Rd = QuaternionStamped()
             self.msg_Rd.header.frame_id = self.world
-            self.pub_mrp_set = self.create_publisher(Int8, "~/mrp_set", 5)
-            self.pub_jumps = self.create_publisher(UInt32, "~/jumps", 5)
+            self.pub_mrp_set = self.create_publisher(Int8, "~/mrp_set", STREAM_DEPTH)
+            self.pub_jumps = self.create_publisher(UInt32, "~/jumps", STREAM_DEPTH)
         self.create_subscription(Odometry, "odom", self._on_odom, odom_qos)
         self.create_subscription(MultiDOFJointTrajectory, "reference", self._on_reference, ref_qos)
         self.create_service(Trigger, "~/reset", self._srv_reset)

@@ -111,8 +111,10 @@ class SimNode(Node):
         self.missed = self.timeouts = self.rejected = self.late = 0
         self.wall0 = None
 
-        reliable = QoSProfile(depth=5, reliability=ReliabilityPolicy.RELIABLE)
-        self.pub_clock = self.create_publisher(ClockMsg, "/clock", 10)
+        # a history of 200 (1 s at 200 Hz): a reliable KEEP_LAST writer overwrites what a slow
+        # reader (a recorder) has not acknowledged yet; subscriptions keep their own depth
+        reliable = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE)
+        self.pub_clock = self.create_publisher(ClockMsg, "/clock", 200)
         self.pub_odom = self.create_publisher(Odometry, "odom", reliable)
         self.pub_truth = self.create_publisher(Odometry, "ground_truth/odom", reliable)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
