@@ -41,7 +41,6 @@ import os
 import platform
 import random
 import resource
-import signal
 import subprocess
 import sys
 import tempfile
@@ -213,18 +212,11 @@ class CpuMeter:
 
 
 def _stop(p: subprocess.Popen, timeout: float = 10.0) -> int:
-    if p.poll() is None:
-        p.send_signal(signal.SIGINT)
-        try:
-            p.wait(timeout=timeout)
-        except subprocess.TimeoutExpired:
-            p.terminate()
-            try:
-                p.wait(timeout=3.0)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait()
-    return p.returncode
+    """SIGINT, wait, escalate: the launcher's own stop."""
+    if str(ROOT) not in sys.path:
+        sys.path.insert(0, str(ROOT))
+    from quad_mrp_control.launch import _stop as stop_all
+    return stop_all({"p": p}, timeout)["p"]
 
 
 def run_baseline(rates, duration: float, pingpong_duration: float, out: Path) -> dict:

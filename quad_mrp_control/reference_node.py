@@ -18,16 +18,14 @@ from __future__ import annotations
 import sys
 
 import numpy as np
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-from .core.config import ConfigError
 from .core.trajectory import make_trajectory
 from .ros import convert
 from .ros.run import StartupError, run_node
-from .ros.params import declare_config
+from .ros.params import declare_node
 
 NODE_PARAMETERS = {
     "sample_rate": (50.0, "Hz of the published samples"),
@@ -43,12 +41,7 @@ NODE_PARAMETERS = {
 class ReferenceNode(Node):
     def __init__(self, **node_kwargs):
         super().__init__("reference_node", **node_kwargs)
-        for name, (default, text) in NODE_PARAMETERS.items():
-            self.declare_parameter(name, default, ParameterDescriptor(description=text, read_only=True))
-        try:
-            self.cfg = declare_config(self)
-        except ConfigError as e:
-            raise StartupError(f"parameter {e}") from None
+        self.cfg = declare_node(self, NODE_PARAMETERS)
         self.p = {k: self.get_parameter(k).value for k in NODE_PARAMETERS}
         for k in ("sample_rate", "window"):
             if not self.p[k] > 0:

@@ -37,7 +37,6 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -45,12 +44,11 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from quad_mrp_control.core.config import ConfigError
 from quad_mrp_control.core.controller import InputError
 from quad_mrp_control.core.dynamics import Quadrotor
 from quad_mrp_control.ros import convert
 from quad_mrp_control.ros.run import StartupError, run_node
-from quad_mrp_control.ros.params import declare_config
+from quad_mrp_control.ros.params import declare_node
 
 MODES = ("realtime", "lockstep")
 COMMAND_INPUTS = ("rotors", "wrench")
@@ -74,12 +72,7 @@ NODE_PARAMETERS = {
 class SimNode(Node):
     def __init__(self, **node_kwargs):
         super().__init__("sim_node", **node_kwargs)
-        for name, (default, text) in NODE_PARAMETERS.items():
-            self.declare_parameter(name, default, ParameterDescriptor(description=text, read_only=True))
-        try:
-            self.cfg = declare_config(self)
-        except ConfigError as e:
-            raise StartupError(f"parameter {e}") from None
+        self.cfg = declare_node(self, NODE_PARAMETERS)
         p = {k: self.get_parameter(k).value for k in NODE_PARAMETERS}
         if p["mode"] not in MODES:
             raise StartupError(f"parameter 'mode' = {p['mode']!r}: must be one of {list(MODES)}")

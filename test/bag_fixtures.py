@@ -18,7 +18,6 @@ Also a command line, to make a demo run directory from a core run:
 from __future__ import annotations
 
 import json
-import math
 import shutil
 import sys
 from pathlib import Path

@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from quad_mrp_control.core.hybrid_mrp import HybridMRP
-from quad_mrp_control.core.rotation import exp_so3, mrp_to_rot, quat_to_rot, rot_to_quat, shadow, skew
+from quad_mrp_control.core.rotation import exp_so3, mrp_to_rot, quat_to_rot, rot_to_quat, shadow
 
 DT = 0.01
 

@@ -17,7 +17,7 @@ import pytest
 import yaml
 
 ROOT = Path(__file__).resolve().parent.parent
-DURATION = 3.0
+DURATION = 8.0
 
 
 @pytest.fixture(scope="module")

@@ -34,7 +34,6 @@ says which).
 
 from __future__ import annotations
 
-import math
 from bisect import bisect_right
 from dataclasses import dataclass, field
 from pathlib import Path

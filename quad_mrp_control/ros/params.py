@@ -73,6 +73,19 @@ def declare_config(node) -> Config:
     return config_from_node(node)
 
 
+def declare_node(node, table: dict) -> Config:
+    """The prologue of sim_node and reference_node: their own read-only parameters
+    (``{name: (default, description)}``) and every config key; a bad value raises
+    :class:`~quad_mrp_control.ros.run.StartupError` naming it."""
+    from .run import StartupError
+    for name, (default, text) in table.items():
+        node.declare_parameter(name, default, ParameterDescriptor(description=text, read_only=True))
+    try:
+        return declare_config(node)
+    except ConfigError as e:
+        raise StartupError(f"parameter {e}") from None
+
+
 def config_values(node) -> dict:
     """The node's current config parameter values as ``{dotted_key: value}``."""
     out = {}
