@@ -131,11 +131,17 @@ class Monitor:
         self.traj = make_trajectory(cfg)
         n = self.node
         n.create_subscription(Clock, "/clock", self._on_clock, 10)
-        # raw: the bytes are kept and decoded once for the summary, so that the monitor
-        # costs the loop little CPU at 500 Hz (a Python message per sample costs ~50 µs)
+        # The per-step streams are taken in batches (poll_streams) from a node that no
+        # executor spins, as raw bytes decoded once for the summary: an executor callback
+        # per sample cost the monitor a third of a core at 500 Hz, beside the loop it measures.
         self.Odometry, self.WrenchStamped = Odometry, WrenchStamped
-        n.create_subscription(Odometry, f"{ns}/ground_truth/odom", self.truth.append, rel, raw=True)
-        n.create_subscription(WrenchStamped, f"{ns}/cmd_wrench", self._on_cmd, rel, raw=True)
+        self.stream_node = rclpy.create_node("quad_mrp_launch_streams", context=self.ctx)
+        deep = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE)
+        self.streams = [
+            (self.stream_node.create_subscription(Odometry, f"{ns}/ground_truth/odom", lambda m: None,
+                                                  deep, raw=True), self.truth),
+            (self.stream_node.create_subscription(WrenchStamped, f"{ns}/cmd_wrench", lambda m: None,
+                                                  deep, raw=True), self.cmds)]
         n.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, 50)
         from rcl_interfaces.srv import SetParameters
         self.SetParameters = SetParameters
@@ -148,14 +154,24 @@ class Monitor:
     def _on_clock(self, msg):
         self.t_sim = msg.clock.sec + 1e-9 * msg.clock.nanosec
 
-    def _on_cmd(self, raw: bytes):
-        self.cmds.append((raw, time.perf_counter()))
+    def poll_streams(self) -> None:
+        """Take every sample waiting on the stream subscriptions (raw bytes, receive time)."""
+        for sub, out in self.streams:
+            while True:
+                with sub.handle:
+                    got = sub.handle.take_message(sub.msg_type, True)
+                if got is None:
+                    break
+                raw, info = got
+                ts = info.get("received_timestamp", 0) if info else 0
+                out.append((raw, (ts if ts > 0 else time.time_ns()) * 1e-9))
 
     def _decoded(self):
         """(truth rows t, x, y, z; command rows t, wall, T, τ) from the raw samples."""
         from rclpy.serialization import deserialize_message
+        self.poll_streams()
         truth = []
-        for raw in self.truth:
+        for raw, _ in self.truth:
             m = deserialize_message(raw, self.Odometry)
             p = m.pose.pose.position
             truth.append((m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec, p.x, p.y, p.z))
@@ -188,6 +204,7 @@ class Monitor:
         while True:
             left = end - time.monotonic()
             if left <= 0:
+                self.poll_streams()
                 return
             self.ex.spin_once(timeout_sec=min(left, 0.05))
 
@@ -264,6 +281,7 @@ class Monitor:
         return ("ok: " if r.success else "refused: ") + r.message
 
     def close(self) -> None:
+        self.stream_node.destroy_node()
         self.node.destroy_node()
         self.rclpy.try_shutdown(context=self.ctx)
 
