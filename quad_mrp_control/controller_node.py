@@ -38,6 +38,7 @@ from .core.supervisor import FAILSAFES, Supervisor, SupervisorParams
 from .ros import convert
 from .ros.run import StartupError, run_node
 from .ros.params import changed_config, declare_config, is_config_key
+from .ros.throttle import WarnThrottle
 
 STREAM_DEPTH = 200     # history of the per-command topics (see __init__)
 
@@ -73,21 +74,6 @@ def _failure(c) -> str:
     return f"({c.name}) {c.description}: {c.lhs:.6g} {c.relation} {c.rhs:.6g} fails"
 
 
-class _Throttle:
-    """At most one warning per key per ``period`` s (wall time), with the count in between."""
-
-    def __init__(self, logger, period: float = 1.0):
-        self.logger, self.period, self._last, self._n = logger, period, {}, {}
-
-    def warn(self, key: str, text: str) -> None:
-        now = time.monotonic()
-        self._n[key] = self._n.get(key, 0) + 1
-        if now - self._last.get(key, -1e9) >= self.period:
-            extra = f" ({self._n[key]} since the last warning)" if self._n[key] > 1 else ""
-            self.logger.warning(f"rejected {text}{extra}")
-            self._last[key], self._n[key] = now, 0
-
-
 class ControllerNode(Node):
     def __init__(self, **node_kwargs):
         super().__init__("controller_node", **node_kwargs)
@@ -111,7 +97,7 @@ class ControllerNode(Node):
             raise StartupError(f"parameter {e}") from None
         self.world, self.body = self._p("world_frame"), self._p("body_frame")
         self.epoch: int | None = None
-        self.warn = _Throttle(self.get_logger())
+        self.warn = WarnThrottle(self.get_logger(), prefix="rejected ")
 
         rel = self._p("odom_reliability")
         dur = self._p("reference_durability")

@@ -39,6 +39,7 @@ import numpy as np
 
 from .core.certifier import certify
 from .core.config import ConfigError, load_config
+from .analysis.series import parse_diagnostic_value
 from .core.trajectory import make_trajectory
 from .scenario import find_config
 
@@ -50,16 +51,6 @@ FLIP_LEAD_S = 0.5     # sim s before a flip time at which the launcher schedules
 
 class LaunchError(RuntimeError):
     pass
-
-
-def _number(text: str):
-    """A diagnostic value as int or float where it is one, else the text."""
-    for cast in (int, float):
-        try:
-            return cast(text)
-        except ValueError:
-            pass
-    return {"True": True, "False": False}.get(text, text)
 
 
 def node_command(exe: str, module: str) -> list[str]:
@@ -123,7 +114,6 @@ class Monitor:
         self.node = rclpy.create_node("quad_mrp_launch", context=self.ctx)
         self.ex = SingleThreadedExecutor(context=self.ctx)
         self.ex.add_node(self.node)
-        rel = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
         self.t_sim = -1.0
         self.truth: list = []
         self.cmds: list = []
@@ -187,7 +177,7 @@ class Monitor:
         for s in msg.status:
             self.diag[s.name] = {"level": int.from_bytes(s.level, "little") if isinstance(s.level, bytes)
                                  else int(s.level), "message": s.message, "received": time.monotonic(),
-                                 **{kv.key: _number(kv.value) for kv in s.values}}
+                                 **{kv.key: parse_diagnostic_value(kv.value) for kv in s.values}}
 
     def wait_diagnostics(self, since: float, timeout: float = 3.0) -> None:
         """Until every node's status has been received after ``since`` (monotonic)."""
@@ -271,13 +261,10 @@ class Monitor:
         return fut.result() if fut.done() else None
 
     def call(self, client) -> str:
-        fut = client.call_async(self.Trigger.Request())
-        end = time.monotonic() + 5.0
-        while not fut.done() and time.monotonic() < end:
-            self.spin(0.01)
-        if not fut.done():
+        """Call a std_srvs/Trigger service; its answer as text."""
+        r = self._call(client, self.Trigger.Request())
+        if r is None:
             return "no answer"
-        r = fut.result()
         return ("ok: " if r.success else "refused: ") + r.message
 
     def close(self) -> None:

@@ -53,6 +53,7 @@ from rclpy.signals import uninstall_signal_handlers
 from .recording import (RecordingError, SegmentedBag, TopicInfo, TypeCatalog, UnknownType,
                         check_output, qos_from_profile, requested_qos)
 from .ros.run import StartupError, run_node
+from .ros.throttle import WarnThrottle
 
 DEFAULT_TOPICS = [
     "odom", "ground_truth/odom", "reference", "cmd_wrench", "cmd_rotor_thrusts",
@@ -81,21 +82,6 @@ def message_class(msgtype: str):
     return getattr(importlib.import_module(f"{pkg}.{kind}"), name)
 
 
-class _Throttle:
-    """At most one warning per key per ``period`` s (wall time), with the count in between."""
-
-    def __init__(self, logger, period: float = WARN_PERIOD):
-        self.logger, self.period, self._last, self._n = logger, period, {}, {}
-
-    def warn(self, key: str, text: str) -> None:
-        now = time.monotonic()
-        self._n[key] = self._n.get(key, 0) + 1
-        if now - self._last.get(key, -1e9) >= self.period:
-            extra = f" ({self._n[key]} times since the last warning)" if self._n[key] > 1 else ""
-            self.logger.warning(text + extra)
-            self._last[key], self._n[key] = now, 0
-
-
 class RecorderNode(Node):
     def __init__(self, **node_kwargs):
         super().__init__("recorder", **node_kwargs)
@@ -118,7 +104,7 @@ class RecorderNode(Node):
         except RecordingError as e:
             raise StartupError(f"parameter 'output' = {str(path)!r}: {e}; refusing to overwrite") from None
 
-        self.warn = _Throttle(self.get_logger())
+        self.warn = WarnThrottle(self.get_logger(), WARN_PERIOD)
         self.catalog = TypeCatalog()
         self.problems: dict[str, str] = {}       # topic -> why it is not (fully) recorded
         self.write_errors: dict[str, int] = {}

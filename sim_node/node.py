@@ -123,7 +123,7 @@ class SimNode(Node):
         else:
             self.create_timer(self.dt / p["real_time_factor"], self._on_realtime_tick, clock=steady)
         self.create_timer(1.0 / p["diagnostics_rate"], self._publish_diagnostics, clock=steady)
-        self._publish_step(build_only=not self.gate_open)
+        self._new_step()
         self._maybe_start()
         self.get_logger().info(f"{p['mode']} at {p['odom_rate']} Hz, commands from "
                                f"{'cmd_rotor_thrusts' if p['command_input'] == 'rotors' else 'cmd_wrench'}")
@@ -136,33 +136,28 @@ class SimNode(Node):
     def _stamp_ns(self) -> int:
         return int(round(self.t * 1e9))
 
-    def _publish_step(self, again: bool = False, build_only: bool = False) -> None:
-        """Publish odometry, clock and ground truth of step k; ``again`` re-sends the
-        same messages (no new noise draw, so a run does not depend on start-up timing).
+    def _new_step(self) -> None:
+        """Measure step k (its one noise draw), build its messages and send them."""
+        stamp = convert.sec_to_stamp(self.t)
+        p, v, R, w = self.quad.measure()
+        x = self.quad.state
+        self._msgs = (ClockMsg(clock=stamp),
+                      convert.state_to_odometry(stamp, p, v, R, w, self.world, self.body),
+                      convert.state_to_odometry(stamp, x.p, x.v, x.R, x.w, self.world, self.body))
+        self._send_step()
 
-        Odometry first, built before the others: the controller computes while the
-        clock and ground truth are built and sent (it stamps its answer with the
-        odometry's stamp, not with its clock)."""
+    def _send_step(self) -> None:
+        """(Re-)send the messages of step k: a re-send draws no new noise, so a run does
+        not depend on start-up timing; behind the start gate nothing goes out (~/start).
+
+        Odometry first: the controller computes while the clock and ground truth go
+        out (it stamps its answer with the odometry's stamp, not with its clock)."""
         self.answered = False
-        if again:
-            clock, odom, truth = self._msgs
-            if not self.gate_open:          # behind the start gate nothing goes out (see ~/start)
-                return
-            self.t_pub_wall = time.perf_counter()
-            self.pub_odom.publish(odom)
-        else:
-            stamp = convert.sec_to_stamp(self.t)
-            p, v, R, w = self.quad.measure()
-            odom = convert.state_to_odometry(stamp, p, v, R, w, self.world, self.body)
-            if not build_only:
-                self.t_pub_wall = time.perf_counter()
-                self.pub_odom.publish(odom)
-            x = self.quad.state
-            clock = ClockMsg(clock=stamp)
-            truth = convert.state_to_odometry(stamp, x.p, x.v, x.R, x.w, self.world, self.body)
-            self._msgs = (clock, odom, truth)
-            if build_only:
-                return
+        if not self.gate_open:
+            return
+        clock, odom, truth = self._msgs
+        self.t_pub_wall = time.perf_counter()
+        self.pub_odom.publish(odom)
         if self.k % self.clock_every == 0:
             self.pub_clock.publish(clock)
         self.pub_truth.publish(truth)
@@ -175,7 +170,7 @@ class SimNode(Node):
         else:
             self.quad.step(self.dt, wrench=self.wrench_cmd)
         self.k += 1
-        self._publish_step()
+        self._new_step()
 
     def _on_command(self, stamp, apply) -> None:
         ns = stamp.sec * 1_000_000_000 + stamp.nanosec
@@ -194,26 +189,24 @@ class SimNode(Node):
             self.late += 1
 
     def _on_rotors(self, msg: JointState) -> None:
-        try:
-            rot = convert.rotors_from_msg(msg)
-        except InputError as e:
-            self.rejected += 1
-            self.get_logger().warning(f"rejected cmd_rotor_thrusts: {e}", throttle_duration_sec=1.0)
-            return
-        self._on_command(msg.header.stamp, lambda: setattr(self, "rotor_cmd", rot))
+        self._take_command(msg, convert.rotors_from_msg, "cmd_rotor_thrusts", "rotor_cmd")
 
     def _on_wrench(self, msg: WrenchStamped) -> None:
+        self._take_command(msg, convert.wrench_from_msg, "cmd_wrench", "wrench_cmd")
+
+    def _take_command(self, msg, parse, topic: str, attr: str) -> None:
+        """Parse a command message into ``self.<attr>``; a bad one is counted and warned about."""
         try:
-            w = convert.wrench_from_msg(msg)
+            value = parse(msg)
         except InputError as e:
             self.rejected += 1
-            self.get_logger().warning(f"rejected cmd_wrench: {e}", throttle_duration_sec=1.0)
+            self.get_logger().warning(f"rejected {topic}: {e}", throttle_duration_sec=1.0)
             return
-        self._on_command(msg.header.stamp, lambda: setattr(self, "wrench_cmd", w))
+        self._on_command(msg.header.stamp, lambda: setattr(self, attr, value))
 
     def _on_realtime_tick(self) -> None:
         if not self.started:
-            self._publish_step(again=True)   # step 0 again until the controller answers
+            self._send_step()   # step 0 again until the controller answers
             return
         self._advance()
 
@@ -221,7 +214,7 @@ class SimNode(Node):
         age = time.perf_counter() - self.t_pub_wall
         if not self.started:
             if age > 0.05:
-                self._publish_step(again=True)
+                self._send_step()
             return
         if age > self.p["lockstep_timeout"]:
             self.timeouts += 1
@@ -246,7 +239,7 @@ class SimNode(Node):
             # nothing was published behind the gate: step 0 goes out now, so that a
             # recorder started with the gate sees the whole run, the first command included
             self.gate_open = True
-            self._publish_step(again=True)
+            self._send_step()
         self._maybe_start()
         resp.success = True
         resp.message = "running" if self.started else "started: waiting for the first command"

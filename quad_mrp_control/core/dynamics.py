@@ -132,25 +132,9 @@ class Quadrotor:
                    dp0 / m, dp1 / m, -g + dp2 / m,
                    float(self.tau_r), None if A is None else np.asarray(A, float).ravel().tolist())
 
-    def _deriv(self, x, rotor_cmd, wrench) -> np.ndarray:
-        """ẋ for the flat state x = (p, v, q, ω, rotors) of length 17."""
-        x = [float(s) for s in x]
-        tau_r, A = self._k[10], self._k[11]
-        r = x[13:17]
-        if wrench is None:
-            T, t0, t1, t2 = _alloc(*r, A)
-            drot = ([(float(c) - ri) / tau_r for c, ri in zip(rotor_cmd, r)] if tau_r > 0
-                    else [0.0] * 4)
-        else:
-            T = float(wrench[0])
-            t0, t1, t2 = (float(s) for s in wrench[1])
-            drot = [0.0] * 4
-        body = _body_deriv(*x[3:13], T, t0, t1, t2, self._k)
-        return np.array(x[3:6] + list(body) + drot)
-
     def _rk4(self, x, h: float, rotor_cmd, wrench) -> list:
-        """One RK4 step of length ``h`` from the flat state ``x`` (17 numbers,
-        see :meth:`_deriv`), q renormalised; returns a list of 17 floats.
+        """One RK4 step of length ``h`` from the flat state ``x = (p, v, q, ω, rotors)``
+        (17 numbers), q renormalised; returns a list of 17 floats.
 
         Scalar-unrolled on Python floats (numpy's per-call overhead dominates
         on 17 elements), with the operations of the vectorised form
