@@ -36,6 +36,7 @@ from .core.controller import InputError
 from .core.reference_buffer import ReferenceError
 from .core.supervisor import FAILSAFES, Supervisor, SupervisorParams
 from .ros import convert
+from .ros.events import quiet_publisher
 from .ros.run import StartupError, run_node
 from .ros.params import changed_config, declare_config, is_config_key
 from .ros.throttle import WarnThrottle
@@ -115,8 +116,9 @@ class ControllerNode(Node):
         # history of STREAM_DEPTH (1 s at 200 Hz) keeps a recorder that lags from losing samples
         self.pub_wrench = self.create_publisher(WrenchStamped, "cmd_wrench", STREAM_DEPTH)
         self.pub_rotors = self.create_publisher(JointState, "cmd_rotor_thrusts", STREAM_DEPTH)
-        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self.pub_mode = self.create_publisher(String, "~/mode", latched)
+        self.msg_wrench, self.msg_rotors = WrenchStamped(), JointState()   # refilled per command
+        self.pub_diag = quiet_publisher(self, DiagnosticArray, "/diagnostics", 10)
+        self.pub_mode = quiet_publisher(self, String, "~/mode", latched)
         self.debug = bool(self._p("publish_debug"))
         self.debug_decimation = self._p("debug_decimation")
         if self.debug_decimation < 1:
@@ -124,17 +126,20 @@ class ControllerNode(Node):
         self._n_debug = 0
         if self.debug:
             # messages built once and refilled per command (the constructors cost more than publish)
-            self.pub_vec = {k: self.create_publisher(Vector3Stamped, f"~/{k}", STREAM_DEPTH) for k in _DEBUG_VECTORS}
+            self.pub_vec = {k: quiet_publisher(self, Vector3Stamped, f"~/{k}", STREAM_DEPTH) for k in _DEBUG_VECTORS}
             self.msg_vec = {k: Vector3Stamped() for k in _DEBUG_VECTORS}
             for k, m in self.msg_vec.items():
                 m.header.frame_id = self.world if k == "position_error" else self.body
-            self.pub_Rd = self.create_publisher(QuaternionStamped, "~/desired_attitude", STREAM_DEPTH)
+            self.pub_Rd = quiet_publisher(self, QuaternionStamped, "~/desired_attitude", STREAM_DEPTH)
             self.msg_Rd = QuaternionStamped()
             self.msg_Rd.header.frame_id = self.world
-            self.pub_mrp_set = self.create_publisher(Int8, "~/mrp_set", STREAM_DEPTH)
-            self.pub_jumps = self.create_publisher(UInt32, "~/jumps", STREAM_DEPTH)
+            self.pub_mrp_set = quiet_publisher(self, Int8, "~/mrp_set", STREAM_DEPTH)
+            self.pub_jumps = quiet_publisher(self, UInt32, "~/jumps", STREAM_DEPTH)
         self.create_subscription(Odometry, "odom", self._on_odom, odom_qos)
-        self.create_subscription(MultiDOFJointTrajectory, "reference", self._on_reference, ref_qos)
+        # raw: a trajectory is decoded straight into arrays (ros/cdr_trajectory.py); rclpy's
+        # per-point Python objects would stall the odometry callbacks for milliseconds
+        self.create_subscription(MultiDOFJointTrajectory, "reference", self._on_reference, ref_qos,
+                                 raw=True)
         self.create_service(Trigger, "~/reset", self._srv_reset)
         self.create_service(SetBool, "~/enable", self._srv_enable)
         self.create_service(Trigger, "~/flip", self._srv_flip)
@@ -225,9 +230,11 @@ class ControllerNode(Node):
         self._publish(cmd, stamp)
         self._w_compute.append(time.perf_counter() - c0)
 
-    def _on_reference(self, msg: MultiDOFJointTrajectory) -> None:
+    def _on_reference(self, msg) -> None:
+        """A MultiDOFJointTrajectory, serialized (the subscription) or as a message (tests)."""
         try:
-            pts = convert.trajectory_to_points(msg, self.world, self._epoch_of(msg.header.stamp.sec))
+            arr = convert.trajectory_arrays(msg)
+            pts = convert.trajectory_arrays_to_points(arr, self.world, self._epoch_of(arr.stamp_sec))
             self.sup.on_reference(pts)
         except (ReferenceError, InputError) as e:
             self.sup.reject(e, "reference")
@@ -248,8 +255,8 @@ class ControllerNode(Node):
 
     def _publish(self, cmd, stamp) -> None:
         # rotor thrusts first: the simulator (and most rigs) act on them, the wrench is for people
-        self.pub_rotors.publish(convert.command_to_rotors(cmd, stamp, self.body))
-        self.pub_wrench.publish(convert.command_to_wrench(cmd, stamp, self.body))
+        self.pub_rotors.publish(convert.command_to_rotors(cmd, stamp, self.body, self.msg_rotors))
+        self.pub_wrench.publish(convert.command_to_wrench(cmd, stamp, self.body, self.msg_wrench))
         self.n_cmd += 1
         self._w_thrust = max(self._w_thrust, cmd.thrust)
         self._w_torque = np.maximum(self._w_torque, np.abs(cmd.torque))

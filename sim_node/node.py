@@ -47,6 +47,7 @@ from std_srvs.srv import Trigger
 from quad_mrp_control.core.controller import InputError
 from quad_mrp_control.core.dynamics import Quadrotor
 from quad_mrp_control.ros import convert
+from quad_mrp_control.ros.events import quiet_publisher
 from quad_mrp_control.ros.run import StartupError, run_node
 from quad_mrp_control.ros.params import declare_node
 
@@ -107,10 +108,10 @@ class SimNode(Node):
         # a history of 200 (1 s at 200 Hz): a reliable KEEP_LAST writer overwrites what a slow
         # reader (a recorder) has not acknowledged yet; subscriptions keep their own depth
         reliable = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE)
-        self.pub_clock = self.create_publisher(ClockMsg, "/clock", 200)
+        self.pub_clock = quiet_publisher(self, ClockMsg, "/clock", 200)
         self.pub_odom = self.create_publisher(Odometry, "odom", reliable)
-        self.pub_truth = self.create_publisher(Odometry, "ground_truth/odom", reliable)
-        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.pub_truth = quiet_publisher(self, Odometry, "ground_truth/odom", reliable)
+        self.pub_diag = quiet_publisher(self, DiagnosticArray, "/diagnostics", 10)
         if p["command_input"] == "rotors":
             self.create_subscription(JointState, "cmd_rotor_thrusts", self._on_rotors, reliable)
         else:

@@ -11,6 +11,7 @@ thrusts live in ``[0, Ti,max]``.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -21,19 +22,35 @@ class Allocation:
     yaw_coefficients: tuple           # (c1, c2, c3, c4), m
     rotor_thrust_max: tuple           # (T1max..T4max), N
 
-    @property
+    @cached_property
     def matrix(self) -> np.ndarray:
-        """A of (9)."""
+        """A of (9) (read-only)."""
         L = self.arm_length
         c1, c2, c3, c4 = self.yaw_coefficients
-        return np.array([[1.0, 1.0, 1.0, 1.0],
-                         [L, -L, -L, L],
-                         [-L, -L, L, L],
-                         [c1, -c2, c3, -c4]])
+        A = np.array([[1.0, 1.0, 1.0, 1.0],
+                      [L, -L, -L, L],
+                      [-L, -L, L, L],
+                      [c1, -c2, c3, -c4]])
+        A.flags.writeable = False
+        return A
+
+    @cached_property
+    def _inverse(self) -> np.ndarray:
+        """A⁻¹, computed once (A is constant; a solve per command costs ~10 µs)."""
+        A_inv = np.linalg.inv(self.matrix)
+        A_inv.flags.writeable = False
+        return A_inv
+
+    @cached_property
+    def _t_max(self) -> np.ndarray:
+        t = np.asarray(self.rotor_thrust_max, float)
+        t.flags.writeable = False
+        return t
 
     def rotors_from_wrench(self, thrust: float, torque) -> np.ndarray:
         """Unclipped rotor thrusts A⁻¹[T; τ] (N)."""
-        return np.linalg.solve(self.matrix, np.concatenate(([thrust], np.asarray(torque, float))))
+        t0, t1, t2 = torque
+        return self._inverse @ np.array([float(thrust), float(t0), float(t1), float(t2)])
 
     def wrench_from_rotors(self, rotors):
         """(T, τ) = A [T1..T4]."""
@@ -42,7 +59,7 @@ class Allocation:
 
     def saturate(self, rotors) -> np.ndarray:
         """Clip each rotor thrust to [0, Ti,max]."""
-        return np.clip(np.asarray(rotors, float), 0.0, np.asarray(self.rotor_thrust_max, float))
+        return np.minimum(np.maximum(np.asarray(rotors, float), 0.0), self._t_max)
 
     def sufficiency(self, thrust_max: float, torque_max) -> list[tuple[str, float, float]]:
         """Rotor sufficiency relations as ``(name, lhs, rhs)`` with lhs ≤ rhs required."""

@@ -28,7 +28,7 @@ from .certifier import thrust_bound
 from .desired_attitude import desired_attitude
 from .hybrid_mrp import HybridMRP
 from .position import position_law
-from .rotation import E3
+from .rotation import E3, I3
 from .saturation import Saturation
 from .trajectory import Reference
 
@@ -92,29 +92,53 @@ def _check(name: str, x, shape) -> np.ndarray:
     return a
 
 
+def _check_many(fields) -> list[np.ndarray]:
+    """:func:`_check` of each ``(name, value, shape)``, with one finiteness test for all
+    (per field only to name the culprit): the law runs these on every update."""
+    arrs = []
+    for name, x, shape in fields:
+        a = np.asarray(x, dtype=float)
+        if a.shape != shape:
+            raise InputError(f"{name} must have shape {shape}, got {a.shape}", field=name)
+        arrs.append(a)
+    if not np.isfinite(np.concatenate([a.ravel() for a in arrs])).all():
+        for (name, _, shape), a in zip(fields, arrs):
+            _check(name, a, shape)
+    return arrs
+
+
+def _rotation_defect(R: np.ndarray) -> tuple[float, float]:
+    """(‖RᵀR - I‖max, det R) of a 3x3 matrix."""
+    err = float(np.max(np.abs(R.T @ R - I3)))
+    (a, b, c), (d, e, f), (g, h, i) = R.tolist()
+    return err, a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
+
+
 def check_state(state: VehicleState) -> VehicleState:
-    R = _check("state.rotation", state.rotation, (3, 3))
-    err = float(np.max(np.abs(R.T @ R - np.eye(3))))
-    if err > 1e-6 or np.linalg.det(R) < 0.0:
+    p, v, R, w = _check_many((("state.position", state.position, (3,)),
+                              ("state.velocity", state.velocity, (3,)),
+                              ("state.rotation", state.rotation, (3, 3)),
+                              ("state.angular_velocity", state.angular_velocity, (3,))))
+    err, det = _rotation_defect(R)
+    if err > 1e-6 or det < 0.0:
         raise InputError(f"state.rotation is not a rotation matrix (‖RᵀR - I‖max = {err:.3g})",
                          field="state.rotation")
-    return VehicleState(_check("state.position", state.position, (3,)),
-                        _check("state.velocity", state.velocity, (3,)), R,
-                        _check("state.angular_velocity", state.angular_velocity, (3,)))
+    return VehicleState(p, v, R, w)
+
+
+_REFERENCE_VECTORS = ("position", "velocity", "acceleration", "jerk", "snap", "angular_velocity",
+                      "angular_acceleration")
 
 
 def check_reference(ref: Reference) -> Reference:
-    vals = {}
-    for f in ("position", "velocity", "acceleration", "jerk", "snap", "angular_velocity",
-              "angular_acceleration"):
-        vals[f] = _check(f"reference.{f}", getattr(ref, f), (3,))
-    R = _check("reference.rotation", ref.rotation, (3, 3))
-    if float(np.max(np.abs(R.T @ R - np.eye(3)))) > 1e-6:
+    *vecs, R = _check_many([(f"reference.{f}", getattr(ref, f), (3,)) for f in _REFERENCE_VECTORS]
+                           + [("reference.rotation", ref.rotation, (3, 3))])
+    if _rotation_defect(R)[0] > 1e-6:
         raise InputError("reference.rotation is not a rotation matrix", field="reference.rotation")
     if R[2, 2] < 0.0:
         raise InputError(f"reference.rotation violates Assumption 2: e3ᵀ Rr e3 = {R[2, 2]:.3g} < 0",
                          field="reference.rotation")
-    return Reference(rotation=R, **vals)
+    return Reference(rotation=R, **dict(zip(_REFERENCE_VECTORS, vecs)))
 
 
 class TrackingController:

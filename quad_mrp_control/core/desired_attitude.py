@@ -19,9 +19,11 @@ With ``n = ‖up‖``, ``x = Rdᵀu̇p/n``, ``ṅ = n x3``, ``y = Rdᵀüp/n``:
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
-from .rotation import E3, cross, skew, vee
+from .rotation import E3, I3, cross, skew, vee
 
 
 class DesiredAttitudeError(ValueError):
@@ -30,7 +32,7 @@ class DesiredAttitudeError(ValueError):
 
 def _unit_derivatives(u, u_dot, u_ddot):
     """α = u/‖u‖ with its first and second time derivatives."""
-    n = float(np.linalg.norm(u))
+    n = math.sqrt(float(u @ u))
     a = u / n
     n_dot = a @ u_dot
     a_dot = u_dot / n - u * n_dot / n ** 2
@@ -69,7 +71,7 @@ def desired_attitude(u_p, u_p_dot, u_p_ddot, R_r, omega_r, omega_r_dot,
     B2 = B @ B
     B2_dot = Bd @ B + B @ Bd
     B2_ddot = Bdd @ B + 2.0 * Bd @ Bd + B @ Bdd
-    R_s = np.eye(3) + B + h * B2                            # (12) Rodrigues
+    R_s = I3 + B + h * B2                                   # (12) Rodrigues
     R_s_dot = Bd + h_dot * B2 + h * B2_dot
     R_s_ddot = Bdd + h_ddot * B2 + 2.0 * h_dot * B2_dot + h * B2_ddot
     R_d = R_s @ R_r                                         # (12)

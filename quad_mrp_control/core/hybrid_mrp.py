@@ -18,6 +18,8 @@ from chattering between the sets near a 180° error.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .rotation import quat_to_mrp, rot_to_quat
@@ -68,7 +70,7 @@ class HybridMRP:
             self.q_hat = q.copy()
         limit = 1.0 + self.delta
         mq = self.m * q
-        if mq[0] <= -1.0 + 1e-12 or np.linalg.norm(mq[1:]) >= limit * (1.0 + mq[0]):
+        if mq[0] <= -1.0 + 1e-12 or math.sqrt(float(mq[1:] @ mq[1:])) >= limit * (1.0 + mq[0]):
             self.m = -self.m                                # jump Dm, (49c)
             self.jumps += 1
             mq = -mq

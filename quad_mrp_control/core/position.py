@@ -16,6 +16,7 @@ and no unknown disturbance), which needs no acceleration measurement:
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -47,21 +48,15 @@ def position_law(p, v, zeta, pd, pd_dot, pd_ddot, pd_dddot, pd_ddddot,
     """Evaluate (13)–(19) and (44) for the current state and reference."""
     p_err = p - pd                                          # (13)
     v_err = v - pd_dot                                      # (13)
-    s_p = sat_p(k_p * p_err)
+    s_p, dp1, dp2 = sat_p.with_derivatives(k_p * p_err)
     z2 = v_err + s_p                                        # (17)
-    s_v = sat_v(k_v * z2)
-    s_z = sat_zeta(k_zeta * zeta)
+    s_v, dv1, dv2 = sat_v.with_derivatives(k_v * z2)
+    s_z, dz1, dz2 = sat_zeta.with_derivatives(k_zeta * zeta)
     u_p = -s_v - s_z + g * E3 + pd_ddot                     # (19)
     zeta_dot = s_v                                          # (19) integral state
-    thrust = mass * float(np.linalg.norm(u_p))              # (16)
+    thrust = mass * math.sqrt(float(u_p @ u_p))             # (16)
 
-    # (44) along the nominal loop
-    dp1 = sat_p.d1(k_p * p_err)
-    dp2 = sat_p.d2(k_p * p_err)
-    dv1 = sat_v.d1(k_v * z2)
-    dv2 = sat_v.d2(k_v * z2)
-    dz1 = sat_zeta.d1(k_zeta * zeta)
-    dz2 = sat_zeta.d2(k_zeta * zeta)
+    # (44) along the nominal loop (σ', σ'' from the same pass as σ)
     v_err_dot = -s_v - s_z                                  # nominal ṽ̇
     z2_dot = v_err_dot + k_p * dp1 * v_err
     v_err_ddot = -k_v * dv1 * z2_dot - k_zeta * dz1 * zeta_dot

@@ -14,6 +14,10 @@ import math
 import numpy as np
 
 E3 = np.array([0.0, 0.0, 1.0])
+E3.flags.writeable = False
+#: the identity, shared and read-only (``np.eye`` costs a microsecond a call)
+I3 = np.eye(3)
+I3.flags.writeable = False
 
 
 def cross(a, b) -> np.ndarray:
@@ -43,9 +47,20 @@ def quat_multiply(a, b) -> np.ndarray:
 
 def quat_to_rot(q) -> np.ndarray:
     """R(q) = I + 2 q0 [q1]× + 2 [q1]×² for a unit quaternion."""
-    q = np.asarray(q, dtype=float)
-    S = skew(q[1:])
-    return np.eye(3) + 2.0 * q[0] * S + 2.0 * S @ S
+    w, x, y, z = (float(c) for c in q)
+    return np.array([[1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - w * z), 2.0 * (x * z + w * y)],
+                     [2.0 * (x * y + w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - w * x)],
+                     [2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)]])
+
+
+def quat_to_rot_many(q) -> np.ndarray:
+    """:func:`quat_to_rot` of each row of an (N, 4) array of unit quaternions: (N, 3, 3)."""
+    w, x, y, z = np.asarray(q, dtype=float).T
+    R = np.empty((w.size, 3, 3))
+    R[:, 0, 0], R[:, 0, 1], R[:, 0, 2] = 1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - w * z), 2.0 * (x * z + w * y)
+    R[:, 1, 0], R[:, 1, 1], R[:, 1, 2] = 2.0 * (x * y + w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - w * x)
+    R[:, 2, 0], R[:, 2, 1], R[:, 2, 2] = 2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)
+    return R
 
 
 def rot_to_quat(R) -> np.ndarray:
@@ -66,7 +81,7 @@ def rot_to_quat(R) -> np.ndarray:
     else:
         s = 2.0 * math.sqrt(max(1.0 + 2.0 * R[2, 2] - tr, 0.0))
         q = np.array([(R[1, 0] - R[0, 1]) / s, (R[0, 2] + R[2, 0]) / s, (R[1, 2] + R[2, 1]) / s, 0.25 * s])
-    q /= np.linalg.norm(q)
+    q /= math.sqrt(q @ q)
     return q if q[0] >= 0.0 else -q
 
 
@@ -105,24 +120,26 @@ def mrp_to_rot(theta) -> np.ndarray:
     theta = np.asarray(theta, dtype=float)
     n2 = theta @ theta
     S = skew(theta)
-    return np.eye(3) + (8.0 * S @ S + 4.0 * (1.0 - n2) * S) / (1.0 + n2) ** 2
+    return I3 + (8.0 * S @ S + 4.0 * (1.0 - n2) * S) / (1.0 + n2) ** 2
 
 
 def mrp_kinematics(theta) -> np.ndarray:
     """T(ϑ) = ¼[(1-‖ϑ‖²) I + 2[ϑ]× + 2ϑϑᵀ], with ϑ̇ = T(ϑ) ω   (4)."""
-    theta = np.asarray(theta, dtype=float)
-    n2 = theta @ theta
-    return 0.25 * ((1.0 - n2) * np.eye(3) + 2.0 * skew(theta) + 2.0 * np.outer(theta, theta))
+    a, b, c = (float(x) for x in theta)
+    d = 1.0 - (a * a + b * b + c * c)
+    return 0.25 * np.array([[d + 2.0 * a * a, 2.0 * (a * b - c), 2.0 * (a * c + b)],
+                            [2.0 * (a * b + c), d + 2.0 * b * b, 2.0 * (b * c - a)],
+                            [2.0 * (a * c - b), 2.0 * (b * c + a), d + 2.0 * c * c]])
 
 
 def exp_so3(w) -> np.ndarray:
     """exp([w]×) by Rodrigues' formula: the rotation by |w| rad about w."""
     w = np.asarray(w, dtype=float)
-    th = float(np.linalg.norm(w))
+    th = math.sqrt(float(w @ w))
     K = skew(w)
     if th < 1e-8:
-        return np.eye(3) + K + 0.5 * K @ K
-    return np.eye(3) + math.sin(th) / th * K + (1.0 - math.cos(th)) / th ** 2 * K @ K
+        return I3 + K + 0.5 * K @ K
+    return I3 + math.sin(th) / th * K + (1.0 - math.cos(th)) / th ** 2 * K @ K
 
 
 def rot_x(a: float) -> np.ndarray:

@@ -42,6 +42,12 @@ ARCTAN_STRETCH = 1.05
 @lru_cache(maxsize=None)
 def _unit(family: str):
     """Return (f, f', f'') of the unit-level family (M = 1)."""
+    return _unit_all(family)[:3]
+
+
+@lru_cache(maxsize=None)
+def _unit_all(family: str):
+    """(f, f', f'', x ↦ (f, f', f'')) of the unit-level family; the last shares the work."""
     if family == "tanh":
         def f(x):
             return np.tanh(x)
@@ -52,6 +58,13 @@ def _unit(family: str):
 
         def d2(x):
             return -2.0 * np.tanh(x) * d1(x)
+
+        def f012(x):
+            t = np.tanh(x)
+            c = np.cosh(np.clip(x, -350.0, 350.0))
+            s1 = 1.0 / (c * c)
+            return t, s1, -2.0 * t * s1
+        return f, d1, d2, f012
     elif family == "algebraic":
         def f(x):
             return x / np.sqrt(1.0 + x * x)
@@ -78,7 +91,10 @@ def _unit(family: str):
             return -2.0 * a * b * b * y / (1.0 + y * y) ** 2
     else:
         raise ValueError(f"unknown saturation family {family!r}; choose one of {FAMILIES}")
-    return f, d1, d2
+
+    def f012(x):
+        return f(x), d1(x), d2(x)
+    return f, d1, d2, f012
 
 
 def _maximise(fun) -> float:
@@ -143,6 +159,11 @@ class Saturation:
     def d2(self, s):
         _, _, d2 = _unit(self.family)
         return d2(np.asarray(s, dtype=float) / self.M) / self.M
+
+    def with_derivatives(self, s):
+        """``(σ(s), σ'(s), σ''(s))`` in one pass (the position loop needs all three)."""
+        f, d1, d2 = _unit_all(self.family)[3](np.asarray(s, dtype=float) / self.M)
+        return self.M * f, d1, d2 / self.M
 
     @property
     def alpha(self) -> float:

@@ -54,13 +54,13 @@ def state_from_odometry(position, quaternion_wxyz, linear_body, angular_body) ->
     """
     fields = (("pose.pose.position", position, 3), ("pose.pose.orientation", quaternion_wxyz, 4),
               ("twist.twist.linear", linear_body, 3), ("twist.twist.angular", angular_body, 3))
-    arrs = []
-    for name, x, n in fields:
-        a = np.asarray(x, dtype=float)
-        if a.shape != (n,) or not np.isfinite(a).all():
-            raise InputError(f"{name} must be {n} finite numbers, got {np.asarray(x).tolist()}",
-                             field=name)
-        arrs.append(a)
+    arrs = [np.asarray(x, dtype=float) for _, x, _ in fields]
+    shapes_ok = all(a.shape == (n,) for a, (_, _, n) in zip(arrs, fields))
+    if not (shapes_ok and np.isfinite(np.concatenate(arrs)).all()):   # one test on every odometry
+        for a, (name, x, n) in zip(arrs, fields):
+            if a.shape != (n,) or not np.isfinite(a).all():
+                raise InputError(f"{name} must be {n} finite numbers, got {np.asarray(x).tolist()}",
+                                 field=name)
     p, q, v_b, w_b = arrs
     nq = math.sqrt(float(q @ q))
     if abs(nq - 1.0) > _QUAT_NORM_TOL:

@@ -23,13 +23,15 @@ from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from geometry_msgs.msg import (Quaternion, QuaternionStamped, Transform, Twist, Vector3,
                                Vector3Stamped, WrenchStamped)
 from nav_msgs.msg import Odometry
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
 from ..core.controller import InputError
 from ..core.reference_buffer import ReferenceError, ReferencePoints
-from ..core.rotation import quat_to_rot, rot_to_quat
+from ..core.rotation import quat_to_rot_many, rot_to_quat
 from ..core.supervisor import state_from_odometry
+from .cdr_trajectory import TrajectoryArrays, decode_trajectory, trajectory_message_arrays
 
 ROTOR_NAMES = ["rotor_1", "rotor_2", "rotor_3", "rotor_4"]
 
@@ -128,37 +130,50 @@ def state_to_odometry(stamp: Time, p, v_world, R, w_body, frame_id: str, child_f
 
 
 # -- reference ------------------------------------------------------------------
-def trajectory_to_points(msg: MultiDOFJointTrajectory, world_frame: str | None = None,
-                         epoch: int = 0) -> ReferencePoints:
+def trajectory_arrays(msg) -> TrajectoryArrays:
+    """:class:`TrajectoryArrays` of a MultiDOFJointTrajectory, or of its serialized bytes
+    (decoded by :mod:`.cdr_trajectory`, with rclpy's deserializer as the fallback)."""
+    if not isinstance(msg, (bytes, bytearray, memoryview)):
+        return trajectory_message_arrays(msg)
+    arr = decode_trajectory(msg)
+    if arr is not None:
+        return arr
+    try:
+        return trajectory_message_arrays(deserialize_message(bytes(msg), MultiDOFJointTrajectory))
+    except Exception as e:     # noqa: BLE001 (rclpy raises several types for bad data)
+        raise ReferenceError("message", None, len(msg), f"could not be deserialized ({e})") from None
+
+
+def trajectory_to_points(msg, world_frame: str | None = None, epoch: int = 0) -> ReferencePoints:
     """Reference points at times since ``epoch``; :class:`ReferenceError` names the bad field."""
-    if world_frame is not None and msg.header.frame_id not in (world_frame, ""):
-        raise ReferenceError("header.frame_id", None, msg.header.frame_id,
-                             f"is '{msg.header.frame_id}', expected '{world_frame}'")
-    n = len(msg.points)
+    return trajectory_arrays_to_points(trajectory_arrays(msg), world_frame, epoch)
+
+
+def trajectory_arrays_to_points(arr: TrajectoryArrays, world_frame: str | None = None,
+                                epoch: int = 0) -> ReferencePoints:
+    """:class:`ReferencePoints` of :class:`TrajectoryArrays` (whole arrays, no per-point loop)."""
+    if world_frame is not None and arr.frame_id not in (world_frame, ""):
+        raise ReferenceError("header.frame_id", None, arr.frame_id,
+                             f"is '{arr.frame_id}', expected '{world_frame}'")
+    n = arr.sec.size
     if n == 0:
         raise ReferenceError("points", None, 0, "is empty")
-    t0 = stamp_to_sec(msg.header.stamp, epoch)
-    t = np.empty(n)
-    arr = {k: np.zeros((n, 3)) for k in ("p", "v", "a", "w", "wd")}
-    Rs = np.empty((n, 3, 3))
-    for i, pt in enumerate(msg.points):
-        if len(pt.transforms) < 1:
+    q = arr.rotation_xyzw
+    with np.errstate(invalid="ignore", over="ignore"):
+        nq = np.sqrt(np.einsum("ij,ij->i", q, q))
+    bad_q = ~(np.abs(nq - 1.0) <= 1e-3)                     # also NaN and inf
+    bad = ~arr.has_transform | bad_q
+    if bad.any():
+        i = int(np.argmax(bad))
+        if not arr.has_transform[i]:
             raise ReferenceError("points.transforms", i, 0, "is empty")
-        t[i] = t0 + pt.time_from_start.sec + 1e-9 * pt.time_from_start.nanosec
-        tf = pt.transforms[0]
-        arr["p"][i] = _xyz(tf.translation)
-        q = np.array(_quat_wxyz(tf.rotation), float)
-        nq = math.sqrt(float(q @ q)) if np.isfinite(q).all() else float("nan")
-        if not abs(nq - 1.0) <= 1e-3:
-            raise ReferenceError("points.transforms.rotation", i, nq,
-                                 f"must be a unit quaternion, got norm {nq:.6g}")
-        Rs[i] = quat_to_rot(q / nq)
-        if pt.velocities:
-            arr["v"][i], arr["w"][i] = _xyz(pt.velocities[0].linear), _xyz(pt.velocities[0].angular)
-        if pt.accelerations:
-            arr["a"][i], arr["wd"][i] = (_xyz(pt.accelerations[0].linear),
-                                         _xyz(pt.accelerations[0].angular))
-    return ReferencePoints(t, arr["p"], arr["v"], arr["a"], Rs, arr["w"], arr["wd"])
+        raise ReferenceError("points.transforms.rotation", i, float(nq[i]),
+                             f"must be a unit quaternion, got norm {nq[i]:.6g}")
+    R = quat_to_rot_many((q / nq[:, None])[:, [3, 0, 1, 2]])
+    t0 = (arr.stamp_sec - epoch) + 1e-9 * arr.stamp_nanosec      # stamp_to_sec
+    t = t0 + arr.sec + 1e-9 * arr.nanosec
+    return ReferencePoints(t, arr.translation.copy(), arr.linear.copy(), arr.linear_acc.copy(), R,
+                           arr.angular.copy(), arr.angular_acc.copy())
 
 
 def references_to_trajectory(stamp: Time, t0: float, times, refs, frame_id: str,
@@ -178,19 +193,23 @@ def references_to_trajectory(stamp: Time, t0: float, times, refs, frame_id: str,
 
 
 # -- commands ------------------------------------------------------------------
-def command_to_wrench(cmd, stamp: Time, frame_id: str) -> WrenchStamped:
-    m = WrenchStamped()
+def command_to_wrench(cmd, stamp: Time, frame_id: str, out: WrenchStamped | None = None) -> WrenchStamped:
+    """The wrench of ``cmd`` (body frame, force.z = T); fills ``out`` in place when given
+    (the node reuses one message: a constructor costs more than the publish)."""
+    m = WrenchStamped() if out is None else out
     m.header.stamp, m.header.frame_id = stamp, frame_id
     m.wrench.force.z = float(cmd.thrust)
-    m.wrench.torque = _vec(cmd.torque)
+    fill_vector3(m.wrench.torque, cmd.torque)
     return m
 
 
-def command_to_rotors(cmd, stamp: Time, frame_id: str) -> JointState:
-    m = JointState()
-    m.header.stamp, m.header.frame_id = stamp, frame_id
-    m.name = list(ROTOR_NAMES)
-    m.effort = [float(x) for x in cmd.rotor_thrusts]
+def command_to_rotors(cmd, stamp: Time, frame_id: str, out: JointState | None = None) -> JointState:
+    """Per-rotor thrusts (N) in ``effort``, rotors named :data:`ROTOR_NAMES`; ``out`` as above."""
+    m = JointState() if out is None else out
+    m.header.stamp = stamp
+    if m.header.frame_id != frame_id or len(m.name) != 4:
+        m.header.frame_id, m.name = frame_id, list(ROTOR_NAMES)
+    m.effort = np.asarray(cmd.rotor_thrusts, dtype=float).tolist()
     return m
 
 

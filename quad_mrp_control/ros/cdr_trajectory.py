@@ -1,0 +1,170 @@
+"""Fast decoding of serialized trajectory_msgs/MultiDOFJointTrajectory into arrays.
+
+Why: rclpy turns a received MultiDOFJointTrajectory into a Python object per
+point, transform and twist. A 3 s window of the reference node (156 points)
+costs ~2.7 ms to deserialize and ~1.5 ms more to read back into arrays, and the
+controller's single thread answers no odometry meanwhile: at 500 Hz that is a
+burst of missed cycles at every window. The controller therefore takes the
+reference raw (serialized) and decodes the common layout here with one numpy
+view: every point holding exactly one transform, one velocity and one
+acceleration (the single-body trajectories this package publishes and most
+planners send). Anything else (several joints per point, missing velocities,
+big-endian data, a truncated buffer) returns None, and the caller falls back
+to rclpy's deserializer and :func:`trajectory_message_arrays`, so the result
+never depends on which path ran (the tests compare both, bit for bit).
+
+Layout (OMG XCDR1, as Fast DDS writes ROS 2 messages): a 4-byte
+encapsulation header (``00 01`` = little endian), then the fields in
+declaration order, each primitive aligned to its size relative to the byte
+after the header; strings are a uint32 length (including the NUL) and the
+bytes; sequences a uint32 count and the elements.
+"""
+
+from __future__ import annotations
+
+import struct
+from dataclasses import dataclass
+
+import numpy as np
+
+_CDR_LE = b"\x00\x01"
+
+# one point starting 8-aligned: transforms[1] (count, pad, 7 f8), velocities[1] (count, pad,
+# 6 f8), accelerations[1] (count, pad, 6 f8), time_from_start (i4 sec, u4 nanosec): 184 bytes,
+# so the next point starts 8-aligned again
+_POINT = np.dtype({
+    "names": ["n_tf", "tf", "n_vel", "vel", "n_acc", "acc", "sec", "nanosec"],
+    "formats": ["<u4", ("<f8", 7), "<u4", ("<f8", 6), "<u4", ("<f8", 6), "<i4", "<u4"],
+    "offsets": [0, 8, 64, 72, 120, 128, 176, 180],
+    "itemsize": 184,
+})
+
+
+@dataclass(frozen=True)
+class TrajectoryArrays:
+    """A MultiDOFJointTrajectory's first joint as arrays (N points).
+
+    ``translation`` and ``rotation_xyzw`` are the transforms (ROS order
+    x, y, z, w), ``linear``/``angular`` the velocities and
+    ``linear_acc``/``angular_acc`` the accelerations (zero where a point has
+    none); ``has_transform[i]`` is False for a point without transforms.
+    """
+
+    frame_id: str
+    stamp_sec: int
+    stamp_nanosec: int
+    sec: np.ndarray            # time_from_start.sec, (N,) int
+    nanosec: np.ndarray        # time_from_start.nanosec, (N,) int
+    translation: np.ndarray    # (N, 3)
+    rotation_xyzw: np.ndarray  # (N, 4)
+    linear: np.ndarray         # (N, 3)
+    angular: np.ndarray        # (N, 3)
+    linear_acc: np.ndarray     # (N, 3)
+    angular_acc: np.ndarray    # (N, 3)
+    has_transform: np.ndarray  # (N,) bool
+
+
+class _Reader:
+    """Sequential little-endian CDR reader; ``pos`` counts from the encapsulation header."""
+
+    def __init__(self, data: bytes):
+        self.data, self.pos = data, 4
+
+    def align(self, n: int) -> None:
+        self.pos = 4 + (self.pos - 4 + n - 1) // n * n
+
+    def u32(self) -> int:
+        self.align(4)
+        (v,) = struct.unpack_from("<I", self.data, self.pos)
+        self.pos += 4
+        return v
+
+    def i32(self) -> int:
+        self.align(4)
+        (v,) = struct.unpack_from("<i", self.data, self.pos)
+        self.pos += 4
+        return v
+
+    def string(self) -> str:
+        n = self.u32()
+        if n == 0 or self.pos + n > len(self.data):
+            raise ValueError("bad string length")
+        s = self.data[self.pos:self.pos + n - 1].decode("utf-8")
+        self.pos += n
+        return s
+
+    def doubles(self, n: int) -> tuple:
+        self.align(8)
+        v = struct.unpack_from(f"<{n}d", self.data, self.pos)
+        self.pos += 8 * n
+        return v
+
+
+def decode_trajectory(data) -> TrajectoryArrays | None:
+    """Arrays of a serialized MultiDOFJointTrajectory in the common layout, else None."""
+    data = bytes(data)
+    if len(data) < 4 or data[:2] != _CDR_LE:
+        return None
+    r = _Reader(data)
+    try:
+        stamp_sec = r.i32()
+        stamp_nanosec = r.u32()
+        frame_id = r.string()
+        for _ in range(r.u32()):            # joint_names
+            r.string()
+        n = r.u32()
+        if n > (len(data) - r.pos) // 176:  # cannot hold n points: corrupt count
+            return None
+        rows = []
+        # a point that starts 4 mod 8 is 180 bytes; afterwards every point starts 8-aligned
+        if n and (r.pos - 4) % 8:
+            if r.u32() != 1:
+                return None
+            tf = r.doubles(7)
+            if r.u32() != 1:
+                return None
+            vel = r.doubles(6)
+            if r.u32() != 1:
+                return None
+            acc = r.doubles(6)
+            rows.append((tf, vel, acc, r.i32(), r.u32()))
+        rest = n - len(rows)
+        if r.pos + rest * _POINT.itemsize > len(data):
+            return None
+        pts = np.frombuffer(data, dtype=_POINT, count=rest, offset=r.pos)
+    except (struct.error, ValueError, UnicodeDecodeError):
+        return None
+    if not ((pts["n_tf"] == 1).all() and (pts["n_vel"] == 1).all() and (pts["n_acc"] == 1).all()):
+        return None
+    tf, vel, acc = pts["tf"], pts["vel"], pts["acc"]
+    sec, nanosec = pts["sec"].astype(np.int64), pts["nanosec"].astype(np.int64)
+    if rows:
+        tf0, vel0, acc0, s0, ns0 = rows[0]
+        tf, vel, acc = (np.vstack((np.asarray(a, float)[None], b)) for a, b in
+                        ((tf0, tf), (vel0, vel), (acc0, acc)))
+        sec, nanosec = np.concatenate(([s0], sec)), np.concatenate(([ns0], nanosec))
+    return TrajectoryArrays(frame_id, stamp_sec, stamp_nanosec, sec, nanosec,
+                            tf[:, :3].copy(), tf[:, 3:].copy(), vel[:, :3].copy(), vel[:, 3:].copy(),
+                            acc[:, :3].copy(), acc[:, 3:].copy(), np.ones(n, bool))
+
+
+def trajectory_message_arrays(msg) -> TrajectoryArrays:
+    """The same arrays from a deserialized message (any layout; first joint of each point)."""
+    n = len(msg.points)
+    tf, vel, acc = np.zeros((n, 7)), np.zeros((n, 6)), np.zeros((n, 6))
+    tf[:, 6] = 1.0
+    has_tf = np.zeros(n, bool)
+    sec, nanosec = np.zeros(n, np.int64), np.zeros(n, np.int64)
+    for i, pt in enumerate(msg.points):
+        sec[i], nanosec[i] = pt.time_from_start.sec, pt.time_from_start.nanosec
+        if pt.transforms:
+            t, q = pt.transforms[0].translation, pt.transforms[0].rotation
+            tf[i] = (t.x, t.y, t.z, q.x, q.y, q.z, q.w)
+            has_tf[i] = True
+        for src, dst in ((pt.velocities, vel), (pt.accelerations, acc)):
+            if src:
+                lin, ang = src[0].linear, src[0].angular
+                dst[i] = (lin.x, lin.y, lin.z, ang.x, ang.y, ang.z)
+    return TrajectoryArrays(msg.header.frame_id, msg.header.stamp.sec, msg.header.stamp.nanosec,
+                            sec, nanosec, tf[:, :3], tf[:, 3:], vel[:, :3], vel[:, 3:],
+                            acc[:, :3], acc[:, 3:], has_tf)
