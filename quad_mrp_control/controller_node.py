@@ -146,6 +146,7 @@ class ControllerNode(Node):
 
         rate = self._rate = float(self._p("control_rate"))
         self._pending = None
+        self._references: list = []     # decoded reference messages not merged yet
         if rate > 0:
             self.create_timer(1.0 / rate, self._on_control_timer)
         self.create_timer(0.02, self._on_tick)
@@ -229,18 +230,38 @@ class ControllerNode(Node):
             return
         self._publish(cmd, stamp)
         self._w_compute.append(time.perf_counter() - c0)
+        self._take_references()
 
     def _on_reference(self, msg) -> None:
-        """A MultiDOFJointTrajectory, serialized (the subscription) or as a message (tests)."""
+        """A MultiDOFJointTrajectory, serialized (the subscription) or as a message (tests).
+
+        While tracking, checking and merging a window (~1 ms) waits for the slack right
+        after the next command (or the next tick) instead of delaying that command; in any
+        other mode (no reference yet, hold, failsafe) it is taken at once."""
         try:
             arr = convert.trajectory_arrays(msg)
-            pts = convert.trajectory_arrays_to_points(arr, self.world, self._epoch_of(arr.stamp_sec))
-            self.sup.on_reference(pts)
-        except (ReferenceError, InputError) as e:
-            self.sup.reject(e, "reference")
-            self.warn.warn(f"reference.{getattr(e, 'field', '')}", f"reference: {e}")
+        except ReferenceError as e:
+            self._reject_reference(e)
+            return
+        self._references.append(arr)
+        if self.sup.mode not in ("tracking", "flip"):
+            self._take_references()
+
+    def _take_references(self) -> None:
+        while self._references:
+            arr = self._references.pop(0)
+            try:
+                pts = convert.trajectory_arrays_to_points(arr, self.world, self._epoch_of(arr.stamp_sec))
+                self.sup.on_reference(pts)
+            except (ReferenceError, InputError) as e:
+                self._reject_reference(e)
+
+    def _reject_reference(self, e) -> None:
+        self.sup.reject(e, "reference")
+        self.warn.warn(f"reference.{getattr(e, 'field', '')}", f"reference: {e}")
 
     def _on_tick(self) -> None:
+        self._take_references()
         cmd = self.sup.on_tick(self._now())
         if cmd is not None:
             self._publish(cmd, convert.sec_to_stamp(cmd.t, self.epoch))

@@ -57,6 +57,7 @@ class ReferenceNode(Node):
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
         self.pub = self.create_publisher(MultiDOFJointTrajectory, "reference", qos)
         self.n_published = 0
+        self._points: dict = {}      # k -> the point at τ = k/sample_rate
         self.publish_span(0.0, self.horizon)
         if self.p["window_rate"] > 0:
             self.create_timer(1.0 / self.p["window_rate"], self._on_window)
@@ -64,13 +65,23 @@ class ReferenceNode(Node):
                                f"{self.horizon:.1f} s at {self.p['sample_rate']} Hz")
 
     def publish_span(self, tau0: float, tau1: float) -> MultiDOFJointTrajectory:
-        """Publish samples at τ = k/sample_rate in [tau0, tau1] (trajectory time)."""
+        """Publish samples at τ = k/sample_rate in [tau0, tau1] (trajectory time).
+
+        Each point is built once and shared by every message that holds it, so a
+        moving window costs the serialization only (points before the window are
+        forgotten)."""
         h = 1.0 / self.p["sample_rate"]
         k0, k1 = int(np.floor(max(tau0, 0.0) / h)), int(np.ceil(tau1 / h))
-        taus = np.arange(k0, k1 + 1) * h
-        refs = [self.traj.sample(tau) for tau in taus]
-        msg = convert.references_to_trajectory(convert.sec_to_stamp(self.t0), self.t0, self.t0 + taus,
-                                               refs, self.p["world_frame"], self.p["body_frame"])
+        for k in [k for k in self._points if k < k0]:
+            del self._points[k]
+        pts = []
+        for k in range(k0, k1 + 1):
+            pt = self._points.get(k)
+            if pt is None:
+                pt = self._points[k] = convert.reference_point(k * h, self.traj.sample(k * h))
+            pts.append(pt)
+        msg = convert.trajectory_message(convert.sec_to_stamp(self.t0), self.p["world_frame"],
+                                         self.p["body_frame"], pts)
         self.pub.publish(msg)
         self.n_published += 1
         return msg

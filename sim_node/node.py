@@ -48,6 +48,7 @@ from quad_mrp_control.core.controller import InputError
 from quad_mrp_control.core.dynamics import Quadrotor
 from quad_mrp_control.ros import convert
 from quad_mrp_control.ros.events import quiet_publisher
+from quad_mrp_control.ros.stats import LatencyHistogram
 from quad_mrp_control.ros.run import StartupError, run_node
 from quad_mrp_control.ros.params import declare_node
 
@@ -101,9 +102,10 @@ class SimNode(Node):
         self.started = False
         self.answered = False            # the pending step got its command
         self.t_pub_wall = 0.0            # wall time the pending step was published
-        self.latencies: list[float] = []  # wall s from odometry k to the command stamped k
+        self.latency = LatencyHistogram()  # wall s from odometry k to the command stamped k
         self.missed = self.timeouts = self.rejected = self.late = 0
         self.wall0 = None
+        self._clock_due = False          # step k's /clock is still to be sent
 
         # a history of 200 (1 s at 200 Hz): a reliable KEEP_LAST writer overwrites what a slow
         # reader (a recorder) has not acknowledged yet; subscriptions keep their own depth
@@ -151,21 +153,31 @@ class SimNode(Node):
         """(Re-)send the messages of step k: a re-send draws no new noise, so a run does
         not depend on start-up timing; behind the start gate nothing goes out (~/start).
 
-        Odometry first: the controller computes while the clock and ground truth go
-        out (it stamps its answer with the odometry's stamp, not with its clock)."""
+        Odometry first: the controller computes while the ground truth goes out (it
+        stamps its answer with the odometry's stamp, not with its clock). In real time,
+        a step's /clock waits for the command that answers it (or for the next tick):
+        every node on sim time wakes for a clock message, and then they do so in the
+        slack after the command rather than beside the controller's computation."""
         self.answered = False
         if not self.gate_open:
             return
         clock, odom, truth = self._msgs
         self.t_pub_wall = time.perf_counter()
         self.pub_odom.publish(odom)
-        if self.k % self.clock_every == 0:
-            self.pub_clock.publish(clock)
         self.pub_truth.publish(truth)
+        self._clock_due = self.k % self.clock_every == 0
+        if self.lockstep or not self.started:
+            self._send_clock()
+
+    def _send_clock(self) -> None:
+        if self._clock_due:
+            self._clock_due = False
+            self.pub_clock.publish(self._msgs[0])
 
     def _advance(self) -> None:
         if not self.answered:
             self.missed += 1
+        self._send_clock()
         if self.p["command_input"] == "rotors":
             self.quad.step(self.dt, rotor_cmd=self.rotor_cmd)
         else:
@@ -182,10 +194,12 @@ class SimNode(Node):
             return
         if ns == self._stamp_ns() and not self.answered:
             lat = time.perf_counter() - self.t_pub_wall
-            self.latencies.append(lat)
+            self.latency.add(lat)
             self.answered = True
             if self.lockstep:
                 self._advance()
+            else:
+                self._send_clock()
         elif ns < self._stamp_ns():
             self.late += 1
 
@@ -254,15 +268,16 @@ class SimNode(Node):
         return resp
 
     def stats(self) -> dict:
-        lat = np.asarray(self.latencies) * 1e3
+        h = self.latency
+        p50, p99 = h.percentiles((50, 99))
         wall = time.perf_counter() - self.wall0 if self.wall0 else 0.0
         return {
             "mode": self.p["mode"], "running": self.started, "steps": self.k, "sim_time_s": self.t,
             "real_time_factor": (self.t / wall) if wall > 0 else 0.0,
-            "latency_ms_p50": float(np.percentile(lat, 50)) if lat.size else -1.0,
-            "latency_ms_p99": float(np.percentile(lat, 99)) if lat.size else -1.0,
-            "latency_ms_max": float(np.max(lat)) if lat.size else -1.0,
-            "answered": int(lat.size), "missed_cycles": self.missed,
+            "latency_ms_p50": p50 * 1e3 if h.n else -1.0,
+            "latency_ms_p99": p99 * 1e3 if h.n else -1.0,
+            "latency_ms_max": h.max * 1e3 if h.n else -1.0,
+            "answered": h.n, "missed_cycles": self.missed,
             "late_commands": self.late, "lockstep_timeouts": self.timeouts,
             "rejected_commands": self.rejected,
             "callback_errors": getattr(self, "callback_errors", 0),

@@ -180,3 +180,25 @@ def test_malformed_command_is_rejected_and_counted(ros_context):
         assert not sim.started and np.all(np.isfinite(sim.rotor_cmd))
     finally:
         h.close()
+
+
+@pytest.mark.parametrize("answer", [True, False])
+def test_realtime_clock_is_published_once_per_clock_step_answered_or_not(ros_context, answer):
+    """In real time a step's /clock waits for its command (or the next tick): each
+    clock step still appears exactly once, in order, and never ahead of the odometry."""
+    from rosgraph_msgs.msg import Clock as ClockMsg
+    ov = config_overrides("hover", mode="realtime", odom_rate=200.0, clock_rate=50.0,
+                          wait_for_command=False, **QUIET)
+    sim = SimNode(context=ros_context, parameter_overrides=ov)
+    drv = Driver(ros_context, lambda m: np.full(4, 1.0), answer=answer)
+    clocks: list = []
+    drv.node.create_subscription(ClockMsg, "/clock", lambda m: clocks.append(
+        (convert.stamp_to_sec(m.clock), sim.k)), 100)
+    h = Harness(ros_context, sim, drv.node)
+    try:
+        assert h.spin_until(lambda: len(clocks) >= 12, timeout=30.0), sim.stats()
+    finally:
+        h.close()
+    t = np.array([c[0] for c in clocks])
+    np.testing.assert_allclose(np.diff(t), 0.02, atol=1e-9)        # every 4th step, none twice
+    assert all(tc <= k * 0.005 + 1e-9 for tc, k in clocks)          # never ahead of the sim

@@ -87,8 +87,8 @@ class _Reader:
 
     def string(self) -> str:
         n = self.u32()
-        if n == 0 or self.pos + n > len(self.data):
-            raise ValueError("bad string length")
+        if n == 0 or self.pos + n > len(self.data) or self.data[self.pos + n - 1] != 0:
+            raise ValueError("bad string (length or terminating NUL)")
         s = self.data[self.pos:self.pos + n - 1].decode("utf-8")
         self.pos += n
         return s

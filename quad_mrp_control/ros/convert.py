@@ -176,20 +176,30 @@ def trajectory_arrays_to_points(arr: TrajectoryArrays, world_frame: str | None =
                            arr.angular.copy(), arr.angular_acc.copy())
 
 
-def references_to_trajectory(stamp: Time, t0: float, times, refs, frame_id: str,
-                             joint: str) -> MultiDOFJointTrajectory:
-    """A MultiDOFJointTrajectory of core References sampled at absolute ``times`` (≥ t0)."""
+def reference_point(tau: float, ref) -> MultiDOFJointTrajectoryPoint:
+    """One trajectory point of a core Reference, ``tau`` s after the message stamp."""
+    pt = MultiDOFJointTrajectoryPoint()
+    pt.transforms = [Transform(translation=_vec(ref.position), rotation=_quat_msg(ref.rotation))]
+    pt.velocities = [Twist(linear=_vec(ref.velocity), angular=_vec(ref.angular_velocity))]
+    pt.accelerations = [Twist(linear=_vec(ref.acceleration), angular=_vec(ref.angular_acceleration))]
+    pt.time_from_start = sec_to_duration(tau)
+    return pt
+
+
+def trajectory_message(stamp: Time, frame_id: str, joint: str, points) -> MultiDOFJointTrajectory:
+    """A MultiDOFJointTrajectory of (possibly shared, already built) points."""
     m = MultiDOFJointTrajectory()
     m.header.stamp, m.header.frame_id = stamp, frame_id
     m.joint_names = [joint]
-    for t, r in zip(times, refs):
-        pt = MultiDOFJointTrajectoryPoint()
-        pt.transforms = [Transform(translation=_vec(r.position), rotation=_quat_msg(r.rotation))]
-        pt.velocities = [Twist(linear=_vec(r.velocity), angular=_vec(r.angular_velocity))]
-        pt.accelerations = [Twist(linear=_vec(r.acceleration), angular=_vec(r.angular_acceleration))]
-        pt.time_from_start = sec_to_duration(t - t0)
-        m.points.append(pt)
+    m.points = list(points)
     return m
+
+
+def references_to_trajectory(stamp: Time, t0: float, times, refs, frame_id: str,
+                             joint: str) -> MultiDOFJointTrajectory:
+    """A MultiDOFJointTrajectory of core References sampled at absolute ``times`` (≥ t0)."""
+    return trajectory_message(stamp, frame_id, joint,
+                              [reference_point(t - t0, r) for t, r in zip(times, refs)])
 
 
 # -- commands ------------------------------------------------------------------
