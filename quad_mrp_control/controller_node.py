@@ -42,6 +42,7 @@ from .ros.params import changed_config, declare_config, is_config_key
 from .ros.throttle import WarnThrottle
 
 STREAM_DEPTH = 200     # history of the per-command topics (see __init__)
+DEFER_WHILE_ODOM_AGE_BELOW = 0.05   # s: odometry that fresh is streaming; see _on_diagnostics_timer
 
 # name: (default, description, read_only)
 NODE_PARAMETERS = {
@@ -150,7 +151,8 @@ class ControllerNode(Node):
         if rate > 0:
             self.create_timer(1.0 / rate, self._on_control_timer)
         self.create_timer(0.02, self._on_tick)
-        self.create_timer(1.0 / max(float(self._p("diagnostics_rate")), 1e-3), self._publish_diagnostics)
+        self._diagnostics_due = False
+        self.create_timer(1.0 / max(float(self._p("diagnostics_rate")), 1e-3), self._on_diagnostics_timer)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._mode_sent = None
         self._window_reset()
@@ -230,7 +232,10 @@ class ControllerNode(Node):
             return
         self._publish(cmd, stamp)
         self._w_compute.append(time.perf_counter() - c0)
+        # the slack after a command: work that must not delay one
         self._take_references()
+        if self._diagnostics_due:
+            self._publish_diagnostics()
 
     def _on_reference(self, msg) -> None:
         """A MultiDOFJointTrajectory, serialized (the subscription) or as a message (tests).
@@ -262,6 +267,8 @@ class ControllerNode(Node):
 
     def _on_tick(self) -> None:
         self._take_references()
+        if self._diagnostics_due:
+            self._publish_diagnostics()
         cmd = self.sup.on_tick(self._now())
         if cmd is not None:
             self._publish(cmd, convert.sec_to_stamp(cmd.t, self.epoch))
@@ -344,7 +351,19 @@ class ControllerNode(Node):
         return convert.diagnostic_status(f"{self.get_fully_qualified_name()}: controller",
                                          self.body, level, msg, values)
 
+    def _on_diagnostics_timer(self) -> None:
+        """While odometry streams in (the last one younger than DEFER_WHILE_ODOM_AGE_BELOW),
+        the status goes out right after the next command, in the slack before the odometry
+        after it (a status costs ~1 ms cold), or at the next tick; at once otherwise."""
+        age = self.sup.odometry_age(self._now())
+        if (self.sup.mode in ("tracking", "flip") and age is not None
+                and age < DEFER_WHILE_ODOM_AGE_BELOW and not self._diagnostics_due):
+            self._diagnostics_due = True
+        else:
+            self._publish_diagnostics()
+
     def _publish_diagnostics(self) -> None:
+        self._diagnostics_due = False
         arr = DiagnosticArray()
         arr.header.stamp = self.get_clock().now().to_msg()
         arr.status = [self.status()]

@@ -19,11 +19,13 @@ import sys
 
 import numpy as np
 from rclpy.node import Node
+from rclpy.serialization import serialize_message
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from .core.trajectory import make_trajectory
 from .ros import convert
+from .ros.cdr_trajectory import TrajectoryWindows
 from .ros.run import StartupError, run_node
 from .ros.params import declare_node
 
@@ -58,33 +60,41 @@ class ReferenceNode(Node):
         self.pub = self.create_publisher(MultiDOFJointTrajectory, "reference", qos)
         self.n_published = 0
         self._points: dict = {}      # k -> the point at τ = k/sample_rate
+        self._whole: TrajectoryWindows | None = None   # the first message, serialized
         self.publish_span(0.0, self.horizon)
         if self.p["window_rate"] > 0:
             self.create_timer(1.0 / self.p["window_rate"], self._on_window)
         self.get_logger().info(f"{self.cfg.trajectory.type} trajectory from t = {self.t0:.3f} s, "
                                f"{self.horizon:.1f} s at {self.p['sample_rate']} Hz")
 
-    def publish_span(self, tau0: float, tau1: float) -> MultiDOFJointTrajectory:
-        """Publish samples at τ = k/sample_rate in [tau0, tau1] (trajectory time).
+    def publish_span(self, tau0: float, tau1: float) -> bytes:
+        """Publish samples at τ = k/sample_rate in [tau0, tau1] (trajectory time); returns
+        the serialized message.
 
-        Each point is built once and shared by every message that holds it, so a
-        moving window costs the serialization only (points before the window are
-        forgotten)."""
+        The first (whole) message is built once and kept serialized; a window inside it
+        is published as bytes cut from it (:class:`~.ros.cdr_trajectory.TrajectoryWindows`),
+        one beyond it is built from points made once and shared by the messages that
+        hold them (points before the window are forgotten)."""
         h = 1.0 / self.p["sample_rate"]
         k0, k1 = int(np.floor(max(tau0, 0.0) / h)), int(np.ceil(tau1 / h))
-        for k in [k for k in self._points if k < k0]:
-            del self._points[k]
-        pts = []
-        for k in range(k0, k1 + 1):
-            pt = self._points.get(k)
-            if pt is None:
-                pt = self._points[k] = convert.reference_point(k * h, self.traj.sample(k * h))
-            pts.append(pt)
-        msg = convert.trajectory_message(convert.sec_to_stamp(self.t0), self.p["world_frame"],
-                                         self.p["body_frame"], pts)
-        self.pub.publish(msg)
+        if self._whole is not None and k1 < self._whole.n:
+            data = self._whole.window(k0, k1)
+        else:
+            for k in [k for k in self._points if k < k0]:
+                del self._points[k]
+            pts = []
+            for k in range(k0, k1 + 1):
+                pt = self._points.get(k)
+                if pt is None:
+                    pt = self._points[k] = convert.reference_point(k * h, self.traj.sample(k * h))
+                pts.append(pt)
+            data = serialize_message(convert.trajectory_message(
+                convert.sec_to_stamp(self.t0), self.p["world_frame"], self.p["body_frame"], pts))
+            if self._whole is None and k0 == 0:
+                self._whole = TrajectoryWindows(data)
+        self.pub.publish(data)
         self.n_published += 1
-        return msg
+        return data
 
     def _on_window(self) -> None:
         tau = self.get_clock().now().nanoseconds * 1e-9 - self.t0

@@ -29,7 +29,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectory
 from quad_mrp_control.core.reference_buffer import ReferenceError, ReferencePoints
 from quad_mrp_control.core.rotation import quat_to_rot
 from quad_mrp_control.ros import convert
-from quad_mrp_control.ros.cdr_trajectory import (TrajectoryArrays, decode_trajectory,
+from quad_mrp_control.ros.cdr_trajectory import (TrajectoryArrays, TrajectoryWindows, decode_trajectory,
                                                  trajectory_message_arrays)
 
 PROPERTY = settings(max_examples=200, deadline=None, derandomize=True,
@@ -619,3 +619,37 @@ def test_rotations_equal_quat_to_rot_of_each_point(n, data):
     assert R.shape == (n, 3, 3)
     for i, (x, y, z, w) in enumerate(q):
         assert np.max(np.abs(R[i] - quat_to_rot([w, x, y, z]))) <= 1e-12, i
+
+
+# -- windows cut from a serialized trajectory (the reference node's moving window) ------------
+
+@settings(max_examples=150, deadline=None, derandomize=True)
+@given(common_messages(max_points=12), st.data())
+def test_a_window_cut_from_the_bytes_deserializes_to_the_points_it_names(msg, data):
+    """Any [i0, i1] of any common-layout trajectory, either first-point alignment: the bytes
+    deserialize (rclpy) to the same header and joints with points[i0:i1 + 1], and decode alike."""
+    n = len(msg.points)
+    if n == 0:
+        assert TrajectoryWindows(serialize_message(msg)).n == 0
+        return
+    w = TrajectoryWindows(serialize_message(msg))
+    i0 = data.draw(st.integers(0, n - 1))
+    i1 = data.draw(st.integers(i0, n - 1))
+    got = w.window(i0, i1)
+    want = make_msg(msg.points[i0:i1 + 1], msg.header.frame_id, list(msg.joint_names),
+                    msg.header.stamp.sec, msg.header.stamp.nanosec)
+    assert len(got) == len(serialize_message(want))
+    back = deserialize_message(got, MultiDOFJointTrajectory)
+    assert_same_arrays(trajectory_message_arrays(back), trajectory_message_arrays(want))
+    assert back.header == want.header and list(back.joint_names) == list(want.joint_names)
+    assert_same_arrays(decode_trajectory(got), trajectory_message_arrays(want))
+
+
+def test_windows_refuse_other_layouts_and_ranges_outside_the_trajectory():
+    odd = make_msg([make_point([], [], [])], "world", ["base_link"])
+    with pytest.raises(ValueError):
+        TrajectoryWindows(serialize_message(odd))
+    w = TrajectoryWindows(serialize_message(unit_msg(5)))
+    for i0, i1 in ((-1, 2), (2, 1), (0, 5)):
+        with pytest.raises(IndexError):
+            w.window(i0, i1)

@@ -433,3 +433,28 @@ def test_check_points_raises_only_reference_errors(values):
         check_points(ReferencePoints(*values), certified_envelope(CFG))
     except ReferenceError:
         pass
+
+
+# -- repeated windows ---------------------------------------------------------------
+
+def test_known_prefix_counts_the_leading_points_stored_bit_for_bit():
+    buf = buffer_of(points(PAPER, np.arange(0.0, 10.0, 0.5)))
+    window = points(PAPER, np.arange(3.0, 12.0, 0.5))               # 3.0–9.5 known, 10.0– new
+    assert buf.known_prefix(window) == 14
+    assert buf.known_prefix(points(PAPER, [4.0, 4.5])) == 2            # all known
+    changed = replace(window, position=window.position.copy())
+    changed.position[5, 1] += 1e-12                                    # one bit off at index 5
+    assert buf.known_prefix(changed) == 5
+    assert buf.known_prefix(points(PAPER, [3.25, 4.0])) == 0           # starts off the knots
+    assert buf.known_prefix(points(PAPER, [-1.0, 0.0])) == 0           # starts before the buffer
+    assert ReferenceBuffer().known_prefix(window) == 0                 # empty buffer
+    assert buf.known_prefix(replace(window, position=window.position[:, :2])) == 0   # bad shape
+    assert buf.known_prefix(replace(window, t=np.array([]))) == 0
+    assert buf.known_prefix(replace(window, t="later")) == 0
+
+
+def test_known_prefix_never_matches_nan_points():
+    buf = buffer_of(points(PAPER, np.arange(0.0, 5.0, 0.5)))
+    window = points(PAPER, np.arange(1.0, 3.0, 0.5))
+    window.velocity[2, 0] = math.nan
+    assert buf.known_prefix(window) == 2

@@ -268,6 +268,33 @@ class ReferenceBuffer:
         """``(t_first, t_last)`` in s, or None when empty."""
         return (self._t[0], self._t[-1]) if self._t else None
 
+    def known_prefix(self, pts: ReferencePoints) -> int:
+        """How many leading points of ``pts`` are stored already, bit for bit (time and every
+        field): a moving window repeats most of what the buffer holds, and merging the repeats
+        would change nothing. 0 for anything unusual (empty, other shapes, not numeric)."""
+        old = self._pts
+        if old is None:
+            return 0
+        try:
+            t = np.asarray(pts.t, dtype=float)
+            if t.ndim != 1 or t.size == 0:
+                return 0
+            i = int(np.searchsorted(old.t, t[0]))
+            m = min(t.size, old.t.size - i)
+            if m <= 0 or old.t[i] != t[0]:
+                return 0
+            same = old.t[i:i + m] == t[:m]
+            for f in ("position", "velocity", "acceleration", "rotation", "angular_velocity",
+                      "angular_acceleration"):
+                a = np.asarray(getattr(pts, f), dtype=float)
+                mine = getattr(old, f)
+                if a.shape[0] != t.size or a.shape[1:] != mine.shape[1:]:
+                    return 0
+                same &= (mine[i:i + m] == a[:m]).reshape(m, -1).all(axis=1)
+        except (TypeError, ValueError):
+            return 0
+        return m if same.all() else int(np.argmin(same))
+
     def insert(self, pts: ReferencePoints) -> None:
         """Merge ``pts``: stored points with ``t`` in ``[pts.t[0], pts.t[-1]]`` are
         replaced, the others kept; beyond ``max_points`` the oldest are dropped.

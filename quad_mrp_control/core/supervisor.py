@@ -151,6 +151,13 @@ class Supervisor:
     def on_reference(self, pts: ReferencePoints) -> None:
         """Check and buffer reference points; raises :class:`ReferenceError` (buffer
         unchanged; the caller counts it with :meth:`reject`)."""
+        k = self.buffer.known_prefix(pts)
+        n = np.asarray(pts.t).size
+        if k == n:
+            return                              # nothing new (a moving window's repeat)
+        if k > 1:                               # keep one known point: the joining segment is checked
+            pts = ReferencePoints(*(np.asarray(getattr(pts, f))[k - 1:]
+                                    for f in ReferencePoints.__dataclass_fields__))
         self.buffer.insert(check_points(pts, self.envelope, self.params.envelope_tolerance))
 
     def on_odometry(self, t: float, state: VehicleState, t_received: float) -> Command | None:

@@ -148,6 +148,51 @@ def decode_trajectory(data) -> TrajectoryArrays | None:
                             acc[:, :3].copy(), acc[:, 3:].copy(), np.ones(n, bool))
 
 
+class TrajectoryWindows:
+    """Serialized windows (runs of consecutive points) of one serialized trajectory.
+
+    The reference node serializes its whole trajectory once and publishes each
+    moving window as bytes cut from it, instead of building and serializing a
+    message of a few hundred points every time (~1 ms, beside a 500 Hz loop).
+    The header and joint names are the whole trajectory's; a window's bytes
+    equal rclpy's serialization of that message with ``points[i0:i1 + 1]``
+    (tested). Only the common layout (see :func:`decode_trajectory`) is
+    supported: anything else raises ValueError.
+    """
+
+    def __init__(self, data):
+        data = bytes(data)
+        if decode_trajectory(data) is None:
+            raise ValueError("not a little-endian trajectory of one transform, velocity and "
+                             "acceleration per point")
+        r = _Reader(data)
+        r.i32()
+        r.u32()
+        r.string()
+        for _ in range(r.u32()):
+            r.string()
+        r.align(4)
+        self._prefix = data[:r.pos]                       # everything before the point count
+        self.n = r.u32()
+        first = r.pos
+        # store every point in its 8-aligned form (184 bytes); a first point at 4 mod 8 has
+        # no padding after its transforms count: 180 bytes
+        self._misaligned = (first - 4) % 8 == 4 and self.n > 0
+        if self._misaligned:
+            self._body = data[first:first + 4] + bytes(4) + data[first + 4:first + 180 + (self.n - 1) * 184]
+        else:
+            self._body = data[first:first + self.n * 184]
+
+    def window(self, i0: int, i1: int) -> bytes:
+        """The serialized trajectory of points ``i0..i1`` (inclusive, 0 ≤ i0 ≤ i1 < n)."""
+        if not 0 <= i0 <= i1 < self.n:
+            raise IndexError(f"window [{i0}, {i1}] outside the {self.n} points")
+        body = self._body[i0 * 184:(i1 + 1) * 184]
+        if self._misaligned:
+            body = body[:4] + body[8:]
+        return self._prefix + struct.pack("<I", i1 - i0 + 1) + body
+
+
 def trajectory_message_arrays(msg) -> TrajectoryArrays:
     """The same arrays from a deserialized message (any layout; first joint of each point)."""
     n = len(msg.points)
