@@ -32,9 +32,9 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from .core.certifier import certify
 from .core.config import ConfigError
-from .core.controller import InputError
+from .core.controller import InputError, TrackingController, VehicleState
 from .core.reference_buffer import ReferenceError
-from .core.supervisor import FAILSAFES, Supervisor, SupervisorParams
+from .core.supervisor import FAILSAFES, Supervisor, SupervisorParams, hold_reference
 from .ros import convert
 from .ros.events import quiet_publisher
 from .ros.run import StartupError, run_node
@@ -306,6 +306,15 @@ class ControllerNode(Node):
         self.pub_Rd.publish(self.msg_Rd)
         self.pub_mrp_set.publish(Int8(data=int(cmd.mrp_set)))
         self.pub_jumps.publish(UInt32(data=int(cmd.jumps)))
+
+    def warm_up(self) -> None:
+        """Make the first calls here, before the run (``run_node`` calls this): numpy loads
+        some routines on first use (``np.median`` 6 ms, the first law evaluation several),
+        which in the loop cost a burst of missed cycles at 500 Hz."""
+        state = VehicleState(np.zeros(3), np.zeros(3), np.eye(3), np.zeros(3))
+        TrackingController(self.sup.cfg).update(0.0, state, hold_reference(state))
+        np.median(np.zeros(3))
+        self.status()
 
     def status(self) -> DiagnosticStatus:
         """The controller's DiagnosticStatus (also published on /diagnostics)."""

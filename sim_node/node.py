@@ -106,6 +106,7 @@ class SimNode(Node):
         self.missed = self.timeouts = self.rejected = self.late = 0
         self.wall0 = None
         self._clock_due = False          # step k's /clock is still to be sent
+        self._next = None                # step k+1's messages, integrated already (_prepare)
 
         # a history of 200 (1 s at 200 Hz): a reliable KEEP_LAST writer overwrites what a slow
         # reader (a recorder) has not acknowledged yet; subscriptions keep their own depth
@@ -115,9 +116,11 @@ class SimNode(Node):
         self.pub_truth = quiet_publisher(self, Odometry, "ground_truth/odom", reliable)
         self.pub_diag = quiet_publisher(self, DiagnosticArray, "/diagnostics", 10)
         if p["command_input"] == "rotors":
-            self.create_subscription(JointState, "cmd_rotor_thrusts", self._on_rotors, reliable)
+            self._command_sub = self.create_subscription(JointState, "cmd_rotor_thrusts", self._on_rotors,
+                                                         reliable)
         else:
-            self.create_subscription(WrenchStamped, "cmd_wrench", self._on_wrench, reliable)
+            self._command_sub = self.create_subscription(WrenchStamped, "cmd_wrench", self._on_wrench,
+                                                         reliable)
         self.create_service(Trigger, "~/reset", self._srv_reset)
         self.create_service(Trigger, "~/start", self._srv_start)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -139,15 +142,33 @@ class SimNode(Node):
     def _stamp_ns(self) -> int:
         return int(round(self.t * 1e9))
 
-    def _new_step(self) -> None:
-        """Measure step k (its one noise draw), build its messages and send them."""
-        stamp = convert.sec_to_stamp(self.t)
+    def _step_messages(self, k: int):
+        """Measure the state as step ``k`` (its one noise draw) and build its messages."""
+        stamp = convert.sec_to_stamp(k * self.dt)
         p, v, R, w = self.quad.measure()
         x = self.quad.state
-        self._msgs = (ClockMsg(clock=stamp),
-                      convert.state_to_odometry(stamp, p, v, R, w, self.world, self.body),
-                      convert.state_to_odometry(stamp, x.p, x.v, x.R, x.w, self.world, self.body))
+        return (ClockMsg(clock=stamp),
+                convert.state_to_odometry(stamp, p, v, R, w, self.world, self.body),
+                convert.state_to_odometry(stamp, x.p, x.v, x.R, x.w, self.world, self.body))
+
+    def _new_step(self) -> None:
+        """Measure step k, build its messages and send them."""
+        self._msgs = self._step_messages(self.k)
         self._send_step()
+
+    def _prepare(self) -> None:
+        """Integrate k → k+1 with the command held now and build step k+1's messages.
+
+        In real time this runs as soon as step k is answered, in the slack before the
+        tick, so that the tick only publishes: the next odometry goes out on time and
+        the controller has the whole period to answer it. The command cannot change
+        in between (one command per step), so the physics is the same as integrating
+        at the tick; without an answer, the tick prepares with the held command."""
+        if self.p["command_input"] == "rotors":
+            self.quad.step(self.dt, rotor_cmd=self.rotor_cmd)
+        else:
+            self.quad.step(self.dt, wrench=self.wrench_cmd)
+        self._next = self._step_messages(self.k + 1)
 
     def _send_step(self) -> None:
         """(Re-)send the messages of step k: a re-send draws no new noise, so a run does
@@ -178,12 +199,11 @@ class SimNode(Node):
         if not self.answered:
             self.missed += 1
         self._send_clock()
-        if self.p["command_input"] == "rotors":
-            self.quad.step(self.dt, rotor_cmd=self.rotor_cmd)
-        else:
-            self.quad.step(self.dt, wrench=self.wrench_cmd)
+        if self._next is None:
+            self._prepare()
         self.k += 1
-        self._new_step()
+        self._msgs, self._next = self._next, None
+        self._send_step()
 
     def _on_command(self, stamp, apply) -> None:
         ns = stamp.sec * 1_000_000_000 + stamp.nanosec
@@ -200,6 +220,7 @@ class SimNode(Node):
                 self._advance()
             else:
                 self._send_clock()
+                self._prepare()
         elif ns < self._stamp_ns():
             self.late += 1
 
@@ -223,7 +244,20 @@ class SimNode(Node):
         if not self.started:
             self._send_step()   # step 0 again until the controller answers
             return
+        if not self.answered:
+            self._take_waiting_commands()
         self._advance()
+
+    def _take_waiting_commands(self) -> None:
+        """Commands that arrived but wait behind this tick in the executor (it runs ready
+        timers first): take them now, so that an answer that came in time counts as one."""
+        sub = self._command_sub
+        for _ in range(10):
+            with sub.handle:
+                got = sub.handle.take_message(sub.msg_type, sub.raw)
+            if got is None:
+                return
+            sub.callback(got[0])
 
     def _on_lockstep_watchdog(self) -> None:
         age = time.perf_counter() - self.t_pub_wall
@@ -263,9 +297,17 @@ class SimNode(Node):
     def _srv_reset(self, req, resp):
         self.quad = Quadrotor.from_config(self.cfg)
         self.rotor_cmd = self.quad.state.rotors.copy()
+        self._next = None                # prepared from the old state
         resp.success, resp.message = True, f"vehicle reset to the initial state at t = {self.t:.3f} s"
         self.get_logger().info(resp.message)
         return resp
+
+    def warm_up(self) -> None:
+        """First calls before the run (``run_node`` calls this; see ControllerNode.warm_up)."""
+        h = LatencyHistogram()
+        h.add(1e-3)
+        h.percentiles((50, 99))
+        self.stats()
 
     def stats(self) -> dict:
         h = self.latency

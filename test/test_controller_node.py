@@ -660,3 +660,20 @@ def test_a_flip_scheduled_by_flip_start_time_starts_at_that_odometry(harness):
     assert h.call(Trigger, "controller_node/flip", Trigger.Request()).success
     h.send_odom(make_odom(T0 + 0.45, P_HOVER))
     assert sup.mode == "flip"
+
+
+def test_warm_up_leaves_the_node_as_it_was_and_the_next_command_like_the_core(harness):
+    """run_node calls warm_up before spinning: it must not touch the integrators, the
+    hybrid state, the counters or the mode, nor publish a command."""
+    h = harness(overrides("hover"))
+    h.node.warm_up()
+    sup = h.node.sup
+    assert (sup.mode, h.node.n_odom, h.node.n_cmd, sup.ctrl.t_last, sup.ctrl.hybrid.q_hat) == \
+        ("waiting", 0, 0, None, None)
+    assert not sup.ctrl.zeta.any() and not sup.ctrl.eps.any() and not h.wrenches
+    h.set_clock(T0)
+    h.send_reference(hover_reference_msg())
+    wrench, rotors = h.send_odom(make_odom(T0, P_HOVER))
+    ctrl = TrackingController(sup.cfg)
+    cmd = core_command(ctrl, 0.0, P_HOVER, Z3, np.eye(3), Z3, sup.buffer.sample(0.0))
+    assert_matches_core(wrench, rotors, cmd)

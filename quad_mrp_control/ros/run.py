@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gc
 import time
 import traceback
 
@@ -24,6 +25,13 @@ def run_node(factory, name: str, args=None) -> int:
         return 1
     executor = SingleThreadedExecutor()
     executor.add_node(node)
+    if hasattr(node, "warm_up"):
+        node.warm_up()
+    # Everything allocated so far (modules, config, the node) lives as long as the
+    # process: out of the collector's way, the first full collection during the run
+    # does not walk it (it cost a burst of missed cycles ~1 s into a 500 Hz run).
+    gc.collect()
+    gc.freeze()
     try:
         spin_resilient(executor, node)
     except (KeyboardInterrupt, ExternalShutdownException):
