@@ -47,6 +47,7 @@ NODES = (("sim_node", "sim_node.node"), ("controller_node", "quad_mrp_control.co
          ("reference_node", "quad_mrp_control.reference_node"))
 RECORDER = ("recorder", "quad_mrp_control.recorder_node")
 FLIP_LEAD_S = 0.5     # sim s before a flip time at which the launcher schedules it
+REFERENCE_HORIZON_MARGIN_S = 10.0   # s of reference past the run (the windows look 3 s ahead)
 
 
 class LaunchError(RuntimeError):
@@ -64,7 +65,7 @@ def node_command(exe: str, module: str) -> list[str]:
     return [sys.executable, "-m", module]
 
 
-def _ros_args(node: str, args, config: Path) -> list[str]:
+def _ros_args(node: str, args, config: Path, duration: float) -> list[str]:
     out = ["--ros-args", "--params-file", str(config)]
     if args.namespace:
         out += ["-r", f"__ns:={args.namespace}"]
@@ -80,6 +81,10 @@ def _ros_args(node: str, args, config: Path) -> list[str]:
     if node == "controller_node":
         out += ["-p", "odom_reliability:=reliable",
                 "-p", f"debug_decimation:={debug_decimation(args)}"]
+    if node == "reference_node":
+        # the whole run in the first message: the node then cuts every moving window from
+        # its serialized bytes (a window past the horizon costs it milliseconds of CPU)
+        out += ["-p", f"horizon:={float(duration) + REFERENCE_HORIZON_MARGIN_S}"]
     return out
 
 
@@ -440,7 +445,7 @@ def main(argv=None) -> int:
         monitor = Monitor(cfg, args, domain)
         for name, module in ((RECORDER,) if args.record else ()) + NODES:
             log = open(out / "logs" / f"{name}.log", "w")
-            commands[name] = node_command(name, module) + _ros_args(name, args, out / "config.yaml")
+            commands[name] = node_command(name, module) + _ros_args(name, args, out / "config.yaml", duration)
             procs[name] = subprocess.Popen(commands[name],
                                            stdout=log, stderr=subprocess.STDOUT, env=env,
                                            start_new_session=True)
