@@ -23,7 +23,7 @@ import math
 
 import numpy as np
 
-from .rotation import E3, I3, cross, skew, vee
+from .rotation import I3, cross, skew
 
 
 class DesiredAttitudeError(ValueError):
@@ -52,9 +52,12 @@ def desired_attitude(u_p, u_p_dot, u_p_ddot, R_r, omega_r, omega_r_dot,
     n, n_dot, a, a_dot, a_ddot = _unit_derivatives(np.asarray(u_p, float),
                                                    np.asarray(u_p_dot, float),
                                                    np.asarray(u_p_ddot, float))
-    b = R_r @ E3                                            # Rr e3
-    b_dot = R_r @ cross(omega_r, E3)
-    b_ddot = R_r @ (cross(omega_r, cross(omega_r, E3)) + cross(omega_r_dot, E3))
+    R_r = np.asarray(R_r, float)
+    w1, w2, w3 = (float(x) for x in omega_r)
+    wd1, wd2 = float(omega_r_dot[0]), float(omega_r_dot[1])
+    b = R_r[:, 2]                                           # Rr e3
+    b_dot = R_r @ np.array([w2, -w1, 0.0])                  # Rr (ωr × e3)
+    b_ddot = R_r @ np.array([w1 * w3 + wd2, w2 * w3 - wd1, -(w1 * w1 + w2 * w2)])  # Rr (ωr×(ωr×e3) + ω̇r×e3)
     c = float(b @ a)                                        # cos θ
     if 1.0 + c < 1e-9:
         raise DesiredAttitudeError(
@@ -62,23 +65,25 @@ def desired_attitude(u_p, u_p_dot, u_p_ddot, R_r, omega_r, omega_r_dot,
     beta = cross(b, a)                                   # (12) rotation axis · sin θ
     beta_dot = cross(b_dot, a) + cross(b, a_dot)
     beta_ddot = cross(b_ddot, a) + 2.0 * cross(b_dot, a_dot) + cross(b, a_ddot)
-    c_dot = b_dot @ a + b @ a_dot
-    c_ddot = b_ddot @ a + 2.0 * b_dot @ a_dot + b @ a_ddot
-    B, Bd, Bdd = skew(beta), skew(beta_dot), skew(beta_ddot)
-    h = 1.0 / (1.0 + c)
-    h_dot = -c_dot * h ** 2
-    h_ddot = 2.0 * c_dot ** 2 * h ** 3 - c_ddot * h ** 2
-    B2 = B @ B
-    B2_dot = Bd @ B + B @ Bd
-    B2_ddot = Bdd @ B + 2.0 * Bd @ Bd + B @ Bdd
-    R_s = I3 + B + h * B2                                   # (12) Rodrigues
-    R_s_dot = Bd + h_dot * B2 + h * B2_dot
-    R_s_ddot = Bdd + h_ddot * B2 + 2.0 * h_dot * B2_dot + h * B2_ddot
+    c_dot = float(b_dot @ a + b @ a_dot)
+    c_ddot = float(b_ddot @ a + 2.0 * b_dot @ a_dot + b @ a_ddot)
+    B = skew(beta)
+    R_s = I3 + B + (B @ B) / (1.0 + c)                      # (12) Rodrigues
     R_d = R_s @ R_r                                         # (12)
 
-    # Exact rates of Rd: [Ωs]× = RsᵀṘs, ωd = RrᵀΩs + ωr
-    Om_s = vee(R_s.T @ R_s_dot)
-    Om_s_dot = vee(R_s_dot.T @ R_s_dot + R_s.T @ R_s_ddot)
+    # Exact rates of Rs from its unit quaternion q = (s, β/(2s)), s = cos(θ/2) = √((1+c)/2)
+    # (the same Rs: 2s[β/2s]× = [β]×, 2[β/2s]×² = [β]×²/(1+c)): with q̄ the conjugate,
+    # [Ωs]× = RsᵀṘs gives Ωs = 2 vec(q̄ ⊗ q̇), and Ω̇s = 2 vec(q̄ ⊗ q̈) (vec(q̄̇ ⊗ q̇) = 0)
+    sq = math.sqrt(0.5 * (1.0 + c))
+    s_dot = c_dot / (4.0 * sq)
+    s_ddot = c_ddot / (4.0 * sq) - c_dot * c_dot / (16.0 * sq ** 3)
+    qv = beta / (2.0 * sq)
+    qv_dot = beta_dot / (2.0 * sq) - beta * (s_dot / (2.0 * sq * sq))
+    qv_ddot = (beta_ddot / (2.0 * sq) - beta_dot * (s_dot / (sq * sq))
+               - beta * (s_ddot / (2.0 * sq * sq) - s_dot * s_dot / sq ** 3))
+    Om_s = 2.0 * (sq * qv_dot - s_dot * qv - cross(qv, qv_dot))
+    Om_s_dot = 2.0 * (sq * qv_ddot - s_ddot * qv - cross(qv, qv_ddot))
+    # ωd = RrᵀΩs + ωr
     omega_tw = R_r.T @ Om_s
     omega_tw_dot = -cross(omega_r, omega_tw) + R_r.T @ Om_s_dot
 
@@ -92,7 +97,8 @@ def desired_attitude(u_p, u_p_dot, u_p_ddot, R_r, omega_r, omega_r_dot,
     x = R_d.T @ u_p_dot / n
     y = R_d.T @ u_p_ddot / n
     omega_d = np.array([-x[1], x[0], wd3])                  # (42)
-    w = y - skew(omega_d) @ skew(omega_d) @ E3
+    od1, od2, od3 = float(omega_d[0]), float(omega_d[1]), float(omega_d[2])
+    w = y - np.array([od1 * od3, od2 * od3, -(od1 * od1 + od2 * od2)])    # y - [ωd]×² e3
     omega_d_dot = np.array([-w[1] - 2.0 * (n_dot / n) * omega_d[0],
                             w[0] - 2.0 * (n_dot / n) * omega_d[1],
                             wd3_dot])                       # (43), corrected
