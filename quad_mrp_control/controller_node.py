@@ -19,6 +19,7 @@ import sys
 import time
 
 import numpy as np
+from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import QuaternionStamped, Vector3Stamped, WrenchStamped
 from nav_msgs.msg import Odometry
@@ -136,7 +137,9 @@ class ControllerNode(Node):
             self.msg_Rd.header.frame_id = self.world
             self.pub_mrp_set = quiet_publisher(self, Int8, "~/mrp_set", STREAM_DEPTH)
             self.pub_jumps = quiet_publisher(self, UInt32, "~/jumps", STREAM_DEPTH)
-        self.create_subscription(Odometry, "odom", self._on_odom, odom_qos)
+        # raw, like the reference: the few fields read straight from the bytes (~30 µs less
+        # per odometry than rclpy's message objects, in the latency path)
+        self.create_subscription(Odometry, "odom", self._on_odom, odom_qos, raw=True)
         # raw: a trajectory is decoded straight into arrays (ros/cdr_trajectory.py); rclpy's
         # per-point Python objects would stall the odometry callbacks for milliseconds
         self.create_subscription(MultiDOFJointTrajectory, "reference", self._on_reference, ref_qos,
@@ -200,20 +203,23 @@ class ControllerNode(Node):
         self._w_rejected = sum(self.sup.rejected.values())
 
     # -- inputs ---------------------------------------------------------------
-    def _on_odom(self, msg: Odometry) -> None:
+    def _on_odom(self, msg) -> None:
+        """An Odometry, serialized (the subscription, decoded by ros/cdr_odometry.py) or as
+        a message (tests)."""
         self.n_odom += 1
         self._w_odom += 1
         try:
-            t, state = convert.odometry_to_state(msg, self.world, self.body,
-                                                 self._epoch_of(msg.header.stamp.sec))
+            f = convert.odometry_fields(msg)
+            t, state = convert.odometry_fields_to_state(f, self.world, self.body, self._epoch_of(f.stamp_sec))
         except InputError as e:
             self.sup.reject(e, "odom")
             self.warn.warn(f"odom.{e.field}", f"odom: {e}")
             return
+        stamp = Time(sec=f.stamp_sec, nanosec=f.stamp_nanosec)
         if self._pending is not None or self._rate > 0:
-            self._pending = (t, state, msg.header.stamp)
+            self._pending = (t, state, stamp)
             return
-        self._run(t, state, msg.header.stamp)
+        self._run(t, state, stamp)
 
     def _on_control_timer(self) -> None:
         if self._pending is not None:

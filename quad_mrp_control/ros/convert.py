@@ -31,6 +31,7 @@ from ..core.controller import InputError
 from ..core.reference_buffer import ReferenceError, ReferencePoints
 from ..core.rotation import quat_to_rot_many, rot_to_quat
 from ..core.supervisor import state_from_odometry
+from .cdr_odometry import OdometryFields, decode_odometry, odometry_message_fields
 from .cdr_trajectory import TrajectoryArrays, decode_trajectory, trajectory_message_arrays
 
 ROTOR_NAMES = ["rotor_1", "rotor_2", "rotor_3", "rotor_4"]
@@ -102,19 +103,38 @@ def quaternion_stamped(R, stamp: Time, frame_id: str) -> QuaternionStamped:
 
 
 # -- odometry ------------------------------------------------------------------
-def odometry_to_state(msg: Odometry, world_frame: str | None = None, body_frame: str | None = None,
+def odometry_fields(msg) -> OdometryFields:
+    """The fields the controller reads, from an Odometry or its serialized bytes (decoded
+    by :mod:`.cdr_odometry`, with rclpy's deserializer as the fallback)."""
+    if not isinstance(msg, (bytes, bytearray, memoryview)):
+        return odometry_message_fields(msg)
+    f = decode_odometry(msg)
+    if f is not None:
+        return f
+    try:
+        return odometry_message_fields(deserialize_message(bytes(msg), Odometry))
+    except Exception as e:     # noqa: BLE001 (rclpy raises several types for bad data)
+        raise InputError(f"message of {len(msg)} bytes could not be deserialized ({e})",
+                         field="message") from None
+
+
+def odometry_to_state(msg, world_frame: str | None = None, body_frame: str | None = None,
                       epoch: int = 0):
-    """(t, VehicleState) from an Odometry; :class:`InputError` names the bad field."""
-    if world_frame is not None and msg.header.frame_id != world_frame:
-        raise InputError(f"header.frame_id is '{msg.header.frame_id}', expected '{world_frame}'",
+    """(t, VehicleState) from an Odometry or its bytes; :class:`InputError` names the bad field."""
+    return odometry_fields_to_state(odometry_fields(msg), world_frame, body_frame, epoch)
+
+
+def odometry_fields_to_state(f: OdometryFields, world_frame: str | None = None,
+                             body_frame: str | None = None, epoch: int = 0):
+    """(t, VehicleState) of :class:`OdometryFields`; :class:`InputError` names the bad field."""
+    if world_frame is not None and f.frame_id != world_frame:
+        raise InputError(f"header.frame_id is '{f.frame_id}', expected '{world_frame}'",
                          field="header.frame_id")
-    if body_frame is not None and msg.child_frame_id != body_frame:
-        raise InputError(f"child_frame_id is '{msg.child_frame_id}', expected '{body_frame}'",
+    if body_frame is not None and f.child_frame_id != body_frame:
+        raise InputError(f"child_frame_id is '{f.child_frame_id}', expected '{body_frame}'",
                          field="child_frame_id")
-    pose, tw = msg.pose.pose, msg.twist.twist
-    state = state_from_odometry(_xyz(pose.position), _quat_wxyz(pose.orientation),
-                                _xyz(tw.linear), _xyz(tw.angular))
-    return stamp_to_sec(msg.header.stamp, epoch), state
+    state = state_from_odometry(f.position, f.quaternion_wxyz, f.linear, f.angular)
+    return (f.stamp_sec - epoch) + 1e-9 * f.stamp_nanosec, state
 
 
 def state_to_odometry(stamp: Time, p, v_world, R, w_body, frame_id: str, child_frame_id: str) -> Odometry:
