@@ -89,7 +89,10 @@ class _Reader:
         n = self.u32()
         if n == 0 or self.pos + n > len(self.data) or self.data[self.pos + n - 1] != 0:
             raise ValueError("bad string (length or terminating NUL)")
-        s = self.data[self.pos:self.pos + n - 1].decode("utf-8")
+        raw = self.data[self.pos:self.pos + n - 1]
+        if b"\0" in raw:                    # rclpy stops at the first NUL: let it decide
+            raise ValueError("NUL inside a string")
+        s = raw.decode("utf-8")
         self.pos += n
         return s
 
