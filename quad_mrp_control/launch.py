@@ -79,7 +79,9 @@ def _ros_args(node: str, args, config: Path, duration: float) -> list[str]:
     else:
         out += ["-p", "use_sim_time:=true"]
     if node == "controller_node":
-        out += ["-p", "odom_reliability:=reliable",
+        # lockstep must not lose a step (a lost odometry costs a lockstep timeout); in real
+        # time, best effort is what a mocap stream is and spares the acknowledgements
+        out += ["-p", f"odom_reliability:={'reliable' if args.mode == 'lockstep' else 'best_effort'}",
                 "-p", f"debug_decimation:={debug_decimation(args)}"]
     if node == "reference_node":
         # the whole run in the first message: the node then cuts every moving window from
