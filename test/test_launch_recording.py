@@ -105,7 +105,9 @@ def test_nothing_the_loop_sent_is_missing_from_the_bag(run_dir):
         stamps = [_ns(m.header.stamp) for *_, m in msgs[topic]]
         assert len(stamps) == len(set(stamps))
         assert set(stamps) <= set(odom)
-        assert len(stamps) >= len(odom) - 1                         # the last step may be unanswered
+        # none missing but at the very end: the last step may be unanswered, and SIGINT may
+        # stop the controller between the rotor thrusts and the wrench of the step before it
+        assert set(odom[:-2]) <= set(stamps)
         assert stamps[0] == 0                                       # the first command is there too
     # the launcher's monitor stops counting at the summary, the nodes run on until SIGINT
     assert len(msgs["/cmd_wrench"]) >= summary["loop"]["commands"] > 0
