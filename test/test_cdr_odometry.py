@@ -20,22 +20,18 @@ from fractions import Fraction
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, event, given, settings, strategies as st
+from hypothesis import event, given, strategies as st
 from nav_msgs.msg import Odometry
 from rclpy.serialization import deserialize_message, serialize_message
 
+from cdr_helpers import (FLIPS, INT32, PROPERTY, SPECIAL_BITS, STOMPS, TEXT, UINT32, bits_to_double, corrupt,
+                         double_bits, double_table, put_u32)
 from quad_mrp_control.core.controller import InputError, VehicleState
 from quad_mrp_control.core.rotation import quat_to_rot
 from quad_mrp_control.ros import convert
 from quad_mrp_control.ros.cdr_odometry import OdometryFields, decode_odometry, odometry_message_fields
 
-PROPERTY = settings(max_examples=200, deadline=None, derandomize=True,
-                    suppress_health_check=[HealthCheck.too_slow])
 
-INT32 = st.integers(-2**31, 2**31 - 1)
-UINT32 = st.integers(0, 2**32 - 1)
-# header strings: anything UTF-8 can carry except NUL (a C string ends there)
-TEXT = st.characters(exclude_categories=("Cs",), exclude_characters="\x00")
 FRAME_IDS = st.text(TEXT, max_size=12)
 # characters by the length of their UTF-8 encoding
 CHARS_OF_WIDTH = {1: st.characters(min_codepoint=0x01, max_codepoint=0x7F),
@@ -47,50 +43,11 @@ TUPLE_FIELDS = {"position": 3, "quaternion_wxyz": 4, "linear": 3, "angular": 3}
 STATE_FIELDS = tuple(f.name for f in dataclasses.fields(VehicleState))
 BODY_SIZE = (7 + 36 + 6 + 36) * 8          # pose, pose covariance, twist, twist covariance
 
-# raw bit patterns the float paths must carry unchanged
-SPECIAL_BITS = np.array([
-    0x0000000000000000, 0x8000000000000000,   # +0.0, -0.0
-    0x7FF0000000000000, 0xFFF0000000000000,   # +inf, -inf
-    0x7FF8000000000000, 0xFFF8000000000000,   # quiet NaN, negative quiet NaN
-    0x7FF0000000000001, 0x7FF4000000000000,   # signalling NaNs
-    0x7FFFFFFFFFFFFFFF, 0xFFF8DEADBEEF0001,   # NaN payloads
-    0x0000000000000001, 0x800FFFFFFFFFFFFF,   # smallest subnormal, largest negative subnormal
-    0x0010000000000000, 0x7FEFFFFFFFFFFFFF,   # smallest normal, largest finite
-    0xFFEFFFFFFFFFFFFF, 0x3FF0000000000000,   # most negative finite, 1.0
-], dtype=np.uint64)
-
-
-def bits_to_double(u: int) -> float:
-    return struct.unpack("<d", struct.pack("<Q", u))[0]
-
-
-def double_bits(x: float) -> int:
-    return struct.unpack("<Q", struct.pack("<d", x))[0]
-
-
-ANY_DOUBLE = st.one_of(st.floats(width=64), st.sampled_from([bits_to_double(int(u)) for u in SPECIAL_BITS]),
-                       st.integers(0, 2**64 - 1).map(bits_to_double))
-
 
 # -- strategies --------------------------------------------------------------------------
-@st.composite
-def double_row(draw, size: int, finite: bool = False) -> np.ndarray:
-    """(size,) float64: a seeded mix of random bit patterns, wide-range normals and special
-    values (or finite values only), plus a few values drawn by hypothesis."""
-    rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
-    wide = rng.standard_normal(size) * 10.0 ** rng.integers(-320, 300, size)
-    if finite:
-        a = np.where(rng.random(size) < 0.8, rng.standard_normal(size) * 10.0, wide)
-        override = st.floats(allow_nan=False, allow_infinity=False, width=64)
-    else:
-        raw = np.frombuffer(rng.bytes(8 * size), np.uint64)
-        special = SPECIAL_BITS[rng.integers(0, SPECIAL_BITS.size, size)]
-        a = np.choose(rng.integers(0, 3, size), [raw, wide.view(np.uint64), special]).view(np.float64)
-        override = ANY_DOUBLE
-    a = a.copy()
-    for idx, v in draw(st.lists(st.tuples(st.integers(0, size - 1), override), max_size=6)):
-        a[idx] = v
-    return a
+def double_row(size: int, finite: bool = False):
+    """(size,) float64, drawn as :func:`cdr_helpers.double_table`."""
+    return double_table(1, size, finite).map(lambda a: a[0])
 
 
 @st.composite
@@ -266,10 +223,6 @@ def check_bytes(data: bytes) -> str:
     assert isinstance(out, InputError) and out.field == "message", out
     assert f"message of {len(data)} bytes could not be deserialized" in str(out)
     return "declined, InputError(message)"
-
-
-def put_u32(data: bytes, pos: int, value: int) -> bytes:
-    return data[:pos] + struct.pack("<I", value) + data[pos + 4:]
 
 
 # -- 1. the fast decoder equals rclpy bit for bit --------------------------------------------
@@ -497,22 +450,13 @@ def test_string_with_an_embedded_nul_decodes_like_rclpy(data, rclpy_frame):
 
 
 @PROPERTY
-@given(k=st.integers(0, len(ROBUST) - 1),
-       flips=st.lists(st.tuples(st.integers(0, 10**6), st.integers(1, 255)), min_size=1, max_size=8),
-       stomps=st.lists(st.tuples(st.integers(0, 10**6),
-                                 st.sampled_from([0, 1, 2, 3, 0x7FFFFFFF, 0x80000000, 0xFFFFFFFF])),
-                       max_size=3),
+@given(k=st.integers(0, len(ROBUST) - 1), flips=FLIPS, stomps=STOMPS,
        cut=st.one_of(st.none(), st.integers(0, 800)))
 def test_corrupt_bytes_never_raise_from_the_decoder_and_only_input_error_from_convert(k, flips, stomps,
                                                                                       cut):
     """Random byte flips, 4-byte words overwritten with extreme values, optionally truncated."""
-    data = bytearray(ROBUST_BYTES[k])
-    for pos, mask in flips:
-        data[pos % len(data)] ^= mask
-    for pos, value in stomps:
-        pos = pos % (len(data) // 4) * 4
-        data[pos:pos + 4] = struct.pack("<I", value)
-    data = bytes(data if cut is None else data[:cut])
+    data = corrupt(ROBUST_BYTES[k], flips, stomps)
+    data = data if cut is None else data[:cut]
     event(check_bytes(data))
 
 

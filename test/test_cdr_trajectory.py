@@ -15,31 +15,26 @@ ReferenceError; errors name the same field and index whichever path ran.
 from __future__ import annotations
 
 import math
-import struct
 from fractions import Fraction
 
 import numpy as np
 import pytest
 from builtin_interfaces.msg import Duration, Time
 from geometry_msgs.msg import Quaternion, Transform, Twist, Vector3
-from hypothesis import HealthCheck, event, given, settings, strategies as st
+from hypothesis import event, given, settings, strategies as st
 from rclpy.serialization import deserialize_message, serialize_message
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
+from cdr_helpers import (FLIPS, INT32, PROPERTY, STOMPS, TEXT, UINT32, bits_to_double, corrupt,
+                         double_table, put_u32)
 from quad_mrp_control.core.reference_buffer import ReferenceError, ReferencePoints
 from quad_mrp_control.core.rotation import quat_to_rot
 from quad_mrp_control.ros import convert
 from quad_mrp_control.ros.cdr_trajectory import (TrajectoryArrays, TrajectoryWindows, decode_trajectory,
                                                  trajectory_message_arrays)
 
-PROPERTY = settings(max_examples=200, deadline=None, derandomize=True,
-                    suppress_health_check=[HealthCheck.too_slow])
 FEW = settings(PROPERTY, max_examples=60)
 
-INT32 = st.integers(-2**31, 2**31 - 1)
-UINT32 = st.integers(0, 2**32 - 1)
-# header strings: anything UTF-8 can carry except NUL (a C string ends there)
-TEXT = st.characters(exclude_categories=("Cs",), exclude_characters="\x00")
 FRAME_IDS = st.text(TEXT, max_size=9)
 JOINT_NAMES = st.lists(st.text(TEXT, max_size=12), max_size=3)
 
@@ -49,51 +44,8 @@ WIDTHS = {"translation": 3, "rotation_xyzw": 4, "linear": 3, "angular": 3, "line
 POINT_FIELDS = ("t", "position", "velocity", "acceleration", "rotation", "angular_velocity",
                 "angular_acceleration")
 
-# raw bit patterns the float paths must carry unchanged
-SPECIAL_BITS = np.array([
-    0x0000000000000000, 0x8000000000000000,   # +0.0, -0.0
-    0x7FF0000000000000, 0xFFF0000000000000,   # +inf, -inf
-    0x7FF8000000000000, 0xFFF8000000000000,   # quiet NaN, negative quiet NaN
-    0x7FF0000000000001, 0x7FF4000000000000,   # signalling NaNs
-    0x7FFFFFFFFFFFFFFF, 0xFFF8DEADBEEF0001,   # NaN payloads
-    0x0000000000000001, 0x800FFFFFFFFFFFFF,   # smallest subnormal, largest negative subnormal
-    0x0010000000000000, 0x7FEFFFFFFFFFFFFF,   # smallest normal, largest finite
-    0xFFEFFFFFFFFFFFFF, 0x3FF0000000000000,   # most negative finite, 1.0
-], dtype=np.uint64)
-
-
-def bits_to_double(u: int) -> float:
-    return struct.unpack("<d", struct.pack("<Q", u))[0]
-
-
-ANY_DOUBLE = st.one_of(st.floats(width=64), st.sampled_from([bits_to_double(int(u)) for u in SPECIAL_BITS]),
-                       st.integers(0, 2**64 - 1).map(bits_to_double))
-
 
 # -- strategies --------------------------------------------------------------------------
-@st.composite
-def double_table(draw, rows: int, cols: int, finite: bool = False) -> np.ndarray:
-    """(rows, cols) float64: a seeded mix of random bit patterns, wide-range normals and
-    special values (or finite values only), plus a few values drawn by hypothesis."""
-    rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
-    size = rows * cols
-    wide = rng.standard_normal(size) * 10.0 ** rng.integers(-320, 300, size)
-    if finite:
-        a = np.where(rng.random(size) < 0.8, rng.standard_normal(size) * 10.0, wide)
-        override = st.floats(allow_nan=False, allow_infinity=False, width=64)
-    else:
-        raw = np.frombuffer(rng.bytes(8 * size), np.uint64)
-        special = SPECIAL_BITS[rng.integers(0, SPECIAL_BITS.size, size)]
-        bits = np.choose(rng.integers(0, 3, size), [raw, wide.view(np.uint64), special])
-        a = bits.view(np.float64)
-        override = ANY_DOUBLE
-    a = a.reshape(rows, cols).copy()
-    if size:
-        for idx, v in draw(st.lists(st.tuples(st.integers(0, size - 1), override), max_size=6)):
-            a.flat[idx] = v
-    return a
-
-
 def vec(v) -> Vector3:
     return Vector3(x=v[0], y=v[1], z=v[2])
 
@@ -258,10 +210,6 @@ def assert_consistent(arr: TrajectoryArrays) -> None:
     assert arr.nanosec.shape == arr.has_transform.shape == (n,)
     for name in FLOAT_FIELDS:
         assert getattr(arr, name).shape == (n, WIDTHS[name])
-
-
-def put_u32(data: bytes, pos: int, value: int) -> bytes:
-    return data[:pos] + struct.pack("<I", value) + data[pos + 4:]
 
 
 # -- 1. common layout: the fast decoder equals rclpy bit for bit ------------------------------
@@ -429,21 +377,11 @@ def test_absurd_counts_and_lengths_never_raise_from_the_decoder(k, count):
 
 
 @PROPERTY
-@given(k=st.integers(0, len(ROBUST) - 1),
-       flips=st.lists(st.tuples(st.integers(0, 10**6), st.integers(1, 255)), min_size=1, max_size=8),
-       stomps=st.lists(st.tuples(st.integers(0, 10**6),
-                                 st.sampled_from([0, 1, 2, 3, 0x7FFFFFFF, 0x80000000, 0xFFFFFFFF])),
-                       max_size=3))
+@given(k=st.integers(0, len(ROBUST) - 1), flips=FLIPS, stomps=STOMPS)
 def test_corrupt_bytes_never_raise_from_the_decoder_and_only_reference_error_from_convert(k, flips,
                                                                                           stomps):
     """Random byte flips and 4-byte words overwritten with extreme counts."""
-    data = bytearray(ROBUST_BYTES[k])
-    for pos, mask in flips:
-        data[pos % len(data)] ^= mask
-    for pos, value in stomps:
-        pos = pos % (len(data) // 4) * 4
-        data[pos:pos + 4] = struct.pack("<I", value)
-    data = bytes(data)
+    data = corrupt(ROBUST_BYTES[k], flips, stomps)
     arr = decode_trajectory(data)
     event("decoded" if arr is not None else "decoder refused")
     if arr is not None:

@@ -15,8 +15,6 @@ Conventions of the topics (REP-103: world ENU, body FLU):
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from builtin_interfaces.msg import Duration, Time
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
@@ -106,16 +104,24 @@ def quaternion_stamped(R, stamp: Time, frame_id: str) -> QuaternionStamped:
 def odometry_fields(msg) -> OdometryFields:
     """The fields the controller reads, from an Odometry or its serialized bytes (decoded
     by :mod:`.cdr_odometry`, with rclpy's deserializer as the fallback)."""
+    return _decoded(msg, decode_odometry, Odometry, odometry_message_fields,
+                    lambda e: InputError(f"message of {len(msg)} bytes could not be deserialized ({e})",
+                                         field="message"))
+
+
+def _decoded(msg, decode, msg_type, from_message, error):
+    """``from_message(msg)`` of a message; of serialized bytes, ``decode(bytes)``, or when it
+    declines ``from_message`` of rclpy's deserialization; ``error(exception)`` is raised for
+    bytes that rclpy cannot read either."""
     if not isinstance(msg, (bytes, bytearray, memoryview)):
-        return odometry_message_fields(msg)
-    f = decode_odometry(msg)
-    if f is not None:
-        return f
+        return from_message(msg)
+    out = decode(msg)
+    if out is not None:
+        return out
     try:
-        return odometry_message_fields(deserialize_message(bytes(msg), Odometry))
+        return from_message(deserialize_message(bytes(msg), msg_type))
     except Exception as e:     # noqa: BLE001 (rclpy raises several types for bad data)
-        raise InputError(f"message of {len(msg)} bytes could not be deserialized ({e})",
-                         field="message") from None
+        raise error(e) from None
 
 
 def odometry_to_state(msg, world_frame: str | None = None, body_frame: str | None = None,
@@ -153,15 +159,8 @@ def state_to_odometry(stamp: Time, p, v_world, R, w_body, frame_id: str, child_f
 def trajectory_arrays(msg) -> TrajectoryArrays:
     """:class:`TrajectoryArrays` of a MultiDOFJointTrajectory, or of its serialized bytes
     (decoded by :mod:`.cdr_trajectory`, with rclpy's deserializer as the fallback)."""
-    if not isinstance(msg, (bytes, bytearray, memoryview)):
-        return trajectory_message_arrays(msg)
-    arr = decode_trajectory(msg)
-    if arr is not None:
-        return arr
-    try:
-        return trajectory_message_arrays(deserialize_message(bytes(msg), MultiDOFJointTrajectory))
-    except Exception as e:     # noqa: BLE001 (rclpy raises several types for bad data)
-        raise ReferenceError("message", None, len(msg), f"could not be deserialized ({e})") from None
+    return _decoded(msg, decode_trajectory, MultiDOFJointTrajectory, trajectory_message_arrays,
+                    lambda e: ReferenceError("message", None, len(msg), f"could not be deserialized ({e})"))
 
 
 def trajectory_to_points(msg, world_frame: str | None = None, epoch: int = 0) -> ReferencePoints:
