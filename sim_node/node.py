@@ -107,6 +107,7 @@ class SimNode(Node):
         self.wall0 = None
         self._clock_due = False          # step k's /clock is still to be sent
         self._next = None                # step k+1's messages, integrated already (_prepare)
+        self._applied_ns = -1            # stamp of the command held
 
         # a history of 200 (1 s at 200 Hz): a reliable KEEP_LAST writer overwrites what a slow
         # reader (a recorder) has not acknowledged yet; subscriptions keep their own depth
@@ -207,7 +208,9 @@ class SimNode(Node):
 
     def _on_command(self, stamp, apply) -> None:
         ns = stamp.sec * 1_000_000_000 + stamp.nanosec
-        apply()
+        if ns >= self._applied_ns:      # a command older than the one held would undo it
+            apply()
+            self._applied_ns = ns
         if not self.started:
             self.have_command = True
             self._maybe_start()

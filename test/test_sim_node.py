@@ -202,3 +202,24 @@ def test_realtime_clock_is_published_once_per_clock_step_answered_or_not(ros_con
     t = np.array([c[0] for c in clocks])
     np.testing.assert_allclose(np.diff(t), 0.02, atol=1e-9)        # every 4th step, none twice
     assert all(tc <= k * 0.005 + 1e-9 for tc, k in clocks)          # never ahead of the sim
+
+
+def test_a_late_command_does_not_replace_a_newer_one(ros_context):
+    """Commands act in stamp order: one answering an older step, arriving after the answer
+    to a newer one, is counted late and leaves the newer command in force."""
+    sim = SimNode(context=ros_context, parameter_overrides=config_overrides(
+        "hover", mode="realtime", wait_for_command=False, **QUIET))
+    try:
+        for _ in range(3):
+            sim._advance()                                   # now at step 3
+
+        def command(k, thrust):
+            m = JointState(name=list(convert.ROTOR_NAMES), effort=[thrust] * 4)
+            m.header.stamp = convert.sec_to_stamp(k * sim.dt)
+            sim._on_rotors(m)
+        command(3, 1.5)
+        assert sim.answered and sim.rotor_cmd.tolist() == [1.5] * 4
+        command(2, 0.5)                                      # the late answer to step 2
+        assert sim.rotor_cmd.tolist() == [1.5] * 4 and sim.late == 1
+    finally:
+        sim.destroy_node()
