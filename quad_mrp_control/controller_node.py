@@ -238,10 +238,7 @@ class ControllerNode(Node):
             return
         self._publish(cmd, stamp)
         self._w_compute.append(time.perf_counter() - c0)
-        # the slack after a command: work that must not delay one
-        self._take_references()
-        if self._diagnostics_due:
-            self._publish_diagnostics()
+        self._deferred_work()
 
     def _on_reference(self, msg) -> None:
         """A MultiDOFJointTrajectory, serialized (the subscription) or as a message (tests).
@@ -271,10 +268,15 @@ class ControllerNode(Node):
         self.sup.reject(e, "reference")
         self.warn.warn(f"reference.{getattr(e, 'field', '')}", f"reference: {e}")
 
-    def _on_tick(self) -> None:
+    def _deferred_work(self) -> None:
+        """What must not delay a command: merging references, a due status. Runs in the
+        slack right after a command, and on every tick (should the odometry stop)."""
         self._take_references()
         if self._diagnostics_due:
             self._publish_diagnostics()
+
+    def _on_tick(self) -> None:
+        self._deferred_work()
         cmd = self.sup.on_tick(self._now())
         if cmd is not None:
             self._publish(cmd, convert.sec_to_stamp(cmd.t, self.epoch))

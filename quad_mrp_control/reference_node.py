@@ -92,6 +92,7 @@ class ReferenceNode(Node):
                 convert.sec_to_stamp(self.t0), self.p["world_frame"], self.p["body_frame"], pts))
             if self._whole is None and k0 == 0:
                 self._whole = TrajectoryWindows(data)
+                self._points.clear()         # windows inside it are cut from its bytes
         self.pub.publish(data)
         self.n_published += 1
         return data

@@ -58,6 +58,10 @@ class ReferencePoints:
     angular_velocity: np.ndarray      # (N,3) body frame of Rr, rad/s
     angular_acceleration: np.ndarray  # (N,3) body frame of Rr, rad/s²
 
+    def select(self, index) -> "ReferencePoints":
+        """The points ``index`` (a slice or index array) of every field."""
+        return _map(lambda f: np.asarray(getattr(self, f))[index])
+
 
 class ReferenceError(ValueError):
     """A bad reference point: ``field`` and ``index`` name it, ``value`` is the offending value."""
@@ -317,7 +321,7 @@ class ReferenceBuffer:
         drop = n - self.max_points
         if drop > 0:
             kept = merged
-            merged, C = _map(lambda f: getattr(kept, f)[drop:]), C[drop:]
+            merged, C = kept.select(slice(drop, None)), C[drop:]
         self._pts, self._C, self._t = merged, C, merged.t.tolist()
 
     def prune(self, t_before: float) -> None:
@@ -327,7 +331,7 @@ class ReferenceBuffer:
         k = min(bisect_right(self._t, t_before) - 1, n - 2)
         if k <= 0:
             return
-        self._pts = _map(lambda f: getattr(self._pts, f)[k:])
+        self._pts = self._pts.select(slice(k, None))
         self._C = self._C[k:]
         del self._t[:k]
 

@@ -156,8 +156,7 @@ class Supervisor:
         if k == n:
             return                              # nothing new (a moving window's repeat)
         if k > 1:                               # keep one known point: the joining segment is checked
-            pts = ReferencePoints(*(np.asarray(getattr(pts, f))[k - 1:]
-                                    for f in ReferencePoints.__dataclass_fields__))
+            pts = pts.select(slice(k - 1, None))
         self.buffer.insert(check_points(pts, self.envelope, self.params.envelope_tolerance))
 
     def on_odometry(self, t: float, state: VehicleState, t_received: float) -> Command | None:

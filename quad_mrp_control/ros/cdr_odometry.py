@@ -8,7 +8,7 @@ the few fields it needs here with one ``struct`` call. Big-endian or
 malformed data returns None and the caller falls back to rclpy's
 deserializer, with the same result (the tests compare both, bit for bit).
 
-Layout (XCDR1, see :mod:`.cdr_trajectory`): header (stamp i32 + u32,
+Layout (XCDR1, see :mod:`.cdr`): header (stamp i32 + u32,
 frame_id), child_frame_id, then 8-aligned: pose.pose (position 3 f8,
 orientation x y z w 4 f8), pose.covariance (36 f8), twist.twist (linear 3 f8,
 angular 3 f8), twist.covariance (36 f8).
@@ -19,7 +19,7 @@ from __future__ import annotations
 import struct
 from dataclasses import dataclass
 
-from .cdr_trajectory import _CDR_LE, _Reader
+from .cdr import Reader
 
 _POSE = struct.Struct("<7d")          # position, orientation (x, y, z, w)
 _TWIST = struct.Struct("<6d")         # linear, angular
@@ -44,12 +44,12 @@ def decode_odometry(data) -> OdometryFields | None:
     """The fields of a serialized Odometry, or None when it is not little-endian CDR
     or is too short (then deserialize with rclpy)."""
     data = bytes(data)
-    if len(data) < 4 or data[:2] != _CDR_LE:
+    if not Reader.accepts(data):
         return None
-    r = _Reader(data)
+    r = Reader(data)
     try:
-        sec, nanosec = r.i32(), r.u32()
-        frame_id, child = r.string(), r.string()
+        sec, nanosec, frame_id = r.header()
+        child = r.string()
         r.align(8)
         pose = _POSE.unpack_from(data, r.pos)
         tw = _TWIST.unpack_from(data, r.pos + _POSE.size + _COVARIANCE)

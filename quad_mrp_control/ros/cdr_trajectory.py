@@ -13,11 +13,7 @@ big-endian data, a truncated buffer) returns None, and the caller falls back
 to rclpy's deserializer and :func:`trajectory_message_arrays`, so the result
 never depends on which path ran (the tests compare both, bit for bit).
 
-Layout (OMG XCDR1, as Fast DDS writes ROS 2 messages): a 4-byte
-encapsulation header (``00 01`` = little endian), then the fields in
-declaration order, each primitive aligned to its size relative to the byte
-after the header; strings are a uint32 length (including the NUL) and the
-bytes; sequences a uint32 count and the elements.
+Layout: see :mod:`.cdr`.
 """
 
 from __future__ import annotations
@@ -27,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-_CDR_LE = b"\x00\x01"
+from .cdr import Reader
 
 # one point starting 8-aligned: transforms[1] (count, pad, 7 f8), velocities[1] (count, pad,
 # 6 f8), accelerations[1] (count, pad, 6 f8), time_from_start (i4 sec, u4 nanosec): 184 bytes,
@@ -64,55 +60,14 @@ class TrajectoryArrays:
     has_transform: np.ndarray  # (N,) bool
 
 
-class _Reader:
-    """Sequential little-endian CDR reader; ``pos`` counts from the encapsulation header."""
-
-    def __init__(self, data: bytes):
-        self.data, self.pos = data, 4
-
-    def align(self, n: int) -> None:
-        self.pos = 4 + (self.pos - 4 + n - 1) // n * n
-
-    def u32(self) -> int:
-        self.align(4)
-        (v,) = struct.unpack_from("<I", self.data, self.pos)
-        self.pos += 4
-        return v
-
-    def i32(self) -> int:
-        self.align(4)
-        (v,) = struct.unpack_from("<i", self.data, self.pos)
-        self.pos += 4
-        return v
-
-    def string(self) -> str:
-        n = self.u32()
-        if n == 0 or self.pos + n > len(self.data) or self.data[self.pos + n - 1] != 0:
-            raise ValueError("bad string (length or terminating NUL)")
-        raw = self.data[self.pos:self.pos + n - 1]
-        if b"\0" in raw:                    # rclpy stops at the first NUL: let it decide
-            raise ValueError("NUL inside a string")
-        s = raw.decode("utf-8")
-        self.pos += n
-        return s
-
-    def doubles(self, n: int) -> tuple:
-        self.align(8)
-        v = struct.unpack_from(f"<{n}d", self.data, self.pos)
-        self.pos += 8 * n
-        return v
-
-
 def decode_trajectory(data) -> TrajectoryArrays | None:
     """Arrays of a serialized MultiDOFJointTrajectory in the common layout, else None."""
     data = bytes(data)
-    if len(data) < 4 or data[:2] != _CDR_LE:
+    if not Reader.accepts(data):
         return None
-    r = _Reader(data)
+    r = Reader(data)
     try:
-        stamp_sec = r.i32()
-        stamp_nanosec = r.u32()
-        frame_id = r.string()
+        stamp_sec, stamp_nanosec, frame_id = r.header()
         for _ in range(r.u32()):            # joint_names
             r.string()
         n = r.u32()
@@ -168,11 +123,9 @@ class TrajectoryWindows:
         if decode_trajectory(data) is None:
             raise ValueError("not a little-endian trajectory of one transform, velocity and "
                              "acceleration per point")
-        r = _Reader(data)
-        r.i32()
-        r.u32()
-        r.string()
-        for _ in range(r.u32()):
+        r = Reader(data)
+        r.header()
+        for _ in range(r.u32()):            # joint_names
             r.string()
         r.align(4)
         self._prefix = data[:r.pos]                       # everything before the point count
