@@ -179,37 +179,32 @@ class Harness:
         r = next((m for m in self.rotors if stamp_key(m.header.stamp) == k), None)
         return None if w is None or r is None else (w, r)
 
-    def send_odom(self, msg: Odometry) -> tuple[WrenchStamped, JointState]:
-        """Publish good odometry; return the (wrench, rotors) commands stamped with it.
-
-        The controller's odom subscription is best effort: resend if nothing
-        came back (a repeat of a processed stamp is only counted as a duplicate).
-        """
+    def _publish_odom_until(self, msg: Odometry, cond, what: str) -> None:
+        """Publish ``msg`` and wait for ``cond``. The controller's odom subscription is best
+        effort: resend every second until it holds (a repeat of a processed stamp is only
+        counted as a duplicate)."""
         self.pub_odom.publish(msg)
         last = time.monotonic()
 
-        def answered():
+        def done():
             nonlocal last
             if time.monotonic() - last > 1.0:
                 self.pub_odom.publish(msg)
                 last = time.monotonic()
-            return self.command_for(msg.header.stamp) is not None
-        self.wait(answered, f"the command answering odometry at {stamp_key(msg.header.stamp)}")
+            return cond()
+        self.wait(done, what)
+
+    def send_odom(self, msg: Odometry) -> tuple[WrenchStamped, JointState]:
+        """Publish good odometry; return the (wrench, rotors) commands stamped with it."""
+        self._publish_odom_until(msg, lambda: self.command_for(msg.header.stamp) is not None,
+                                 f"the command answering odometry at {stamp_key(msg.header.stamp)}")
         return self.command_for(msg.header.stamp)
 
     def send_bad_odom(self, msg: Odometry, key: str):
         """Publish odometry that must be rejected under ``key``; wait until it is counted."""
         before = self.node.sup.rejected[key]
-        self.pub_odom.publish(msg)
-        last = time.monotonic()
-
-        def counted():
-            nonlocal last
-            if time.monotonic() - last > 1.0:
-                self.pub_odom.publish(msg)
-                last = time.monotonic()
-            return self.node.sup.rejected[key] > before
-        self.wait(counted, f"odometry rejected as {key}")
+        self._publish_odom_until(msg, lambda: self.node.sup.rejected[key] > before,
+                                 f"odometry rejected as {key}")
         assert self.node.sup.rejected[key] == before + 1
 
     def send_reference(self, msg: MultiDOFJointTrajectory, accepted=None, rejected_key=None):
