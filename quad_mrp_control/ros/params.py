@@ -50,10 +50,25 @@ def descriptor(key: str, default, description: str) -> ParameterDescriptor:
 
 
 def declare(node, key: str, default, desc: ParameterDescriptor):
-    """Declare one parameter; a bad override becomes a :class:`ConfigError` naming it."""
+    """Declare one parameter; a bad override becomes a :class:`ConfigError` naming it.
+
+    Call it before the node registers any on-set-parameters callback: an empty
+    default is set right after the declaration (see below).
+    """
     try:
         if isinstance(default, tuple) and not default:
-            return node.declare_parameter(key, Parameter.Type.DOUBLE_ARRAY, desc)
+            # rclpy infers no DOUBLE_ARRAY from [] (it takes an empty list for a byte
+            # array), so declare the type, then give it the empty value unless an override
+            # did: a declared parameter left NOT_SET makes ~/get_parameters answer nothing
+            # for the whole request (``ros2 param dump`` prints {}).
+            p = node.declare_parameter(key, Parameter.Type.DOUBLE_ARRAY, desc)
+            if p.type_ != Parameter.Type.NOT_SET:
+                return p
+            empty = Parameter(key, Parameter.Type.DOUBLE_ARRAY, [])
+            result, = node.set_parameters([empty])
+            if not result.successful:
+                raise ConfigError(key, [], f"refused at declaration ({result.reason})")
+            return node.get_parameter(key)
         value = list(default) if isinstance(default, tuple) else default
         return node.declare_parameter(key, value, desc)
     except InvalidParameterTypeException as e:
