@@ -19,6 +19,15 @@ needed) and writes to ``--out`` (default: ``<run dir>/analysis``, else
   bounds and actuator limits, hybrid jumps, command latency, odometry rate
   and gaps, rejected inputs, messages per topic and the missing topics.
 
+Two latency lines: "command latency" is the simulator's own measurement
+(its odometry k published → command k received, from its ``/diagnostics``)
+when the bag has it, else (a real rig) the recorder's view, labelled so; the
+"recorder's view" line is always the recorder's receive times (command k −
+odometry k), which include the recorder's own queueing, so they are not the
+loop latency (in lockstep they can be far larger). metrics.json:
+``command_latency_ms`` (with ``source``: "simulator" or "recorder") and
+``recorder_latency_ms``.
+
 The saturation levels and limits come from ``--config``, else the run
 directory's ``config.yaml``, else the controller's ``/diagnostics`` (bounds
 only), else the figures are drawn without them. ``--compare`` overlays two
@@ -56,6 +65,32 @@ def _get(d, *keys):
     return d
 
 
+def _ms(lat: dict) -> str:
+    return f"{lat['p50']:.2f} / {lat['p99']:.2f} / {lat['max']:.2f} ms"
+
+
+def _commands(n) -> str:
+    return f"{n} commands" if n is not None else "commands: –"
+
+
+def _latency_cell(lat: dict | None) -> str:
+    """The command latency: the simulator's when the bag has it, else the recorder's view."""
+    if not lat:
+        return "–"
+    if lat.get("source") == "simulator":
+        return (f"{_ms(lat)}, measured by the simulator: wall time from odometry k published to command k "
+                f"received ({_commands(lat.get('n'))}, to its last /diagnostics)")
+    return (f"{_ms(lat)}, recorder's view (no simulator latency in the bag): receive times at the recorder, "
+            f"including its queueing ({_commands(lat.get('n'))})")
+
+
+def _recorder_cell(rec: dict | None) -> str:
+    if not rec:
+        return "–"
+    return (f"{_ms(rec)} ({_commands(rec.get('n'))}; receive times at the recorder, including its "
+            "queueing: not the loop latency)")
+
+
 def metric_rows(m: dict) -> list[tuple[str, str]]:
     """The short table of metrics.md (and of the printed summary)."""
     conv = m.get("convergence") or {}
@@ -63,7 +98,7 @@ def metric_rows(m: dict) -> list[tuple[str, str]]:
            else f"from t = {_f(conv.get('window_start_s'), '{:.2f}')} s (--after)")
     pe, th, ye = m.get("position_error_m"), m.get("attitude_error_mrp"), m.get("yaw_error_deg")
     mg = m.get("margins") or {}
-    lat, od = m.get("command_latency_ms"), m.get("odometry") or {}
+    lat, rec, od = m.get("command_latency_ms"), m.get("recorder_latency_ms"), m.get("odometry") or {}
     rej = m.get("rejected")
     rows = [
         ("position error source", m.get("position_error_source") or "none (no reference)"),
@@ -88,8 +123,8 @@ def metric_rows(m: dict) -> list[tuple[str, str]]:
         ("within the certified bounds", "–" if mg.get("within_certified_bounds") is None
          else ("yes" if mg["within_certified_bounds"] else "**no**")),
         ("hybrid jumps", _f(m.get("hybrid_jumps"), "{}")),
-        ("command latency p50 / p99 / max",
-         "–" if not lat else f"{lat['p50']:.2f} / {lat['p99']:.2f} / {lat['max']:.2f} ms ({lat['n']} commands)"),
+        ("command latency p50 / p99 / max", _latency_cell(lat)),
+        ("recorder's view: command − odometry receive time, p50 / p99 / max", _recorder_cell(rec)),
         ("odometry rate / largest interval / gaps > 2× nominal",
          f"{_f(od.get('rate_hz'), '{:.1f}')} Hz / {_f(od.get('max_interval_s'), '{:.3f}')} s / "
          f"{_f(od.get('gaps_over_2x_nominal'), '{}')}"),

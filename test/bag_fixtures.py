@@ -36,6 +36,7 @@ GROUPS = ("odom", "truth", "reference", "commands", "debug", "diagnostics", "clo
 SIGMAS = ("sigma_p", "sigma_theta", "sigma_v", "sigma_omega", "sigma_zeta", "sigma_eps")
 WALL0_NS = 1_765_000_000_000_000_000          # receive-time epoch of the test bags
 LATENCY_S = 0.0012                            # base odometry → command latency (+ 0..0.4 ms)
+SIM_LATENCY_MS = (1.4, 1.6, 1.6)              # p50, p99, max the simulator reports on /diagnostics
 REJECTED = {"odom.header.frame_id": 2, "reference.points": 1}
 
 _TS = None
@@ -137,12 +138,16 @@ class _Msgs:
 def write_bag(path, log: dict, cfg, *, storage: str = "mcap", namespace: str = "",
               groups=GROUPS, stamp0_ns: int = 0, wall0_ns: int = WALL0_NS, latency_s: float = LATENCY_S,
               drop_odom=(), odom_resends: int = 2, rejected: dict | None = None,
-              reference_rate: float = 50.0) -> Path:
+              reference_rate: float = 50.0, sim_latency_ms: tuple | None = SIM_LATENCY_MS,
+              sim_mode: str = "realtime") -> Path:
     """Write ``log`` as a rosbag2 (version 9) bag at ``path``; returns the bag directory.
 
     ``groups``: which topics to write (subset of :data:`GROUPS`); ``drop_odom``:
     step indices whose odometry is not written (gaps); ``stamp0_ns``: stamp of
-    step 0 (0: sim time; a Unix time: a rig's clock).
+    step 0 (0: sim time; a Unix time: a rig's clock); ``latency_s``: the
+    recorder's receive-time gap odometry → command; ``sim_latency_ms``: the
+    (p50, p99, max) the simulator reports (None: no latency keys); ``sim_mode``:
+    the simulator's reported mode.
     """
     from rosbags.rosbag2 import StoragePlugin, Writer
 
@@ -233,12 +238,13 @@ def write_bag(path, log: dict, cfg, *, storage: str = "mcap", namespace: str = "
                     "hybrid_jumps": int(log["jumps"][k]), "flips": 0, "reference_points": 150,
                     "compute_ms_p50": 0.8, "compute_ms_max": 1.9}
             ctrl.update({f"rejected.{a}": b for a, b in sorted(rejected.items())})
-            sim = {"mode": "realtime", "running": True, "steps": k, "sim_time_s": float(t[k]),
-                   "real_time_factor": 1.0, "latency_ms_p50": 1.4, "latency_ms_p99": 1.6,
-                   "latency_ms_max": 1.6, "answered": k, "missed_cycles": 0, "late_commands": 0,
+            sim = {"mode": sim_mode, "running": True, "steps": k, "sim_time_s": float(t[k]),
+                   "real_time_factor": 1.0, "answered": k, "missed_cycles": 0, "late_commands": 0,
                    "lockstep_timeouts": 0, "rejected_commands": 0}
+            if sim_latency_ms is not None:
+                sim.update(zip(("latency_ms_p50", "latency_ms_p99", "latency_ms_max"), sim_latency_ms))
             st = [M.status(f"{ns}/controller_node: controller", 0, "tracking", ctrl),
-                  M.status(f"{ns}/sim_node: simulator", 0, "realtime", sim)]
+                  M.status(f"{ns}/sim_node: simulator", 0, sim_mode, sim)]
             add("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", wall0_ns + sec * 1_000_000_000 + 500_000,
                 M.diagnostics(stamps[k], st))
     msgs.sort(key=lambda x: x[2])

@@ -18,7 +18,8 @@ pytest.importorskip("matplotlib")
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from bag_fixtures import LATENCY_S, REJECTED, bare_file, write_bag, write_run_dir  # noqa: E402
+from bag_fixtures import (LATENCY_S, REJECTED, SIM_LATENCY_MS, bare_file, write_bag,  # noqa: E402
+                          write_run_dir)
 
 from quad_mrp_control import analyze  # noqa: E402
 from quad_mrp_control.analysis import metrics as M  # noqa: E402
@@ -158,9 +159,11 @@ def test_bag_metrics_equal_the_core_logs(hover, hover_bag):
     assert close(bag["yaw_error_deg"]["max"], np.degrees(np.max(np.abs(log["yaw_err"][after]))))
     assert np.all(pe[after] < 0.1) and pe[np.nonzero(~after)[0][-1]] >= 0.1
     # what only a bag has
-    lat = bag["command_latency_ms"]
+    lat = bag["recorder_latency_ms"]
     assert abs(lat["p50"] - (LATENCY_S * 1e3 + 0.2)) < 1e-3 and abs(lat["max"] - (LATENCY_S * 1e3 + 0.4)) < 1e-3
     assert lat["n"] == len(log["t"]) and lat["unmatched_commands"] == 0
+    cmd = bag["command_latency_ms"]
+    assert cmd["source"] == "simulator" and (cmd["p50"], cmd["p99"], cmd["max"]) == SIM_LATENCY_MS
     od = bag["odometry"]
     assert od["messages"] == len(log["t"]) and abs(od["rate_hz"] - 100.0) < 1e-6
     assert od["gaps_over_2x_nominal"] == 0 and od["duplicate_stamps"] == 2
@@ -230,6 +233,69 @@ def test_bag_without_ground_truth_and_debug_topics(hover, tmp_path, capsys):
     m = json.loads((out / "metrics.json").read_text())
     assert m["levels_source"] == f"config {CONFIG / 'hover.yaml'}"
     assert close(m["margins"]["thrust_certified"]["bound"], certify(cfg).thrust_max, 1e-12)
+
+
+def _latency_lines(text: str) -> tuple[str, str]:
+    """The printed "command latency" and "recorder's view" lines of analyze's summary."""
+    cmd = [ln for ln in text.splitlines() if ln.strip().startswith("command latency p50 / p99 / max:")]
+    rec = [ln for ln in text.splitlines() if ln.strip().startswith("recorder's view: ")]
+    assert len(cmd) == 1 and len(rec) == 1, text
+    return cmd[0], rec[0]
+
+
+def test_bag_with_simulator_diagnostics_reports_the_simulators_latency_with_the_recorders_view_apart(
+        hover, tmp_path, capsys):
+    # lockstep as it went wrong: the recorder queues (0.25 s between the receive times), the
+    # simulator measured about 1 ms; the command latency is the simulator's
+    cfg, log = hover
+    bag = write_bag(tmp_path / "lockstep", log, cfg, latency_s=0.25, sim_latency_ms=(0.9, 1.1, 1.3),
+                    sim_mode="lockstep")
+    out = tmp_path / "out"
+    assert analyze.main([str(bag), "--out", str(out), "--config", str(CONFIG / "hover.yaml")]) == 0
+    cmd_line, rec_line = _latency_lines(capsys.readouterr().out)
+    assert "command latency p50 / p99 / max: 0.90 / 1.10 / 1.30 ms, measured by the simulator" in cmd_line
+    assert "odometry k published to command k received" in cmd_line and "250." not in cmd_line
+    assert rec_line.strip().startswith("recorder's view: command − odometry receive time, "
+                                       "p50 / p99 / max: 250.20 / ")
+    assert "receive times at the recorder" in rec_line and "not the loop latency" in rec_line
+    assert f"({len(log['t'])} commands;" in rec_line
+    m = json.loads((out / "metrics.json").read_text())
+    lat, rec = m["command_latency_ms"], m["recorder_latency_ms"]
+    assert lat["source"] == "simulator" and (lat["p50"], lat["p99"], lat["max"]) == (0.9, 1.1, 1.3)
+    assert lat["n"] == m["simulator"]["answered"] and "simulator" in lat["measured"]
+    assert abs(rec["p50"] - 250.2) < 1e-3 and abs(rec["max"] - 250.4) < 1e-3 and rec["n"] == len(log["t"])
+    assert "recorder" in rec["measured"] and "source" not in rec
+    md = (out / "metrics.md").read_text()
+    assert "| command latency p50 / p99 / max | 0.90 / 1.10 / 1.30 ms, measured by the simulator" in md
+    assert "| recorder's view: command − odometry receive time, p50 / p99 / max | 250.20 / " in md
+
+
+def test_bag_without_simulator_diagnostics_reports_the_recorders_view_labelled_as_such(hover, tmp_path, capsys):
+    cfg, log = hover
+    bag = write_bag(tmp_path / "rig", log, cfg, groups=("odom", "reference", "commands"))
+    out = tmp_path / "out"
+    assert analyze.main([str(bag), "--out", str(out)]) == 0
+    cmd_line, rec_line = _latency_lines(capsys.readouterr().out)
+    p50 = f"{LATENCY_S * 1e3 + 0.2:.2f}"
+    assert f"command latency p50 / p99 / max: {p50} / " in cmd_line
+    assert "recorder's view (no simulator latency in the bag): receive times at the recorder" in cmd_line
+    assert "measured by the simulator" not in cmd_line
+    assert f"p50 / p99 / max: {p50} / " in rec_line and "not the loop latency" in rec_line
+    m = json.loads((out / "metrics.json").read_text())
+    lat, rec = m["command_latency_ms"], m["recorder_latency_ms"]
+    assert m["simulator"] is None and lat["source"] == "recorder"
+    assert {k: v for k, v in lat.items() if k != "source"} == rec
+    assert "recorder's view (no simulator latency in the bag)" in (out / "metrics.md").read_text()
+
+
+def test_simulator_latency_only_when_it_answered():
+    assert M.simulator_latency({"latency_ms_p50": 2.0, "latency_ms_p99": 3.0, "latency_ms_max": 4.0,
+                                "answered": 7, "steps": 8}) == {"p50": 2.0, "p99": 3.0, "max": 4.0,
+                                                                "n": 7, "steps": 8}
+    # sim_node reports −1 before its first answered command; an older one had no latency keys
+    assert M.simulator_latency({"latency_ms_p50": -1.0, "latency_ms_p99": -1.0, "latency_ms_max": -1.0,
+                                "answered": 0}) is None
+    assert M.simulator_latency({"steps": 3}) is None and M.simulator_latency(None) is None
 
 
 def test_levels_from_diagnostics_without_a_config(hover, hover_bag):

@@ -19,8 +19,19 @@ Definitions (all times are message stamps, s since the first odometry):
   ``t ≥ after`` when ``after`` is given (``--after``).
 * margins: certified bound (40)/(60) or actuator limit minus the largest
   thrust / |torque| over the whole flight (negative: exceeded).
-* command latency: receive time of the command stamped k − receive time of
-  the odometry stamped k (the latest re-send before it).
+* command latency (``command_latency_ms``, ``source`` says whose): the
+  simulator's own measurement when the bag has its ``/diagnostics``
+  (``source: "simulator"``): wall time in sim_node from publishing the
+  odometry of step k to receiving the command stamped k, the first such
+  command while step k is pending (later ones are ``late_commands``); its
+  p50/p99 come from a histogram of 10 µs bins, and the values are those of
+  the last ``/diagnostics`` in the bag (``n``: commands answered by then).
+  Without them (a real rig) the recorder's view below (``source: "recorder"``).
+* the recorder's view (``recorder_latency_ms``): receive time at the
+  recorder of the command stamped k − receive time there of the odometry
+  stamped k (the latest re-send before it). It includes the recorder's own
+  delivery and queueing (large in lockstep, where the loop runs faster than
+  real time), so it is not the loop latency when the simulator's is there.
 * odometry gaps: intervals between consecutive stamps above twice the
   nominal (median) interval.
 """
@@ -97,6 +108,27 @@ def error_stats(x) -> dict:
         return {"rms": None, "max": None, "mean": None, "n": 0}
     return {"rms": float(np.sqrt(np.mean(x * x))), "max": float(np.max(x)), "mean": float(np.mean(x)),
             "n": int(x.size)}
+
+
+SIMULATOR_LATENCY = ("measured by the simulator: wall time from its publishing odometry k to its "
+                     "receiving the command stamped k")
+RECORDER_LATENCY = ("recorder's view: command k receive time − odometry k receive time at the recorder, "
+                    "which includes the recorder's own queueing (not the loop latency)")
+
+
+def simulator_latency(sim: dict | None) -> dict | None:
+    """The simulator's latency (ms) from its last ``/diagnostics`` values, or None when they
+    lack it or report no answered command (sim_node sends −1 then)."""
+    sim = sim or {}
+    vals = [sim.get(k) for k in ("latency_ms_p50", "latency_ms_p99", "latency_ms_max")]
+    if not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in vals):
+        return None
+    n = sim.get("answered")
+    if min(vals) < 0 or n == 0:
+        return None
+    return {"p50": float(vals[0]), "p99": float(vals[1]), "max": float(vals[2]),
+            "n": int(n) if isinstance(n, int) and not isinstance(n, bool) else None,
+            "steps": sim.get("steps")}
 
 
 def latency_stats(lat_s) -> dict | None:
@@ -319,18 +351,31 @@ def compute_metrics(series, converge_threshold: float = 0.1, after: float | None
         out["hybrid_jumps"], out["hybrid_jumps_source"] = None, None
     if series.has("mrp_set"):
         out["mrp_set_changes"] = int(np.sum(np.diff(series.channels["mrp_set"]["value"]) != 0))
-    # timing
-    lat = latency_stats(series.latency)
+    # timing: the simulator's latency when the bag has it, the recorder's view in any case
+    sim = (series.diagnostics or {}).get("simulator", {})
+    rec = latency_stats(series.latency)
     notes = []
-    if lat is not None:
-        lat["unmatched_commands"] = int(series.latency_unmatched)
+    if rec is not None:
+        rec["unmatched_commands"] = int(series.latency_unmatched)
         neg = int(np.sum(np.asarray(series.latency) < 0))
-        lat["negative"] = neg
+        rec["negative"] = neg
+        rec["measured"] = RECORDER_LATENCY
         if neg:
             notes.append(f"{neg} commands were received by the recorder before the odometry they answer "
-                         "(delivery order differs per topic): the latency from receive times is the "
-                         "recorder's view, not the controller's")
+                         "(delivery order differs per topic): the recorder's view of the latency is "
+                         "not the controller's")
+    sim_lat = simulator_latency(sim)
+    if sim_lat is not None:
+        lat = dict(sim_lat, source="simulator", measured=SIMULATOR_LATENCY)
+    elif rec is not None:
+        lat = dict(rec, source="recorder")
+        if sim:
+            notes.append("the simulator's diagnostics report no command latency: the command latency "
+                         "is the recorder's view")
+    else:
+        lat = None
     out["command_latency_ms"] = lat
+    out["recorder_latency_ms"] = rec
     od_name = "odom" if series.has("odom") else att_name
     od = series.channels.get(od_name)
     out["odometry"] = interval_stats(od.t) if od is not None else None
@@ -351,8 +396,7 @@ def compute_metrics(series, converge_threshold: float = 0.1, after: float | None
     else:
         out["rejected"] = None
         out["controller"] = None
-    sim = (series.diagnostics or {}).get("simulator", {})
-    out["simulator"] = {k: sim[k] for k in ("latency_ms_p50", "latency_ms_p99", "latency_ms_max",
+    out["simulator"] = {k: sim[k] for k in ("latency_ms_p50", "latency_ms_p99", "latency_ms_max", "answered",
                                              "missed_cycles", "late_commands", "lockstep_timeouts",
                                              "rejected_commands", "real_time_factor", "steps") if k in sim} or None
     out["modes"] = [{"t_s": t, "mode": m} for t, m in series.modes]

@@ -104,7 +104,9 @@ class Series:
     topic_counts: dict = field(default_factory=dict)
     missing_topics: list = field(default_factory=list)
     namespace: str = ""
-    latency: np.ndarray | None = None                  # s, command receive − odometry receive, per stamp
+    latency: np.ndarray | None = None                  # s, command receive − odometry receive at the
+                                                       # recorder, per stamp (the recorder's view; the
+                                                       # simulator's own is in diagnostics["simulator"])
     latency_unmatched: int = 0                         # commands whose stamp is no odometry's
     odom_receive_t: np.ndarray | None = None           # s, receive time of each (deduplicated) odometry
     odom_duplicates: int = 0                           # odometry messages re-sent with an earlier stamp
@@ -489,7 +491,8 @@ def _stamped_channel(rows, t0_ns, split) -> Channel:
 
 
 def _latencies(odom_rows, cmd_rows) -> tuple[np.ndarray, int]:
-    """Receive time of the command stamped k − receive time of the odometry stamped k (s)."""
+    """Receive time of the command stamped k − receive time of the odometry stamped k (s), both
+    at the recorder: its view, which includes its own queueing (not the loop latency)."""
     by_stamp: dict[int, list[int]] = {}
     for lg, (st, _) in odom_rows:
         by_stamp.setdefault(st, []).append(lg)
