@@ -277,11 +277,17 @@ class ControllerNode(Node):
 
     def _on_tick(self) -> None:
         self._deferred_work()
-        cmd = self.sup.on_tick(self._now())
-        if cmd is not None:
-            self._publish(cmd, convert.sec_to_stamp(cmd.t, self.epoch))
-        elif self.sup.mode != self._mode_sent:
+        if not self._publish_tick_command() and self.sup.mode != self._mode_sent:
             self._send_mode()
+
+    def _publish_tick_command(self) -> bool:
+        """Publish what the core sends outside the odometry's answers (failsafe, a disarm
+        with the odometry stopped), stamped as it says: a stamp no command had."""
+        cmd = self.sup.on_tick(self._now())
+        if cmd is None:
+            return False
+        self._publish(cmd, convert.sec_to_stamp(cmd.t, self.epoch))
+        return True
 
     # -- outputs ----------------------------------------------------------------
     def _send_mode(self) -> None:
@@ -342,7 +348,7 @@ class ControllerNode(Node):
             "odometry_age_s": -1.0 if age is None else age,
             "odometry_rate_hz": self._w_odom / dt,
             "odometry_received": self.n_odom, "commands_published": self.n_cmd,
-            "rejected_total": rejected, "duplicates": sup.duplicates,
+            "rejected_total": rejected, "duplicates": sup.duplicates, "unanswered": sup.unanswered,
             "callback_errors": getattr(self, "callback_errors", 0),
             "thrust_margin_N": cert.thrust_max - self._w_thrust,
             "torque_margin_Nm": list(tq - self._w_torque),
@@ -398,7 +404,11 @@ class ControllerNode(Node):
         resp.message = self.sup.set_enabled(bool(req.data))
         resp.success = True
         if not req.data:
-            self._publish(self.sup.disarmed_command(self._now()), self.get_clock().now().to_msg())
+            # No zero command here with the clock's stamp: in lockstep that is the stamp just
+            # answered (two commands at one stamp). With the odometry flowing, the answer to
+            # the next odometry is the zero; with it stopped, the core sends the zero now at
+            # an unanswered stamp after the last odometry (Supervisor.on_tick).
+            self._publish_tick_command()
         self.get_logger().info(f"enable({req.data}): {resp.message}")
         return resp
 

@@ -584,8 +584,7 @@ def test_reset_clears_integrals_and_hybrid_state_and_enable_gates_the_thrust(har
 
     n = len(h.wrenches)
     assert h.call(SetBool, "controller_node/enable", SetBool.Request(data=False)).success
-    h.wait(lambda: len(h.wrenches) > n, "the disarm command")
-    for k in range(3):
+    for k in range(3):                                       # zero from the next odometry on
         w, r = h.send_odom(make_odom(T0 + 0.3 + 0.02 * k, p1 + [0.0, 0.0, -0.3]))
         assert sup.mode == "disarmed"
     assert all(wrench_values(m)[0][2] == 0.0 and not wrench_values(m)[1].any() for m in h.wrenches[n:])
@@ -597,6 +596,41 @@ def test_reset_clears_integrals_and_hybrid_state_and_enable_gates_the_thrust(har
     assert sup.mode == "hold"
     assert wrench_values(w)[0][2] == pytest.approx(MG, rel=1e-6)
     np.testing.assert_allclose(r.effort, [MG / 4] * 4, rtol=1e-6)
+
+
+def test_disarm_mid_flight_publishes_one_command_per_stamp_and_zero_after_it(harness):
+    """As in lockstep: /clock at each odometry's stamp. The disarm must not add a command at
+    the stamp just answered (the clock's); the next stamps are answered with zero."""
+    h = harness(overrides("hover"))
+    sup = h.node.sup
+    h.set_clock(T0)
+    h.send_reference(hover_reference_msg())
+    dt, sent = 0.01, []
+    for k in range(4):
+        t = T0 + k * dt
+        h.set_clock(t)
+        w, _ = h.send_odom(make_odom(t, P_HOVER))
+        assert wrench_values(w)[0][2] == pytest.approx(MG, rel=1e-6)
+        sent.append(stamp_key(stamp(t)))
+    assert sup.mode == "tracking"
+    assert h.call(SetBool, "controller_node/enable", SetBool.Request(data=False)).success
+    after = []
+    for k in range(4, 7):
+        t = T0 + k * dt
+        h.set_clock(t)
+        h.send_odom(make_odom(t, P_HOVER))
+        after.append(stamp_key(stamp(t)))
+    # every command published before the last answer has arrived (one reliable writer per topic)
+    for msgs in (h.wrenches, h.rotors):
+        keys = [stamp_key(m.header.stamp) for m in msgs]
+        assert len(keys) == len(set(keys)), f"a stamp answered twice: {keys}"
+        assert keys == sent + after                # one per odometry, nothing else
+    for st in after:
+        w, r = h.command_for(Time(sec=st[0], nanosec=st[1]))
+        f, tq = wrench_values(w)
+        assert not f.any() and not tq.any() and not any(r.effort)
+    assert sup.mode == "disarmed" and sup.unanswered == 0
+    h.wait(lambda: h.modes and h.modes[-1] == "disarmed", "mode 'disarmed' on ~/mode")
 
 
 # -- 10 ----------------------------------------------------------------------------------

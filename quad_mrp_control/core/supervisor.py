@@ -21,6 +21,13 @@ Modes:
 ``disarmed``  zero thrust and zero rotor commands; the integral and hybrid
               states are cleared when arming again.
 
+One command per stamp: every command produced here carries a stamp later than
+every command before it (the simulator in lockstep and the analysis match
+commands to odometry by stamp; the simulator drops a command older than the
+one it holds). The answer to odometry ``t`` is stamped ``t``; the commands
+:meth:`Supervisor.on_tick` makes while no odometry comes (failsafe, disarm)
+are stamped after the last odometry, and are never repeated at one stamp.
+
 Times are seconds on the node's clock (sim time under ``use_sim_time``).
 Frames: world ENU, body FLU (REP-103).
 """
@@ -114,6 +121,7 @@ class Supervisor:
         self.enabled = params.start_enabled
         self.rejected: Counter = Counter()     # field → count
         self.duplicates = 0
+        self.unanswered = 0                     # odometry stamped at or before a command sent (on_tick)
         self.flip: Flip | None = None
         self.flip_pending: float | None = None  # start time of a scheduled flip
         self.flips_done = 0
@@ -164,7 +172,10 @@ class Supervisor:
 
         Raises :class:`InputError` (counted, nothing changed) for a stamp that
         does not increase; a repeated stamp is a duplicate: counted apart and
-        answered with None.
+        answered with None. So is odometry stamped at or before a command
+        :meth:`on_tick` already sent (counted in ``unanswered``): its state is
+        taken (the failsafe ends, the law runs) but an answer would repeat that
+        stamp or go back in time.
         """
         if not math.isfinite(t):
             err = InputError(f"header.stamp must be finite, got {t!r}", field="header.stamp")
@@ -183,7 +194,7 @@ class Supervisor:
         self._failsafe_since = None
         if not self.enabled:
             self.mode = "disarmed"
-            return self._store(self._open_loop(t, "disarmed", 0.0))
+            return self._answer(self.disarmed_command(t))
         if recovering:
             self.ctrl.t_last = None            # do not integrate over the gap
             self.flip = self.flip_pending = None
@@ -212,15 +223,36 @@ class Supervisor:
         except InputError as e:
             self.reject(e, "odom")
             raise
-        return self._store(self._guard(cmd))
+        return self._answer(self._guard(cmd))
 
     def on_tick(self, now: float) -> Command | None:
-        """Failsafe check at node time ``now``; returns a command to publish while failing safe."""
-        if self._t_recv is None or not self.enabled:
-            return None
+        """The command to publish at node time ``now`` outside the odometry's answers, or None.
+
+        Only while the odometry is older than ``odom_timeout``: armed, the failsafe;
+        disarmed, one zero command if the last command sent was not zero already.
+        Stamped ``t_odom + age`` (after the last odometry) and only when that stamp is
+        later than the last command's: with the clock standing still (sim time),
+        one command per clock value, never two at one stamp.
+
+        While the odometry flows nothing is sent here: the next odometry's answer
+        carries the change (zero thrust from the next stamp on after a disarm).
+        """
+        if self._t_recv is None:
+            return None                         # nothing was ever answered: nothing to stop
         age = now - self._t_recv
         if age <= self.params.odom_timeout:
             return None
+        t = self._t_odom + age                  # a stamp after the last odometry
+        if not self.enabled:
+            # Disarmed with the odometry stopped: no next odometry will answer with zero
+            # and the rig holds the last command (maybe the hover failsafe), so a zero goes
+            # out now, once, at an unanswered stamp after the last odometry.
+            last = self.last_command
+            if last is None or (last.thrust == 0.0 and not np.any(last.rotor_thrusts)
+                                and not np.any(last.torque)):
+                return None
+            t = max(t, last.t + 1e-9)           # the clock stood still since that command: 1 ns on
+            return self._send(self.disarmed_command(t))
         if self._failsafe_since is None:
             self._failsafe_since = now
             self.flip = self.flip_pending = None
@@ -228,8 +260,7 @@ class Supervisor:
                or now - self._failsafe_since > self.params.cut_timeout)
         self.mode = "failsafe_cut" if cut else "failsafe_hover"
         v = self.cfg.vehicle
-        t = self._t_odom + age                  # a stamp after the last odometry
-        return self._store(self._open_loop(t, self.mode, 0.0 if cut else v.mass * v.gravity))
+        return self._send(self._open_loop(t, self.mode, 0.0 if cut else v.mass * v.gravity))
 
     # -- services --------------------------------------------------------------
     def request_flip(self, start: float | None = None) -> tuple[bool, str]:
@@ -254,6 +285,9 @@ class Supervisor:
         return True, f"{s.flip_axis} flip of {s.flip_duration} s started at t = {t0:.3f} s"
 
     def set_enabled(self, enabled: bool) -> str:
+        """Arm or disarm. Publishes nothing by itself: disarmed, the next odometry is
+        answered with zero (its stamp is new); should no odometry come, :meth:`on_tick`
+        sends the zero (the node calls it right after a disarm)."""
         if enabled and not self.enabled:
             self.reset()
         self.enabled = bool(enabled)
@@ -281,6 +315,8 @@ class Supervisor:
                        c.zeta.copy(), c.eps.copy())
 
     def disarmed_command(self, t: float) -> Command:
+        """Zero thrust, zero torque, zero rotor commands at ``t``: a stamp not answered yet
+        (the odometry's, in :meth:`on_odometry`; one after it in :meth:`on_tick`)."""
         return self._open_loop(t, "disarmed", 0.0)
 
     def _guard(self, cmd: Command) -> Command:
@@ -301,6 +337,23 @@ class Supervisor:
     def _store(self, cmd: Command) -> Command:
         self.last_command = cmd
         return cmd
+
+    def _after_last(self, t: float) -> bool:
+        """``t`` is later than the last command's stamp, to the nanosecond of the messages."""
+        last = self.last_command
+        return last is None or round(t * 1e9) > round(last.t * 1e9)
+
+    def _answer(self, cmd: Command) -> Command | None:
+        """The answer to the odometry stamped ``cmd.t``, unless on_tick sent a command at that
+        stamp or later (the simulator drops it as late; the analysis would see two)."""
+        if not self._after_last(cmd.t):
+            self.unanswered += 1
+            return None
+        return self._store(cmd)
+
+    def _send(self, cmd: Command) -> Command | None:
+        """An on_tick command, if its stamp is new (a clock standing still gives one)."""
+        return self._store(cmd) if self._after_last(cmd.t) else None
 
     def odometry_age(self, now: float) -> float | None:
         return None if self._t_recv is None else now - self._t_recv
