@@ -50,8 +50,25 @@ FLIP_LEAD_S = 0.5     # sim s before a flip time at which the launcher schedules
 REFERENCE_HORIZON_MARGIN_S = 10.0   # s of reference past the run (the windows look 3 s ahead)
 
 
+DISCOVERY_RANGES = ("LOCALHOST", "SUBNET", "OFF", "SYSTEM_DEFAULT")
+
+
 class LaunchError(RuntimeError):
     pass
+
+
+def discovery_range(option: str | None, environ) -> tuple[str, str]:
+    """The nodes' ROS_AUTOMATIC_DISCOVERY_RANGE and where it came from: ``--discovery-range``,
+    else the environment's, else LOCALHOST (a simulation stays on this host by default)."""
+    if option:
+        return option, "--discovery-range"
+    env = environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "").strip().upper()
+    if env:
+        if env not in DISCOVERY_RANGES:
+            raise ValueError(f"ROS_AUTOMATIC_DISCOVERY_RANGE={env!r} in the environment: must be one of "
+                             + ", ".join(DISCOVERY_RANGES))
+        return env, "$ROS_AUTOMATIC_DISCOVERY_RANGE"
+    return "LOCALHOST", "default for a simulation"
 
 
 def node_command(exe: str, module: str) -> list[str]:
@@ -394,8 +411,16 @@ def main(argv=None) -> int:
                     help="bag segment length, s (a hard kill loses at most one)")
     ap.add_argument("--domain-id", type=int, help="ROS_DOMAIN_ID (default: $ROS_DOMAIN_ID, else a random one)")
     ap.add_argument("--namespace", default="", help="namespace of the vehicle's nodes, e.g. /uav1")
+    ap.add_argument("--discovery-range", type=str.upper, choices=DISCOVERY_RANGES,
+                    help="ROS_AUTOMATIC_DISCOVERY_RANGE of every node: LOCALHOST (default for a "
+                         "simulation: tools on other hosts do not see it), SUBNET (a ground station "
+                         "on the network sees it), OFF, SYSTEM_DEFAULT; default: "
+                         "$ROS_AUTOMATIC_DISCOVERY_RANGE, else LOCALHOST")
     ap.add_argument("--startup-timeout", type=float, default=60.0, help="wall s for the nodes to come up")
     args = ap.parse_args(argv)
+    # A parent that reads these lines (a script, a test, a CI log) sees each as it is
+    # printed: a pipe is block-buffered by default and "all nodes up" stayed in the buffer.
+    sys.stdout.reconfigure(line_buffering=True)
     try:
         config = Path(args.config) if args.config else find_config(args.scenario)
         cfg = load_config(config)
@@ -416,6 +441,11 @@ def main(argv=None) -> int:
     if domain is None:
         env_id = os.environ.get("ROS_DOMAIN_ID")
         domain = int(env_id) if env_id else random.randint(100, 199)
+    try:
+        discovery, discovery_from = discovery_range(args.discovery_range, os.environ)
+    except ValueError as e:
+        print(f"quad_mrp_launch: {e}", file=sys.stderr)
+        return 2
     if not args.out:
         args.out = str(Path("runs") / f"{args.scenario if not args.config else config.stem}-"
                                       f"{time.strftime('%Y%m%d-%H%M%S')}")
@@ -425,12 +455,16 @@ def main(argv=None) -> int:
         return 2
     (out / "logs").mkdir(parents=True, exist_ok=True)
     shutil.copy(config, out / "config.yaml")
-    env = dict(os.environ, ROS_DOMAIN_ID=str(domain),
-               ROS_AUTOMATIC_DISCOVERY_RANGE=os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST"))
+    # the launcher's own node (the monitor) discovers like the nodes it watches
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = discovery
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain))
     pkg_root = str(Path(__file__).resolve().parent.parent)
     env["PYTHONPATH"] = pkg_root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
     print(f"quad_mrp_launch: {args.scenario if not args.config else config} for {duration} s, {args.mode}, "
           f"ROS_DOMAIN_ID={domain}, logs in {out / 'logs'}")
+    print(f"quad_mrp_launch: discovery {discovery} ({discovery_from})"
+          + ("; tools on other hosts do not see these nodes (--discovery-range subnet to let them)"
+             if discovery == "LOCALHOST" else ""))
 
     # SIGTERM (a `timeout`, a CI runner, systemd) stops the nodes like Ctrl-C does,
     # instead of leaving them running without the launcher
@@ -489,7 +523,7 @@ def main(argv=None) -> int:
         if code != 0 and not (interrupted and code in (-signal.SIGINT, 130)):
             failed.append(f"{name} exited with code {code}")
     summary.update({"scenario": args.scenario, "config": str(config), "mode": args.mode,
-                    "domain_id": domain, "flips": flips_log, "exit_codes": codes,
+                    "domain_id": domain, "discovery_range": discovery, "flips": flips_log, "exit_codes": codes,
                     "pids": {n: p.pid for n, p in procs.items()}, "commands": commands,
                     "bag": str(out / "bag") if args.record else None,
                     "failures": failed})

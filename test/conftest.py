@@ -1,19 +1,32 @@
 """Shared fixtures of the node tests: an isolated DDS domain and parameter files.
 
-Every test session picks its own ROS_DOMAIN_ID (from the process id) and
-discovery stays on localhost, so concurrent test runs on one machine do not
-see each other's topics.
+The suite sets every environment variable it needs itself, whatever the shell
+that runs it has (or lacks):
+
+* ROS_DOMAIN_ID: the session's own (from the process id), never the shell's,
+  so that a test run does not join the domain of a rig or of another run;
+* ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST: nothing leaves this machine;
+* AMENT_PREFIX_PATH: the ROS wheels installed in this interpreter's prefix
+  are an ament prefix (``share/ament_index``) that the wheels do not put on
+  the path; a sourced Jazzy install keeps its own entries ahead of it.
+
+Child processes inherit these through ``os.environ``.
 """
 
 from __future__ import annotations
 
 import os
+import sys
 from pathlib import Path
 
 import pytest
 
-os.environ.setdefault("ROS_DOMAIN_ID", str(120 + os.getpid() % 100))
+os.environ["ROS_DOMAIN_ID"] = str(120 + os.getpid() % 100)
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+if (Path(sys.prefix) / "share" / "ament_index").is_dir():
+    _prefixes = [p for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
+    if not any(Path(p).resolve() == Path(sys.prefix).resolve() for p in _prefixes):
+        os.environ["AMENT_PREFIX_PATH"] = os.pathsep.join(_prefixes + [sys.prefix])
 
 CONFIG_DIR = Path(__file__).resolve().parent.parent / "config"
 

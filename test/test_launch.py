@@ -8,15 +8,18 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 import yaml
 
 from conftest import CONFIG_DIR
+from proc_helpers import LineReader, children, clean_env, environ_of
+from quad_mrp_control.launch import discovery_range
 
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def _launch(tmp_path, *args, timeout=240):
-    env = dict(os.environ, PYTHONPATH=str(ROOT))
+def _launch(tmp_path, *args, timeout=240, env=None):
+    env = dict(os.environ if env is None else env, PYTHONPATH=str(ROOT))
     env.pop("ROS_DOMAIN_ID", None)           # the launcher picks a domain of its own
     return subprocess.run([sys.executable, "-m", "quad_mrp_control.launch", *args],
                           capture_output=True, text=True, timeout=timeout, env=env, cwd=tmp_path)
@@ -66,29 +69,60 @@ def test_bad_arguments_exit_with_code_2(tmp_path):
 
 
 def test_sigterm_stops_every_node_and_reports_the_interruption(tmp_path):
-    """A `timeout` or a CI runner sends SIGTERM: the nodes go down with the launcher."""
+    """A `timeout` or a CI runner sends SIGTERM: the nodes go down with the launcher.
+
+    The launcher runs as in a user's shell (no PYTHONUNBUFFERED): its progress lines
+    reach a pipe as they are printed, and every wait here has a deadline.
+    """
     import signal
-    import time
 
     out = tmp_path / "run"
-    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    env = clean_env(PYTHONPATH=str(ROOT))
     env.pop("ROS_DOMAIN_ID", None)
+    env.pop("ROS_AUTOMATIC_DISCOVERY_RANGE", None)
     p = subprocess.Popen([sys.executable, "-m", "quad_mrp_control.launch", "--scenario", "hover",
                           "--duration", "600", "--mode", "realtime", "--out", str(out)],
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, cwd=tmp_path)
     try:
-        deadline = time.monotonic() + 120
-        seen = ""
-        while "all nodes up" not in seen and time.monotonic() < deadline and p.poll() is None:
-            seen += p.stdout.readline()
-        assert "all nodes up" in seen, seen
+        stdout = LineReader(p.stdout)
+        assert stdout.wait_for("all nodes up", timeout=120), stdout.text
+        # what it said about discovery is what its nodes run with
+        assert "discovery LOCALHOST (default for a simulation)" in stdout.text, stdout.text
+        kids = children(p.pid)
+        assert len(kids) == 4, kids
+        for pid in kids:
+            e = environ_of(pid)
+            assert e["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST", (pid, e)
+            assert "ROS_DOMAIN_ID" in e and f"ROS_DOMAIN_ID={e['ROS_DOMAIN_ID']}" in stdout.text
         p.send_signal(signal.SIGTERM)
-        stdout, stderr = p.communicate(timeout=60)
+        _, stderr = p.communicate(timeout=60)
+        stdout_text = stdout.rest()
     finally:
         if p.poll() is None:
             p.kill()
-    assert p.returncode == 1, stdout + stderr
+            p.wait(timeout=30)
+    assert p.returncode == 1, stdout_text + stderr
     assert "interrupted" in stderr
     s = json.loads((out / "summary.json").read_text())
     assert all(_gone(pid) for pid in s["pids"].values())
     assert set(s["exit_codes"]) == {"sim_node", "controller_node", "reference_node", "recorder"}
+    assert s["discovery_range"] == "LOCALHOST"
+
+
+def test_discovery_range_is_the_option_else_the_environment_else_localhost():
+    assert discovery_range("SUBNET", {"ROS_AUTOMATIC_DISCOVERY_RANGE": "OFF"}) == ("SUBNET", "--discovery-range")
+    assert discovery_range(None, {"ROS_AUTOMATIC_DISCOVERY_RANGE": "subnet"}) == (
+        "SUBNET", "$ROS_AUTOMATIC_DISCOVERY_RANGE")
+    assert discovery_range(None, {}) == ("LOCALHOST", "default for a simulation")
+    assert discovery_range(None, {"ROS_AUTOMATIC_DISCOVERY_RANGE": ""})[0] == "LOCALHOST"
+    with pytest.raises(ValueError, match="'EVERYWHERE'"):
+        discovery_range(None, {"ROS_AUTOMATIC_DISCOVERY_RANGE": "everywhere"})
+
+
+def test_bad_discovery_range_exits_with_code_2_naming_it(tmp_path):
+    r = _launch(tmp_path, "--scenario", "hover", "--discovery-range", "planet", "--out", str(tmp_path / "a"))
+    assert r.returncode == 2 and "--discovery-range" in r.stderr and "'PLANET'" in r.stderr, r.stderr
+    env_bad = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="everywhere")
+    r = _launch(tmp_path, "--scenario", "hover", "--out", str(tmp_path / "b"), env=env_bad)
+    assert r.returncode == 2 and "ROS_AUTOMATIC_DISCOVERY_RANGE='EVERYWHERE'" in r.stderr, r.stderr
+    assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()
