@@ -22,6 +22,18 @@ type, publishers that disagree on the type, a write error: a throttled
 warning naming the topic, never a crash. On shutdown the node logs what it
 wrote per topic, and where.
 
+Status: a DiagnosticArray on ``/diagnostics`` every ``1/diagnostics_rate``
+s (wall time), named ``<node>: recorder``, with the bag's own counts
+(:meth:`~quad_mrp_control.recording.SegmentedBag.stats`): messages written
+(in total and ``written.<topic>``), in closed segments, lost, segments closed
+and failed, write errors (``write_errors.<topic>``) and the last error's
+text, bytes on disk, the bag path; topics that cannot be recorded as
+``problem.<topic>``. OK; WARN once anything failed; ERROR while the bag cannot
+write (the latest write failed and nothing was written since). The recorder
+records ``/diagnostics`` too, its own status included: a status counts the
+messages written before it was published, so the one it reports for
+``/diagnostics`` never includes itself.
+
 Signals: run as a program, the node replaces rclpy's SIGINT/SIGTERM handling
 with its own. With rclpy's (7.1.6), SIGINT also raises KeyboardInterrupt in
 the main thread, which then tears down (and closes the bag) while rclpy's
@@ -39,12 +51,15 @@ from __future__ import annotations
 import importlib
 import math
 import signal
+import socket
 import sys
 import time
 from pathlib import Path
 
 import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -52,6 +67,8 @@ from rclpy.signals import uninstall_signal_handlers
 
 from .recording import (RecordingError, SegmentedBag, TopicInfo, TypeCatalog, UnknownType,
                         check_output, qos_from_profile, requested_qos)
+from .ros import convert
+from .ros.events import quiet_publisher
 from .ros.run import StartupError, run_node
 from .ros.throttle import WarnThrottle
 
@@ -72,8 +89,10 @@ PARAMETERS = {
     "segment_s": (10.0, "s; the bag is closed and re-listed every segment_s (a hard kill loses at most one)"),
     "discovery_period": (0.25, "s between graph discoveries of the topics not yet recorded"),
     "depth": (1000, "queue depth of each subscription (KEEP_LAST)"),
+    "diagnostics_rate": (1.0, "Hz of the recorder's status on /diagnostics (wall time)"),
 }
 WARN_PERIOD = 10.0
+LEVELS = {"ok": DiagnosticStatus.OK, "warn": DiagnosticStatus.WARN, "error": DiagnosticStatus.ERROR}
 
 
 def message_class(msgtype: str):
@@ -90,6 +109,7 @@ class RecorderNode(Node):
                 description=text, read_only=True, dynamic_typing=True))
         self.segment_s = self._positive("segment_s")
         self.discovery_period = self._positive("discovery_period")
+        diagnostics_rate = self._positive("diagnostics_rate", "Hz")
         depth = self.get_parameter("depth").value
         if isinstance(depth, bool) or not isinstance(depth, int) or depth < 1:
             raise StartupError(f"parameter 'depth' = {depth!r}: must be an integer >= 1")
@@ -107,7 +127,6 @@ class RecorderNode(Node):
         self.warn = WarnThrottle(self.get_logger(), WARN_PERIOD)
         self.catalog = TypeCatalog()
         self.problems: dict[str, str] = {}       # topic -> why it is not (fully) recorded
-        self.write_errors: dict[str, int] = {}
         self.subs: dict = {}                     # topic -> Subscription
         self.bag = SegmentedBag(path, self.segment_s, on_error=self._on_bag_error)
         try:
@@ -120,15 +139,21 @@ class RecorderNode(Node):
         self.create_timer(self.discovery_period, self._discover)
         # also bounds how long a signal waits for the executor to wake (see the module docstring)
         self.create_timer(max(0.01, min(0.1, self.segment_s / 4)), self.bag.rotate_if_due)
+        self.pub_diag = quiet_publisher(self, DiagnosticArray, "/diagnostics", 10)
+        self.hardware_id = socket.gethostname()     # the machine whose disk the bag is on
+        self.statuses_published = 0
+        # wall time: the recorder reports whether or not a /clock runs
+        self.create_timer(1.0 / diagnostics_rate, self._publish_diagnostics,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(f"recording {len(self.wanted)} topics into {path} "
                                f"(segments of {self.segment_s:g} s)")
         self._discover()
 
     # -- parameters --------------------------------------------------------------
-    def _positive(self, name: str) -> float:
+    def _positive(self, name: str, unit: str = "seconds") -> float:
         v = self.get_parameter(name).value
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
-            raise StartupError(f"parameter '{name}' = {v!r}: must be a number > 0 (seconds)")
+            raise StartupError(f"parameter '{name}' = {v!r}: must be a number > 0 ({unit})")
         return float(v)
 
     def _resolve_topics(self) -> list[str]:
@@ -228,13 +253,44 @@ class RecorderNode(Node):
         # that runs late (a busy executor) must not reorder a command before its odometry
         ts = info.get("received_timestamp", 0) if info else 0
         try:
-            self.bag.write(topic, ts if ts > 0 else time.time_ns(), data)
+            self.bag.write(topic, ts if ts > 0 else time.time_ns(), data)     # counts, and errors
         except RecordingError as e:
-            self.write_errors[topic] = self.write_errors.get(topic, 0) + 1
             self.warn.warn(f"write {topic}", f"write error, message dropped: {e}")
+
+    @property
+    def write_errors(self) -> dict[str, int]:
+        """Messages per topic that could not be written (the bag counts them)."""
+        return self.bag.write_errors
 
     def _on_bag_error(self, key: str, text: str) -> None:
         self.warn.warn(f"bag {key}", text)
+
+    # -- status -------------------------------------------------------------------------
+    def status(self) -> DiagnosticStatus:
+        """The recorder's DiagnosticStatus (also published on /diagnostics): the bag's counts."""
+        b = self.bag
+        level, message = b.health()
+        values = {"bag": str(b.path), **b.stats(),
+                  "topics_wanted": len(self.wanted), "topics_recorded": len(self.subs),
+                  "callback_errors": getattr(self, "callback_errors", 0)}
+        for t in b.topics:
+            values[f"written.{t}"] = b.written.get(t, 0)
+        for what, counts in (("lost", b.lost), ("write_errors", b.write_errors)):
+            for t, n in counts.items():
+                values[f"{what}.{t}"] = n
+        for t, text in self.problems.items():
+            values[f"problem.{t}"] = text
+        return convert.diagnostic_status(f"{self.get_fully_qualified_name()}: recorder", self.hardware_id,
+                                         LEVELS[level], message, values)
+
+    def _publish_diagnostics(self) -> None:
+        if self._closed:
+            return
+        arr = DiagnosticArray()
+        arr.header.stamp = self.get_clock().now().to_msg()
+        arr.status = [self.status()]
+        self.pub_diag.publish(arr)
+        self.statuses_published += 1
 
     def _drain(self) -> int:
         """Take what the middleware already holds for us (works after a signal shut the context down)."""

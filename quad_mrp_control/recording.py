@@ -302,6 +302,13 @@ class SegmentedBag:
     segment are reported through ``on_error(key, text)`` and recording goes on
     in a new segment; a failure to write one message raises
     :class:`RecordingError` (the caller decides how loudly to say so).
+
+    The bag counts what it did (:meth:`stats`, :meth:`health`): messages
+    written per topic, lost with a segment that failed to close, write errors
+    per topic, failed segments and metadata writes, the last error's text, and
+    the bytes of its files. A successful write costs one counter increment as
+    before; everything else is counted on the failure paths or computed when
+    asked.
     """
 
     def __init__(self, path: str | Path, segment_s: float, *,
@@ -320,6 +327,12 @@ class SegmentedBag:
         self.segments: list[SegmentInfo] = []
         self.written: dict[str, int] = {}      # per topic, into any segment (closed or open)
         self.lost: dict[str, int] = {}         # per topic, in segments that failed to close
+        self.write_errors: dict[str, int] = {}  # per topic, messages that could not be written
+        self.segments_failed = 0               # segments that could not be closed (their messages lost)
+        self.metadata_errors = 0               # metadata.yaml rewrites that failed
+        self.last_error = ""                   # text of the latest failure of any kind
+        self.bytes_closed = 0                  # bytes of the closed segment files
+        self._written_at_failure = -1          # sum(written) at the latest write error
         self._index = 0
         self._writer: Writer | None = None
         self._conns: dict = {}
@@ -345,7 +358,7 @@ class SegmentedBag:
         try:
             self._write_metadata()
         except OSError as e:
-            self.on_error("metadata", f"cannot write {self.path / 'metadata.yaml'}: {e}")
+            self._metadata_failed(e)
         try:
             (self.path / STAGING_DIR).rmdir()      # only if empty: a failed segment stays for inspection
         except OSError:
@@ -363,11 +376,12 @@ class SegmentedBag:
         self.written.setdefault(info.name, 0)
 
     def write(self, topic: str, timestamp: int, data: bytes) -> None:
+        """Append one message to the open segment; :class:`RecordingError` (counted) if it cannot."""
         if not self._is_open:
-            raise RecordingError(f"{topic}: the bag {self.path} is closed")
+            raise self._write_failed(topic, f"{topic}: the bag {self.path} is closed")
         info = self.topics.get(topic)
         if info is None:
-            raise RecordingError(f"{topic}: not a topic of this bag")
+            raise self._write_failed(topic, f"{topic}: not a topic of this bag")
         self.rotate_if_due()
         try:
             if self._writer is None:
@@ -379,7 +393,8 @@ class SegmentedBag:
                     serialization_format="cdr", offered_qos_profiles=info.offered_qos)
             self._writer.write(conn, timestamp, data)
         except Exception as e:
-            raise RecordingError(f"{topic}: cannot write to segment {self._index} of {self.path}: {e}") from None
+            raise self._write_failed(
+                topic, f"{topic}: cannot write to segment {self._index} of {self.path}: {e}") from None
         self.written[topic] += 1
 
     def rotate_if_due(self) -> bool:
@@ -389,11 +404,87 @@ class SegmentedBag:
             try:
                 self._write_metadata()
             except OSError as e:
-                self.on_error("metadata", f"cannot write {self.path / 'metadata.yaml'}: {e}")
+                self._metadata_failed(e)
             return True
         return False
 
+    # -- what the bag did --------------------------------------------------
+    def stats(self) -> dict:
+        """Counts of the whole recording (plain values; O(topics), for a 1 Hz status).
+
+        ``messages_written`` were handed to a segment writer without error (the
+        open segment included); ``messages_closed`` are in closed segments, the
+        ones ``metadata.yaml`` lists (what a hard kill now would leave);
+        ``messages_lost`` were in segments that failed to close; so
+        ``messages_written = messages_closed + messages_lost + open_segment_messages``.
+        ``bytes_on_disk``: the closed segment files, plus the open one as far as
+        its writer has flushed it (rosbags keeps the current chunk in memory).
+        """
+        written = sum(self.written.values())
+        lost = sum(self.lost.values())
+        closed = sum(s.message_count for s in self.segments)
+        return {
+            "open": self._is_open,
+            "writing": not self.failing,
+            "messages_written": written,
+            "messages_closed": closed,
+            "messages_lost": lost,
+            "open_segment_messages": written - closed - lost,
+            "segments_closed": len(self.segments),
+            "segments_failed": self.segments_failed,
+            "write_errors": sum(self.write_errors.values()),
+            "metadata_errors": self.metadata_errors,
+            "last_error": self.last_error,
+            "bytes_on_disk": self.bytes_closed + self._open_segment_bytes(),
+        }
+
+    @property
+    def errors(self) -> int:
+        """Failures of any kind so far (messages not written, segments not closed, metadata)."""
+        return sum(self.write_errors.values()) + self.segments_failed + self.metadata_errors
+
+    @property
+    def failing(self) -> bool:
+        """The bag can no longer write: it is not open, or the latest write failed and no
+        message has been written since."""
+        return not self._is_open or self._written_at_failure == sum(self.written.values())
+
+    def health(self) -> tuple[str, str]:
+        """``("ok" | "warn" | "error", text)``: error while :attr:`failing`, warn once
+        anything failed (a message, a segment or the metadata that could not be written)."""
+        if not self._is_open:
+            return "error", f"the bag {self.path} is closed" + (
+                f"; last error: {self.last_error}" if self.last_error else "")
+        if self.failing:
+            return "error", f"cannot write: {self.last_error}"
+        if self.errors:
+            return "warn", (f"write errors: {sum(self.write_errors.values())}, segments lost: "
+                            f"{self.segments_failed}, metadata errors: {self.metadata_errors}; "
+                            f"last: {self.last_error}")
+        return "ok", f"{sum(self.written.values())} messages, {len(self.segments)} segments closed"
+
     # -- internals ---------------------------------------------------------
+    def _write_failed(self, topic: str, text: str) -> RecordingError:
+        """Count a message that could not be written; the error to raise."""
+        self.write_errors[topic] = self.write_errors.get(topic, 0) + 1
+        self.last_error = text
+        self._written_at_failure = sum(self.written.values())
+        return RecordingError(text)
+
+    def _metadata_failed(self, e: OSError) -> None:
+        self.metadata_errors += 1
+        self.last_error = f"cannot write {self.path / 'metadata.yaml'}: {e}"
+        self.on_error("metadata", self.last_error)
+
+    def _open_segment_bytes(self) -> int:
+        if self._writer is None:
+            return 0
+        name = self._segment_name(self._index)
+        try:
+            return (self.path / STAGING_DIR / name / f"{name}.mcap").stat().st_size
+        except OSError:
+            return 0
+
     def _segment_name(self, index: int) -> str:
         return f"{self.name}_{index}"
 
@@ -427,9 +518,15 @@ class SegmentedBag:
                 pass
             for t, n in counts.items():
                 self.lost[t] = self.lost.get(t, 0) + n
-            self.on_error("segment", f"segment {name}.mcap of {self.path} could not be closed, "
-                          f"{sum(counts.values())} messages lost: {e}")
+            self.segments_failed += 1
+            self.last_error = (f"segment {name}.mcap of {self.path} could not be closed, "
+                               f"{sum(counts.values())} messages lost: {e}")
+            self.on_error("segment", self.last_error)
             return
+        try:
+            self.bytes_closed += (self.path / f"{name}.mcap").stat().st_size
+        except OSError:
+            pass
         self.segments.append(SegmentInfo(
             path=f"{name}.mcap", starting_time=w.min_timestamp,
             duration=max(0, w.max_timestamp - w.min_timestamp),

@@ -1,5 +1,6 @@
 """The bag recorder: what was published comes back from the bag unchanged; SIGINT/SIGTERM close
-the bag completely, SIGKILL loses at most the open segment; bad parameters refuse to start."""
+the bag completely, SIGKILL loses at most the open segment; bad parameters refuse to start; its
+status on /diagnostics says what it wrote, and the bag holds that."""
 
 from __future__ import annotations
 
@@ -29,9 +30,11 @@ from std_msgs.msg import Int8, String
 
 from node_helpers import Harness
 from quad_mrp_control import recorder_node
+from quad_mrp_control.analysis.series import parse_diagnostic_value
 from quad_mrp_control.recorder_node import RecorderNode
-from quad_mrp_control.recording import (SegmentedBag, TopicInfo, TypeCatalog, qos_from_profile,
-                                        requested_qos)
+from quad_mrp_control.recording import (RecordingError, SegmentedBag, TopicInfo, TypeCatalog,
+                                        qos_from_profile, requested_qos)
+from quad_mrp_control.ros import convert
 from quad_mrp_control.ros.run import StartupError
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -39,6 +42,7 @@ RELIABLE = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE)
 BEST_EFFORT = QoSProfile(depth=200, reliability=ReliabilityPolicy.BEST_EFFORT)
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+OWN_STATUS = "/recorder: recorder"          # the recorder's own status (it records /diagnostics too)
 
 
 # -- messages with distinct contents --------------------------------------------------
@@ -94,6 +98,34 @@ def _topic_meta(meta: dict) -> dict[str, dict]:
     return {x["topic_metadata"]["name"]: x for x in meta["topics_with_message_count"]}
 
 
+def _own(msg) -> bool:
+    """A /diagnostics message of the recorder itself (rosbags- or rclpy-decoded)."""
+    return [st.name for st in msg.status] == [OWN_STATUS]
+
+
+def _values(st) -> dict:
+    """A status's values as the launcher and the analysis read them."""
+    return {k: parse_diagnostic_value(v) for k, v in convert.diagnostic_values(st).items()}
+
+
+class _Statuses:
+    """The recorder's statuses as a node of the test receives them: (level, message, values)."""
+
+    def __init__(self, node):
+        self.got: list[tuple[bytes, str, dict]] = []
+        node.create_subscription(DiagnosticArray, "/diagnostics", self._on, 50)
+
+    def _on(self, msg):
+        self.got.extend((st.level, st.message, _values(st)) for st in msg.status if st.name == OWN_STATUS)
+
+    def where(self, h: Harness, cond, timeout: float = 20.0):
+        """The first status received from now on whose values satisfy ``cond``."""
+        start = len(self.got)
+        assert h.spin_until(lambda: any(cond(v) for _, _, v in self.got[start:]), timeout=timeout), \
+            self.got[-2:]
+        return next(s for s in self.got[start:] if cond(s[2]))
+
+
 def _wait_matched(h: Harness, pubs, timeout=30.0):
     assert h.spin_until(lambda: all(p.get_subscription_count() >= 1 for p in pubs), timeout=timeout), \
         [(p.topic_name, p.get_subscription_count()) for p in pubs]
@@ -128,23 +160,34 @@ def test_recorded_messages_decode_equal_to_the_published_ones(ros_context, tmp_p
                 pub.publish(make(i))
             h.spin_for(0.005)
         want = {t: n for t in pubs} | {"/controller_node/mode": 1}
-        assert h.spin_until(lambda: all(rec.bag.written.get(t, 0) >= c for t, c in want.items())
+        # /diagnostics also gets the recorder's own statuses: the test's n are all written once
+        # the count reaches n plus every status published so far
+        assert h.spin_until(lambda: all(rec.bag.written.get(t, 0) >= c + (rec.statuses_published
+                                                                          if t == "/diagnostics" else 0)
+                                        for t, c in want.items())
                             and len(wire) == n, timeout=20.0), rec.bag.written
         t1 = time.time_ns()
         hashes = {t: str(src.get_publishers_info_by_topic(t)[0].topic_type_hash) for t in want}
     finally:
         h.close()                                            # destroys the recorder: bag closed
 
+    got = _read(bag)
+    own = [x for x in got["/diagnostics"] if _own(x[2])]
+    got["/diagnostics"] = [x for x in got["/diagnostics"] if not _own(x[2])]
     meta = _meta(bag)
     assert meta["version"] == 9 and meta["storage_identifier"] == "mcap" and meta["ros_distro"] == "jazzy"
     assert meta["compression_format"] == "" and meta["compression_mode"] == ""
     assert meta["relative_file_paths"] == [f["path"] for f in meta["files"]]
-    assert meta["message_count"] == sum(want.values()) == sum(f["message_count"] for f in meta["files"])
+    assert meta["message_count"] == sum(want.values()) + len(own) \
+        == sum(f["message_count"] for f in meta["files"])
     tmeta = _topic_meta(meta)
     for topic, count in want.items():
-        assert tmeta[topic]["message_count"] == count
+        assert tmeta[topic]["message_count"] == count + (len(own) if topic == "/diagnostics" else 0)
         offered = tmeta[topic]["topic_metadata"]["offered_qos_profiles"]
-        assert len(offered) == 1 and offered[0]["history"] == "unknown"
+        # /diagnostics: the test's publisher and the recorder's own (one participant: both in the
+        # graph when the recorder subscribes)
+        assert len(offered) == (2 if topic == "/diagnostics" else 1), (topic, offered)
+        assert all(q["history"] == "unknown" for q in offered)
         assert tmeta[topic]["topic_metadata"]["type_description_hash"] == hashes[topic]   # rclpy's
     assert tmeta["/odom"]["topic_metadata"]["offered_qos_profiles"][0]["reliability"] == "best_effort"
     assert tmeta["/cmd_wrench"]["topic_metadata"]["offered_qos_profiles"][0]["reliability"] == "reliable"
@@ -152,7 +195,6 @@ def test_recorded_messages_decode_equal_to_the_published_ones(ros_context, tmp_p
     assert latched_qos["durability"] == "transient_local"
     assert latched_qos["deadline"] == {"sec": 9223372036, "nsec": 854775807}      # infinite, as Jazzy writes it
 
-    got = _read(bag)
     assert {t: len(v) for t, v in got.items()} == want
     for topic, (pub, make) in pubs.items():
         cls = type(make(0))
@@ -292,6 +334,93 @@ def test_write_errors_are_named_throttled_and_recording_goes_on(ros_context, tmp
     assert [m.header.stamp.sec - 1000 for _, _, m in got] == list(range(3, 10))
 
 
+def test_status_reports_what_was_written_and_the_bag_holds_it(ros_context, tmp_path):
+    bag = tmp_path / "status"
+    src = rclpy.create_node("rec_test_status", context=ros_context)
+    statuses = _Statuses(src)
+    odom = src.create_publisher(Odometry, "odom", RELIABLE)
+    rec = RecorderNode(context=ros_context, parameter_overrides=[
+        Parameter("output", value=str(bag)), Parameter("topics", value=["odom", "/diagnostics"]),
+        Parameter("discovery_period", value=0.2), Parameter("diagnostics_rate", value=5.0),
+        Parameter("segment_s", value=0.5)])
+    h = Harness(ros_context, src, rec)
+    n = 40
+    try:
+        _wait_matched(h, [odom])
+        assert h.spin_until(lambda: "/diagnostics" in rec.subs, timeout=30.0)   # its own status
+        for i in range(n):
+            odom.publish(_odom(i))
+        level, text, v = statuses.where(h, lambda v: v.get("written./odom") == n)
+        # the 0.5 s segment holding them closes: the counts of the closed segments and their bytes
+        _, _, v2 = statuses.where(h, lambda v: v["messages_closed"] > v.get("written./diagnostics", 0))
+    finally:
+        h.close()
+    assert level == DiagnosticStatus.OK and text.endswith("segments closed"), text
+    assert v["bag"] == str(bag) and v["open"] is True and v["writing"] is True
+    assert v["messages_written"] == n + v["written./diagnostics"]
+    for x in (v, v2):
+        assert x["messages_written"] == x["messages_closed"] + x["messages_lost"] + x["open_segment_messages"]
+        assert x["write_errors"] == x["messages_lost"] == x["segments_failed"] == x["metadata_errors"] == 0
+        assert x["last_error"] == "" and x["topics_wanted"] == x["topics_recorded"] == 2
+    meta, got = _meta(bag), _read(bag)
+    assert [deserialize_message(raw, Odometry) for _, raw, _ in got["/odom"]] == [_odom(i) for i in range(n)]
+    assert _topic_meta(meta)["/odom"]["message_count"] == n
+    # what the status said of the closed segments is what they hold
+    k = v2["segments_closed"]
+    assert k >= 1 and v2["messages_closed"] == sum(f["message_count"] for f in meta["files"][:k])
+    sizes = [(bag / f["path"]).stat().st_size for f in meta["files"]]
+    assert sum(sizes[:k]) <= v2["bytes_on_disk"] <= sum(sizes[:k + 1])    # + the open one, as flushed
+    # its own statuses are recorded, each counting only the /diagnostics written before it
+    own = [_values(m.status[0]) for _, _, m in got["/diagnostics"]]
+    assert len(own) == len(got["/diagnostics"]) >= 2 and all(_own(m) for _, _, m in got["/diagnostics"])
+    counts = [x.get("written./diagnostics", 0) for x in own]
+    assert counts == sorted(counts) and all(c <= i for i, c in enumerate(counts)), counts
+    odom_counts = [x.get("written./odom", 0) for x in own]
+    assert odom_counts == sorted(odom_counts) and odom_counts[-1] == n, odom_counts
+
+
+def test_status_warns_after_write_errors_and_is_an_error_while_writes_fail(ros_context, tmp_path,
+                                                                          monkeypatch):
+    failures = [3]
+    real_write = Writer.write
+
+    def disk_full(self, conn, timestamp, data):
+        if failures[0] > 0:
+            failures[0] -= 1
+            raise OSError(28, "No space left on device")
+        return real_write(self, conn, timestamp, data)
+
+    monkeypatch.setattr(Writer, "write", disk_full)
+    src = rclpy.create_node("rec_test_status_err", context=ros_context)
+    statuses = _Statuses(src)
+    pub = src.create_publisher(Odometry, "odom", RELIABLE)
+    rec = RecorderNode(context=ros_context, parameter_overrides=[
+        Parameter("output", value=str(tmp_path / "err")), Parameter("topics", value=["odom"]),
+        Parameter("discovery_period", value=0.2), Parameter("diagnostics_rate", value=5.0)])
+    h = Harness(ros_context, src, rec)
+    try:
+        _wait_matched(h, [pub])
+        for i in range(10):                               # 3 fail, then the disk has room again
+            pub.publish(_odom(i))
+        level, text, warn = statuses.where(h, lambda v: v.get("written./odom") == 7)
+        failures[0] = 10 ** 9                             # full for good
+        for i in range(10, 15):
+            pub.publish(_odom(i))
+        level2, text2, err = statuses.where(h, lambda v: v["write_errors"] == 8)
+        failures[0] = 0
+    finally:
+        h.close()
+    assert level == DiagnosticStatus.WARN and "write errors: 3" in text and "No space left" in text, text
+    assert warn["write_errors"] == warn["write_errors./odom"] == 3 and warn["writing"] is True
+    assert warn["messages_written"] == 7
+    assert "/odom" in warn["last_error"] and "No space left" in warn["last_error"]
+    assert level2 == DiagnosticStatus.ERROR and text2.startswith("cannot write: /odom"), text2
+    assert err["writing"] is False and err["write_errors./odom"] == 8 and err["messages_written"] == 7
+    assert rec.write_errors == {"/odom": 8}
+    got = _read(tmp_path / "err")["/odom"]
+    assert [m.header.stamp.sec - 1000 for _, _, m in got] == list(range(3, 10))   # what it said it wrote
+
+
 def test_relative_topics_resolve_in_the_namespace(ros_context, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     rec = RecorderNode(context=ros_context, namespace="/uav1")
@@ -374,11 +503,71 @@ def test_a_segment_that_fails_to_close_is_left_out_and_recording_goes_on(tmp_pat
     for i in range(6):                                  # segments of 2 messages; the second fails
         bag.write("/s", i, serialize_message(String(data=str(i))))
         now[0] += 0.5
+    s = bag.stats()
+    assert (s["segments_closed"], s["segments_failed"], s["messages_lost"], s["open_segment_messages"]) == \
+        (1, 1, 2, 2)
+    level, text = bag.health()
+    assert level == "warn" and "segments lost: 1" in text and "io_1.mcap" in s["last_error"], text
     bag.close()
     assert len(errors) == 1 and "io_1.mcap" in errors[0] and "2 messages lost" in errors[0]
     assert bag.lost == {"/s": 2}
     assert _meta(tmp_path / "io")["relative_file_paths"] == ["io_0.mcap", "io_2.mcap"]
     assert [m.data for _, _, m in _read(tmp_path / "io")["/s"]] == ["0", "1", "4", "5"]
+
+
+def test_bag_counts_what_it_wrote_and_what_it_could_not(tmp_path, monkeypatch):
+    msgdef, rihs = TypeCatalog().resolve("std_msgs/msg/String")
+    now, errors = [0.0], []
+    bag = SegmentedBag(tmp_path / "n", 1.0, clock=lambda: now[0], on_error=lambda k, t: errors.append(t))
+    bag.open()
+    for t in ("/a", "/b"):
+        bag.add_topic(TopicInfo(t, "std_msgs/msg/String", msgdef, rihs, (qos_from_profile(RELIABLE),)))
+    data = [serialize_message(String(data="x" * i)) for i in range(10)]
+    for i in range(3):
+        bag.write("/a", i, data[i])
+    bag.write("/b", 3, data[3])
+    assert bag.health() == ("ok", "4 messages, 0 segments closed")
+    s = bag.stats()
+    assert (s["messages_written"], s["messages_closed"], s["open_segment_messages"]) == (4, 0, 4)
+    assert s["segments_closed"] == 0
+    assert bag.written == {"/a": 3, "/b": 1} and s["write_errors"] == 0 and s["last_error"] == ""
+    now[0] += 1.0
+    assert bag.rotate_if_due()
+    s = bag.stats()
+    assert (s["messages_closed"], s["open_segment_messages"], s["segments_closed"]) == (4, 0, 1)
+    assert s["bytes_on_disk"] == (tmp_path / "n" / "n_0.mcap").stat().st_size > 0
+
+    real_write = Writer.write
+
+    def full(self, conn, timestamp, payload):             # the target fails: no space left
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(Writer, "write", full)
+    for i in range(2):
+        with pytest.raises(RecordingError, match="No space left"):
+            bag.write("/b", 10 + i, data[4])
+    assert bag.write_errors == {"/b": 2} and bag.written == {"/a": 3, "/b": 1}
+    level, text = bag.health()
+    assert level == "error" and text.startswith("cannot write: /b") and "No space left" in text
+    assert bag.failing and bag.stats()["writing"] is False
+    monkeypatch.setattr(Writer, "write", real_write)
+    bag.write("/a", 12, data[5])                           # room again: no longer failing, but it did
+    level, text = bag.health()
+    assert level == "warn" and "write errors: 2" in text and "No space left" in text and not bag.failing
+    s = bag.stats()
+    assert s["write_errors"] == 2 and s["writing"] is True and s["last_error"].startswith("/b: ")
+    assert s["messages_written"] == 5 == (s["messages_closed"] + s["messages_lost"]
+                                          + s["open_segment_messages"])
+    bag.close()
+    s = bag.stats()
+    files = sorted((tmp_path / "n").glob("*.mcap"))
+    assert [f.name for f in files] == ["n_0.mcap", "n_1.mcap"]
+    assert s["bytes_on_disk"] == sum(f.stat().st_size for f in files)
+    assert s["messages_closed"] == s["messages_written"] == _meta(tmp_path / "n")["message_count"] == 5
+    assert bag.health()[0] == "error" and "closed" in bag.health()[1]       # it can no longer write
+    with pytest.raises(RecordingError, match="closed"):
+        bag.write("/a", 13, data[0])
+    assert bag.stats()["write_errors"] == 3 and errors == []   # on_error: segments and metadata only
 
 
 def test_requested_qos_follows_the_weakest_publisher():
@@ -451,6 +640,7 @@ def test_signal_closes_a_complete_bag_with_every_message(ros_context, tmp_path, 
         h.close()
     assert rc == 0, _log(tmp_path)
     got = _read(bag)
+    assert all(_own(m) for _, _, m in got.pop("/diagnostics", []))      # its own statuses, nothing else
     assert {t: len(v) for t, v in got.items()} == {"/odom": n, "/cmd_wrench": n, "/controller_node/mode": 1}
     assert [deserialize_message(raw, Odometry) for _, raw, _ in got["/odom"]] == [_odom(i) for i in range(n)]
     assert [m.wrench.force.z for _, _, m in got["/cmd_wrench"]] == [4.5 + i for i in range(n)]
@@ -484,7 +674,8 @@ def test_sigkill_loses_at_most_the_open_segment(ros_context, tmp_path):
     assert len(meta["files"]) >= 2, (meta["files"], _log(tmp_path))
     assert all((bag / f).is_file() for f in meta["relative_file_paths"])
     got = _read(bag)["/odom"]
-    assert len(got) == meta["message_count"] == sum(f["message_count"] for f in meta["files"])
+    assert meta["message_count"] == sum(f["message_count"] for f in meta["files"])
+    assert len(got) == _topic_meta(meta)["/odom"]["message_count"]
     stamps = [m.header.stamp.sec - 1000 for _, _, m in got]
     assert stamps == list(range(len(got))) and len(got) <= sent       # a prefix: no gaps
     assert [deserialize_message(raw, Odometry) for _, raw, _ in got[:5]] == [_odom(i) for i in range(5)]
