@@ -56,6 +56,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import sys
 import time
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
@@ -165,8 +166,20 @@ def _names_in(node) -> Iterable[str]:
         yield from _names_in(arg[0])
 
 
-def ament_prefixes() -> list[str]:
-    return [p for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
+def ament_prefixes(environ=None, prefix: str | None = None) -> list[str]:
+    """``AMENT_PREFIX_PATH``, then this interpreter's prefix if it is an ament prefix.
+
+    The ROS 2 wheels from PyPI install their ``share/`` (message definitions, the
+    package index) into the venv without putting it on ``AMENT_PREFIX_PATH``; a
+    sourced Jazzy install sets the path, and its entries come first.
+    """
+    environ = os.environ if environ is None else environ
+    prefix = sys.prefix if prefix is None else prefix
+    out = [p for p in environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
+    if (Path(prefix) / "share" / "ament_index").is_dir() and \
+            not any(Path(p).resolve() == Path(prefix).resolve() for p in out):
+        out.append(prefix)
+    return out
 
 
 class TypeCatalog:

@@ -32,7 +32,7 @@ from node_helpers import Harness
 from quad_mrp_control import recorder_node
 from quad_mrp_control.analysis.series import parse_diagnostic_value
 from quad_mrp_control.recorder_node import RecorderNode
-from quad_mrp_control.recording import (RecordingError, SegmentedBag, TopicInfo, TypeCatalog,
+from quad_mrp_control.recording import (RecordingError, ament_prefixes, SegmentedBag, TopicInfo, TypeCatalog,
                                         qos_from_profile, requested_qos)
 from quad_mrp_control.ros import convert
 from quad_mrp_control.ros.run import StartupError
@@ -207,6 +207,18 @@ def test_recorded_messages_decode_equal_to_the_published_ones(ros_context, tmp_p
     odom = [m for _, _, m in got["/odom"]]
     assert [(m.header.stamp.sec, m.pose.pose.position.x) for m in odom] == [(1000 + i, 0.25 * i) for i in range(n)]
     assert got["/diagnostics"][3][2].status[0].values[0].value == "3"
+
+
+def test_ament_prefixes_add_the_wheels_prefix_that_the_path_lacks(tmp_path):
+    """The PyPI wheels' share/ is found without AMENT_PREFIX_PATH; a sourced install stays first."""
+    wheels = tmp_path / "venv"
+    (wheels / "share" / "ament_index").mkdir(parents=True)
+    assert ament_prefixes({}, prefix=str(wheels)) == [str(wheels)]
+    assert ament_prefixes({"AMENT_PREFIX_PATH": "/opt/ros/jazzy"}, prefix=str(wheels)) == [
+        "/opt/ros/jazzy", str(wheels)]
+    assert ament_prefixes({"AMENT_PREFIX_PATH": f"{wheels}:/opt/ros/jazzy"}, prefix=str(wheels)) == [
+        str(wheels), "/opt/ros/jazzy"]
+    assert ament_prefixes({}, prefix=str(tmp_path / "plain")) == []     # not an ament prefix
 
 
 def test_type_missing_from_the_typestore_is_read_from_the_ament_index(ros_context, tmp_path):
