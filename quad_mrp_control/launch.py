@@ -48,6 +48,7 @@ NODES = (("sim_node", "sim_node.node"), ("controller_node", "quad_mrp_control.co
 RECORDER = ("recorder", "quad_mrp_control.recorder_node")
 FLIP_LEAD_S = 0.5     # sim s before a flip time at which the launcher schedules it
 REFERENCE_HORIZON_MARGIN_S = 10.0   # s of reference past the run (the windows look 3 s ahead)
+DRAIN_TIMEOUT_S = 20.0    # wall s the nodes stay up after the sim stops, for the recorder to catch up
 
 
 DISCOVERY_RANGES = ("LOCALHOST", "SUBNET", "OFF", "SYSTEM_DEFAULT")
@@ -212,6 +213,24 @@ class Monitor:
             if len(fresh) >= 2:
                 return
             self.spin(0.05)
+
+    def recorder_drained(self, since: float, timeout: float) -> bool:
+        """Until two statuses of the recorder received after ``since`` (monotonic) hold the
+        same per-topic counts (``/diagnostics`` aside, which goes on): the recorder has taken
+        everything the stopped simulation made. False at ``timeout``."""
+        end = time.monotonic() + timeout
+        last_seen, last_counts = None, None
+        while time.monotonic() < end:
+            self.spin(0.05)
+            st = next((d for n, d in self.diag.items() if n.endswith(": recorder")), None)
+            if st is None or st["received"] <= since or st["received"] == last_seen:
+                continue
+            counts = sorted((k, v) for k, v in st.items()
+                            if k.startswith("written.") and not k.endswith("/diagnostics"))
+            if counts and counts == last_counts:
+                return True
+            last_seen, last_counts = st["received"], counts
+        return False
 
     def spin(self, seconds: float) -> None:
         end = time.monotonic() + seconds
@@ -513,8 +532,21 @@ def main(argv=None) -> int:
         interrupted = True
         failed.append("interrupted")
     finally:
-        # the recorder last, so that it has what the nodes sent until they stopped
-        codes = _stop({n: p for n, p in procs.items() if n != "recorder"})
+        # The simulation first, so that nothing new is made; then, with a bag, the other
+        # nodes stay up until the recorder has taken what they sent (a reliable writer that
+        # exits takes its unacknowledged samples with it: a recorder behind on a loaded
+        # machine lost the last second of commands); the recorder last.
+        codes = {}
+        if "recorder" in procs and "sim_node" in procs and monitor is not None:
+            codes = _stop({"sim_node": procs["sim_node"]})
+            since = time.monotonic()
+            try:
+                if procs["recorder"].poll() is None and not monitor.recorder_drained(since, DRAIN_TIMEOUT_S):
+                    print(f"quad_mrp_launch: the recorder was still taking messages {DRAIN_TIMEOUT_S:.0f} s "
+                          "after the simulation stopped; stopping it", file=sys.stderr)
+            except KeyboardInterrupt:           # a second Ctrl-C: stop now, but stop everything
+                interrupted = True
+        codes.update(_stop({n: p for n, p in procs.items() if n != "recorder" and n not in codes}))
         if "recorder" in procs:
             codes.update(_stop({"recorder": procs["recorder"]}, timeout=30.0))
         if monitor is not None:

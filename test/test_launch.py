@@ -126,3 +126,31 @@ def test_bad_discovery_range_exits_with_code_2_naming_it(tmp_path):
     r = _launch(tmp_path, "--scenario", "hover", "--out", str(tmp_path / "b"), env=env_bad)
     assert r.returncode == 2 and "ROS_AUTOMATIC_DISCOVERY_RANGE='EVERYWHERE'" in r.stderr, r.stderr
     assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()
+
+
+class _FakeMonitor:
+    """The monitor's diagnostics as a script: each spin delivers the next recorder status."""
+
+    def __init__(self, statuses):
+        self.diag, self._statuses, self._n = {}, list(statuses), 0
+
+    def spin(self, seconds):
+        import time
+        if self._statuses:
+            self._n += 1
+            self.diag["/recorder: recorder"] = {"received": time.monotonic() + self._n,
+                                                **self._statuses.pop(0)}
+
+
+def test_drain_waits_until_the_recorder_counts_stand_still_but_for_diagnostics():
+    from quad_mrp_control.launch import Monitor
+
+    lagging = [{"written./odom": 100, "written./cmd_wrench": 90, "written./diagnostics": 5},
+               {"written./odom": 120, "written./cmd_wrench": 115, "written./diagnostics": 6},
+               {"written./odom": 120, "written./cmd_wrench": 120, "written./diagnostics": 7},
+               {"written./odom": 120, "written./cmd_wrench": 120, "written./diagnostics": 8}]
+    fake = _FakeMonitor(lagging)
+    assert Monitor.recorder_drained(fake, since=0.0, timeout=10.0)
+    assert fake._statuses == []                       # it waited for the fourth status
+    behind = [{"written./odom": 100 + i} for i in range(1000)]
+    assert not Monitor.recorder_drained(_FakeMonitor(behind), since=0.0, timeout=0.3)
