@@ -163,6 +163,7 @@ class Monitor:
         self.flip_client = n.create_client(Trigger, f"{ns}/controller_node/flip")
         self.param_client = n.create_client(SetParameters, f"{ns}/controller_node/set_parameters")
         self.start_client = n.create_client(Trigger, f"{ns}/sim_node/start")
+        self.stop_client = n.create_client(Trigger, f"{ns}/sim_node/stop")
         self.services = {name: n.create_client(Trigger, f"{ns}/{name}/{srv}") for name, srv in
                          (("sim_node", "reset"), ("controller_node", "reset"))}
 
@@ -495,6 +496,7 @@ def main(argv=None) -> int:
     failed: list[str] = []
     flips_log: list = []
     summary: dict = {}
+    sim_stop = None
     interrupted = False
     try:
         monitor = Monitor(cfg, args, domain)
@@ -524,6 +526,9 @@ def main(argv=None) -> int:
             if time.monotonic() > wall_limit:
                 failed.append(f"sim time stuck at {monitor.t_sim:.3f} s")
                 break
+        # the run ends at its duration: the sim steps no further while the summary is made
+        # and the nodes are stopped (it stays up, so that the recorder gets what it sent)
+        sim_stop = monitor.call(monitor.stop_client)
         monitor.wait_diagnostics(time.monotonic())
         summary = monitor.summary(cfg, duration)
     except LaunchError as e:
@@ -532,15 +537,16 @@ def main(argv=None) -> int:
         interrupted = True
         failed.append("interrupted")
     finally:
-        # The simulation first, so that nothing new is made; then, with a bag, the other
-        # nodes stay up until the recorder has taken what they sent (a reliable writer that
-        # exits takes its unacknowledged samples with it: a recorder behind on a loaded
-        # machine lost the last second of commands); the recorder last.
+        # The simulation is stopped (~/stop) so that nothing new is made, and every node
+        # stays up until the recorder has taken what it sent (a reliable writer that exits
+        # takes its unacknowledged samples with it: a recorder behind on a loaded machine
+        # lost the last second of commands, or of odometry); then the nodes, the recorder last.
         codes = {}
         if "recorder" in procs and "sim_node" in procs and monitor is not None:
-            codes = _stop({"sim_node": procs["sim_node"]})
-            since = time.monotonic()
             try:
+                if sim_stop is None and procs["sim_node"].poll() is None:
+                    sim_stop = monitor.call(monitor.stop_client)      # a failed or interrupted run
+                since = time.monotonic()
                 if procs["recorder"].poll() is None and not monitor.recorder_drained(since, DRAIN_TIMEOUT_S):
                     print(f"quad_mrp_launch: the recorder was still taking messages {DRAIN_TIMEOUT_S:.0f} s "
                           "after the simulation stopped; stopping it", file=sys.stderr)
@@ -555,7 +561,8 @@ def main(argv=None) -> int:
         if code != 0 and not (interrupted and code in (-signal.SIGINT, 130)):
             failed.append(f"{name} exited with code {code}")
     summary.update({"scenario": args.scenario, "config": str(config), "mode": args.mode,
-                    "domain_id": domain, "discovery_range": discovery, "flips": flips_log, "exit_codes": codes,
+                    "domain_id": domain, "discovery_range": discovery, "sim_stop": sim_stop,
+                    "flips": flips_log, "exit_codes": codes,
                     "pids": {n: p.pid for n, p in procs.items()}, "commands": commands,
                     "bag": str(out / "bag") if args.record else None,
                     "failures": failed})

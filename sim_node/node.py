@@ -25,7 +25,8 @@ nothing until ``~/start`` is called (the launcher opens this gate once every
 node, its own monitor and the recorder are connected, so the bag holds the
 run from step 0 and the first command on). Wall-time latency from each odometry to the
 command that answers it (matched by stamp) and missed cycles are reported on
-``/diagnostics``. ``~/reset`` restarts from the initial state (the clock goes on).
+``/diagnostics``. ``~/reset`` restarts from the initial state (the clock goes on);
+``~/stop`` ends the run: no step and no message after it, the node stays up.
 """
 
 from __future__ import annotations
@@ -100,6 +101,7 @@ class SimNode(Node):
         self.gate_open = not p["wait_for_start"]
         self.have_command = not p["wait_for_command"]
         self.started = False
+        self.halted = False              # ~/stop: no step and no message after it
         self.answered = False            # the pending step got its command
         self.t_pub_wall = 0.0            # wall time the pending step was published
         self.latency = LatencyHistogram()  # wall s from odometry k to the command stamped k
@@ -124,6 +126,7 @@ class SimNode(Node):
                                                          reliable)
         self.create_service(Trigger, "~/reset", self._srv_reset)
         self.create_service(Trigger, "~/start", self._srv_start)
+        self.create_service(Trigger, "~/stop", self._srv_stop)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         if self.lockstep:
             self.create_timer(0.01, self._on_lockstep_watchdog, clock=steady)
@@ -192,11 +195,13 @@ class SimNode(Node):
             self._send_clock()
 
     def _send_clock(self) -> None:
-        if self._clock_due:
+        if self._clock_due and not self.halted:
             self._clock_due = False
             self.pub_clock.publish(self._msgs[0])
 
     def _advance(self) -> None:
+        if self.halted:
+            return
         if not self.answered:
             self.missed += 1
         self._send_clock()
@@ -263,6 +268,8 @@ class SimNode(Node):
             sub.callback(got[0])
 
     def _on_lockstep_watchdog(self) -> None:
+        if self.halted:
+            return                      # no step is pending: nothing is late
         age = time.perf_counter() - self.t_pub_wall
         if not self.started:
             if age > 0.05:
@@ -287,6 +294,9 @@ class SimNode(Node):
 
     # -- services, diagnostics ---------------------------------------------------------
     def _srv_start(self, req, resp):
+        if self.halted:
+            resp.success, resp.message = False, f"stopped at t = {self.t:.3f} s (~/stop): restart the node"
+            return resp
         if not self.gate_open:
             # nothing was published behind the gate: step 0 goes out now, so that a
             # recorder started with the gate sees the whole run, the first command included
@@ -295,6 +305,16 @@ class SimNode(Node):
         self._maybe_start()
         resp.success = True
         resp.message = "running" if self.started else "started: waiting for the first command"
+        return resp
+
+    def _srv_stop(self, req, resp):
+        """The end of a run: no further step and no further message (odometry, ground truth,
+        /clock); the node stays up, so that a recorder can still take what it sent (the
+        launcher stops the run so at its duration). Final: ~/start is refused after it."""
+        self.halted = True
+        self.gate_open = False
+        resp.success, resp.message = True, f"stopped at step {self.k}, t = {self.t:.3f} s"
+        self.get_logger().info(resp.message)
         return resp
 
     def _srv_reset(self, req, resp):
@@ -317,7 +337,8 @@ class SimNode(Node):
         p50, p99 = h.percentiles((50, 99))
         wall = time.perf_counter() - self.wall0 if self.wall0 else 0.0
         return {
-            "mode": self.p["mode"], "running": self.started, "steps": self.k, "sim_time_s": self.t,
+            "mode": self.p["mode"], "running": self.started and not self.halted, "stopped": self.halted,
+            "steps": self.k, "sim_time_s": self.t,
             "real_time_factor": (self.t / wall) if wall > 0 else 0.0,
             "latency_ms_p50": p50 * 1e3 if h.n else -1.0,
             "latency_ms_p99": p99 * 1e3 if h.n else -1.0,
@@ -330,8 +351,10 @@ class SimNode(Node):
 
     def _publish_diagnostics(self) -> None:
         s = self.stats()
-        level = DiagnosticStatus.OK if s["running"] and not s["lockstep_timeouts"] else DiagnosticStatus.WARN
+        level = (DiagnosticStatus.OK if (s["running"] or s["stopped"]) and not s["lockstep_timeouts"]
+                 else DiagnosticStatus.WARN)
         msg = (f"{s['mode']}: t = {s['sim_time_s']:.2f} s" if s["running"]
+               else f"stopped at t = {s['sim_time_s']:.2f} s" if s["stopped"]
                else "waiting for the first command")
         arr = DiagnosticArray()
         arr.header.stamp = convert.sec_to_stamp(self.t)

@@ -314,17 +314,23 @@ def test_messages_not_yet_taken_are_written_at_close(ros_context, tmp_path):
     assert [m.wrench.force.z for _, _, m in got] == [4.5 + i for i in range(25)]
 
 
-def test_write_errors_are_named_throttled_and_recording_goes_on(ros_context, tmp_path, monkeypatch):
-    failures = [3]
+def _failing_writes(monkeypatch, n: int) -> list[int]:
+    """The next ``n`` bag writes fail with ENOSPC; set ``[0]`` of the result for more."""
+    failures = [n]
     real_write = Writer.write
 
-    def flaky_write(self, conn, timestamp, data):
+    def disk_full(self, conn, timestamp, data):
         if failures[0] > 0:
             failures[0] -= 1
             raise OSError(28, "No space left on device")
         return real_write(self, conn, timestamp, data)
 
-    monkeypatch.setattr(Writer, "write", flaky_write)
+    monkeypatch.setattr(Writer, "write", disk_full)
+    return failures
+
+
+def test_write_errors_are_named_throttled_and_recording_goes_on(ros_context, tmp_path, monkeypatch):
+    _failing_writes(monkeypatch, 3)
     src = rclpy.create_node("rec_test_werr", context=ros_context)
     pub = src.create_publisher(Odometry, "odom", RELIABLE)
     rec = RecorderNode(context=ros_context, parameter_overrides=[
@@ -393,16 +399,7 @@ def test_status_reports_what_was_written_and_the_bag_holds_it(ros_context, tmp_p
 
 def test_status_warns_after_write_errors_and_is_an_error_while_writes_fail(ros_context, tmp_path,
                                                                           monkeypatch):
-    failures = [3]
-    real_write = Writer.write
-
-    def disk_full(self, conn, timestamp, data):
-        if failures[0] > 0:
-            failures[0] -= 1
-            raise OSError(28, "No space left on device")
-        return real_write(self, conn, timestamp, data)
-
-    monkeypatch.setattr(Writer, "write", disk_full)
+    failures = _failing_writes(monkeypatch, 3)
     src = rclpy.create_node("rec_test_status_err", context=ros_context)
     statuses = _Statuses(src)
     pub = src.create_publisher(Odometry, "odom", RELIABLE)

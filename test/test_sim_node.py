@@ -223,3 +223,38 @@ def test_a_late_command_does_not_replace_a_newer_one(ros_context):
         assert sim.rotor_cmd.tolist() == [1.5] * 4 and sim.late == 1
     finally:
         sim.destroy_node()
+
+
+@pytest.mark.parametrize("mode", ["lockstep", "realtime"])
+def test_stop_ends_the_run_and_the_node_publishes_nothing_more(ros_context, mode):
+    """~/stop at the end of a run: no step, odometry, ground truth or /clock after it, and
+    ~/start is refused; the node stays up (a recorder still takes what it sent)."""
+    from rosgraph_msgs.msg import Clock as ClockMsg
+    ov = config_overrides("hover", mode=mode, **QUIET)
+    sim = SimNode(context=ros_context, parameter_overrides=ov)
+    drv = Driver(ros_context, lambda m: np.full(4, 1.2))
+    clocks: list = []
+    drv.node.create_subscription(ClockMsg, "/clock", clocks.append, 100)
+    stop = drv.node.create_client(Trigger, "sim_node/stop")
+    start = drv.node.create_client(Trigger, "sim_node/start")
+    h = Harness(ros_context, sim, drv.node)
+    try:
+        assert h.spin_until(lambda: sim.k >= 20, timeout=30.0), sim.stats()
+        fut = stop.call_async(Trigger.Request())
+        assert h.spin_until(fut.done, timeout=10.0) and fut.result().success
+        assert f"step {sim.k}" in fut.result().message
+        h.spin_for(0.5)                                 # anything in flight arrives
+        k, n_odom, n_truth, n_clock = sim.k, len(drv.odom), len(drv.truth), len(clocks)
+        before = sim.stats()
+        h.spin_for(1.0)                                 # 100 steps' worth of time
+        assert (sim.k, len(drv.odom), len(drv.truth), len(clocks)) == (k, n_odom, n_truth, n_clock)
+        st = sim.stats()
+        assert st["stopped"] and not st["running"]
+        # nothing was due after the stop: no step counted as missed or timed out
+        assert (st["lockstep_timeouts"], st["missed_cycles"]) == (before["lockstep_timeouts"],
+                                                                  before["missed_cycles"]), (before, st)
+        fut = start.call_async(Trigger.Request())
+        assert h.spin_until(fut.done, timeout=10.0)
+        assert not fut.result().success and "stopped" in fut.result().message
+    finally:
+        h.close()
