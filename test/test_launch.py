@@ -33,6 +33,22 @@ def _gone(pid: int) -> bool:
     return False
 
 
+def _end(p: subprocess.Popen, nodes: list[int]) -> None:
+    """A failed test leaves nothing running: the launcher gets SIGTERM (it stops its
+    nodes), then SIGKILL; nodes that outlive it (they run in sessions of their own) too."""
+    import signal
+    if p.poll() is None:
+        p.terminate()
+        try:
+            p.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait(timeout=30)
+    for pid in nodes:
+        if not _gone(pid):
+            os.kill(pid, signal.SIGKILL)
+
+
 def test_short_scenario_exits_cleanly_and_leaves_no_process(tmp_path):
     out = tmp_path / "run"
     r = _launch(tmp_path, "--scenario", "hover", "--duration", "3", "--mode", "lockstep", "--out", str(out))
@@ -86,9 +102,10 @@ def test_sigterm_stops_every_node_and_reports_the_interruption(tmp_path):
     p = subprocess.Popen([sys.executable, "-m", "quad_mrp_control.launch", "--scenario", "hover",
                           "--duration", "600", "--mode", "realtime", "--out", str(out)],
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, cwd=tmp_path)
+    kids: list[int] = []
     try:
-        stdout = LineReader(p.stdout)
-        assert stdout.wait_for("all nodes up", timeout=120), stdout.text
+        stdout, stderr_reader = LineReader(p.stdout), LineReader(p.stderr)
+        assert stdout.wait_for("all nodes up", timeout=120), stdout.text + stderr_reader.rest(0.1)
         # what it said about discovery is what its nodes run with
         assert "discovery LOCALHOST (default for a simulation)" in stdout.text, stdout.text
         kids = children(p.pid)
@@ -98,12 +115,10 @@ def test_sigterm_stops_every_node_and_reports_the_interruption(tmp_path):
             assert e["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST", (pid, e)
             assert "ROS_DOMAIN_ID" in e and f"ROS_DOMAIN_ID={e['ROS_DOMAIN_ID']}" in stdout.text
         p.send_signal(signal.SIGTERM)
-        _, stderr = p.communicate(timeout=60)
-        stdout_text = stdout.rest()
+        p.wait(timeout=60)
+        stdout_text, stderr = stdout.rest(), stderr_reader.rest()
     finally:
-        if p.poll() is None:
-            p.kill()
-            p.wait(timeout=30)
+        _end(p, kids)
     assert p.returncode == 1, stdout_text + stderr
     assert "interrupted" in stderr
     s = json.loads((out / "summary.json").read_text())
