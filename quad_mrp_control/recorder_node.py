@@ -22,6 +22,21 @@ type, publishers that disagree on the type, a write error: a throttled
 warning naming the topic, never a crash. On shutdown the node logs what it
 wrote per topic, and where.
 
+Exit status: 0 when the bag holds every message the recorder received; 1
+when it cannot start (a bad parameter, an output that is not empty);
+:data:`EXIT_INCOMPLETE` (3) when it ran but the bag lacks something: a
+message lost with a segment that could not be written (a full disk), a
+message that could not be written, or a closed segment that ``metadata.yaml``
+does not list because its rewrite failed. The last log line then says, at
+ERROR, how many messages were lost per topic and why (``LOST 472 of 708
+messages: /big 236, /odom 236; why: No space left on device (472)``),
+preceded by what is kept for ``mcap recover`` and the complete segments the
+metadata lacks (:meth:`~quad_mrp_control.recording.SegmentedBag.report`).
+Why 3 and not 1: a caller can tell "no bag" from "a bag with a hole"; both
+are failures to the launcher, which prints the recorder's last log lines. Topics that could not be recorded at all (an
+unknown type, publishers that disagree) are named in the summary but do not
+change the status: nothing of theirs was given to the bag.
+
 Status: a DiagnosticArray on ``/diagnostics`` every ``1/diagnostics_rate``
 s (wall time), named ``<node>: recorder``, with the bag's own counts
 (:meth:`~quad_mrp_control.recording.SegmentedBag.stats`): messages written
@@ -92,6 +107,7 @@ PARAMETERS = {
     "diagnostics_rate": (1.0, "Hz of the recorder's status on /diagnostics (wall time)"),
 }
 WARN_PERIOD = 10.0
+EXIT_INCOMPLETE = 3        # the recorder ran, but the bag lacks messages it received (module docstring)
 LEVELS = {"ok": DiagnosticStatus.OK, "warn": DiagnosticStatus.WARN, "error": DiagnosticStatus.ERROR}
 
 
@@ -353,6 +369,14 @@ class RecorderNode(Node):
             else:
                 lines.append(f"  {topic}: not recorded (no publisher seen)")
         log.info("\n".join(lines))
+        loss = b.report()
+        if loss:
+            log.error("\n".join(loss))
+
+    @property
+    def exit_code(self) -> int:
+        """0, or :data:`EXIT_INCOMPLETE` when the bag lacks anything it was given."""
+        return EXIT_INCOMPLETE if self.bag.incomplete else 0
 
     def destroy_node(self):
         try:
@@ -370,7 +394,14 @@ def _make_node() -> RecorderNode:
 
 
 def main(args=None) -> int:
-    return run_node(_make_node, "recorder", args)
+    made: list[RecorderNode] = []
+
+    def factory() -> RecorderNode:
+        made.append(_make_node())
+        return made[-1]
+
+    rc = run_node(factory, "recorder", args)
+    return made[0].exit_code if rc == 0 and made else rc
 
 
 if __name__ == "__main__":

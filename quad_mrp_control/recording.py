@@ -12,6 +12,7 @@ splits)::
       output_0.mcap          each segment a complete MCAP file (footer, summary, index)
       output_1.mcap
       .open_segment/output_2/output_2.mcap   the segment being written (no footer yet)
+      .open_segment/metadata.reserve         spare bytes for the metadata rewrites on a full disk
 
 Why this design:
 
@@ -28,6 +29,25 @@ Why this design:
   directory is hidden inside the bag so the bag stays one directory; rosbag2
   reads ``metadata.yaml`` and never looks into it. A killed recorder leaves
   the partial file there (``mcap recover`` can salvage its flushed chunks).
+- **A full disk loses what did not fit, never what was closed.** A segment
+  whose file write fails (rosbags flushes a chunk, or the summary at close)
+  is given up at once: its file may hold half a record, so it is never
+  closed, moved or listed; its messages are counted lost per topic with the
+  reason. Its staging file is deleted (it holds the space the next segment
+  needs) unless complete chunks were flushed before the failure: then it is
+  cut after its last complete record and kept in the staging directory for
+  ``mcap recover``, and :meth:`SegmentedBag.report` names it. When only
+  rosbags' own per-segment ``metadata.yaml`` (written after the MCAP
+  summary) fails, the ``.mcap`` is complete and is closed as usual.
+  ``metadata.yaml`` is rewritten after every close from the closed segments,
+  so it lists every closed file; a spare file in the staging directory
+  (:data:`METADATA_RESERVE` bytes at least, twice the metadata once that is
+  larger) is given up to let that rewrite succeed on a full disk. If it
+  still fails, the temporary file is removed, the last good
+  ``metadata.yaml`` stays (it lists complete files only) and the complete
+  segments it lacks are named (``ros2 bag reindex`` lists them). ``close``
+  leaves no temporary file: no ``metadata.yaml.tmp``, no reserve, no
+  staging directory unless it holds a kept partial segment.
 - **Segments open lazily** (at their first message) so an idle recorder does
   not produce empty files; a segment's age is measured from its first
   message, and the node's timer closes it when due even if no further message
@@ -71,6 +91,8 @@ from rosbags.typesys.base import Nodetype
 BAG_VERSION = 9
 ROS_DISTRO = "jazzy"
 STAGING_DIR = ".open_segment"
+RESERVE_NAME = "metadata.reserve"      # in STAGING_DIR: space kept for the last metadata.yaml rewrites
+METADATA_RESERVE = 64 * 1024           # bytes, at least; twice the latest metadata.yaml when larger
 
 
 class RecordingError(RuntimeError):
@@ -306,6 +328,67 @@ def check_output(path: Path) -> None:
         raise RecordingError(f"{path} exists and is not empty")
 
 
+def _u(buf, off: int, n: int) -> int:
+    return int.from_bytes(buf[off:off + n], "little")
+
+
+def scan_partial_mcap(path: Path) -> tuple[int, dict[str, int]]:
+    """What ``mcap recover`` could read from an unclosed MCAP file (no summary, maybe cut).
+
+    ``(end, counts)``: the byte offset after the last complete top-level
+    record, and the messages per topic in the complete, uncompressed chunks
+    (rosbags' writer puts every record of the data section, schemas and
+    channels included, into chunks). ``(0, {})`` when the file is not MCAP.
+    """
+    with open(path, "rb") as f:
+        data = f.read()
+    if data[:8] != b"\x89MCAP0\r\n":
+        return 0, {}
+    pos, end = 8, 8
+    topics: dict[int, str] = {}
+    counts: dict[str, int] = {}
+    while pos + 9 <= len(data):
+        op, length = data[pos], _u(data, pos + 1, 8)
+        body = pos + 9
+        if body + length > len(data):
+            break                                   # cut inside this record
+        if op == 0x06:                              # chunk
+            clen = _u(data, body + 28, 4)
+            compression = data[body + 32:body + 32 + clen]
+            rec_len = _u(data, body + 32 + clen, 8)
+            q = body + 40 + clen
+            if compression:                         # not written here: cannot count, keep the file
+                counts["?"] = counts.get("?", 0) + 1
+            else:
+                stop = min(q + rec_len, body + length)
+                while q + 9 <= stop:
+                    iop, ilen = data[q], _u(data, q + 1, 8)
+                    ib = q + 9
+                    if iop == 0x04:                 # channel: id, schema id, topic
+                        topics[_u(data, ib, 2)] = data[ib + 8:ib + 8 + _u(data, ib + 4, 4)].decode(
+                            "utf-8", "replace")
+                    elif iop == 0x05:               # message: channel id first
+                        t = topics.get(_u(data, ib, 2), "?")
+                        counts[t] = counts.get(t, 0) + 1
+                    q = ib + ilen
+        elif op == 0x02:                            # footer: a closed file
+            end = body + length
+            break
+        pos = end = body + length
+    return end, counts
+
+
+def _remove(path: Path) -> None:
+    """Delete a file or a directory tree; absent is fine."""
+    if path.is_dir() and not path.is_symlink():
+        shutil.rmtree(path, ignore_errors=True)
+    else:
+        try:
+            path.unlink()
+        except FileNotFoundError:
+            pass
+
+
 class SegmentedBag:
     """A rosbag2 directory written as a sequence of closed MCAP segments.
 
@@ -314,14 +397,17 @@ class SegmentedBag:
     a quiet topic set still closes its segment on time. Failures to close a
     segment are reported through ``on_error(key, text)`` and recording goes on
     in a new segment; a failure to write one message raises
-    :class:`RecordingError` (the caller decides how loudly to say so).
+    :class:`RecordingError` (the caller decides how loudly to say so). A write
+    that fails in the file (``OSError``: a full disk) also gives the open
+    segment up, with the messages it held (module docstring).
 
     The bag counts what it did (:meth:`stats`, :meth:`health`): messages
-    written per topic, lost with a segment that failed to close, write errors
+    written per topic, lost with a segment that failed, write errors
     per topic, failed segments and metadata writes, the last error's text, and
-    the bytes of its files. A successful write costs one counter increment as
-    before; everything else is counted on the failure paths or computed when
-    asked.
+    the bytes of its files; :meth:`report` says what the bag lacks and why,
+    :attr:`incomplete` whether it lacks anything. A successful write costs one
+    counter increment as before; everything else is counted on the failure
+    paths or computed when asked.
     """
 
     def __init__(self, path: str | Path, segment_s: float, *,
@@ -339,11 +425,16 @@ class SegmentedBag:
         self.topics: dict[str, TopicInfo] = {}
         self.segments: list[SegmentInfo] = []
         self.written: dict[str, int] = {}      # per topic, into any segment (closed or open)
-        self.lost: dict[str, int] = {}         # per topic, in segments that failed to close
+        self.lost: dict[str, int] = {}         # per topic, in segments that failed (to close or to write)
         self.write_errors: dict[str, int] = {}  # per topic, messages that could not be written
-        self.segments_failed = 0               # segments that could not be closed (their messages lost)
+        self.segments_failed = 0               # segments given up with messages in them
         self.metadata_errors = 0               # metadata.yaml rewrites that failed
         self.last_error = ""                   # text of the latest failure of any kind
+        self.reasons: dict[str, int] = {}      # why messages were lost or dropped -> how many
+        self.kept_partial: dict[str, dict[str, int]] = {}   # kept unclosed file -> recoverable per topic
+        self.segments_listed = 0               # closed segments the metadata.yaml on disk lists
+        self.last_metadata_error = ""          # why the latest metadata.yaml rewrite failed
+        self._metadata_size = 0                # bytes of the latest metadata.yaml written
         self.bytes_closed = 0                  # bytes of the closed segment files
         self._written_at_failure = -1          # sum(written) at the latest write error
         self._index = 0
@@ -359,23 +450,19 @@ class SegmentedBag:
             (self.path / STAGING_DIR).mkdir(parents=True, exist_ok=True)
             self._write_metadata()
         except OSError as e:
+            self._remove_temporaries()
             raise RecordingError(f"cannot create the bag {self.path}: {e}") from None
+        self._ensure_reserve(METADATA_RESERVE)
         self._is_open = True
 
     def close(self) -> None:
-        """Close the open segment and write the final metadata; idempotent."""
+        """Close the open segment, write the final metadata, remove the temporary files; idempotent."""
         if not self._is_open:
             return
         self._is_open = False
         self._close_segment()
-        try:
-            self._write_metadata()
-        except OSError as e:
-            self._metadata_failed(e)
-        try:
-            (self.path / STAGING_DIR).rmdir()      # only if empty: a failed segment stays for inspection
-        except OSError:
-            pass
+        self._update_metadata()
+        self._remove_temporaries()
 
     @property
     def is_open(self) -> bool:
@@ -391,10 +478,10 @@ class SegmentedBag:
     def write(self, topic: str, timestamp: int, data: bytes) -> None:
         """Append one message to the open segment; :class:`RecordingError` (counted) if it cannot."""
         if not self._is_open:
-            raise self._write_failed(topic, f"{topic}: the bag {self.path} is closed")
+            raise self._write_failed(topic, f"{topic}: the bag {self.path} is closed", "the bag is closed")
         info = self.topics.get(topic)
         if info is None:
-            raise self._write_failed(topic, f"{topic}: not a topic of this bag")
+            raise self._write_failed(topic, f"{topic}: not a topic of this bag", "not a topic of the bag")
         self.rotate_if_due()
         try:
             if self._writer is None:
@@ -406,18 +493,18 @@ class SegmentedBag:
                     serialization_format="cdr", offered_qos_profiles=info.offered_qos)
             self._writer.write(conn, timestamp, data)
         except Exception as e:
+            index = self._index
+            if isinstance(e, OSError):         # the file may hold half a record now: give the segment up
+                self._give_up_segment(f"{e}", e)
             raise self._write_failed(
-                topic, f"{topic}: cannot write to segment {self._index} of {self.path}: {e}") from None
+                topic, f"{topic}: cannot write to segment {index} of {self.path}: {e}", _reason(e)) from None
         self.written[topic] += 1
 
     def rotate_if_due(self) -> bool:
         """Close the open segment if it is ``segment_s`` old; True if one was closed."""
         if self._writer is not None and self.clock() - self._opened_at >= self.segment_s:
             self._close_segment()
-            try:
-                self._write_metadata()
-            except OSError as e:
-                self._metadata_failed(e)
+            self._update_metadata()
             return True
         return False
 
@@ -426,10 +513,12 @@ class SegmentedBag:
         """Counts of the whole recording (plain values; O(topics), for a 1 Hz status).
 
         ``messages_written`` were handed to a segment writer without error (the
-        open segment included); ``messages_closed`` are in closed segments, the
-        ones ``metadata.yaml`` lists (what a hard kill now would leave);
-        ``messages_lost`` were in segments that failed to close; so
-        ``messages_written = messages_closed + messages_lost + open_segment_messages``.
+        open segment included); ``messages_closed`` are in closed segments;
+        ``messages_lost`` were in segments that failed (to close, or a write
+        into them failed in the file); so ``messages_written = messages_closed
+        + messages_lost + open_segment_messages``. ``segments_unlisted``: closed
+        segments the ``metadata.yaml`` on disk does not list yet (its rewrite
+        failed); what a hard kill now would leave is the listed ones.
         ``bytes_on_disk``: the closed segment files, plus the open one as far as
         its writer has flushed it (rosbags keeps the current chunk in memory).
         """
@@ -445,6 +534,7 @@ class SegmentedBag:
             "open_segment_messages": written - closed - lost,
             "segments_closed": len(self.segments),
             "segments_failed": self.segments_failed,
+            "segments_unlisted": len(self.segments) - self.segments_listed,
             "write_errors": sum(self.write_errors.values()),
             "metadata_errors": self.metadata_errors,
             "last_error": self.last_error,
@@ -462,6 +552,46 @@ class SegmentedBag:
         message has been written since."""
         return not self._is_open or self._written_at_failure == sum(self.written.values())
 
+    @property
+    def incomplete(self) -> bool:
+        """The bag lacks something it was given: a message lost or not written, or a closed
+        segment its ``metadata.yaml`` does not list."""
+        return bool(sum(self.lost.values()) or sum(self.write_errors.values())
+                    or self.segments_listed < len(self.segments))
+
+    def missing(self) -> dict[str, int]:
+        """Per topic, messages given to the bag that it does not hold: lost with a segment, or
+        not written (a closed segment the metadata does not list is counted by :meth:`report`)."""
+        out: dict[str, int] = {}
+        for counts in (self.lost, self.write_errors):
+            for t, n in counts.items():
+                if n:
+                    out[t] = out.get(t, 0) + n
+        return out
+
+    def report(self) -> list[str]:
+        """What the bag lacks and why, one line each; empty when it holds everything it got."""
+        lines = []
+        for f, counts in self.kept_partial.items():
+            lines.append(f"kept {f} (unclosed, not listed): {sum(counts.values())} of the lost messages "
+                         f"are in its complete chunks, `mcap recover` can salvage them")
+        unlisted = self.segments[self.segments_listed:]
+        if unlisted:
+            lines.append(f"metadata.yaml could not be rewritten ({self.last_metadata_error}); the last "
+                         f"good one stays and lists {self.segments_listed} of {len(self.segments)} "
+                         f"segments: {', '.join(s.path for s in unlisted)} "
+                         f"({sum(s.message_count for s in unlisted)} messages) are complete but not "
+                         f"listed (`ros2 bag reindex` lists them)")
+        missing = self.missing()
+        if missing:                            # last: the line a reader of the log sees first
+            total = sum(missing.values())
+            given = sum(self.written.values()) + sum(self.write_errors.values())
+            why = "; ".join(f"{r} ({n})" for r, n in sorted(self.reasons.items(), key=lambda x: -x[1]))
+            lines.append(f"LOST {total} of {given} messages: "
+                         + ", ".join(f"{t} {n}" for t, n in sorted(missing.items()))
+                         + f"; why: {why or self.last_error}")
+        return lines
+
     def health(self) -> tuple[str, str]:
         """``("ok" | "warn" | "error", text)``: error while :attr:`failing`, warn once
         anything failed (a message, a segment or the metadata that could not be written)."""
@@ -477,17 +607,13 @@ class SegmentedBag:
         return "ok", f"{sum(self.written.values())} messages, {len(self.segments)} segments closed"
 
     # -- internals ---------------------------------------------------------
-    def _write_failed(self, topic: str, text: str) -> RecordingError:
+    def _write_failed(self, topic: str, text: str, reason: str) -> RecordingError:
         """Count a message that could not be written; the error to raise."""
         self.write_errors[topic] = self.write_errors.get(topic, 0) + 1
+        self.reasons[reason] = self.reasons.get(reason, 0) + 1
         self.last_error = text
         self._written_at_failure = sum(self.written.values())
         return RecordingError(text)
-
-    def _metadata_failed(self, e: OSError) -> None:
-        self.metadata_errors += 1
-        self.last_error = f"cannot write {self.path / 'metadata.yaml'}: {e}"
-        self.on_error("metadata", self.last_error)
 
     def _open_segment_bytes(self) -> int:
         if self._writer is None:
@@ -506,36 +632,90 @@ class SegmentedBag:
         if staging.exists():                   # left by an earlier failure of this index
             shutil.rmtree(staging, ignore_errors=True)
         w = Writer(staging, version=BAG_VERSION, storage_plugin=StoragePlugin.MCAP)
-        w.open()
+        try:
+            w.open()
+        except BaseException:
+            _remove(staging)                   # a full disk: not even the header fitted
+            raise
         self._writer, self._conns, self._opened_at = w, {}, self.clock()
+
+    def _give_up_segment(self, why: str, e: BaseException) -> None:
+        """Abandon the open segment after a failure in its file: its messages are lost; its
+        file is deleted unless it has complete chunks, which are kept for ``mcap recover``."""
+        w, self._writer = self._writer, None
+        if w is None:
+            return
+        name = self._segment_name(self._index)
+        staging = self.path / STAGING_DIR / name
+        counts = {c.topic: w.counts[c.id] for c in w.connections if w.counts[c.id]}
+        try:
+            w.abort()
+        except Exception:                      # its buffered bytes cannot be written either
+            pass
+        n = sum(counts.values())
+        if not n:                              # nothing in it: nothing lost, its name is reused
+            _remove(staging)
+            return
+        self._index += 1
+        for t, k in counts.items():
+            self.lost[t] = self.lost.get(t, 0) + k
+        self.reasons[_reason(e)] = self.reasons.get(_reason(e), 0) + n
+        self.segments_failed += 1
+        kept = self._keep_recoverable(staging / f"{name}.mcap")
+        self.last_error = (f"segment {name}.mcap of {self.path} could not be closed, "
+                           f"{n} messages lost: {why}"
+                           + (f"; {sum(kept.values())} of them kept in an unclosed file for "
+                              f"`mcap recover`" if kept else ""))
+        self.on_error("segment", self.last_error)
+
+    def _keep_recoverable(self, mcap: Path) -> dict[str, int]:
+        """Cut an unclosed segment file after its last complete record and keep it if its
+        complete chunks hold messages; else delete its staging directory. What is kept."""
+        staging = mcap.parent
+        try:
+            end, counts = scan_partial_mcap(mcap)
+        except OSError:
+            end, counts = 0, {}
+        if not counts:
+            _remove(staging)
+            return {}
+        try:
+            os.truncate(mcap, end)             # the half record is of no use and holds space
+            for p in staging.iterdir():        # rosbags' own metadata of it, if any
+                if p != mcap:
+                    _remove(p)
+        except OSError:
+            pass
+        rel = str(mcap.relative_to(self.path))
+        self.kept_partial[rel] = counts
+        return counts
 
     def _close_segment(self) -> None:
         w, self._writer = self._writer, None
         if w is None:
             return
         name = self._segment_name(self._index)
-        self._index += 1
         counts = {c.topic: w.counts[c.id] for c in w.connections}
         staging = self.path / STAGING_DIR / name
+        src = staging / f"{name}.mcap"
         try:
-            w.close()
-            src = staging / f"{name}.mcap"
+            try:
+                w.close()
+            except Exception:
+                # rosbags sets storage to None once the MCAP file is complete (footer written
+                # and file closed); what fails after it is its own metadata.yaml of the
+                # staging directory, which the bag does not need
+                if w.storage is not None:
+                    raise
             if self.fsync:
                 _fsync(src)
             os.replace(src, self.path / f"{name}.mcap")
-            shutil.rmtree(staging, ignore_errors=True)
         except Exception as e:
-            try:
-                w.abort()
-            except Exception:
-                pass
-            for t, n in counts.items():
-                self.lost[t] = self.lost.get(t, 0) + n
-            self.segments_failed += 1
-            self.last_error = (f"segment {name}.mcap of {self.path} could not be closed, "
-                               f"{sum(counts.values())} messages lost: {e}")
-            self.on_error("segment", self.last_error)
+            self._writer = w                   # give it up as a failed write does
+            self._give_up_segment(f"{e}", e)
             return
+        self._index += 1
+        _remove(staging)
         try:
             self.bytes_closed += (self.path / f"{name}.mcap").stat().st_size
         except OSError:
@@ -545,15 +725,87 @@ class SegmentedBag:
             duration=max(0, w.max_timestamp - w.min_timestamp),
             message_count=sum(counts.values()), topic_counts=counts))
 
+    def _update_metadata(self) -> None:
+        """Rewrite metadata.yaml; on a full disk give the reserve up and retry once."""
+        try:
+            self._write_metadata()
+        except OSError as e:
+            reserve = self.path / STAGING_DIR / RESERVE_NAME
+            if not reserve.exists():
+                return self._metadata_failed(e)
+            _remove(reserve)
+            try:
+                self._write_metadata()
+            except OSError as e2:
+                return self._metadata_failed(e2)
+        if self._is_open:
+            self._ensure_reserve(max(METADATA_RESERVE, 2 * self._metadata_size))
+
+    def _metadata_failed(self, e: OSError) -> None:
+        _remove(self.path / "metadata.yaml.tmp")
+        self.metadata_errors += 1
+        self.last_metadata_error = _reason(e)
+        self.last_error = (f"cannot write {self.path / 'metadata.yaml'}: {e}; it lists "
+                           f"{self.segments_listed} of {len(self.segments)} closed segments")
+        self.on_error("metadata", self.last_error)
+
+    def _ensure_reserve(self, size: int) -> None:
+        """The spare file for the metadata rewrites, ``size`` bytes if the disk has them."""
+        reserve = self.path / STAGING_DIR / RESERVE_NAME
+        try:
+            if reserve.exists() and reserve.stat().st_size >= size:
+                return
+            fd = os.open(reserve, os.O_WRONLY | os.O_CREAT, 0o644)
+            try:
+                os.posix_fallocate(fd, 0, size)
+            except OSError:                    # no room (or no fallocate): written blocks count
+                try:
+                    os.ftruncate(fd, 0)
+                    os.write(fd, b"\0" * size)
+                except OSError:
+                    pass
+            finally:
+                os.close(fd)
+        except OSError:
+            pass
+
+    def _remove_temporaries(self) -> None:
+        """What close leaves: the metadata and the closed segments (and a kept partial segment)."""
+        _remove(self.path / "metadata.yaml.tmp")
+        staging = self.path / STAGING_DIR
+        _remove(staging / RESERVE_NAME)
+        kept = {Path(k).parts[1] for k in self.kept_partial if len(Path(k).parts) > 2}
+        try:
+            for p in staging.iterdir():
+                if p.name not in kept:
+                    _remove(p)
+            staging.rmdir()                    # only if empty: a kept partial segment stays
+        except OSError:
+            pass
+
     def _write_metadata(self) -> None:
         doc = bag_metadata(self.topics.values(), self.segments)
         target = self.path / "metadata.yaml"
         tmp = self.path / "metadata.yaml.tmp"
-        with open(tmp, "w", encoding="utf-8") as f:
-            yaml.safe_dump(doc, f, sort_keys=False, default_flow_style=False)
-            f.flush()
-            if self.fsync:
-                os.fsync(f.fileno())
-        os.replace(tmp, target)
+        text = yaml.safe_dump(doc, sort_keys=False, default_flow_style=False)
+        try:
+            with open(tmp, "w", encoding="utf-8") as f:
+                f.write(text)
+                f.flush()
+                if self.fsync:
+                    os.fsync(f.fileno())
+            os.replace(tmp, target)
+        except OSError:
+            _remove(tmp)
+            raise
+        self.segments_listed = len(self.segments)
+        self._metadata_size = len(text.encode())
         if self.fsync:
             _fsync(self.path)
+
+
+def _reason(e: BaseException) -> str:
+    """The cause of a failure, short, to count the losses by (``No space left on device``)."""
+    if isinstance(e, OSError) and e.strerror:
+        return e.strerror
+    return f"{type(e).__name__}: {e}"

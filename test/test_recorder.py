@@ -33,7 +33,7 @@ from quad_mrp_control import recorder_node
 from quad_mrp_control.analysis.series import parse_diagnostic_value
 from quad_mrp_control.recorder_node import RecorderNode
 from quad_mrp_control.recording import (RecordingError, ament_prefixes, SegmentedBag, TopicInfo, TypeCatalog,
-                                        qos_from_profile, requested_qos)
+                                        qos_from_profile, requested_qos, scan_partial_mcap)
 from quad_mrp_control.ros import convert
 from quad_mrp_control.ros.run import StartupError
 
@@ -426,8 +426,12 @@ def test_status_warns_after_write_errors_and_is_an_error_while_writes_fail(ros_c
     assert level2 == DiagnosticStatus.ERROR and text2.startswith("cannot write: /odom"), text2
     assert err["writing"] is False and err["write_errors./odom"] == 8 and err["messages_written"] == 7
     assert rec.write_errors == {"/odom": 8}
-    got = _read(tmp_path / "err")["/odom"]
-    assert [m.header.stamp.sec - 1000 for _, _, m in got] == list(range(3, 10))   # what it said it wrote
+    # a write that fails in the file gives the open segment up: the 7 written into it are lost
+    assert err["messages_lost"] == err["lost./odom"] == 7 and err["segments_failed"] == 1
+    assert rec.exit_code == recorder_node.EXIT_INCOMPLETE
+    meta = _meta(tmp_path / "err")
+    assert meta["message_count"] == 0 and meta["files"] == []
+    assert sorted(p.name for p in (tmp_path / "err").iterdir()) == ["metadata.yaml"]
 
 
 def test_relative_topics_resolve_in_the_namespace(ros_context, tmp_path, monkeypatch):
@@ -593,13 +597,19 @@ def _env():
         [str(ROOT)] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p]))
 
 
-def _start_recorder(tmp_path, bag: Path, *params: str) -> subprocess.Popen:
+def _start_recorder(tmp_path, bag: Path, *params: str, fsize: int | None = None) -> subprocess.Popen:
+    """The recorder as a program; ``fsize``: its RLIMIT_FSIZE (bytes), SIGXFSZ ignored."""
     args = [sys.executable, "-m", "quad_mrp_control.recorder_node", "--ros-args",
             "-p", f"output:={bag}", "-p", "discovery_period:=0.2"]
     for p in params:
         args += ["-p", p]
-    log = open(tmp_path / "recorder.log", "w")
-    return subprocess.Popen(args, env=_env(), cwd=tmp_path, stdout=log, stderr=subprocess.STDOUT)
+    if fsize:              # set in the child, then exec (no preexec_fn: this process has threads)
+        args = [sys.executable, "-c",
+                "import os, resource, signal, sys; signal.signal(signal.SIGXFSZ, signal.SIG_IGN); "
+                "n = int(sys.argv[1]); resource.setrlimit(resource.RLIMIT_FSIZE, (n, n)); "
+                "os.execv(sys.executable, [sys.executable] + sys.argv[2:])", str(fsize)] + args[1:]
+    with open(tmp_path / "recorder.log", "w") as log:
+        return subprocess.Popen(args, env=_env(), cwd=tmp_path, stdout=log, stderr=subprocess.STDOUT)
 
 
 def _log(tmp_path) -> str:
@@ -707,3 +717,412 @@ def test_bad_parameter_exits_non_zero_naming_it(tmp_path, case):
     for e in expect:
         assert e in r.stderr, r.stderr
     assert (bag / "precious.mcap").read_text() == "x" and not (tmp_path / "new").exists()
+
+
+# -- a full disk ----------------------------------------------------------------------------------
+# A real file system that fills up: a tmpfs of a few hundred KiB mounted for the test (root, and a
+# sandbox that permits mount). Where mount is refused, the tests that need it are skipped and
+# test_a_full_disk_injected_in_the_mcap_file_loses_only_the_open_segment gives the same ENOSPC
+# from the MCAP writer's own file object.
+
+@pytest.fixture
+def small_fs(tmp_path):
+    """``mount(size)`` -> a fresh tmpfs of ``size`` bytes; unmounted at the end, whatever happened."""
+    mounted: list[Path] = []
+
+    def mount(size: int) -> Path:
+        d = tmp_path / f"fs{len(mounted)}"
+        d.mkdir()
+        r = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(d)],
+                           capture_output=True, text=True, timeout=30)
+        if r.returncode != 0:
+            pytest.skip(f"cannot mount a small tmpfs here ({r.stderr.strip() or r.returncode})")
+        mounted.append(d)
+        return d
+
+    try:
+        yield mount
+    finally:
+        for d in reversed(mounted):
+            r = subprocess.run(["umount", str(d)], capture_output=True, text=True, timeout=30)
+            if r.returncode != 0:                       # a file still open: detach it anyway
+                subprocess.run(["umount", "-l", str(d)], capture_output=True, timeout=30)
+
+
+def _fill(path: Path, leave: int = 0) -> int:
+    """Write a ballast file until only ``leave`` bytes are free on ``path``'s file system."""
+    st = os.statvfs(path.parent)
+    free = st.f_bavail * st.f_frsize
+    n = 0
+    with open(path, "wb") as f:
+        chunk = b"\0" * 4096
+        while n < free - leave:
+            try:
+                n += f.write(chunk[:min(4096, free - leave - n)])
+                f.flush()
+            except OSError:
+                break
+    return n
+
+
+def _string_topic(name: str) -> TopicInfo:
+    msgdef, rihs = TypeCatalog().resolve("std_msgs/msg/String")
+    return TopicInfo(name, "std_msgs/msg/String", msgdef, rihs, (qos_from_profile(RELIABLE),))
+
+
+def _files_under(root: Path) -> list[str]:
+    return sorted(str(p.relative_to(root)) for p in root.rglob("*"))
+
+
+def _check_consistent(bag: Path) -> dict[str, dict[str, int]]:
+    """metadata.yaml lists exactly the .mcap files in the bag, each readable with the counts it
+    gives; nothing temporary is left. Returns file -> topic -> messages read back."""
+    meta = _meta(bag)
+    assert sorted(meta["relative_file_paths"]) == sorted(p.name for p in bag.glob("*.mcap"))
+    assert not list(bag.rglob("*.tmp")) and not (bag / ".open_segment" / "metadata.reserve").exists()
+    per_file = {}
+    for f in meta["files"]:
+        counts: dict[str, int] = {}
+        with AnyReader([bag / f["path"]]) as r:
+            for conn, _, _ in r.messages():
+                counts[conn.topic] = counts.get(conn.topic, 0) + 1
+        assert sum(counts.values()) == f["message_count"], f
+        per_file[f["path"]] = counts
+    totals: dict[str, int] = {}
+    for counts in per_file.values():
+        for t, n in counts.items():
+            totals[t] = totals.get(t, 0) + n
+    assert {t: x["message_count"] for t, x in _topic_meta(meta).items() if x["message_count"]} == totals
+    assert meta["message_count"] == sum(totals.values())
+    return per_file
+
+
+def test_a_full_disk_loses_what_did_not_fit_and_the_bag_stays_consistent(small_fs):
+    """A real file system fills up while segments close: the segments that could not be written
+    are counted lost per topic with the reason and deleted (they held only a cut record), every
+    closed one stays listed and readable, recording resumes once there is room, and close leaves
+    no temporary file."""
+    fs = small_fs(1024 * 1024)
+    ballast = fs / "ballast"
+    now, errors = [0.0], []
+    bag = SegmentedBag(fs / "full", 1.0, clock=lambda: now[0], on_error=lambda k, t: errors.append(t))
+    bag.open()
+    for t in ("/big", "/small"):
+        bag.add_topic(_string_topic(t))
+    big = serialize_message(String(data="x" * 40_000))
+    given = {"/big": 0, "/small": 0}
+    for step in range(80):                        # 4 steps a segment: 160 kB; 20 segments in all
+        if step == 9:                             # 2 segments closed, then the disk is full
+            _fill(ballast, leave=20_000)
+        if step == 56:                            # someone deletes the ballast: room again
+            ballast.unlink()
+        for t, data in (("/big", big), ("/small", serialize_message(String(data=str(step))))):
+            given[t] += 1
+            try:
+                bag.write(t, step, data)
+            except RecordingError:
+                pass
+        now[0] += 0.25
+    s = bag.stats()
+    bag.close()
+    lost = bag.missing()
+    assert s["segments_failed"] >= 5 and lost["/big"] >= 20 and lost["/small"] >= 20, (s, lost)
+    assert all("No space left on device" in e for e in errors) and errors
+    assert bag.incomplete and bag.kept_partial == {}
+    assert not (fs / "full" / ".open_segment").exists()           # nothing staged is left
+    per_file = _check_consistent(fs / "full")
+    assert "full_0.mcap" in per_file and "full_1.mcap" in per_file   # closed before the disk filled
+    after = [f for f in per_file if int(f[5:-5]) >= 5]            # closed after the room came back
+    assert after, per_file
+    held = {t: sum(c.get(t, 0) for c in per_file.values()) for t in given}
+    for t in given:                               # every message is either in the bag or counted lost
+        assert held[t] + lost[t] == given[t], (t, held, lost, given)
+    last = bag.report()[-1]
+    assert last.startswith(f"LOST {sum(lost.values())} of {sum(given.values())} messages: ")
+    assert f"/big {lost['/big']}" in last and f"/small {lost['/small']}" in last
+    assert "why: No space left on device" in last
+
+
+def test_the_metadata_rewrite_gets_the_reserve_on_a_full_disk(small_fs):
+    fs = small_fs(512 * 1024)
+    now = [0.0]
+    bag = SegmentedBag(fs / "r", 1.0, clock=lambda: now[0])
+    bag.open()
+    bag.add_topic(_string_topic("/s"))
+    assert (fs / "r" / ".open_segment" / "metadata.reserve").stat().st_size >= 64 * 1024
+    bag.write("/s", 1, serialize_message(String(data="a")))
+    now[0] += 1.0
+    bag.rotate_if_due()
+    _fill(fs / "ballast")                         # not a byte left
+    bag.add_topic(_string_topic("/t"))            # a new topic: the metadata must be rewritten
+    bag.close()
+    assert bag.metadata_errors == 0 and not bag.incomplete and bag.report() == []
+    assert "/t" in _topic_meta(_meta(fs / "r"))
+    _check_consistent(fs / "r")
+    assert _files_under(fs / "r") == ["metadata.yaml", "r_0.mcap"]
+
+
+def test_a_metadata_that_cannot_be_written_keeps_the_last_good_one_and_says_so(tmp_path, monkeypatch):
+    from quad_mrp_control import recording
+
+    real_open = open
+    full = [False]
+
+    def open_on_a_full_disk(file, mode="r", *args, **kwargs):
+        f = real_open(file, mode, *args, **kwargs)
+        if full[0] and str(file).endswith("metadata.yaml.tmp"):
+            real_write = f.write
+
+            def write(text):                      # half of it fits
+                real_write(text[:len(text) // 2])
+                f.flush()
+                raise OSError(28, "No space left on device")
+            f.write = write
+        return f
+
+    monkeypatch.setattr(recording, "open", open_on_a_full_disk, raising=False)
+    now, errors = [0.0], []
+    bag = SegmentedBag(tmp_path / "m", 1.0, clock=lambda: now[0], on_error=lambda k, t: errors.append(t))
+    bag.open()
+    bag.add_topic(_string_topic("/s"))
+    (tmp_path / "m" / ".open_segment" / "metadata.reserve").unlink()    # no reserve to give up
+    for i in range(6):                            # 3 segments of 2; the metadata fails from the 2nd
+        if i == 3:
+            full[0] = True
+        bag.write("/s", i, serialize_message(String(data=str(i))))
+        now[0] += 0.5
+    assert bag.stats()["segments_unlisted"] == 1 and bag.stats()["metadata_errors"] == 1
+    assert not (tmp_path / "m" / "metadata.yaml.tmp").exists()          # removed at once
+    bag.close()
+    assert bag.stats()["segments_unlisted"] == 2 and bag.metadata_errors == 2
+    assert _meta(tmp_path / "m")["relative_file_paths"] == ["m_0.mcap"]  # the last good one
+    assert sorted(p.name for p in (tmp_path / "m").glob("*.mcap")) == ["m_0.mcap", "m_1.mcap", "m_2.mcap"]
+    assert bag.incomplete and bag.missing() == {}                        # nothing lost, but not listed
+    line, = bag.report()
+    assert "metadata.yaml could not be rewritten (No space left on device" in line
+    assert "lists 1 of 3 segments: m_1.mcap, m_2.mcap (4 messages)" in line and "reindex" in line
+    assert errors and all("metadata.yaml" in e for e in errors)
+    assert _files_under(tmp_path / "m") == ["m_0.mcap", "m_1.mcap", "m_2.mcap", "metadata.yaml"]
+    full[0] = False                               # a later rewrite (here: by hand) lists them all again
+    bag._update_metadata()
+    assert bag.stats()["segments_unlisted"] == 0 and not bag.incomplete
+    _check_consistent(tmp_path / "m")
+
+
+def test_only_rosbags_own_segment_metadata_failing_still_closes_the_segment(tmp_path, monkeypatch):
+    """rosbags writes the MCAP summary, then a metadata.yaml of its own into the staging directory:
+    when only that fails (a full disk), the .mcap is complete and is closed as usual."""
+    real = Path.write_text
+
+    def fail_metadata(self, *args, **kwargs):
+        if self.name == "metadata.yaml.tmp" and ".open_segment" in self.parts:
+            raise OSError(28, "No space left on device")
+        return real(self, *args, **kwargs)
+
+    monkeypatch.setattr(Path, "write_text", fail_metadata)
+    bag = SegmentedBag(tmp_path / "o", 10.0)
+    bag.open()
+    bag.add_topic(_string_topic("/s"))
+    bag.write("/s", 1, serialize_message(String(data="a")))
+    bag.close()
+    assert not bag.incomplete and bag.segments_failed == 0
+    assert _check_consistent(tmp_path / "o") == {"o_0.mcap": {"/s": 1}}
+    assert _files_under(tmp_path / "o") == ["metadata.yaml", "o_0.mcap"]
+
+
+def _closed_segment(tmp_path, n: int, size: int) -> tuple[Path, list[int]]:
+    """A closed MCAP of ``n`` String messages of ``size`` bytes on /s, and the offsets at which its
+    complete chunk records end."""
+    bag = SegmentedBag(tmp_path / "c", 100.0)
+    bag.open()
+    bag.add_topic(_string_topic("/s"))
+    for i in range(n):
+        bag.write("/s", i, serialize_message(String(data=str(i % 10) * size)))
+    bag.close()
+    f = tmp_path / "c" / "c_0.mcap"
+    data, pos, ends = f.read_bytes(), 8, []
+    while pos + 9 <= len(data):
+        op, length = data[pos], int.from_bytes(data[pos + 1:pos + 9], "little")
+        pos += 9 + length
+        if op == 0x06:
+            ends.append(pos)
+    return f, ends
+
+
+def test_scan_partial_mcap_counts_the_messages_of_complete_chunks(tmp_path):
+    f, ends = _closed_segment(tmp_path, 30, 100_000)         # chunks of 1 MiB: 11 + 11 + 8 messages
+    assert len(ends) == 3
+    data = f.read_bytes()
+    cut = tmp_path / "cut.mcap"
+    for at, want in [(ends[0] - 1, {}), (ends[0], {"/s": 11}), (ends[1] + 50, {"/s": 22}),
+                     (ends[2], {"/s": 30}), (len(data), {"/s": 30}), (20, {}), (0, {})]:
+        cut.write_bytes(data[:at])
+        end, counts = scan_partial_mcap(cut)
+        assert counts == want, at
+        assert end <= at and (not want or end >= {11: ends[0], 22: ends[1], 30: ends[2]}[want["/s"]])
+    cut.write_bytes(b"not an mcap file at all")
+    assert scan_partial_mcap(cut) == (0, {})
+
+
+def test_a_segment_cut_after_complete_chunks_is_kept_for_mcap_recover(small_fs):
+    """The disk fills while a segment holds more than one chunk: the complete chunks on disk are
+    kept (cut after the last complete record), named, and everything else is cleaned."""
+    fs = small_fs(1536 * 1024)
+    bag = SegmentedBag(fs / "k", 100.0)
+    bag.open()
+    bag.add_topic(_string_topic("/s"))
+    bag.add_topic(_string_topic("/t"))
+    written = 0
+    for i in range(40):                           # 4 MB: the first 1 MiB chunk fits, the second not
+        try:
+            bag.write("/s", i, serialize_message(String(data="y" * 100_000)))
+            written += 1
+        except RecordingError as e:
+            assert "No space left on device" in str(e)
+    bag.close()
+    rel, = bag.kept_partial
+    kept = fs / "k" / rel
+    assert rel == ".open_segment/k_0/k_0.mcap" and bag.kept_partial[rel] == {"/s": 11}
+    assert _files_under(fs / "k") == [".open_segment", ".open_segment/k_0", rel, "metadata.yaml"]
+    assert scan_partial_mcap(kept) == (kept.stat().st_size, {"/s": 11})   # cut after a whole record
+    assert bag.missing()["/s"] == 40 and bag.lost["/s"] == written
+    assert any(l.startswith(f"kept {rel}") and "11 of the lost" in l for l in bag.report())
+    assert _meta(fs / "k")["files"] == []
+
+
+def _lost_line(log: str) -> tuple[int, int, dict[str, int], str]:
+    """The recorder's last loss line: (lost, given, per topic, why)."""
+    m = re.search(r"LOST (\d+) of (\d+) messages: (.*?); why: (.*)", log)
+    assert m, log[-3000:]
+    per_topic = {t: int(n) for t, n in (x.rsplit(" ", 1) for x in m.group(3).split(", "))}
+    return int(m.group(1)), int(m.group(2)), per_topic, m.group(4)
+
+
+@pytest.mark.parametrize("disk", ["tmpfs", "rlimit"])
+def test_recorder_on_a_full_disk_exits_non_zero_naming_the_loss_and_leaves_a_consistent_bag(
+        ros_context, tmp_path, small_fs, disk):
+    """The real recorder process given about 4 MB with room for far less: it exits with
+    EXIT_INCOMPLETE, its last log line counts the loss per topic with the reason, no temporary
+    or staging file is left, and metadata.yaml lists exactly the segments on disk with the counts
+    rosbags reads back; what the bag holds plus what it says it lost is what was sent.
+
+    ``tmpfs``: a 1.5 MiB file system that fills up (ENOSPC). ``rlimit``: where no file system can
+    be mounted, the recorder's RLIMIT_FSIZE of 400 kB (SIGXFSZ ignored, so a write that would
+    pass it fails with EFBIG), which a segment of the fast phase passes (Fast DDS then logs that
+    its shared-memory transport, whose segments are files too, cannot start, and uses UDP)."""
+    if disk == "tmpfs":
+        bag, limit, why_want = small_fs(1536 * 1024) / "bag", None, "No space left on device"
+    else:
+        bag, limit, why_want = tmp_path / "bag", 400_000, "File too large"
+    src = rclpy.create_node("rec_test_full", context=ros_context)
+    big = src.create_publisher(String, "big", RELIABLE)
+    odom = src.create_publisher(Odometry, "odom", RELIABLE)
+    proc = _start_recorder(tmp_path, bag, "segment_s:=0.5", "topics:=[big, odom]", fsize=limit)
+    h = Harness(ros_context, src)
+    sent = 0
+    try:
+        _wait_matched(h, [big, odom], timeout=60.0)
+        for duration, period in ((1.5, 0.05), (2.5, 0.005)):  # 100 kB/s, then about 2 MB/s
+            end = time.monotonic() + duration
+            while time.monotonic() < end:
+                big.publish(String(data=f"{sent:06d}" + "z" * 10_000))
+                odom.publish(_odom(sent))
+                sent += 1
+                time.sleep(period)
+        for p in (big, odom):                             # the recorder has every message
+            assert p.wait_for_all_acked(Duration(seconds=30))
+        rc = _stop(proc, signal.SIGINT)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        h.close()
+    log = _log(tmp_path)
+    assert rc == recorder_node.EXIT_INCOMPLETE, log[-3000:]
+    lost, given, per_topic, why = _lost_line(log)
+    assert log.rstrip().splitlines()[-1].endswith(f"why: {why}")          # the last line
+    assert given == 2 * sent and lost == sum(per_topic.values()) and why_want in why, why
+    assert per_topic.get("/big", 0) > sent // 3                           # much of it did not fit
+    # a segment whose complete chunks reached the disk (only its summary did not fit) is kept for
+    # `mcap recover`, named in the log; nothing else is left beside the listed segments
+    kept = {f: int(n) for f, n in re.findall(r"kept (\S+) \(unclosed, not listed\): (\d+) of the lost", log)}
+    staged = [str(Path(f).parent) for f in kept]
+    assert _files_under(bag) == sorted(["metadata.yaml", *(p.name for p in bag.glob("*.mcap")), *kept, *staged]
+                                       + ([".open_segment"] if kept else []))
+    for f, n in kept.items():
+        end, counts = scan_partial_mcap(bag / f)
+        assert end == (bag / f).stat().st_size and sum(counts.values()) == n
+    per_file = _check_consistent(bag)
+    assert len(per_file) >= 2, log[-3000:]                                # the slow phase fitted
+    for t in ("/big", "/odom"):
+        held = sum(c.get(t, 0) for c in per_file.values())
+        assert held + per_topic.get(t, 0) == sent, (t, held, per_topic, sent)
+    got = _read(bag)
+    stamps = [m.header.stamp.sec - 1000 for _, _, m in got["/odom"]]
+    assert stamps == sorted(stamps) and len(set(stamps)) == len(stamps)  # no message twice
+
+
+class _Disk:
+    """A file system of ``free`` bytes under the MCAP writer's own file object: a write that does
+    not fit writes what fits and fails with ENOSPC, as a full disk does."""
+
+    def __init__(self, monkeypatch, free: int):
+        from rosbags.rosbag2 import storage_mcap
+
+        self.free = free
+        disk, real_init = self, storage_mcap.McapWriter.__init__
+
+        class File:
+            def __init__(self, f):
+                self.f = f
+
+            def write(self, b):
+                n = min(len(b), disk.free)
+                self.f.write(bytes(b[:n]))
+                disk.free -= n
+                if n < len(b):
+                    self.f.flush()
+                    raise OSError(28, "No space left on device")
+                return n
+
+            def __getattr__(self, name):
+                return getattr(self.f, name)
+
+        def init(writer, *args, **kwargs):
+            disk.free = max(0, disk.free - 8)          # the header (written before the wrapper)
+            real_init(writer, *args, **kwargs)
+            writer.bio = File(writer.bio)
+
+        monkeypatch.setattr(storage_mcap.McapWriter, "__init__", init)
+
+
+def test_a_full_disk_injected_in_the_mcap_file_loses_only_the_open_segment(tmp_path, monkeypatch):
+    """The same as on a real small file system, with ENOSPC from the MCAP writer's file object (where
+    no tmpfs can be mounted): segments that do not fit are lost and cleaned, the others listed."""
+    disk = _Disk(monkeypatch, 400_000)
+    now, errors = [0.0], []
+    bag = SegmentedBag(tmp_path / "inj", 1.0, clock=lambda: now[0], on_error=lambda k, t: errors.append(t))
+    bag.open()
+    for t in ("/big", "/small"):
+        bag.add_topic(_string_topic(t))
+    big = serialize_message(String(data="x" * 40_000))
+    given = {"/big": 0, "/small": 0}
+    for step in range(40):                        # 4 steps a segment: 160 kB; 2 fit, then 2 more
+        # (the file of a failed segment is deleted, which gives nothing back to this disk)
+        if step == 24:
+            disk.free += 330_000
+        for t, data in (("/big", big), ("/small", serialize_message(String(data=str(step))))):
+            given[t] += 1
+            try:
+                bag.write(t, step, data)
+            except RecordingError:
+                pass
+        now[0] += 0.25
+    bag.close()
+    per_file = _check_consistent(tmp_path / "inj")
+    assert sorted(per_file) == ["inj_0.mcap", "inj_1.mcap", "inj_5.mcap", "inj_6.mcap"], per_file
+    lost = bag.missing()
+    assert lost == {"/big": 24, "/small": 24} and bag.segments_failed == 6 and bag.kept_partial == {}
+    assert errors and all("No space left on device" in e for e in errors)
+    assert _files_under(tmp_path / "inj") == sorted(["metadata.yaml", *per_file])
+    assert bag.report()[-1] == "LOST 48 of 80 messages: /big 24, /small 24; why: No space left on device (48)"
