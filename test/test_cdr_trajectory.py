@@ -30,7 +30,8 @@ from cdr_helpers import (FLIPS, INT32, PROPERTY, STOMPS, TEXT, UINT32, bits_to_d
 from quad_mrp_control.core.reference_buffer import ReferenceError, ReferencePoints
 from quad_mrp_control.core.rotation import quat_to_rot
 from quad_mrp_control.ros import convert
-from quad_mrp_control.ros.cdr_trajectory import (TrajectoryArrays, TrajectoryWindows, decode_trajectory,
+from quad_mrp_control.ros.cdr_trajectory import (POINT_BYTES, bytes_for_points, peek_stamp_sec,
+                                                 TrajectoryArrays, TrajectoryWindows, decode_trajectory,
                                                  trajectory_message_arrays)
 
 FEW = settings(PROPERTY, max_examples=60)
@@ -591,3 +592,28 @@ def test_windows_refuse_other_layouts_and_ranges_outside_the_trajectory():
     for i0, i1 in ((-1, 2), (2, 1), (0, 5)):
         with pytest.raises(IndexError):
             w.window(i0, i1)
+
+
+# -- the size cap and the stamp, read before decoding ----------------------------------------
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 30), st.integers(-2 ** 31, 2 ** 31 - 1), st.integers(0, 10 ** 9 - 1),
+       st.sampled_from(["", "world", "a_much_longer_frame_name"]))
+def test_common_layout_size_is_points_times_point_bytes_within_the_cap_and_the_stamp_peeks(
+        n, sec, nanosec, frame):
+    """bytes_for_points(n) admits any common-layout trajectory of n points (one joint name),
+    and peek_stamp_sec reads header.stamp.sec without decoding, in either byte order."""
+    msg = make_msg(unit_msg(n).points, frame_id=frame, joint_names=["base_link"], sec=sec,
+                   nanosec=nanosec)
+    data = serialize_message(msg)
+    assert len(data) <= bytes_for_points(n) and len(data) > n * POINT_BYTES - 4
+    assert peek_stamp_sec(data) == sec
+    big = data[:1] + b"\x00" + data[2:4] + int(sec).to_bytes(4, "big", signed=True) + data[8:]
+    assert peek_stamp_sec(big) == sec
+    assert peek_stamp_sec(bytearray(data)) == sec and peek_stamp_sec(memoryview(data)) == sec
+
+
+@pytest.mark.parametrize("data", [b"", b"\x00\x01\x00\x00", b"\x01\x00\x00\x00\x01\x00\x00\x00",
+                                  b"\x00\x07\x00\x00\x01\x00\x00\x00"])
+def test_stamp_of_short_or_unknown_encodings_is_not_guessed(data):
+    assert peek_stamp_sec(data) is None

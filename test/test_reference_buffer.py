@@ -458,3 +458,61 @@ def test_known_prefix_never_matches_nan_points():
     window = points(PAPER, np.arange(1.0, 3.0, 0.5))
     window.velocity[2, 0] = math.nan
     assert buf.known_prefix(window) == 2
+
+
+# -- copies, merging into a copy, pruning while streaming ---------------------------------------
+
+def assert_same_bits(a: Reference, b: Reference, where=""):
+    for k in Reference.__dataclass_fields__:
+        assert np.array_equal(getattr(a, k), getattr(b, k)), (where, k)
+
+
+def test_merged_builds_a_new_buffer_and_leaves_the_original_as_it_was():
+    """The controller's reference thread merges into a copy while the control thread samples
+    the original: nothing it does to the copy (insert, prune) may show in the original."""
+    pts = points(PAPER, np.arange(0.0, 11.0, 0.5))
+    buf = buffer_of(pts)
+    ts = np.linspace(-1.0, 12.0, 53)
+    before = [buf.sample(t) for t in ts]
+    window = points(PAPER, np.arange(3.0, 14.0, 0.5))
+    window.position[:] += 1e-3                                   # a replanned window
+    new = buf.merged(window)
+    new.prune(6.2)
+    new.copy().insert(points(PAPER, [20.0]))                     # a copy's insert: not in `new`
+    for t, r in zip(ts, before):
+        assert_same_bits(buf.sample(t), r, t)
+    assert len(buf) == pts.t.size and buf.span() == (0.0, 10.5)
+    ref = buffer_of(pts)                                         # as Supervisor.on_reference does
+    ref.insert(check_points(window))
+    for t in np.linspace(6.2, 14.5, 41):
+        assert_same_bits(new.sample(t), ref.sample(t), t)
+    assert new.span() == (6.0, 13.5)
+    same = buf.merged(points(PAPER, np.arange(2.0, 6.0, 0.5)))   # all known: nothing merged
+    assert same is not buf and len(same) == len(buf)
+    tight = replace(certified_envelope(CFG), K_a12=1e-6)
+    with pytest.raises(ReferenceError, match="K_a12"):
+        buf.merged(window, tight)
+    assert len(buf) == pts.t.size
+
+
+def test_streamed_windows_with_pruning_stay_bounded_and_sample_like_the_unpruned_buffer():
+    """A planner streaming replanned windows (1 Hz, 3 s at 50 Hz ahead) for 300 s: pruned
+    1 s behind the current time after each merge, the buffer stays at one window and the
+    margin, and every sample from the current time on is the unpruned buffer's, bit for bit."""
+    rate, window, keep, steps = 50, 3.0, 1.0, 300
+    all_pts = points(PAPER, np.arange(0, int((steps + window) * rate) + 1) / rate)
+    rng = np.random.default_rng(11)
+    pruned, full = ReferenceBuffer(), ReferenceBuffer()
+    sizes = []
+    for k in range(steps):
+        now = float(k)
+        w = subset(all_pts, slice(k * rate, int((k + window) * rate) + 1))
+        w = replace(w, position=w.position + rng.normal(scale=1e-3, size=w.position.shape))
+        pruned = pruned.merged(w)
+        pruned.prune(now - keep)
+        full.insert(w)
+        sizes.append(len(pruned))
+        for t in now + np.array([0.0, 0.013, 0.5, 0.99, 2.5, window + 0.5]):
+            assert_same_bits(pruned.sample(t), full.sample(t), (k, t))
+    assert max(sizes) <= (window + keep) * rate + 2
+    assert len(full) == int((steps - 1 + window) * rate) + 1       # the unpruned one grows

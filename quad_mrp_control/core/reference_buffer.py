@@ -326,14 +326,46 @@ class ReferenceBuffer:
 
     def prune(self, t_before: float) -> None:
         """Drop points older than ``t_before`` except the one bracketing it (at least
-        two points stay), so ``sample(t)`` for ``t ≥ t_before`` is unchanged."""
+        two points stay), so ``sample(t)`` for ``t ≥ t_before`` is unchanged, bit for bit
+        (the kept segments' coefficients are kept, not recomputed).
+
+        Costs O(kept) (a list slice and views); like every change here it rebinds the
+        buffer's arrays and list instead of changing them in place (see :meth:`copy`)."""
         n = len(self._t)
         k = min(bisect_right(self._t, t_before) - 1, n - 2)
         if k <= 0:
             return
         self._pts = self._pts.select(slice(k, None))
         self._C = self._C[k:]
-        del self._t[:k]
+        self._t = self._t[k:]
+
+    def copy(self) -> "ReferenceBuffer":
+        """A buffer with the same points, in O(1): it shares the arrays and the time list,
+        which no method changes in place (:meth:`insert`, :meth:`prune` and :meth:`clear`
+        rebind them). So a copy can be merged into and pruned on one thread while the
+        original is sampled on another, and then swapped in with one assignment."""
+        out = ReferenceBuffer.__new__(ReferenceBuffer)
+        out.max_points, out._pts, out._t, out._C = self.max_points, self._pts, self._t, self._C
+        return out
+
+    def merged(self, pts: ReferencePoints, envelope: Envelope | None = None,
+               tolerance: float = 0.05) -> "ReferenceBuffer":
+        """A new buffer: this one with ``pts`` merged in; this one is unchanged.
+
+        As :meth:`Supervisor.on_reference <quad_mrp_control.core.supervisor.Supervisor.on_reference>`
+        does in place: the leading points held already bit for bit (:meth:`known_prefix`)
+        are neither checked nor merged again (one of them is kept, so that the joining
+        segment is checked), the rest pass :func:`check_points` with ``envelope``
+        (raises :class:`ReferenceError`) and are inserted.
+        """
+        out = self.copy()
+        k = out.known_prefix(pts)
+        if k == np.asarray(pts.t).size:
+            return out                          # nothing new (a moving window's repeat)
+        if k > 1:
+            pts = pts.select(slice(k - 1, None))
+        out.insert(check_points(pts, envelope, tolerance))
+        return out
 
     def sample(self, t: float) -> Reference:
         """The reference at time ``t`` (s); raises LookupError when empty, ValueError for non-finite ``t``."""

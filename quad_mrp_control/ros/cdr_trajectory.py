@@ -34,6 +34,22 @@ _POINT = np.dtype({
     "offsets": [0, 8, 64, 72, 120, 128, 176, 180],
     "itemsize": 184,
 })
+POINT_BYTES = _POINT.itemsize     # serialized size of one point in the common layout
+HEADER_BYTES = 4096               # room for the header and the joint names in a size cap
+
+
+def bytes_for_points(n: int) -> int:
+    """A byte cap that admits a common-layout trajectory of ``n`` points (a 20k-point
+    cap: 3,684,096 bytes); other layouts (several joints per point, ...) take more per point."""
+    return int(n) * POINT_BYTES + HEADER_BYTES
+
+
+def peek_stamp_sec(data) -> int | None:
+    """``header.stamp.sec`` of a serialized message that starts with a std_msgs/Header,
+    read without decoding anything else (little- or big-endian CDR; else None)."""
+    if len(data) < 8 or data[0] != 0 or data[1] not in (0, 1):
+        return None
+    return struct.unpack_from("<i" if data[1] == 1 else ">i", data, 4)[0]
 
 
 @dataclass(frozen=True)
