@@ -50,7 +50,8 @@ def main(argv=None) -> int:
     try:
         cfg = load_config(args.config)
     except ConfigError as e:
-        print(f"certify: bad config {args.config}: {e}", file=sys.stderr)
+        # one line; it names the file (the value of a '<file>' error, else "[in FILE]")
+        print(f"certify: bad config: {e}", file=sys.stderr)
         return 2
     cert = certify(cfg, args.lambda_ddot)
     if args.json:

@@ -75,7 +75,7 @@ def main(argv=None) -> int:
         path = Path(args.config) if args.config else find_config(args.scenario)
         cfg = load_config(path)
     except ConfigError as e:
-        print(f"scenario: {e}", file=sys.stderr)
+        print(f"scenario: bad config: {e}", file=sys.stderr)
         return 2
     if args.duration is not None and not args.duration > 0:
         print(f"scenario: --duration must be > 0, got {args.duration}", file=sys.stderr)

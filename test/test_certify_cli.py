@@ -150,3 +150,25 @@ def test_missing_argument_is_a_usage_error():
     proc = run_cli()
     assert proc.returncode == 2
     assert "usage" in proc.stderr.lower()
+
+
+@pytest.mark.parametrize("key", ["k_v", "M_p", "M_zeta"])
+def test_an_extreme_level_answers_not_certified_not_a_traceback(tmp_path, key):
+    """A level of 1e-300 divides to ~1e300; its square overflowed the certifier
+    (OverflowError, exit 1 with a traceback): the answer is NOT CERTIFIED (exit 1)."""
+    proc = run_cli(_variant(tmp_path, "controller", key, 1.0e-300))
+    assert proc.returncode == 1, proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert "NOT CERTIFIED" in proc.stdout
+
+
+@pytest.mark.parametrize("text", ["1.0e300", "1e300"])
+def test_a_huge_gain_is_a_bad_config_naming_key_value_and_file(tmp_path, text):
+    """rcl reads both as doubles; so does the loader (YAML 1.1 made them strings:
+    "must be a number"); the magnitude bound refuses them."""
+    path = tmp_path / "huge.yaml"
+    path.write_text(EXPERIMENT.read_text().replace("      k_p: 0.75", f"      k_p: {text}"))
+    proc = run_cli(path)
+    assert proc.returncode == 2 and proc.stdout == ""
+    assert "'controller.k_p' = 1e+300" in proc.stderr and str(path) in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1

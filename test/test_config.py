@@ -12,8 +12,8 @@ from pathlib import Path
 import pytest
 import yaml
 
-from quad_mrp_control.core.config import (Config, ConfigError, config_from_dict, load_config,
-                                          REQUIRED_KEYS)
+from quad_mrp_control.core.config import (Config, ConfigError, check_keys, config_from_dict, load_config,
+                                          read_params_file, REQUIRED_KEYS)
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG_DIR = ROOT / "config"
@@ -166,7 +166,7 @@ def test_unknown_section_raises_config_error(tmp_path):
     _params(doc)["gains"] = {"k_p": 0.75}
     err = _raises_config_error(_write(tmp_path, doc))
     _assert_names(err, "gains.k_p", 0.75)
-    assert "unknown key" in err.rule
+    assert "unknown key" in err.rule and "no section 'gains'" in err.rule
 
 
 def test_file_that_is_not_a_ros_parameter_file_raises_config_error(tmp_path):
@@ -295,3 +295,118 @@ def test_with_applies_the_same_type_length_and_finiteness_rules_as_the_loader(
         experiment.with_(**{section: values})
     assert info.type is ConfigError
     assert info.value.key == key and key in str(info.value)
+
+
+# ---------------------------------------------------------------------------
+# read as rcl reads a parameter file (issue 10, item 6)
+# ---------------------------------------------------------------------------
+def _text_variant(tmp_path, old, new, name="variant.yaml"):
+    text = (CONFIG_DIR / "paper_experiment.yaml").read_text()
+    assert text.count(old) == 1
+    path = tmp_path / name
+    path.write_text(text.replace(old, new))
+    return path
+
+
+@pytest.mark.parametrize("text, value", [("1e3", 1000.0), ("1.0e3", 1000.0), ("1E-1", 0.1),
+                                         ("2.5", 2.5), ("1.5e+1", 15.0), (".5", 0.5)])
+def test_numbers_with_an_exponent_are_floats_as_rcl_reads_them(tmp_path, text, value):
+    """PyYAML's YAML 1.1 reads ``1e3`` and ``1.0e3`` as strings; rcl (strtod) and YAML 1.2
+    as doubles. The loader agrees with rcl."""
+    cfg = load_config(_text_variant(tmp_path, "      k_v: 6.0", f"      k_v: {text}"))
+    assert cfg.controller.k_v == value and isinstance(cfg.controller.k_v, float)
+
+
+def test_integers_and_strings_stay_what_they_were(tmp_path):
+    cfg = load_config(_text_variant(tmp_path, "      seed: 7", "      seed: 11"))
+    assert cfg.simulation.seed == 11 and isinstance(cfg.simulation.seed, int)
+    err = _raises_config_error(_text_variant(tmp_path, "      k_v: 6.0", "      k_v: e3"))
+    _assert_names(err, "controller.k_v", "e3")
+
+
+@pytest.mark.parametrize("text", ["1.0e300", "1e300", "-1e7", "1.0e7"])
+def test_a_non_physical_magnitude_is_rejected_naming_key_and_value(tmp_path, text):
+    err = _raises_config_error(_text_variant(tmp_path, "      k_v: 6.0", f"      k_v: {text}"))
+    _assert_names(err, "controller.k_v", float(text))
+    assert "magnitude" in err.rule and err.path == str(tmp_path / "variant.yaml")
+
+
+def test_a_non_physical_magnitude_in_a_vector_is_rejected(tmp_path):
+    err = _raises_config_error(_variant(tmp_path, "vehicle", "torque_max", [0.5, 1e300, 0.8]))
+    assert err.key == "vehicle.torque_max" and "magnitude" in err.rule
+
+
+def test_the_magnitude_bound_applies_to_with_too(experiment):
+    with pytest.raises(ConfigError) as info:
+        experiment.with_(controller={"k_p": 1e300})
+    assert info.value.key == "controller.k_p"
+
+
+@pytest.mark.parametrize("old, new, key, value, lines", [
+    ("      k_p: 0.75", "      k_p: 0.75\n      k_p: 0.5", "controller.k_p", 0.5, "lines 7 and 8"),
+    ("    vehicle:\n", "    vehicle: {mass: 1.0}\n    vehicle:\n", "vehicle", None, "and"),
+])
+def test_a_key_given_twice_is_rejected_naming_it(tmp_path, old, new, key, value, lines):
+    err = _raises_config_error(_text_variant(tmp_path, old, new))
+    assert err.key == key and "duplicate key" in err.rule and lines in err.rule, str(err)
+    if value is not None:
+        assert err.value == value
+    assert str(tmp_path / "variant.yaml") in str(err)
+
+
+def test_an_empty_file_is_named_empty(tmp_path):
+    for text in ("", "\n# only a comment\n"):
+        path = tmp_path / "empty.yaml"
+        path.write_text(text)
+        err = _raises_config_error(path)
+        _assert_names(err, "<file>", str(path))
+        assert err.rule.startswith("is empty")
+
+
+def test_a_yaml_error_is_one_line_with_its_place(tmp_path):
+    path = tmp_path / "broken.yaml"
+    path.write_text("/**:\n  ros__parameters:\n    controller: {k_p: [1, 2\n")
+    err = _raises_config_error(path)
+    assert "\n" not in str(err) and "line 4" in err.rule
+
+
+def test_key_errors_name_the_file(tmp_path):
+    path = _variant(tmp_path, "controller", "k_q", 1.0)
+    err = _raises_config_error(path)
+    assert err.path == str(path) and str(err).endswith(f"[in {path}]")
+
+
+def test_check_keys_is_the_rule_of_the_nodes_too():
+    """``check_keys`` with a node's names: undotted names must be the node's (or
+    rclpy's); dotted ones are config keys, checked as load_config checks them."""
+    flat = _flatten_params()
+    check_keys(flat)                                           # certify: a complete file
+    check_keys({**flat, "odom_timeout": 0.2, "use_sim_time": True,
+                "qos_overrides./odom.subscription.depth": 5}, node_names={"odom_timeout"})
+    with pytest.raises(ConfigError) as info:
+        check_keys({**flat, "odom_timout": 0.2}, node_names={"odom_timeout"}, where="controller_node")
+    assert info.value.key == "odom_timout" and "controller_node" in info.value.rule
+    check_keys({**flat, "odom_timout": 0.2})                   # no node: undotted names pass
+    for bad, rule in (("controller.k_q", "unknown key in section"), ("gains.k_p", "no section 'gains'")):
+        with pytest.raises(ConfigError) as info:
+            check_keys({**flat, bad: 1.0}, node_names=set())
+        assert info.value.key == bad and rule in info.value.rule
+    partial = {k: v for k, v in flat.items() if k != "vehicle.mass"}
+    with pytest.raises(ConfigError) as info:
+        check_keys(partial, node_names=set())
+    assert info.value.key == "vehicle.mass" and "missing" in info.value.rule
+
+
+def _flatten_params():
+    out = {}
+    for sec, values in _params(_experiment_doc()).items():
+        for k, v in values.items():
+            out[f"{sec}.{k}"] = v
+    return out
+
+
+@pytest.mark.parametrize("name", SHIPPED + ("paper_sim_remedy.yaml",))
+def test_shipped_configs_read_the_same_with_the_strict_reader(name):
+    """The rcl-like reader (floats, duplicates) changes nothing in the shipped files."""
+    path = CONFIG_DIR / name
+    assert read_params_file(path) == yaml.safe_load(path.read_text())

@@ -104,6 +104,13 @@ class Certificate:
                 "conditions": [c.as_dict() for c in self.conditions]}
 
 
+def _sq(x: float) -> float:
+    """x², inf rather than OverflowError (``**`` raises; ``*`` does not): an extreme but
+    finite config (a level of 1e-300 divides to 1e300) must still get an answer, NOT
+    CERTIFIED, not a traceback (the controller_node's start and its set_parameters)."""
+    return x * x
+
+
 def thrust_bound(cfg, env: Envelope | None = None) -> float:
     """(40): ``T < m(g + √3(Mv + Mζ) + (Ka12² + Ka3²)^½)`` for the certified envelope."""
     c, veh = cfg.controller, cfg.vehicle
@@ -121,16 +128,16 @@ def lemma5_constants(cfg, env: Envelope, lambda_ddot: str | None = None) -> dict
     D = g - env.K_a3 - sv.sigma_M - sz.sigma_M
     lu = (kv * (sv.alpha + sv.sigma_M / 2 + kp * sp.alpha) + kz * sv.sigma_M + env.K_j) / D
     cc = sv.sigma_M / 2 + kp * sp.alpha
-    T1 = kv ** 2 * (sv.beta + 2 * sv.phi * cc + cc ** 2 / c.M_v)
-    T2 = kp ** 2 * (c.M_v * max(2 * sp.phi, 1.0) + kv * max(sp.alpha, sp.beta)) \
-        + kp * c.M_v ** 2 / (2 * kv * c.M_p)
-    T3 = (kv ** 2 + kv * kz) * (sv.alpha + cc) + kz * kv * sv.alpha
-    T4 = kz ** 2 * sv.sigma_M ** 2 / c.M_zeta + kz * kv * (sz.alpha - c.M_zeta) + env.K_s
+    T1 = _sq(kv) * (sv.beta + 2 * sv.phi * cc + _sq(cc) / c.M_v)
+    T2 = _sq(kp) * (c.M_v * max(2 * sp.phi, 1.0) + kv * max(sp.alpha, sp.beta)) \
+        + kp * _sq(c.M_v) / (2 * kv * c.M_p)
+    T3 = (_sq(kv) + kv * kz) * (sv.alpha + cc) + kz * kv * sv.alpha
+    T4 = _sq(kz) * _sq(sv.sigma_M) / c.M_zeta + kz * kv * (sz.alpha - c.M_zeta) + env.K_s
     mode = lambda_ddot or c.lambda_ddot
     extra = kv * kp * (sv.alpha + sv.sigma_M / 2) if mode == "complete" else 0.0
     lu2 = (T1 + T2 + T3 + T4 + extra) / D
-    lw = math.sqrt(3 * lu ** 2 + env.K_omega ** 2)
-    lwd = math.sqrt(3 * (lu2 + lu * env.K_omega) ** 2 + env.K_omega_dot ** 2)
+    lw = math.sqrt(3 * _sq(lu) + _sq(env.K_omega))
+    lwd = math.sqrt(3 * _sq(lu2 + lu * env.K_omega) + _sq(env.K_omega_dot))
     return {"D": D, "Lambda_u_dot": lu, "Lambda_u_ddot": lu2, "Lambda_omega": lw,
             "Lambda_omega_dot": lwd}
 
@@ -159,10 +166,10 @@ def certify(cfg, lambda_ddot: str | None = None) -> Certificate:
 
     # (10) trajectory feasibility, with the reconstructed Λ*u̇, Λ*ü
     Ds = g - env.K_a3 - 2 * bMp
-    lus = (2 * rho ** 2 * bMp + bMp + env.K_j) / Ds
-    lu2s = (2 * rho ** 2 * bMp * (2 * rho ** 3 + 2 + 4 * rho) + env.K_s) / Ds
-    nu_w = (3 * lus ** 2 + env.K_omega ** 2) / 2
-    nu_wd = math.sqrt(3 * (lu2s + lus * env.K_omega) ** 2 + env.K_omega_dot ** 2)
+    lus = (2 * _sq(rho) * bMp + bMp + env.K_j) / Ds
+    lu2s = (2 * _sq(rho) * bMp * (2 * rho * _sq(rho) + 2 + 4 * rho) + env.K_s) / Ds
+    nu_w = (3 * _sq(lus) + _sq(env.K_omega)) / 2
+    nu_wd = math.sqrt(3 * _sq(lu2s + lus * env.K_omega) + _sq(env.K_omega_dot))
     add("10a", 2 * bMp * rho, g - env.K_a3, "<", "2 bMp M/σ(M) < g - Ka3")
     add("10b", m * (g + Ka + 2 * math.sqrt(3) * bMp * rho), veh.thrust_max, "<",
         "m(g + (Ka12²+Ka3²)^½ + 2√3 bMp M/σ(M)) < Tmax (actuator)")
@@ -176,7 +183,7 @@ def certify(cfg, lambda_ddot: str | None = None) -> Certificate:
     add("22a", c.M_p, c.M_v, "<", "Mp < Mv")
     add("22b", 2 * max(bMp + c.M_zeta, c.k_p * (c.M_v / c.k_v + c.M_p)), sv.sigma_M, "<",
         "2 max(bMp + Mζ, kp(Mv/kv + Mp)) < σv(Mv)")
-    add("22c", max(4 * c.k_p * c.M_p ** 2 / sp.sigma_M, c.M_v) / sp.sigma_M, c.k_v, "<",
+    add("22c", max(4 * c.k_p * _sq(c.M_p) / sp.sigma_M, c.M_v) / sp.sigma_M, c.k_v, "<",
         "max(4 kp Mp²/σp(Mp), Mv)/σp(Mp) < kv")
     add("22d_vertical", c.M_v + c.M_zeta, g - env.K_a3, "<",
         "Mv + Mζ < ρa1 = g - Ka3 (positive vertical thrust)")
@@ -199,11 +206,11 @@ def certify(cfg, lambda_ddot: str | None = None) -> Certificate:
     T_bound = thrust_bound(cfg, env)                                            # (40)
     add("40_thrust", T_bound, veh.thrust_max, "<",
         "m(g + √3(Mv + Mζ) + (Ka12²+Ka3²)^½) < Tmax (actuator)")
-    iota = (1 + (1 + c.delta) ** 2) * c.M_theta / 4 + c.M_omega + c.M_eps
+    iota = (1 + _sq(1 + c.delta)) * c.M_theta / 4 + c.M_omega + c.M_eps
     torque_bound = []
     for i, (lbl, ax) in enumerate(zip(("51a", "51b", "51c"), axes)):
         j, k = [a for a in range(3) if a != i]
-        b = J[i] * lam["Lambda_omega_dot"] + 0.5 * abs(J[k] - J[j]) * lam["Lambda_omega"] ** 2 + iota  # (60)
+        b = J[i] * lam["Lambda_omega_dot"] + 0.5 * abs(J[k] - J[j]) * _sq(lam["Lambda_omega"]) + iota  # (60)
         torque_bound.append(b)
         add(lbl, b, veh.torque_max[i], "<",
             f"J{i+1} Λω̇ + ½|J{k+1} - J{j+1}| Λω² + ι < τ{ax},max (actuator)")

@@ -11,6 +11,7 @@ that names the key, the value and the rule. Units are SI; angles in the
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -23,9 +24,11 @@ from .saturation import FAMILIES
 class ConfigError(ValueError):
     """A bad configuration value: names the key, the value and the rule."""
 
-    def __init__(self, key: str, value, rule: str):
+    def __init__(self, key: str, value, rule: str, path=None):
         self.key, self.value, self.rule = key, value, rule
-        super().__init__(f"config key '{key}' = {value!r}: {rule}")
+        self.path = None if path is None else str(path)      # the file, when one was read
+        where = f" [in {self.path}]" if self.path and key != "<file>" else ""
+        super().__init__(f"config key '{key}' = {value!r}: {rule}{where}")
 
 
 TRAJECTORY_TYPES = ("paper", "hover", "lissajous")
@@ -204,6 +207,19 @@ _POSITIVE_VECTORS = ("vehicle.inertia", "vehicle.yaw_coefficients", "vehicle.rot
                      "vehicle.torque_max")
 
 
+# No gain, level, limit, rate, time or length of a quadrotor is near 1e6 in SI units; a
+# bigger finite value (1e300) is a typo, and the certifier's products and squares of
+# such values leave the doubles (OverflowError). Integers (simulation.seed) are not bound.
+MAX_MAGNITUDE = 1.0e6
+_MAGNITUDE_RULE = f"must be at most {MAX_MAGNITUDE:g} in magnitude (not a physical value)"
+
+# Names rclpy declares on every node (and its QoS overrides): node-level, not the core's.
+ROS_PARAMETER_NAMES = ("use_sim_time", "start_type_description_service")
+_ROS_PREFIXES = ("qos_overrides",)
+# First parts of node-level names that load_config has always ignored.
+_NODE_LEVEL = ("use_sim_time", "allow_uncertified", "node", "topics")
+
+
 def _is_number(x) -> bool:
     return isinstance(x, (int, float)) and not isinstance(x, bool)
 
@@ -231,6 +247,8 @@ def _coerce(key: str, default, value):
             raise ConfigError(key, list(value), f"must have exactly {n} elements")
         if not all(math.isfinite(v) for v in value):
             raise ConfigError(key, list(value), "must be finite")
+        if not all(abs(v) <= MAX_MAGNITUDE for v in value):
+            raise ConfigError(key, list(value), _MAGNITUDE_RULE)
         return value
     # float or Optional[float]
     if not _is_number(value):
@@ -238,6 +256,8 @@ def _coerce(key: str, default, value):
     value = float(value)
     if not math.isfinite(value):
         raise ConfigError(key, value, "must be finite")
+    if abs(value) > MAX_MAGNITUDE:
+        raise ConfigError(key, value, _MAGNITUDE_RULE)
     return value
 
 
@@ -293,37 +313,108 @@ def _flatten(d: dict, prefix: str = "") -> dict:
     return out
 
 
+def check_keys(flat: dict, node_names=None, where: str = "") -> None:
+    """The rules on the names of a parameter set, shared by :func:`load_config` and the
+    nodes (``ros/params.py``): no unknown section, no unknown key in a section, every
+    key of :data:`REQUIRED_KEYS` present. ``flat`` maps dotted names to values.
+
+    Undotted names are node-level parameters, not config keys: with ``node_names``
+    None (a file read without a node, as ``certify`` does) any is allowed; otherwise
+    each must be in ``node_names`` (the node's own and the other nodes' of the package)
+    or rclpy's. Raises :class:`ConfigError` on the first break.
+    """
+    for key, value in flat.items():
+        parts = key.split(".")
+        if parts[0] in _ROS_PREFIXES or key in ROS_PARAMETER_NAMES:
+            continue
+        if len(parts) == 1:
+            if node_names is None or key in node_names:
+                continue
+            raise ConfigError(key, value, f"unknown parameter: not a config key (sections: {list(_SECTIONS)})"
+                              f" nor a parameter of {where or 'the node'}")
+        if parts[0] not in _SECTIONS:
+            if node_names is None and parts[0] in _NODE_LEVEL:
+                continue
+            raise ConfigError(key, value, f"unknown key: no section '{parts[0]}' (sections: {list(_SECTIONS)})")
+        fields = _SECTIONS[parts[0]].__dataclass_fields__
+        if len(parts) != 2 or parts[1] not in fields:
+            raise ConfigError(key, value, f"unknown key in section '{parts[0]}' (known: {sorted(fields)})")
+    for key in REQUIRED_KEYS:
+        if key not in flat:
+            raise ConfigError(key, None, "missing: this key is required")
+
+
 def config_from_dict(params: dict, name: str = "config") -> Config:
     """Build a :class:`Config` from ``ros__parameters`` content (nested or dotted keys)."""
     flat = _flatten(params)
+    check_keys(flat)
     sections: dict[str, dict] = {s: {} for s in _SECTIONS}
     for key, value in flat.items():
         parts = key.split(".")
         if len(parts) != 2 or parts[0] not in _SECTIONS:
-            if parts[0] in ("use_sim_time", "allow_uncertified", "node", "topics") or len(parts) == 1:
-                continue   # node-level parameters, not the core's
-            raise ConfigError(key, value, f"unknown key (sections: {list(_SECTIONS)})")
+            continue   # node-level parameters, not the core's (check_keys let them pass)
         sec, fname = parts
-        cls = _SECTIONS[sec]
-        fields = cls.__dataclass_fields__
-        if fname not in fields:
-            raise ConfigError(key, value, f"unknown key in section '{sec}' (known: {sorted(fields)})")
-        default = cls()
-        d = getattr(default, fname)
-        if sec == "envelope":
-            d = 0.0
+        d = 0.0 if sec == "envelope" else getattr(_SECTIONS[sec](), fname)
         sections[sec][fname] = _coerce(key, d, value)
-    for key in REQUIRED_KEYS:
-        sec, fname = key.split(".")
-        if fname not in sections[sec]:
-            raise ConfigError(key, None, "missing: this key is required")
     cfg = Config(**{sec: _SECTIONS[sec](**vals) for sec, vals in sections.items()}, name=name)
     validate(cfg)
     return cfg
 
 
-def load_config(path, node: str | None = None) -> Config:
-    """Load a ROS 2 parameter file into a validated :class:`Config`."""
+class _Loader(yaml.SafeLoader):
+    """PyYAML's safe loader, read as rcl reads a parameter file: a number with an
+    exponent is a float with or without a dot or an exponent sign (``1e300``,
+    ``1.0e300``; YAML 1.1, PyYAML's default, makes both strings), and a key repeated in
+    one mapping is an error (PyYAML keeps the last silently), see :func:`read_params_file`."""
+
+
+_Loader.yaml_implicit_resolvers = {
+    ch: [(tag, rx) for tag, rx in rs if tag != "tag:yaml.org,2002:float"]
+    for ch, rs in yaml.SafeLoader.yaml_implicit_resolvers.items()}
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"""^(?:[-+]?[0-9][0-9_]*\.[0-9_]*(?:[eE][-+]?[0-9]+)?
+                  |[-+]?[0-9][0-9_]*[eE][-+]?[0-9]+
+                  |[-+]?\.[0-9_]+(?:[eE][-+]?[0-9]+)?
+                  |[-+]?\.(?:inf|Inf|INF)
+                  |\.(?:nan|NaN|NAN))$""", re.X),
+    list("-+0123456789."))
+
+
+def _dotted(path: tuple) -> str:
+    if len(path) >= 2 and path[1] == "ros__parameters":
+        path = path[2:] or path
+    return ".".join(str(p) for p in path)
+
+
+def _check_duplicates(loader, node, path: tuple, where: str) -> None:
+    if isinstance(node, yaml.MappingNode):
+        seen = {}
+        for k, v in node.value:
+            key = k.value if isinstance(k, yaml.ScalarNode) else str(loader.construct_object(k, deep=True))
+            if key in seen:
+                value = loader.construct_object(v, deep=True)
+                raise ConfigError(_dotted(path + (key,)), value,
+                                  f"duplicate key (lines {seen[key] + 1} and {k.start_mark.line + 1};"
+                                  " YAML readers keep the last silently): give each key once", where)
+            seen[key] = k.start_mark.line
+            _check_duplicates(loader, v, path + (key,), where)
+    elif isinstance(node, yaml.SequenceNode):
+        for item in node.value:
+            _check_duplicates(loader, item, path, where)
+
+
+def _yaml_problem(e: yaml.YAMLError) -> str:
+    mark = getattr(e, "problem_mark", None) or getattr(e, "context_mark", None)
+    what = getattr(e, "problem", None) or str(e).splitlines()[0]
+    return f"{what} at line {mark.line + 1}, column {mark.column + 1}" if mark else what
+
+
+def read_params_file(path) -> dict:
+    """The content of a ROS 2 parameter file, read with the rules every reader of it
+    shares (``load_config`` and the nodes before rcl parses the file): readable UTF-8
+    text, valid YAML (one line naming the problem and its place), not empty, no key
+    given twice, a mapping of node names. Raises :class:`ConfigError`."""
     path = Path(path)
     try:
         text = path.read_text()
@@ -331,12 +422,34 @@ def load_config(path, node: str | None = None) -> Config:
         raise ConfigError("<file>", str(path), f"cannot be read ({e.strerror})") from None
     except UnicodeDecodeError:
         raise ConfigError("<file>", str(path), "is not UTF-8 text") from None
+    loader = _Loader(text)
     try:
-        doc = yaml.safe_load(text)
+        node = loader.get_single_node()
+        if node is None:
+            raise ConfigError("<file>", str(path), "is empty: a parameter file needs "
+                              "'/**: ros__parameters: {controller: ..., vehicle: ..., trajectory: ...}'")
+        _check_duplicates(loader, node, (), str(path))
+        doc = loader.construct_document(node)
     except yaml.YAMLError as e:
-        raise ConfigError("<file>", str(path), f"is not valid YAML ({e})") from None
+        raise ConfigError("<file>", str(path), f"is not valid YAML: {_yaml_problem(e)}") from None
+    finally:
+        loader.dispose()
     if not isinstance(doc, dict) or not doc:
         raise ConfigError("<file>", str(path), "must map a node name to 'ros__parameters'")
+    return doc
+
+
+def load_config(path, node: str | None = None) -> Config:
+    """Load a ROS 2 parameter file into a validated :class:`Config`."""
+    path = Path(path)
+    doc = read_params_file(path)
+    try:
+        return _config_from_doc(doc, node, path.stem)
+    except ConfigError as e:
+        raise ConfigError(e.key, e.value, e.rule, path) from None
+
+
+def _config_from_doc(doc: dict, node: str | None, name: str) -> Config:
     keys = [node] if node else ["/**"] + [k for k in doc if k != "/**"]
     entry = None
     for k in keys:
@@ -348,7 +461,7 @@ def load_config(path, node: str | None = None) -> Config:
     params = entry["ros__parameters"]
     if not isinstance(params, dict):
         raise ConfigError("ros__parameters", params, "must be a mapping")
-    return config_from_dict(params, name=path.stem)
+    return config_from_dict(params, name=name)
 
 
 # One line per key, for ROS parameter descriptors and ``--help`` texts.

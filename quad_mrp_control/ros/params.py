@@ -15,7 +15,8 @@ from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterVal
                               ParameterUninitializedException)
 from rclpy.parameter import Parameter
 
-from ..core.config import Config, ConfigError, choices, config_from_dict, parameter_items, positive_keys
+from ..core.config import (Config, ConfigError, check_keys, choices, config_from_dict, parameter_items,
+                           positive_keys)
 
 _BIG = sys.float_info.max
 
@@ -71,16 +72,63 @@ def declare(node, key: str, default, desc: ParameterDescriptor):
             return node.get_parameter(key)
         value = list(default) if isinstance(default, tuple) else default
         return node.declare_parameter(key, value, desc)
-    except InvalidParameterTypeException as e:
-        raise ConfigError(key, getattr(e, "parameter", None) and e.parameter.value,
+    except InvalidParameterTypeException:
+        # the exception carries no value (rclpy 7.1): the bad value is the override's
+        raise ConfigError(key, override_value(node, key),
                           f"must be {_TYPE_NAMES.get(desc.type, 'of the declared type')}") from None
-    except InvalidParameterValueException as e:
-        raise ConfigError(key, getattr(e, "value", None),
-                          f"rejected ({desc.additional_constraints or e})") from None
+    except InvalidParameterValueException:
+        raise ConfigError(key, override_value(node, key),
+                          f"rejected ({desc.additional_constraints or 'out of range'})") from None
+
+
+def _plain(v):
+    if isinstance(v, (list, tuple)) or type(v).__name__ == "array":
+        return list(v)
+    return v
+
+
+def overrides(node) -> dict:
+    """``{name: value}`` of the node's parameter overrides: ``--params-file`` entries that
+    match the node, ``-p`` arguments and the constructor's ``parameter_overrides``.
+
+    rclpy 7.1 has no public accessor (``Node.__init__`` merges them into
+    ``_parameter_overrides`` and the context keeps no parsed form), hence the attribute.
+    """
+    return {name: _plain(p.value) for name, p in getattr(node, "_parameter_overrides", {}).items()}
+
+
+def override_value(node, key: str):
+    p = getattr(node, "_parameter_overrides", {}).get(key)
+    return None if p is None else _plain(p.value)
+
+
+def package_node_parameters() -> set:
+    """The node-level parameter names of every node of the package: a ``/**`` entry
+    reaches every node, so one node's name in it is no typo for another. Imported
+    only when an override is not the node's own (the recorder's import is heavy)."""
+    from ..controller_node import NODE_PARAMETERS as controller
+    from ..recorder_node import PARAMETERS as recorder
+    from ..reference_node import NODE_PARAMETERS as reference
+    from sim_node.node import NODE_PARAMETERS as sim
+    return set(controller) | set(recorder) | set(reference) | set(sim)
+
+
+def check_overrides(node) -> None:
+    """The file's verdict at a node's start, by the core's rules (:func:`check_keys`):
+    no unknown section or key, every required key given. The node's own parameters
+    (declared before this is called) and the other nodes' are not config keys."""
+    given = overrides(node)
+    own = {name for name in given if "." not in name and node.has_parameter(name)}
+    if any("." not in name and name not in own for name in given):
+        own |= package_node_parameters()
+    check_keys(given, node_names=own, where=node.get_name())
 
 
 def declare_config(node) -> Config:
-    """Declare every config key on ``node`` and return the validated :class:`Config`."""
+    """Check the node's overrides (:func:`check_overrides`), declare every config key on
+    ``node`` and return the validated :class:`Config`. Declare the node's own parameters
+    first: an override that is neither one of them nor a config key is refused."""
+    check_overrides(node)
     for key, default, text in parameter_items():
         if key.startswith("envelope."):
             default = -1.0

@@ -3,26 +3,72 @@
 from __future__ import annotations
 
 import gc
+import sys
 import time
 import traceback
 
 import rclpy
+import rclpy.logging
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+
+from ..core.config import ConfigError, read_params_file
+
+# The exit status of a node that refuses to start (a bad parameter or file, an
+# uncertified configuration): the launcher and the tests read 1 as "cannot start".
+STARTUP_FAILED = 1
 
 
 class StartupError(RuntimeError):
     """A node cannot start: a bad parameter or an uncertified configuration."""
 
 
+def params_files(args) -> list[str]:
+    """The ``--params-file`` paths of a command line (inside ``--ros-args`` ... ``--``)."""
+    out, ros, it = [], False, iter(args or ())
+    for a in it:
+        if a == "--ros-args":
+            ros = True
+        elif a == "--":
+            ros = False
+        elif ros and a == "--params-file":
+            path = next(it, None)
+            if path is not None:
+                out.append(path)
+    return out
+
+
+def _cannot_start(name: str, message: str) -> int:
+    rclpy.logging.get_logger(name).fatal(message)
+    return STARTUP_FAILED
+
+
 def run_node(factory, name: str, args=None) -> int:
-    """Spin ``factory()`` until SIGINT/SIGTERM; 1 if it cannot start (logged), else 0."""
-    rclpy.init(args=args)
+    """Spin ``factory()`` until SIGINT/SIGTERM; 1 if it cannot start (logged), else 0.
+
+    Every ``--params-file`` is read with the core's reader first (``read_params_file``:
+    YAML syntax, empty file, a key given twice), before rcl parses it: rcl's error is a
+    traceback, and rcl takes the last of two equal keys silently. A refusal is one
+    FATAL line that names the key, the value and the file(s).
+    """
+    argv = sys.argv if args is None else args
+    files = params_files(argv)
+    where = f" [--params-file {', '.join(files)}]" if files else ""
+    try:
+        for f in files:
+            read_params_file(f)
+    except ConfigError as e:
+        return _cannot_start(name, f"cannot start: {e}")
+    try:
+        rclpy.init(args=args)
+    except Exception as e:  # noqa: BLE001 - rclpy's RCLError (arguments rcl refuses)
+        first = str(e).splitlines()[0] if str(e) else repr(e)
+        return _cannot_start(name, f"cannot start: rcl refused the arguments: {first}")
     try:
         node = factory()
     except StartupError as e:
-        rclpy.logging.get_logger(name).fatal(str(e))
+        code = _cannot_start(name, f"{e}{where}")
         rclpy.try_shutdown()
-        return 1
+        return code
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     if hasattr(node, "warm_up"):

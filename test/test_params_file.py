@@ -1,0 +1,215 @@
+"""One parameter file, one verdict: ``certify`` (exit 2) and the nodes started with
+``--ros-args --params-file F`` (exit 1, "cannot start") refuse the same bad files with
+one line that names the key, the value and the file (issue 10, item 6).
+
+Every case runs ``python -m quad_mrp_control.controller_node`` as a child process with
+a deadline; sim_node and reference_node run one case each. A refused start makes no
+DDS traffic, so the children need no domain of their own beyond conftest's.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+from rclpy.parameter import Parameter
+
+from conftest import CONFIG_DIR, config_overrides
+from proc_helpers import LineReader
+
+ROOT = Path(__file__).resolve().parents[1]
+EXPERIMENT = CONFIG_DIR / "paper_experiment.yaml"
+DEADLINE = 60.0          # s: a refused start takes about 1 s; loaded 2-core CI machines
+
+
+def _env():
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(ROOT)] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p])
+    env["PYTHONUNBUFFERED"] = "1"
+    return env
+
+
+def _doc():
+    return yaml.safe_load(EXPERIMENT.read_text())
+
+
+def _dump(path: Path, doc) -> Path:
+    path.write_text(yaml.safe_dump(doc))
+    return path
+
+
+def _typo(tmp):
+    d = _doc()
+    d["/**"]["ros__parameters"]["controller"]["k_q"] = 1.0
+    return _dump(tmp / "typo.yaml", d)
+
+
+def _unknown_section(tmp):
+    d = _doc()
+    d["/**"]["ros__parameters"]["gains"] = {"k_p": 0.75}
+    return _dump(tmp / "section.yaml", d)
+
+
+def _missing_mass(tmp):
+    d = _doc()
+    del d["/**"]["ros__parameters"]["vehicle"]["mass"]
+    return _dump(tmp / "nomass.yaml", d)
+
+
+def _string_gain(tmp):
+    d = _doc()
+    d["/**"]["ros__parameters"]["controller"]["k_p"] = "fast"
+    return _dump(tmp / "string.yaml", d)
+
+
+def _empty(tmp):
+    p = tmp / "empty.yaml"
+    p.write_text("")
+    return p
+
+
+def _syntax(tmp):
+    p = tmp / "syntax.yaml"
+    p.write_text("/**:\n  ros__parameters:\n    controller: {k_p: [1.0\n")
+    return p
+
+
+def _text_variant(tmp, name, old, new):
+    text = EXPERIMENT.read_text()
+    assert text.count(old) == 1
+    p = tmp / name
+    p.write_text(text.replace(old, new))
+    return p
+
+
+def _duplicate(tmp):
+    return _text_variant(tmp, "dup.yaml", "      k_p: 0.75", "      k_p: 0.75\n      k_p: 0.5")
+
+
+def _huge_dot(tmp):
+    return _text_variant(tmp, "huge_dot.yaml", "      k_p: 0.75", "      k_p: 1.0e300")
+
+
+def _huge(tmp):
+    return _text_variant(tmp, "huge.yaml", "      k_p: 0.75", "      k_p: 1e300")
+
+
+# name: (file builder, key, the value as printed (None: the file's path), a word of the rule)
+CASES = {
+    "typo": (_typo, "controller.k_q", "1.0", "unknown key"),
+    "unknown_section": (_unknown_section, "gains.k_p", "0.75", "unknown key"),
+    "missing_mass": (_missing_mass, "vehicle.mass", "None", "missing"),
+    "string_gain": (_string_gain, "controller.k_p", "'fast'", "must be"),
+    "empty": (_empty, "<file>", None, "is empty"),
+    "syntax": (_syntax, "<file>", None, "not valid YAML"),
+    "duplicate": (_duplicate, "controller.k_p", "0.5", "duplicate key"),
+    "huge_dot": (_huge_dot, "controller.k_p", "1e+300", "magnitude"),
+    "huge": (_huge, "controller.k_p", "1e+300", "magnitude"),
+}
+
+
+def _assert_one_line(stderr: str, path: Path, key: str, value, rule: str, marker: str = ""):
+    assert "Traceback" not in stderr, stderr
+    lines = [ln for ln in stderr.splitlines() if key in ln]
+    assert len(lines) == 1, stderr
+    line = lines[0]
+    assert marker in line, stderr
+    assert f"'{key}'" in line and rule in line, stderr
+    value = repr(str(path)) if value is None else value
+    assert f"= {value}" in line, stderr
+    assert str(path) in line, stderr
+
+
+def _start_node(module: str, path: Path, *extra: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", module, "--ros-args", "--params-file", str(path), *extra],
+                          capture_output=True, text=True, env=_env(), timeout=DEADLINE, cwd=ROOT)
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_certify_refuses_the_file_with_one_line_and_exit_2(tmp_path, case):
+    build, key, value, rule = CASES[case]
+    path = build(tmp_path)
+    proc = subprocess.run([sys.executable, "-m", "quad_mrp_control.certify", str(path)],
+                          capture_output=True, text=True, env=_env(), timeout=DEADLINE)
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    assert proc.stdout == ""
+    _assert_one_line(proc.stderr, path, key, value, rule, marker="certify: bad config")
+    assert len(proc.stderr.strip().splitlines()) == 1, proc.stderr
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_controller_node_refuses_the_same_file_with_one_line_and_exit_1(tmp_path, case):
+    build, key, value, rule = CASES[case]
+    path = build(tmp_path)
+    proc = _start_node("quad_mrp_control.controller_node", path)
+    assert proc.returncode == 1, proc.stderr
+    _assert_one_line(proc.stderr, path, key, value, rule, marker="[FATAL] [")
+    assert "ready" not in proc.stderr + proc.stdout
+
+
+@pytest.mark.parametrize("module, case", [("sim_node", "missing_mass"),
+                                          ("quad_mrp_control.reference_node", "typo")])
+def test_sim_and_reference_nodes_refuse_the_same_files(tmp_path, module, case):
+    build, key, value, rule = CASES[case]
+    path = build(tmp_path)
+    proc = _start_node(module, path)
+    assert proc.returncode == 1, proc.stderr
+    _assert_one_line(proc.stderr, path, key, value, rule, marker="[FATAL] [")
+
+
+def test_an_unknown_node_parameter_is_refused_and_names_the_node(tmp_path):
+    proc = _start_node("quad_mrp_control.controller_node", EXPERIMENT, "-p", "odom_timout:=0.2")
+    assert proc.returncode == 1, proc.stderr
+    line, = [ln for ln in proc.stderr.splitlines() if "odom_timout" in ln]
+    assert "= 0.2" in line and "controller_node" in line and "unknown parameter" in line
+
+
+def _starts(module: str, path: Path, *extra: str, ready: str) -> str:
+    """Start the node, wait for its ``ready`` line, end it with SIGINT; its output."""
+    p = subprocess.Popen([sys.executable, "-m", module, "--ros-args", "--params-file", str(path), *extra],
+                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=_env(), cwd=ROOT)
+    reader = LineReader(p.stderr)
+    try:
+        ok = reader.wait_for(ready, DEADLINE)
+        assert ok, f"{module} did not start in {DEADLINE} s: {reader.rest(1.0)}"
+    finally:
+        if p.poll() is None:
+            p.send_signal(signal.SIGINT)
+            try:
+                p.wait(10)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait(5)
+    return reader.rest(1.0)
+
+
+def test_node_parameters_of_any_node_in_a_shared_file_are_not_flagged(tmp_path):
+    """A ``/**`` entry reaches every node: controller_node's odom_timeout and
+    sim_node's mode in it are nobody's typo; certify ignores undotted names too."""
+    d = _doc()
+    d["/**"]["ros__parameters"].update({"odom_timeout": 0.3, "mode": "realtime", "use_sim_time": False})
+    path = _dump(tmp_path / "shared.yaml", d)
+    out = _starts("quad_mrp_control.controller_node", path, ready="ready:")
+    assert "FATAL" not in out
+    proc = subprocess.run([sys.executable, "-m", "quad_mrp_control.certify", str(path)],
+                          capture_output=True, text=True, env=_env(), timeout=DEADLINE)
+    assert proc.returncode == 0, proc.stderr
+
+
+def test_a_1e300_gain_at_run_time_is_refused_with_an_answer(ros_context):
+    """set_parameters with a huge finite gain: refused by the config rules (it used to
+    overflow the certifier inside the callback, and the service never answered)."""
+    from quad_mrp_control.controller_node import ControllerNode
+    node = ControllerNode(context=ros_context, parameter_overrides=config_overrides("paper_experiment"))
+    try:
+        result, = node.set_parameters([Parameter("controller.k_p", value=1e300)])
+        assert not result.successful
+        assert "controller.k_p" in result.reason and "magnitude" in result.reason
+        assert node.get_parameter("controller.k_p").value == 0.75
+    finally:
+        node.destroy_node()
