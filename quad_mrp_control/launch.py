@@ -6,14 +6,21 @@
 Starts the recorder and the three nodes as separate processes with the
 scenario's config file (``config/<scenario>.yaml``, or ``--config``), on a
 ROS_DOMAIN_ID of their own unless one is given (environment or
-``--domain-id``), waits until each is up and the recorder has subscribed,
+``--domain-id``; else a free one of 100-199: its lock file held for the run,
+no node seen there), each node dying with the launcher (the parent-death
+signal, even if the launcher is SIGKILLed). Before it starts anything it
+refuses (exit 2, naming them) nodes of its names in its namespace, or a
+publisher of its clock topic (``/clock``, ``<ns>/clock`` with ``--namespace``:
+every node of a namespaced vehicle runs on its own clock), already on the
+domain. It waits until each is up and the recorder has subscribed,
 runs the scenario for its duration on sim time (lockstep: as fast as the
 loop allows, deterministic; realtime: at ``--real-time-factor``), calls
 ``controller_node/flip`` at the scenario's ``simulation.flip_times``, then
 stops every process with SIGINT (the recorder last) and waits. Exit status:
 0 when every node ran and exited cleanly, 1 when a node died, failed to start
-or did not stop, or the run was interrupted (SIGINT, SIGTERM), 2 for bad
-arguments or a bad config. Prints a summary (tracking error from the ground
+or did not stop, the run was interrupted (SIGINT, SIGTERM) or ``summary.json``
+could not be written (the summary is printed all the same), 2 for bad
+arguments, a bad config or a refusal to start. Prints a summary (tracking error from the ground
 truth, bound margins, loop rate and latency from the stamps) and writes the
 run directory (``--out``, default ``runs/<scenario>-<YYYYmmdd-HHMMSS>/``):
 ``bag/`` (rosbag2, MCAP; ``--no-record`` for none), ``summary.json``, the
@@ -24,6 +31,7 @@ RUN_DIR`` turns it into the paper's figures.
 from __future__ import annotations
 
 import argparse
+import fcntl
 import json
 import math
 import os
@@ -52,6 +60,35 @@ DRAIN_TIMEOUT_S = 20.0    # wall s the nodes stay up after the sim stops, for th
 
 
 DISCOVERY_RANGES = ("LOCALHOST", "SUBNET", "OFF", "SYSTEM_DEFAULT")
+NODE_NAMES = ("sim_node", "controller_node", "reference_node", "recorder")
+MONITOR_NAMES = ("quad_mrp_launch", "quad_mrp_launch_streams")
+PREFLIGHT_S = 1.5      # wall s of discovery before a launcher decides its domain is free for it
+DOMAIN_RANGE = range(100, 200)     # the domains a launcher chooses from when none is given
+DOMAIN_PROBES = 5      # domains (free of lock) probed by discovery before giving up
+# one lock file per domain, held for the run; in /tmp, shared by every user of the host
+# like its DDS domains are ($QUAD_MRP_LAUNCH_LOCK_DIR for another place)
+LOCK_DIR_DEFAULT = "/tmp/quad_mrp_launch-domains"
+
+
+def lock_dir() -> Path:
+    return Path(os.environ.get("QUAD_MRP_LAUNCH_LOCK_DIR") or LOCK_DIR_DEFAULT)
+
+
+# The children's first code after fork (a separate interpreter, so that no Python runs
+# in a forked copy of this multi-threaded process, as preexec_fn would): the node gets
+# SIGTERM when the launcher dies, even by SIGKILL (Linux's parent-death signal, kept
+# across exec), and SIGINT/SIGTERM back to their defaults (a launcher started with
+# SIGINT ignored would pass that on, and the node could not be stopped with it).
+_CHILD_WRAPPER = """\
+import ctypes, os, signal, sys
+if ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGTERM), 0, 0, 0) != 0:  # PR_SET_PDEATHSIG
+    sys.exit("quad_mrp_launch: prctl(PR_SET_PDEATHSIG): " + os.strerror(ctypes.get_errno()))
+if os.getppid() != int(sys.argv[1]):    # the launcher died before the prctl
+    sys.exit(1)
+signal.signal(signal.SIGINT, signal.SIG_DFL)
+signal.signal(signal.SIGTERM, signal.SIG_DFL)
+os.execvp(sys.argv[2], sys.argv[2:])
+"""
 
 
 class LaunchError(RuntimeError):
@@ -83,10 +120,54 @@ def node_command(exe: str, module: str) -> list[str]:
     return [sys.executable, "-m", module]
 
 
+def child_command(cmd: list[str]) -> list[str]:
+    """``cmd`` started so that it dies with this process (see ``_CHILD_WRAPPER``). Call from
+    the main thread: the parent-death signal fires when the thread that forked ends."""
+    return [sys.executable, "-I", "-S", "-c", _CHILD_WRAPPER, str(os.getpid()), *cmd]
+
+
+def normalize_namespace(ns: str) -> str:
+    """``uav1``, ``/uav1/`` → ``/uav1``; the root namespace → ``""``."""
+    ns = (ns or "").strip().strip("/")
+    return f"/{ns}" if ns else ""
+
+
+def clock_topic(ns: str) -> str:
+    """The vehicle's clock: ``/clock`` in the root namespace, else ``<ns>/clock`` (one clock per
+    vehicle: two simulators on one ``/clock`` made each controller's time jump back and forth)."""
+    return f"{ns}/clock" if ns else "/clock"
+
+
+def _lock_domain(domain: int, exclusive: bool):
+    """The lock file of ``domain``, flock'ed (exclusive: a domain this launcher chose for itself;
+    shared: one it was given, which vehicles of other namespaces may share). The open file,
+    or None when the lock is held elsewhere or the lock directory is not usable. The kernel
+    drops the lock when this process ends, however it ends: no stale lock."""
+    try:
+        d = lock_dir()
+        if not d.is_dir():
+            d.mkdir(parents=True, exist_ok=True)
+            try:
+                os.chmod(d, 0o1777)           # every user's launchers share the host's domains
+            except OSError:
+                pass
+        fd = os.open(d / f"domain-{domain}.lock", os.O_RDONLY | os.O_CREAT, 0o666)
+    except OSError:
+        return None
+    try:
+        fcntl.flock(fd, (fcntl.LOCK_EX if exclusive else fcntl.LOCK_SH) | fcntl.LOCK_NB)
+    except OSError:
+        os.close(fd)
+        return None
+    return os.fdopen(fd, "rb")
+
+
 def _ros_args(node: str, args, config: Path, duration: float) -> list[str]:
     out = ["--ros-args", "--params-file", str(config)]
     if args.namespace:
-        out += ["-r", f"__ns:={args.namespace}"]
+        # the vehicle's clock for every node of it, the sim's publisher and every
+        # subscriber's (rclpy's time source subscribes "/clock", which the rule renames)
+        out += ["-r", f"__ns:={args.namespace}", "-r", f"/clock:={clock_topic(args.namespace)}"]
     if node == "recorder":
         return out + ["-p", f"output:={Path(args.out) / 'bag'}", "-p", f"segment_s:={float(args.segment_s)}"]
     if node == "sim_node":
@@ -134,9 +215,11 @@ class Monitor:
         self.ctx = Context()
         rclpy.init(context=self.ctx, domain_id=domain_id,
                    signal_handler_options=SignalHandlerOptions.NO)
-        ns = args.namespace.rstrip("/") if args.namespace else ""
+        ns = normalize_namespace(args.namespace)
         self.ns = ns
-        self.node = rclpy.create_node("quad_mrp_launch", context=self.ctx)
+        self.clock_topic = clock_topic(ns)
+        # in the vehicle's namespace: two vehicles' launchers are two distinct nodes
+        self.node = rclpy.create_node(MONITOR_NAMES[0], namespace=ns or "/", context=self.ctx)
         self.ex = SingleThreadedExecutor(context=self.ctx)
         self.ex.add_node(self.node)
         self.t_sim = -1.0
@@ -145,12 +228,12 @@ class Monitor:
         self.diag: dict = {}
         self.traj = make_trajectory(cfg)
         n = self.node
-        n.create_subscription(Clock, "/clock", self._on_clock, 10)
+        n.create_subscription(Clock, self.clock_topic, self._on_clock, 10)
         # The per-step streams are taken in batches (poll_streams) from a node that no
         # executor spins, as raw bytes decoded once for the summary: an executor callback
         # per sample cost the monitor a third of a core at 500 Hz, beside the loop it measures.
         self.Odometry, self.WrenchStamped = Odometry, WrenchStamped
-        self.stream_node = rclpy.create_node("quad_mrp_launch_streams", context=self.ctx)
+        self.stream_node = rclpy.create_node(MONITOR_NAMES[1], namespace=ns or "/", context=self.ctx)
         deep = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE)
         self.streams = [
             (self.stream_node.create_subscription(Odometry, f"{ns}/ground_truth/odom", lambda m: None,
@@ -169,6 +252,42 @@ class Monitor:
 
     def _on_clock(self, msg):
         self.t_sim = msg.clock.sec + 1e-9 * msg.clock.nanosec
+
+    def status_name(self, kind: str) -> str:
+        """The name of this vehicle's status of ``kind`` on /diagnostics (the global topic
+        every vehicle's nodes publish on): ``<ns>/sim_node: simulator`` and so on."""
+        node = {"simulator": "sim_node", "controller": "controller_node",
+                "reference": "reference_node", "recorder": "recorder"}[kind]
+        return f"{self.ns}/{node}: {kind}"
+
+    def preflight(self, seconds: float, any_node: bool) -> list[str]:
+        """What stands in this launcher's way on its domain, after ``seconds`` of discovery:
+        nodes of its names in its namespace, another launcher of its namespace, another
+        publisher of its clock topic (every node but its own when ``any_node``: a domain
+        the launcher chose for itself must be empty, and the first node found settles it;
+        else the whole time, so that the refusal names all it found)."""
+        end = time.monotonic() + seconds
+        while True:
+            self.spin(0.1)
+            found = self._conflicts(any_node)
+            if (found and any_node) or time.monotonic() >= end:
+                return found
+
+    def _conflicts(self, any_node: bool) -> list[str]:
+        here = self.ns or "/"
+        nodes = list(self.node.get_node_names_and_namespaces())
+        for mine in MONITOR_NAMES:                # this launcher's own two nodes, once each
+            if (mine, here) in nodes:
+                nodes.remove((mine, here))
+        fq = sorted({f"{nsp.rstrip('/')}/{name}" for name, nsp in nodes})
+        if any_node:
+            return [f"node {n}" for n in fq]
+        out = [f"node {nsp.rstrip('/')}/{name}" for name, nsp in sorted(set(nodes))
+               if nsp == here and name in NODE_NAMES + MONITOR_NAMES]
+        for info in self.node.get_publishers_info_by_topic(self.clock_topic):
+            who = f"{info.node_namespace.rstrip('/')}/{info.node_name}"
+            out.append(f"a publisher of {self.clock_topic}: {who}")
+        return sorted(set(out))
 
     def poll_streams(self) -> None:
         """Take every sample waiting on the stream subscriptions (raw bytes, receive time)."""
@@ -201,6 +320,10 @@ class Monitor:
 
     def _on_diag(self, msg):
         for s in msg.status:
+            # this vehicle's nodes only: /diagnostics is global, and every vehicle's
+            # simulator is "...sim_node: simulator"
+            if s.name.split(": ", 1)[0].rsplit("/", 1)[0] != self.ns:
+                continue
             self.diag[s.name] = {"level": int.from_bytes(s.level, "little") if isinstance(s.level, bytes)
                                  else int(s.level), "message": s.message, "received": time.monotonic(),
                                  **{kv.key: parse_diagnostic_value(kv.value) for kv in s.values}}
@@ -210,7 +333,7 @@ class Monitor:
         end = time.monotonic() + timeout
         while time.monotonic() < end:
             fresh = [d for n, d in self.diag.items() if d["received"] > since
-                     and (n.endswith("simulator") or n.endswith("controller"))]
+                     and n in (self.status_name("simulator"), self.status_name("controller"))]
             if len(fresh) >= 2:
                 return
             self.spin(0.05)
@@ -223,7 +346,7 @@ class Monitor:
         last_seen, last_counts = None, None
         while time.monotonic() < end:
             self.spin(0.05)
-            st = next((d for n, d in self.diag.items() if n.endswith(": recorder")), None)
+            st = self.diag.get(self.status_name("recorder"))
             if st is None or st["received"] <= since or st["received"] == last_seen:
                 continue
             counts = sorted((k, v) for k, v in st.items()
@@ -242,19 +365,25 @@ class Monitor:
                 return
             self.ex.spin_once(timeout_sec=min(left, 0.05))
 
+    def _resolve(self, topic: str) -> str:
+        """A recorder topic as the recorder resolves it (the clock remapped with a namespace)."""
+        if topic == "/clock":
+            return self.clock_topic
+        return topic if topic.startswith("/") else f"{self.ns}/{topic}"
+
     def _recorded_topics(self) -> list[str]:
         """The recorder's default topics that have a publisher now."""
         from .recorder_node import DEFAULT_TOPICS
         out = []
         for t in DEFAULT_TOPICS:
-            name = t if t.startswith("/") else f"{self.ns}/{t}"
-            if any(i.node_name != "quad_mrp_launch" for i in self.node.get_publishers_info_by_topic(name)):
+            if any(i.node_name not in MONITOR_NAMES
+                   for i in self.node.get_publishers_info_by_topic(self._resolve(t))):
                 out.append(t)
         return out
 
     def recorder_has(self, topic: str) -> bool:
-        name = topic if topic.startswith("/") else f"{self.ns}/{topic}"
-        return any(i.node_name == "recorder" for i in self.node.get_subscriptions_info_by_topic(name))
+        return any(i.node_name == "recorder" and i.node_namespace == (self.ns or "/")
+                   for i in self.node.get_subscriptions_info_by_topic(self._resolve(topic)))
 
     def wait_up(self, procs, timeout: float) -> None:
         """Until every node answers (services, the reference publisher), the monitor's
@@ -346,18 +475,21 @@ class Monitor:
             out["loop"] = {"commands": int(len(cmds)),
                            "rate_hz_sim": float((len(cmds) - 1) / span_sim) if span_sim > 0 else None,
                            "real_time_factor": float(span_sim / span_wall) if span_wall > 0 else None}
-        for name, d in self.diag.items():
-            if name.endswith("simulator"):
-                out["simulator"] = {k: d.get(k) for k in ("latency_ms_p50", "latency_ms_p99",
+        d = self.diag.get(self.status_name("simulator"))
+        if d is not None:
+            out["simulator"] = {"name": self.status_name("simulator"),
+                                **{k: d.get(k) for k in ("latency_ms_p50", "latency_ms_p99",
                                                          "latency_ms_max", "missed_cycles",
                                                          "late_commands", "lockstep_timeouts",
-                                                         "real_time_factor", "steps", "callback_errors")}
-            if name.endswith("controller"):
-                out["controller"] = {k: v for k, v in d.items()
-                                     if k in ("mode", "rejected_total", "hybrid_jumps", "flips",
-                                              "compute_ms_p50", "compute_ms_max", "duplicates",
-                                              "callback_errors")
-                                     or k.startswith("rejected.")}
+                                                         "real_time_factor", "steps", "callback_errors")}}
+        d = self.diag.get(self.status_name("controller"))
+        if d is not None:
+            out["controller"] = {"name": self.status_name("controller"),
+                                 **{k: v for k, v in d.items()
+                                    if k in ("mode", "rejected_total", "hybrid_jumps", "flips",
+                                             "compute_ms_p50", "compute_ms_max", "duplicates",
+                                             "callback_errors")
+                                    or k.startswith("rejected.")}}
         return out
 
 
@@ -402,7 +534,7 @@ def _print_summary(s: dict) -> None:
         rtf = lp['real_time_factor'] or float('nan')
         print(f"  loop: {lp['commands']} commands, {rate:.1f} Hz (sim), real-time factor {rtf:.2f}")
     if sm:
-        print(f"  latency odometry → command: p50 {sm['latency_ms_p50']} ms, p99 {sm['latency_ms_p99']} ms; "
+        print(f"  simulator {str(sm.get('name')).split(': ')[0]}: latency odometry → command: p50 {sm['latency_ms_p50']} ms, p99 {sm['latency_ms_p99']} ms; "
               f"missed cycles {sm['missed_cycles']}, lockstep timeouts {sm['lockstep_timeouts']}")
     c = s.get("controller")
     if c:
@@ -429,7 +561,8 @@ def main(argv=None) -> int:
                     help="do not start the recorder (no bag)")
     ap.add_argument("--segment-s", type=float, default=10.0,
                     help="bag segment length, s (a hard kill loses at most one)")
-    ap.add_argument("--domain-id", type=int, help="ROS_DOMAIN_ID (default: $ROS_DOMAIN_ID, else a random one)")
+    ap.add_argument("--domain-id", type=int,
+                    help="ROS_DOMAIN_ID (default: $ROS_DOMAIN_ID, else a free one of 100-199)")
     ap.add_argument("--namespace", default="", help="namespace of the vehicle's nodes, e.g. /uav1")
     ap.add_argument("--discovery-range", type=str.upper, choices=DISCOVERY_RANGES,
                     help="ROS_AUTOMATIC_DISCOVERY_RANGE of every node: LOCALHOST (default for a "
@@ -438,6 +571,7 @@ def main(argv=None) -> int:
                          "$ROS_AUTOMATIC_DISCOVERY_RANGE, else LOCALHOST")
     ap.add_argument("--startup-timeout", type=float, default=60.0, help="wall s for the nodes to come up")
     args = ap.parse_args(argv)
+    args.namespace = normalize_namespace(args.namespace)
     # A parent that reads these lines (a script, a test, a CI log) sees each as it is
     # printed: a pipe is block-buffered by default and "all nodes up" stayed in the buffer.
     sys.stdout.reconfigure(line_buffering=True)
@@ -457,10 +591,18 @@ def main(argv=None) -> int:
     if args.real_time_factor <= 0 or (args.odom_rate is not None and args.odom_rate <= 0):
         print("quad_mrp_launch: --real-time-factor and --odom-rate must be > 0", file=sys.stderr)
         return 2
-    domain = args.domain_id
+    domain, domain_from = args.domain_id, "--domain-id"
+    if domain is None and os.environ.get("ROS_DOMAIN_ID", "").strip():
+        domain_from = "$ROS_DOMAIN_ID"
+        try:
+            domain = int(os.environ["ROS_DOMAIN_ID"])
+        except ValueError:
+            domain = -1
+    if domain is not None and not 0 <= domain <= 232:
+        print(f"quad_mrp_launch: {domain_from} {domain}: must be 0-232", file=sys.stderr)
+        return 2
     if domain is None:
-        env_id = os.environ.get("ROS_DOMAIN_ID")
-        domain = int(env_id) if env_id else random.randint(100, 199)
+        domain_from = "free: its lock file held for the run, no node seen on it"
     try:
         discovery, discovery_from = discovery_range(args.discovery_range, os.environ)
     except ValueError as e:
@@ -473,37 +615,54 @@ def main(argv=None) -> int:
     if args.record and (out / "bag").exists():
         print(f"quad_mrp_launch: --out {out}: already holds a bag; choose a new directory", file=sys.stderr)
         return 2
-    (out / "logs").mkdir(parents=True, exist_ok=True)
-    shutil.copy(config, out / "config.yaml")
+    # Ctrl-C and SIGTERM (a `timeout`, a CI runner, systemd) stop the nodes. SIGINT is set
+    # explicitly: a launcher started in the background of a script inherits it ignored.
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGTERM, _raise_interrupt)
     # the launcher's own node (the monitor) discovers like the nodes it watches
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = discovery
+    # Before anything starts: a domain of its own (a lock file per domain, then discovery),
+    # or on the domain it was given, no node of its names in its namespace and no clock
+    # publisher on its clock topic (another run's nodes answered this one's calls).
+    try:
+        monitor, domain, domain_lock, refusal = _claim_domain(cfg, args, domain)
+    except KeyboardInterrupt:
+        print("quad_mrp_launch: FAILED: interrupted", file=sys.stderr)
+        return 1
+    if refusal:
+        print(f"quad_mrp_launch: {refusal}", file=sys.stderr)
+        return 2
+    try:
+        (out / "logs").mkdir(parents=True, exist_ok=True)
+        shutil.copy(config, out / "config.yaml")
+    except OSError as e:
+        monitor.close()
+        print(f"quad_mrp_launch: --out {out}: cannot write the run directory: {e}", file=sys.stderr)
+        return 2
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain))
     pkg_root = str(Path(__file__).resolve().parent.parent)
     env["PYTHONPATH"] = pkg_root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
     print(f"quad_mrp_launch: {args.scenario if not args.config else config} for {duration} s, {args.mode}, "
-          f"ROS_DOMAIN_ID={domain}, logs in {out / 'logs'}")
+          f"ROS_DOMAIN_ID={domain} ({domain_from}), namespace {args.namespace or '/'}, "
+          f"logs in {out / 'logs'}")
     print(f"quad_mrp_launch: discovery {discovery} ({discovery_from})"
           + ("; tools on other hosts do not see these nodes (--discovery-range subnet to let them)"
              if discovery == "LOCALHOST" else ""))
 
-    # SIGTERM (a `timeout`, a CI runner, systemd) stops the nodes like Ctrl-C does,
-    # instead of leaving them running without the launcher
-    signal.signal(signal.SIGTERM, _raise_interrupt)
     procs: dict[str, subprocess.Popen] = {}
     codes: dict = {}
     commands: dict[str, list[str]] = {}
-    monitor = None
     failed: list[str] = []
     flips_log: list = []
     summary: dict = {}
     sim_stop = None
     interrupted = False
     try:
-        monitor = Monitor(cfg, args, domain)
         for name, module in ((RECORDER,) if args.record else ()) + NODES:
             log = open(out / "logs" / f"{name}.log", "w")
             commands[name] = node_command(name, module) + _ros_args(name, args, out / "config.yaml", duration)
-            procs[name] = subprocess.Popen(commands[name],
+            # from this (the main) thread: each node dies with the launcher, even a SIGKILLed one
+            procs[name] = subprocess.Popen(child_command(commands[name]),
                                            stdout=log, stderr=subprocess.STDOUT, env=env,
                                            start_new_session=True)
             log.close()
@@ -561,21 +720,101 @@ def main(argv=None) -> int:
         if code != 0 and not (interrupted and code in (-signal.SIGINT, 130)):
             failed.append(f"{name} exited with code {code}")
     summary.update({"scenario": args.scenario, "config": str(config), "mode": args.mode,
-                    "domain_id": domain, "discovery_range": discovery, "sim_stop": sim_stop,
+                    "domain_id": domain, "namespace": args.namespace or "/",
+                    "clock_topic": clock_topic(args.namespace),
+                    "discovery_range": discovery, "sim_stop": sim_stop,
                     "flips": flips_log, "exit_codes": codes,
                     "pids": {n: p.pid for n, p in procs.items()}, "commands": commands,
                     "bag": str(out / "bag") if args.record else None,
                     "failures": failed})
-    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    # the terminal has the summary whatever the disk does (a full disk left a 0-byte file
+    # and a traceback): printed first, then written whole or not at all
     if "duration_s" in summary:
         _print_summary(summary)
+    try:
+        _write_atomically(out / "summary.json", json.dumps(summary, indent=2))
+    except OSError as e:
+        failed.append(f"could not write {out / 'summary.json'}: {e}")
+        if "duration_s" not in summary:
+            print(json.dumps(summary, indent=2))
     for f in failed:
         print(f"quad_mrp_launch: FAILED: {f}", file=sys.stderr)
     if failed:
         for name in procs:
-            text = (out / "logs" / f"{name}.log").read_text(errors="replace").splitlines()
+            try:
+                text = (out / "logs" / f"{name}.log").read_text(errors="replace").splitlines()
+            except OSError as e:
+                text = [f"(unreadable: {e})"]
             print(f"--- last lines of {name}.log ---\n" + "\n".join(text[-15:]), file=sys.stderr)
     return 1 if failed else 0
+
+
+def _write_atomically(path: Path, text: str) -> None:
+    """``path`` holds ``text`` whole, or keeps what it held (no 0-byte file on a full disk)."""
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        with open(tmp, "w") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except OSError:
+        try:
+            tmp.unlink()
+        except OSError:
+            pass
+        raise
+
+
+def _claim_domain(cfg, args, domain: int | None):
+    """(monitor, domain, lock, refusal): the launcher's monitor on the domain it runs on.
+
+    Given a domain (``--domain-id``, ``$ROS_DOMAIN_ID``): its lock file shared (vehicles of
+    other namespaces may fly there too), refused (text) if nodes of this launcher's names
+    in its namespace, another launcher of it, or a publisher of its clock topic are there.
+    Else the first of the domains 100-199 (in random order) whose lock file it can hold
+    alone, and on which discovery finds no node at all within ``PREFLIGHT_S``: the lock
+    settles launchers of this host that start together (two that probed the same empty
+    domain by discovery alone would both take it), discovery the processes that hold no
+    lock (a test session, ``ros2`` tools, another host with SUBNET)."""
+    if domain is not None:
+        lock = _lock_domain(domain, exclusive=False)
+        monitor = Monitor(cfg, args, domain)
+        try:
+            found = monitor.preflight(PREFLIGHT_S, any_node=False)
+        except BaseException:
+            monitor.close()
+            raise
+        if found:
+            monitor.close()
+            return None, domain, lock, (
+                f"ROS_DOMAIN_ID={domain}, namespace {args.namespace or '/'}: already has "
+                + ", ".join(found) + "; not starting (another run of this vehicle? stop it, "
+                "or use another --namespace or --domain-id)")
+        return monitor, domain, lock, None
+    candidates = list(DOMAIN_RANGE)
+    random.shuffle(candidates)
+    probed: list[str] = []
+    for cand in candidates:
+        lock = _lock_domain(cand, exclusive=True)
+        if lock is None:
+            continue
+        monitor = Monitor(cfg, args, cand)
+        try:
+            found = monitor.preflight(PREFLIGHT_S, any_node=True)
+        except BaseException:
+            monitor.close()
+            raise
+        if not found:
+            return monitor, cand, lock, None
+        monitor.close()
+        lock.close()
+        probed.append(f"{cand} ({found[0]}{', ...' if len(found) > 1 else ''})")
+        if len(probed) >= DOMAIN_PROBES:
+            break
+    return None, None, None, ("no free ROS_DOMAIN_ID in 100-199: "
+                              + ("in use: " + "; ".join(probed) if probed else
+                                 "every lock file is held") + "; give one with --domain-id")
 
 
 if __name__ == "__main__":

@@ -4,7 +4,10 @@
 
 Publishes ``odom`` (noisy nav_msgs/Odometry at ``odom_rate``),
 ``ground_truth/odom`` (the true state) and ``/clock`` (so that every other
-node runs with ``use_sim_time:=true``); subscribes ``cmd_rotor_thrusts``
+node runs with ``use_sim_time:=true``; a vehicle in a namespace runs on a clock
+of its own, ``-r /clock:=<ns>/clock`` for this node and every node of the
+vehicle, as the launcher does: two simulators on one ``/clock`` made each
+controller's time jump back and forth); subscribes ``cmd_rotor_thrusts``
 (sensor_msgs/JointState, default) or ``cmd_wrench`` (``command_input:=wrench``).
 Rotor lag and limits, disturbances, noise and seed come from the same config
 as the controller's.
@@ -114,6 +117,8 @@ class SimNode(Node):
         # a history of 200 (1 s at 200 Hz): a reliable KEEP_LAST writer overwrites what a slow
         # reader (a recorder) has not acknowledged yet; subscriptions keep their own depth
         reliable = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE)
+        # "/clock", global like rclpy's time source subscription: a namespaced vehicle remaps
+        # both to "<ns>/clock" (-r /clock:=<ns>/clock), so that its nodes hear its clock only
         self.pub_clock = quiet_publisher(self, ClockMsg, "/clock", 200)
         self.pub_odom = self.create_publisher(Odometry, "odom", reliable)
         self.pub_truth = quiet_publisher(self, Odometry, "ground_truth/odom", reliable)

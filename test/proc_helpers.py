@@ -84,3 +84,34 @@ def clean_env(**extra: str) -> dict[str, str]:
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONUNBUFFERED",)}
     env.update(extra)
     return env
+
+
+def gone(pid: int) -> bool:
+    """``pid`` has exited: no such process, or a zombie (an orphan whose exit nobody has
+    collected yet is a zombie, and ``kill(pid, 0)`` still succeeds on it)."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return True
+    return stat.rsplit(")", 1)[1].split()[0] in ("Z", "X")
+
+
+def wait_gone(pids, timeout: float) -> list[int]:
+    """Wait until every pid of ``pids`` is gone; the ones still there at ``timeout``."""
+    end = time.monotonic() + timeout
+    while True:
+        left = [pid for pid in pids if not gone(pid)]
+        if not left or time.monotonic() > end:
+            return left
+        time.sleep(0.1)
+
+
+def kill_all(pids) -> None:
+    """SIGKILL every pid of ``pids`` still there (a failed test leaves nothing running)."""
+    import signal
+    for pid in pids:
+        if not gone(pid):
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass

@@ -12,8 +12,8 @@ import pytest
 import yaml
 
 from conftest import CONFIG_DIR
-from proc_helpers import LineReader, children, clean_env, environ_of
-from quad_mrp_control.launch import discovery_range
+from proc_helpers import LineReader, children, clean_env, environ_of, gone, wait_gone
+from quad_mrp_control.launch import DOMAIN_RANGE, Monitor, discovery_range
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -26,11 +26,7 @@ def _launch(tmp_path, *args, timeout=240, env=None):
 
 
 def _gone(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return True
-    return False
+    return gone(pid)
 
 
 def _end(p: subprocess.Popen, nodes: list[int]) -> None:
@@ -149,6 +145,9 @@ def test_bad_discovery_range_exits_with_code_2_naming_it(tmp_path):
 class _FakeMonitor:
     """The monitor's diagnostics as a script: each spin delivers the next recorder status."""
 
+    ns = ""
+    status_name = Monitor.status_name
+
     def __init__(self, statuses):
         self.diag, self._statuses, self._n = {}, list(statuses), 0
 
@@ -172,3 +171,168 @@ def test_drain_waits_until_the_recorder_counts_stand_still_but_for_diagnostics()
     assert fake._statuses == []                       # it waited for the fourth status
     behind = [{"written./odom": 100 + i} for i in range(1000)]
     assert not Monitor.recorder_drained(_FakeMonitor(behind), since=0.0, timeout=0.3)
+
+
+# -- issue 10: the launcher's processes, domains and namespaces --------------------------------
+
+def _start(tmp_path, *args, env_extra=None, **popen):
+    """A launcher as a user's shell starts it; its stdout and stderr read on threads."""
+    env = clean_env(PYTHONPATH=str(ROOT), **(env_extra or {}))
+    env.pop("ROS_DOMAIN_ID", None)
+    env.pop("ROS_AUTOMATIC_DISCOVERY_RANGE", None)
+    p = subprocess.Popen([sys.executable, "-m", "quad_mrp_control.launch", *args],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+                         cwd=tmp_path, **popen)
+    return p, LineReader(p.stdout), LineReader(p.stderr)
+
+
+def _domain_of(stdout_text: str) -> int:
+    import re
+    return int(re.search(r"ROS_DOMAIN_ID=(\d+)", stdout_text).group(1))
+
+
+def test_a_sigkilled_launcher_takes_its_nodes_with_it(tmp_path):
+    """SIGKILL leaves the launcher no chance to stop anything: the nodes get the parent-death
+    signal (they had run on forever, and a later launcher took their services for its own)."""
+    import signal
+
+    p, stdout, stderr = _start(tmp_path, "--scenario", "hover", "--duration", "600", "--mode", "realtime",
+                               "--out", str(tmp_path / "run"))
+    kids: list[int] = []
+    try:
+        assert stdout.wait_for("all nodes up", timeout=120), stdout.text + stderr.rest(0.1)
+        kids = children(p.pid)
+        assert len(kids) == 4, kids
+        p.send_signal(signal.SIGKILL)
+        p.wait(timeout=10)
+        left = wait_gone(kids, timeout=30)
+    finally:
+        _end(p, kids)
+    assert left == [], f"nodes outlived the SIGKILLed launcher: {left}"
+
+
+def test_a_second_launcher_of_the_same_vehicle_and_domain_refuses_naming_the_nodes(tmp_path):
+    p, stdout, stderr = _start(tmp_path, "--scenario", "hover", "--duration", "600", "--mode", "realtime",
+                               "--out", str(tmp_path / "first"))
+    kids: list[int] = []
+    try:
+        assert stdout.wait_for("all nodes up", timeout=120), stdout.text + stderr.rest(0.1)
+        kids = children(p.pid)
+        domain = _domain_of(stdout.text)
+        r = _launch(tmp_path, "--scenario", "hover", "--duration", "2", "--domain-id", str(domain),
+                    "--out", str(tmp_path / "second"), timeout=60)
+        assert p.poll() is None                          # the first run goes on
+    finally:
+        _end(p, kids)
+    assert r.returncode == 2, r.stdout + r.stderr
+    for node in ("/sim_node", "/controller_node", "/reference_node", "/recorder"):
+        assert f"node {node}" in r.stderr, r.stderr
+    assert "not starting" in r.stderr and f"ROS_DOMAIN_ID={domain}" in r.stderr
+    assert not (tmp_path / "second").exists()            # nothing started, nothing written
+
+
+def test_a_clock_publisher_the_launcher_did_not_start_is_refused(ros_context, tmp_path):
+    """A second simulator (or a bag playing back) on the vehicle's clock topic: refused, named."""
+    import rclpy
+    from rosgraph_msgs.msg import Clock
+
+    node = rclpy.create_node("other_sim", context=ros_context)
+    try:
+        node.create_publisher(Clock, "/uav3/clock", 10)
+        r = _launch(tmp_path, "--scenario", "hover", "--duration", "2", "--namespace", "/uav3",
+                    "--domain-id", os.environ["ROS_DOMAIN_ID"], "--out", str(tmp_path / "run"), timeout=60)
+    finally:
+        node.destroy_node()
+    assert r.returncode == 2, r.stdout + r.stderr
+    assert "a publisher of /uav3/clock: /other_sim" in r.stderr, r.stderr
+    assert not (tmp_path / "run").exists()
+
+
+def test_a_launcher_started_with_sigint_ignored_still_stops_on_sigint(tmp_path):
+    """A script's `launcher &` inherits SIGINT ignored: the launcher handles it all the same,
+    and its nodes (which would inherit it too) stop on the SIGINT it sends them."""
+    import signal
+
+    out = tmp_path / "run"
+    p, stdout, stderr = _start(tmp_path, "--scenario", "hover", "--duration", "600", "--mode", "realtime",
+                               "--out", str(out),
+                               preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
+    kids: list[int] = []
+    try:
+        assert stdout.wait_for("all nodes up", timeout=120), stdout.text + stderr.rest(0.1)
+        kids = children(p.pid)
+        p.send_signal(signal.SIGINT)
+        p.wait(timeout=45)
+        err = stderr.rest()
+    finally:
+        _end(p, kids)
+    assert p.returncode == 1, err
+    s = json.loads((out / "summary.json").read_text())
+    assert s["failures"] == ["interrupted"], s["failures"]        # every node stopped on SIGINT
+    assert set(s["exit_codes"]) == {"sim_node", "controller_node", "reference_node", "recorder"}
+    assert wait_gone(kids, timeout=5) == []
+
+
+def test_two_launchers_without_a_domain_get_different_free_domains(tmp_path):
+    """Each takes the lock file of the domain it chooses for the run: two that start together
+    never share one (a random pick had collided). Here every lock but four is held already:
+    they must take two of those four, not the same."""
+    import fcntl
+
+    locks = tmp_path / "locks"
+    locks.mkdir()
+    free = set(DOMAIN_RANGE[:4])
+    held = []
+    for d in DOMAIN_RANGE:
+        if d not in free:
+            f = open(locks / f"domain-{d}.lock", "w")
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            held.append(f)
+    env = {"QUAD_MRP_LAUNCH_LOCK_DIR": str(locks)}
+    runs = [_start(tmp_path, "--scenario", "hover", "--duration", "1", "--no-record",
+                   "--out", str(tmp_path / f"run{i}"), env_extra=env) for i in range(2)]
+    try:
+        for p, _, _ in runs:
+            p.wait(timeout=120)
+        texts = [(o.rest(), e.rest()) for _, o, e in runs]
+    finally:
+        for p, _, _ in runs:
+            _end(p, [])
+        for f in held:
+            f.close()
+    for (p, _, _), (o, e) in zip(runs, texts):
+        assert p.returncode == 0, o + e
+    domains = [json.loads((tmp_path / f"run{i}" / "summary.json").read_text())["domain_id"] for i in range(2)]
+    assert domains[0] != domains[1] and set(domains) <= free, (domains, texts)
+    assert "free: its lock file held for the run" in texts[0][0]
+
+
+def test_the_summary_is_printed_when_it_cannot_be_written(tmp_path):
+    """A full disk had left a traceback and a 0-byte summary.json: the terminal has it all
+    the same, and the launcher says what it could not write (exit 1)."""
+    out = tmp_path / "run"
+    (out / "summary.json").mkdir(parents=True)           # as unwritable as a full disk, even for root
+    r = _launch(tmp_path, "--scenario", "hover", "--duration", "1", "--no-record", "--out", str(out),
+                timeout=120)
+    assert r.returncode == 1, r.stdout + r.stderr
+    assert "tracking:" in r.stdout and "loop:" in r.stdout, r.stdout
+    assert f"FAILED: could not write {out / 'summary.json'}" in r.stderr, r.stderr
+    assert "Traceback" not in r.stderr
+    assert [x.name for x in out.iterdir() if x.name.startswith(".")] == []   # no temporary left
+
+
+def test_the_monitor_takes_the_statuses_of_its_own_namespace_only():
+    """/diagnostics is global: /uav2's simulator is not /uav1's (it had been taken by suffix)."""
+    from types import SimpleNamespace
+
+    def status(name):
+        return SimpleNamespace(name=name, level=0, message="ok", values=[])
+
+    fake = SimpleNamespace(ns="/uav1", diag={})
+    msg = SimpleNamespace(status=[status("/uav2/sim_node: simulator"), status("/uav1/sim_node: simulator"),
+                                  status("/sim_node: simulator"), status("/uav1/x/sim_node: simulator")])
+    Monitor._on_diag(fake, msg)
+    assert set(fake.diag) == {"/uav1/sim_node: simulator"}
+    root = SimpleNamespace(ns="", diag={})
+    Monitor._on_diag(root, msg)
+    assert set(root.diag) == {"/sim_node: simulator"}
