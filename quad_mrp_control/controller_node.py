@@ -15,7 +15,9 @@ messages, holds the parameters, timers and QoS.
 
 from __future__ import annotations
 
+import queue
 import sys
+import threading
 import time
 
 import numpy as np
@@ -23,7 +25,10 @@ from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import QuaternionStamped, Vector3Stamped, WrenchStamped
 from nav_msgs.msg import Odometry
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                 SetParametersResult)
+from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import InvalidParameterValueException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
@@ -34,9 +39,11 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 from .core.certifier import certify
 from .core.config import ConfigError
 from .core.controller import InputError, TrackingController, VehicleState
-from .core.reference_buffer import ReferenceError
-from .core.supervisor import FAILSAFES, Supervisor, SupervisorParams, hold_reference
+from .core.reference_buffer import ReferenceBuffer, ReferenceError
+from .core.supervisor import (ANGULAR_RATE_FACTOR, FAILSAFES, PARAM_RANGES, Supervisor,
+                              SupervisorParams, hold_reference)
 from .ros import convert
+from .ros.cdr_trajectory import HEADER_BYTES, POINT_BYTES, bytes_for_points, peek_stamp_sec
 from .ros.events import quiet_publisher
 from .ros.run import StartupError, run_node
 from .ros.params import changed_config, declare_config, is_config_key
@@ -44,6 +51,11 @@ from .ros.throttle import WarnThrottle
 
 STREAM_DEPTH = 200     # history of the per-command topics (see __init__)
 DEFER_WHILE_ODOM_AGE_BELOW = 0.05   # s: odometry that fresh is streaming; see _on_diagnostics_timer
+# reference intake (see _on_reference): points kept behind the last command's time, references
+# queued for the reference thread at most, and the GIL switch interval while it runs
+REFERENCE_KEEP_S = 1.0
+REFERENCE_BACKLOG = 4
+REFERENCE_SWITCH_INTERVAL = 0.001   # s (CPython's default 5 ms would delay an odometry that long)
 
 # name: (default, description, read_only)
 NODE_PARAMETERS = {
@@ -54,6 +66,17 @@ NODE_PARAMETERS = {
     "cut_timeout": (1.0, "time in the hover failsafe before the thrust is cut, s", False),
     "failsafe": ("hover_then_cut", "failsafe: hover_then_cut | cut", False),
     "envelope_tolerance": (0.05, "relative slack of the reference envelope checks", False),
+    "wall_timeout": (5.0, "no odometry taken for this long on the steady (wall) clock engages the "
+                     "failsafe whatever the node clock says (a dead /clock), s", False),
+    "max_stamp_lead": (0.5, "odometry stamped more than this (s) ahead of the node clock is rejected", False),
+    "resync_count": (5, "consecutive backward odometry stamps, consistent with each other and the "
+                     "node clock, that re-sync the stamp history (a restarted source)", False),
+    "max_angular_rate": (0.0, "odometry |ω| above this (rad/s) is rejected; 0: "
+                         f"{ANGULAR_RATE_FACTOR:g} × the certified Λω", False),
+    "max_speed": (30.0, "odometry |v| above this (m/s) is rejected; also bounds a position jump", False),
+    "max_position": (1000.0, "odometry |p| above this (m, from the world origin) is rejected", False),
+    "position_jump_margin": (0.5, "odometry farther than max_speed·dt + this (m) from the last "
+                             "accepted position is rejected", False),
     "start_enabled": (True, "armed at start; false: zero thrust until ~/enable", True),
     "control_rate": (0.0, "Hz; 0: run the law on each new odometry (event-driven)", True),
     "diagnostics_rate": (1.0, "Hz of /diagnostics", True),
@@ -65,8 +88,12 @@ NODE_PARAMETERS = {
     "odom_reliability": ("best_effort", "QoS of the odom subscription: best_effort | reliable", True),
     "reference_durability": ("transient_local", "QoS of the reference subscription: "
                              "transient_local | volatile", True),
+    "max_reference_bytes": (bytes_for_points(20000), "larger reference messages are rejected "
+                            f"before decoding (default: 20000 points of {POINT_BYTES} bytes)", True),
 }
-_SUPERVISOR_KEYS = ("odom_timeout", "cut_timeout", "failsafe", "envelope_tolerance")
+_SUPERVISOR_KEYS = ("odom_timeout", "cut_timeout", "failsafe", "envelope_tolerance", "wall_timeout",
+                    "max_stamp_lead", "resync_count", "max_angular_rate", "max_speed", "max_position",
+                    "position_jump_margin")
 _SIGMAS = ("sigma_p", "sigma_theta", "sigma_v", "sigma_omega", "sigma_zeta", "sigma_eps")
 # ~/ topic: Command attribute
 _DEBUG_VECTORS = {**{k: k for k in _SIGMAS}, "position_error": "p_err", "mrp_error": "theta_err",
@@ -81,7 +108,21 @@ class ControllerNode(Node):
     def __init__(self, **node_kwargs):
         super().__init__("controller_node", **node_kwargs)
         for name, (default, text, ro) in NODE_PARAMETERS.items():
-            self.declare_parameter(name, default, ParameterDescriptor(description=text, read_only=ro))
+            d = ParameterDescriptor(description=text, read_only=ro)
+            if name in PARAM_RANGES:            # the Supervisor's bounds, refused by rclpy too
+                lo, hi = PARAM_RANGES[name]
+                if isinstance(default, int):
+                    d.integer_range = [IntegerRange(from_value=lo, to_value=hi, step=1)]
+                else:
+                    d.floating_point_range = [FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]
+            try:
+                self.declare_parameter(name, default, d)
+            except InvalidParameterValueException as e:
+                if name not in PARAM_RANGES:
+                    raise StartupError(f"parameter '{name}': {e}") from None
+                given = self._parameter_overrides.get(name)
+                raise StartupError(f"parameter '{name}' = {given.value if given else default!r}: "
+                                   "must be in [{:g}, {:g}]".format(*PARAM_RANGES[name])) from None
         if self._p("failsafe") not in FAILSAFES:
             raise StartupError(f"parameter 'failsafe' = {self._p('failsafe')!r}: must be one of {list(FAILSAFES)}")
         try:
@@ -144,18 +185,23 @@ class ControllerNode(Node):
         # per-point Python objects would stall the odometry callbacks for milliseconds
         self.create_subscription(MultiDOFJointTrajectory, "reference", self._on_reference, ref_qos,
                                  raw=True)
+        self._start_reference_thread()
         self.create_service(Trigger, "~/reset", self._srv_reset)
         self.create_service(SetBool, "~/enable", self._srv_enable)
         self.create_service(Trigger, "~/flip", self._srv_flip)
 
         rate = self._rate = float(self._p("control_rate"))
         self._pending = None
-        self._references: list = []     # decoded reference messages not merged yet
         if rate > 0:
             self.create_timer(1.0 / rate, self._on_control_timer)
-        self.create_timer(0.02, self._on_tick)
+        # the tick (failsafe) and the status run on the steady clock: with use_sim_time and
+        # /clock dead, timers on the node's clock never fire (no failsafe, a frozen status)
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(0.02, self._on_tick, clock=steady)
         self._diagnostics_due = False
-        self.create_timer(1.0 / max(float(self._p("diagnostics_rate")), 1e-3), self._on_diagnostics_timer)
+        self.create_timer(1.0 / max(float(self._p("diagnostics_rate")), 1e-3), self._on_diagnostics_timer,
+                          clock=steady)
+        self._resyncs_logged = 0
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._mode_sent = None
         self._window_reset()
@@ -180,6 +226,7 @@ class ControllerNode(Node):
     def _supervisor_params(self, **changes) -> SupervisorParams:
         vals = {k: self._p(k) for k in _SUPERVISOR_KEYS}
         vals.update(changes)
+        vals["resync_count"] = int(vals["resync_count"])
         return SupervisorParams(start_enabled=bool(self._p("start_enabled")), **vals)
 
     def _log_certificate(self, cert) -> None:
@@ -201,6 +248,7 @@ class ControllerNode(Node):
         self._w_torque = np.zeros(3)
         self._w_compute = []
         self._w_rejected = sum(self.sup.rejected.values())
+        self._w_resyncs = self.sup.resyncs
 
     # -- inputs ---------------------------------------------------------------
     def _on_odom(self, msg) -> None:
@@ -208,6 +256,8 @@ class ControllerNode(Node):
         a message (tests)."""
         self.n_odom += 1
         self._w_odom += 1
+        if self.epoch is None and self.get_clock().now().nanoseconds > 0:
+            self._now()                         # the epoch from the clock, not from a stamp (maybe bad)
         try:
             f = convert.odometry_fields(msg)
             t, state = convert.odometry_fields_to_state(f, self.world, self.body, self._epoch_of(f.stamp_sec))
@@ -230,10 +280,13 @@ class ControllerNode(Node):
     def _run(self, t, state, stamp) -> None:
         c0 = time.perf_counter()
         try:
-            cmd = self.sup.on_odometry(t, state, self._now())
+            cmd = self.sup.on_odometry(t, state, self._now(), time.monotonic())
         except InputError as e:
             self.warn.warn(f"odom.{e.field}", f"odom: {e}")
             return
+        if self.sup.resyncs != self._resyncs_logged:
+            self._resyncs_logged = self.sup.resyncs
+            self.get_logger().warning(self.sup.last_resync)
         if cmd is None:
             return
         self._publish(cmd, stamp)
@@ -243,26 +296,123 @@ class ControllerNode(Node):
     def _on_reference(self, msg) -> None:
         """A MultiDOFJointTrajectory, serialized (the subscription) or as a message (tests).
 
-        While tracking, checking and merging a window (~1 ms) waits for the slack right
-        after the next command (or the next tick) instead of delaying that command; in any
-        other mode (no reference yet, hold, failsafe) it is taken at once."""
-        try:
-            arr = convert.trajectory_arrays(msg)
-        except ReferenceError as e:
-            self._reject_reference(e)
+        Here, on the control thread, only O(1) work: a message over ``max_reference_bytes``
+        is rejected before anything is decoded (counted as ``reference.points``), the epoch
+        is fixed from the header stamp, and the message is queued for the reference thread
+        (:meth:`_reference_worker`), which decodes, checks and merges it into a new buffer
+        and prunes it; :meth:`_swap_references` swaps that buffer in (one assignment) as
+        soon as it is built. While tracking, the thread starts a message in the slack after
+        a command (where the merge of a window, ~1 ms, delays no command); in any other mode
+        at once."""
+        if isinstance(msg, (bytes, bytearray, memoryview)):
+            size, cap = len(msg), self._max_reference_bytes
+            if size > cap:
+                self._reject_reference(ReferenceError(
+                    "points", None, size, f"message of {size} bytes (~{size // POINT_BYTES} points) "
+                    f"exceeds max_reference_bytes = {cap} (~{max(cap - HEADER_BYTES, 0) // POINT_BYTES} "
+                    "points): not decoded"))
+                return
+            sec = peek_stamp_sec(msg)
+        else:
+            sec = msg.header.stamp.sec
+        # the epoch is set here, never on the reference thread (it is set once, by whichever
+        # message comes first); a stamp that cannot be peeked: the clock's second, if unset
+        if sec is None:
+            sec = self.get_clock().now().nanoseconds // 1_000_000_000
+        epoch = self._epoch_of(sec)
+        with self._ref_lock:
+            full = self._ref_pending >= REFERENCE_BACKLOG
+            if not full:
+                self._ref_pending += 1
+        if full:
+            self._reject_reference(ReferenceError(
+                "backlog", None, REFERENCE_BACKLOG, f"{REFERENCE_BACKLOG} references are still being "
+                "taken in: this one is dropped"))
             return
-        self._references.append(arr)
+        self._ref_jobs.put((msg, epoch))
         if self.sup.mode not in ("tracking", "flip"):
-            self._take_references()
+            self._ref_slack.set()
+
+    def _start_reference_thread(self) -> None:
+        self._max_reference_bytes = int(self._p("max_reference_bytes"))
+        if self._max_reference_bytes < 1:
+            raise StartupError(f"parameter 'max_reference_bytes' = {self._max_reference_bytes}: "
+                               "must be ≥ 1")
+        self._ref_jobs: queue.SimpleQueue = queue.SimpleQueue()   # (message, epoch); None: stop
+        self._ref_lock = threading.Lock()       # guards the three below
+        self._ref_pending = 0                   # queued or being taken in
+        self._ref_done: list = []               # results to take: a ReferenceBuffer or an exception
+        self._ref_latest = self.sup.buffer      # the newest buffer built (taken or not)
+        self._ref_slack = threading.Event()     # set in the slack after a command
+        # the thread wakes the executor when a buffer is built: it is swapped in at once, in
+        # any mode, whether or not odometry or a tick comes (one waitable more per spin)
+        self._ref_wake = self.create_guard_condition(self._swap_references)
+        # bounds how long the reference thread holds the GIL while an odometry waits for it
+        sys.setswitchinterval(min(sys.getswitchinterval(), REFERENCE_SWITCH_INTERVAL))
+        self._ref_thread = threading.Thread(target=self._reference_worker, daemon=True,
+                                            name="controller_node reference")
+        self._ref_thread.start()
+
+    def _reference_worker(self) -> None:
+        """The reference thread: takes the queued messages in order. Each one is decoded and
+        merged into a copy of the newest buffer (ReferenceBuffer.merged: the original, maybe
+        the one the control thread samples, is not touched), pruned to REFERENCE_KEEP_S
+        behind the last command, and handed to :meth:`_swap_references`."""
+        while True:
+            job = self._ref_jobs.get()
+            if job is None:
+                return
+            if self.sup.mode in ("tracking", "flip"):
+                self._ref_slack.clear()
+                self._ref_slack.wait(0.05)      # the next command's slack (or a tick's)
+            msg, epoch = job
+            try:
+                pts = convert.trajectory_arrays_to_points(convert.trajectory_arrays(msg), self.world, epoch)
+                sup = self.sup
+                new = self._ref_latest.merged(pts, sup.envelope, sup.params.envelope_tolerance)
+                last = sup.last_command
+                if last is not None:
+                    new.prune(last.t - REFERENCE_KEEP_S)
+                result = new
+            except Exception as e:  # noqa: BLE001 - counted on the control thread
+                result = e
+            with self._ref_lock:
+                if isinstance(result, ReferenceBuffer):
+                    self._ref_latest = result
+                self._ref_done.append(result)
+                self._ref_pending -= 1
+            try:
+                self._ref_wake.trigger()
+            except Exception:  # noqa: BLE001 - the node is being destroyed
+                pass
 
     def _take_references(self) -> None:
-        while self._references:
-            arr = self._references.pop(0)
-            try:
-                pts = convert.trajectory_arrays_to_points(arr, self.world, self._epoch_of(arr.stamp_sec))
-                self.sup.on_reference(pts)
-            except (ReferenceError, InputError) as e:
-                self._reject_reference(e)
+        """In the slack after a command (and on the tick): what the reference thread has
+        built, and the signal to a reference that waits for the slack."""
+        self._swap_references()
+        if self._ref_pending:
+            self._ref_slack.set()
+
+    def _swap_references(self) -> None:
+        """On the control thread: swap in the buffer the reference thread built last (O(1))
+        and count its rejections."""
+        if self._ref_done:
+            with self._ref_lock:
+                done, self._ref_done = self._ref_done, []
+            for r in done:
+                if isinstance(r, ReferenceBuffer):
+                    self.sup.buffer = r
+                elif isinstance(r, (ReferenceError, InputError)):
+                    self._reject_reference(r)
+                else:                           # a bug: count and log it as spin_resilient does
+                    self.callback_errors = getattr(self, "callback_errors", 0) + 1
+                    self.get_logger().error(f"reference thread: {r!r}")
+
+    def destroy_node(self):
+        if getattr(self, "_ref_thread", None) is not None:
+            self._ref_jobs.put(None)
+            self._ref_thread.join(timeout=1.0)
+        return super().destroy_node()
 
     def _reject_reference(self, e) -> None:
         self.sup.reject(e, "reference")
@@ -283,7 +433,7 @@ class ControllerNode(Node):
     def _publish_tick_command(self) -> bool:
         """Publish what the core sends outside the odometry's answers (failsafe, a disarm
         with the odometry stopped), stamped as it says: a stamp no command had."""
-        cmd = self.sup.on_tick(self._now())
+        cmd = self.sup.on_tick(self._now(), time.monotonic())
         if cmd is None:
             return False
         self._publish(cmd, convert.sec_to_stamp(cmd.t, self.epoch))
@@ -336,6 +486,7 @@ class ControllerNode(Node):
         now = self._now()
         dt = max(time.monotonic() - self._w_t0, 1e-9)
         age = sup.odometry_age(now)
+        wall_age = sup.wall_age(time.monotonic())
         mode = sup.mode
         rejected = sum(sup.rejected.values())
         comp = np.asarray(self._w_compute) * 1e3
@@ -346,6 +497,7 @@ class ControllerNode(Node):
             "thrust_bound_N": cert.thrust_max, "torque_bound_Nm": list(tq),
             "thrust_limit_N": sup.cfg.vehicle.thrust_max, "torque_limit_Nm": list(act_tq),
             "odometry_age_s": -1.0 if age is None else age,
+            "odometry_wall_age_s": -1.0 if wall_age is None else wall_age,
             "odometry_rate_hz": self._w_odom / dt,
             "odometry_received": self.n_odom, "commands_published": self.n_cmd,
             "rejected_total": rejected, "duplicates": sup.duplicates, "unanswered": sup.unanswered,
@@ -358,11 +510,14 @@ class ControllerNode(Node):
             "reference_points": len(sup.buffer),
             "compute_ms_p50": float(np.median(comp)) if comp.size else 0.0,
             "compute_ms_max": float(np.max(comp)) if comp.size else 0.0,
+            "resyncs": sup.resyncs, "max_angular_rate_rad_s": sup.max_angular_rate,
         }
         for k, n in sorted(sup.rejected.items()):
             values[f"rejected.{k}"] = n
         if mode.startswith("failsafe"):
-            level, msg = DiagnosticStatus.ERROR, f"{mode}: odometry is {age:.2f} s old"
+            level, msg = DiagnosticStatus.ERROR, f"{mode}: {sup.failsafe_reason}"
+        elif sup.resyncs > self._w_resyncs:
+            level, msg = DiagnosticStatus.WARN, f"{mode}: {sup.last_resync}"
         elif not cert.certified:
             level, msg = DiagnosticStatus.WARN, f"{mode}: flying UNCERTIFIED (allow_uncertified)"
         elif rejected > self._w_rejected:
@@ -396,7 +551,7 @@ class ControllerNode(Node):
     # -- services -----------------------------------------------------------------
     def _srv_reset(self, req, resp):
         self.sup.reset()
-        resp.success, resp.message = True, "integral and hybrid states cleared"
+        resp.success, resp.message = True, "integral and hybrid states and the stamp history cleared"
         self.get_logger().info("reset: " + resp.message)
         return resp
 

@@ -83,6 +83,10 @@ def hover_reference_msg(cfg=HOVER, frame="world") -> MultiDOFJointTrajectory:
 
 def overrides(name="hover", **extra):
     extra.setdefault("use_sim_time", True)
+    # these tests keep the clock still and stamp odometry up to 3 s ahead of it, and take
+    # seconds of wall time between odometry: wide stamp lead, no wall-clock failsafe
+    extra.setdefault("max_stamp_lead", 5.0)
+    extra.setdefault("wall_timeout", 60.0)
     return config_overrides(name, **extra)
 
 
@@ -484,6 +488,11 @@ def test_uncertified_parameters_are_refused_at_start(ros_context, harness, extra
     ({"controller.k_p": "fast"}, "controller.k_p"),
     ({"controller.M_v": 0.5}, "controller.M_v"),
     ({"failsafe": "panic"}, "failsafe"),
+    ({"odom_timeout": 1e300}, "'odom_timeout' = 1e+300"),
+    ({"cut_timeout": 1e300}, "'cut_timeout' = 1e+300"),
+    ({"envelope_tolerance": 1e300}, "'envelope_tolerance' = 1e+300"),
+    ({"max_stamp_lead": 60.0}, "'max_stamp_lead' = 60.0"),
+    ({"resync_count": 0}, "'resync_count' = 0"),
 ])
 def test_bad_parameter_values_are_refused_at_start_naming_the_key(ros_context, extra, key):
     with pytest.raises(StartupError) as e:
@@ -706,3 +715,61 @@ def test_warm_up_leaves_the_node_as_it_was_and_the_next_command_like_the_core(ha
     ctrl = TrackingController(sup.cfg)
     cmd = core_command(ctrl, 0.0, P_HOVER, Z3, np.eye(3), Z3, sup.buffer.sample(0.0))
     assert_matches_core(wrench, rotors, cmd)
+
+
+# -- 12 ----------------------------------------------------------------------------------
+@pytest.mark.parametrize("name", ["odom_timeout", "cut_timeout", "envelope_tolerance", "max_stamp_lead",
+                                  "wall_timeout", "max_angular_rate", "max_speed", "max_position",
+                                  "position_jump_margin"])
+def test_a_safety_parameter_of_1e300_is_refused_at_run_time_naming_it(ros_context, name):
+    node = ControllerNode(context=ros_context, parameter_overrides=config_overrides("hover"))
+    try:
+        before = getattr(node.sup.params, name)
+        [res] = node.set_parameters([Parameter(name, value=1e300)])
+        assert not res.successful and name in res.reason and "1e+300" in res.reason, res.reason
+        assert getattr(node.sup.params, name) == before == node.get_parameter(name).value
+    finally:
+        node.destroy_node()
+
+
+def test_an_out_of_range_parameter_at_start_exits_1():
+    from quad_mrp_control.controller_node import main
+    assert main(["--ros-args", "--params-file", str(CONFIG_DIR / "hover.yaml"),
+                 "-p", "odom_timeout:=1e300"]) == 1
+
+
+def test_future_stamped_and_implausible_odometry_is_rejected_and_the_next_answered(harness):
+    h = harness(overrides("hover", max_stamp_lead=0.5))
+    sup = h.node.sup
+    h.set_clock(T0)
+    h.send_reference(hover_reference_msg())
+    h.send_odom(make_odom(T0, P_HOVER))
+    future = make_odom(T0 + 0.01, P_HOVER)
+    future.header.stamp = Time(sec=2_000_000_000)
+    h.send_bad_odom(future, "odom.header.stamp")
+    h.send_bad_odom(make_odom(T0 + 0.02, P_HOVER, w_body=[100.0, 0.0, 0.0]), "odom.twist.twist.angular")
+    h.send_bad_odom(make_odom(T0 + 0.03, P_HOVER, v_body=[1e300, 0.0, 0.0]), "odom.twist.twist.linear")
+    h.send_bad_odom(make_odom(T0 + 0.04, [1e300, 0.0, 1.5]), "odom.pose.pose.position")
+    w, _ = h.send_odom(make_odom(T0 + 0.05, P_HOVER))          # not "goes backwards"
+    assert sup.mode == "tracking" and finite_command(w)
+    assert wrench_values(w)[0][2] == pytest.approx(MG, rel=1e-6)
+    np.testing.assert_array_equal(sup.ctrl.eps, Z3)             # no spike reached ϵ̃
+    h.wait(lambda: any("rejected.odom.twist.twist.angular" in convert.diagnostic_values(s)
+                       for s in h.diags), "the rejection counted on /diagnostics")
+
+
+def test_with_sim_time_and_the_clock_dead_the_node_still_fails_safe_and_says_error(harness):
+    h = harness(overrides("hover", wall_timeout=0.3, cut_timeout=0.5, diagnostics_rate=20.0))
+    sup = h.node.sup
+    h.set_clock(T0)
+    h.send_reference(hover_reference_msg())
+    h.send_odom(make_odom(T0, P_HOVER))
+    n0 = len(h.wrenches)                                        # /clock and odometry stop here
+    h.wait(lambda: sup.mode == "failsafe_hover" and len(h.wrenches) > n0, "failsafe_hover on wall time")
+    f, tq = wrench_values(h.wrenches[n0])
+    assert f[2] == pytest.approx(MG, rel=1e-12) and not tq.any()
+    h.wait(lambda: any(s.level == DiagnosticStatus.ERROR and "wall time" in s.message for s in h.diags),
+           "an ERROR status naming the wall time")
+    h.wait(lambda: sup.mode == "failsafe_cut" and wrench_values(h.wrenches[-1])[0][2] == 0.0, "failsafe_cut")
+    keys = [stamp_key(w.header.stamp) for w in h.wrenches]
+    assert keys == sorted(set(keys))                            # one command per stamp

@@ -28,7 +28,23 @@ one it holds). The answer to odometry ``t`` is stamped ``t``; the commands
 :meth:`Supervisor.on_tick` makes while no odometry comes (failsafe, disarm)
 are stamped after the last odometry, and are never repeated at one stamp.
 
-Times are seconds on the node's clock (sim time under ``use_sim_time``).
+Odometry checks (:meth:`Supervisor.on_odometry`), each rejected, counted by the
+message field it names and leaving the law's state untouched: a stamp more than
+``max_stamp_lead`` ahead of the node's clock (never taken as the last stamp, so
+one future stamp cannot lock the controller out); a stamp that goes backwards,
+unless ``resync_count`` consecutive backward stamps increase consistently with
+each other and with the node's clock (a restarted mocap or simulator): then the
+stamp history is started again from them (counted in ``resyncs``); implausible
+values (``|ω| > max_angular_rate``, ``|v| > max_speed``, ``|p| > max_position``,
+a position farther from the last accepted one than ``max_speed·dt +
+position_jump_margin``), which are finite spikes that would wind the saturated
+integrals up. :meth:`Supervisor.reset` clears the stamp and position history.
+
+Times are seconds on the node's clock (sim time under ``use_sim_time``), plus,
+optionally, a steady (wall) time: odometry not accepted for ``wall_timeout``
+of steady time engages the failsafe too, whatever the node's clock says (a dead
+``/clock``); its commands are stamped as above, or, with the node's clock
+standing still, 1 ns after the last command and only when the mode changes.
 Frames: world ENU, body FLU (REP-103).
 """
 
@@ -85,6 +101,30 @@ def hold_reference(state: VehicleState) -> Reference:
                      rot_z(math.atan2(R[1, 0], R[0, 0])), z.copy(), z.copy())
 
 
+# name: (min, max) of every numeric SupervisorParams field, inclusive; the node declares
+# the same ranges on its parameters (refused at start and at run time). Why these maxima:
+# odom_timeout ≤ 1 s: without odometry the torque is zero; 1 s of paper_sim's disturbance tilts
+#   the vehicle 66° (README), so a later failsafe is no failsafe;
+# cut_timeout ≤ 10 s: hover thrust without attitude feedback for longer only drifts farther;
+# envelope_tolerance ≤ 1: a reference twice the certified envelope is not certified at all;
+# max_stamp_lead ≤ 5 s: more is a clock problem, not latency;
+# wall_timeout ≤ 60 s: the backstop for a dead clock, not a way to turn it off;
+# the plausibility bounds: generous physical maxima, still far below a spike (1e300).
+PARAM_RANGES = {
+    "odom_timeout": (0.001, 1.0),            # s
+    "cut_timeout": (0.01, 10.0),             # s
+    "envelope_tolerance": (0.0, 1.0),        # relative
+    "max_stamp_lead": (0.001, 5.0),          # s
+    "resync_count": (2, 100),                # messages
+    "wall_timeout": (0.05, 60.0),            # s of steady time
+    "max_angular_rate": (0.0, 1000.0),       # rad/s; 0: ANGULAR_RATE_FACTOR Λω
+    "max_speed": (0.1, 1000.0),              # m/s
+    "max_position": (1.0, 1.0e6),            # m
+    "position_jump_margin": (0.0, 100.0),    # m
+}
+ANGULAR_RATE_FACTOR = 4.0   # |ω| bound = 4 Λω by default: paper_sim peaks at 1.15 Λω (upside-down start)
+
+
 @dataclass(frozen=True)
 class SupervisorParams:
     odom_timeout: float = 0.2          # s: older odometry → failsafe
@@ -92,18 +132,24 @@ class SupervisorParams:
     failsafe: str = "hover_then_cut"   # or 'cut'
     envelope_tolerance: float = 0.05   # relative slack on the envelope checks of references
     start_enabled: bool = True
+    max_stamp_lead: float = 0.5        # s a stamp may be ahead of the node's clock
+    resync_count: int = 5              # consistent backward stamps that re-sync the stamp history
+    wall_timeout: float = 5.0          # s of steady time without accepted odometry → failsafe
+    max_angular_rate: float = 0.0      # rad/s; 0: ANGULAR_RATE_FACTOR × the certified Λω
+    max_speed: float = 30.0            # m/s
+    max_position: float = 1000.0       # m from the world origin
+    position_jump_margin: float = 0.5  # m beyond max_speed·dt from the last accepted position
 
     def check(self) -> None:
-        for name in ("odom_timeout", "cut_timeout"):
+        for name, (lo, hi) in PARAM_RANGES.items():
             v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise InputError(f"{name} must be a finite number > 0, got {v!r}", field=name)
+            if not (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+                    and lo <= v <= hi) or (name == "resync_count" and v != int(v)):
+                raise InputError(f"{name} must be a {'whole ' if name == 'resync_count' else ''}"
+                                 f"number in [{lo:g}, {hi:g}], got {v!r}", field=name)
         if self.failsafe not in FAILSAFES:
             raise InputError(f"failsafe must be one of {list(FAILSAFES)}, got {self.failsafe!r}",
                              field="failsafe")
-        if not (math.isfinite(self.envelope_tolerance) and self.envelope_tolerance >= 0):
-            raise InputError(f"envelope_tolerance must be >= 0, got {self.envelope_tolerance!r}",
-                             field="envelope_tolerance")
 
 
 class Supervisor:
@@ -128,7 +174,18 @@ class Supervisor:
         self._hold: Reference | None = None
         self._t_odom: float | None = None      # stamp of the last accepted odometry
         self._t_recv: float | None = None      # node time it was received
-        self._failsafe_since: float | None = None
+        self._steady_recv: float | None = None  # steady time it was received (if given)
+        self._failsafe_since: float | None = None         # node time the failsafe engaged
+        self._failsafe_since_wall: float | None = None    # steady time, if wall_timeout engaged it
+        self.failsafe_reason = ""
+        # stamp history (cleared by reset and by a re-sync): the floor of the odometry stamps,
+        # the floor of the command stamps, the last accepted position, the backward candidates
+        self._stamp_floor: float | None = None
+        self._cmd_floor: float | None = None
+        self._p_last: np.ndarray | None = None
+        self._resync: list = []                 # (stamp, node time) of consecutive backward odometry
+        self.resyncs = 0
+        self.last_resync = ""                   # what the last re-sync did (the node logs it)
         self._last_Rd: np.ndarray | None = None
         self.last_command: Command | None = None
         self.mode = "waiting" if self.enabled else "disarmed"
@@ -167,29 +224,48 @@ class Supervisor:
             pts = pts.select(slice(k - 1, None))
         self.buffer.insert(check_points(pts, self.envelope, self.params.envelope_tolerance))
 
-    def on_odometry(self, t: float, state: VehicleState, t_received: float) -> Command | None:
-        """Run the law for odometry stamped ``t``; None while disarmed-and-waiting.
+    def on_odometry(self, t: float, state: VehicleState, t_received: float,
+                    steady: float | None = None) -> Command | None:
+        """Run the law for odometry stamped ``t``, received at node time ``t_received`` (and
+        steady time ``steady``, for ``wall_timeout``); None while disarmed-and-waiting.
 
-        Raises :class:`InputError` (counted, nothing changed) for a stamp that
-        does not increase; a repeated stamp is a duplicate: counted apart and
-        answered with None. So is odometry stamped at or before a command
-        :meth:`on_tick` already sent (counted in ``unanswered``): its state is
-        taken (the failsafe ends, the law runs) but an answer would repeat that
-        stamp or go back in time.
+        Raises :class:`InputError` (counted, nothing changed) for a stamp that is not
+        finite, more than ``max_stamp_lead`` ahead of ``t_received``, or that does not
+        increase (unless it completes a re-sync, see the module docstring), and for
+        implausible values (:meth:`check_plausible`). A repeated stamp is a duplicate:
+        counted apart and answered with None. So is odometry stamped at or before a command
+        :meth:`on_tick` already sent (counted in ``unanswered``): its state is taken (the
+        failsafe ends, the law runs) but an answer would repeat that stamp or go back in time.
         """
+        p = self.params
         if not math.isfinite(t):
-            err = InputError(f"header.stamp must be finite, got {t!r}", field="header.stamp")
-            self.reject(err, "odom")
-            raise err
-        if self._t_odom is not None and t <= self._t_odom:
-            if t == self._t_odom:
+            self._raise(InputError(f"header.stamp must be finite, got {t!r}", field="header.stamp"))
+        if t - t_received > p.max_stamp_lead:
+            self._raise(InputError(
+                f"header.stamp {t:.9f} s is {t - t_received:.6g} s ahead of the node clock "
+                f"({t_received:.9f} s; max_stamp_lead {p.max_stamp_lead:g} s)", field="header.stamp"))
+        self.check_plausible(state)
+        resync = False
+        if self._stamp_floor is not None and t <= self._stamp_floor:
+            if t == self._stamp_floor:
                 self.duplicates += 1
                 return None
-            err = InputError(f"header.stamp {t:.9f} s goes backwards (previous {self._t_odom:.9f} s)",
-                             field="header.stamp")
-            self.reject(err, "odom")
-            raise err
-        recovering = self.mode.startswith("failsafe")
+            if not self._resync_candidate(t, t_received):
+                n = len(self._resync)
+                self._raise(InputError(
+                    f"header.stamp {t:.9f} s goes backwards (previous {self._stamp_floor:.9f} s; "
+                    f"{n} of {p.resync_count} consistent for a re-sync)", field="header.stamp"))
+            resync = True
+        else:
+            self.check_jump(t, state, t_received)
+        self._resync = []
+        if resync:
+            self._resync_to(t)
+        self._stamp_floor = t
+        self._p_last = state.position.copy()
+        self._steady_recv = steady
+        self._failsafe_since_wall = None
+        recovering = self.mode.startswith("failsafe") or resync
         self._t_odom, self._t_recv = t, t_received
         self._failsafe_since = None
         if not self.enabled:
@@ -225,40 +301,59 @@ class Supervisor:
             raise
         return self._answer(self._guard(cmd))
 
-    def on_tick(self, now: float) -> Command | None:
+    def on_tick(self, now: float, steady: float | None = None) -> Command | None:
         """The command to publish at node time ``now`` outside the odometry's answers, or None.
 
-        Only while the odometry is older than ``odom_timeout``: armed, the failsafe;
-        disarmed, one zero command if the last command sent was not zero already.
-        Stamped ``t_odom + age`` (after the last odometry) and only when that stamp is
-        later than the last command's: with the clock standing still (sim time),
-        one command per clock value, never two at one stamp.
+        Only while the odometry is older than ``odom_timeout`` on the node's clock, or than
+        ``wall_timeout`` on the steady clock (``steady``, the same clock as on_odometry's):
+        armed, the failsafe; disarmed, one zero command if the last command sent was not
+        zero already. Stamped ``t_odom + age`` (after the last odometry) and only when that
+        stamp is later than the last command's: with the clock standing still (sim time),
+        one command per clock value, never two at one stamp. When the mode changes at a
+        stamp already used (a dead clock: the wall timeout engages, or then cuts), the
+        command goes out 1 ns after the last one.
 
         While the odometry flows nothing is sent here: the next odometry's answer
         carries the change (zero thrust from the next stamp on after a disarm).
         """
         if self._t_recv is None:
             return None                         # nothing was ever answered: nothing to stop
+        p = self.params
         age = now - self._t_recv
-        if age <= self.params.odom_timeout:
+        wall_age = (None if steady is None or self._steady_recv is None
+                    else steady - self._steady_recv)
+        stale = age > p.odom_timeout
+        stale_wall = wall_age is not None and wall_age > p.wall_timeout
+        if not (stale or stale_wall):
             return None
-        t = self._t_odom + age                  # a stamp after the last odometry
+        t = self._t_odom + max(age, 0.0)        # a stamp after the last odometry
+        last = self.last_command
         if not self.enabled:
             # Disarmed with the odometry stopped: no next odometry will answer with zero
             # and the rig holds the last command (maybe the hover failsafe), so a zero goes
             # out now, once, at an unanswered stamp after the last odometry.
-            last = self.last_command
             if last is None or (last.thrust == 0.0 and not np.any(last.rotor_thrusts)
                                 and not np.any(last.torque)):
                 return None
             t = max(t, last.t + 1e-9)           # the clock stood still since that command: 1 ns on
             return self._send(self.disarmed_command(t))
-        if self._failsafe_since is None:
-            self._failsafe_since = now
+        if self._failsafe_since is None and self._failsafe_since_wall is None:
             self.flip = self.flip_pending = None
-        cut = (self.params.failsafe == "cut"
-               or now - self._failsafe_since > self.params.cut_timeout)
-        self.mode = "failsafe_cut" if cut else "failsafe_hover"
+        if stale and self._failsafe_since is None:
+            self._failsafe_since = now
+        if stale_wall and self._failsafe_since_wall is None:
+            self._failsafe_since_wall = steady
+        cut = (p.failsafe == "cut"
+               or (self._failsafe_since is not None and now - self._failsafe_since > p.cut_timeout)
+               or (self._failsafe_since_wall is not None
+                   and steady - self._failsafe_since_wall > p.cut_timeout))
+        mode = "failsafe_cut" if cut else "failsafe_hover"
+        self.failsafe_reason = (f"odometry is {age:.2f} s old" if stale else
+                                f"no odometry for {wall_age:.2f} s of wall time while the node "
+                                f"clock moved {age:.2f} s (clock stalled?)")
+        changed, self.mode = mode != self.mode, mode
+        if changed and not self._after_last(t):
+            t = self.last_command.t + 1e-9      # the clock stands still: 1 ns after the last command
         v = self.cfg.vehicle
         return self._send(self._open_loop(t, self.mode, 0.0 if cut else v.mass * v.gravity))
 
@@ -299,10 +394,77 @@ class Supervisor:
         return "armed" if enabled else "disarmed: zero thrust"
 
     def reset(self) -> None:
-        """Clear ζ, ϵ̃ and the hybrid state; hold the next odometry's pose until a reference."""
+        """Clear ζ, ϵ̃ and the hybrid state; hold the next odometry's pose until a reference.
+        Clears the stamp history too: the next odometry is taken whatever its stamp (and
+        answered, even if stamped before the commands sent so far) and its position is not
+        checked against the last one."""
         self.ctrl.reset()
         self.flip = self.flip_pending = None
         self._hold = None
+        self._clear_stamp_history()
+
+    # -- odometry checks -------------------------------------------------------------
+    @property
+    def max_angular_rate(self) -> float:
+        """The |ω| bound in use: the parameter, or ANGULAR_RATE_FACTOR × the certified Λω."""
+        return self.params.max_angular_rate or ANGULAR_RATE_FACTOR * self.certificate.lambdas["Lambda_omega"]
+
+    def check_plausible(self, state: VehicleState) -> None:
+        """Raise (and count) :class:`InputError` for values no vehicle of this config has:
+        finite spikes that the checks for NaN let through."""
+        p = self.params
+        for field, x, bound, unit, what in (
+                ("twist.twist.angular", state.angular_velocity, self.max_angular_rate, "rad/s", "max_angular_rate"),
+                ("twist.twist.linear", state.velocity, p.max_speed, "m/s", "max_speed"),
+                ("pose.pose.position", state.position, p.max_position, "m", "max_position")):
+            n = math.hypot(*x.tolist())         # no overflow for a 1e300 spike
+            if not n <= bound:
+                self._raise(InputError(f"{field} magnitude {n:.6g} {unit} exceeds {what} = {bound:.6g} "
+                                       f"{unit}, got {np.asarray(x).tolist()}", field=field))
+
+    def check_jump(self, t: float, state: VehicleState, t_received: float) -> None:
+        """Raise (and count) :class:`InputError` for a position farther from the last accepted
+        one than ``max_speed·dt + position_jump_margin``, dt the larger of the stamp and the
+        reception intervals (a jump is accepted once enough time has passed)."""
+        if self._p_last is None:
+            return
+        p = self.params
+        dt = max(t - self._t_odom, t_received - self._t_recv, 0.0)
+        d = math.hypot(*(state.position - self._p_last).tolist())
+        allowed = p.max_speed * dt + p.position_jump_margin
+        if not d <= allowed:
+            self._raise(InputError(
+                f"pose.pose.position jumps {d:.6g} m from the last accepted position in {dt:.6g} s "
+                f"(at most max_speed·dt + position_jump_margin = {allowed:.6g} m), "
+                f"got {state.position.tolist()}", field="pose.pose.position"))
+
+    def _resync_candidate(self, t: float, t_received: float) -> bool:
+        """Record a backward stamp; True when it completes ``resync_count`` consecutive ones
+        whose stamps increase by what the node clock advanced (within ``max_stamp_lead``)."""
+        tol = self.params.max_stamp_lead
+        if self._resync:
+            t0, r0 = self._resync[-1]
+            if not (t > t0 and abs((t - t0) - (t_received - r0)) <= tol):
+                self._resync = []
+        self._resync.append((t, t_received))
+        return len(self._resync) >= self.params.resync_count
+
+    def _resync_to(self, t: float) -> None:
+        old = self._stamp_floor
+        self._clear_stamp_history()
+        self.ctrl.t_last = None                 # no integration across the jump
+        self.flip = self.flip_pending = None
+        self.resyncs += 1
+        self.last_resync = (f"odometry stamps re-synced: {self.params.resync_count} consistent stamps "
+                            f"behind the last one ({old:.9f} s), now {t:.9f} s (a restarted source?)")
+
+    def _clear_stamp_history(self) -> None:
+        self._stamp_floor = self._cmd_floor = self._p_last = None
+        self._resync = []
+
+    def _raise(self, err: InputError):
+        self.reject(err, "odom")
+        raise err
 
     # -- internals ---------------------------------------------------------------
     def _open_loop(self, t: float, mode: str, thrust: float) -> Command:
@@ -336,12 +498,13 @@ class Supervisor:
 
     def _store(self, cmd: Command) -> Command:
         self.last_command = cmd
+        self._cmd_floor = cmd.t
         return cmd
 
     def _after_last(self, t: float) -> bool:
-        """``t`` is later than the last command's stamp, to the nanosecond of the messages."""
-        last = self.last_command
-        return last is None or round(t * 1e9) > round(last.t * 1e9)
+        """``t`` is later than the last command's stamp (since the stamp history was last
+        cleared), to the nanosecond of the messages."""
+        return self._cmd_floor is None or round(t * 1e9) > round(self._cmd_floor * 1e9)
 
     def _answer(self, cmd: Command) -> Command | None:
         """The answer to the odometry stamped ``cmd.t``, unless on_tick sent a command at that
@@ -357,3 +520,7 @@ class Supervisor:
 
     def odometry_age(self, now: float) -> float | None:
         return None if self._t_recv is None else now - self._t_recv
+
+    def wall_age(self, steady: float) -> float | None:
+        """Steady time since the last accepted odometry (None if none, or no steady times given)."""
+        return None if self._steady_recv is None else steady - self._steady_recv
