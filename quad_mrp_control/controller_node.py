@@ -54,7 +54,8 @@ DEFER_WHILE_ODOM_AGE_BELOW = 0.05   # s: odometry that fresh is streaming; see _
 # reference intake (see _on_reference): points kept behind the last command's time, references
 # queued for the reference thread at most, and the GIL switch interval while it runs
 REFERENCE_KEEP_S = 1.0
-REFERENCE_BACKLOG = 4
+REFERENCE_BACKLOG_CAPS = 4      # bytes waiting for the reference thread ≤ this × max_reference_bytes
+SYNC_REFERENCE_BYTES = bytes_for_points(5000)   # before tracking, taken in at once up to this (~ms)
 REFERENCE_SWITCH_INTERVAL = 0.001   # s (CPython's default 5 ms would delay an odometry that long)
 
 # name: (default, description, read_only)
@@ -320,16 +321,34 @@ class ControllerNode(Node):
         if sec is None:
             sec = self.get_clock().now().nanoseconds // 1_000_000_000
         epoch = self._epoch_of(sec)
+        if (size <= SYNC_REFERENCE_BYTES and self.sup.mode not in ("tracking", "flip")
+                and self._ref_pending == 0):
+            # Before tracking, a reference of ordinary size is taken in here and now: the
+            # first odometry after it tracks it, as in the core's closed loop (a lockstep run
+            # is then the core run step for step); nothing is queued ahead of it.
+            result = self._build_reference(msg, epoch)
+            with self._ref_lock:
+                if isinstance(result, ReferenceBuffer):
+                    self._ref_latest = result
+                self._ref_done.append(result)
+            self._swap_references()
+            return
+        # Every reference is taken in order (a dropped window would leave a hole); only a
+        # flood beyond what memory should hold is refused: the bytes waiting are bounded.
+        size = len(msg) if isinstance(msg, (bytes, bytearray, memoryview)) else 0
+        limit = REFERENCE_BACKLOG_CAPS * self._max_reference_bytes
         with self._ref_lock:
-            full = self._ref_pending >= REFERENCE_BACKLOG
+            full = self._ref_pending > 0 and self._ref_pending_bytes + size > limit
             if not full:
                 self._ref_pending += 1
+                self._ref_pending_bytes += size
         if full:
             self._reject_reference(ReferenceError(
-                "backlog", None, REFERENCE_BACKLOG, f"{REFERENCE_BACKLOG} references are still being "
-                "taken in: this one is dropped"))
+                "backlog", None, self._ref_pending_bytes, f"{self._ref_pending} references "
+                f"({self._ref_pending_bytes} bytes, the limit {limit}) are still being taken in: "
+                "this one is dropped"))
             return
-        self._ref_jobs.put((msg, epoch))
+        self._ref_jobs.put((msg, epoch, size))
         if self.sup.mode not in ("tracking", "flip"):
             self._ref_slack.set()
 
@@ -341,6 +360,7 @@ class ControllerNode(Node):
         self._ref_jobs: queue.SimpleQueue = queue.SimpleQueue()   # (message, epoch); None: stop
         self._ref_lock = threading.Lock()       # guards the three below
         self._ref_pending = 0                   # queued or being taken in
+        self._ref_pending_bytes = 0             # their serialized size
         self._ref_done: list = []               # results to take: a ReferenceBuffer or an exception
         self._ref_latest = self.sup.buffer      # the newest buffer built (taken or not)
         self._ref_slack = threading.Event()     # set in the slack after a command
@@ -365,26 +385,33 @@ class ControllerNode(Node):
             if self.sup.mode in ("tracking", "flip"):
                 self._ref_slack.clear()
                 self._ref_slack.wait(0.05)      # the next command's slack (or a tick's)
-            msg, epoch = job
-            try:
-                pts = convert.trajectory_arrays_to_points(convert.trajectory_arrays(msg), self.world, epoch)
-                sup = self.sup
-                new = self._ref_latest.merged(pts, sup.envelope, sup.params.envelope_tolerance)
-                last = sup.last_command
-                if last is not None:
-                    new.prune(last.t - REFERENCE_KEEP_S)
-                result = new
-            except Exception as e:  # noqa: BLE001 - counted on the control thread
-                result = e
+            msg, epoch, size = job
+            result = self._build_reference(msg, epoch)
             with self._ref_lock:
                 if isinstance(result, ReferenceBuffer):
                     self._ref_latest = result
                 self._ref_done.append(result)
                 self._ref_pending -= 1
+                self._ref_pending_bytes -= size
             try:
                 self._ref_wake.trigger()
             except Exception:  # noqa: BLE001 - the node is being destroyed
                 pass
+
+    def _build_reference(self, msg, epoch):
+        """The newest buffer with ``msg`` merged in (ReferenceBuffer.merged: the original,
+        maybe the one the control thread samples, is not touched), pruned to
+        REFERENCE_KEEP_S behind the last command; or the exception that refused it."""
+        try:
+            pts = convert.trajectory_arrays_to_points(convert.trajectory_arrays(msg), self.world, epoch)
+            sup = self.sup
+            new = self._ref_latest.merged(pts, sup.envelope, sup.params.envelope_tolerance)
+            last = sup.last_command
+            if last is not None:
+                new.prune(last.t - REFERENCE_KEEP_S)
+            return new
+        except Exception as e:  # noqa: BLE001 - counted on the control thread
+            return e
 
     def _take_references(self) -> None:
         """In the slack after a command (and on the tick): what the reference thread has

@@ -57,6 +57,7 @@ RECORDER = ("recorder", "quad_mrp_control.recorder_node")
 FLIP_LEAD_S = 0.5     # sim s before a flip time at which the launcher schedules it
 REFERENCE_HORIZON_MARGIN_S = 10.0   # s of reference past the run (the windows look 3 s ahead)
 DRAIN_TIMEOUT_S = 20.0    # wall s the nodes stay up after the sim stops, for the recorder to catch up
+END_WALL_TIMEOUT_S = 60.0  # the controller's wall_timeout after the end of a run (its maximum; > the drain)
 
 
 DISCOVERY_RANGES = ("LOCALHOST", "SUBNET", "OFF", "SYSTEM_DEFAULT")
@@ -414,17 +415,32 @@ class Monitor:
                 raise LaunchError(f"not up after {timeout} s: {sorted(pending)}")
             self.spin(0.05)
 
+    def set_controller_double(self, name: str, value: float) -> str | None:
+        """Set one double parameter of the controller; None, or why it was not set."""
+        from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+        req = self.SetParameters.Request(parameters=[Parameter(
+            name=name, value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=float(value)))])
+        res = self._call(self.param_client, req)
+        if res is None or not res.results[0].successful:
+            return f"{name} not set ({'no answer' if res is None else res.results[0].reason})"
+        return None
+
     def flip(self, start: float) -> str:
         """Schedule the controller's flip at sim time ``start`` (its ``flip_start_time``), then
         call ``~/flip``: the flip starts at the odometry stamped ``start``, whenever the call lands."""
-        from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
-        req = self.SetParameters.Request(parameters=[Parameter(
-            name="flip_start_time",
-            value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=float(start)))])
-        res = self._call(self.param_client, req)
-        if res is None or not res.results[0].successful:
-            return f"refused: flip_start_time not set ({'no answer' if res is None else res.results[0].reason})"
+        why = self.set_controller_double("flip_start_time", start)
+        if why:
+            return f"refused: {why}"
         return self.call(self.flip_client)
+
+    def end_run(self) -> str:
+        """Stop the simulation (``sim_node/stop``). The controller's wall-clock watchdog
+        would take the silence that follows (odometry and /clock both stop while the
+        recorder drains) for a dead input and fail safe into the bag: it is first given
+        the longest timeout it takes, longer than the drain."""
+        why = self.set_controller_double("wall_timeout", END_WALL_TIMEOUT_S)
+        stop = self.call(self.stop_client)
+        return stop if why is None else f"{stop} (controller {why})"
 
     def _call(self, client, request):
         fut = client.call_async(request)
@@ -687,7 +703,7 @@ def main(argv=None) -> int:
                 break
         # the run ends at its duration: the sim steps no further while the summary is made
         # and the nodes are stopped (it stays up, so that the recorder gets what it sent)
-        sim_stop = monitor.call(monitor.stop_client)
+        sim_stop = monitor.end_run()
         monitor.wait_diagnostics(time.monotonic())
         summary = monitor.summary(cfg, duration)
     except LaunchError as e:
@@ -704,7 +720,7 @@ def main(argv=None) -> int:
         if "recorder" in procs and "sim_node" in procs and monitor is not None:
             try:
                 if sim_stop is None and procs["sim_node"].poll() is None:
-                    sim_stop = monitor.call(monitor.stop_client)      # a failed or interrupted run
+                    sim_stop = monitor.end_run()      # a failed or interrupted run
                 since = time.monotonic()
                 if procs["recorder"].poll() is None and not monitor.recorder_drained(since, DRAIN_TIMEOUT_S):
                     print(f"quad_mrp_launch: the recorder was still taking messages {DRAIN_TIMEOUT_S:.0f} s "

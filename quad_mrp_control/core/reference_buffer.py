@@ -350,10 +350,9 @@ class ReferenceBuffer:
 
     def merged(self, pts: ReferencePoints, envelope: Envelope | None = None,
                tolerance: float = 0.05) -> "ReferenceBuffer":
-        """A new buffer: this one with ``pts`` merged in; this one is unchanged.
-
-        As :meth:`Supervisor.on_reference <quad_mrp_control.core.supervisor.Supervisor.on_reference>`
-        does in place: the leading points held already bit for bit (:meth:`known_prefix`)
+        """A new buffer: this one with ``pts`` merged in; this one is unchanged (the
+        controller node builds it off the control thread and swaps it in; the Supervisor's
+        :meth:`on_reference` is this). The leading points held already bit for bit (:meth:`known_prefix`)
         are neither checked nor merged again (one of them is kept, so that the joining
         segment is checked), the rest pass :func:`check_points` with ``envelope``
         (raises :class:`ReferenceError`) and are inserted.

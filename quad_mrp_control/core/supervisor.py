@@ -59,7 +59,7 @@ import numpy as np
 from .certifier import Certificate, certify
 from .controller import Command, InputError, TrackingController, VehicleState
 from .flip import Flip
-from .reference_buffer import ReferenceBuffer, ReferencePoints, check_points
+from .reference_buffer import ReferenceBuffer, ReferencePoints
 from .rotation import quat_to_rot, rot_z
 from .trajectory import Reference, certified_envelope
 
@@ -216,13 +216,7 @@ class Supervisor:
     def on_reference(self, pts: ReferencePoints) -> None:
         """Check and buffer reference points; raises :class:`ReferenceError` (buffer
         unchanged; the caller counts it with :meth:`reject`)."""
-        k = self.buffer.known_prefix(pts)
-        n = np.asarray(pts.t).size
-        if k == n:
-            return                              # nothing new (a moving window's repeat)
-        if k > 1:                               # keep one known point: the joining segment is checked
-            pts = pts.select(slice(k - 1, None))
-        self.buffer.insert(check_points(pts, self.envelope, self.params.envelope_tolerance))
+        self.buffer = self.buffer.merged(pts, self.envelope, self.params.envelope_tolerance)
 
     def on_odometry(self, t: float, state: VehicleState, t_received: float,
                     steady: float | None = None) -> Command | None:
