@@ -23,6 +23,24 @@ import pytest
 
 os.environ["ROS_DOMAIN_ID"] = str(120 + os.getpid() % 100)
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+
+
+def _hold_domain_lock(domain: int):
+    """A shared lock on the launcher's lock file of this session's domain, held while the
+    session runs: a launcher choosing a free domain for itself passes this one over."""
+    import fcntl
+    try:
+        from quad_mrp_control.launch import lock_dir
+        d = lock_dir()
+        d.mkdir(parents=True, exist_ok=True)
+        f = open(d / f"domain-{domain}.lock", "a")
+        fcntl.flock(f, fcntl.LOCK_SH | fcntl.LOCK_NB)
+        return f
+    except (OSError, ImportError):
+        return None                     # no lock directory here: discovery still decides
+
+
+_DOMAIN_LOCK = _hold_domain_lock(int(os.environ["ROS_DOMAIN_ID"]))
 if (Path(sys.prefix) / "share" / "ament_index").is_dir():
     _prefixes = [p for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
     if not any(Path(p).resolve() == Path(sys.prefix).resolve() for p in _prefixes):

@@ -554,6 +554,8 @@ def series_from_bag(path, config=None, namespace: str | None = None, label: str 
             notes.append(f"several vehicle namespaces {cands}: analysed '{ns or '/'}' (use --namespace)")
 
         def full(rel):
+            if rel == "/clock" and ns and f"{ns}/clock" in topics:
+                return f"{ns}/clock"            # a namespaced vehicle's own clock (the launcher's remap)
             return rel if rel.startswith("/") else f"{ns}/{rel}"
 
         wanted = {full(rel): rel for rel in EXPECTED_TOPICS}
