@@ -782,6 +782,21 @@ def _write_atomically(path: Path, text: str) -> None:
         raise
 
 
+def _probe(cfg, args, domain: int, any_node: bool):
+    """(the monitor on ``domain``, []) when its preflight finds nothing there, else
+    (None, what it found), the monitor closed."""
+    monitor = Monitor(cfg, args, domain)
+    try:
+        found = monitor.preflight(PREFLIGHT_S, any_node=any_node)
+    except BaseException:
+        monitor.close()
+        raise
+    if found:
+        monitor.close()
+        return None, found
+    return monitor, []
+
+
 def _claim_domain(cfg, args, domain: int | None):
     """(monitor, domain, lock, refusal): the launcher's monitor on the domain it runs on.
 
@@ -795,14 +810,8 @@ def _claim_domain(cfg, args, domain: int | None):
     lock (a test session, ``ros2`` tools, another host with SUBNET)."""
     if domain is not None:
         lock = _lock_domain(domain, exclusive=False)
-        monitor = Monitor(cfg, args, domain)
-        try:
-            found = monitor.preflight(PREFLIGHT_S, any_node=False)
-        except BaseException:
-            monitor.close()
-            raise
+        monitor, found = _probe(cfg, args, domain, any_node=False)
         if found:
-            monitor.close()
             return None, domain, lock, (
                 f"ROS_DOMAIN_ID={domain}, namespace {args.namespace or '/'}: already has "
                 + ", ".join(found) + "; not starting (another run of this vehicle? stop it, "
@@ -815,15 +824,9 @@ def _claim_domain(cfg, args, domain: int | None):
         lock = _lock_domain(cand, exclusive=True)
         if lock is None:
             continue
-        monitor = Monitor(cfg, args, cand)
-        try:
-            found = monitor.preflight(PREFLIGHT_S, any_node=True)
-        except BaseException:
-            monitor.close()
-            raise
+        monitor, found = _probe(cfg, args, cand, any_node=True)
         if not found:
             return monitor, cand, lock, None
-        monitor.close()
         lock.close()
         probed.append(f"{cand} ({found[0]}{', ...' if len(found) > 1 else ''})")
         if len(probed) >= DOMAIN_PROBES:

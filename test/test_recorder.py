@@ -797,6 +797,17 @@ def _check_consistent(bag: Path) -> dict[str, dict[str, int]]:
     return per_file
 
 
+def _two_topic_bag(path):
+    """An open SegmentedBag of 1 s segments on a fake clock (``now[0]``) with the topics /big
+    and /small, its error texts, and a 40 kB message: (bag, now, errors, big)."""
+    now, errors = [0.0], []
+    bag = SegmentedBag(path, 1.0, clock=lambda: now[0], on_error=lambda k, t: errors.append(t))
+    bag.open()
+    for t in ("/big", "/small"):
+        bag.add_topic(_string_topic(t))
+    return bag, now, errors, serialize_message(String(data="x" * 40_000))
+
+
 def test_a_full_disk_loses_what_did_not_fit_and_the_bag_stays_consistent(small_fs):
     """A real file system fills up while segments close: the segments that could not be written
     are counted lost per topic with the reason and deleted (they held only a cut record), every
@@ -804,12 +815,7 @@ def test_a_full_disk_loses_what_did_not_fit_and_the_bag_stays_consistent(small_f
     no temporary file."""
     fs = small_fs(1024 * 1024)
     ballast = fs / "ballast"
-    now, errors = [0.0], []
-    bag = SegmentedBag(fs / "full", 1.0, clock=lambda: now[0], on_error=lambda k, t: errors.append(t))
-    bag.open()
-    for t in ("/big", "/small"):
-        bag.add_topic(_string_topic(t))
-    big = serialize_message(String(data="x" * 40_000))
+    bag, now, errors, big = _two_topic_bag(fs / "full")
     given = {"/big": 0, "/small": 0}
     for step in range(80):                        # 4 steps a segment: 160 kB; 20 segments in all
         if step == 9:                             # 2 segments closed, then the disk is full
@@ -1100,12 +1106,7 @@ def test_a_full_disk_injected_in_the_mcap_file_loses_only_the_open_segment(tmp_p
     """The same as on a real small file system, with ENOSPC from the MCAP writer's file object (where
     no tmpfs can be mounted): segments that do not fit are lost and cleaned, the others listed."""
     disk = _Disk(monkeypatch, 400_000)
-    now, errors = [0.0], []
-    bag = SegmentedBag(tmp_path / "inj", 1.0, clock=lambda: now[0], on_error=lambda k, t: errors.append(t))
-    bag.open()
-    for t in ("/big", "/small"):
-        bag.add_topic(_string_topic(t))
-    big = serialize_message(String(data="x" * 40_000))
+    bag, now, errors, big = _two_topic_bag(tmp_path / "inj")
     given = {"/big": 0, "/small": 0}
     for step in range(40):                        # 4 steps a segment: 160 kB; 2 fit, then 2 more
         # (the file of a failed segment is deleted, which gives nothing back to this disk)

@@ -29,24 +29,12 @@ from quad_mrp_control.core import load_config, make_trajectory
 from quad_mrp_control.ros import convert
 from quad_mrp_control.ros.cdr import Reader
 from quad_mrp_control.ros.cdr_trajectory import POINT_BYTES, TrajectoryWindows, bytes_for_points
-from test_controller_node import (HOVER, P_HOVER, T0, Harness, hover_reference_msg, make_odom,
-                                  overrides, stamp_key)
+from test_controller_node import (HOVER, P_HOVER, T0, Harness, harness, hover_reference_msg,  # noqa: F401
+                                  make_odom, overrides, stamp_key)
 
 CAP_POINTS = 20000          # the default cap of max_reference_bytes
 ANSWER_BOUND = 0.05         # s: a quarter of odom_timeout (0.2 s), ~40x the typical answer
 
-
-@pytest.fixture
-def harness(ros_context):
-    made = []
-
-    def make(params, **kw):
-        h = Harness(ros_context, params, **kw)
-        made.append(h)
-        return h
-    yield make
-    for h in made:
-        h.close()
 
 
 def hover_reference_bytes(n: int, rate: float = 50.0, sec: int = T0) -> bytes:
