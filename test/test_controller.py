@@ -93,6 +93,26 @@ def test_integral_state_accumulates_and_reset_clears_it(cfg):
     assert ctrl.hybrid.q_hat is None
 
 
+def test_a_controller_restored_from_a_snapshot_continues_as_the_original(cfg):
+    """snapshot/restore carry ζ, ϵ̃, their rates, the last time and the hybrid state: the
+    restored controller's next commands equal the original's bit for bit, and the snapshot
+    does not change when the original goes on."""
+    ctrl = TrackingController(cfg)
+    state, ref = at_reference(cfg)
+    off = VehicleState(state.position + [0.5, -0.2, 0.1], state.velocity + [0.1, 0, 0],
+                       rot_z(2.5) @ state.rotation, np.array([0.3, -0.2, 0.1]))
+    for k in range(20):
+        ctrl.update(0.01 * k, off, ref)
+    snap = ctrl.snapshot()
+    other = TrackingController(cfg)
+    other.restore(snap)
+    for k in range(20, 25):
+        a, b = ctrl.update(0.01 * k, off, ref), other.update(0.01 * k, off, ref)
+        assert np.array_equal(a.torque, b.torque) and a.thrust == b.thrust
+        assert np.array_equal(ctrl.eps, other.eps) and ctrl.hybrid.m == other.hybrid.m
+    assert snap.t_last == 0.19 and not np.array_equal(snap.zeta, ctrl.zeta)
+
+
 def test_attitude_only_update_freezes_zeta_and_clips_thrust(cfg):
     ctrl = TrackingController(cfg)
     state, ref = at_reference(cfg)

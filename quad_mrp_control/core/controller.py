@@ -141,6 +141,18 @@ def check_reference(ref: Reference) -> Reference:
     return Reference(rotation=R, **dict(zip(_REFERENCE_VECTORS, vecs)))
 
 
+@dataclass(frozen=True)
+class ControllerState:
+    """What :meth:`TrackingController.snapshot` keeps: ζ and ϵ̃ with the rates they are
+    integrated at (m/s², N m/s), the time of the last update (s), the hybrid state."""
+    zeta: np.ndarray
+    eps: np.ndarray
+    zeta_dot: np.ndarray
+    eps_dot: np.ndarray
+    t_last: float | None
+    hybrid: tuple
+
+
 class TrackingController:
     """Saturated MRP-based hybrid tracking controller of the paper."""
 
@@ -167,6 +179,21 @@ class TrackingController:
         self._eps_dot = np.zeros(3)
         self.t_last: float | None = None
         self.hybrid.reset()
+
+    def snapshot(self) -> "ControllerState":
+        """The controller's state (integrals, their rates, the time of the last update, the
+        hybrid state), for :meth:`restore` on this or another controller (a re-configured
+        one keeps flying where the old one was), as PX4's PositionControl exposes its integral."""
+        return ControllerState(self.zeta.copy(), self.eps.copy(), self._zeta_dot.copy(),
+                               self._eps_dot.copy(), self.t_last, self.hybrid.copy_state())
+
+    def restore(self, state: "ControllerState") -> None:
+        """Continue from ``state`` (a :meth:`snapshot`): the next update is the one the
+        controller that took it would have made, given the same config."""
+        self.zeta, self.eps = state.zeta.copy(), state.eps.copy()
+        self._zeta_dot, self._eps_dot = state.zeta_dot.copy(), state.eps_dot.copy()
+        self.t_last = state.t_last
+        self.hybrid.restore_state(state.hybrid)
 
     # -- internals ---------------------------------------------------------
     def _advance(self, t: float):

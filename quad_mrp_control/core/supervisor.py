@@ -194,15 +194,12 @@ class Supervisor:
     def reconfigure(self, cfg, certificate: Certificate | None = None) -> None:
         """Swap in ``cfg`` (already validated and certified by the caller),
         keeping ζ, ϵ̃, the hybrid state and the time of the last update."""
-        old = self.ctrl
+        state = self.ctrl.snapshot()
         self.cfg = cfg
         self.certificate = certify(cfg) if certificate is None else certificate
         self.envelope = certified_envelope(cfg)
         self.ctrl = TrackingController(cfg)
-        self.ctrl.zeta, self.ctrl.eps = old.zeta.copy(), old.eps.copy()
-        self.ctrl._zeta_dot, self.ctrl._eps_dot = old._zeta_dot.copy(), old._eps_dot.copy()
-        self.ctrl.t_last = old.t_last
-        self.ctrl.hybrid.restore_state(old.hybrid.copy_state())
+        self.ctrl.restore(state)
 
     def set_params(self, params: SupervisorParams) -> None:
         params.check()
