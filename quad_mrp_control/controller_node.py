@@ -48,6 +48,7 @@ from .ros.events import quiet_publisher
 from .ros.run import StartupError, run_node
 from .ros.params import changed_config, declare_config, is_config_key
 from .ros.throttle import WarnThrottle
+from .topics import DEBUG_VECTORS
 
 STREAM_DEPTH = 200     # history of the per-command topics (see __init__)
 DEFER_WHILE_ODOM_AGE_BELOW = 0.05   # s: odometry that fresh is streaming; see _on_diagnostics_timer
@@ -95,10 +96,7 @@ NODE_PARAMETERS = {
 _SUPERVISOR_KEYS = ("odom_timeout", "cut_timeout", "failsafe", "envelope_tolerance", "wall_timeout",
                     "max_stamp_lead", "resync_count", "max_angular_rate", "max_speed", "max_position",
                     "position_jump_margin")
-_SIGMAS = ("sigma_p", "sigma_theta", "sigma_v", "sigma_omega", "sigma_zeta", "sigma_eps")
-# ~/ topic: Command attribute
-_DEBUG_VECTORS = {**{k: k for k in _SIGMAS}, "position_error": "p_err", "mrp_error": "theta_err",
-                  "desired_angular_velocity": "omega_d"}
+_DEBUG_VECTORS = DEBUG_VECTORS        # ~/ topic: the Command attribute it carries (topics.py)
 
 
 def _failure(c) -> str:

@@ -86,16 +86,9 @@ from .ros import convert
 from .ros.events import quiet_publisher
 from .ros.run import StartupError, run_node
 from .ros.throttle import WarnThrottle
+from .topics import RECORDED_TOPICS
 
-DEFAULT_TOPICS = [
-    "odom", "ground_truth/odom", "reference", "cmd_wrench", "cmd_rotor_thrusts",
-    "controller_node/sigma_p", "controller_node/sigma_theta", "controller_node/sigma_v",
-    "controller_node/sigma_omega", "controller_node/sigma_zeta", "controller_node/sigma_eps",
-    "controller_node/position_error", "controller_node/mrp_error",
-    "controller_node/desired_angular_velocity", "controller_node/desired_attitude",
-    "controller_node/mrp_set", "controller_node/jumps", "controller_node/mode",
-    "/diagnostics", "/clock",
-]
+DEFAULT_TOPICS = list(RECORDED_TOPICS)      # the package's one table (topics.py)
 
 # name: (default, description)
 PARAMETERS = {

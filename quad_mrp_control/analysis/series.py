@@ -40,37 +40,15 @@ from pathlib import Path
 
 import numpy as np
 
-ODOMETRY = "nav_msgs/msg/Odometry"
-TRAJECTORY = "trajectory_msgs/msg/MultiDOFJointTrajectory"
-WRENCH = "geometry_msgs/msg/WrenchStamped"
-JOINT_STATE = "sensor_msgs/msg/JointState"
-VECTOR3 = "geometry_msgs/msg/Vector3Stamped"
-QUATERNION = "geometry_msgs/msg/QuaternionStamped"
-INT8 = "std_msgs/msg/Int8"
-UINT32 = "std_msgs/msg/UInt32"
-STRING = "std_msgs/msg/String"
-DIAGNOSTICS = "diagnostic_msgs/msg/DiagnosticArray"
-CLOCK = "rosgraph_msgs/msg/Clock"
+from ..topics import (CLOCK, DIAGNOSTICS, INT8, JOINT_STATE, ODOMETRY, QUATERNION,  # noqa: F401
+                      RECORDED_TOPICS, SIGMAS, STRING, TRAJECTORY, UINT32, VECTOR3, WRENCH)
+from ..topics import DEBUG_VECTORS as _DEBUG_TOPICS
 
-SIGMAS = ("sigma_p", "sigma_theta", "sigma_v", "sigma_omega", "sigma_zeta", "sigma_eps")
-DEBUG_VECTORS = SIGMAS + ("position_error", "mrp_error", "desired_angular_velocity")
+DEBUG_VECTORS = tuple(_DEBUG_TOPICS)             # the ~/ vector topics, in order
 LEVEL_KEYS = ("M_p", "M_theta", "M_v", "M_omega", "M_zeta", "M_eps")
 
-# Topics a full recording holds: relative names get the vehicle namespace, absolute ones do not.
-EXPECTED_TOPICS: dict[str, str] = {
-    "odom": ODOMETRY,
-    "ground_truth/odom": ODOMETRY,
-    "reference": TRAJECTORY,
-    "cmd_wrench": WRENCH,
-    "cmd_rotor_thrusts": JOINT_STATE,
-    **{f"controller_node/{k}": VECTOR3 for k in DEBUG_VECTORS},
-    "controller_node/desired_attitude": QUATERNION,
-    "controller_node/mrp_set": INT8,
-    "controller_node/jumps": UINT32,
-    "controller_node/mode": STRING,
-    "/diagnostics": DIAGNOSTICS,
-    "/clock": CLOCK,
-}
+# Topics a full recording holds (the package's one table, quad_mrp_control/topics.py).
+EXPECTED_TOPICS: dict[str, str] = RECORDED_TOPICS
 
 
 class BagError(Exception):
