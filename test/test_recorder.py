@@ -808,6 +808,18 @@ def _two_topic_bag(path):
     return bag, now, errors, serialize_message(String(data="x" * 40_000))
 
 
+def _write_step(bag, now, given, big, step: int) -> None:
+    """One step of the full-disk tests: a /big and a /small message (a write may fail: the
+    bag counts it), counted in ``given``; the fake clock moves a quarter segment on."""
+    for t, data in (("/big", big), ("/small", serialize_message(String(data=str(step))))):
+        given[t] += 1
+        try:
+            bag.write(t, step, data)
+        except RecordingError:
+            pass
+    now[0] += 0.25
+
+
 def test_a_full_disk_loses_what_did_not_fit_and_the_bag_stays_consistent(small_fs):
     """A real file system fills up while segments close: the segments that could not be written
     are counted lost per topic with the reason and deleted (they held only a cut record), every
@@ -822,13 +834,7 @@ def test_a_full_disk_loses_what_did_not_fit_and_the_bag_stays_consistent(small_f
             _fill(ballast, leave=20_000)
         if step == 56:                            # someone deletes the ballast: room again
             ballast.unlink()
-        for t, data in (("/big", big), ("/small", serialize_message(String(data=str(step))))):
-            given[t] += 1
-            try:
-                bag.write(t, step, data)
-            except RecordingError:
-                pass
-        now[0] += 0.25
+        _write_step(bag, now, given, big, step)
     s = bag.stats()
     bag.close()
     lost = bag.missing()
@@ -1112,13 +1118,7 @@ def test_a_full_disk_injected_in_the_mcap_file_loses_only_the_open_segment(tmp_p
         # (the file of a failed segment is deleted, which gives nothing back to this disk)
         if step == 24:
             disk.free += 330_000
-        for t, data in (("/big", big), ("/small", serialize_message(String(data=str(step))))):
-            given[t] += 1
-            try:
-                bag.write(t, step, data)
-            except RecordingError:
-                pass
-        now[0] += 0.25
+        _write_step(bag, now, given, big, step)
     bag.close()
     per_file = _check_consistent(tmp_path / "inj")
     assert sorted(per_file) == ["inj_0.mcap", "inj_1.mcap", "inj_5.mcap", "inj_6.mcap"], per_file
