@@ -204,6 +204,12 @@ class Harness:
                                  f"the command answering odometry at {stamp_key(msg.header.stamp)}")
         return self.command_for(msg.header.stamp)
 
+    def track_hover(self):
+        """The clock at T0, the hover reference, one odometry at it: the node tracks."""
+        self.set_clock(T0)
+        self.send_reference(hover_reference_msg())
+        return self.send_odom(make_odom(T0, P_HOVER))
+
     def send_bad_odom(self, msg: Odometry, key: str):
         """Publish odometry that must be rejected under ``key``; wait until it is counted."""
         before = self.node.sup.rejected[key]
@@ -344,9 +350,7 @@ def test_hold_before_reference_keeps_the_first_position_and_yaw(harness):
 def test_odometry_timeout_engages_hover_failsafe_then_cut_then_recovers(harness):
     h = harness(overrides("hover", odom_timeout=0.2, cut_timeout=0.3, diagnostics_rate=20.0))
     sup = h.node.sup
-    h.set_clock(T0)
-    h.send_reference(hover_reference_msg())
-    h.send_odom(make_odom(T0, P_HOVER))
+    h.track_hover()
     assert sup.mode == "tracking"
 
     def diag_with_age(age):
@@ -741,9 +745,7 @@ def test_an_out_of_range_parameter_at_start_exits_1():
 def test_future_stamped_and_implausible_odometry_is_rejected_and_the_next_answered(harness):
     h = harness(overrides("hover", max_stamp_lead=0.5))
     sup = h.node.sup
-    h.set_clock(T0)
-    h.send_reference(hover_reference_msg())
-    h.send_odom(make_odom(T0, P_HOVER))
+    h.track_hover()
     future = make_odom(T0 + 0.01, P_HOVER)
     future.header.stamp = Time(sec=2_000_000_000)
     h.send_bad_odom(future, "odom.header.stamp")
@@ -761,9 +763,7 @@ def test_future_stamped_and_implausible_odometry_is_rejected_and_the_next_answer
 def test_with_sim_time_and_the_clock_dead_the_node_still_fails_safe_and_says_error(harness):
     h = harness(overrides("hover", wall_timeout=0.3, cut_timeout=0.5, diagnostics_rate=20.0))
     sup = h.node.sup
-    h.set_clock(T0)
-    h.send_reference(hover_reference_msg())
-    h.send_odom(make_odom(T0, P_HOVER))
+    h.track_hover()
     n0 = len(h.wrenches)                                        # /clock and odometry stop here
     h.wait(lambda: sup.mode == "failsafe_hover" and len(h.wrenches) > n0, "failsafe_hover on wall time")
     f, tq = wrench_values(h.wrenches[n0])

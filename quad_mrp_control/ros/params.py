@@ -98,8 +98,7 @@ def overrides(node) -> dict:
 
 
 def override_value(node, key: str):
-    p = getattr(node, "_parameter_overrides", {}).get(key)
-    return None if p is None else _plain(p.value)
+    return overrides(node).get(key)
 
 
 def package_node_parameters() -> set:
