@@ -282,8 +282,8 @@ class RecorderNode(Node):
         values = {"bag": str(b.path), **b.stats(),
                   "topics_wanted": len(self.wanted), "topics_recorded": len(self.subs),
                   "callback_errors": getattr(self, "callback_errors", 0)}
-        for t in b.topics:
-            values[f"written.{t}"] = b.written.get(t, 0)
+        for t, n in b.written.items():         # every topic of the bag (add_topic)
+            values[f"written.{t}"] = n
         for what, counts in (("lost", b.lost), ("write_errors", b.write_errors)):
             for t, n in counts.items():
                 values[f"{what}.{t}"] = n
@@ -295,10 +295,7 @@ class RecorderNode(Node):
     def _publish_diagnostics(self) -> None:
         if self._closed:
             return
-        arr = DiagnosticArray()
-        arr.header.stamp = self.get_clock().now().to_msg()
-        arr.status = [self.status()]
-        self.pub_diag.publish(arr)
+        self.pub_diag.publish(convert.diagnostic_array(self.get_clock().now().to_msg(), self.status()))
         self.statuses_published += 1
 
     def _drain(self) -> int:
@@ -387,14 +384,7 @@ def _make_node() -> RecorderNode:
 
 
 def main(args=None) -> int:
-    made: list[RecorderNode] = []
-
-    def factory() -> RecorderNode:
-        made.append(_make_node())
-        return made[-1]
-
-    rc = run_node(factory, "recorder", args)
-    return made[0].exit_code if rc == 0 and made else rc
+    return run_node(_make_node, "recorder", args)
 
 
 if __name__ == "__main__":

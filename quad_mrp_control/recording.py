@@ -495,7 +495,8 @@ class SegmentedBag:
         except Exception as e:
             index = self._index
             if isinstance(e, OSError):         # the file may hold half a record now: give the segment up
-                self._give_up_segment(f"{e}", e)
+                w, self._writer = self._writer, None
+                self._give_up_segment(w, e)
             raise self._write_failed(
                 topic, f"{topic}: cannot write to segment {index} of {self.path}: {e}", _reason(e)) from None
         self.written[topic] += 1
@@ -556,17 +557,15 @@ class SegmentedBag:
     def incomplete(self) -> bool:
         """The bag lacks something it was given: a message lost or not written, or a closed
         segment its ``metadata.yaml`` does not list."""
-        return bool(sum(self.lost.values()) or sum(self.write_errors.values())
-                    or self.segments_listed < len(self.segments))
+        return bool(self.lost or self.write_errors) or self.segments_listed < len(self.segments)
 
     def missing(self) -> dict[str, int]:
         """Per topic, messages given to the bag that it does not hold: lost with a segment, or
         not written (a closed segment the metadata does not list is counted by :meth:`report`)."""
         out: dict[str, int] = {}
-        for counts in (self.lost, self.write_errors):
+        for counts in (self.lost, self.write_errors):      # neither holds a zero
             for t, n in counts.items():
-                if n:
-                    out[t] = out.get(t, 0) + n
+                out[t] = out.get(t, 0) + n
         return out
 
     def report(self) -> list[str]:
@@ -639,10 +638,10 @@ class SegmentedBag:
             raise
         self._writer, self._conns, self._opened_at = w, {}, self.clock()
 
-    def _give_up_segment(self, why: str, e: BaseException) -> None:
-        """Abandon the open segment after a failure in its file: its messages are lost; its
-        file is deleted unless it has complete chunks, which are kept for ``mcap recover``."""
-        w, self._writer = self._writer, None
+    def _give_up_segment(self, w: Writer | None, e: BaseException) -> None:
+        """Abandon the segment of writer ``w`` (taken from the bag) after a failure in its file:
+        its messages are lost; its file is deleted unless it has complete chunks, which are
+        kept for ``mcap recover``."""
         if w is None:
             return
         name = self._segment_name(self._index)
@@ -659,11 +658,12 @@ class SegmentedBag:
         self._index += 1
         for t, k in counts.items():
             self.lost[t] = self.lost.get(t, 0) + k
-        self.reasons[_reason(e)] = self.reasons.get(_reason(e), 0) + n
+        reason = _reason(e)
+        self.reasons[reason] = self.reasons.get(reason, 0) + n
         self.segments_failed += 1
         kept = self._keep_recoverable(staging / f"{name}.mcap")
         self.last_error = (f"segment {name}.mcap of {self.path} could not be closed, "
-                           f"{n} messages lost: {why}"
+                           f"{n} messages lost: {e}"
                            + (f"; {sum(kept.values())} of them kept in an unclosed file for "
                               f"`mcap recover`" if kept else ""))
         self.on_error("segment", self.last_error)
@@ -711,8 +711,7 @@ class SegmentedBag:
                 _fsync(src)
             os.replace(src, self.path / f"{name}.mcap")
         except Exception as e:
-            self._writer = w                   # give it up as a failed write does
-            self._give_up_segment(f"{e}", e)
+            self._give_up_segment(w, e)        # as a failed write does
             return
         self._index += 1
         _remove(staging)
@@ -742,7 +741,6 @@ class SegmentedBag:
             self._ensure_reserve(max(METADATA_RESERVE, 2 * self._metadata_size))
 
     def _metadata_failed(self, e: OSError) -> None:
-        _remove(self.path / "metadata.yaml.tmp")
         self.metadata_errors += 1
         self.last_metadata_error = _reason(e)
         self.last_error = (f"cannot write {self.path / 'metadata.yaml'}: {e}; it lists "
@@ -770,11 +768,10 @@ class SegmentedBag:
             pass
 
     def _remove_temporaries(self) -> None:
-        """What close leaves: the metadata and the closed segments (and a kept partial segment)."""
-        _remove(self.path / "metadata.yaml.tmp")
+        """What close leaves: the metadata and the closed segments (and a kept partial segment).
+        A failed metadata write removed its own temporary file (:meth:`_write_metadata`)."""
         staging = self.path / STAGING_DIR
-        _remove(staging / RESERVE_NAME)
-        kept = {Path(k).parts[1] for k in self.kept_partial if len(Path(k).parts) > 2}
+        kept = {Path(k).parts[1] for k in self.kept_partial}   # .open_segment/<name>/<name>.mcap
         try:
             for p in staging.iterdir():
                 if p.name not in kept:

@@ -150,10 +150,7 @@ class ReferenceNode(Node):
                                          self.p["body_frame"], level, msg, values)
 
     def _publish_diagnostics(self) -> None:
-        arr = DiagnosticArray()
-        arr.header.stamp = self.get_clock().now().to_msg()
-        arr.status = [self.status()]
-        self.pub_diag.publish(arr)
+        self.pub_diag.publish(convert.diagnostic_array(self.get_clock().now().to_msg(), self.status()))
 
 
 def main(args=None) -> int:

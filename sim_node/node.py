@@ -361,11 +361,8 @@ class SimNode(Node):
         msg = (f"{s['mode']}: t = {s['sim_time_s']:.2f} s" if s["running"]
                else f"stopped at t = {s['sim_time_s']:.2f} s" if s["stopped"]
                else "waiting for the first command")
-        arr = DiagnosticArray()
-        arr.header.stamp = convert.sec_to_stamp(self.t)
-        arr.status = [convert.diagnostic_status(f"{self.get_fully_qualified_name()}: simulator", self.body,
-                                                level, msg, s)]
-        self.pub_diag.publish(arr)
+        self.pub_diag.publish(convert.diagnostic_array(convert.sec_to_stamp(self.t), convert.diagnostic_status(
+            f"{self.get_fully_qualified_name()}: simulator", self.body, level, msg, s)))
 
 
 def main(args=None) -> int:

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 from builtin_interfaces.msg import Duration, Time
-from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import (Quaternion, QuaternionStamped, Transform, Twist, Vector3,
                                Vector3Stamped, WrenchStamped)
 from nav_msgs.msg import Odometry
@@ -264,6 +264,13 @@ def wrench_from_msg(msg: WrenchStamped):
 
 
 # -- diagnostics ------------------------------------------------------------------
+def diagnostic_array(stamp, *statuses: DiagnosticStatus) -> DiagnosticArray:
+    """A /diagnostics message of ``statuses`` stamped ``stamp`` (builtin_interfaces/Time)."""
+    arr = DiagnosticArray(status=list(statuses))
+    arr.header.stamp = stamp
+    return arr
+
+
 def diagnostic_status(name: str, hardware_id: str, level, message: str, values: dict) -> DiagnosticStatus:
     """``level``: DiagnosticStatus.OK/WARN/ERROR (bytes) or an int."""
     s = DiagnosticStatus(name=name, hardware_id=hardware_id, message=message)

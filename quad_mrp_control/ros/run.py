@@ -43,7 +43,8 @@ def _cannot_start(name: str, message: str) -> int:
 
 
 def run_node(factory, name: str, args=None) -> int:
-    """Spin ``factory()`` until SIGINT/SIGTERM; 1 if it cannot start (logged), else 0.
+    """Spin ``factory()`` until SIGINT/SIGTERM; 1 if it cannot start (logged), else the
+    node's ``exit_code`` after it is destroyed (0 when it has none).
 
     Every ``--params-file`` is read with the core's reader first (``read_params_file``:
     YAML syntax, empty file, a key given twice), before rcl parses it: rcl's error is a
@@ -86,7 +87,9 @@ def run_node(factory, name: str, args=None) -> int:
         executor.shutdown(timeout_sec=1.0)
         node.destroy_node()
         rclpy.try_shutdown()
-    return 0
+    # a node that ran but ends short of its job says so after its destroy_node (the
+    # recorder: a bag that lacks messages, 3)
+    return getattr(node, "exit_code", 0)
 
 
 def spin_resilient(executor, node, log_period: float = 1.0) -> None:
