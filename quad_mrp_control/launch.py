@@ -61,7 +61,7 @@ END_WALL_TIMEOUT_S = 60.0  # the controller's wall_timeout after the end of a ru
 
 
 DISCOVERY_RANGES = ("LOCALHOST", "SUBNET", "OFF", "SYSTEM_DEFAULT")
-NODE_NAMES = ("sim_node", "controller_node", "reference_node", "recorder")
+NODE_NAMES = tuple(name for name, _ in NODES + (RECORDER,))
 MONITOR_NAMES = ("quad_mrp_launch", "quad_mrp_launch_streams")
 PREFLIGHT_S = 1.5      # wall s of discovery before a launcher decides its domain is free for it
 DOMAIN_RANGE = range(100, 200)     # the domains a launcher chooses from when none is given
@@ -216,8 +216,7 @@ class Monitor:
         self.ctx = Context()
         rclpy.init(context=self.ctx, domain_id=domain_id,
                    signal_handler_options=SignalHandlerOptions.NO)
-        ns = normalize_namespace(args.namespace)
-        self.ns = ns
+        ns = self.ns = args.namespace          # normalized by main
         self.clock_topic = clock_topic(ns)
         # in the vehicle's namespace: two vehicles' launchers are two distinct nodes
         self.node = rclpy.create_node(MONITOR_NAMES[0], namespace=ns or "/", context=self.ctx)
@@ -280,9 +279,8 @@ class Monitor:
         for mine in MONITOR_NAMES:                # this launcher's own two nodes, once each
             if (mine, here) in nodes:
                 nodes.remove((mine, here))
-        fq = sorted({f"{nsp.rstrip('/')}/{name}" for name, nsp in nodes})
         if any_node:
-            return [f"node {n}" for n in fq]
+            return [f"node {n}" for n in sorted({f"{nsp.rstrip('/')}/{name}" for name, nsp in nodes})]
         out = [f"node {nsp.rstrip('/')}/{name}" for name, nsp in sorted(set(nodes))
                if nsp == here and name in NODE_NAMES + MONITOR_NAMES]
         for info in self.node.get_publishers_info_by_topic(self.clock_topic):
@@ -641,6 +639,7 @@ def main(argv=None) -> int:
     # or on the domain it was given, no node of its names in its namespace and no clock
     # publisher on its clock topic (another run's nodes answered this one's calls).
     try:
+        # domain_lock is not read: held open (in this frame) until the launcher exits
         monitor, domain, domain_lock, refusal = _claim_domain(cfg, args, domain)
     except KeyboardInterrupt:
         print("quad_mrp_launch: FAILED: interrupted", file=sys.stderr)
@@ -666,7 +665,6 @@ def main(argv=None) -> int:
              if discovery == "LOCALHOST" else ""))
 
     procs: dict[str, subprocess.Popen] = {}
-    codes: dict = {}
     commands: dict[str, list[str]] = {}
     failed: list[str] = []
     flips_log: list = []
@@ -716,8 +714,7 @@ def main(argv=None) -> int:
         # stays up until the recorder has taken what it sent (a reliable writer that exits
         # takes its unacknowledged samples with it: a recorder behind on a loaded machine
         # lost the last second of commands, or of odometry); then the nodes, the recorder last.
-        codes = {}
-        if "recorder" in procs and "sim_node" in procs and monitor is not None:
+        if "recorder" in procs and "sim_node" in procs:
             try:
                 if sim_stop is None and procs["sim_node"].poll() is None:
                     sim_stop = monitor.end_run()      # a failed or interrupted run
@@ -727,11 +724,10 @@ def main(argv=None) -> int:
                           "after the simulation stopped; stopping it", file=sys.stderr)
             except KeyboardInterrupt:           # a second Ctrl-C: stop now, but stop everything
                 interrupted = True
-        codes.update(_stop({n: p for n, p in procs.items() if n != "recorder" and n not in codes}))
+        codes = _stop({n: p for n, p in procs.items() if n != "recorder"})
         if "recorder" in procs:
             codes.update(_stop({"recorder": procs["recorder"]}, timeout=30.0))
-        if monitor is not None:
-            monitor.close()
+        monitor.close()
     for name, code in codes.items():
         if code != 0 and not (interrupted and code in (-signal.SIGINT, 130)):
             failed.append(f"{name} exited with code {code}")

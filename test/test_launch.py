@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import subprocess
@@ -12,7 +13,7 @@ import pytest
 import yaml
 
 from conftest import CONFIG_DIR
-from proc_helpers import LineReader, children, clean_env, environ_of, gone, wait_gone
+from proc_helpers import LineReader, children, clean_env, environ_of, gone, kill_all, wait_gone
 from quad_mrp_control.launch import DOMAIN_RANGE, Monitor, discovery_range
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -23,10 +24,6 @@ def _launch(tmp_path, *args, timeout=240, env=None):
     env.pop("ROS_DOMAIN_ID", None)           # the launcher picks a domain of its own
     return subprocess.run([sys.executable, "-m", "quad_mrp_control.launch", *args],
                           capture_output=True, text=True, timeout=timeout, env=env, cwd=tmp_path)
-
-
-def _gone(pid: int) -> bool:
-    return gone(pid)
 
 
 def _end(p: subprocess.Popen, nodes: list[int]) -> None:
@@ -40,9 +37,7 @@ def _end(p: subprocess.Popen, nodes: list[int]) -> None:
         except subprocess.TimeoutExpired:
             p.kill()
             p.wait(timeout=30)
-    for pid in nodes:
-        if not _gone(pid):
-            os.kill(pid, signal.SIGKILL)
+    kill_all(nodes)
 
 
 def test_short_scenario_exits_cleanly_and_leaves_no_process(tmp_path):
@@ -51,7 +46,7 @@ def test_short_scenario_exits_cleanly_and_leaves_no_process(tmp_path):
     assert r.returncode == 0, r.stdout + r.stderr
     s = json.loads((out / "summary.json").read_text())
     assert s["failures"] == [] and set(s["exit_codes"].values()) == {0}
-    assert all(_gone(pid) for pid in s["pids"].values())
+    assert all(gone(pid) for pid in s["pids"].values())
     assert s["sim_time_reached_s"] >= 3.0
     # the sim stops at the duration, not after the summary and the shutdown
     assert s["sim_stop"].startswith("ok: stopped at step"), s["sim_stop"]
@@ -73,7 +68,7 @@ def test_uncertified_config_fails_with_exit_code_1_and_the_reason(tmp_path):
     assert "controller_node exited with code 1" in r.stderr
     assert "not certified" in r.stderr               # the node's log tail names the reason
     s = json.loads((tmp_path / "run" / "summary.json").read_text())
-    assert all(_gone(pid) for pid in s["pids"].values())
+    assert all(gone(pid) for pid in s["pids"].values())
 
 
 def test_bad_arguments_exit_with_code_2(tmp_path):
@@ -92,19 +87,9 @@ def test_sigterm_stops_every_node_and_reports_the_interruption(tmp_path):
     import signal
 
     out = tmp_path / "run"
-    env = clean_env(PYTHONPATH=str(ROOT))
-    env.pop("ROS_DOMAIN_ID", None)
-    env.pop("ROS_AUTOMATIC_DISCOVERY_RANGE", None)
-    p = subprocess.Popen([sys.executable, "-m", "quad_mrp_control.launch", "--scenario", "hover",
-                          "--duration", "600", "--mode", "realtime", "--out", str(out)],
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, cwd=tmp_path)
-    kids: list[int] = []
-    try:
-        stdout, stderr_reader = LineReader(p.stdout), LineReader(p.stderr)
-        assert stdout.wait_for("all nodes up", timeout=120), stdout.text + stderr_reader.rest(0.1)
+    with _hover_running(tmp_path, out) as (p, stdout, stderr_reader, kids):
         # what it said about discovery is what its nodes run with
         assert "discovery LOCALHOST (default for a simulation)" in stdout.text, stdout.text
-        kids = children(p.pid)
         assert len(kids) == 4, kids
         for pid in kids:
             e = environ_of(pid)
@@ -113,12 +98,10 @@ def test_sigterm_stops_every_node_and_reports_the_interruption(tmp_path):
         p.send_signal(signal.SIGTERM)
         p.wait(timeout=60)
         stdout_text, stderr = stdout.rest(), stderr_reader.rest()
-    finally:
-        _end(p, kids)
     assert p.returncode == 1, stdout_text + stderr
     assert "interrupted" in stderr
     s = json.loads((out / "summary.json").read_text())
-    assert all(_gone(pid) for pid in s["pids"].values())
+    assert all(gone(pid) for pid in s["pids"].values())
     assert set(s["exit_codes"]) == {"sim_node", "controller_node", "reference_node", "recorder"}
     assert s["discovery_range"] == "LOCALHOST"
 
@@ -191,39 +174,40 @@ def _domain_of(stdout_text: str) -> int:
     return int(re.search(r"ROS_DOMAIN_ID=(\d+)", stdout_text).group(1))
 
 
+@contextlib.contextmanager
+def _hover_running(tmp_path, out, **popen):
+    """A 600 s real-time hover started as a user's shell starts it (:func:`_start`), once
+    all its nodes are up: (process, stdout, stderr, node pids); nothing is left running."""
+    p, stdout, stderr = _start(tmp_path, "--scenario", "hover", "--duration", "600", "--mode", "realtime",
+                               "--out", str(out), **popen)
+    kids: list[int] = []
+    try:
+        assert stdout.wait_for("all nodes up", timeout=120), stdout.text + stderr.rest(0.1)
+        kids += children(p.pid)
+        yield p, stdout, stderr, kids
+    finally:
+        _end(p, kids)
+
+
 def test_a_sigkilled_launcher_takes_its_nodes_with_it(tmp_path):
     """SIGKILL leaves the launcher no chance to stop anything: the nodes get the parent-death
     signal (they had run on forever, and a later launcher took their services for its own)."""
     import signal
 
-    p, stdout, stderr = _start(tmp_path, "--scenario", "hover", "--duration", "600", "--mode", "realtime",
-                               "--out", str(tmp_path / "run"))
-    kids: list[int] = []
-    try:
-        assert stdout.wait_for("all nodes up", timeout=120), stdout.text + stderr.rest(0.1)
-        kids = children(p.pid)
+    with _hover_running(tmp_path, tmp_path / "run") as (p, _, _, kids):
         assert len(kids) == 4, kids
         p.send_signal(signal.SIGKILL)
         p.wait(timeout=10)
         left = wait_gone(kids, timeout=30)
-    finally:
-        _end(p, kids)
     assert left == [], f"nodes outlived the SIGKILLed launcher: {left}"
 
 
 def test_a_second_launcher_of_the_same_vehicle_and_domain_refuses_naming_the_nodes(tmp_path):
-    p, stdout, stderr = _start(tmp_path, "--scenario", "hover", "--duration", "600", "--mode", "realtime",
-                               "--out", str(tmp_path / "first"))
-    kids: list[int] = []
-    try:
-        assert stdout.wait_for("all nodes up", timeout=120), stdout.text + stderr.rest(0.1)
-        kids = children(p.pid)
+    with _hover_running(tmp_path, tmp_path / "first") as (p, stdout, _, _):
         domain = _domain_of(stdout.text)
         r = _launch(tmp_path, "--scenario", "hover", "--duration", "2", "--domain-id", str(domain),
                     "--out", str(tmp_path / "second"), timeout=60)
         assert p.poll() is None                          # the first run goes on
-    finally:
-        _end(p, kids)
     assert r.returncode == 2, r.stdout + r.stderr
     # it names what it found in its 1.5 s of discovery (on a loaded machine not always
     # all four), and only the first run's nodes
@@ -257,18 +241,11 @@ def test_a_launcher_started_with_sigint_ignored_still_stops_on_sigint(tmp_path):
     import signal
 
     out = tmp_path / "run"
-    p, stdout, stderr = _start(tmp_path, "--scenario", "hover", "--duration", "600", "--mode", "realtime",
-                               "--out", str(out),
-                               preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
-    kids: list[int] = []
-    try:
-        assert stdout.wait_for("all nodes up", timeout=120), stdout.text + stderr.rest(0.1)
-        kids = children(p.pid)
+    with _hover_running(tmp_path, out, preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN)) \
+            as (p, _, stderr, kids):
         p.send_signal(signal.SIGINT)
         p.wait(timeout=45)
         err = stderr.rest()
-    finally:
-        _end(p, kids)
     assert p.returncode == 1, err
     s = json.loads((out / "summary.json").read_text())
     assert s["failures"] == ["interrupted"], s["failures"]        # every node stopped on SIGINT
