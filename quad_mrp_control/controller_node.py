@@ -19,6 +19,7 @@ import queue
 import sys
 import threading
 import time
+from dataclasses import fields
 
 import numpy as np
 from builtin_interfaces.msg import Time
@@ -46,7 +47,7 @@ from .ros import convert
 from .ros.cdr_trajectory import HEADER_BYTES, POINT_BYTES, bytes_for_points, peek_stamp_sec
 from .ros.events import quiet_publisher
 from .ros.run import StartupError, run_node
-from .ros.params import changed_config, declare_config, is_config_key
+from .ros.params import changed_config, declare_config, is_config_key, override_value
 from .ros.throttle import WarnThrottle
 from .topics import DEBUG_VECTORS
 
@@ -59,27 +60,34 @@ REFERENCE_BACKLOG_CAPS = 4      # bytes waiting for the reference thread ≤ thi
 SYNC_REFERENCE_BYTES = bytes_for_points(5000)   # before tracking, taken in at once up to this (~ms)
 REFERENCE_SWITCH_INTERVAL = 0.001   # s (CPython's default 5 ms would delay an odometry that long)
 
+_SP = SupervisorParams()     # the defaults of the Supervisor's parameters
+
 # name: (default, description, read_only)
 NODE_PARAMETERS = {
     "allow_uncertified": (False, "start (and accept changes) even if the certifier fails", False),
     "world_frame": ("world", "frame_id of odometry poses and references (world ENU)", True),
     "body_frame": ("base_link", "child_frame_id of odometry, frame of the commands (body FLU)", True),
-    "odom_timeout": (0.2, "odometry older than this (s) engages the failsafe", False),
-    "cut_timeout": (1.0, "time in the hover failsafe before the thrust is cut, s", False),
-    "failsafe": ("hover_then_cut", "failsafe: hover_then_cut | cut", False),
-    "envelope_tolerance": (0.05, "relative slack of the reference envelope checks", False),
-    "wall_timeout": (5.0, "no odometry taken for this long on the steady (wall) clock engages the "
-                     "failsafe whatever the node clock says (a dead /clock), s", False),
-    "max_stamp_lead": (0.5, "odometry stamped more than this (s) ahead of the node clock is rejected", False),
-    "resync_count": (5, "consecutive backward odometry stamps, consistent with each other and the "
-                     "node clock, that re-sync the stamp history (a restarted source)", False),
-    "max_angular_rate": (0.0, "odometry |ω| above this (rad/s) is rejected; 0: "
+    "odom_timeout": (_SP.odom_timeout, "odometry older than this (s) engages the failsafe", False),
+    "cut_timeout": (_SP.cut_timeout, "time in the hover failsafe before the thrust is cut, s", False),
+    "failsafe": (_SP.failsafe, "failsafe: hover_then_cut | cut", False),
+    "envelope_tolerance": (_SP.envelope_tolerance, "relative slack of the reference envelope checks",
+                           False),
+    "wall_timeout": (_SP.wall_timeout, "no odometry taken for this long on the steady (wall) clock "
+                     "engages the failsafe whatever the node clock says (a dead /clock), s", False),
+    "max_stamp_lead": (_SP.max_stamp_lead, "odometry stamped more than this (s) ahead of the node "
+                       "clock is rejected", False),
+    "resync_count": (_SP.resync_count, "consecutive backward odometry stamps, consistent with each "
+                     "other and the node clock, that re-sync the stamp history (a restarted source)",
+                     False),
+    "max_angular_rate": (_SP.max_angular_rate, "odometry |ω| above this (rad/s) is rejected; 0: "
                          f"{ANGULAR_RATE_FACTOR:g} × the certified Λω", False),
-    "max_speed": (30.0, "odometry |v| above this (m/s) is rejected; also bounds a position jump", False),
-    "max_position": (1000.0, "odometry |p| above this (m, from the world origin) is rejected", False),
-    "position_jump_margin": (0.5, "odometry farther than max_speed·dt + this (m) from the last "
-                             "accepted position is rejected", False),
-    "start_enabled": (True, "armed at start; false: zero thrust until ~/enable", True),
+    "max_speed": (_SP.max_speed, "odometry |v| above this (m/s) is rejected; also bounds a position "
+                  "jump", False),
+    "max_position": (_SP.max_position, "odometry |p| above this (m, from the world origin) is "
+                     "rejected", False),
+    "position_jump_margin": (_SP.position_jump_margin, "odometry farther than max_speed·dt + this (m) "
+                             "from the last accepted position is rejected", False),
+    "start_enabled": (_SP.start_enabled, "armed at start; false: zero thrust until ~/enable", True),
     "control_rate": (0.0, "Hz; 0: run the law on each new odometry (event-driven)", True),
     "diagnostics_rate": (1.0, "Hz of /diagnostics", True),
     "publish_debug": (True, "publish the ~/ diagnostic topics", True),
@@ -93,10 +101,7 @@ NODE_PARAMETERS = {
     "max_reference_bytes": (bytes_for_points(20000), "larger reference messages are rejected "
                             f"before decoding (default: 20000 points of {POINT_BYTES} bytes)", True),
 }
-_SUPERVISOR_KEYS = ("odom_timeout", "cut_timeout", "failsafe", "envelope_tolerance", "wall_timeout",
-                    "max_stamp_lead", "resync_count", "max_angular_rate", "max_speed", "max_position",
-                    "position_jump_margin")
-_DEBUG_VECTORS = DEBUG_VECTORS        # ~/ topic: the Command attribute it carries (topics.py)
+_SUPERVISOR_KEYS = tuple(f.name for f in fields(SupervisorParams) if f.name != "start_enabled")
 
 
 def _failure(c) -> str:
@@ -116,11 +121,8 @@ class ControllerNode(Node):
                     d.floating_point_range = [FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]
             try:
                 self.declare_parameter(name, default, d)
-            except InvalidParameterValueException as e:
-                if name not in PARAM_RANGES:
-                    raise StartupError(f"parameter '{name}': {e}") from None
-                given = self._parameter_overrides.get(name)
-                raise StartupError(f"parameter '{name}' = {given.value if given else default!r}: "
+            except InvalidParameterValueException:      # only a range refuses a value here
+                raise StartupError(f"parameter '{name}' = {override_value(self, name)!r}: "
                                    "must be in [{:g}, {:g}]".format(*PARAM_RANGES[name])) from None
         if self._p("failsafe") not in FAILSAFES:
             raise StartupError(f"parameter 'failsafe' = {self._p('failsafe')!r}: must be one of {list(FAILSAFES)}")
@@ -168,8 +170,8 @@ class ControllerNode(Node):
         self._n_debug = 0
         if self.debug:
             # messages built once and refilled per command (the constructors cost more than publish)
-            self.pub_vec = {k: quiet_publisher(self, Vector3Stamped, f"~/{k}", STREAM_DEPTH) for k in _DEBUG_VECTORS}
-            self.msg_vec = {k: Vector3Stamped() for k in _DEBUG_VECTORS}
+            self.pub_vec = {k: quiet_publisher(self, Vector3Stamped, f"~/{k}", STREAM_DEPTH) for k in DEBUG_VECTORS}
+            self.msg_vec = {k: Vector3Stamped() for k in DEBUG_VECTORS}
             for k, m in self.msg_vec.items():
                 m.header.frame_id = self.world if k == "position_error" else self.body
             self.pub_Rd = quiet_publisher(self, QuaternionStamped, "~/desired_attitude", STREAM_DEPTH)
@@ -225,7 +227,6 @@ class ControllerNode(Node):
     def _supervisor_params(self, **changes) -> SupervisorParams:
         vals = {k: self._p(k) for k in _SUPERVISOR_KEYS}
         vals.update(changes)
-        vals["resync_count"] = int(vals["resync_count"])
         return SupervisorParams(start_enabled=bool(self._p("start_enabled")), **vals)
 
     def _log_certificate(self, cert) -> None:
@@ -303,8 +304,10 @@ class ControllerNode(Node):
         soon as it is built. While tracking, the thread starts a message in the slack after
         a command (where the merge of a window, ~1 ms, delays no command); in any other mode
         at once."""
-        if isinstance(msg, (bytes, bytearray, memoryview)):
-            size, cap = len(msg), self._max_reference_bytes
+        raw = isinstance(msg, (bytes, bytearray, memoryview))
+        size = len(msg) if raw else 0
+        if raw:
+            cap = self._max_reference_bytes
             if size > cap:
                 self._reject_reference(ReferenceError(
                     "points", None, size, f"message of {size} bytes (~{size // POINT_BYTES} points) "
@@ -324,16 +327,11 @@ class ControllerNode(Node):
             # Before tracking, a reference of ordinary size is taken in here and now: the
             # first odometry after it tracks it, as in the core's closed loop (a lockstep run
             # is then the core run step for step); nothing is queued ahead of it.
-            result = self._build_reference(msg, epoch)
-            with self._ref_lock:
-                if isinstance(result, ReferenceBuffer):
-                    self._ref_latest = result
-                self._ref_done.append(result)
+            self._build_reference(msg, epoch)
             self._swap_references()
             return
         # Every reference is taken in order (a dropped window would leave a hole); only a
         # flood beyond what memory should hold is refused: the bytes waiting are bounded.
-        size = len(msg) if isinstance(msg, (bytes, bytearray, memoryview)) else 0
         limit = REFERENCE_BACKLOG_CAPS * self._max_reference_bytes
         with self._ref_lock:
             full = self._ref_pending > 0 and self._ref_pending_bytes + size > limit
@@ -384,32 +382,32 @@ class ControllerNode(Node):
                 self._ref_slack.clear()
                 self._ref_slack.wait(0.05)      # the next command's slack (or a tick's)
             msg, epoch, size = job
-            result = self._build_reference(msg, epoch)
-            with self._ref_lock:
-                if isinstance(result, ReferenceBuffer):
-                    self._ref_latest = result
-                self._ref_done.append(result)
-                self._ref_pending -= 1
-                self._ref_pending_bytes -= size
+            self._build_reference(msg, epoch, size)
             try:
                 self._ref_wake.trigger()
             except Exception:  # noqa: BLE001 - the node is being destroyed
                 pass
 
-    def _build_reference(self, msg, epoch):
-        """The newest buffer with ``msg`` merged in (ReferenceBuffer.merged: the original,
-        maybe the one the control thread samples, is not touched), pruned to
-        REFERENCE_KEEP_S behind the last command; or the exception that refused it."""
+    def _build_reference(self, msg, epoch, queued_size: int | None = None) -> None:
+        """Hand :meth:`_swap_references` the newest buffer with ``msg`` merged in
+        (Supervisor.merged_reference: the original, maybe the one the control thread
+        samples, is not touched), pruned to REFERENCE_KEEP_S behind the last command; or
+        the exception that refused it. ``queued_size``: a queued message, leaving the backlog."""
         try:
             pts = convert.trajectory_arrays_to_points(convert.trajectory_arrays(msg), self.world, epoch)
-            sup = self.sup
-            new = self._ref_latest.merged(pts, sup.envelope, sup.params.envelope_tolerance)
-            last = sup.last_command
+            result = self.sup.merged_reference(pts, self._ref_latest)
+            last = self.sup.last_command
             if last is not None:
-                new.prune(last.t - REFERENCE_KEEP_S)
-            return new
+                result.prune(last.t - REFERENCE_KEEP_S)
         except Exception as e:  # noqa: BLE001 - counted on the control thread
-            return e
+            result = e
+        with self._ref_lock:
+            if isinstance(result, ReferenceBuffer):
+                self._ref_latest = result
+            self._ref_done.append(result)
+            if queued_size is not None:
+                self._ref_pending -= 1
+                self._ref_pending_bytes -= queued_size
 
     def _take_references(self) -> None:
         """In the slack after a command (and on the tick): what the reference thread has
@@ -485,7 +483,7 @@ class ControllerNode(Node):
         if self._n_debug < self.debug_decimation:
             return
         self._n_debug = 0
-        for k, attr in _DEBUG_VECTORS.items():
+        for k, attr in DEBUG_VECTORS.items():
             m = self.msg_vec[k]
             m.header.stamp = stamp
             convert.fill_vector3(m.vector, getattr(cmd, attr))
@@ -567,10 +565,7 @@ class ControllerNode(Node):
 
     def _publish_diagnostics(self) -> None:
         self._diagnostics_due = False
-        arr = DiagnosticArray()
-        arr.header.stamp = self.get_clock().now().to_msg()
-        arr.status = [self.status()]
-        self.pub_diag.publish(arr)
+        self.pub_diag.publish(convert.diagnostic_array(self.get_clock().now().to_msg(), self.status()))
         self._window_reset()
 
     # -- services -----------------------------------------------------------------

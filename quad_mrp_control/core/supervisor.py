@@ -213,7 +213,14 @@ class Supervisor:
     def on_reference(self, pts: ReferencePoints) -> None:
         """Check and buffer reference points; raises :class:`ReferenceError` (buffer
         unchanged; the caller counts it with :meth:`reject`)."""
-        self.buffer = self.buffer.merged(pts, self.envelope, self.params.envelope_tolerance)
+        self.buffer = self.merged_reference(pts)
+
+    def merged_reference(self, pts: ReferencePoints, base: ReferenceBuffer | None = None) -> ReferenceBuffer:
+        """``base`` (default: the buffer in use) with ``pts`` checked against the certified
+        envelope and merged in, as a new buffer (neither is changed: the node builds it off
+        the control thread and swaps it in); raises :class:`ReferenceError`."""
+        return (self.buffer if base is None else base).merged(pts, self.envelope,
+                                                               self.params.envelope_tolerance)
 
     def on_odometry(self, t: float, state: VehicleState, t_received: float,
                     steady: float | None = None) -> Command | None:
@@ -311,8 +318,7 @@ class Supervisor:
             return None                         # nothing was ever answered: nothing to stop
         p = self.params
         age = now - self._t_recv
-        wall_age = (None if steady is None or self._steady_recv is None
-                    else steady - self._steady_recv)
+        wall_age = None if steady is None else self.wall_age(steady)
         stale = age > p.odom_timeout
         stale_wall = wall_age is not None and wall_age > p.wall_timeout
         if not (stale or stale_wall):
@@ -441,10 +447,10 @@ class Supervisor:
         return len(self._resync) >= self.params.resync_count
 
     def _resync_to(self, t: float) -> None:
+        """Start the stamp history again at ``t`` (on_odometry then recovers as from a
+        failsafe: no integration across the jump, no flip)."""
         old = self._stamp_floor
         self._clear_stamp_history()
-        self.ctrl.t_last = None                 # no integration across the jump
-        self.flip = self.flip_pending = None
         self.resyncs += 1
         self.last_resync = (f"odometry stamps re-synced: {self.params.resync_count} consistent stamps "
                             f"behind the last one ({old:.9f} s), now {t:.9f} s (a restarted source?)")
