@@ -434,10 +434,12 @@ class Monitor:
     def end_run(self) -> str:
         """Stop the simulation (``sim_node/stop``). The controller's wall-clock watchdog
         would take the silence that follows (odometry and /clock both stop while the
-        recorder drains) for a dead input and fail safe into the bag: it is first given
-        the longest timeout it takes, longer than the drain."""
-        why = self.set_controller_double("wall_timeout", END_WALL_TIMEOUT_S)
+        recorder drains) for a dead input and fail safe into the bag: right after the stop
+        (the stop first, so that the run ends as close to its duration as the call allows;
+        the watchdog's default is seconds, the call milliseconds) it is given the longest
+        timeout it takes, longer than the drain."""
         stop = self.call(self.stop_client)
+        why = self.set_controller_double("wall_timeout", END_WALL_TIMEOUT_S)
         return stop if why is None else f"{stop} (controller {why})"
 
     def _call(self, client, request):

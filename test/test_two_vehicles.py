@@ -122,7 +122,9 @@ def test_two_namespaced_vehicles_on_one_domain_fly_as_they_fly_alone(tmp_path):
         # around a start error of a metre: the per-stamp comparison above is the one that counts)
         assert abs(s["tracking"]["rms_position_error_m"] - a["tracking"]["rms_position_error_m"]) < 0.05, where
         assert not [m for m in modes if m.startswith("failsafe")], modes
-        assert abs(s["loop"]["commands"] - a["loop"]["commands"]) <= 3, (ns, s["loop"], a["loop"])
+        # the stop lands a few steps past the duration, as the monitor's polling and the call
+        # allow (6 steps apart seen on a loaded machine): the counts agree to a tenth of a second
+        assert abs(s["loop"]["commands"] - a["loop"]["commands"]) <= 10, (ns, s["loop"], a["loop"])
         assert 5.0 <= s["sim_time_reached_s"] < 5.6, s["sim_time_reached_s"]
         # no failsafe, nothing rejected, no lost step
         assert s["controller"]["mode"] == "tracking" and s["controller"]["rejected_total"] == 0, s["controller"]
