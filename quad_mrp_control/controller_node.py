@@ -486,13 +486,13 @@ class ControllerNode(Node):
         for k, attr in DEBUG_VECTORS.items():
             m = self.msg_vec[k]
             m.header.stamp = stamp
-            convert.fill_vector3(m.vector, getattr(cmd, attr))
+            convert.fill_vector3(m.vector, getattr(cmd.terms, attr))
             self.pub_vec[k].publish(m)
         self.msg_Rd.header.stamp = stamp
-        convert.fill_quaternion(self.msg_Rd.quaternion, cmd.R_d)
+        convert.fill_quaternion(self.msg_Rd.quaternion, cmd.terms.R_d)
         self.pub_Rd.publish(self.msg_Rd)
-        self.pub_mrp_set.publish(Int8(data=int(cmd.mrp_set)))
-        self.pub_jumps.publish(UInt32(data=int(cmd.jumps)))
+        self.pub_mrp_set.publish(Int8(data=int(cmd.terms.mrp_set)))
+        self.pub_jumps.publish(UInt32(data=int(cmd.terms.jumps)))
 
     def warm_up(self) -> None:
         """Make the first calls here, before the run (``run_node`` calls this): numpy loads

@@ -4,7 +4,7 @@
 Relative names take the vehicle's namespace; absolute ones (``/diagnostics``, ``/clock``)
 do not (the launcher remaps a namespaced vehicle's ``/clock`` to ``<ns>/clock``). The
 recorder records these by default, ``analyze`` reads them, the controller publishes the
-debug vectors from the :class:`~quad_mrp_control.core.controller.Command` attributes named
+debug vectors from the :class:`~quad_mrp_control.core.controller.LawTerms` attributes named
 here.
 """
 
@@ -24,7 +24,7 @@ CLOCK = "rosgraph_msgs/msg/Clock"
 
 # the six saturation terms of the law, (13)-(19) and (45)-(48)
 SIGMAS = ("sigma_p", "sigma_theta", "sigma_v", "sigma_omega", "sigma_zeta", "sigma_eps")
-# controller ~/ vector topic: the Command attribute it carries (p̃ world, ϑ̃, ωd body)
+# controller ~/ vector topic: the LawTerms attribute it carries (p̃ world, ϑ̃, ωd body)
 DEBUG_VECTORS: dict[str, str] = {**{k: k for k in SIGMAS}, "position_error": "p_err",
                                  "mrp_error": "theta_err", "desired_angular_velocity": "omega_d"}
 

@@ -30,8 +30,8 @@ def test_hover_at_the_reference_commands_m_g_and_no_torque(cfg):
     assert cmd.thrust == pytest.approx(m * g, rel=1e-12)
     assert np.allclose(cmd.torque, 0.0, atol=1e-12)
     assert np.allclose(cmd.rotor_thrusts, m * g / 4)
-    assert np.allclose(cmd.R_d, ref.rotation)
-    assert cmd.mode == "tracking" and cmd.mrp_set == 1 and cmd.jumps == 0
+    assert np.allclose(cmd.terms.R_d, ref.rotation)
+    assert cmd.mode == "tracking" and cmd.terms.mrp_set == 1 and cmd.terms.jumps == 0
 
 
 def test_rotated_vehicle_gets_a_restoring_torque(cfg):
@@ -40,7 +40,7 @@ def test_rotated_vehicle_gets_a_restoring_torque(cfg):
     state = VehicleState(state.position, state.velocity, rot_z(0.5), state.angular_velocity)
     cmd = ctrl.update(0.0, state, ref)
     assert cmd.torque[2] < 0.0          # yawed +0.5 rad: torque back about -z
-    assert cmd.theta_err[2] == pytest.approx(np.tan(0.5 / 4), rel=1e-9)
+    assert cmd.terms.theta_err[2] == pytest.approx(np.tan(0.5 / 4), rel=1e-9)
 
 
 @pytest.mark.parametrize("field,value", [
@@ -123,8 +123,8 @@ def test_attitude_only_update_freezes_zeta_and_clips_thrust(cfg):
     cmd = ctrl.update_attitude(0.02, off, np.eye(3), np.zeros(3), np.zeros(3), 1e3)
     cmd2 = ctrl.update_attitude(0.03, off, np.eye(3), np.zeros(3), np.zeros(3), 1e3)
     assert cmd.mode == "attitude"
-    assert np.allclose(ctrl.zeta, cmd.zeta) and not np.allclose(zeta, 0)
-    assert np.array_equal(cmd2.zeta, cmd.zeta)       # frozen
+    assert np.allclose(ctrl.zeta, cmd.terms.zeta) and not np.allclose(zeta, 0)
+    assert np.array_equal(cmd2.terms.zeta, cmd.terms.zeta)       # frozen
     c, v = cfg.controller, cfg.vehicle
     assert cmd.thrust == pytest.approx(v.mass * (v.gravity + np.sqrt(3) * (c.M_v + c.M_zeta)))
 

@@ -3,7 +3,8 @@
 The controller runs at ``simulation.control_rate`` on noisy measurements; the
 vehicle integrates with RK4 at ``simulation.physics_rate`` holding the rotor
 commands in between. Flips at ``simulation.flip_times`` bypass the position
-loop (see :mod:`.flip`). The log holds the true state, the measurement, the
+loop (see :mod:`.flip`); the :class:`~.supervisor.Supervisor` decides each step, as in
+the controller node. The log holds the true state, the measurement, the
 reference, the commands and the diagnostics at every control step.
 """
 
@@ -14,25 +15,28 @@ import math
 import numpy as np
 
 from .certifier import certify
-from .controller import TrackingController, VehicleState
+from .controller import VehicleState
 from .dynamics import Quadrotor
-from .flip import Flip
+from .supervisor import Supervisor
 from .rotation import rot_to_euler_zyx, rotation_angle
 from .trajectory import make_trajectory
 
 
 def simulate(cfg, duration: float | None = None) -> dict:
-    """Run the configured scenario; return the log as a dict of arrays."""
-    s, v = cfg.simulation, cfg.vehicle
+    """Run the configured scenario; return the log as a dict of arrays.
+
+    The :class:`~.supervisor.Supervisor` the controller node runs decides each step (the
+    law, the flips at ``simulation.flip_times``, the guard on the bounds); the odometry is
+    the simulator's measurement, stamped and received at the step's time.
+    """
+    s = cfg.simulation
     duration = s.duration if duration is None else float(duration)
     dt = 1.0 / s.control_rate
     n = int(round(duration * s.control_rate)) + 1
-    ctrl = TrackingController(cfg)
     quad = Quadrotor.from_config(cfg)
     traj = make_trajectory(cfg)
-    flips_pending = sorted(s.flip_times)
-    flip: Flip | None = None
-    last_Rd = None
+    sup = Supervisor(cfg, trajectory=traj)
+    flips = sorted(s.flip_times)
     keys3 = ("p", "v", "w", "rpy", "p_meas", "pd", "vd", "p_err", "theta_err", "omega_err",
              "torque", "sigma_p", "sigma_theta", "sigma_v", "sigma_omega", "sigma_zeta",
              "sigma_eps", "omega_d", "omega_d_dot", "zeta", "eps", "rpy_d", "rpy_r")
@@ -46,38 +50,37 @@ def simulate(cfg, duration: float | None = None) -> dict:
         t = k * dt
         p, vel, R, w = quad.measure()
         x = quad.state
+        cmd = sup.on_odometry(t, VehicleState(p, vel, R, w), t_received=t)
+        if flips and sup.flip is None and sup.flip_pending is None:
+            ok, why = sup.request_flip(start=flips[0])      # from the first step at or after it
+            if ok:
+                flips.pop(0)
+            elif "exceeds" in why:
+                raise ValueError(f"simulation.flip_times: {why}")
         ref = traj.sample(t)
-        if flip is None and flips_pending and t >= flips_pending[0] - 1e-9 and last_Rd is not None:
-            flip = Flip(flips_pending.pop(0), s.flip_duration, last_Rd, s.flip_axis)
-        meas = VehicleState(p, vel, R, w)
-        if flip is not None and flip.active(t):
-            Rd, wd, wdd, T = flip.sample(t, v.mass, v.gravity)
-            cmd = ctrl.update_attitude(t, meas, Rd, wd, wdd, T, ref)
-        else:
-            flip = None
-            cmd = ctrl.update(t, meas, ref)
-            last_Rd = cmd.R_d
+        terms = cmd.terms
         Rtrue = x.R
         log["t"][k] = t
         log["p"][k], log["v"][k], log["w"][k] = x.p, x.v, x.w
-        log["R"][k], log["R_d"][k] = Rtrue, cmd.R_d
+        log["R"][k], log["R_d"][k] = Rtrue, terms.R_d
         log["rpy"][k] = rot_to_euler_zyx(Rtrue)
-        log["rpy_d"][k] = rot_to_euler_zyx(cmd.R_d)
+        log["rpy_d"][k] = rot_to_euler_zyx(terms.R_d)
         log["rpy_r"][k] = rot_to_euler_zyx(ref.rotation)
         log["p_meas"][k] = p
         log["pd"][k], log["vd"][k] = ref.position, ref.velocity
         log["p_err"][k] = x.p - ref.position
-        for f in ("theta_err", "omega_err", "torque", "sigma_p", "sigma_theta", "sigma_v",
-                  "sigma_omega", "sigma_zeta", "sigma_eps", "omega_d", "omega_d_dot", "zeta", "eps"):
-            log[f][k] = getattr(cmd, f)
+        for f in ("theta_err", "omega_err", "sigma_p", "sigma_theta", "sigma_v", "sigma_omega",
+                  "sigma_zeta", "sigma_eps", "omega_d", "omega_d_dot", "zeta", "eps"):
+            log[f][k] = getattr(terms, f)
+        log["torque"][k] = cmd.torque
         log["thrust"][k] = cmd.thrust
         log["rotors"][k] = cmd.rotor_thrusts
         log["rotor_saturated"][k] = cmd.rotor_saturated
-        log["mrp_set"][k] = cmd.mrp_set
-        log["jumps"][k] = cmd.jumps
+        log["mrp_set"][k] = terms.mrp_set
+        log["jumps"][k] = terms.jumps
         log["mode"][k] = 0 if cmd.mode == "tracking" else 1
         log["yaw_err"][k] = math.remainder(log["rpy"][k][2] - log["rpy_r"][k][2], 2 * math.pi)
-        log["att_err_angle"][k] = rotation_angle(cmd.R_d.T @ Rtrue)
+        log["att_err_angle"][k] = rotation_angle(terms.R_d.T @ Rtrue)
         quad.step(dt, rotor_cmd=cmd.rotor_thrusts)
     return log
 

@@ -54,33 +54,64 @@ class VehicleState:
 
 
 @dataclass(frozen=True)
-class Command:
-    """Control output and diagnostics at time ``t``."""
+class Actuation:
+    """What goes to the actuators: the wrench and the rotor thrusts it allocates to."""
 
-    t: float
-    mode: str                      # 'tracking' or 'attitude'
     thrust: float                  # T (16), N
     torque: np.ndarray             # τ (47), N m, body
     rotor_thrusts: np.ndarray      # allocation (9), clipped to [0, Ti,max], N
     rotor_saturated: bool          # True when the clip changed a rotor thrust
-    sigma_p: np.ndarray            # σp(kp p̃)
-    sigma_theta: np.ndarray        # σϑ(kϑ ϑ̃)
-    sigma_v: np.ndarray            # σv(kv z2)
-    sigma_omega: np.ndarray        # σω(kω ω̃)
-    sigma_zeta: np.ndarray         # σζ(kζ ζ)
-    sigma_eps: np.ndarray          # σϵ(kϵ ϵ̃)
-    p_err: np.ndarray              # p̃, m
-    v_err: np.ndarray              # ṽ, m/s
-    theta_err: np.ndarray          # ϑ̃ (hybrid MRP error)
-    omega_err: np.ndarray          # ω̃, rad/s
+
+
+@dataclass(frozen=True)
+class LawTerms:
+    """The law's terms behind one command (diagnostics; nothing here is actuated)."""
+
+    sigma_p: np.ndarray            # σp(kp p̃) (13)
+    sigma_v: np.ndarray            # σv(kv z2) (14)
+    sigma_zeta: np.ndarray         # σζ(kζ ζ) (15)
+    sigma_theta: np.ndarray        # σϑ(kϑ ϑ̃) (47)
+    sigma_omega: np.ndarray        # σω(kω ω̃) (47)
+    sigma_eps: np.ndarray          # σϵ(kϵ ϵ̃) (47)
+    p_err: np.ndarray              # p̃, m, world
+    v_err: np.ndarray              # ṽ, m/s, world
+    theta_err: np.ndarray          # ϑ̃, the hybrid MRP error (45)
+    omega_err: np.ndarray          # ω̃, rad/s, body
     mrp_set: int                   # m: +1 original, -1 shadow
     jumps: int                     # hybrid jumps so far
-    R_d: np.ndarray
-    omega_d: np.ndarray
-    omega_d_dot: np.ndarray
-    u_p: np.ndarray
-    zeta: np.ndarray
-    eps: np.ndarray
+    R_d: np.ndarray                # Rd, body → world
+    omega_d: np.ndarray            # ωd, rad/s, body of Rd
+    omega_d_dot: np.ndarray        # ω̇d, rad/s², body of Rd
+    u_p: np.ndarray                # up (16), m/s², world
+    zeta: np.ndarray               # ζ, world
+    eps: np.ndarray                # ϵ̃, body
+
+
+@dataclass(frozen=True)
+class Command:
+    """Control output at time ``t`` (s): ``actuation`` for the vehicle, ``terms`` for the
+    diagnostics; ``cmd.thrust``, ``cmd.torque`` and ``cmd.rotor_thrusts`` read the first."""
+
+    t: float
+    mode: str                      # 'tracking', 'attitude' (the law); the Supervisor's modes
+    actuation: Actuation
+    terms: LawTerms
+
+    @property
+    def thrust(self) -> float:
+        return self.actuation.thrust
+
+    @property
+    def torque(self) -> np.ndarray:
+        return self.actuation.torque
+
+    @property
+    def rotor_thrusts(self) -> np.ndarray:
+        return self.actuation.rotor_thrusts
+
+    @property
+    def rotor_saturated(self) -> bool:
+        return self.actuation.rotor_saturated
 
 
 def _check(name: str, x, shape) -> np.ndarray:
@@ -220,10 +251,10 @@ class TrackingController:
             raise
         return theta, att
 
-    def _allocate(self, thrust, torque):
-        raw = self.allocation.rotors_from_wrench(thrust, torque)
+    def _actuation(self, thrust: float, torque: np.ndarray) -> Actuation:
+        raw = self.allocation.rotors_from_wrench(thrust, torque)          # (9)
         rot = self.allocation.saturate(raw)
-        return rot, bool(np.any(np.abs(rot - raw) > 1e-12))
+        return Actuation(thrust, torque, rot, bool(np.any(np.abs(rot - raw) > 1e-12)))
 
     # -- public ------------------------------------------------------------
     def update(self, t: float, state: VehicleState, ref: Reference) -> Command:
@@ -246,11 +277,13 @@ class TrackingController:
         except ValueError as e:
             raise InputError(str(e), field="R_d") from None
         theta, att = self._attitude(state, R_d, omega_d, omega_d_dot, eps)
-        rotors, sat = self._allocate(pos.thrust, att.torque)
-        cmd = Command(float(t), "tracking", pos.thrust, att.torque, rotors, sat,
-                      pos.sigma_p, att.sigma_theta, pos.sigma_v, att.sigma_omega, pos.sigma_zeta,
-                      att.sigma_eps, pos.p_err, pos.v_err, theta, att.omega_err, self.hybrid.m,
-                      self.hybrid.jumps, R_d, omega_d, omega_d_dot, pos.u_p, zeta, eps)
+        terms = LawTerms(sigma_p=pos.sigma_p, sigma_v=pos.sigma_v, sigma_zeta=pos.sigma_zeta,
+                         sigma_theta=att.sigma_theta, sigma_omega=att.sigma_omega,
+                         sigma_eps=att.sigma_eps, p_err=pos.p_err, v_err=pos.v_err,
+                         theta_err=theta, omega_err=att.omega_err, mrp_set=self.hybrid.m,
+                         jumps=self.hybrid.jumps, R_d=R_d, omega_d=omega_d,
+                         omega_d_dot=omega_d_dot, u_p=pos.u_p, zeta=zeta, eps=eps)
+        cmd = Command(float(t), "tracking", self._actuation(pos.thrust, att.torque), terms)
         self._commit(t, zeta, eps, pos.zeta_dot, att.eps_dot)
         return cmd
 
@@ -273,14 +306,15 @@ class TrackingController:
         c, v = self.cfg.controller, self.cfg.vehicle
         theta, att = self._attitude(state, R_d, omega_d, omega_d_dot, eps)
         thrust = float(min(max(thrust, 0.0), self.thrust_bound))
-        rotors, sat = self._allocate(thrust, att.torque)
         p_err = state.position - ref.position if ref is not None else np.zeros(3)
         v_err = state.velocity - ref.velocity if ref is not None else np.zeros(3)
-        z = np.zeros(3)
-        cmd = Command(float(t), "attitude", thrust, att.torque, rotors, sat, z, att.sigma_theta,
-                      z.copy(), att.sigma_omega, self.sat_zeta(c.k_zeta * zeta), att.sigma_eps,
-                      p_err, v_err, theta, att.omega_err, self.hybrid.m, self.hybrid.jumps,
-                      R_d, omega_d, omega_d_dot, R_d @ E3 * thrust / v.mass, zeta, eps)
+        terms = LawTerms(sigma_p=np.zeros(3), sigma_v=np.zeros(3),
+                         sigma_zeta=self.sat_zeta(c.k_zeta * zeta), sigma_theta=att.sigma_theta,
+                         sigma_omega=att.sigma_omega, sigma_eps=att.sigma_eps, p_err=p_err,
+                         v_err=v_err, theta_err=theta, omega_err=att.omega_err,
+                         mrp_set=self.hybrid.m, jumps=self.hybrid.jumps, R_d=R_d, omega_d=omega_d,
+                         omega_d_dot=omega_d_dot, u_p=R_d @ E3 * thrust / v.mass, zeta=zeta, eps=eps)
+        cmd = Command(float(t), "attitude", self._actuation(thrust, att.torque), terms)
         self._commit(t, zeta, eps, np.zeros(3), att.eps_dot)
         return cmd
 

@@ -57,11 +57,11 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from .certifier import Certificate, certify
-from .controller import Command, InputError, TrackingController, VehicleState
+from .controller import Actuation, Command, InputError, LawTerms, TrackingController, VehicleState
 from .flip import Flip
 from .reference_buffer import ReferenceBuffer, ReferencePoints
-from .rotation import quat_to_rot, rot_z
-from .trajectory import Reference, certified_envelope
+from .rotation import E3, quat_to_rot, rot_z
+from .trajectory import Reference, Trajectory, certified_envelope
 
 FAILSAFES = ("hover_then_cut", "cut")
 _QUAT_NORM_TOL = 1e-3
@@ -156,7 +156,9 @@ class Supervisor:
     """Modes, input checks, flip and failsafe around one :class:`TrackingController`."""
 
     def __init__(self, cfg, params: SupervisorParams = SupervisorParams(),
-                 certificate: Certificate | None = None):
+                 certificate: Certificate | None = None, trajectory: Trajectory | None = None):
+        """``trajectory``: a reference in closed form (the core scenarios fly one), sampled
+        exactly instead of the buffer of received reference points (the node's)."""
         params.check()
         self.params = params
         self.cfg = cfg
@@ -164,6 +166,7 @@ class Supervisor:
         self.ctrl = TrackingController(cfg)
         self.envelope = certified_envelope(cfg)
         self.buffer = ReferenceBuffer()
+        self.trajectory = trajectory
         self.enabled = params.start_enabled
         self.rejected: Counter = Counter()     # field → count
         self.duplicates = 0
@@ -275,25 +278,22 @@ class Supervisor:
         if self._hold is None:
             self._hold = hold_reference(state)
         if self.flip_pending is not None and t >= self.flip_pending - 1e-9 and self._last_Rd is not None:
-            # as the core's closed loop does: Rd of the last tracking step, start at the set time
+            # Rd of the last tracking step; the flip starts at the set time
             self.flip = Flip(min(self.flip_pending, t), self.cfg.simulation.flip_duration, self._last_Rd.copy(),
                              self.cfg.simulation.flip_axis)
             self.flip_pending = None
         try:
             if self.flip is not None and self.flip.active(t):
                 self.mode = "flip"
-                ref = self.buffer.sample(t) if not self.buffer.empty() else self._hold
+                ref = self._reference(t)[1]
                 Rd, wd, wdd, T = self.flip.sample(t, self.cfg.vehicle.mass, self.cfg.vehicle.gravity)
                 cmd = self.ctrl.update_attitude(t, state, Rd, wd, wdd, T, ref)
             else:
                 if self.flip is not None:
                     self.flip, self.flips_done = None, self.flips_done + 1
-                if self.buffer.empty():
-                    self.mode, ref = "hold", self._hold
-                else:
-                    self.mode, ref = "tracking", self.buffer.sample(t)
+                self.mode, ref = self._reference(t)
                 cmd = self.ctrl.update(t, state, ref)
-                self._last_Rd = cmd.R_d
+                self._last_Rd = cmd.terms.R_d
         except InputError as e:
             self.reject(e, "odom")
             raise
@@ -464,14 +464,24 @@ class Supervisor:
         raise err
 
     # -- internals ---------------------------------------------------------------
+    def _reference(self, t: float) -> tuple[str, Reference]:
+        """('tracking', the reference at ``t``), or ('hold', the hold reference) with none."""
+        if self.trajectory is not None:
+            return "tracking", self.trajectory.sample(t)
+        if self.buffer.empty():
+            return "hold", self._hold
+        return "tracking", self.buffer.sample(t)
+
     def _open_loop(self, t: float, mode: str, thrust: float) -> Command:
         c = self.ctrl
         z = np.zeros(3)
         rotors = c.allocation.saturate(c.allocation.rotors_from_wrench(thrust, z))
         R = np.eye(3) if self._last_Rd is None else self._last_Rd
-        return Command(float(t), mode, float(thrust), z, rotors, False, z, z, z, z, z, z, z, z, z, z,
-                       c.hybrid.m, c.hybrid.jumps, R, z, z, thrust / self.cfg.vehicle.mass * np.array([0, 0, 1.0]),
-                       c.zeta.copy(), c.eps.copy())
+        terms = LawTerms(sigma_p=z, sigma_v=z, sigma_zeta=z, sigma_theta=z, sigma_omega=z,
+                         sigma_eps=z, p_err=z, v_err=z, theta_err=z, omega_err=z,
+                         mrp_set=c.hybrid.m, jumps=c.hybrid.jumps, R_d=R, omega_d=z, omega_d_dot=z,
+                         u_p=thrust / self.cfg.vehicle.mass * E3, zeta=c.zeta.copy(), eps=c.eps.copy())
+        return Command(float(t), mode, Actuation(float(thrust), z, rotors, False), terms)
 
     def disarmed_command(self, t: float) -> Command:
         """Zero thrust, zero torque, zero rotor commands at ``t``: a stamp not answered yet
@@ -490,7 +500,7 @@ class Supervisor:
             return self._open_loop(cmd.t, "failsafe_hover", self.cfg.vehicle.mass * self.cfg.vehicle.gravity)
         if T != cmd.thrust or np.any(tau != cmd.torque):
             self.rejected["command_clipped"] += 1
-            cmd = replace(cmd, thrust=T, torque=tau)
+            cmd = replace(cmd, actuation=replace(cmd.actuation, thrust=T, torque=tau))
         return cmd
 
     def _store(self, cmd: Command) -> Command:
