@@ -1,7 +1,11 @@
-"""Supervisor.on_reference: moving windows that repeat the buffer, extend it, or carry a bad point.
-Supervisor commands outside the odometry's answers (disarm, failsafe): one command per stamp."""
+"""Every decision of the controller node, on the Supervisor with plain values and a fake clock:
+reference windows, one command per stamp (disarm, failsafe), stamp checks and re-sync, finite
+spikes, the dead clock, hold, tracking, failsafe hover and cut, flips, arm and disarm, reset,
+re-configuration and the guard on the bounds. The node tests (test_controller_node.py) cover
+the wiring, conversion and QoS."""
 
 import re
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -346,3 +350,223 @@ def test_safety_parameters_out_of_their_range_are_refused_by_name(name, value):
     with pytest.raises(InputError, match=rf"^{name} must be .* got {re.escape(repr(value))}$") as e:
         Supervisor(CFG, SupervisorParams(**{name: value}))
     assert e.value.field == name
+
+
+# -- every decision of the node, with plain values and a fake clock ------------------------------
+HOVER = load_config("config/hover.yaml")
+MG_HOVER = HOVER.vehicle.mass * HOVER.vehicle.gravity
+
+
+def still(p, yaw=0.0, w=(0.0, 0.0, 0.0)) -> VehicleState:
+    from quad_mrp_control.core.rotation import rot_z
+    return VehicleState(np.asarray(p, float), np.zeros(3), rot_z(yaw), np.asarray(w, float))
+
+
+def test_before_any_odometry_the_supervisor_waits_and_sends_nothing():
+    sup = Supervisor(CFG)
+    assert sup.mode == "waiting"
+    assert sup.on_tick(10.0, steady=10.0) is None and sup.last_command is None
+
+
+def test_starting_disarmed_answers_odometry_with_zero_until_armed():
+    sup = Supervisor(HOVER, SupervisorParams(start_enabled=False))
+    assert sup.mode == "disarmed"
+    cmd = sup.on_odometry(0.0, still([0, 0, 1.0]), 0.0)
+    assert sup.mode == "disarmed" and is_zero(cmd) and cmd.t == 0.0
+    assert sup.set_enabled(True) == "armed"
+    cmd = sup.on_odometry(0.01, still([0, 0, 1.0]), 0.01)
+    assert sup.mode == "hold" and cmd.thrust == pytest.approx(MG_HOVER, rel=1e-9)
+
+
+def test_hold_before_a_reference_pulls_back_to_the_first_pose_like_the_bare_law():
+    from quad_mrp_control.core.controller import TrackingController
+    from quad_mrp_control.core.supervisor import hold_reference
+    sup = Supervisor(HOVER)
+    p0, yaw0 = [0.3, -0.2, 1.0], 0.6
+    first = sup.on_odometry(0.5, still(p0, yaw0), 0.5)
+    assert sup.mode == "hold" and first.thrust == pytest.approx(MG_HOVER, rel=1e-9)
+    np.testing.assert_allclose(first.torque, 0.0, atol=1e-9)
+    law, held = TrackingController(HOVER), hold_reference(still(p0, yaw0))
+    law.update(0.5, still(p0, yaw0), held)
+    moved = still(np.add(p0, [0.2, 0.1, -0.1]), yaw0 + 0.4)   # displaced and turned
+    cmd = sup.on_odometry(0.52, moved, 0.52)
+    bare = law.update(0.52, moved, held)
+    assert sup.mode == "hold" and cmd.thrust == bare.thrust > MG_HOVER   # below the held height
+    np.testing.assert_array_equal(cmd.torque, bare.torque)
+
+
+def test_a_reference_ends_the_hold_and_tracking_equals_the_bare_law_on_that_buffer(sup):
+    from quad_mrp_control.core.controller import TrackingController
+    law = TrackingController(CFG)
+    for k in range(20):
+        t = k * DT
+        cmd = sup.on_odometry(t, on_track(t), t)
+        bare = law.update(t, on_track(t), sup.buffer.sample(t))
+        assert sup.mode == cmd.mode == "tracking"
+        assert cmd.thrust == bare.thrust and np.array_equal(cmd.torque, bare.torque)
+        np.testing.assert_array_equal(cmd.rotor_thrusts, bare.rotor_thrusts)
+
+
+def test_a_closed_form_trajectory_is_sampled_exactly_instead_of_a_buffer():
+    from quad_mrp_control.core.controller import TrackingController
+    sup, law = Supervisor(CFG, trajectory=TRAJ), TrackingController(CFG)
+    for k in range(10):
+        t = k * DT
+        cmd, bare = sup.on_odometry(t, on_track(t), t), law.update(t, on_track(t), TRAJ.sample(t))
+        assert sup.mode == "tracking" and cmd.thrust == bare.thrust
+        np.testing.assert_array_equal(cmd.torque, bare.torque)
+
+
+def test_stale_odometry_engages_hover_then_cuts_after_cut_timeout_then_recovers(flying):
+    rec, sup = flying, flying.sup               # odom_timeout 0.2 s, cut_timeout 1.0 s
+    last = 4 * DT
+    assert rec.tick(last + TIMEOUT) is None and sup.mode == "tracking"        # not older yet
+    hover = rec.tick(last + TIMEOUT + 0.01)
+    assert sup.mode == "failsafe_hover" and hover.mode == "failsafe_hover"
+    assert hover.thrust == pytest.approx(CFG.vehicle.mass * CFG.vehicle.gravity, rel=1e-12)
+    np.testing.assert_array_equal(hover.torque, 0.0)
+    np.testing.assert_allclose(hover.rotor_thrusts, hover.thrust / 4, rtol=1e-9)
+    assert hover.t == pytest.approx(last + TIMEOUT + 0.01) and "odometry is" in sup.failsafe_reason
+    engaged = last + TIMEOUT + 0.01
+    assert rec.tick(engaged + 1.0).mode == "failsafe_hover"                 # cut_timeout not past
+    cut = rec.tick(engaged + 1.01)
+    assert sup.mode == "failsafe_cut" and is_zero(cut)
+    rec.assert_one_command_per_stamp()
+    t_back = engaged + 2.0
+    zeta = sup.ctrl.zeta.copy()
+    back = rec.odom(t_back)
+    assert sup.mode == "tracking" and back.thrust > 0.0
+    np.testing.assert_array_equal(sup.ctrl.zeta, zeta)      # no integration over the gap
+    assert rec.tick(t_back + 0.01) is None                  # fresh odometry: no failsafe command
+
+
+def test_the_cut_failsafe_goes_to_zero_thrust_at_once(flying):
+    rec, sup = flying, flying.sup
+    sup.set_params(replace(sup.params, failsafe="cut"))
+    cmd = rec.tick(4 * DT + TIMEOUT + 0.01)
+    assert sup.mode == "failsafe_cut" and is_zero(cmd)
+
+
+def test_a_flip_runs_the_attitude_loop_for_its_duration_then_tracking_resumes(flying):
+    rec, sup = flying, flying.sup
+    ok, msg = sup.request_flip()
+    assert ok and "started" in msg
+    assert sup.request_flip() == (False, "flip refused: a flip is already running or scheduled")
+    D = CFG.simulation.flip_duration
+    t0 = sup.flip.t0
+    modes = [(k * DT, sup.mode) for k in range(5, 5 + int(round(D / DT)) + 3)
+             if rec.odom(k * DT) is not None]
+    assert all(m == "flip" for t, m in modes if t < t0 + D - 1e-9)
+    assert all(m == "tracking" for t, m in modes if t >= t0 + D)
+    assert sup.flips_done == 1 and sup.flip is None
+
+
+def test_a_flip_scheduled_at_a_start_time_starts_at_the_first_odometry_at_or_after_it(flying):
+    rec, sup = flying, flying.sup
+    ok, msg = sup.request_flip(start=0.075)
+    assert ok and "scheduled at t = 0.075" in msg
+    assert not sup.request_flip(start=0.2)[0]                # one at a time
+    modes = []
+    for k in range(5, 10):
+        rec.odom(k * DT)
+        modes.append(sup.mode)
+    assert modes == ["tracking"] * 3 + ["flip"] * 2          # from t = 0.08
+    assert sup.flip.t0 == pytest.approx(0.075, abs=1e-12)
+
+
+def test_a_flip_faster_than_the_certified_lambda_omega_is_refused():
+    hover = HOVER.with_(simulation={"flip_duration": 1.0})  # 11.8 rad/s peak, Λω 6.7 rad/s
+    sup = Supervisor(hover)
+    sup.on_odometry(0.0, still([0, 0, 1.0]), 0.0)
+    ok, msg = sup.request_flip()
+    assert not ok and "Λω" in msg and sup.flip is None
+
+
+@pytest.mark.parametrize("mode", ["waiting", "disarmed", "failsafe_hover"])
+def test_a_flip_is_refused_unless_tracking_or_holding(flying, mode):
+    rec, sup = flying, flying.sup
+    if mode == "waiting":
+        sup = Supervisor(CFG)
+    elif mode == "disarmed":
+        sup.set_enabled(False)
+    else:
+        rec.tick(4 * DT + TIMEOUT + 0.01)
+    ok, msg = sup.request_flip()
+    assert not ok and f"mode is '{mode}'" in msg
+
+
+def test_disarm_cancels_a_flip_and_arming_again_clears_the_law(flying):
+    rec, sup = flying, flying.sup
+    sup.request_flip()
+    rec.odom(5 * DT)
+    assert sup.mode == "flip" and sup.ctrl.t_last is not None
+    sup.set_enabled(False)
+    assert sup.flip is None and sup.mode == "disarmed"
+    assert is_zero(rec.odom(6 * DT))
+    sup.set_enabled(True)
+    assert sup.ctrl.t_last is None and not sup.ctrl.zeta.any() and sup.ctrl.hybrid.jumps == 0
+
+
+def test_reset_clears_integrals_hybrid_state_and_retakes_the_hold():
+    from quad_mrp_control.core.rotation import rot_x
+    sup = Supervisor(HOVER)
+    p0 = np.array([0.0, 0.0, 1.0])
+    sup.on_odometry(0.0, still(p0), 0.0)
+    for k, roll in enumerate((60.0, 130.0, 200.0, 200.0), start=1):   # through 180°: a jump
+        s = VehicleState(p0 + [0.3, 0.0, -0.2], np.zeros(3), rot_x(np.radians(roll)), np.array([1.0, 0, 0]))
+        sup.on_odometry(0.02 * k, s, 0.02 * k)
+    c = sup.ctrl
+    assert np.abs(c.zeta).max() > 0 and np.abs(c.eps).max() > 0 and c.hybrid.jumps >= 1
+    sup.reset()
+    assert not c.zeta.any() and not c.eps.any() and c.hybrid.jumps == 0 and c.hybrid.m == 1
+    p1 = p0 + [0.5, 0.5, 0.0]
+    cmd = sup.on_odometry(0.2, still(p1), 0.2)
+    assert sup.mode == "hold" and cmd.thrust == pytest.approx(MG_HOVER, rel=1e-9)
+    np.testing.assert_allclose(sup._hold.position, p1)
+
+
+def test_reconfigure_keeps_the_law_state_and_continues_like_a_controller_never_swapped(flying):
+    rec, sup = flying, flying.sup
+    twin = Supervisor(CFG)
+    twin.on_reference(points(knots(0.0, 4.0)))
+    for k in range(5):
+        twin.on_odometry(k * DT, on_track(k * DT), k * DT)
+    sup.reconfigure(CFG.with_(controller={"k_p": CFG.controller.k_p}))   # same values, new objects
+    a, b = rec.odom(5 * DT), twin.on_odometry(5 * DT, on_track(5 * DT), 5 * DT)
+    assert a.thrust == b.thrust and np.array_equal(a.torque, b.torque)
+    sup.reconfigure(CFG.with_(controller={"k_p": 2 * CFG.controller.k_p}))
+    np.testing.assert_array_equal(sup.ctrl.zeta, twin.ctrl.zeta)
+    assert sup.ctrl.t_last == twin.ctrl.t_last and sup.cfg.controller.k_p == 2 * CFG.controller.k_p
+
+
+def test_the_guard_clips_past_the_certified_bounds_and_replaces_a_non_finite_command(flying, monkeypatch):
+    rec, sup = flying, flying.sup
+    cert = sup.certificate
+    law = sup.ctrl.update
+
+    def wild(scale):
+        def update(t, state, ref):
+            cmd = law(t, state, ref)
+            act = replace(cmd.actuation, thrust=cmd.thrust * scale, torque=cmd.torque + scale)
+            return replace(cmd, actuation=act)
+        return update
+    monkeypatch.setattr(sup.ctrl, "update", wild(1e3))
+    cmd = rec.odom(5 * DT)
+    assert cmd.thrust == cert.thrust_max and np.array_equal(np.abs(cmd.torque), cert.torque_max)
+    assert sup.rejected["command_clipped"] == 1
+    monkeypatch.setattr(sup.ctrl, "update", wild(float("nan")))
+    cmd = rec.odom(6 * DT)
+    assert cmd.mode == "failsafe_hover" and np.isfinite(cmd.thrust) and not cmd.torque.any()
+    assert sup.rejected["non_finite_command"] == 1
+
+
+def test_a_stamp_that_is_not_finite_is_rejected_by_field(flying):
+    with pytest.raises(InputError, match="header.stamp must be finite") as e:
+        flying.sup.on_odometry(float("nan"), on_track(0.05), 0.05)
+    assert e.value.field == "header.stamp" and flying.sup.rejected["odom.header.stamp"] == 1
+
+
+def test_a_repeated_stamp_is_a_duplicate_answered_with_nothing(flying):
+    sup = flying.sup
+    assert sup.on_odometry(4 * DT, on_track(4 * DT), 4 * DT) is None
+    assert sup.duplicates == 1 and not sup.rejected
