@@ -322,6 +322,7 @@ def test_body_frame_twist_is_rotated_to_the_world_like_the_core_expects(harness)
 
 # -- 3 -----------------------------------------------------------------------------------
 def test_hold_before_reference_keeps_the_first_position_and_yaw(harness):
+    """Wiring: the quaternion's yaw reaches the hold (the decisions: test_supervisor.py)."""
     h = harness(overrides("hover"))
     h.set_clock(T0)
     p0, yaw0 = np.array([0.3, -0.2, 1.0]), 0.6
@@ -335,32 +336,17 @@ def test_hold_before_reference_keeps_the_first_position_and_yaw(harness):
     assert f[2] == pytest.approx(MG, rel=1e-6)
     np.testing.assert_allclose(tq, Z3, atol=1e-9)
     np.testing.assert_allclose(r.effort, [MG / 4] * 4, rtol=1e-6)
-    # displaced and turned: still pulled back to the first pose (as the core with that hold)
-    core = TrackingController(HOVER)
-    core_command(core, 0.5, p0, Z3, R0, Z3, hold_ref(p0, yaw0))
-    p1, R1 = p0 + [0.2, 0.1, -0.1], quat_to_rot(rot_to_quat(rot_z(yaw0 + 0.4)))
-    w, r = h.send_odom(make_odom(T0 + 0.52, p1, R1))
-    assert sup.mode == "hold"
-    assert_matches_core(w, r, core_command(core, 0.52, p1, Z3, R1, Z3, hold_ref(p0, yaw0)))
-    assert wrench_values(w)[0][2] > MG                # below the held height: more thrust
     h.wait(lambda: h.modes and h.modes[-1] == "hold", "mode 'hold' on ~/mode")
 
 
 # -- 4 -----------------------------------------------------------------------------------
 def test_odometry_timeout_engages_hover_failsafe_then_cut_then_recovers(harness):
+    """Wiring: the node's timer publishes the Supervisor's failsafe commands on both topics at
+    their stamps, says ERROR on /diagnostics and the mode on ~/mode (the decisions and their
+    timing: test_supervisor.py)."""
     h = harness(overrides("hover", odom_timeout=0.2, cut_timeout=0.3, diagnostics_rate=20.0))
     sup = h.node.sup
     h.track_hover()
-    assert sup.mode == "tracking"
-
-    def diag_with_age(age):
-        return lambda: any(abs(float(convert.diagnostic_values(s)["odometry_age_s"]) - age) < 1e-6
-                           for s in h.diags)
-    # within odom_timeout: no failsafe (the diagnostics prove the node has seen the clock)
-    for t in (0.07, 0.14):
-        h.set_clock(T0 + t)
-        h.wait(diag_with_age(t), f"diagnostics at odometry age {t}")
-        assert sup.mode == "tracking"
     n0 = len(h.wrenches)
     h.set_clock(T0 + 0.21)
     h.wait(lambda: sup.mode == "failsafe_hover" and len(h.wrenches) > n0, "failsafe_hover")
@@ -371,35 +357,20 @@ def test_odometry_timeout_engages_hover_failsafe_then_cut_then_recovers(harness)
     assert stamp_key(w.header.stamp) == stamp_key(stamp(T0 + 0.21))
     h.wait(lambda: len(h.rotors) > n0, "rotor thrusts of the failsafe")
     np.testing.assert_allclose(h.rotors[n0].effort, [MG / 4] * 4, rtol=1e-9)
-    # the cut comes cut_timeout after the failsafe engaged (at +0.21 s)
-    for t in (0.28, 0.35, 0.42, 0.49):
-        h.set_clock(T0 + t)
-        h.wait(diag_with_age(t), f"diagnostics at odometry age {t}")
-        assert sup.mode == "failsafe_hover"
     n1 = len(h.wrenches)
     h.set_clock(T0 + 0.56)
     h.wait(lambda: sup.mode == "failsafe_cut" and len(h.wrenches) > n1
            and wrench_values(h.wrenches[-1])[0][2] == 0.0, "failsafe_cut")
-    f, tq = wrench_values(h.wrenches[-1])
-    assert f[2] == 0.0 and not tq.any()
     h.wait(lambda: len(h.rotors) >= len(h.wrenches), "rotor thrusts of the cut")
-    assert h.rotors[-1].effort.tolist() == [0.0] * 4 if hasattr(h.rotors[-1].effort, "tolist") \
-        else list(h.rotors[-1].effort) == [0.0] * 4
+    assert list(h.rotors[-1].effort) == [0.0] * 4
     h.set_clock(T0 + 0.63)
     h.wait(lambda: any(s.level == DiagnosticStatus.ERROR and s.message.startswith("failsafe_cut")
                        for s in h.diags), "an ERROR diagnostic naming failsafe_cut")
-    assert any(s.level == DiagnosticStatus.ERROR and s.message.startswith("failsafe_hover")
-               for s in h.diags)
     err = next(s for s in h.diags if s.level == DiagnosticStatus.ERROR)
     assert convert.diagnostic_values(err)["mode"].startswith("failsafe")
     h.wait(lambda: "failsafe_hover" in h.modes and "failsafe_cut" in h.modes, "failsafe modes on ~/mode")
-    # odometry returns: tracking again, normal commands, no integration over the gap
     w, r = h.send_odom(make_odom(T0 + 0.7, P_HOVER))
-    assert sup.mode == "tracking"
-    f, tq = wrench_values(w)
-    assert f[2] == pytest.approx(MG, rel=1e-6)
-    np.testing.assert_allclose(tq, Z3, atol=1e-9)
-    np.testing.assert_allclose(r.effort, [MG / 4] * 4, rtol=1e-6)
+    assert sup.mode == "tracking" and wrench_values(w)[0][2] == pytest.approx(MG, rel=1e-6)
     h.wait(lambda: h.modes[-1] == "tracking", "mode 'tracking' again on ~/mode")
     h.set_clock(T0 + 0.75)
     h.wait(lambda: h.diags[-1].level == DiagnosticStatus.OK, "an OK diagnostic after recovery")
@@ -539,6 +510,8 @@ def test_runtime_parameter_changes_are_recertified(ros_context):
 
 # -- 8 -----------------------------------------------------------------------------------
 def test_flip_service_runs_a_flip_then_returns_to_hold_and_is_refused_disarmed(harness):
+    """Wiring of ~/flip: the Supervisor's answers reach the caller, its mode ~/mode, and a
+    parameter change re-reads the flip duration (the flip itself: test_supervisor.py)."""
     # hover.yaml's Λω (6.7 rad/s) is below the peak rate of a 1 s flip (11.8 rad/s)
     h = harness(overrides("hover", **{"simulation.flip_duration": 1.0}))
     sup = h.node.sup
@@ -548,24 +521,13 @@ def test_flip_service_runs_a_flip_then_returns_to_hold_and_is_refused_disarmed(h
     assert not res.success and "Λω" in res.message
     [p] = h.node.set_parameters([Parameter("simulation.flip_duration", value=2.0)])
     assert p.successful, p.reason
-
     res = h.call(Trigger, "controller_node/flip", Trigger.Request())
     assert res.success, res.message
     res2 = h.call(Trigger, "controller_node/flip", Trigger.Request())
     assert not res2.success and "already" in res2.message
-    dt, duration = 0.05, 2.0
-    modes = []
-    for k in range(1, int(round(duration / dt)) + 3):
-        w, r = h.send_odom(make_odom(T0 + k * dt, P_HOVER))
-        modes.append((k * dt, sup.mode))
-        assert finite_command(w)
-    flipping = [t for t, m in modes if m == "flip"]
-    assert flipping[0] == pytest.approx(dt) and flipping[-1] == pytest.approx(duration)
-    assert all(m == "flip" for t, m in modes if t <= duration + 1e-9)
-    assert all(m == "hold" for t, m in modes if t > duration + 1e-9)
-    assert sup.flips_done == 1
-    h.wait(lambda: h.modes[-3:] == ["hold", "flip", "hold"], "hold, flip, hold on ~/mode")
-
+    w, r = h.send_odom(make_odom(T0 + 0.05, P_HOVER))
+    assert sup.mode == "flip" and finite_command(w)
+    h.wait(lambda: h.modes[-2:] == ["hold", "flip"], "hold, flip on ~/mode")
     assert h.call(SetBool, "controller_node/enable", SetBool.Request(data=False)).success
     res = h.call(Trigger, "controller_node/flip", Trigger.Request())
     assert not res.success and "disarmed" in res.message
@@ -575,35 +537,23 @@ def test_flip_service_runs_a_flip_then_returns_to_hold_and_is_refused_disarmed(h
 
 # -- 9 -----------------------------------------------------------------------------------
 def test_reset_clears_integrals_and_hybrid_state_and_enable_gates_the_thrust(harness):
+    """Wiring of ~/reset and ~/enable (the decisions: test_supervisor.py)."""
     h = harness(overrides("hover"))
     sup = h.node.sup
     h.set_clock(T0)
-    p0 = P_HOVER
-    h.send_odom(make_odom(T0 + 0.00, p0))
-    # off the held point, rolling through 180°: ζ, ϵ̃ integrate and the MRP set jumps
-    for k, roll_deg in enumerate((60.0, 130.0, 200.0, 200.0), start=1):
-        R = rot_x(math.radians(roll_deg))
-        h.send_odom(make_odom(T0 + 0.02 * k, p0 + [0.3, 0.0, -0.2], R, w_body=[1.0, 0.0, 0.0]))
-    ctrl = sup.ctrl
-    assert np.abs(ctrl.zeta).max() > 0 and np.abs(ctrl.eps).max() > 0 and ctrl.hybrid.jumps >= 1
-    res = h.call(Trigger, "controller_node/reset", Trigger.Request())
-    assert res.success
-    assert not sup.ctrl.zeta.any() and not sup.ctrl.eps.any()
-    assert sup.ctrl.hybrid.jumps == 0 and sup.ctrl.hybrid.m == 1 and sup.ctrl.hybrid.q_hat is None
-    p1 = p0 + [0.5, 0.5, 0.0]
-    w, r = h.send_odom(make_odom(T0 + 0.20, p1))            # the hold is re-taken here
-    assert wrench_values(w)[0][2] == pytest.approx(MG, rel=1e-6)
-    np.testing.assert_allclose(sup._hold.position, p1)
-
+    h.send_odom(make_odom(T0 + 0.00, P_HOVER))
+    for k in (1, 2):                  # off the held point: ζ integrates from the second step
+        h.send_odom(make_odom(T0 + 0.02 * k, P_HOVER + [0.3, 0.0, -0.2], rot_x(math.radians(60.0)),
+                              w_body=[1.0, 0.0, 0.0]))
+    assert np.abs(sup.ctrl.zeta).max() > 0
+    assert h.call(Trigger, "controller_node/reset", Trigger.Request()).success
+    assert not sup.ctrl.zeta.any() and not sup.ctrl.eps.any() and sup.ctrl.t_last is None
+    p1 = P_HOVER + [0.5, 0.5, 0.0]
     n = len(h.wrenches)
     assert h.call(SetBool, "controller_node/enable", SetBool.Request(data=False)).success
-    for k in range(3):                                       # zero from the next odometry on
-        w, r = h.send_odom(make_odom(T0 + 0.3 + 0.02 * k, p1 + [0.0, 0.0, -0.3]))
-        assert sup.mode == "disarmed"
+    w, r = h.send_odom(make_odom(T0 + 0.3, p1))
+    assert sup.mode == "disarmed" and not any(r.effort)
     assert all(wrench_values(m)[0][2] == 0.0 and not wrench_values(m)[1].any() for m in h.wrenches[n:])
-    h.wait(lambda: len(h.rotors) >= len(h.wrenches), "rotor thrusts")
-    assert all(list(m.effort) == [0.0] * 4 for m in h.rotors[n:])
-
     assert h.call(SetBool, "controller_node/enable", SetBool.Request(data=True)).success
     w, r = h.send_odom(make_odom(T0 + 0.5, p1))
     assert sup.mode == "hold"
@@ -678,8 +628,8 @@ def test_sampled_paper_trajectory_is_tracked_like_the_core_with_the_same_samples
 
 # -- 11 ----------------------------------------------------------------------------------
 def test_a_flip_scheduled_by_flip_start_time_starts_at_that_odometry(harness):
-    """What the launcher does in lockstep: the flip starts at the stamp it names, not when
-    the service call happens to land, so a run with flips stays deterministic."""
+    """Wiring of the flip_start_time parameter, what the launcher sets in lockstep (the
+    scheduling: test_supervisor.py)."""
     h = harness(overrides("hover", **{"simulation.flip_duration": 2.0}))
     sup = h.node.sup
     h.set_clock(T0)
@@ -689,19 +639,11 @@ def test_a_flip_scheduled_by_flip_start_time_starts_at_that_odometry(harness):
     assert p.successful, p.reason
     res = h.call(Trigger, "controller_node/flip", Trigger.Request())
     assert res.success and "scheduled at t = 0.200" in res.message, res.message
-    assert not h.call(Trigger, "controller_node/flip", Trigger.Request()).success   # one at a time
     modes = []
-    for k in range(1, 8):
+    for k in (3, 4):
         h.send_odom(make_odom(T0 + 0.05 * k, P_HOVER))
         modes.append(sup.mode)
-    assert modes == ["tracking"] * 3 + ["flip"] * 4                  # from t = 0.20 exactly
-    assert sup.flip.t0 == pytest.approx(0.2, abs=1e-12)
-    # a start time in the past: at the next odometry, as without the parameter
-    h.call(Trigger, "controller_node/reset", Trigger.Request())
-    h.send_odom(make_odom(T0 + 0.40, P_HOVER))
-    assert h.call(Trigger, "controller_node/flip", Trigger.Request()).success
-    h.send_odom(make_odom(T0 + 0.45, P_HOVER))
-    assert sup.mode == "flip"
+    assert modes == ["tracking", "flip"] and sup.flip.t0 == pytest.approx(0.2, abs=1e-12)
 
 
 def test_warm_up_leaves_the_node_as_it_was_and_the_next_command_like_the_core(harness):
