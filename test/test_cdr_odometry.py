@@ -123,7 +123,7 @@ def any_odometry(draw) -> Odometry:
 
 @st.composite
 def valid_odometry(draw) -> Odometry:
-    """Odometry state_from_odometry accepts: finite vectors, (nearly) unit quaternions; the
+    """Odometry the conversion (convert._odometry_state) accepts: finite vectors, (nearly) unit quaternions; the
     covariances (ignored) hold any doubles."""
     frame, child = draw(header_strings())
     rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))

@@ -570,3 +570,14 @@ def test_a_repeated_stamp_is_a_duplicate_answered_with_nothing(flying):
     sup = flying.sup
     assert sup.on_odometry(4 * DT, on_track(4 * DT), 4 * DT) is None
     assert sup.duplicates == 1 and not sup.rejected
+
+
+def test_a_state_is_checked_once_and_a_bad_one_from_the_api_is_rejected_by_field(flying):
+    from quad_mrp_control.core.controller import CheckedState, check_state
+    good = check_state(on_track(0.05))
+    assert isinstance(good, CheckedState) and check_state(good) is good   # not checked again
+    bad = on_track(0.05)
+    bad.position[1] = float("nan")
+    with pytest.raises(InputError, match="state.position must be finite") as e:
+        flying.sup.on_odometry(0.05, bad, 0.05)
+    assert e.value.field == "state.position" and flying.sup.rejected["odom.state.position"] == 1

@@ -54,6 +54,15 @@ class VehicleState:
 
 
 @dataclass(frozen=True)
+class CheckedState(VehicleState):
+    """A :class:`VehicleState` known good: float arrays of shapes (3,), (3,), (3, 3), (3,),
+    finite, ``rotation`` a rotation. :func:`check_state` returns one and takes one as it is,
+    so a state is checked once on its way to the law: by :func:`check_state`, or by the
+    shell's conversion of a message, which names the message's fields
+    (``ros/convert.odometry_fields_to_state``)."""
+
+
+@dataclass(frozen=True)
 class Actuation:
     """What goes to the actuators: the wrench and the rotor thrusts it allocates to."""
 
@@ -145,7 +154,10 @@ def _rotation_defect(R: np.ndarray) -> tuple[float, float]:
     return err, a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
 
 
-def check_state(state: VehicleState) -> VehicleState:
+def check_state(state: VehicleState) -> CheckedState:
+    """``state`` as a :class:`CheckedState`; :class:`InputError` naming ``state.<field>``."""
+    if isinstance(state, CheckedState):
+        return state
     p, v, R, w = _check_many((("state.position", state.position, (3,)),
                               ("state.velocity", state.velocity, (3,)),
                               ("state.rotation", state.rotation, (3, 3)),
@@ -154,7 +166,7 @@ def check_state(state: VehicleState) -> VehicleState:
     if err > 1e-6 or det < 0.0:
         raise InputError(f"state.rotation is not a rotation matrix (‖RᵀR - I‖max = {err:.3g})",
                          field="state.rotation")
-    return VehicleState(p, v, R, w)
+    return CheckedState(p, v, R, w)
 
 
 _REFERENCE_VECTORS = ("position", "velocity", "acceleration", "jerk", "snap", "angular_velocity",

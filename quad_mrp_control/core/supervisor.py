@@ -57,40 +57,14 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from .certifier import Certificate, certify
-from .controller import Actuation, Command, InputError, LawTerms, TrackingController, VehicleState
+from .controller import (Actuation, Command, InputError, LawTerms, TrackingController, VehicleState,
+                         check_state)
 from .flip import Flip
 from .reference_buffer import ReferenceBuffer, ReferencePoints
-from .rotation import E3, quat_to_rot, rot_z
+from .rotation import E3, rot_z
 from .trajectory import Reference, Trajectory, certified_envelope
 
 FAILSAFES = ("hover_then_cut", "cut")
-_QUAT_NORM_TOL = 1e-3
-
-
-def state_from_odometry(position, quaternion_wxyz, linear_body, angular_body) -> VehicleState:
-    """A :class:`VehicleState` from nav_msgs/Odometry content.
-
-    ``position`` world; ``quaternion_wxyz`` body → world (scalar first);
-    ``linear_body``, ``angular_body`` the twist in the child (body) frame,
-    as nav_msgs/Odometry defines it: the world velocity is ``R v_body``.
-    Raises :class:`InputError` naming the message field.
-    """
-    fields = (("pose.pose.position", position, 3), ("pose.pose.orientation", quaternion_wxyz, 4),
-              ("twist.twist.linear", linear_body, 3), ("twist.twist.angular", angular_body, 3))
-    arrs = [np.asarray(x, dtype=float) for _, x, _ in fields]
-    shapes_ok = all(a.shape == (n,) for a, (_, _, n) in zip(arrs, fields))
-    if not (shapes_ok and np.isfinite(np.concatenate(arrs)).all()):   # one test on every odometry
-        for a, (name, x, n) in zip(arrs, fields):
-            if a.shape != (n,) or not np.isfinite(a).all():
-                raise InputError(f"{name} must be {n} finite numbers, got {np.asarray(x).tolist()}",
-                                 field=name)
-    p, q, v_b, w_b = arrs
-    nq = math.sqrt(float(q @ q))
-    if abs(nq - 1.0) > _QUAT_NORM_TOL:
-        raise InputError(f"pose.pose.orientation must be a unit quaternion, got norm {nq:.6g}",
-                         field="pose.pose.orientation")
-    R = quat_to_rot(q / nq)
-    return VehicleState(p, R @ v_b, R, w_b)
 
 
 def hold_reference(state: VehicleState) -> Reference:
@@ -241,6 +215,10 @@ class Supervisor:
         p = self.params
         if not math.isfinite(t):
             self._raise(InputError(f"header.stamp must be finite, got {t!r}", field="header.stamp"))
+        try:
+            state = check_state(state)          # once: a converted message comes checked
+        except InputError as e:
+            self._raise(e)
         if t - t_received > p.max_stamp_lead:
             self._raise(InputError(
                 f"header.stamp {t:.9f} s is {t - t_received:.6g} s ahead of the node clock "

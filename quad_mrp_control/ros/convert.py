@@ -15,6 +15,8 @@ Conventions of the topics (REP-103: world ENU, body FLU):
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from builtin_interfaces.msg import Duration, Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -25,10 +27,9 @@ from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
-from ..core.controller import InputError
+from ..core.controller import CheckedState, InputError
 from ..core.reference_buffer import ReferenceError, ReferencePoints
-from ..core.rotation import quat_to_rot_many, rot_to_quat
-from ..core.supervisor import state_from_odometry
+from ..core.rotation import quat_to_rot, quat_to_rot_many, rot_to_quat
 from .cdr_odometry import OdometryFields, decode_odometry, odometry_message_fields
 from .cdr_trajectory import TrajectoryArrays, decode_trajectory, trajectory_message_arrays
 
@@ -139,8 +140,33 @@ def odometry_fields_to_state(f: OdometryFields, world_frame: str | None = None,
     if body_frame is not None and f.child_frame_id != body_frame:
         raise InputError(f"child_frame_id is '{f.child_frame_id}', expected '{body_frame}'",
                          field="child_frame_id")
-    state = state_from_odometry(f.position, f.quaternion_wxyz, f.linear, f.angular)
-    return (f.stamp_sec - epoch) + 1e-9 * f.stamp_nanosec, state
+    return (f.stamp_sec - epoch) + 1e-9 * f.stamp_nanosec, _odometry_state(f)
+
+
+_QUAT_NORM_TOL = 1e-3
+_ODOMETRY_VALUES = (("pose.pose.position", "position", 3), ("pose.pose.orientation", "quaternion_wxyz", 4),
+                    ("twist.twist.linear", "linear", 3), ("twist.twist.angular", "angular", 3))
+
+
+def _odometry_state(f: OdometryFields) -> CheckedState:
+    """The state an Odometry carries, checked here once for the law (finite values, a unit
+    quaternion), each error naming the message field. ``pose`` is world, the quaternion
+    body → world (scalar first); the twist is in the child (body) frame, as
+    nav_msgs/Odometry defines it: the world velocity is ``R v_body``."""
+    arrs = [np.asarray(getattr(f, attr), dtype=float) for _, attr, _ in _ODOMETRY_VALUES]
+    shapes_ok = all(a.shape == (n,) for a, (_, _, n) in zip(arrs, _ODOMETRY_VALUES))
+    if not (shapes_ok and np.isfinite(np.concatenate(arrs)).all()):   # one test on every odometry
+        for a, (name, attr, n) in zip(arrs, _ODOMETRY_VALUES):
+            if a.shape != (n,) or not np.isfinite(a).all():
+                raise InputError(f"{name} must be {n} finite numbers, got {np.asarray(getattr(f, attr)).tolist()}",
+                                 field=name)
+    p, q, v_b, w_b = arrs
+    nq = math.sqrt(float(q @ q))
+    if abs(nq - 1.0) > _QUAT_NORM_TOL:
+        raise InputError(f"pose.pose.orientation must be a unit quaternion, got norm {nq:.6g}",
+                         field="pose.pose.orientation")
+    R = quat_to_rot(q / nq)
+    return CheckedState(p, R @ v_b, R, w_b)
 
 
 def state_to_odometry(stamp: Time, p, v_world, R, w_body, frame_id: str, child_frame_id: str) -> Odometry:
