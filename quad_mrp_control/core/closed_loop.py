@@ -40,7 +40,7 @@ def simulate(cfg, duration: float | None = None) -> dict:
     keys3 = ("p", "v", "w", "rpy", "p_meas", "pd", "vd", "p_err", "theta_err", "omega_err",
              "torque", "sigma_p", "sigma_theta", "sigma_v", "sigma_omega", "sigma_zeta",
              "sigma_eps", "omega_d", "omega_d_dot", "zeta", "eps", "rpy_d", "rpy_r")
-    log = {k: np.zeros((n, 3)) for k in keys3}
+    log: dict[str, np.ndarray] = {k: np.zeros((n, 3)) for k in keys3}
     log.update({k: np.zeros(n) for k in ("t", "thrust", "mrp_set", "jumps", "mode", "yaw_err",
                                           "att_err_angle", "rotor_saturated")})
     log["rotors"] = np.zeros((n, 4))
@@ -51,6 +51,7 @@ def simulate(cfg, duration: float | None = None) -> dict:
         p, vel, R, w = quad.measure()
         x = quad.state
         cmd = sup.on_odometry(t, VehicleState(p, vel, R, w), t_received=t)
+        assert cmd is not None                  # every stamp is new and answered
         if flips and sup.flip is None and sup.flip_pending is None:
             ok, why = sup.request_flip(start=flips[0])      # from the first step at or after it
             if ok:

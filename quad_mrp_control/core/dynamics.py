@@ -253,10 +253,12 @@ class Quadrotor:
         if not dt > 0:
             raise ValueError(f"dt must be > 0, got {dt!r}")
         if wrench is None:
-            cmd = self.alloc.saturate(rotor_cmd)
+            if self.alloc is None:
+                raise ValueError("rotor_cmd needs a Quadrotor with an allocation; give wrench=(T, τ)")
+            sat = self.alloc.saturate(rotor_cmd)
             if self.tau_r <= 0.0:
-                self.state.rotors = cmd.copy()
-            cmd = tuple(cmd.tolist())
+                self.state.rotors = sat.copy()
+            cmd: tuple | None = tuple(sat.tolist())
         else:
             cmd = None
             wrench = (float(wrench[0]), tuple(np.asarray(wrench[1], float).tolist()))

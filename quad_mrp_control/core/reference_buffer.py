@@ -333,7 +333,7 @@ class ReferenceBuffer:
         buffer's arrays and list instead of changing them in place (see :meth:`copy`)."""
         n = len(self._t)
         k = min(bisect_right(self._t, t_before) - 1, n - 2)
-        if k <= 0:
+        if k <= 0 or self._pts is None:
             return
         self._pts = self._pts.select(slice(k, None))
         self._C = self._C[k:]
@@ -375,6 +375,7 @@ class ReferenceBuffer:
         if not math.isfinite(t):
             raise ValueError(f"sample() needs a finite time, got {t!r}")
         P = self._pts
+        assert P is not None                    # points come with every time
         if len(ts) == 1 and t >= ts[0]:
             return Reference(P.position[0].copy(), P.velocity[0].copy(), P.acceleration[0].copy(),
                              np.zeros(3), np.zeros(3), P.rotation[0].copy(),

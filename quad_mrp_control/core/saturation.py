@@ -59,12 +59,12 @@ def _unit_all(family: str):
         def d2(x):
             return -2.0 * np.tanh(x) * d1(x)
 
-        def f012(x):
+        def tanh012(x):
             t = np.tanh(x)
             c = np.cosh(np.clip(x, -350.0, 350.0))
             s1 = 1.0 / (c * c)
             return t, s1, -2.0 * t * s1
-        return f, d1, d2, f012
+        return f, d1, d2, tanh012
     elif family == "algebraic":
         def f(x):
             return x / np.sqrt(1.0 + x * x)

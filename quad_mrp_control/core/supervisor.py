@@ -301,6 +301,7 @@ class Supervisor:
         stale_wall = wall_age is not None and wall_age > p.wall_timeout
         if not (stale or stale_wall):
             return None
+        assert self._t_odom is not None         # set with _t_recv
         t = self._t_odom + max(age, 0.0)        # a stamp after the last odometry
         last = self.last_command
         if not self.enabled:
@@ -321,14 +322,14 @@ class Supervisor:
         cut = (p.failsafe == "cut"
                or (self._failsafe_since is not None and now - self._failsafe_since > p.cut_timeout)
                or (self._failsafe_since_wall is not None
-                   and steady - self._failsafe_since_wall > p.cut_timeout))
+                   and steady is not None and steady - self._failsafe_since_wall > p.cut_timeout))
         mode = "failsafe_cut" if cut else "failsafe_hover"
         self.failsafe_reason = (f"odometry is {age:.2f} s old" if stale else
                                 f"no odometry for {wall_age:.2f} s of wall time while the node "
                                 f"clock moved {age:.2f} s (clock stalled?)")
         changed, self.mode = mode != self.mode, mode
-        if changed and not self._after_last(t):
-            t = self.last_command.t + 1e-9      # the clock stands still: 1 ns after the last command
+        if changed and last is not None and not self._after_last(t):
+            t = last.t + 1e-9      # the clock stands still: 1 ns after the last command
         v = self.cfg.vehicle
         return self._send(self._open_loop(t, self.mode, 0.0 if cut else v.mass * v.gravity))
 
@@ -338,7 +339,7 @@ class Supervisor:
         later than the last odometry, from the first odometry stamped ``start`` or later
         (so that a lockstep run flips at the same step whenever the request arrived)."""
         s = self.cfg.simulation
-        if self.mode not in ("tracking", "hold") or self._last_Rd is None:
+        if self.mode not in ("tracking", "hold") or self._last_Rd is None or self._t_odom is None:
             return False, f"flip refused: mode is '{self.mode}' (needs 'tracking' or 'hold')"
         if self.flip is not None or self.flip_pending is not None:
             return False, "flip refused: a flip is already running or scheduled"
@@ -401,7 +402,7 @@ class Supervisor:
         """Raise (and count) :class:`InputError` for a position farther from the last accepted
         one than ``max_speed·dt + position_jump_margin``, dt the larger of the stamp and the
         reception intervals (a jump is accepted once enough time has passed)."""
-        if self._p_last is None:
+        if self._p_last is None or self._t_odom is None or self._t_recv is None:
             return
         p = self.params
         dt = max(t - self._t_odom, t_received - self._t_recv, 0.0)
@@ -447,6 +448,7 @@ class Supervisor:
         if self.trajectory is not None:
             return "tracking", self.trajectory.sample(t)
         if self.buffer.empty():
+            assert self._hold is not None       # taken at the first odometry
             return "hold", self._hold
         return "tracking", self.buffer.sample(t)
 
