@@ -1,7 +1,7 @@
 """Latency and rate of the ROS 2 loop, against a raw rclpy round trip on the same machine.
 
 Run from anywhere as ``python benchmarks/bench_loop.py [--duration 60] [--quick]``;
-prints numbers, no pass/fail (the issue's targets are printed beside them).
+prints numbers, no pass/fail (the targets are printed beside them).
 Everything is measured in one run, one case after the other:
 
 (1) baseline: a raw rclpy round trip between two processes through DDS. A
@@ -434,7 +434,7 @@ columns: latency = wall time odometry/ping k published -> command/echo stamped k
               f"{_num(s.get('duration_s'), '{:.0f}')} s, lockstep timeouts {sm.get('lockstep_timeouts', '-')}, "
               f"controller compute p50 {c.get('compute_ms_p50', '-')} ms max {c.get('compute_ms_max', '-')} ms, "
               f"rejected {c.get('rejected_total', '-')}, failures {s.get('failures', '-')}")
-    print("targets (from the issue): 500 Hz: p99 ≤ 1.5 ms, no missed cycle; lockstep ≥ 5× real time")
+    print("targets: 500 Hz: p99 ≤ 1.5 ms, no missed cycle; lockstep ≥ 5× real time")
     (out / "bench_loop.json").write_text(json.dumps(
         {"machine": info, "duration_s": dur, "lockstep_duration_s": ldur, "baseline": base,
          "loop": {str(k): v for k, v in loops.items()}, "lockstep": lock, "lockstep_recorded": lock_rec, "total_wall_s": total},

@@ -3,16 +3,15 @@
 Run from anywhere as ``python benchmarks/bench_reference_soak.py [--sim-s 1000]``;
 prints numbers, no pass/fail. Core only (no ROS, no messages), so it takes seconds.
 
-What the controller does when it missed the whole-trajectory message (issue 10,
-item 9): the reference node's windows arrive at 1 Hz, each 3 s of the paper
+What the controller does when it missed the whole-trajectory message: the reference node's windows arrive at 1 Hz, each 3 s of the paper
 trajectory at 50 Hz, cut from one sampling (the overlap is bit for bit what the
 buffer holds, so each window adds 50 new points). Each window is merged as the
 controller's reference thread merges it (``ReferenceBuffer.merged`` with the
 certified envelope), then
 
 * ``pruned``: pruned 1 s (``REFERENCE_KEEP_S``) behind the current time, as
-  the node now does after each merge;
-* ``unpruned``: kept whole, as before (every point the buffer was ever sent).
+  the node does after each merge;
+* ``unpruned``: kept whole, the baseline (every point the buffer was ever sent).
 
 Each variant runs in its own child process so that its resident memory (RSS,
 from /proc) is its own. Every ``--every`` sim seconds it reports the points

@@ -21,7 +21,7 @@
       b_Mp: 0.02              # bound on Γ = (R - Rd)‖up‖e3 used by (10), (22b), m/s²
       d_Mtheta: 0.017         # bound on ‖dϑ‖∞, N m (must be < M_eps)
       yaw_rate: exact         # exact | paper (ωd3 = ωr3 as printed in (42))
-      attitude_integral: rate # rate (paper, ϵ̇ = kϑ ω̃) | rate_mrp | mrp (remedies, README)
+      attitude_integral: rate # rate (paper, ϵ̇ = kϑ ω̃) | rate_mrp | mrp (remedies, docs/scenarios.md)
       c_eps: 0.0              # MRP weight of rate_mrp / mrp, rad/s
       lambda_ddot: printed    # printed (paper's figures) | complete (adds the omitted term)
     vehicle:
@@ -29,7 +29,7 @@
       inertia: [2.24e-3, 2.90e-3, 5.30e-3]    # diag(J), kg m²
       gravity: 9.81                           # m/s²
       arm_length: 0.12                        # L, m
-      yaw_coefficients: [0.14, 0.14, 0.14, 0.14]   # ci, m (large: see README, rotor sufficiency)
+      yaw_coefficients: [0.14, 0.14, 0.14, 0.14]   # ci, m (large: see docs/certifier.md, rotor sufficiency)
       rotor_thrust_max: [3.0, 3.0, 3.0, 3.0]  # Ti,max, N
       thrust_max: 10.0                        # actuator limit Tmax, N (bound (40) is 9.01 N)
       torque_max: [0.55, 0.65, 0.80]          # actuator limits, N m (bounds (60): 0.49, 0.57, 0.73)

@@ -21,7 +21,7 @@
       b_Mp: 0.02              # bound on Γ = (R - Rd)‖up‖e3 used by (10), (22b), m/s²
       d_Mtheta: 0.017         # bound on ‖dϑ‖∞, N m (must be < M_eps)
       yaw_rate: exact         # exact | paper (ωd3 = ωr3 as printed in (42))
-      attitude_integral: rate # rate (paper, ϵ̇ = kϑ ω̃) | rate_mrp | mrp (remedies, README)
+      attitude_integral: rate # rate (paper, ϵ̇ = kϑ ω̃) | rate_mrp | mrp (remedies, docs/scenarios.md)
       c_eps: 0.0              # MRP weight of rate_mrp / mrp, rad/s
       lambda_ddot: printed    # printed (paper's figures) | complete (adds the omitted term)
     vehicle:

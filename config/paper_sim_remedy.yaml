@@ -22,7 +22,7 @@
       d_Mtheta: 0.017         # bound on ‖dϑ‖∞, N m (must be < M_eps)
       yaw_rate: exact         # exact | paper (ωd3 = ωr3 as printed in (42))
       attitude_integral: mrp  # remedy: ϵ̇ = kϑ c_eps ϑ̃ (paper: rate)
-      c_eps: 0.25             # 0.5 oscillates for some noise seeds, 1.0 always (README)
+      c_eps: 0.25             # 0.5 oscillates for some noise seeds, 1.0 always (docs/scenarios.md)
       lambda_ddot: printed    # printed (paper's figures) | complete (adds the omitted term)
     vehicle:
       mass: 0.46

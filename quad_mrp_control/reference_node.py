@@ -18,7 +18,7 @@ s (wall time, so that it comes while a simulation's clock is stopped), named
 the points and trajectory times of the last message, its node-clock time and
 age, the horizon, the subscribers. WARN while the windows run past the
 horizon: they are then built point by point instead of cut from the first
-message's bytes (milliseconds of CPU each, beside the loop).
+message's bytes (far more CPU each, beside the loop).
 """
 
 from __future__ import annotations

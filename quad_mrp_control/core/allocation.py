@@ -36,7 +36,7 @@ class Allocation:
 
     @cached_property
     def _inverse(self) -> np.ndarray:
-        """A⁻¹, computed once (A is constant; a solve per command costs ~10 µs)."""
+        """A⁻¹, computed once (A is constant: no solve per command)."""
         A_inv = np.linalg.inv(self.matrix)
         A_inv.flags.writeable = False
         return A_inv

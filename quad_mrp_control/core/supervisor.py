@@ -78,7 +78,7 @@ def hold_reference(state: VehicleState) -> Reference:
 # name: (min, max) of every numeric SupervisorParams field, inclusive; the node declares
 # the same ranges on its parameters (refused at start and at run time). Why these maxima:
 # odom_timeout ≤ 1 s: without odometry the torque is zero; 1 s of paper_sim's disturbance tilts
-#   the vehicle 66° (README), so a later failsafe is no failsafe;
+#   the vehicle 66° (docs/reliability.md), so a later failsafe is no failsafe;
 # cut_timeout ≤ 10 s: hover thrust without attitude feedback for longer only drifts farther;
 # envelope_tolerance ≤ 1: a reference twice the certified envelope is not certified at all;
 # max_stamp_lead ≤ 5 s: more is a clock problem, not latency;

@@ -2,8 +2,8 @@
 
 Why: rclpy builds a Python message per odometry (a header, two strings, two
 poses' worth of nested messages and two 36-double covariances), and the
-controller then reads a dozen attributes back out of it: ~30 µs per message
-in the latency path, at 500 Hz. The controller takes ``odom`` raw and reads
+controller then reads a dozen attributes back out of it, in the latency path
+(figures: docs/performance.md). The controller takes ``odom`` raw and reads
 the few fields it needs here with one ``struct`` call. Big-endian or
 malformed data returns None and the caller falls back to rclpy's
 deserializer, with the same result (the tests compare both, bit for bit).

@@ -1,10 +1,9 @@
 """Fast decoding of serialized trajectory_msgs/MultiDOFJointTrajectory into arrays.
 
 Why: rclpy turns a received MultiDOFJointTrajectory into a Python object per
-point, transform and twist. A 3 s window of the reference node (156 points)
-costs ~2.7 ms to deserialize and ~1.5 ms more to read back into arrays, and the
-controller's single thread answers no odometry meanwhile: at 500 Hz that is a
-burst of missed cycles at every window. The controller therefore takes the
+point, transform and twist, and reading a window back into arrays takes as long
+again, while the controller's single thread answers no odometry: missed cycles at
+every window (figures: docs/performance.md). The controller therefore takes the
 reference raw (serialized) and decodes the common layout here with one numpy
 view: every point holding exactly one transform, one velocity and one
 acceleration (the single-body trajectories this package publishes and most
@@ -127,7 +126,7 @@ class TrajectoryWindows:
 
     The reference node serializes its whole trajectory once and publishes each
     moving window as bytes cut from it, instead of building and serializing a
-    message of a few hundred points every time (~1 ms, beside a 500 Hz loop).
+    message of a few hundred points every time.
     The header and joint names are the whole trajectory's; a window's bytes
     equal rclpy's serialization of that message with ``points[i0:i1 + 1]``
     (tested). Only the common layout (see :func:`decode_trajectory`) is

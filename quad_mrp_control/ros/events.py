@@ -3,9 +3,8 @@
 rclpy gives every publisher and subscription two default QoS event handlers
 (incompatible QoS, incompatible type) that log a warning on a mismatch. Each
 handler is a waitable that the executor re-adds to a fresh wait set and polls
-on every ``spin_once``, in Python: with the controller's 17 publishers these 34
-waitables cost ~100 µs per spin on this machine (a spin with none costs ~50 µs,
-``benchmarks/bench_core.py`` measures both), paid on each odometry at 500 Hz.
+on every ``spin_once``, in Python: the controller's 17 publishers would add 34 of
+them to every spin, paid on each odometry (figures: docs/performance.md).
 
 So the loop's own edges keep them (the controller's ``odom`` and ``reference``
 subscriptions and its command publishers; the simulator's ``odom`` publisher

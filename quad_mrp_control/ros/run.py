@@ -76,7 +76,7 @@ def run_node(factory, name: str, args=None) -> int:
         node.warm_up()
     # Everything allocated so far (modules, config, the node) lives as long as the
     # process: out of the collector's way, the first full collection during the run
-    # does not walk it (it cost a burst of missed cycles ~1 s into a 500 Hz run).
+    # does not walk it (it would cost missed cycles early in a run).
     gc.collect()
     gc.freeze()
     try:

@@ -1,11 +1,10 @@
 """Running latency statistics with constant cost per sample and per report.
 
 The simulator reports the percentiles of every odometry → command latency of
-a run on ``/diagnostics`` once a second. Sorting the whole run each time grew
-to milliseconds after a minute at 500 Hz (30 000 samples) and, in the
-simulator's only thread, delayed its steps. A histogram of 10 µs bins answers
-the same percentiles to within a bin (nearest rank, reported at the bin's
-centre) at a cost that does not grow: ~50 µs per report.
+a run on ``/diagnostics`` once a second, from the simulator's only thread: sorting
+the whole run each time would grow with the run. A histogram of 10 µs bins answers
+the same percentiles to within a bin (nearest rank, reported at the bin's centre)
+at a cost that does not grow (figures: docs/performance.md).
 """
 
 from __future__ import annotations
