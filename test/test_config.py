@@ -5,15 +5,23 @@ the value and the rule."""
 from __future__ import annotations
 
 import copy
+import dataclasses
+import errno
 import math
 import os
+import pickle
+import re
 from pathlib import Path
 
 import pytest
 import yaml
 
-from quad_mrp_control.core.config import (Config, ConfigError, check_keys, config_from_dict, load_config,
-                                          read_params_file, REQUIRED_KEYS)
+from quad_mrp_control.core import config as config_module
+from quad_mrp_control.core.attitude import ATTITUDE_INTEGRALS
+from quad_mrp_control.core.config import (KEYS, MAX_MAGNITUDE, PARAMETER_DOCS, SECTIONS, TABLE, Config,
+                                          ConfigError, Flag, Integer, OneOf, Real, Vector, check_keys,
+                                          config_from_dict, load_config, markdown, read_params_file,
+                                          REQUIRED_KEYS)
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG_DIR = ROOT / "config"
@@ -207,17 +215,22 @@ def test_missing_file_raises_config_error(tmp_path):
     assert "cannot be read" in err.rule
 
 
-@pytest.mark.skipif(hasattr(os, "geteuid") and os.geteuid() == 0, reason="root reads any file")
-def test_unreadable_file_raises_config_error(tmp_path):
+def test_unreadable_file_raises_config_error(tmp_path, monkeypatch):
+    """A file the process may not read (EACCES). Made by refusing the read itself, not by
+    chmod 0: root (CI's containers) reads a mode-0 file."""
     path = tmp_path / "secret.yaml"
     path.write_text((CONFIG_DIR / "paper_experiment.yaml").read_text())
-    path.chmod(0)
-    try:
-        err = _raises_config_error(path)
-    finally:
-        path.chmod(0o644)
+    read_text = Path.read_text
+
+    def refuse(self, *args, **kwargs):
+        if self == path:
+            raise PermissionError(errno.EACCES, os.strerror(errno.EACCES), str(self))
+        return read_text(self, *args, **kwargs)
+
+    monkeypatch.setattr(Path, "read_text", refuse)
+    err = _raises_config_error(path)
     _assert_names(err, "<file>", str(path))
-    assert "cannot be read" in err.rule
+    assert "cannot be read" in err.rule and os.strerror(errno.EACCES) in err.rule
 
 
 def test_a_directory_path_raises_config_error(tmp_path):
@@ -410,3 +423,169 @@ def test_shipped_configs_read_the_same_with_the_strict_reader(name):
     """The rcl-like reader (floats, duplicates) changes nothing in the shipped files."""
     path = CONFIG_DIR / name
     assert read_params_file(path) == yaml.safe_load(path.read_text())
+
+
+# ---------------------------------------------------------------------------
+# the one table of keys (issue 11): every key described once, checked by its rule
+# ---------------------------------------------------------------------------
+RULES = (Real, Integer, Flag, OneOf, Vector)
+
+
+@pytest.mark.parametrize("key", TABLE, ids=lambda k: k.name)
+def test_every_key_has_a_doc_a_unit_a_symbol_and_a_rule(key):
+    assert isinstance(key.doc, str) and key.doc.strip() and "\n" not in key.doc, key.name
+    assert isinstance(key.unit, str) and "\n" not in key.unit        # '' if none
+    assert isinstance(key.symbol, str) and "\n" not in key.symbol    # '' if the paper has none
+    assert isinstance(key.rule, RULES) and key.rule.text
+    assert key.section in SECTIONS and KEYS[key.name] is key
+    assert PARAMETER_DOCS[key.name] == key.description and key.doc in key.description
+    if key.unit:
+        assert f"[{key.unit}]" in key.description
+    if key.symbol:
+        assert key.description.startswith(f"{key.symbol}: ")
+
+
+@pytest.mark.parametrize("key", [k for k in TABLE if isinstance(k.rule, OneOf)], ids=lambda k: k.name)
+def test_the_doc_of_a_string_key_names_every_option(key):
+    """The doc says what each option means, so it must name each one: a new option in the
+    code (``mrp`` in ATTITUDE_INTEGRALS) fails here until its doc says what it is."""
+    for option in key.rule.options:
+        assert re.search(rf"\b{re.escape(option)}\b", key.doc), f"{key.name}: doc omits {option!r}"
+
+
+def test_the_attitude_integral_choices_are_the_laws_of_the_core():
+    assert KEYS["controller.attitude_integral"].rule.options == ATTITUDE_INTEGRALS
+    remedy = load_config(CONFIG_DIR / "paper_sim_remedy.yaml").controller
+    assert remedy.attitude_integral == "mrp" and remedy.c_eps > 0
+
+
+def test_the_section_dataclasses_are_the_table():
+    """The typed holders users read (``cfg.controller.k_p``): fields, order and defaults
+    come from TABLE; nothing is written twice."""
+    default = Config()
+    for sec in SECTIONS:
+        rows = [k for k in TABLE if k.section == sec]
+        fields = dataclasses.fields(getattr(default, sec))
+        assert [f.name for f in fields] == [k.field for k in rows]
+        for f, k in zip(fields, rows):
+            assert f.default == k.default and getattr(getattr(default, sec), f.name) == k.default
+    assert set(REQUIRED_KEYS) == {k.name for k in TABLE if k.required}
+    assert list(PARAMETER_DOCS) == [k.name for k in TABLE]
+    assert pickle.loads(pickle.dumps(default)) == default          # picklable (worker processes)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        default.controller.k_p = 1.0
+
+
+def _breaking_values(rule):
+    """(value, a part of the rule the loader must name) for every way to break ``rule``."""
+    if isinstance(rule, (Real, Integer)):
+        out = [("abc", "must be a number" if isinstance(rule, Real) else "must be an integer"),
+               (True, "must be")]
+        if isinstance(rule, Real):
+            out += [(math.nan, "must be finite"), (math.inf, "must be finite"),
+                    (MAX_MAGNITUDE * 10, "magnitude"), (-MAX_MAGNITUDE * 10, "magnitude")]
+        else:
+            out += [(1.5, "must be an integer")]
+        step = 1 if isinstance(rule, Integer) else 1.0
+        if rule.lo is not None:
+            out.append((rule.lo if rule.lo_open else rule.lo - step, f"must be {rule.bound}"))
+        if rule.hi is not None:
+            out.append((rule.hi if rule.hi_open else rule.hi + step, f"must be {rule.bound}"))
+        return out
+    if isinstance(rule, Flag):
+        return [("yes", "true or false"), (1, "true or false")]
+    if isinstance(rule, OneOf):
+        return [(1.0, "must be a string"), ("no_such_option", "must be one of")]
+    if isinstance(rule, Vector):
+        n = rule.length or 2
+        out = [("abc", "list of numbers"), ([1.0, "x"] + [1.0] * (n - 2), "list of numbers"),
+               ([math.nan] * n, "finite"), ([MAX_MAGNITUDE * 10] * n, "magnitude")]
+        if rule.length is not None:
+            out += [([1.0] * (n + 1), f"exactly {n} elements"), ([1.0] * (n - 1), f"exactly {n} elements")]
+        e = rule.element
+        if e.lo is not None:
+            out.append(([e.lo if e.lo_open else e.lo - 1.0] + [abs(e.lo) + 1.0] * (n - 1),
+                        f"every element must be {e.bound}"))
+        if e.hi is not None:
+            out.append(([e.hi if e.hi_open else e.hi + 1.0] + [e.hi - 1.0] * (n - 1),
+                        f"every element must be {e.bound}"))
+        return out
+    raise AssertionError(f"no breaking values known for {rule!r}: extend _breaking_values")
+
+
+_BREAKS = [pytest.param(k, v, part, id=f"{k.name}={v!r}") for k in TABLE for v, part in _breaking_values(k.rule)]
+
+
+@pytest.mark.parametrize("key, value, rule_part", _BREAKS)
+def test_the_loader_refuses_a_value_breaking_each_rule_naming_the_key(tmp_path, key, value, rule_part):
+    """For every key of the table (a new one is tested without a new test) and every
+    way to break its rule: one ConfigError naming key, value, rule and file."""
+    doc = _experiment_doc()
+    _params(doc).setdefault(key.section, {})[key.field] = value
+    path = _write(tmp_path, doc)
+    err = _raises_config_error(path)
+    assert err.key == key.name and f"'{key.name}'" in str(err), str(err)
+    assert rule_part in err.rule, str(err)
+    assert err.path == str(path) and str(path) in str(err)
+    shown = list(value) if isinstance(value, (list, tuple)) else value
+    assert repr(err.value) in str(err)
+    if not (isinstance(value, float) and math.isnan(value)) and not isinstance(value, list):
+        assert err.value == shown or err.value == float(shown), (err.value, value)
+
+
+@pytest.mark.parametrize("key", TABLE, ids=lambda k: k.name)
+def test_the_default_of_every_key_loads(key):
+    """The table's default obeys its own rule in a file too (Key checks it at import)."""
+    if key.default is None:
+        pytest.skip("optional key: unset by default")
+    params = _params(_experiment_doc())
+    value = list(key.default) if isinstance(key.default, tuple) else key.default
+    params.setdefault(key.section, {})[key.field] = value
+    if key.name == "simulation.physics_rate":
+        params["simulation"]["control_rate"] = 100.0          # the cross-key rule (>= control_rate)
+    cfg = config_from_dict(params)
+    assert getattr(getattr(cfg, key.section), key.field) == key.default
+
+
+def test_a_key_whose_default_breaks_its_rule_is_refused_at_import():
+    with pytest.raises(ConfigError):
+        config_module.Key("controller.k_x", -1.0, "", config_module.POSITIVE, "", "a negative default")
+    with pytest.raises(ValueError, match="not a float"):
+        config_module.Key("controller.k_x", 1, "", config_module.POSITIVE, "", "an int default of a real")
+    with pytest.raises(ValueError, match="section"):
+        config_module.Key("gains.k_x", 1.0, "", config_module.POSITIVE, "", "no such section")
+
+
+def test_a_node_level_table_builds_its_dataclass_and_checks_the_same_way():
+    """The design covers node-level parameters too (the supervisor's, undotted names):
+    a table of Keys gives the typed holder and the per-key check."""
+    keys = (config_module.Key("resync_count", 5, "", Integer(2, 100), "", "backward stamps that re-sync"),
+            config_module.Key("odom_timeout", 0.2, "s", Real(0.001, 1.0), "", "odometry age limit"),
+            config_module.Key("failsafe", "cut", "", OneOf(("hover_then_cut", "cut")), "",
+                              "hover_then_cut or cut"))
+    cls = config_module.dataclass_of("ProbeParams", keys, "probe", module=__name__)
+    assert dataclasses.asdict(cls()) == {"resync_count": 5, "odom_timeout": 0.2, "failsafe": "cut"}
+    assert [k.section for k in keys] == ["", "", ""] and keys[0].field == "resync_count"
+    with pytest.raises(ConfigError) as info:
+        keys[0].check(keys[0].coerce(1))
+    assert str(info.value) == "config key 'resync_count' = 1: must be in [2, 100]"
+    with pytest.raises(ConfigError, match="must be an integer"):
+        keys[0].coerce(2.5)
+    assert config_module.markdown_rows(keys)[2].startswith("| `resync_count` |  | `5` |  | integer in [2, 100] |")
+
+
+def test_c_eps_must_be_positive_with_a_remedy_integral(tmp_path):
+    for law in ("rate_mrp", "mrp"):
+        doc = _experiment_doc()
+        _params(doc)["controller"].update(attitude_integral=law, c_eps=0.0)
+        err = _raises_config_error(_write(tmp_path, doc))
+        assert err.key == "controller.c_eps" and law in err.rule
+
+
+def test_docs_parameters_md_is_the_generated_table():
+    """docs/parameters.md is generated from TABLE (key, symbol, default, unit, rule, doc);
+    regenerate it with the command it names when the table changes."""
+    path = ROOT / "docs" / "parameters.md"
+    assert path.read_text() == markdown(), f"docs/parameters.md is stale; run: {config_module.MARKDOWN_COMMAND}"
+    for k in TABLE:
+        assert f"| `{k.name}` |" in markdown()

@@ -99,6 +99,14 @@ def _huge(tmp):
     return _text_variant(tmp, "huge.yaml", "      k_p: 0.75", "      k_p: 1e300")
 
 
+def _negative_gain(tmp):
+    return _text_variant(tmp, "negative.yaml", "      k_v: 6.0", "      k_v: -6.0")
+
+
+def _open_bound(tmp):
+    return _text_variant(tmp, "open_bound.yaml", "      alpha_l: 0.5", "      alpha_l: 1.5")
+
+
 # name: (file builder, key, the value as printed (None: the file's path), a word of the rule)
 CASES = {
     "typo": (_typo, "controller.k_q", "1.0", "unknown key"),
@@ -110,6 +118,9 @@ CASES = {
     "duplicate": (_duplicate, "controller.k_p", "0.5", "duplicate key"),
     "huge_dot": (_huge_dot, "controller.k_p", "1e+300", "magnitude"),
     "huge": (_huge, "controller.k_p", "1e+300", "magnitude"),
+    # refused by the descriptor's range at declaration, named by the key's own rule
+    "negative_gain": (_negative_gain, "controller.k_v", "-6.0", "must be > 0"),
+    "out_of_range": (_open_bound, "controller.alpha_l", "1.5", "must be in (0, 1)"),
 }
 
 
@@ -211,5 +222,93 @@ def test_a_1e300_gain_at_run_time_is_refused_with_an_answer(ros_context):
         assert not result.successful
         assert "controller.k_p" in result.reason and "magnitude" in result.reason
         assert node.get_parameter("controller.k_p").value == 0.75
+    finally:
+        node.destroy_node()
+
+
+# ---------------------------------------------------------------------------
+# the ROS descriptors come from the core's table (issue 11)
+# ---------------------------------------------------------------------------
+def _table():
+    from quad_mrp_control.core.config import TABLE
+    return TABLE
+
+
+@pytest.mark.parametrize("key", _table(), ids=lambda k: k.name)
+def test_every_descriptor_is_generated_from_the_table(key):
+    from rcl_interfaces.msg import ParameterType
+    from quad_mrp_control.core.config import Integer, OneOf, Real, Vector
+    from quad_mrp_control.ros.params import descriptor
+    d = descriptor(key.name)
+    assert d.name == key.name and d.description == key.description and key.doc in d.description
+    assert d.additional_constraints == key.rule.text
+    rule = key.rule
+    if isinstance(rule, Real) and rule.bounded and not rule.optional:
+        r, = d.floating_point_range
+        assert r.step == 0.0 and not d.integer_range
+        assert r.from_value == (rule.lo if rule.lo is not None else -sys.float_info.max)
+        assert r.to_value == (rule.hi if rule.hi is not None else sys.float_info.max)
+        if rule.lo_open or rule.hi_open:           # ROS ranges are closed: the open end is said
+            assert d.additional_constraints.startswith(("> ", "< ", "in ("))
+    else:
+        assert not d.floating_point_range and not d.integer_range
+    if isinstance(rule, OneOf):
+        assert d.additional_constraints == "one of: " + ", ".join(rule.options)
+    expected = {Real: ParameterType.PARAMETER_DOUBLE, Integer: ParameterType.PARAMETER_INTEGER,
+                OneOf: ParameterType.PARAMETER_STRING, Vector: ParameterType.PARAMETER_DOUBLE_ARRAY}
+    assert d.type == expected.get(type(rule), ParameterType.PARAMETER_BOOL)
+
+
+def test_an_integer_range_becomes_an_integer_range_descriptor():
+    """No config key is a bounded integer yet (the supervisor's resync_count will be)."""
+    from quad_mrp_control.core.config import Integer, Key
+    from quad_mrp_control.ros.params import descriptor
+    d = descriptor(Key("simulation.some_count", 5, "", Integer(2, 100), "", "a count"))
+    r, = d.integer_range
+    assert (r.from_value, r.to_value, r.step) == (2, 100, 1) and not d.floating_point_range
+    assert d.additional_constraints == "integer in [2, 100]"
+
+
+@pytest.mark.parametrize("key, value, rule", [
+    ("controller.k_v", -6.0, "must be > 0"),               # the range [0, max] refuses it
+    ("controller.b_Mp", -0.1, "must be >= 0"),
+    ("controller.alpha_l", 1.5, "must be in (0, 1)"),
+    ("controller.alpha_l", 1.0, "must be in (0, 1)"),      # the closed ROS range takes it, the rule not
+    ("controller.k_theta", 0.0, "must be > 0"),            # likewise
+    ("simulation.position_noise", -1.0, "must be >= 0"),
+])
+def test_a_bad_override_at_declaration_is_a_config_error_naming_key_value_and_rule(ros_context, key, value,
+                                                                                     rule):
+    import rclpy
+    from quad_mrp_control.core.config import ConfigError
+    from quad_mrp_control.ros.params import declare_config
+    node = rclpy.create_node("declare_probe", context=ros_context,
+                             parameter_overrides=config_overrides("paper_experiment", **{key: value}))
+    try:
+        with pytest.raises(ConfigError) as info:
+            declare_config(node)
+        assert info.type is ConfigError
+        e = info.value
+        assert (e.key, e.value, e.rule) == (key, value, rule), str(e)
+        assert str(e) == f"config key '{key}' = {value!r}: {rule}"
+    finally:
+        node.destroy_node()
+
+
+def test_a_run_time_value_outside_a_range_is_refused_naming_the_key(ros_context):
+    import rclpy
+    from quad_mrp_control.ros.params import declare_config
+    node = rclpy.create_node("range_probe", context=ros_context,
+                             parameter_overrides=config_overrides("paper_experiment"))
+    try:
+        declare_config(node)
+        for key, bad in (("controller.b_Mp", -0.1), ("controller.alpha_l", 2.0), ("controller.k_p", -1.0)):
+            before = node.get_parameter(key).value
+            result, = node.set_parameters([Parameter(key, value=bad)])
+            assert not result.successful and key in result.reason and str(bad) in result.reason
+            assert node.get_parameter(key).value == before
+        d = node.describe_parameter("controller.alpha_l")
+        assert d.floating_point_range[0].to_value == 1.0 and d.additional_constraints == "in (0, 1)"
+        assert node.get_parameter("envelope.K_j").value == -1.0          # unset: the trajectory's own
     finally:
         node.destroy_node()

@@ -1,4 +1,4 @@
-"""One loader for the YAML files in ``config/``.
+"""One loader for the YAML files in ``config/``, and one table of their keys.
 
 The files are ROS 2 parameter files (``node_name: ros__parameters: ...``)
 so that the nodes read the same files; nested keys are the dotted parameter
@@ -6,13 +6,20 @@ names (``controller.k_p``). The loader takes the ``/**`` entry (or the one
 named by ``node``), validates every value and raises one :class:`ConfigError`
 that names the key, the value and the rule. Units are SI; angles in the
 ``simulation`` section that end in ``_deg`` are degrees.
+
+Every key is described once, in :data:`TABLE` (one :class:`Key` each: default,
+unit, rule, the paper's symbol, one line of doc), after the model of PX4's
+``*_params.yaml``. From it come the section dataclasses (``cfg.controller.k_p``),
+the loader's per-key checks, :data:`REQUIRED_KEYS`, the nodes' ROS parameter
+descriptors (``ros/params.py``) and the reference table ``docs/parameters.md``
+(:func:`markdown`). Rules that span keys are code, in :func:`validate`.
 """
 
 from __future__ import annotations
 
 import math
 import re
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, make_dataclass, replace
 from pathlib import Path
 
 import yaml
@@ -34,102 +41,380 @@ class ConfigError(ValueError):
 TRAJECTORY_TYPES = ("paper", "hover", "lissajous")
 YAW_PROFILES = ("constant", "rate", "tanh_turn")
 
+# No gain, level, limit, rate, time or length of a quadrotor is near 1e6 in SI units; a
+# bigger finite value (1e300) is a typo, and the certifier's products and squares of
+# such values leave the doubles (OverflowError). Integers (simulation.seed) are not bound.
+MAX_MAGNITUDE = 1.0e6
+_MAGNITUDE_RULE = f"must be at most {MAX_MAGNITUDE:g} in magnitude (not a physical value)"
 
+
+def _is_number(x) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool)
+
+
+# ---------------------------------------------------------------------------
+# rules: the type of a key and the bound on its value
+# ---------------------------------------------------------------------------
+# Each rule has ``coerce(key, value)`` (the type: the loader's and ``with_``'s first
+# check, returns the value as the Config holds it), ``check(key, value)`` (the bound,
+# run by :func:`validate`), ``type`` (of the dataclass field) and ``text`` (the rule
+# column of docs/parameters.md). Both checks raise ConfigError(key, value, "must ...").
 @dataclass(frozen=True)
-class ControllerParams:
-    """Gains, levels and options of the control law (Table 1 names)."""
+class _Interval:
+    """``lo <= x <= hi`` (``<`` where open); None: no bound on that side."""
 
-    saturation: str = "tanh"
-    k_p: float = 0.75
-    k_v: float = 6.0
-    k_zeta: float = 0.5
-    k_theta: float = 12.0
-    k_omega: float = 0.05
-    k_eps: float = 0.001
-    M_p: float = 1.0
-    M_v: float = 4.0
-    M_zeta: float = 1.5
-    M_theta: float = 0.3
-    M_omega: float = 0.05
-    M_eps: float = 0.02
-    delta: float = 0.06            # hysteresis of the hybrid MRP jump
-    alpha_l: float = 0.5           # lifting threshold of the memory quaternion
-    b_Mp: float = 0.02             # bound on the attitude interconnection term Γ, m/s²
-    d_Mtheta: float = 0.017        # bound on ‖dϑ‖∞, N m
-    yaw_rate: str = "exact"        # 'exact' twist of Rs, or 'paper' (ωd3 = ωr3)
-    attitude_integral: str = "rate"  # 'rate' (paper) or 'rate_mrp' (remedy)
-    c_eps: float = 0.0             # MRP weight of the 'rate_mrp' integral, rad/s
-    lambda_ddot: str = "printed"   # Λü: 'printed' (paper's figures) or 'complete'
+    lo: float | None = None
+    hi: float | None = None
+    lo_open: bool = False
+    hi_open: bool = False
 
+    def holds(self, v) -> bool:        # False for NaN against any bound
+        if self.lo is not None and not (v > self.lo if self.lo_open else v >= self.lo):
+            return False
+        return self.hi is None or bool(v < self.hi if self.hi_open else v <= self.hi)
 
-@dataclass(frozen=True)
-class VehicleParams:
-    mass: float = 0.46
-    inertia: tuple = (2.24e-3, 2.90e-3, 5.30e-3)   # diag(J), kg m²
-    gravity: float = 9.81
-    arm_length: float = 0.1                        # L, m
-    yaw_coefficients: tuple = (0.02, 0.02, 0.02, 0.02)   # ci, m
-    rotor_thrust_max: tuple = (4.0, 4.0, 4.0, 4.0)      # Ti,max, N
-    thrust_max: float = 10.0                       # actuator limit Tmax, N
-    torque_max: tuple = (0.6, 0.6, 0.8)            # actuator limits, N m
-    rotor_time_constant: float = 0.01              # first-order rotor lag, s
+    @property
+    def bounded(self) -> bool:
+        return self.lo is not None or self.hi is not None
 
-
-@dataclass(frozen=True)
-class TrajectoryParams:
-    type: str = "paper"
-    # paper: pd = (r cos ft, r sin ft, z̄ - r cos ft)
-    frequency: float = 2.0 * math.pi / 15.0        # f, rad/s
-    radius: float = 1.0
-    z_bar: float = 4.5
-    # hover
-    position: tuple = (0.0, 0.0, 1.0)
-    # lissajous: pd = center + A ⊙ sin(ω t + φ)
-    center: tuple = (0.0, 0.0, 1.5)
-    amplitude: tuple = (1.0, 1.0, 0.0)
-    angular_frequency: tuple = (0.5, 0.5, 0.5)
-    phase: tuple = (math.pi / 2.0, 0.0, 0.0)
-    # yaw ψd(t)
-    yaw_profile: str = "constant"
-    yaw0: float = 0.0                              # rad
-    yaw_rate: float = 0.0                          # rad/s ('rate')
-    yaw_turn_time: float = 30.0                    # s ('tanh_turn')
-    yaw_turn_gain: float = 1.1 * math.pi           # 1/s ('tanh_turn')
+    @property
+    def bound(self) -> str:
+        """``> 0``, ``>= 0``, ``in (0, 1)``, ``<= 5``; '' if unbounded."""
+        lo, hi = self.lo, self.hi
+        if lo is not None and hi is not None:
+            return f"in {'(' if self.lo_open else '['}{lo:g}, {hi:g}{')' if self.hi_open else ']'}"
+        if lo is not None:
+            return f"{'>' if self.lo_open else '>='} {lo:g}"
+        if hi is not None:
+            return f"{'<' if self.hi_open else '<='} {hi:g}"
+        return ""
 
 
 @dataclass(frozen=True)
-class EnvelopeParams:
-    """Trajectory envelope of Assumption 2; ``None`` = from the trajectory."""
+class Real(_Interval):
+    """A finite float of magnitude <= MAX_MAGNITUDE within the interval.
+    ``optional``: None is a value too (the envelope's "from the trajectory")."""
 
-    K_a12: float | None = None
-    K_a3: float | None = None
-    K_j: float | None = None
-    K_s: float | None = None
-    K_omega: float | None = None
-    K_omega_dot: float | None = None
+    optional: bool = False
+    type = float
+
+    def coerce(self, key, value):
+        if not _is_number(value):
+            raise ConfigError(key, value, "must be a number")
+        value = float(value)
+        if not math.isfinite(value):
+            raise ConfigError(key, value, "must be finite")
+        if abs(value) > MAX_MAGNITUDE:
+            raise ConfigError(key, value, _MAGNITUDE_RULE)
+        return value
+
+    def check(self, key, value) -> None:
+        if self.optional and value is None:
+            return
+        if not self.holds(value):
+            raise ConfigError(key, value, f"must be {self.bound}")
+
+    @property
+    def text(self) -> str:
+        t = self.bound or "real"
+        return f"{t}, or unset: the trajectory's own (ROS: negative)" if self.optional else t
 
 
 @dataclass(frozen=True)
-class SimulationParams:
-    duration: float = 45.0
-    control_rate: float = 100.0                     # Hz
-    physics_rate: float = 1000.0                    # Hz, RK4 substeps
-    initial_position: tuple = (0.0, 0.0, 5.0)
-    initial_velocity: tuple = (0.0, 0.0, 0.0)
-    initial_rpy_deg: tuple = (-179.0, 0.0, 100.0)   # roll, pitch, yaw (ZYX)
-    initial_angular_velocity: tuple = (0.0, 0.0, 0.0)
-    force_disturbance: tuple = (0.0, 0.0, 0.0)      # dp, N (world)
-    torque_disturbance: tuple = (0.0, 0.0, 0.0)     # dϑ, N m (body)
-    rotor_lag: bool = True
-    noise: bool = True
-    position_noise: float = 0.002                   # m, 1σ
-    attitude_noise: float = 0.002                   # rad, 1σ (rotation vector)
-    velocity_noise: float = 0.01                    # m/s, 1σ
-    angular_velocity_noise: float = 0.01            # rad/s, 1σ
-    seed: int = 1
-    flip_times: tuple = ()                          # s
-    flip_duration: float = 1.5                      # s
-    flip_axis: str = "roll"
+class Integer(_Interval):
+    """An integer within the interval (no magnitude bound)."""
+
+    type = int
+
+    def coerce(self, key, value):
+        if not (isinstance(value, int) and not isinstance(value, bool)):
+            raise ConfigError(key, value, "must be an integer")
+        return value
+
+    def check(self, key, value) -> None:
+        if not self.holds(value):
+            raise ConfigError(key, value, f"must be {self.bound}")
+
+    @property
+    def text(self) -> str:
+        return f"integer {self.bound}".rstrip()
+
+
+@dataclass(frozen=True)
+class Flag:
+    """true or false."""
+
+    type = bool
+    text = "true or false"
+
+    def coerce(self, key, value):
+        if not isinstance(value, bool):
+            raise ConfigError(key, value, "must be true or false")
+        return value
+
+    def check(self, key, value) -> None:
+        pass
+
+
+@dataclass(frozen=True)
+class OneOf:
+    """A string, one of ``options``."""
+
+    options: tuple
+    type = str
+
+    def coerce(self, key, value):
+        if not isinstance(value, str):
+            raise ConfigError(key, value, "must be a string")
+        return value
+
+    def check(self, key, value) -> None:
+        if value not in self.options:
+            raise ConfigError(key, value, f"must be one of {list(self.options)}")
+
+    @property
+    def text(self) -> str:
+        return "one of: " + ", ".join(self.options)
+
+
+@dataclass(frozen=True)
+class Vector:
+    """A list of ``length`` numbers (None: any length), each a :class:`Real` of
+    ``element``'s interval; held as a tuple of floats."""
+
+    length: int | None = None
+    element: Real = Real()
+    type = tuple
+
+    def coerce(self, key, value):
+        if not isinstance(value, (list, tuple)) or not all(_is_number(v) for v in value):
+            raise ConfigError(key, value, "must be a list of numbers")
+        value = tuple(float(v) for v in value)
+        if self.length is not None and len(value) != self.length:
+            raise ConfigError(key, list(value), f"must have exactly {self.length} elements")
+        if not all(math.isfinite(v) for v in value):
+            raise ConfigError(key, list(value), "must be finite")
+        if not all(abs(v) <= MAX_MAGNITUDE for v in value):
+            raise ConfigError(key, list(value), _MAGNITUDE_RULE)
+        return value
+
+    def check(self, key, value) -> None:
+        if not all(self.element.holds(x) for x in value):
+            raise ConfigError(key, list(value), f"every element must be {self.element.bound}")
+
+    @property
+    def text(self) -> str:
+        n = "list of numbers" if self.length is None else f"{self.length} numbers"
+        return f"{n}, each {self.element.bound}" if self.element.bounded else n
+
+
+POSITIVE = Real(0.0, lo_open=True)
+NONNEGATIVE = Real(0.0)
+REAL = Real()
+
+
+@dataclass(frozen=True)
+class Key:
+    """One config key: the dotted name, the default, the SI unit ('' if none), the rule,
+    the paper's symbol ('' if the paper has none), one line of doc and whether a
+    parameter file must give it."""
+
+    name: str
+    default: object
+    unit: str
+    rule: Real | Integer | Flag | OneOf | Vector
+    symbol: str
+    doc: str
+    required: bool = False
+
+    def __post_init__(self):
+        sec, dot, fname = self.name.partition(".")
+        if dot and (sec not in SECTIONS or not fname.isidentifier()):
+            raise ValueError(f"key {self.name!r}: not 'section.field' with a section of {list(SECTIONS)}")
+        if not dot and not sec.isidentifier():      # a node-level parameter (not in TABLE)
+            raise ValueError(f"key {self.name!r}: not a parameter name")
+        if not (self.default is None and getattr(self.rule, "optional", False)):
+            coerced = self.rule.coerce(self.name, self.default)   # the default obeys its own rule
+            if coerced != self.default or type(coerced) is not type(self.default):
+                raise ValueError(f"key {self.name!r}: default {self.default!r} is not a {self.rule.type.__name__}")
+            self.rule.check(self.name, self.default)
+
+    @property
+    def section(self) -> str:
+        """The config section; '' for a node-level (undotted) parameter."""
+        sec, dot, _ = self.name.partition(".")
+        return sec if dot else ""
+
+    @property
+    def field(self) -> str:
+        """The name of the dataclass field."""
+        return self.name.rpartition(".")[2]
+
+    @property
+    def annotation(self):
+        return float | None if getattr(self.rule, "optional", False) else self.rule.type
+
+    @property
+    def description(self) -> str:
+        """One line for a ROS parameter descriptor: ``kp: position gain ... [1/s]``."""
+        text = f"{self.symbol}: {self.doc}" if self.symbol else self.doc
+        return f"{text} [{self.unit}]" if self.unit else text
+
+    def coerce(self, value):
+        """``value`` as the Config holds it, or ConfigError for a wrong type."""
+        return self.rule.coerce(self.name, value)
+
+    def check(self, value) -> None:
+        """ConfigError if ``value`` (coerced) breaks the key's own rule."""
+        self.rule.check(self.name, value)
+
+
+# The sections, in order, with the docstrings of their dataclasses.
+SECTIONS = {
+    "controller": "Gains, levels and options of the control law (Table 1 names).",
+    "vehicle": "Mass, inertia, rotor allocation and actuator limits.",
+    "trajectory": "The reference trajectory and its yaw profile.",
+    "envelope": "Trajectory envelope of Assumption 2; ``None`` = from the trajectory.",
+    "simulation": "Initial state, disturbances, noise and flips of the in-process simulation.",
+}
+
+_ENVELOPE = Real(0.0, optional=True)
+
+# fmt: off
+TABLE = (
+    # -- controller: Table 1 ----------------------------------------------------------------
+    Key("controller.saturation", "tanh", "", OneOf(FAMILIES), "σ",
+        "saturation family of every σ: tanh (the paper's), algebraic or arctan", required=True),
+    Key("controller.k_p", 0.75, "1/s", POSITIVE, "kp", "position gain of σp(kp p̃)", required=True),
+    Key("controller.k_v", 6.0, "1/s", POSITIVE, "kv", "velocity gain of σv(kv z2)", required=True),
+    Key("controller.k_zeta", 0.5, "1/s", POSITIVE, "kζ", "gain of the position integral σζ(kζ ζ)",
+        required=True),
+    Key("controller.k_theta", 12.0, "N m", POSITIVE, "kϑ", "MRP attitude gain of σϑ(kϑ ϑ̃)", required=True),
+    Key("controller.k_omega", 0.05, "N m s", POSITIVE, "kω", "rate gain of σω(kω ω̃)", required=True),
+    Key("controller.k_eps", 0.001, "", POSITIVE, "kϵ", "gain of the attitude integral σϵ(kϵ ϵ̃)",
+        required=True),
+    Key("controller.M_p", 1.0, "m/s", POSITIVE, "Mp", "level of σp", required=True),
+    Key("controller.M_v", 4.0, "m/s²", POSITIVE, "Mv", "level of σv (> Mp, (22a))", required=True),
+    Key("controller.M_zeta", 1.5, "m/s²", POSITIVE, "Mζ", "level of σζ", required=True),
+    Key("controller.M_theta", 0.3, "N m", POSITIVE, "Mϑ", "level of σϑ", required=True),
+    Key("controller.M_omega", 0.05, "N m", POSITIVE, "Mω", "level of σω", required=True),
+    Key("controller.M_eps", 0.02, "N m", POSITIVE, "Mϵ", "level of σϵ", required=True),
+    Key("controller.delta", 0.06, "", POSITIVE, "δ", "hysteresis of the hybrid MRP jump", required=True),
+    Key("controller.alpha_l", 0.5, "", Real(0.0, 1.0, lo_open=True, hi_open=True), "αl",
+        "lifting threshold of the memory quaternion"),
+    Key("controller.b_Mp", 0.02, "m/s²", NONNEGATIVE, "bMp",
+        "bound on the attitude interconnection Γ = (R − Rd)‖up‖e3 used by (10), (22b)"),
+    Key("controller.d_Mtheta", 0.017, "N m", NONNEGATIVE, "dMϑ",
+        "bound on the torque disturbance ‖dϑ‖∞ (the certifier checks dMϑ < Mϵ)"),
+    Key("controller.yaw_rate", "exact", "", OneOf(("exact", "paper")), "ωd3",
+        "third component of ωd: exact (the twist of Rs) or paper (ωd3 = ωr3 as printed in (42))"),
+    Key("controller.attitude_integral", "rate", "", OneOf(ATTITUDE_INTEGRALS), "ϵ̃",
+        "law of the attitude integral: rate (the paper's, ϵ̃̇ = kϑ ω̃), rate_mrp (kϑ(ω̃ + cϵ ϑ̃)) "
+        "or mrp (kϑ cϵ ϑ̃), the remedies of docs/scenarios.md"),
+    Key("controller.c_eps", 0.0, "rad/s", NONNEGATIVE, "cϵ",
+        "MRP weight of the rate_mrp and mrp integrals (must be > 0 with them; not the paper's)"),
+    Key("controller.lambda_ddot", "printed", "", OneOf(("printed", "complete")), "Λü",
+        "reading of Lemma 5's Λü in the certifier: printed (the paper's figures) or complete "
+        "(adds the omitted term)"),
+    # -- vehicle ------------------------------------------------------------------------------
+    Key("vehicle.mass", 0.46, "kg", POSITIVE, "m", "vehicle mass", required=True),
+    Key("vehicle.inertia", (2.24e-3, 2.90e-3, 5.30e-3), "kg m²", Vector(3, POSITIVE), "J",
+        "diagonal of the inertia matrix J (body FLU)", required=True),
+    Key("vehicle.gravity", 9.81, "m/s²", POSITIVE, "g", "gravitational acceleration"),
+    Key("vehicle.arm_length", 0.1, "m", POSITIVE, "L", "rotor arm of the allocation (9)", required=True),
+    Key("vehicle.yaw_coefficients", (0.02, 0.02, 0.02, 0.02), "m", Vector(4, POSITIVE), "ci",
+        "torque-to-thrust ratio of each rotor in the allocation (9)", required=True),
+    Key("vehicle.rotor_thrust_max", (4.0, 4.0, 4.0, 4.0), "N", Vector(4, POSITIVE), "Ti,max",
+        "thrust limit of each rotor", required=True),
+    Key("vehicle.thrust_max", 10.0, "N", POSITIVE, "Tmax",
+        "actuator limit on the total thrust (the certifier checks (40) against it)", required=True),
+    Key("vehicle.torque_max", (0.6, 0.6, 0.8), "N m", Vector(3, POSITIVE), "τmax",
+        "actuator limits on the body torques (the certifier checks (60) against them)", required=True),
+    Key("vehicle.rotor_time_constant", 0.01, "s", POSITIVE, "", "first-order rotor lag of the simulator"),
+    # -- trajectory ---------------------------------------------------------------------------
+    Key("trajectory.type", "paper", "", OneOf(TRAJECTORY_TYPES), "",
+        "reference trajectory: paper (Section 6), hover or lissajous", required=True),
+    Key("trajectory.frequency", 2.0 * math.pi / 15.0, "rad/s", REAL, "f",
+        "frequency of the paper trajectory pd = (r cos ft, r sin ft, z̄ − r cos ft)"),
+    Key("trajectory.radius", 1.0, "m", REAL, "r", "radius of the paper trajectory"),
+    Key("trajectory.z_bar", 4.5, "m", REAL, "z̄", "mean height of the paper trajectory"),
+    Key("trajectory.position", (0.0, 0.0, 1.0), "m", Vector(3), "", "hover position (world ENU)"),
+    Key("trajectory.center", (0.0, 0.0, 1.5), "m", Vector(3), "",
+        "lissajous center: pd = center + A ⊙ sin(ω t + φ) (world ENU)"),
+    Key("trajectory.amplitude", (1.0, 1.0, 0.0), "m", Vector(3), "A", "lissajous amplitude per axis"),
+    Key("trajectory.angular_frequency", (0.5, 0.5, 0.5), "rad/s", Vector(3), "ω",
+        "lissajous angular frequency per axis"),
+    Key("trajectory.phase", (math.pi / 2.0, 0.0, 0.0), "rad", Vector(3), "φ", "lissajous phase per axis"),
+    Key("trajectory.yaw_profile", "constant", "", OneOf(YAW_PROFILES), "ψd",
+        "yaw reference ψd(t): constant, rate or tanh_turn (ψd = ψ0 − π(1 + tanh(gain (t − time))))"),
+    Key("trajectory.yaw0", 0.0, "rad", REAL, "ψ0", "initial yaw of the reference"),
+    Key("trajectory.yaw_rate", 0.0, "rad/s", REAL, "ψ̇d", "yaw rate of the 'rate' profile"),
+    Key("trajectory.yaw_turn_time", 30.0, "s", REAL, "", "time of the 'tanh_turn' yaw turn"),
+    Key("trajectory.yaw_turn_gain", 1.1 * math.pi, "1/s", REAL, "", "gain of the 'tanh_turn' yaw turn"),
+    # -- envelope: Assumption 2 ---------------------------------------------------------------
+    Key("envelope.K_a12", None, "m/s²", _ENVELOPE, "Ka12", "bound on ‖(p̈d1, p̈d2)‖"),
+    Key("envelope.K_a3", None, "m/s²", _ENVELOPE, "Ka3", "bound on |p̈d3|"),
+    Key("envelope.K_j", None, "m/s³", _ENVELOPE, "Kj", "bound on ‖pd⁽³⁾‖"),
+    Key("envelope.K_s", None, "m/s⁴", _ENVELOPE, "Ks", "bound on ‖pd⁽⁴⁾‖"),
+    Key("envelope.K_omega", None, "rad/s", _ENVELOPE, "Kω", "bound on ‖ωr‖"),
+    Key("envelope.K_omega_dot", None, "rad/s²", _ENVELOPE, "Kω̇", "bound on ‖ω̇r‖"),
+    # -- simulation ---------------------------------------------------------------------------
+    Key("simulation.duration", 45.0, "s", POSITIVE, "", "scenario length"),
+    Key("simulation.control_rate", 100.0, "Hz", POSITIVE, "", "controller rate of the in-process simulation"),
+    Key("simulation.physics_rate", 1000.0, "Hz", POSITIVE, "",
+        "RK4 rate of the dynamics (>= simulation.control_rate)"),
+    Key("simulation.initial_position", (0.0, 0.0, 5.0), "m", Vector(3), "p(0)", "initial position (world ENU)"),
+    Key("simulation.initial_velocity", (0.0, 0.0, 0.0), "m/s", Vector(3), "v(0)", "initial velocity (world)"),
+    Key("simulation.initial_rpy_deg", (-179.0, 0.0, 100.0), "deg", Vector(3), "",
+        "initial roll, pitch, yaw (ZYX)"),
+    Key("simulation.initial_angular_velocity", (0.0, 0.0, 0.0), "rad/s", Vector(3), "ω(0)",
+        "initial angular velocity (body)"),
+    Key("simulation.force_disturbance", (0.0, 0.0, 0.0), "N", Vector(3), "dp", "constant force (world)"),
+    Key("simulation.torque_disturbance", (0.0, 0.0, 0.0), "N m", Vector(3), "dϑ", "constant torque (body)"),
+    Key("simulation.rotor_lag", True, "", Flag(), "", "apply the first-order rotor lag"),
+    Key("simulation.noise", True, "", Flag(), "", "add measurement noise to the odometry"),
+    Key("simulation.position_noise", 0.002, "m", NONNEGATIVE, "", "position noise (1σ)"),
+    Key("simulation.attitude_noise", 0.002, "rad", NONNEGATIVE, "", "attitude noise (1σ, rotation vector)"),
+    Key("simulation.velocity_noise", 0.01, "m/s", NONNEGATIVE, "", "velocity noise (1σ)"),
+    Key("simulation.angular_velocity_noise", 0.01, "rad/s", NONNEGATIVE, "", "body-rate noise (1σ)"),
+    Key("simulation.seed", 1, "", Integer(), "", "seed of the measurement noise"),
+    Key("simulation.flip_times", (), "s", Vector(None, NONNEGATIVE), "",
+        "start times of the 360° flips of a scenario"),
+    Key("simulation.flip_duration", 1.5, "s", POSITIVE, "", "duration of a flip"),
+    Key("simulation.flip_axis", "roll", "", OneOf(("roll", "pitch")), "", "flip axis: roll or pitch"),
+)
+# fmt: on
+KEYS = {k.name: k for k in TABLE}
+if len(KEYS) != len(TABLE):
+    raise ValueError("a key is in TABLE twice")
+
+REQUIRED_KEYS = tuple(k.name for k in TABLE if k.required)
+# One line per key, for ROS parameter descriptors and ``--help`` texts.
+PARAMETER_DOCS = {k.name: k.description for k in TABLE}
+
+
+def dataclass_of(name: str, keys, doc: str, module: str = __name__):
+    """A frozen dataclass ``name`` with one field per :class:`Key` of ``keys`` (its
+    type and default from the key). Bind it to ``name`` in ``module``: instances
+    pickle by that name."""
+    cls = make_dataclass(name, [(k.field, k.annotation, field(default=k.default)) for k in keys], frozen=True)
+    cls.__module__ = module
+    cls.__doc__ = doc
+    return cls
+
+
+def _section_class(sec: str):
+    return dataclass_of(f"{sec.capitalize()}Params", [k for k in TABLE if k.section == sec], SECTIONS[sec])
+
+
+ControllerParams = _section_class("controller")
+VehicleParams = _section_class("vehicle")
+TrajectoryParams = _section_class("trajectory")
+EnvelopeParams = _section_class("envelope")
+SimulationParams = _section_class("simulation")
+_SECTIONS = {"controller": ControllerParams, "vehicle": VehicleParams, "trajectory": TrajectoryParams,
+             "envelope": EnvelopeParams, "simulation": SimulationParams}      # in the order of SECTIONS
+_FIELDS = {sec: tuple(cls.__dataclass_fields__) for sec, cls in _SECTIONS.items()}
 
 
 @dataclass(frozen=True)
@@ -146,72 +431,18 @@ class Config:
         out = self
         for sec, values in sections.items():
             if isinstance(values, dict):
-                cls = _SECTIONS[sec]
                 checked = {}
                 for k, v in values.items():
-                    if k not in cls.__dataclass_fields__:
+                    key = KEYS.get(f"{sec}.{k}")
+                    if key is None:
                         raise ConfigError(f"{sec}.{k}", v, f"unknown key in section '{sec}'")
-                    d = 0.0 if sec == "envelope" else getattr(cls(), k)
-                    checked[k] = None if (sec == "envelope" and v is None) else _coerce(f"{sec}.{k}", d, v)
+                    checked[k] = None if (v is None and getattr(key.rule, "optional", False)) else key.coerce(v)
                 out = replace(out, **{sec: replace(getattr(out, sec), **checked)})
             else:
                 out = replace(out, **{sec: values})
         validate(out)
         return out
 
-
-_SECTIONS = {
-    "controller": ControllerParams,
-    "vehicle": VehicleParams,
-    "trajectory": TrajectoryParams,
-    "envelope": EnvelopeParams,
-    "simulation": SimulationParams,
-}
-
-_VECTOR_LENGTHS = {
-    "vehicle.inertia": 3, "vehicle.yaw_coefficients": 4, "vehicle.rotor_thrust_max": 4,
-    "vehicle.torque_max": 3, "trajectory.position": 3, "trajectory.center": 3,
-    "trajectory.amplitude": 3, "trajectory.angular_frequency": 3, "trajectory.phase": 3,
-    "simulation.initial_position": 3, "simulation.initial_velocity": 3,
-    "simulation.initial_rpy_deg": 3, "simulation.initial_angular_velocity": 3,
-    "simulation.force_disturbance": 3, "simulation.torque_disturbance": 3,
-}
-_CHOICES = {
-    "controller.saturation": FAMILIES,
-    "controller.yaw_rate": ("exact", "paper"),
-    "controller.attitude_integral": ATTITUDE_INTEGRALS,
-    "controller.lambda_ddot": ("printed", "complete"),
-    "trajectory.type": TRAJECTORY_TYPES,
-    "trajectory.yaw_profile": YAW_PROFILES,
-    "simulation.flip_axis": ("roll", "pitch"),
-}
-_POSITIVE = {
-    "controller": ("k_p", "k_v", "k_zeta", "k_theta", "k_omega", "k_eps", "M_p", "M_v",
-                   "M_zeta", "M_theta", "M_omega", "M_eps", "delta"),
-    "vehicle": ("mass", "gravity", "arm_length", "thrust_max", "rotor_time_constant"),
-    "simulation": ("duration", "control_rate", "physics_rate", "flip_duration"),
-}
-_NONNEGATIVE = {
-    "controller": ("b_Mp", "d_Mtheta", "c_eps"),
-    "simulation": ("position_noise", "attitude_noise", "velocity_noise", "angular_velocity_noise"),
-}
-REQUIRED_KEYS = tuple(
-    [f"controller.{k}" for k in ("saturation", "k_p", "k_v", "k_zeta", "k_theta", "k_omega",
-                                 "k_eps", "M_p", "M_v", "M_zeta", "M_theta", "M_omega",
-                                 "M_eps", "delta")]
-    + [f"vehicle.{k}" for k in ("mass", "inertia", "arm_length", "yaw_coefficients",
-                                "rotor_thrust_max", "thrust_max", "torque_max")]
-    + ["trajectory.type"])
-
-_POSITIVE_VECTORS = ("vehicle.inertia", "vehicle.yaw_coefficients", "vehicle.rotor_thrust_max",
-                     "vehicle.torque_max")
-
-
-# No gain, level, limit, rate, time or length of a quadrotor is near 1e6 in SI units; a
-# bigger finite value (1e300) is a typo, and the certifier's products and squares of
-# such values leave the doubles (OverflowError). Integers (simulation.seed) are not bound.
-MAX_MAGNITUDE = 1.0e6
-_MAGNITUDE_RULE = f"must be at most {MAX_MAGNITUDE:g} in magnitude (not a physical value)"
 
 # Names rclpy declares on every node (and its QoS overrides): node-level, not the core's.
 ROS_PARAMETER_NAMES = ("use_sim_time", "start_type_description_service")
@@ -220,86 +451,28 @@ _ROS_PREFIXES = ("qos_overrides",)
 _NODE_LEVEL = ("use_sim_time", "allow_uncertified", "node", "topics")
 
 
-def _is_number(x) -> bool:
-    return isinstance(x, (int, float)) and not isinstance(x, bool)
-
-
-def _coerce(key: str, default, value):
-    """Check the type of one value against its default; return it coerced."""
-    if isinstance(default, bool):
-        if not isinstance(value, bool):
-            raise ConfigError(key, value, "must be true or false")
-        return value
-    if isinstance(default, str):
-        if not isinstance(value, str):
-            raise ConfigError(key, value, "must be a string")
-        return value
-    if isinstance(default, int) and not isinstance(default, bool):
-        if not (isinstance(value, int) and not isinstance(value, bool)):
-            raise ConfigError(key, value, "must be an integer")
-        return value
-    if isinstance(default, tuple):
-        if not isinstance(value, (list, tuple)) or not all(_is_number(v) for v in value):
-            raise ConfigError(key, value, "must be a list of numbers")
-        value = tuple(float(v) for v in value)
-        n = _VECTOR_LENGTHS.get(key)
-        if n is not None and len(value) != n:
-            raise ConfigError(key, list(value), f"must have exactly {n} elements")
-        if not all(math.isfinite(v) for v in value):
-            raise ConfigError(key, list(value), "must be finite")
-        if not all(abs(v) <= MAX_MAGNITUDE for v in value):
-            raise ConfigError(key, list(value), _MAGNITUDE_RULE)
-        return value
-    # float or Optional[float]
-    if not _is_number(value):
-        raise ConfigError(key, value, "must be a number")
-    value = float(value)
-    if not math.isfinite(value):
-        raise ConfigError(key, value, "must be finite")
-    if abs(value) > MAX_MAGNITUDE:
-        raise ConfigError(key, value, _MAGNITUDE_RULE)
-    return value
-
-
 def validate(cfg: Config) -> None:
-    """Check the rules that span values; raise :class:`ConfigError` on the first break."""
-    for key, choices in _CHOICES.items():
-        sec, name = key.split(".")
-        v = getattr(getattr(cfg, sec), name)
-        if v not in choices:
-            raise ConfigError(key, v, f"must be one of {list(choices)}")
-    for sec, names in _POSITIVE.items():
-        for name in names:
-            v = getattr(getattr(cfg, sec), name)
-            if not (v > 0.0):
-                raise ConfigError(f"{sec}.{name}", v, "must be > 0")
-    for sec, names in _NONNEGATIVE.items():
-        for name in names:
-            v = getattr(getattr(cfg, sec), name)
-            if not (v >= 0.0):
-                raise ConfigError(f"{sec}.{name}", v, "must be >= 0")
-    for key in _POSITIVE_VECTORS:
-        sec, name = key.split(".")
-        v = getattr(getattr(cfg, sec), name)
-        if not all(x > 0.0 for x in v):
-            raise ConfigError(key, list(v), "every element must be > 0")
-    for name in EnvelopeParams.__dataclass_fields__:
-        v = getattr(cfg.envelope, name)
-        if v is not None and not v >= 0.0:
-            raise ConfigError(f"envelope.{name}", v, "must be >= 0")
+    """Check every key's own rule (TABLE), then the rules that span keys; raise
+    :class:`ConfigError` on the first break."""
+    for key in TABLE:
+        key.check(getattr(getattr(cfg, key.section), key.field))
     c = cfg.controller
     if not c.M_v > c.M_p:
         raise ConfigError("controller.M_v", c.M_v, f"must be > controller.M_p = {c.M_p} (22a)")
-    if not 0.0 < c.alpha_l < 1.0:
-        raise ConfigError("controller.alpha_l", c.alpha_l, "must be in (0, 1)")
     if c.attitude_integral in ("rate_mrp", "mrp") and not c.c_eps > 0.0:
         raise ConfigError("controller.c_eps", c.c_eps, "must be > 0 when attitude_integral is 'rate_mrp' or 'mrp'")
     s = cfg.simulation
     if s.physics_rate < s.control_rate:
         raise ConfigError("simulation.physics_rate", s.physics_rate,
                           f"must be >= simulation.control_rate = {s.control_rate}")
-    if not all(t >= 0.0 for t in s.flip_times):
-        raise ConfigError("simulation.flip_times", list(s.flip_times), "times must be >= 0")
+
+
+# The rules of validate that span keys, for docs/parameters.md.
+CROSS_KEY_RULES = (
+    "`controller.M_v` > `controller.M_p` (22a)",
+    "`controller.c_eps` > 0 when `controller.attitude_integral` is `rate_mrp` or `mrp`",
+    "`simulation.physics_rate` >= `simulation.control_rate`",
+)
 
 
 def _flatten(d: dict, prefix: str = "") -> dict:
@@ -330,15 +503,15 @@ def check_keys(flat: dict, node_names=None, where: str = "") -> None:
         if len(parts) == 1:
             if node_names is None or key in node_names:
                 continue
-            raise ConfigError(key, value, f"unknown parameter: not a config key (sections: {list(_SECTIONS)})"
+            raise ConfigError(key, value, f"unknown parameter: not a config key (sections: {list(SECTIONS)})"
                               f" nor a parameter of {where or 'the node'}")
-        if parts[0] not in _SECTIONS:
+        if parts[0] not in SECTIONS:
             if node_names is None and parts[0] in _NODE_LEVEL:
                 continue
-            raise ConfigError(key, value, f"unknown key: no section '{parts[0]}' (sections: {list(_SECTIONS)})")
-        fields = _SECTIONS[parts[0]].__dataclass_fields__
-        if len(parts) != 2 or parts[1] not in fields:
-            raise ConfigError(key, value, f"unknown key in section '{parts[0]}' (known: {sorted(fields)})")
+            raise ConfigError(key, value, f"unknown key: no section '{parts[0]}' (sections: {list(SECTIONS)})")
+        if key not in KEYS:
+            known = sorted(_FIELDS[parts[0]])
+            raise ConfigError(key, value, f"unknown key in section '{parts[0]}' (known: {known})")
     for key in REQUIRED_KEYS:
         if key not in flat:
             raise ConfigError(key, None, "missing: this key is required")
@@ -348,14 +521,12 @@ def config_from_dict(params: dict, name: str = "config") -> Config:
     """Build a :class:`Config` from ``ros__parameters`` content (nested or dotted keys)."""
     flat = _flatten(params)
     check_keys(flat)
-    sections: dict[str, dict] = {s: {} for s in _SECTIONS}
+    sections: dict[str, dict] = {s: {} for s in SECTIONS}
     for key, value in flat.items():
-        parts = key.split(".")
-        if len(parts) != 2 or parts[0] not in _SECTIONS:
+        k = KEYS.get(key)
+        if k is None:
             continue   # node-level parameters, not the core's (check_keys let them pass)
-        sec, fname = parts
-        d = 0.0 if sec == "envelope" else getattr(_SECTIONS[sec](), fname)
-        sections[sec][fname] = _coerce(key, d, value)
+        sections[k.section][k.field] = k.coerce(value)
     cfg = Config(**{sec: _SECTIONS[sec](**vals) for sec, vals in sections.items()}, name=name)
     validate(cfg)
     return cfg
@@ -464,95 +635,73 @@ def _config_from_doc(doc: dict, node: str | None, name: str) -> Config:
     return config_from_dict(params, name=name)
 
 
-# One line per key, for ROS parameter descriptors and ``--help`` texts.
-PARAMETER_DOCS = {
-    "controller.saturation": "saturation family of every σ: tanh (paper) | algebraic | arctan",
-    "controller.k_p": "kp, position gain of σp(kp p̃), 1/s",
-    "controller.k_v": "kv, velocity gain of σv(kv z2), 1/s",
-    "controller.k_zeta": "kζ, gain of the position integral σζ(kζ ζ), 1/s",
-    "controller.k_theta": "kϑ, MRP attitude gain of σϑ(kϑ ϑ̃), N m",
-    "controller.k_omega": "kω, rate gain of σω(kω ω̃), N m s",
-    "controller.k_eps": "kϵ, gain of the attitude integral σϵ(kϵ ϵ̃)",
-    "controller.M_p": "Mp, level of σp, m/s",
-    "controller.M_v": "Mv, level of σv, m/s² (> Mp, (22a))",
-    "controller.M_zeta": "Mζ, level of σζ, m/s²",
-    "controller.M_theta": "Mϑ, level of σϑ, N m",
-    "controller.M_omega": "Mω, level of σω, N m",
-    "controller.M_eps": "Mϵ, level of σϵ, N m",
-    "controller.delta": "δ, hysteresis of the hybrid MRP jump",
-    "controller.alpha_l": "αl, lifting threshold of the memory quaternion, in (0, 1)",
-    "controller.b_Mp": "bound on the attitude interconnection Γ used by (10), (22b), m/s²",
-    "controller.d_Mtheta": "bound on the torque disturbance ‖dϑ‖∞, N m (< Mϵ)",
-    "controller.yaw_rate": "ωd3: exact (twist of Rs) | paper (ωd3 = ωr3 as printed)",
-    "controller.attitude_integral": "ϵ̃ law: rate (paper) | rate_mrp | mrp (remedies)",
-    "controller.c_eps": "MRP weight of the rate_mrp / mrp integral, rad/s",
-    "controller.lambda_ddot": "Λü of the certifier: printed (paper's figures) | complete",
-    "vehicle.mass": "m, kg",
-    "vehicle.inertia": "diag(J), kg m² (body FLU)",
-    "vehicle.gravity": "g, m/s²",
-    "vehicle.arm_length": "L, rotor arm of the allocation (9), m",
-    "vehicle.yaw_coefficients": "ci, torque-to-thrust ratio of each rotor (9), m",
-    "vehicle.rotor_thrust_max": "Ti,max, thrust limit of each rotor, N",
-    "vehicle.thrust_max": "actuator limit on the total thrust, N (the certifier checks (40) against it)",
-    "vehicle.torque_max": "actuator limits on the body torques, N m (the certifier checks (60) against them)",
-    "vehicle.rotor_time_constant": "first-order rotor lag of the simulator, s",
-    "trajectory.type": "reference: paper | hover | lissajous",
-    "trajectory.frequency": "f of the paper trajectory, rad/s",
-    "trajectory.radius": "r of the paper trajectory, m",
-    "trajectory.z_bar": "z̄ of the paper trajectory, m",
-    "trajectory.position": "hover position, m (world ENU)",
-    "trajectory.center": "lissajous center, m (world ENU)",
-    "trajectory.amplitude": "lissajous amplitude per axis, m",
-    "trajectory.angular_frequency": "lissajous angular frequency per axis, rad/s",
-    "trajectory.phase": "lissajous phase per axis, rad",
-    "trajectory.yaw_profile": "ψd(t): constant | rate | tanh_turn",
-    "trajectory.yaw0": "ψ0, rad",
-    "trajectory.yaw_rate": "ψ̇d of the 'rate' profile, rad/s",
-    "trajectory.yaw_turn_time": "time of the tanh yaw turn, s",
-    "trajectory.yaw_turn_gain": "gain of the tanh yaw turn, 1/s",
-    "envelope.K_a12": "Ka12, bound on ‖(p̈d1, p̈d2)‖, m/s² (negative: the trajectory's own)",
-    "envelope.K_a3": "Ka3, bound on |p̈d3|, m/s² (negative: the trajectory's own)",
-    "envelope.K_j": "Kj, bound on ‖pd⁽³⁾‖, m/s³ (negative: the trajectory's own)",
-    "envelope.K_s": "Ks, bound on ‖pd⁽⁴⁾‖, m/s⁴ (negative: the trajectory's own)",
-    "envelope.K_omega": "Kω, bound on ‖ωr‖, rad/s (negative: the trajectory's own)",
-    "envelope.K_omega_dot": "Kω̇, bound on ‖ω̇r‖, rad/s² (negative: the trajectory's own)",
-    "simulation.duration": "scenario length, s",
-    "simulation.control_rate": "controller rate of the in-process simulation, Hz",
-    "simulation.physics_rate": "RK4 rate of the dynamics, Hz",
-    "simulation.initial_position": "p(0), m (world ENU)",
-    "simulation.initial_velocity": "v(0), m/s (world)",
-    "simulation.initial_rpy_deg": "initial roll, pitch, yaw (ZYX), degrees",
-    "simulation.initial_angular_velocity": "ω(0), rad/s (body)",
-    "simulation.force_disturbance": "dp, constant force, N (world)",
-    "simulation.torque_disturbance": "dϑ, constant torque, N m (body)",
-    "simulation.rotor_lag": "apply the first-order rotor lag",
-    "simulation.noise": "add measurement noise to the odometry",
-    "simulation.position_noise": "position noise, m (1σ)",
-    "simulation.attitude_noise": "attitude noise, rad (1σ, rotation vector)",
-    "simulation.velocity_noise": "velocity noise, m/s (1σ)",
-    "simulation.angular_velocity_noise": "body-rate noise, rad/s (1σ)",
-    "simulation.seed": "noise seed",
-    "simulation.flip_times": "times of the 360° flips of a scenario, s",
-    "simulation.flip_duration": "duration of a flip, s",
-    "simulation.flip_axis": "flip axis: roll | pitch",
-}
-
-
 def parameter_items(cfg: Config | None = None):
     """``(dotted_name, value, description)`` for every key of ``cfg`` (defaults if None)."""
     cfg = Config() if cfg is None else cfg
-    for sec, cls in _SECTIONS.items():
-        obj = getattr(cfg, sec)
-        for name in cls.__dataclass_fields__:
-            key = f"{sec}.{name}"
-            yield key, getattr(obj, name), PARAMETER_DOCS.get(key, "")
+    for k in TABLE:
+        yield k.name, getattr(getattr(cfg, k.section), k.field), k.description
 
 
 def positive_keys() -> set:
     """Keys that must be > 0 (scalars) or have every element > 0 (vectors)."""
-    out = {f"{s}.{n}" for s, names in _POSITIVE.items() for n in names}
-    return out | set(_POSITIVE_VECTORS)
+    return {k.name for k in TABLE if POSITIVE in (k.rule, getattr(k.rule, "element", None))}
 
 
 def choices(key: str):
-    return _CHOICES.get(key)
+    """The options of a string key, None for any other."""
+    rule = KEYS[key].rule if key in KEYS else None
+    return rule.options if isinstance(rule, OneOf) else None
+
+
+# ---------------------------------------------------------------------------
+# docs/parameters.md
+# ---------------------------------------------------------------------------
+# (not ``python3 -m quad_mrp_control.core.config``: the package imports this module first,
+# and runpy warns of running it twice)
+MARKDOWN_COMMAND = ("python3 -c 'import quad_mrp_control.core.config as c; print(c.markdown(), end=\"\")'"
+                    " > docs/parameters.md")
+
+
+def _format_default(v) -> str:
+    if v is None:
+        return "unset"
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, float):
+        s = f"{v:.10g}"
+        return s if any(ch in s for ch in ".en") else s + ".0"     # 6.0: a double, as ROS reads it
+    if isinstance(v, tuple):
+        return "[" + ", ".join(_format_default(x) for x in v) + "]"
+    return str(v)
+
+
+def _cell(text: str) -> str:
+    return text.replace("|", "\\|")
+
+
+def markdown() -> str:
+    """The reference table of every key (docs/parameters.md), generated from :data:`TABLE`."""
+    lines = ["# Configuration keys", "",
+             f"Generated from `TABLE` in `quad_mrp_control/core/config.py` by `{MARKDOWN_COMMAND}`;",
+             "edit the table, not this file (a test compares the two).", "",
+             "The keys are the dotted ROS 2 parameter names of `config/*.yaml`",
+             "(`/**: ros__parameters: {controller: {k_p: 0.75}}` is `controller.k_p`).",
+             f"Every number is finite and at most {MAX_MAGNITUDE:g} in magnitude;",
+             "units are SI, angles ending in `_deg` are degrees.",
+             "Keys marked **required** must be in every parameter file; the others take the default.",
+             "", "Rules across keys:", ""]
+    lines += [f"- {r}" for r in CROSS_KEY_RULES]
+    for sec, doc in SECTIONS.items():
+        lines += ["", f"## {sec}", "", doc.replace("``", "`"), ""]
+        lines += markdown_rows(k for k in TABLE if k.section == sec)
+    return "\n".join(lines) + "\n"
+
+
+def markdown_rows(keys) -> list:
+    """The lines of a markdown table of ``keys``: key, symbol, default, unit, rule, doc."""
+    lines = ["| key | symbol | default | unit | rule | doc |", "|---|---|---|---|---|---|"]
+    for k in keys:
+        rule = f"**required**; {k.rule.text}" if k.required else k.rule.text
+        lines.append("| " + " | ".join(_cell(c) for c in (
+            f"`{k.name}`", k.symbol, f"`{_format_default(k.default)}`", k.unit, rule, k.doc)) + " |")
+    return lines

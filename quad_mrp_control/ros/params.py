@@ -10,28 +10,20 @@ from __future__ import annotations
 
 import sys
 
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, ParameterType
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
 from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
                               ParameterUninitializedException)
 from rclpy.parameter import Parameter
 
-from ..core.config import (Config, ConfigError, check_keys, choices, config_from_dict, parameter_items,
-                           positive_keys)
+from ..core.config import (KEYS, SECTIONS, Config, ConfigError, Flag, Integer, Key, OneOf, Real, Vector,
+                           check_keys, config_from_dict)
 
 _BIG = sys.float_info.max
 
 
-def _ros_type(default) -> int:
-    if isinstance(default, bool):
-        return ParameterType.PARAMETER_BOOL
-    if isinstance(default, int):
-        return ParameterType.PARAMETER_INTEGER
-    if isinstance(default, float) or default is None:
-        return ParameterType.PARAMETER_DOUBLE
-    if isinstance(default, str):
-        return ParameterType.PARAMETER_STRING
-    return ParameterType.PARAMETER_DOUBLE_ARRAY
-
+_ROS_TYPES = {Real: ParameterType.PARAMETER_DOUBLE, Integer: ParameterType.PARAMETER_INTEGER,
+              Flag: ParameterType.PARAMETER_BOOL, OneOf: ParameterType.PARAMETER_STRING,
+              Vector: ParameterType.PARAMETER_DOUBLE_ARRAY}
 
 _TYPE_NAMES = {ParameterType.PARAMETER_BOOL: "a bool", ParameterType.PARAMETER_INTEGER: "an integer",
                ParameterType.PARAMETER_DOUBLE: "a double (write 1.0, not 1)",
@@ -39,15 +31,36 @@ _TYPE_NAMES = {ParameterType.PARAMETER_BOOL: "a bool", ParameterType.PARAMETER_I
                ParameterType.PARAMETER_DOUBLE_ARRAY: "a list of doubles (write [1.0, 2.0])"}
 
 
-def descriptor(key: str, default, description: str) -> ParameterDescriptor:
-    d = ParameterDescriptor(name=key, type=_ros_type(default), description=description)
-    opts = choices(key)
-    if opts:
-        d.additional_constraints = "one of: " + ", ".join(opts)
-    if key in positive_keys() and d.type == ParameterType.PARAMETER_DOUBLE:
-        d.floating_point_range = [FloatingPointRange(from_value=0.0, to_value=_BIG, step=0.0)]
-        d.additional_constraints = "> 0"
+def descriptor(key: str | Key) -> ParameterDescriptor:
+    """The ROS descriptor of a config key, from its row of the core's TABLE: the doc line
+    (symbol, doc, unit) as description, its rule as ``additional_constraints`` and, for
+    a bounded number, a ``floating_point_range`` / ``integer_range``.
+
+    ROS ranges are closed: an open bound (``> 0``) is declared as the closed range
+    [0, max] and the open end is said in ``additional_constraints``; the config rules
+    (``config_from_values``) refuse the bound itself. A one-sided range ends at the
+    largest double (or integer), not at MAX_MAGNITUDE, so that a huge value reaches
+    the config rules and is refused with their message (they name the magnitude).
+    An optional key (``envelope.*``, negative = the trajectory's own) has no range.
+    """
+    k = KEYS[key] if isinstance(key, str) else key
+    rule = k.rule
+    d = ParameterDescriptor(name=k.name, type=_ROS_TYPES[type(rule)], description=k.description)
+    d.additional_constraints = rule.text
+    if isinstance(rule, Real) and rule.bounded and not rule.optional:
+        lo = -_BIG if rule.lo is None else float(rule.lo)
+        hi = _BIG if rule.hi is None else float(rule.hi)
+        d.floating_point_range = [FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]
+    elif isinstance(rule, Integer) and rule.bounded:
+        lo = -2 ** 63 if rule.lo is None else int(rule.lo)
+        hi = 2 ** 63 - 1 if rule.hi is None else int(rule.hi)
+        d.integer_range = [IntegerRange(from_value=lo, to_value=hi, step=1)]
     return d
+
+
+def _ros_default(k: Key):
+    """The declared default: an optional key's None is -1.0 (the trajectory's own)."""
+    return -1.0 if k.default is None else k.default
 
 
 def declare(node, key: str, default, desc: ParameterDescriptor):
@@ -77,8 +90,15 @@ def declare(node, key: str, default, desc: ParameterDescriptor):
         raise ConfigError(key, override_value(node, key),
                           f"must be {_TYPE_NAMES.get(desc.type, 'of the declared type')}") from None
     except InvalidParameterValueException:
-        raise ConfigError(key, override_value(node, key),
-                          f"rejected ({desc.additional_constraints or 'out of range'})") from None
+        # only a descriptor's range refuses a value here (no callback is registered yet):
+        # say why by the key's own rule, as load_config would ("must be > 0")
+        value = override_value(node, key)
+        if key in KEYS:
+            try:
+                KEYS[key].check(KEYS[key].coerce(value))
+            except ConfigError as e:
+                raise ConfigError(key, e.value, e.rule) from None
+        raise ConfigError(key, value, f"rejected ({desc.additional_constraints or 'out of range'})") from None
 
 
 def _plain(v):
@@ -128,10 +148,8 @@ def declare_config(node) -> Config:
     ``node`` and return the validated :class:`Config`. Declare the node's own parameters
     first: an override that is neither one of them nor a config key is refused."""
     check_overrides(node)
-    for key, default, text in parameter_items():
-        if key.startswith("envelope."):
-            default = -1.0
-        declare(node, key, default, descriptor(key, default, text))
+    for k in KEYS.values():
+        declare(node, k.name, _ros_default(k), descriptor(k))
     return config_from_node(node)
 
 
@@ -151,7 +169,7 @@ def declare_node(node, table: dict) -> Config:
 def config_values(node) -> dict:
     """The node's current config parameter values as ``{dotted_key: value}``."""
     out = {}
-    for key, _, _ in parameter_items():
+    for key in KEYS:
         try:
             v = node.get_parameter(key).value
         except ParameterUninitializedException:
@@ -164,12 +182,19 @@ def config_from_values(values: dict, name: str = "ros_parameters") -> Config:
     """:class:`Config` from dotted values (negative envelope bounds → the trajectory's own)."""
     flat = {}
     for key, v in values.items():
-        if key.startswith("envelope.") and isinstance(v, (int, float)) and v < 0:
+        if _is_unset(key, v):
             continue
         if isinstance(v, (list, tuple)) or type(v).__name__ == "array":
             v = [float(x) for x in v]
         flat[key] = v
     return config_from_dict(flat, name=name)
+
+
+def _is_unset(key: str, v) -> bool:
+    """A negative value of an optional key (``envelope.*``): the core's None."""
+    k = KEYS.get(key)
+    return (k is not None and getattr(k.rule, "optional", False) and isinstance(v, (int, float))
+            and not isinstance(v, bool) and v < 0)
 
 
 def config_from_node(node) -> Config:
@@ -186,4 +211,4 @@ def changed_config(node, params) -> Config:
 
 
 def is_config_key(name: str) -> bool:
-    return name.split(".")[0] in Config.__dataclass_fields__ and "." in name
+    return "." in name and name.split(".")[0] in SECTIONS
