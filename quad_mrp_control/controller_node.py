@@ -19,17 +19,14 @@ import queue
 import sys
 import threading
 import time
-from dataclasses import fields
 
 import numpy as np
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import QuaternionStamped, Vector3Stamped, WrenchStamped
 from nav_msgs.msg import Odometry
-from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
-                                 SetParametersResult)
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock, ClockType
-from rclpy.exceptions import InvalidParameterValueException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
@@ -41,13 +38,12 @@ from .core.certifier import certify
 from .core.config import ConfigError
 from .core.controller import InputError, TrackingController, VehicleState
 from .core.reference_buffer import ReferenceBuffer, ReferenceError
-from .core.supervisor import (ANGULAR_RATE_FACTOR, FAILSAFES, PARAM_RANGES, Supervisor,
-                              SupervisorParams, hold_reference)
+from .core.supervisor import SUPERVISOR_KEYS, Supervisor, SupervisorParams, hold_reference
 from .ros import convert
 from .ros.cdr_trajectory import HEADER_BYTES, POINT_BYTES, bytes_for_points, peek_stamp_sec
 from .ros.events import quiet_publisher
 from .ros.run import StartupError, run_node
-from .ros.params import changed_config, declare_config, is_config_key, override_value
+from .ros.params import changed_config, declare, declare_config, descriptor, is_config_key, override_value
 from .ros.throttle import WarnThrottle
 from .topics import DEBUG_VECTORS
 
@@ -60,34 +56,11 @@ REFERENCE_BACKLOG_CAPS = 4      # bytes waiting for the reference thread ≤ thi
 SYNC_REFERENCE_BYTES = bytes_for_points(5000)   # before tracking, taken in at once up to this (~ms)
 REFERENCE_SWITCH_INTERVAL = 0.001   # s (CPython's default 5 ms would delay an odometry that long)
 
-_SP = SupervisorParams()     # the defaults of the Supervisor's parameters
-
-# name: (default, description, read_only)
+# name: (default, description, read_only); the Supervisor's parameters (SUPERVISOR_KEYS) too
 NODE_PARAMETERS = {
     "allow_uncertified": (False, "start (and accept changes) even if the certifier fails", False),
     "world_frame": ("world", "frame_id of odometry poses and references (world ENU)", True),
     "body_frame": ("base_link", "child_frame_id of odometry, frame of the commands (body FLU)", True),
-    "odom_timeout": (_SP.odom_timeout, "odometry older than this (s) engages the failsafe", False),
-    "cut_timeout": (_SP.cut_timeout, "time in the hover failsafe before the thrust is cut, s", False),
-    "failsafe": (_SP.failsafe, "failsafe: hover_then_cut | cut", False),
-    "envelope_tolerance": (_SP.envelope_tolerance, "relative slack of the reference envelope checks",
-                           False),
-    "wall_timeout": (_SP.wall_timeout, "no odometry taken for this long on the steady (wall) clock "
-                     "engages the failsafe whatever the node clock says (a dead /clock), s", False),
-    "max_stamp_lead": (_SP.max_stamp_lead, "odometry stamped more than this (s) ahead of the node "
-                       "clock is rejected", False),
-    "resync_count": (_SP.resync_count, "consecutive backward odometry stamps, consistent with each "
-                     "other and the node clock, that re-sync the stamp history (a restarted source)",
-                     False),
-    "max_angular_rate": (_SP.max_angular_rate, "odometry |ω| above this (rad/s) is rejected; 0: "
-                         f"{ANGULAR_RATE_FACTOR:g} × the certified Λω", False),
-    "max_speed": (_SP.max_speed, "odometry |v| above this (m/s) is rejected; also bounds a position "
-                  "jump", False),
-    "max_position": (_SP.max_position, "odometry |p| above this (m, from the world origin) is "
-                     "rejected", False),
-    "position_jump_margin": (_SP.position_jump_margin, "odometry farther than max_speed·dt + this (m) "
-                             "from the last accepted position is rejected", False),
-    "start_enabled": (_SP.start_enabled, "armed at start; false: zero thrust until ~/enable", True),
     "control_rate": (0.0, "Hz; 0: run the law on each new odometry (event-driven)", True),
     "diagnostics_rate": (1.0, "Hz of /diagnostics", True),
     "publish_debug": (True, "publish the ~/ diagnostic topics", True),
@@ -101,7 +74,7 @@ NODE_PARAMETERS = {
     "max_reference_bytes": (bytes_for_points(20000), "larger reference messages are rejected "
                             f"before decoding (default: 20000 points of {POINT_BYTES} bytes)", True),
 }
-_SUPERVISOR_KEYS = tuple(f.name for f in fields(SupervisorParams) if f.name != "start_enabled")
+_SUPERVISOR_KEYS = tuple(k.name for k in SUPERVISOR_KEYS if k.name != "start_enabled")   # changeable
 
 
 def _failure(c) -> str:
@@ -112,20 +85,14 @@ class ControllerNode(Node):
     def __init__(self, **node_kwargs):
         super().__init__("controller_node", **node_kwargs)
         for name, (default, text, ro) in NODE_PARAMETERS.items():
-            d = ParameterDescriptor(description=text, read_only=ro)
-            if name in PARAM_RANGES:            # the Supervisor's bounds, refused by rclpy too
-                lo, hi = PARAM_RANGES[name]
-                if isinstance(default, int):
-                    d.integer_range = [IntegerRange(from_value=lo, to_value=hi, step=1)]
-                else:
-                    d.floating_point_range = [FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]
-            try:
-                self.declare_parameter(name, default, d)
-            except InvalidParameterValueException:      # only a range refuses a value here
-                raise StartupError(f"parameter '{name}' = {override_value(self, name)!r}: "
-                                   "must be in [{:g}, {:g}]".format(*PARAM_RANGES[name])) from None
-        if self._p("failsafe") not in FAILSAFES:
-            raise StartupError(f"parameter 'failsafe' = {self._p('failsafe')!r}: must be one of {list(FAILSAFES)}")
+            self.declare_parameter(name, default, ParameterDescriptor(description=text, read_only=ro))
+        try:
+            for k in SUPERVISOR_KEYS:           # their ranges are refused by rclpy too
+                d = descriptor(k)
+                d.read_only = k.name == "start_enabled"
+                declare(self, k, k.default, d)
+        except ConfigError as e:
+            raise StartupError(f"parameter {e}") from None
         try:
             cfg = declare_config(self)
         except ConfigError as e:

@@ -556,15 +556,18 @@ def test_a_key_whose_default_breaks_its_rule_is_refused_at_import():
         config_module.Key("gains.k_x", 1.0, "", config_module.POSITIVE, "", "no such section")
 
 
-def test_a_node_level_table_builds_its_dataclass_and_checks_the_same_way():
-    """The design covers node-level parameters too (the supervisor's, undotted names):
-    a table of Keys gives the typed holder and the per-key check."""
-    keys = (config_module.Key("resync_count", 5, "", Integer(2, 100), "", "backward stamps that re-sync"),
-            config_module.Key("odom_timeout", 0.2, "s", Real(0.001, 1.0), "", "odometry age limit"),
-            config_module.Key("failsafe", "cut", "", OneOf(("hover_then_cut", "cut")), "",
-                              "hover_then_cut or cut"))
-    cls = config_module.dataclass_of("ProbeParams", keys, "probe", module=__name__)
-    assert dataclasses.asdict(cls()) == {"resync_count": 5, "odom_timeout": 0.2, "failsafe": "cut"}
+def test_a_node_level_table_builds_its_keys_from_the_dataclass_and_checks_the_same_way():
+    """The design covers node-level parameters too (the supervisor's, undotted names): a
+    dataclass of key() fields is the typed holder and gives the rows."""
+    from quad_mrp_control.core.supervisor import SUPERVISOR_KEYS, SupervisorParams
+
+    @dataclasses.dataclass(frozen=True)
+    class ProbeParams:
+        resync_count: int = config_module.key(5, "", Integer(2, 100), "", "backward stamps that re-sync")
+        odom_timeout: float = config_module.key(0.2, "s", Real(0.001, 1.0), "", "odometry age limit")
+        failsafe: str = config_module.key("cut", "", OneOf(("hover_then_cut", "cut")), "", "hover_then_cut or cut")
+    keys = config_module.keys_of(ProbeParams)
+    assert dataclasses.asdict(ProbeParams()) == {"resync_count": 5, "odom_timeout": 0.2, "failsafe": "cut"}
     assert [k.section for k in keys] == ["", "", ""] and keys[0].field == "resync_count"
     with pytest.raises(ConfigError) as info:
         keys[0].check(keys[0].coerce(1))
@@ -572,6 +575,8 @@ def test_a_node_level_table_builds_its_dataclass_and_checks_the_same_way():
     with pytest.raises(ConfigError, match="must be an integer"):
         keys[0].coerce(2.5)
     assert config_module.markdown_rows(keys)[2].startswith("| `resync_count` |  | `5` |  | integer in [2, 100] |")
+    assert [k.name for k in SUPERVISOR_KEYS] == [f.name for f in dataclasses.fields(SupervisorParams)]
+    assert all(k.doc and k.rule.text for k in SUPERVISOR_KEYS)
 
 
 def test_c_eps_must_be_positive_with_a_remedy_integral(tmp_path):

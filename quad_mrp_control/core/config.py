@@ -19,7 +19,8 @@ from __future__ import annotations
 
 import math
 import re
-from dataclasses import dataclass, field, make_dataclass, replace
+from dataclasses import dataclass, field, fields, replace
+from typing import Any
 from pathlib import Path
 
 import yaml
@@ -279,111 +280,154 @@ SECTIONS = {
 }
 
 _ENVELOPE = Real(0.0, optional=True)
+_KEY = "quad_mrp_control.key"     # the dataclass field metadata that holds a key's row
+
+
+def key(default, unit: str, rule, symbol: str, doc: str, required: bool = False) -> Any:
+    """A field of a section dataclass and its row of :data:`TABLE`: the default, the SI unit
+    ('' if none), the rule, the paper's symbol ('' if none), one line of doc, and whether a
+    parameter file must give the key (see :class:`Key`)."""
+    return field(default=default, metadata={_KEY: dict(unit=unit, rule=rule, symbol=symbol, doc=doc,
+                                                         required=required)})
+
 
 # fmt: off
-TABLE = (
-    # -- controller: Table 1 ----------------------------------------------------------------
-    Key("controller.saturation", "tanh", "", OneOf(FAMILIES), "σ",
-        "saturation family of every σ: tanh (the paper's), algebraic or arctan", required=True),
-    Key("controller.k_p", 0.75, "1/s", POSITIVE, "kp", "position gain of σp(kp p̃)", required=True),
-    Key("controller.k_v", 6.0, "1/s", POSITIVE, "kv", "velocity gain of σv(kv z2)", required=True),
-    Key("controller.k_zeta", 0.5, "1/s", POSITIVE, "kζ", "gain of the position integral σζ(kζ ζ)",
-        required=True),
-    Key("controller.k_theta", 12.0, "N m", POSITIVE, "kϑ", "MRP attitude gain of σϑ(kϑ ϑ̃)", required=True),
-    Key("controller.k_omega", 0.05, "N m s", POSITIVE, "kω", "rate gain of σω(kω ω̃)", required=True),
-    Key("controller.k_eps", 0.001, "", POSITIVE, "kϵ", "gain of the attitude integral σϵ(kϵ ϵ̃)",
-        required=True),
-    Key("controller.M_p", 1.0, "m/s", POSITIVE, "Mp", "level of σp", required=True),
-    Key("controller.M_v", 4.0, "m/s²", POSITIVE, "Mv", "level of σv (> Mp, (22a))", required=True),
-    Key("controller.M_zeta", 1.5, "m/s²", POSITIVE, "Mζ", "level of σζ", required=True),
-    Key("controller.M_theta", 0.3, "N m", POSITIVE, "Mϑ", "level of σϑ", required=True),
-    Key("controller.M_omega", 0.05, "N m", POSITIVE, "Mω", "level of σω", required=True),
-    Key("controller.M_eps", 0.02, "N m", POSITIVE, "Mϵ", "level of σϵ", required=True),
-    Key("controller.delta", 0.06, "", POSITIVE, "δ", "hysteresis of the hybrid MRP jump", required=True),
-    Key("controller.alpha_l", 0.5, "", Real(0.0, 1.0, lo_open=True, hi_open=True), "αl",
-        "lifting threshold of the memory quaternion"),
-    Key("controller.b_Mp", 0.02, "m/s²", NONNEGATIVE, "bMp",
-        "bound on the attitude interconnection Γ = (R − Rd)‖up‖e3 used by (10), (22b)"),
-    Key("controller.d_Mtheta", 0.017, "N m", NONNEGATIVE, "dMϑ",
-        "bound on the torque disturbance ‖dϑ‖∞ (the certifier checks dMϑ < Mϵ)"),
-    Key("controller.yaw_rate", "exact", "", OneOf(("exact", "paper")), "ωd3",
-        "third component of ωd: exact (the twist of Rs) or paper (ωd3 = ωr3 as printed in (42))"),
-    Key("controller.attitude_integral", "rate", "", OneOf(ATTITUDE_INTEGRALS), "ϵ̃",
+@dataclass(frozen=True)
+class ControllerParams:
+    """Gains, levels and options of the control law (Table 1 names)."""
+
+    saturation: str = key("tanh", "", OneOf(FAMILIES), "σ",
+        "saturation family of every σ: tanh (the paper's), algebraic or arctan", required=True)
+    k_p: float = key(0.75, "1/s", POSITIVE, "kp", "position gain of σp(kp p̃)", required=True)
+    k_v: float = key(6.0, "1/s", POSITIVE, "kv", "velocity gain of σv(kv z2)", required=True)
+    k_zeta: float = key(0.5, "1/s", POSITIVE, "kζ", "gain of the position integral σζ(kζ ζ)",
+        required=True)
+    k_theta: float = key(12.0, "N m", POSITIVE, "kϑ", "MRP attitude gain of σϑ(kϑ ϑ̃)", required=True)
+    k_omega: float = key(0.05, "N m s", POSITIVE, "kω", "rate gain of σω(kω ω̃)", required=True)
+    k_eps: float = key(0.001, "", POSITIVE, "kϵ", "gain of the attitude integral σϵ(kϵ ϵ̃)",
+        required=True)
+    M_p: float = key(1.0, "m/s", POSITIVE, "Mp", "level of σp", required=True)
+    M_v: float = key(4.0, "m/s²", POSITIVE, "Mv", "level of σv (> Mp, (22a))", required=True)
+    M_zeta: float = key(1.5, "m/s²", POSITIVE, "Mζ", "level of σζ", required=True)
+    M_theta: float = key(0.3, "N m", POSITIVE, "Mϑ", "level of σϑ", required=True)
+    M_omega: float = key(0.05, "N m", POSITIVE, "Mω", "level of σω", required=True)
+    M_eps: float = key(0.02, "N m", POSITIVE, "Mϵ", "level of σϵ", required=True)
+    delta: float = key(0.06, "", POSITIVE, "δ", "hysteresis of the hybrid MRP jump", required=True)
+    alpha_l: float = key(0.5, "", Real(0.0, 1.0, lo_open=True, hi_open=True), "αl",
+        "lifting threshold of the memory quaternion")
+    b_Mp: float = key(0.02, "m/s²", NONNEGATIVE, "bMp",
+        "bound on the attitude interconnection Γ = (R − Rd)‖up‖e3 used by (10), (22b)")
+    d_Mtheta: float = key(0.017, "N m", NONNEGATIVE, "dMϑ",
+        "bound on the torque disturbance ‖dϑ‖∞ (the certifier checks dMϑ < Mϵ)")
+    yaw_rate: str = key("exact", "", OneOf(("exact", "paper")), "ωd3",
+        "third component of ωd: exact (the twist of Rs) or paper (ωd3 = ωr3 as printed in (42))")
+    attitude_integral: str = key("rate", "", OneOf(ATTITUDE_INTEGRALS), "ϵ̃",
         "law of the attitude integral: rate (the paper's, ϵ̃̇ = kϑ ω̃), rate_mrp (kϑ(ω̃ + cϵ ϑ̃)) "
-        "or mrp (kϑ cϵ ϑ̃), the remedies of docs/scenarios.md"),
-    Key("controller.c_eps", 0.0, "rad/s", NONNEGATIVE, "cϵ",
-        "MRP weight of the rate_mrp and mrp integrals (must be > 0 with them; not the paper's)"),
-    Key("controller.lambda_ddot", "printed", "", OneOf(("printed", "complete")), "Λü",
+        "or mrp (kϑ cϵ ϑ̃), the remedies of docs/scenarios.md")
+    c_eps: float = key(0.0, "rad/s", NONNEGATIVE, "cϵ",
+        "MRP weight of the rate_mrp and mrp integrals (must be > 0 with them; not the paper's)")
+    lambda_ddot: str = key("printed", "", OneOf(("printed", "complete")), "Λü",
         "reading of Lemma 5's Λü in the certifier: printed (the paper's figures) or complete "
-        "(adds the omitted term)"),
-    # -- vehicle ------------------------------------------------------------------------------
-    Key("vehicle.mass", 0.46, "kg", POSITIVE, "m", "vehicle mass", required=True),
-    Key("vehicle.inertia", (2.24e-3, 2.90e-3, 5.30e-3), "kg m²", Vector(3, POSITIVE), "J",
-        "diagonal of the inertia matrix J (body FLU)", required=True),
-    Key("vehicle.gravity", 9.81, "m/s²", POSITIVE, "g", "gravitational acceleration"),
-    Key("vehicle.arm_length", 0.1, "m", POSITIVE, "L", "rotor arm of the allocation (9)", required=True),
-    Key("vehicle.yaw_coefficients", (0.02, 0.02, 0.02, 0.02), "m", Vector(4, POSITIVE), "ci",
-        "torque-to-thrust ratio of each rotor in the allocation (9)", required=True),
-    Key("vehicle.rotor_thrust_max", (4.0, 4.0, 4.0, 4.0), "N", Vector(4, POSITIVE), "Ti,max",
-        "thrust limit of each rotor", required=True),
-    Key("vehicle.thrust_max", 10.0, "N", POSITIVE, "Tmax",
-        "actuator limit on the total thrust (the certifier checks (40) against it)", required=True),
-    Key("vehicle.torque_max", (0.6, 0.6, 0.8), "N m", Vector(3, POSITIVE), "τmax",
-        "actuator limits on the body torques (the certifier checks (60) against them)", required=True),
-    Key("vehicle.rotor_time_constant", 0.01, "s", POSITIVE, "", "first-order rotor lag of the simulator"),
-    # -- trajectory ---------------------------------------------------------------------------
-    Key("trajectory.type", "paper", "", OneOf(TRAJECTORY_TYPES), "",
-        "reference trajectory: paper (Section 6), hover or lissajous", required=True),
-    Key("trajectory.frequency", 2.0 * math.pi / 15.0, "rad/s", REAL, "f",
-        "frequency of the paper trajectory pd = (r cos ft, r sin ft, z̄ − r cos ft)"),
-    Key("trajectory.radius", 1.0, "m", REAL, "r", "radius of the paper trajectory"),
-    Key("trajectory.z_bar", 4.5, "m", REAL, "z̄", "mean height of the paper trajectory"),
-    Key("trajectory.position", (0.0, 0.0, 1.0), "m", Vector(3), "", "hover position (world ENU)"),
-    Key("trajectory.center", (0.0, 0.0, 1.5), "m", Vector(3), "",
-        "lissajous center: pd = center + A ⊙ sin(ω t + φ) (world ENU)"),
-    Key("trajectory.amplitude", (1.0, 1.0, 0.0), "m", Vector(3), "A", "lissajous amplitude per axis"),
-    Key("trajectory.angular_frequency", (0.5, 0.5, 0.5), "rad/s", Vector(3), "ω",
-        "lissajous angular frequency per axis"),
-    Key("trajectory.phase", (math.pi / 2.0, 0.0, 0.0), "rad", Vector(3), "φ", "lissajous phase per axis"),
-    Key("trajectory.yaw_profile", "constant", "", OneOf(YAW_PROFILES), "ψd",
-        "yaw reference ψd(t): constant, rate or tanh_turn (ψd = ψ0 − π(1 + tanh(gain (t − time))))"),
-    Key("trajectory.yaw0", 0.0, "rad", REAL, "ψ0", "initial yaw of the reference"),
-    Key("trajectory.yaw_rate", 0.0, "rad/s", REAL, "ψ̇d", "yaw rate of the 'rate' profile"),
-    Key("trajectory.yaw_turn_time", 30.0, "s", REAL, "", "time of the 'tanh_turn' yaw turn"),
-    Key("trajectory.yaw_turn_gain", 1.1 * math.pi, "1/s", REAL, "", "gain of the 'tanh_turn' yaw turn"),
-    # -- envelope: Assumption 2 ---------------------------------------------------------------
-    Key("envelope.K_a12", None, "m/s²", _ENVELOPE, "Ka12", "bound on ‖(p̈d1, p̈d2)‖"),
-    Key("envelope.K_a3", None, "m/s²", _ENVELOPE, "Ka3", "bound on |p̈d3|"),
-    Key("envelope.K_j", None, "m/s³", _ENVELOPE, "Kj", "bound on ‖pd⁽³⁾‖"),
-    Key("envelope.K_s", None, "m/s⁴", _ENVELOPE, "Ks", "bound on ‖pd⁽⁴⁾‖"),
-    Key("envelope.K_omega", None, "rad/s", _ENVELOPE, "Kω", "bound on ‖ωr‖"),
-    Key("envelope.K_omega_dot", None, "rad/s²", _ENVELOPE, "Kω̇", "bound on ‖ω̇r‖"),
-    # -- simulation ---------------------------------------------------------------------------
-    Key("simulation.duration", 45.0, "s", POSITIVE, "", "scenario length"),
-    Key("simulation.control_rate", 100.0, "Hz", POSITIVE, "", "controller rate of the in-process simulation"),
-    Key("simulation.physics_rate", 1000.0, "Hz", POSITIVE, "",
-        "RK4 rate of the dynamics (>= simulation.control_rate)"),
-    Key("simulation.initial_position", (0.0, 0.0, 5.0), "m", Vector(3), "p(0)", "initial position (world ENU)"),
-    Key("simulation.initial_velocity", (0.0, 0.0, 0.0), "m/s", Vector(3), "v(0)", "initial velocity (world)"),
-    Key("simulation.initial_rpy_deg", (-179.0, 0.0, 100.0), "deg", Vector(3), "",
-        "initial roll, pitch, yaw (ZYX)"),
-    Key("simulation.initial_angular_velocity", (0.0, 0.0, 0.0), "rad/s", Vector(3), "ω(0)",
-        "initial angular velocity (body)"),
-    Key("simulation.force_disturbance", (0.0, 0.0, 0.0), "N", Vector(3), "dp", "constant force (world)"),
-    Key("simulation.torque_disturbance", (0.0, 0.0, 0.0), "N m", Vector(3), "dϑ", "constant torque (body)"),
-    Key("simulation.rotor_lag", True, "", Flag(), "", "apply the first-order rotor lag"),
-    Key("simulation.noise", True, "", Flag(), "", "add measurement noise to the odometry"),
-    Key("simulation.position_noise", 0.002, "m", NONNEGATIVE, "", "position noise (1σ)"),
-    Key("simulation.attitude_noise", 0.002, "rad", NONNEGATIVE, "", "attitude noise (1σ, rotation vector)"),
-    Key("simulation.velocity_noise", 0.01, "m/s", NONNEGATIVE, "", "velocity noise (1σ)"),
-    Key("simulation.angular_velocity_noise", 0.01, "rad/s", NONNEGATIVE, "", "body-rate noise (1σ)"),
-    Key("simulation.seed", 1, "", Integer(), "", "seed of the measurement noise"),
-    Key("simulation.flip_times", (), "s", Vector(None, NONNEGATIVE), "",
-        "start times of the 360° flips of a scenario"),
-    Key("simulation.flip_duration", 1.5, "s", POSITIVE, "", "duration of a flip"),
-    Key("simulation.flip_axis", "roll", "", OneOf(("roll", "pitch")), "", "flip axis: roll or pitch"),
-)
+        "(adds the omitted term)")
+
+
+@dataclass(frozen=True)
+class VehicleParams:
+    """Mass, inertia, rotor allocation and actuator limits."""
+
+    mass: float = key(0.46, "kg", POSITIVE, "m", "vehicle mass", required=True)
+    inertia: tuple = key((2.24e-3, 2.90e-3, 5.30e-3), "kg m²", Vector(3, POSITIVE), "J",
+        "diagonal of the inertia matrix J (body FLU)", required=True)
+    gravity: float = key(9.81, "m/s²", POSITIVE, "g", "gravitational acceleration")
+    arm_length: float = key(0.1, "m", POSITIVE, "L", "rotor arm of the allocation (9)", required=True)
+    yaw_coefficients: tuple = key((0.02, 0.02, 0.02, 0.02), "m", Vector(4, POSITIVE), "ci",
+        "torque-to-thrust ratio of each rotor in the allocation (9)", required=True)
+    rotor_thrust_max: tuple = key((4.0, 4.0, 4.0, 4.0), "N", Vector(4, POSITIVE), "Ti,max",
+        "thrust limit of each rotor", required=True)
+    thrust_max: float = key(10.0, "N", POSITIVE, "Tmax",
+        "actuator limit on the total thrust (the certifier checks (40) against it)", required=True)
+    torque_max: tuple = key((0.6, 0.6, 0.8), "N m", Vector(3, POSITIVE), "τmax",
+        "actuator limits on the body torques (the certifier checks (60) against them)", required=True)
+    rotor_time_constant: float = key(0.01, "s", POSITIVE, "", "first-order rotor lag of the simulator")
+
+
+@dataclass(frozen=True)
+class TrajectoryParams:
+    """The reference trajectory and its yaw profile."""
+
+    type: str = key("paper", "", OneOf(TRAJECTORY_TYPES), "",
+        "reference trajectory: paper (Section 6), hover or lissajous", required=True)
+    frequency: float = key(2.0 * math.pi / 15.0, "rad/s", REAL, "f",
+        "frequency of the paper trajectory pd = (r cos ft, r sin ft, z̄ − r cos ft)")
+    radius: float = key(1.0, "m", REAL, "r", "radius of the paper trajectory")
+    z_bar: float = key(4.5, "m", REAL, "z̄", "mean height of the paper trajectory")
+    position: tuple = key((0.0, 0.0, 1.0), "m", Vector(3), "", "hover position (world ENU)")
+    center: tuple = key((0.0, 0.0, 1.5), "m", Vector(3), "",
+        "lissajous center: pd = center + A ⊙ sin(ω t + φ) (world ENU)")
+    amplitude: tuple = key((1.0, 1.0, 0.0), "m", Vector(3), "A", "lissajous amplitude per axis")
+    angular_frequency: tuple = key((0.5, 0.5, 0.5), "rad/s", Vector(3), "ω",
+        "lissajous angular frequency per axis")
+    phase: tuple = key((math.pi / 2.0, 0.0, 0.0), "rad", Vector(3), "φ", "lissajous phase per axis")
+    yaw_profile: str = key("constant", "", OneOf(YAW_PROFILES), "ψd",
+        "yaw reference ψd(t): constant, rate or tanh_turn (ψd = ψ0 − π(1 + tanh(gain (t − time))))")
+    yaw0: float = key(0.0, "rad", REAL, "ψ0", "initial yaw of the reference")
+    yaw_rate: float = key(0.0, "rad/s", REAL, "ψ̇d", "yaw rate of the 'rate' profile")
+    yaw_turn_time: float = key(30.0, "s", REAL, "", "time of the 'tanh_turn' yaw turn")
+    yaw_turn_gain: float = key(1.1 * math.pi, "1/s", REAL, "", "gain of the 'tanh_turn' yaw turn")
+
+
+@dataclass(frozen=True)
+class EnvelopeParams:
+    """Trajectory envelope of Assumption 2; ``None`` = from the trajectory."""
+
+    K_a12: float | None = key(None, "m/s²", _ENVELOPE, "Ka12", "bound on ‖(p̈d1, p̈d2)‖")
+    K_a3: float | None = key(None, "m/s²", _ENVELOPE, "Ka3", "bound on |p̈d3|")
+    K_j: float | None = key(None, "m/s³", _ENVELOPE, "Kj", "bound on ‖pd⁽³⁾‖")
+    K_s: float | None = key(None, "m/s⁴", _ENVELOPE, "Ks", "bound on ‖pd⁽⁴⁾‖")
+    K_omega: float | None = key(None, "rad/s", _ENVELOPE, "Kω", "bound on ‖ωr‖")
+    K_omega_dot: float | None = key(None, "rad/s²", _ENVELOPE, "Kω̇", "bound on ‖ω̇r‖")
+
+
+@dataclass(frozen=True)
+class SimulationParams:
+    """Initial state, disturbances, noise and flips of the in-process simulation."""
+
+    duration: float = key(45.0, "s", POSITIVE, "", "scenario length")
+    control_rate: float = key(100.0, "Hz", POSITIVE, "", "controller rate of the in-process simulation")
+    physics_rate: float = key(1000.0, "Hz", POSITIVE, "",
+        "RK4 rate of the dynamics (>= simulation.control_rate)")
+    initial_position: tuple = key((0.0, 0.0, 5.0), "m", Vector(3), "p(0)", "initial position (world ENU)")
+    initial_velocity: tuple = key((0.0, 0.0, 0.0), "m/s", Vector(3), "v(0)", "initial velocity (world)")
+    initial_rpy_deg: tuple = key((-179.0, 0.0, 100.0), "deg", Vector(3), "",
+        "initial roll, pitch, yaw (ZYX)")
+    initial_angular_velocity: tuple = key((0.0, 0.0, 0.0), "rad/s", Vector(3), "ω(0)",
+        "initial angular velocity (body)")
+    force_disturbance: tuple = key((0.0, 0.0, 0.0), "N", Vector(3), "dp", "constant force (world)")
+    torque_disturbance: tuple = key((0.0, 0.0, 0.0), "N m", Vector(3), "dϑ", "constant torque (body)")
+    rotor_lag: bool = key(True, "", Flag(), "", "apply the first-order rotor lag")
+    noise: bool = key(True, "", Flag(), "", "add measurement noise to the odometry")
+    position_noise: float = key(0.002, "m", NONNEGATIVE, "", "position noise (1σ)")
+    attitude_noise: float = key(0.002, "rad", NONNEGATIVE, "", "attitude noise (1σ, rotation vector)")
+    velocity_noise: float = key(0.01, "m/s", NONNEGATIVE, "", "velocity noise (1σ)")
+    angular_velocity_noise: float = key(0.01, "rad/s", NONNEGATIVE, "", "body-rate noise (1σ)")
+    seed: int = key(1, "", Integer(), "", "seed of the measurement noise")
+    flip_times: tuple = key((), "s", Vector(None, NONNEGATIVE), "",
+        "start times of the 360° flips of a scenario")
+    flip_duration: float = key(1.5, "s", POSITIVE, "", "duration of a flip")
+    flip_axis: str = key("roll", "", OneOf(("roll", "pitch")), "", "flip axis: roll or pitch")
 # fmt: on
+
+_SECTIONS = {"controller": ControllerParams, "vehicle": VehicleParams, "trajectory": TrajectoryParams,
+             "envelope": EnvelopeParams, "simulation": SimulationParams}      # in the order of SECTIONS
+
+
+def keys_of(cls, prefix: str = "") -> tuple:
+    """The :class:`Key` rows of a dataclass of :func:`key` fields, named ``prefix`` + field
+    (the sections here; the controller node's ``SupervisorParams`` with no prefix)."""
+    return tuple(Key(prefix + f.name, f.default, **f.metadata[_KEY]) for f in fields(cls))
+
+
+TABLE = tuple(k for sec, cls in _SECTIONS.items() for k in keys_of(cls, sec + "."))
 KEYS = {k.name: k for k in TABLE}
 if len(KEYS) != len(TABLE):
     raise ValueError("a key is in TABLE twice")
@@ -393,28 +437,7 @@ REQUIRED_KEYS = tuple(k.name for k in TABLE if k.required)
 PARAMETER_DOCS = {k.name: k.description for k in TABLE}
 
 
-def dataclass_of(name: str, keys, doc: str, module: str = __name__):
-    """A frozen dataclass ``name`` with one field per :class:`Key` of ``keys`` (its
-    type and default from the key). Bind it to ``name`` in ``module``: instances
-    pickle by that name."""
-    cls = make_dataclass(name, [(k.field, k.annotation, field(default=k.default)) for k in keys], frozen=True)
-    cls.__module__ = module
-    cls.__doc__ = doc
-    return cls
-
-
-def _section_class(sec: str):
-    return dataclass_of(f"{sec.capitalize()}Params", [k for k in TABLE if k.section == sec], SECTIONS[sec])
-
-
-ControllerParams = _section_class("controller")
-VehicleParams = _section_class("vehicle")
-TrajectoryParams = _section_class("trajectory")
-EnvelopeParams = _section_class("envelope")
-SimulationParams = _section_class("simulation")
-_SECTIONS = {"controller": ControllerParams, "vehicle": VehicleParams, "trajectory": TrajectoryParams,
-             "envelope": EnvelopeParams, "simulation": SimulationParams}      # in the order of SECTIONS
-_FIELDS = {sec: tuple(cls.__dataclass_fields__) for sec, cls in _SECTIONS.items()}
+_FIELDS = {sec: tuple(f.name for f in fields(cls)) for sec, cls in _SECTIONS.items()}
 
 
 @dataclass(frozen=True)
@@ -560,7 +583,7 @@ def _dotted(path: tuple) -> str:
 
 def _check_duplicates(loader, node, path: tuple, where: str) -> None:
     if isinstance(node, yaml.MappingNode):
-        seen = {}
+        seen: dict[str, int] = {}
         for k, v in node.value:
             key = k.value if isinstance(k, yaml.ScalarNode) else str(loader.construct_object(k, deep=True))
             if key in seen:
@@ -694,6 +717,10 @@ def markdown() -> str:
     for sec, doc in SECTIONS.items():
         lines += ["", f"## {sec}", "", doc.replace("``", "`"), ""]
         lines += markdown_rows(k for k in TABLE if k.section == sec)
+    from .supervisor import SUPERVISOR_KEYS, SupervisorParams   # it reads this module's rules
+    lines += ["", "## controller_node: safety parameters", "",
+              " ".join((SupervisorParams.__doc__ or "").split()).replace("``", "`"), ""]
+    lines += markdown_rows(SUPERVISOR_KEYS)
     return "\n".join(lines) + "\n"
 
 

@@ -57,6 +57,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from .certifier import Certificate, certify
+from .config import ConfigError, Flag, Integer, OneOf, Real, key, keys_of
 from .controller import (Actuation, Command, InputError, LawTerms, TrackingController, VehicleState,
                          check_state)
 from .flip import Flip
@@ -75,55 +76,58 @@ def hold_reference(state: VehicleState) -> Reference:
                      rot_z(math.atan2(R[1, 0], R[0, 0])), z.copy(), z.copy())
 
 
-# name: (min, max) of every numeric SupervisorParams field, inclusive; the node declares
-# the same ranges on its parameters (refused at start and at run time). Why these maxima:
-# odom_timeout ≤ 1 s: without odometry the torque is zero; 1 s of paper_sim's disturbance tilts
-#   the vehicle 66° (docs/reliability.md), so a later failsafe is no failsafe;
-# cut_timeout ≤ 10 s: hover thrust without attitude feedback for longer only drifts farther;
-# envelope_tolerance ≤ 1: a reference twice the certified envelope is not certified at all;
-# max_stamp_lead ≤ 5 s: more is a clock problem, not latency;
-# wall_timeout ≤ 60 s: the backstop for a dead clock, not a way to turn it off;
-# the plausibility bounds: generous physical maxima, still far below a spike (1e300).
-PARAM_RANGES = {
-    "odom_timeout": (0.001, 1.0),            # s
-    "cut_timeout": (0.01, 10.0),             # s
-    "envelope_tolerance": (0.0, 1.0),        # relative
-    "max_stamp_lead": (0.001, 5.0),          # s
-    "resync_count": (2, 100),                # messages
-    "wall_timeout": (0.05, 60.0),            # s of steady time
-    "max_angular_rate": (0.0, 1000.0),       # rad/s; 0: ANGULAR_RATE_FACTOR Λω
-    "max_speed": (0.1, 1000.0),              # m/s
-    "max_position": (1.0, 1.0e6),            # m
-    "position_jump_margin": (0.0, 100.0),    # m
-}
 ANGULAR_RATE_FACTOR = 4.0   # |ω| bound = 4 Λω by default: paper_sim peaks at 1.15 Λω (upside-down start)
 
 
+# fmt: off
 @dataclass(frozen=True)
 class SupervisorParams:
-    odom_timeout: float = 0.2          # s: older odometry → failsafe
-    cut_timeout: float = 1.0           # s after the failsafe engages: thrust cut
-    failsafe: str = "hover_then_cut"   # or 'cut'
-    envelope_tolerance: float = 0.05   # relative slack on the envelope checks of references
-    start_enabled: bool = True
-    max_stamp_lead: float = 0.5        # s a stamp may be ahead of the node's clock
-    resync_count: int = 5              # consistent backward stamps that re-sync the stamp history
-    wall_timeout: float = 5.0          # s of steady time without accepted odometry → failsafe
-    max_angular_rate: float = 0.0      # rad/s; 0: ANGULAR_RATE_FACTOR × the certified Λω
-    max_speed: float = 30.0            # m/s
-    max_position: float = 1000.0       # m from the world origin
-    position_jump_margin: float = 0.5  # m beyond max_speed·dt from the last accepted position
+    """The controller node's safety parameters (undotted ROS parameter names), each with
+    its default, unit, range and doc, refused out of range at start and at run time.
+    Why these maxima: ``odom_timeout`` ≤ 1 s, since without odometry the torque is zero
+    and 1 s of paper_sim's disturbance tilts the vehicle 66° (docs/reliability.md);
+    ``cut_timeout`` ≤ 10 s, hover thrust without attitude feedback only drifts farther;
+    ``envelope_tolerance`` ≤ 1, a reference twice the certified envelope is not certified
+    at all; ``max_stamp_lead`` ≤ 5 s, more is a clock problem, not latency;
+    ``wall_timeout`` ≤ 60 s, the backstop for a dead clock, not a way to turn it off; the
+    plausibility bounds are generous physical maxima, far below a spike (1e300)."""
+
+    odom_timeout: float = key(0.2, "s", Real(0.001, 1.0), "", "odometry older than this engages the failsafe")
+    cut_timeout: float = key(1.0, "s", Real(0.01, 10.0), "",
+        "time in the hover failsafe before the thrust is cut")
+    failsafe: str = key("hover_then_cut", "", OneOf(FAILSAFES), "", "failsafe: hover_then_cut or cut")
+    envelope_tolerance: float = key(0.05, "", Real(0.0, 1.0), "",
+        "relative slack of the envelope checks of references")
+    start_enabled: bool = key(True, "", Flag(), "", "armed at start; false: zero thrust until ~/enable")
+    max_stamp_lead: float = key(0.5, "s", Real(0.001, 5.0), "",
+        "odometry stamped more than this ahead of the node clock is rejected")
+    resync_count: int = key(5, "", Integer(2, 100), "",
+        "consecutive backward odometry stamps, consistent with each other and the node clock, that "
+        "re-sync the stamp history (a restarted source)")
+    wall_timeout: float = key(5.0, "s", Real(0.05, 60.0), "",
+        "no odometry taken for this long on the steady (wall) clock engages the failsafe whatever "
+        "the node clock says (a dead /clock)")
+    max_angular_rate: float = key(0.0, "rad/s", Real(0.0, 1000.0), "",
+        f"odometry |ω| above this is rejected; 0: {ANGULAR_RATE_FACTOR:g} × the certified Λω")
+    max_speed: float = key(30.0, "m/s", Real(0.1, 1000.0), "",
+        "odometry |v| above this is rejected; also bounds a position jump")
+    max_position: float = key(1000.0, "m", Real(1.0, 1.0e6), "",
+        "odometry |p| above this (from the world origin) is rejected")
+    position_jump_margin: float = key(0.5, "m", Real(0.0, 100.0), "",
+        "odometry farther than max_speed·dt + this from the last accepted position is rejected")
+    # fmt: on
 
     def check(self) -> None:
-        for name, (lo, hi) in PARAM_RANGES.items():
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-                    and lo <= v <= hi) or (name == "resync_count" and v != int(v)):
-                raise InputError(f"{name} must be a {'whole ' if name == 'resync_count' else ''}"
-                                 f"number in [{lo:g}, {hi:g}], got {v!r}", field=name)
-        if self.failsafe not in FAILSAFES:
-            raise InputError(f"failsafe must be one of {list(FAILSAFES)}, got {self.failsafe!r}",
-                             field="failsafe")
+        """:class:`InputError` naming the first parameter that breaks its rule."""
+        for k in SUPERVISOR_KEYS:
+            v = getattr(self, k.name)
+            try:
+                k.check(k.coerce(v))
+            except ConfigError as e:
+                raise InputError(f"{k.name} {e.rule}, got {v!r}", field=k.name) from None
+
+
+SUPERVISOR_KEYS = keys_of(SupervisorParams)
 
 
 class Supervisor:

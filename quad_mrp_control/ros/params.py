@@ -63,12 +63,15 @@ def _ros_default(k: Key):
     return -1.0 if k.default is None else k.default
 
 
-def declare(node, key: str, default, desc: ParameterDescriptor):
+def declare(node, key: str | Key, default, desc: ParameterDescriptor):
     """Declare one parameter; a bad override becomes a :class:`ConfigError` naming it.
 
     Call it before the node registers any on-set-parameters callback: an empty
-    default is set right after the declaration (see below).
+    default is set right after the declaration (see below). ``key``: a config key's
+    name, or a :class:`Key` row (the Supervisor's parameters).
     """
+    row = key if isinstance(key, Key) else KEYS.get(key)
+    key = key.name if isinstance(key, Key) else key
     try:
         if isinstance(default, tuple) and not default:
             # rclpy infers no DOUBLE_ARRAY from [] (it takes an empty list for a byte
@@ -93,9 +96,9 @@ def declare(node, key: str, default, desc: ParameterDescriptor):
         # only a descriptor's range refuses a value here (no callback is registered yet):
         # say why by the key's own rule, as load_config would ("must be > 0")
         value = override_value(node, key)
-        if key in KEYS:
+        if row is not None:
             try:
-                KEYS[key].check(KEYS[key].coerce(value))
+                row.check(row.coerce(value))
             except ConfigError as e:
                 raise ConfigError(key, e.value, e.rule) from None
         raise ConfigError(key, value, f"rejected ({desc.additional_constraints or 'out of range'})") from None
@@ -126,10 +129,12 @@ def package_node_parameters() -> set:
     reaches every node, so one node's name in it is no typo for another. Imported
     only when an override is not the node's own (the recorder's import is heavy)."""
     from ..controller_node import NODE_PARAMETERS as controller
+    from ..core.supervisor import SUPERVISOR_KEYS
     from ..recorder_node import PARAMETERS as recorder
     from ..reference_node import NODE_PARAMETERS as reference
     from sim_node.node import NODE_PARAMETERS as sim
-    return set(controller) | set(recorder) | set(reference) | set(sim)
+    return (set(controller) | {k.name for k in SUPERVISOR_KEYS} | set(recorder) | set(reference)
+            | set(sim))
 
 
 def check_overrides(node) -> None:
