@@ -536,11 +536,12 @@ def test_the_loader_refuses_a_value_breaking_each_rule_naming_the_key(tmp_path, 
 @pytest.mark.parametrize("key", TABLE, ids=lambda k: k.name)
 def test_the_default_of_every_key_loads(key):
     """The table's default obeys its own rule in a file too (Key checks it at import)."""
-    if key.default is None:
-        pytest.skip("optional key: unset by default")
     params = _params(_experiment_doc())
     value = list(key.default) if isinstance(key.default, tuple) else key.default
-    params.setdefault(key.section, {})[key.field] = value
+    if key.default is None:                      # optional (envelope.*): unset is its default
+        params.get(key.section, {}).pop(key.field, None)
+    else:
+        params.setdefault(key.section, {})[key.field] = value
     if key.name == "simulation.physics_rate":
         params["simulation"]["control_rate"] = 100.0          # the cross-key rule (>= control_rate)
     cfg = config_from_dict(params)
