@@ -17,7 +17,11 @@ needed) and writes to ``--out`` (default: ``<run dir>/analysis``, else
 * ``metrics.json`` and ``metrics.md``: position, attitude (MRP) and yaw
   errors after convergence, convergence time, margins to the certified
   bounds and actuator limits, hybrid jumps, command latency, odometry rate
-  and gaps, rejected inputs, messages per topic and the missing topics.
+  and gaps, rejected inputs, messages per topic and the missing topics. The
+  tracking blocks (``position_error_m`` with ``mean_last_5s`` ..., at the top
+  level), ``margins`` and ``hybrid_jumps`` are those of the launcher's and the
+  scenario CLI's summary.json (its ``tracking``, ``margins``), by the same keys
+  and from the same code (:func:`quad_mrp_control.analysis.metrics.run_summary`).
 
 Two latency lines: "command latency" is the simulator's own measurement
 (its odometry k published → command k received, from its ``/diagnostics``)

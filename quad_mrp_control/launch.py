@@ -45,9 +45,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .core.certifier import certify
+from . import diagnostics
+from .analysis.metrics import run_summary
+from .analysis.series import Channel, Series, levels_from_config, pose_channel, reference_channel
 from .core.config import ConfigError, load_config
-from .analysis.series import parse_diagnostic_value
 from .core.trajectory import make_trajectory
 from .scenario import find_config
 
@@ -301,14 +302,17 @@ class Monitor:
                 out.append((raw, (ts if ts > 0 else time.time_ns()) * 1e-9))
 
     def _decoded(self):
-        """(truth rows t, x, y, z; command rows t, wall, T, τ) from the raw samples."""
+        """(truth rows t, p, q (w, x, y, z), v, ω (body); command rows t, wall, T, τ) from the
+        raw samples (:func:`stream_series` takes them)."""
         from rclpy.serialization import deserialize_message
         self.poll_streams()
         truth = []
         for raw, _ in self.truth:
             m = deserialize_message(raw, self.Odometry)
-            p = m.pose.pose.position
-            truth.append((m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec, p.x, p.y, p.z))
+            p, q = m.pose.pose.position, m.pose.pose.orientation
+            v, w = m.twist.twist.linear, m.twist.twist.angular
+            truth.append((m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec, p.x, p.y, p.z,
+                          q.w, q.x, q.y, q.z, v.x, v.y, v.z, w.x, w.y, w.z))
         cmds = []
         for raw, wall in self.cmds:
             m = deserialize_message(raw, self.WrenchStamped)
@@ -325,7 +329,7 @@ class Monitor:
                 continue
             self.diag[s.name] = {"level": int.from_bytes(s.level, "little") if isinstance(s.level, bytes)
                                  else int(s.level), "message": s.message, "received": time.monotonic(),
-                                 **{kv.key: parse_diagnostic_value(kv.value) for kv in s.values}}
+                                 **diagnostics.parse_values(s.values)}
 
     def wait_diagnostics(self, since: float, timeout: float = 3.0) -> None:
         """Until every node's status has been received after ``since`` (monotonic)."""
@@ -462,30 +466,16 @@ class Monitor:
         self.rclpy.try_shutdown(context=self.ctx)
 
     def summary(self, cfg, duration: float) -> dict:
-        cert = certify(cfg)
+        """The run's summary: the figures of :func:`~quad_mrp_control.analysis.metrics.run_summary`
+        (``tracking``: the ground truth against the scenario's trajectory; ``margins`` of the
+        commands; ``hybrid_jumps``: the scenario CLI's and analyze's figures, by their keys), the
+        loop's rate, and this vehicle's simulator and controller diagnostics."""
         out: dict = {"duration_s": duration, "sim_time_reached_s": self.t_sim}
         truth_rows, cmd_rows = self._decoded()
-        truth = np.asarray(truth_rows) if truth_rows else np.zeros((0, 4))
-        if truth.size:
-            pd = np.array([self.traj.sample(t).position for t in truth[:, 0]])
-            err = np.linalg.norm(truth[:, 1:] - pd, axis=1)
-            last = truth[:, 0] >= truth[-1, 0] - 5.0
-            out["tracking"] = {"mean_position_error_last_5s_m": float(np.mean(err[last])),
-                               "max_position_error_last_5s_m": float(np.max(err[last])),
-                               "rms_position_error_m": float(np.sqrt(np.mean(err ** 2)))}
+        out.update(stream_summary(cfg, truth_rows, cmd_rows, self.traj,
+                                  self.diag.get(self.status_name("controller"))))
         cmds = np.asarray(cmd_rows) if cmd_rows else np.zeros((0, 6))
         if cmds.size:
-            tq = np.asarray(cert.torque_max, float)
-            out["bounds"] = {
-                "thrust_max_N": float(np.max(cmds[:, 2])), "thrust_bound_N": cert.thrust_max,
-                "thrust_margin_N": float(cert.thrust_max - np.max(cmds[:, 2])),
-                "torque_max_abs_Nm": np.max(np.abs(cmds[:, 3:6]), axis=0).tolist(),
-                "torque_bound_Nm": tq.tolist(),
-                "torque_margin_Nm": (tq - np.max(np.abs(cmds[:, 3:6]), axis=0)).tolist(),
-                "within_certified_bounds": bool(np.all(cmds[:, 2] < cert.thrust_max)
-                                                and np.all(np.abs(cmds[:, 3:6]) <= tq)),
-                "all_finite": bool(np.all(np.isfinite(cmds[:, 2:]))),
-            }
             span_sim = cmds[-1, 0] - cmds[0, 0]
             span_wall = cmds[-1, 1] - cmds[0, 1]
             out["loop"] = {"commands": int(len(cmds)),
@@ -507,6 +497,51 @@ class Monitor:
                                              "callback_errors")
                                     or k.startswith("rejected.")}}
         return out
+
+
+def stream_series(cfg, truth_rows, cmd_rows, traj=None, controller_diagnostics: dict | None = None,
+                  label: str = "launcher") -> Series:
+    """The :class:`~quad_mrp_control.analysis.series.Series` of the launcher's live streams:
+    ``truth`` of the ground-truth rows ``(t, p, q (w, x, y, z), v, ω)`` (v and ω in the body
+    frame, as nav_msgs/Odometry carries them; one per stamp), the ``reference`` of the
+    scenario's trajectory ``traj`` sampled at their stamps, ``wrench`` of the command rows
+    ``(t, wall, T, τ)``; the levels and bounds of ``cfg``. Times: s since the first
+    ground-truth stamp (a bag's: since its first odometry, the same step)."""
+    traj = make_trajectory(cfg) if traj is None else traj
+    truth = np.asarray(truth_rows, float).reshape(-1, 14)
+    cmds = np.asarray(cmd_rows, float).reshape(-1, 6)
+    if len(truth):
+        truth = truth[np.argsort(truth[:, 0], kind="stable")]
+        truth = truth[np.r_[True, np.diff(truth[:, 0]) > 0]]
+    t0 = float(truth[0, 0]) if len(truth) else (float(np.min(cmds[:, 0])) if len(cmds) else 0.0)
+    ch: dict = {}
+    if len(truth):
+        t = truth[:, 0] - t0
+        ch["truth"] = pose_channel(t, truth[:, 1:4], truth[:, 4:8], truth[:, 8:11], truth[:, 11:14])
+        refs = [traj.sample(x) for x in truth[:, 0]]
+        ch["reference"] = reference_channel(t, [r.position for r in refs], [r.velocity for r in refs],
+                                            [r.acceleration for r in refs], [r.rotation for r in refs],
+                                            [r.angular_velocity for r in refs])
+    if len(cmds):
+        cmds = cmds[np.argsort(cmds[:, 0], kind="stable")]
+        ch["wrench"] = Channel(cmds[:, 0] - t0, {"thrust": cmds[:, 2], "torque": cmds[:, 3:6]})
+    return Series(label=label, source="launcher streams", channels=ch, levels=levels_from_config(cfg),
+                  levels_source=f"config {cfg.name}",
+                  diagnostics={"controller": dict(controller_diagnostics)} if controller_diagnostics else {})
+
+
+def stream_summary(cfg, truth_rows, cmd_rows, traj=None, controller_diagnostics: dict | None = None) -> dict:
+    """``tracking`` (when there is ground truth), ``margins`` (when there are commands) and
+    ``hybrid_jumps`` of :func:`~quad_mrp_control.analysis.metrics.run_summary` on
+    :func:`stream_series`: the launcher's figures, by the keys of the scenario CLI and analyze."""
+    figs = run_summary(stream_series(cfg, truth_rows, cmd_rows, traj, controller_diagnostics))
+    out: dict = {}
+    if figs["tracking"]["position_error_m"] is not None:
+        out["tracking"] = figs["tracking"]
+    if figs["margins"] is not None:
+        out["margins"] = figs["margins"]
+    out["hybrid_jumps"] = figs["hybrid_jumps"]
+    return out
 
 
 def _raise_interrupt(signum, frame):
@@ -534,15 +569,15 @@ def _stop(procs, timeout: float = 10.0) -> dict:
 
 def _print_summary(s: dict) -> None:
     print(f"scenario: sim time {s.get('sim_time_reached_s', -1):.2f} s of {s['duration_s']:.2f} s")
-    tr = s.get("tracking")
-    if tr:
-        print(f"  tracking: mean ‖p̃‖ over the last 5 s {100 * tr['mean_position_error_last_5s_m']:.2f} cm, "
-              f"max {100 * tr['max_position_error_last_5s_m']:.2f} cm")
-    b = s.get("bounds")
-    if b:
-        print(f"  thrust: max {b['thrust_max_N']:.3f} N < bound {b['thrust_bound_N']:.3f} N; |τ| max "
+    pe = (s.get("tracking") or {}).get("position_error_m")
+    if pe:
+        print(f"  tracking: mean ‖p̃‖ over the last 5 s {100 * pe['mean_last_5s']:.2f} cm, "
+              f"max {100 * pe['max_last_5s']:.2f} cm")
+    b = s.get("margins")
+    if b and b.get("thrust_certified") and b.get("torque_certified"):
+        print(f"  thrust: max {b['thrust_max_N']:.3f} N < bound {b['thrust_certified']['bound']:.3f} N; |τ| max "
               f"({', '.join(f'{x:.3f}' for x in b['torque_max_abs_Nm'])}) ≤ "
-              f"({', '.join(f'{x:.3f}' for x in b['torque_bound_Nm'])}) N m; "
+              f"({', '.join(f'{x:.3f}' for x in b['torque_certified']['bound'])}) N m; "
               f"within bounds: {b['within_certified_bounds']}")
     lp, sm = s.get("loop"), s.get("simulator")
     if lp:

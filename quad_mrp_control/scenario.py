@@ -5,7 +5,9 @@
 Scenarios are the config files shipped in ``config/`` (``paper_sim``,
 ``paper_experiment``, ``hover``); ``--config`` runs any other file. Writes
 ``DIR/log.npz`` (or ``log.csv``) with time, state, reference, commands and
-diagnostics at every control step, and ``DIR/summary.json``.
+diagnostics at every control step, and ``DIR/summary.json``: the figures of
+:func:`summarize_log`, computed by :mod:`quad_mrp_control.analysis.metrics` as
+the launcher's summary.json and analyze's metrics.json are, by the same keys.
 """
 
 from __future__ import annotations
@@ -18,7 +20,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .core.closed_loop import simulate, summarize
+from .analysis.metrics import derived, flip_phases, phase_metrics, run_summary
+from .analysis.series import series_from_core_log
+from .core.certifier import certify
+from .core.closed_loop import simulate
 from .core.config import ConfigError, load_config
 
 
@@ -46,6 +51,24 @@ def find_config(name: str) -> Path:
         if p.is_file():
             return p
     raise ConfigError("scenario", name, f"no config/{name}.yaml found (known: {scenario_names()})")
+
+
+def summarize_log(cfg, log: dict, converge_threshold: float = 0.1) -> dict:
+    """summary.json of a closed-loop log: the figures of
+    :func:`quad_mrp_control.analysis.metrics.run_summary` (``tracking``, ``margins``,
+    ``hybrid_jumps``: the launcher's and analyze's, by the same keys), the phases between
+    the flips (:func:`~quad_mrp_control.analysis.metrics.phase_metrics`), the certificate."""
+    series = series_from_core_log(log, cfg, label=cfg.name)
+    d = derived(series)
+    cert = certify(cfg)
+    t_end = float(np.asarray(log["t"])[-1])
+    out = {"config": cfg.name, "duration_s": t_end, "certified": bool(cert.certified),
+           "lambda_ddot": cert.lambda_ddot}
+    out.update(run_summary(series, converge_threshold, d=d))
+    out["phases"] = phase_metrics(series, d, flip_phases(cfg.simulation.flip_times, t_end))
+    if "rotor_saturated" in log:
+        out["rotor_saturated_steps"] = int(np.sum(log["rotor_saturated"]))
+    return out
 
 
 def write_csv(path: Path, log: dict) -> None:
@@ -83,24 +106,26 @@ def main(argv=None) -> int:
     out = Path(args.out or Path("out") / cfg.name)
     out.mkdir(parents=True, exist_ok=True)
     log = simulate(cfg, args.duration)
-    summary = summarize(cfg, log)
+    summary = summarize_log(cfg, log)
     if args.format == "npz":
         np.savez_compressed(out / "log.npz", **log)
     else:
         write_csv(out / "log.csv", log)
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
-    print(f"{cfg.name}: {summary['duration']:.1f} s, certified={summary['certified']}, "
-          f"attitude recovered (<10°) at {summary['attitude_recovery_time']} s, "
+    tr, mg = summary["tracking"], summary["margins"]
+    rec = tr["attitude_recovery"] or {}
+    print(f"{cfg.name}: {summary['duration_s']:.1f} s, certified={summary['certified']}, "
+          f"attitude recovered (<{rec.get('threshold_deg', 10):g}°) at {rec.get('time_s')} s, "
           f"hybrid jumps {summary['hybrid_jumps']}")
     for name, ph in summary["phases"].items():
-        pe, th = ph["position_error"], ph["mrp_error"]
+        pe, th = ph["position_error_m"], ph["attitude_error_mrp"]
         if pe["rms"] is not None:
-            print(f"  {name:<14} t {ph['t0']:5.1f}-{ph['t1']:5.1f} s  |p~| rms {pe['rms']:.3f} max {pe['max']:.3f} m"
-                  f"  |theta~| rms {th['rms']:.4f}")
-    print(f"  mean |p~| last 5 s {summary['mean_position_error_last_5s']:.4f} m; "
-          f"max thrust {summary['thrust']['max']:.3f} < {summary['thrust']['certified_bound']:.3f} N; "
-          f"max |tau| {np.round(summary['torque']['max_abs'], 3).tolist()} <= "
-          f"{np.round(summary['torque']['certified_bound'], 3).tolist()} N m")
+            print(f"  {name:<14} t {ph['t0_s']:5.1f}-{ph['t1_s']:5.1f} s  |p~| rms {pe['rms']:.3f} "
+                  f"max {pe['max']:.3f} m  |theta~| rms {th['rms']:.4f}")
+    print(f"  mean |p~| last 5 s {tr['position_error_m']['mean_last_5s']:.4f} m; "
+          f"max thrust {mg['thrust_max_N']:.3f} < {mg['thrust_certified']['bound']:.3f} N; "
+          f"max |tau| {np.round(mg['torque_max_abs_Nm'], 3).tolist()} <= "
+          f"{np.round(mg['torque_certified']['bound'], 3).tolist()} N m")
     print(f"wrote {out}/log.{args.format} and {out}/summary.json")
     return 0
 

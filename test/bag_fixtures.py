@@ -28,6 +28,7 @@ ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
+from quad_mrp_control import diagnostics  # noqa: E402
 from quad_mrp_control.core.certifier import certify  # noqa: E402
 from quad_mrp_control.core.rotation import rot_to_quat  # noqa: E402
 from quad_mrp_control.core.trajectory import make_trajectory  # noqa: E402
@@ -48,15 +49,6 @@ def typestore():
         from rosbags.typesys import Stores, get_typestore
         _TS = get_typestore(Stores.ROS2_JAZZY)
     return _TS
-
-
-def _fmt(v) -> str:
-    """As convert._fmt prints diagnostic values."""
-    if isinstance(v, float):
-        return f"{v:.6g}"
-    if isinstance(v, (list, tuple, np.ndarray)):
-        return "[" + ", ".join(_fmt(float(x)) for x in v) + "]"
-    return str(v)
 
 
 class _Msgs:
@@ -129,7 +121,8 @@ class _Msgs:
         T = self.T
         return T["diagnostic_msgs/msg/DiagnosticStatus"](
             level=level, name=name, message=message, hardware_id="base_link",
-            values=[T["diagnostic_msgs/msg/KeyValue"](key=str(k), value=_fmt(v)) for k, v in values.items()])
+            values=[T["diagnostic_msgs/msg/KeyValue"](key=k, value=text)      # as the nodes write them
+                    for k, text in diagnostics.format_values(values)])
 
     def diagnostics(self, ns, statuses):
         return self.T["diagnostic_msgs/msg/DiagnosticArray"](header=self.header(ns, ""), status=statuses)
@@ -260,14 +253,15 @@ def write_bag(path, log: dict, cfg, *, storage: str = "mcap", namespace: str = "
 
 
 def write_run_dir(run_dir, log: dict, cfg, config_file, **kw) -> Path:
-    """A run directory as the launcher writes one: ``bag/``, ``config.yaml``, ``summary.json``."""
-    from quad_mrp_control.core.closed_loop import summarize
+    """A run directory as the launcher writes one: ``bag/``, ``config.yaml``, ``summary.json``
+    (the scenario CLI's summary of the log: the launcher's figures, by the same keys)."""
+    from quad_mrp_control.scenario import summarize_log
 
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     write_bag(run_dir / "bag", log, cfg, **kw)
     shutil.copy(config_file, run_dir / "config.yaml")
-    (run_dir / "summary.json").write_text(json.dumps(summarize(cfg, log), indent=2))
+    (run_dir / "summary.json").write_text(json.dumps(summarize_log(cfg, log), indent=2))
     return run_dir
 
 

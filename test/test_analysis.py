@@ -12,25 +12,23 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-pytest.importorskip("rosbags")
-pytest.importorskip("matplotlib")
+import rosbags  # noqa: F401  (required: a missing one fails, not skips)
+import matplotlib  # noqa: F401
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from bag_fixtures import (LATENCY_S, REJECTED, SIM_LATENCY_MS, bare_file, write_bag,  # noqa: E402
                           write_run_dir)
 
-from quad_mrp_control import analyze  # noqa: E402
+from quad_mrp_control import analyze, diagnostics, launch, scenario  # noqa: E402
 from quad_mrp_control.analysis import metrics as M  # noqa: E402
 from quad_mrp_control.analysis.figures import DPI, FIGURES  # noqa: E402
-from quad_mrp_control.analysis.series import (merge_reference_points, parse_diagnostic_value,  # noqa: E402
-                                              quats_to_rots, rots_to_euler, series_from_bag,
+from quad_mrp_control.analysis.series import (merge_reference_points, series_from_bag,  # noqa: E402
                                               series_from_core_log)
 from quad_mrp_control.core.certifier import certify  # noqa: E402
 from quad_mrp_control.core.closed_loop import simulate  # noqa: E402
 from quad_mrp_control.core.config import load_config  # noqa: E402
-from quad_mrp_control.core.rotation import quat_to_rot, rot_to_euler_zyx  # noqa: E402
+from quad_mrp_control.core.rotation import rot_to_quat  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 CONFIG = ROOT / "config"
@@ -79,16 +77,6 @@ def close(a, b, tol=1e-6):
 
 
 # -- pure pieces ---------------------------------------------------------------------------------
-def test_vectorised_rotations_equal_the_core():
-    rng = np.random.default_rng(0)
-    q = rng.normal(size=(50, 4))
-    q /= np.linalg.norm(q, axis=1, keepdims=True)
-    R = quats_to_rots(q)
-    for i in range(50):
-        assert np.allclose(R[i], quat_to_rot(q[i]), atol=1e-12)
-        assert np.allclose(rots_to_euler(R[i:i + 1])[0], rot_to_euler_zyx(R[i]), atol=1e-12)
-
-
 def test_hermite_convergence_intervals_and_wrap():
     tk = np.linspace(0.0, 2.0, 11)
     y, dy = tk ** 3 - tk, 3 * tk ** 2 - 1           # a cubic: Hermite is exact
@@ -106,7 +94,6 @@ def test_hermite_convergence_intervals_and_wrap():
     st = M.interval_stats(np.r_[np.arange(0, 1, 0.01), np.arange(1.04, 2, 0.01)])
     assert st["gaps_over_2x_nominal"] == 1 and abs(st["max_interval_s"] - 0.05) < 1e-9
     assert abs(st["nominal_interval_s"] - 0.01) < 1e-9
-    assert np.allclose(M.wrap_pi([3 * np.pi / 2, -3 * np.pi / 2, 0.1]), [-np.pi / 2, np.pi / 2, 0.1])
     assert M.margins([1.0, -3.0], 4.0)["margin"] == 1.0
 
 
@@ -119,15 +106,17 @@ def test_reference_points_merge_by_time_later_wins():
 
 
 def test_diagnostic_values_parse_as_printed():
-    assert parse_diagnostic_value("[0.806, 0.972, 1.18]") == [0.806, 0.972, 1.18]
-    assert parse_diagnostic_value("9.00905") == 9.00905
-    assert parse_diagnostic_value("3") == 3 and parse_diagnostic_value("True") is True
-    assert parse_diagnostic_value("tracking") == "tracking" and parse_diagnostic_value("[]") == []
+    P = diagnostics.parse
+    assert P("torque_bound_Nm", "[0.806, 0.972, 1.18]") == [0.806, 0.972, 1.18]
+    assert P("thrust_bound_N", "9.00905") == 9.00905
+    assert P("hybrid_jumps", "3") == 3 and P("certified", "True") is True
+    assert P("mode", "tracking") == "tracking" and P("torque_bound_Nm", "[]") == []
+    assert P("real_time_factor", "1") == 1.0 and isinstance(P("real_time_factor", "1"), float)
 
 
 def test_metrics_and_series_import_no_rosbags_or_rclpy():
     code = ("import sys; import quad_mrp_control.analysis.metrics, quad_mrp_control.analysis.series, "
-            "quad_mrp_control.analysis.figures; "
+            "quad_mrp_control.analysis.figures, quad_mrp_control.diagnostics; "
             "bad = [m for m in ('rosbags', 'rclpy') if m in sys.modules]; assert not bad, bad")
     r = subprocess.run([sys.executable, "-c", code], env=dict(os.environ, PYTHONPATH=str(ROOT)),
                        capture_output=True, text=True, timeout=60)
@@ -368,3 +357,85 @@ def test_bad_inputs_exit_2_with_a_message(hover, tmp_path, capsys):
     r = subprocess.run([sys.executable, "-m", "quad_mrp_control.analyze", str(tmp_path / "notes.txt")],
                        env=dict(os.environ, PYTHONPATH=str(ROOT)), capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "not a bag" in r.stderr
+
+
+# -- one metrics path: the scenario CLI, the launcher and analyze ---------------------------------
+def _monitor_rows(log):
+    """The launcher monitor's rows of a core run, as its streams bring them: ground truth
+    ``(t, p, q, v, ω)`` (twist in the body frame, as sim_node publishes it) and commands
+    ``(t, wall, T, τ)``."""
+    truth = [(t, *p, *rot_to_quat(R), *(R.T @ v), *w)
+             for t, p, R, v, w in zip(log["t"], log["p"], log["R"], log["v"], log["w"])]
+    cmds = [(t, 1000.0 + t, T, *tau) for t, T, tau in zip(log["t"], log["thrust"], log["torque"])]
+    return truth, cmds
+
+
+def _same(a, b, tol, where):
+    """Two blocks of figures agree: the same keys, equal values (numbers to ``tol``)."""
+    if a is None or b is None:
+        assert a is b, where
+        return
+    if isinstance(a, dict):
+        assert set(a) == set(b), (where, sorted(a), sorted(b))
+        for k in a:
+            _same(a[k], b[k], tol, f"{where}.{k}")
+    elif isinstance(a, (bool, str)) or isinstance(b, (bool, str)):
+        assert a == b, (where, a, b)
+    else:
+        assert close(a, b, tol), (where, a, b)
+
+
+def test_the_scenario_cli_the_launcher_and_analyze_give_the_same_figures_of_the_same_run(
+        paper, paper_run, tmp_path):
+    cfg, log = paper
+    scen = scenario.summarize_log(cfg, log)                        # the scenario CLI's summary.json
+    truth, cmds = _monitor_rows(log)
+    mon = launch.stream_summary(cfg, truth, cmds, controller_diagnostics={"hybrid_jumps": int(log["jumps"][-1])})
+    out = tmp_path / "a"
+    assert analyze.main([str(paper_run), "--out", str(out)]) == 0
+    ana = json.loads((out / "metrics.json").read_text())           # analyze's metrics.json
+    # one key set: the tracking blocks, the margins, the hybrid jumps
+    assert set(scen["tracking"]) == set(mon["tracking"]) == set(M.TRACKING_BLOCKS)
+    for k in M.TRACKING_BLOCKS:
+        _same(scen["tracking"][k], ana[k], 1e-6, f"scenario/analyze {k}")
+        if mon["tracking"][k] is not None:            # the launcher has no ~/mrp_error, no R_d
+            _same(mon["tracking"][k], scen["tracking"][k], 1e-12, f"launcher/scenario {k}")
+            _same(mon["tracking"][k], ana[k], 1e-6, f"launcher/analyze {k}")
+    assert {k for k in M.TRACKING_BLOCKS if mon["tracking"][k] is None} == {
+        "attitude_error_mrp", "attitude_error_angle_deg", "attitude_recovery"}
+    _same(scen["margins"], ana["margins"], 1e-9, "margins")
+    rotor = {"rotor_actuator"}                            # the launcher does not take the rotor thrusts
+    _same(mon["margins"], {k: v for k, v in scen["margins"].items() if k not in rotor}, 1e-12, "margins")
+    assert scen["hybrid_jumps"] == mon["hybrid_jumps"] == ana["hybrid_jumps"] == int(log["jumps"][-1])
+    # and the figures are the log's own
+    pe = np.linalg.norm(log["p_err"], axis=1)
+    last = log["t"] >= log["t"][-1] - 5.0
+    for s in (scen["tracking"], mon["tracking"], ana):
+        assert close(s["position_error_m"]["mean_last_5s"], np.mean(pe[last]))
+        assert close(s["position_error_m"]["max_last_5s"], np.max(pe[last]))
+        assert close(s["position_error_m"]["rms_whole_flight"], np.sqrt(np.mean(pe ** 2)))
+        assert close(s["yaw_error_deg"]["max_last_5s"], np.degrees(np.max(np.abs(log["yaw_err"][last]))))
+    th = np.linalg.norm(log["theta_err"], axis=1)
+    assert close(scen["tracking"]["attitude_error_mrp"]["mean_last_5s"], np.mean(th[last]))
+    rec = scen["tracking"]["attitude_recovery"]
+    ok = np.nonzero(log["att_err_angle"] < np.radians(10.0))[0]
+    assert rec["time_s"] == log["t"][ok[0]] and close(rec["initial_error_deg"], np.degrees(log["att_err_angle"][0]))
+    # the run directory's summary.json is the scenario CLI's
+    assert json.loads((paper_run / "summary.json").read_text()) == json.loads(json.dumps(scen))
+
+
+def test_the_scenario_summary_has_the_phases_between_the_flips(paper):
+    cfg, log = paper
+    s = scenario.summarize_log(cfg, log)
+    assert list(s["phases"]) == ["start", "after_flip_1"]
+    assert (s["phases"]["start"]["t0_s"], s["phases"]["start"]["t1_s"]) == (0.0, 10.0)
+    assert s["phases"]["after_flip_1"]["t1_s"] == log["t"][-1]
+    pe = np.linalg.norm(log["p_err"], axis=1)
+    tracking = log["mode"] == 0
+    for name, (a, b) in (("start", (0.0, 10.0)), ("after_flip_1", (10.0, np.inf))):
+        m = (log["t"] >= a) & (log["t"] < b) & tracking
+        ph = s["phases"][name]
+        assert ph["position_error_m"]["samples"] == int(m.sum())
+        assert close(ph["position_error_m"]["rms"], np.sqrt(np.mean(pe[m] ** 2)))
+        assert close(ph["yaw_error_deg"]["max"], np.degrees(np.max(np.abs(log["yaw_err"][m]))))
+    assert s["certified"] is True and s["margins"]["within_certified_bounds"] is True

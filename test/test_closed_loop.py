@@ -14,7 +14,8 @@ import numpy as np
 import pytest
 
 from quad_mrp_control.core import certify, load_config
-from quad_mrp_control.core.closed_loop import simulate, summarize
+from quad_mrp_control.core.closed_loop import simulate
+from quad_mrp_control.scenario import summarize_log
 
 CONFIG = Path(__file__).resolve().parent.parent / "config"
 
@@ -23,7 +24,7 @@ CONFIG = Path(__file__).resolve().parent.parent / "config"
 def run(request):
     cfg = load_config(CONFIG / f"{request.param}.yaml")
     log = simulate(cfg)
-    return request.param, cfg, log, summarize(cfg, log)
+    return request.param, cfg, log, summarize_log(cfg, log)
 
 
 def test_scenario_is_certified_and_long_enough(run):
@@ -35,8 +36,8 @@ def test_scenario_is_certified_and_long_enough(run):
 
 def test_attitude_recovered_from_upside_down_within_3s(run):
     _, cfg, log, s = run
-    assert s["initial_attitude_error_deg"] > 170.0
-    assert s["attitude_recovery_time"] is not None and s["attitude_recovery_time"] <= 3.0
+    assert s["tracking"]["attitude_recovery"]["initial_error_deg"] > 170.0
+    assert s["tracking"]["attitude_recovery"]["time_s"] is not None and s["tracking"]["attitude_recovery"]["time_s"] <= 3.0
 
 
 def test_both_flips_roll_through_360_degrees_and_reconverge(run):
@@ -82,8 +83,8 @@ def test_constant_disturbances_rejected_by_the_integrals(run):
     dp_over_m = np.asarray(cfg.simulation.force_disturbance) / cfg.vehicle.mass
     if name == "paper_sim_remedy":
         # acceptance figure: mean ‖p̃‖ over the last 5 s below 2 cm
-        assert s["mean_position_error_last_5s"] < 0.02
-        assert s["mean_mrp_error_last_5s"] < 0.02
+        assert s["tracking"]["position_error_m"]["mean_last_5s"] < 0.02
+        assert s["tracking"]["attitude_error_mrp"]["mean_last_5s"] < 0.02
         # σζ carries the vertical force disturbance; horizontally it also
         # compensates the small residual tilt, so only z is compared
         assert zeta[2] == pytest.approx(dp_over_m[2], abs=0.1)
@@ -91,6 +92,6 @@ def test_constant_disturbances_rejected_by_the_integrals(run):
         # The published law settles with an attitude offset (its ϵ̃ integrates
         # the rate error and saturates after the upside-down start), which σζ
         # must compensate at its level: measured 2.8 cm / ‖ϑ̃‖ 0.028 here.
-        assert s["mean_position_error_last_5s"] < 0.035
-        assert s["mean_mrp_error_last_5s"] < 0.035
+        assert s["tracking"]["position_error_m"]["mean_last_5s"] < 0.035
+        assert s["tracking"]["attitude_error_mrp"]["mean_last_5s"] < 0.035
         assert np.max(np.abs(log["sigma_eps"][last5])) > 0.9 * cfg.controller.M_eps

@@ -51,7 +51,7 @@ def test_short_scenario_exits_cleanly_and_leaves_no_process(tmp_path):
     # the sim stops at the duration, not after the summary and the shutdown
     assert s["sim_stop"].startswith("ok: stopped at step"), s["sim_stop"]
     assert s["sim_time_reached_s"] < 3.5
-    assert s["bounds"]["within_certified_bounds"] and s["bounds"]["all_finite"]
+    assert s["margins"]["within_certified_bounds"] and s["margins"]["all_finite"]
     assert s["simulator"]["lockstep_timeouts"] == 0 and s["simulator"]["missed_cycles"] == 0
     assert s["loop"]["commands"] >= 290
     assert (out / "config.yaml").is_file() and (out / "logs" / "controller_node.log").is_file()

@@ -29,12 +29,10 @@ from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Int8, String
 
 from node_helpers import Harness
-from quad_mrp_control import recorder_node
-from quad_mrp_control.analysis.series import parse_diagnostic_value
+from quad_mrp_control import diagnostics, recorder_node
 from quad_mrp_control.recorder_node import RecorderNode
 from quad_mrp_control.recording import (RecordingError, ament_prefixes, SegmentedBag, TopicInfo, TypeCatalog,
                                         qos_from_profile, requested_qos, scan_partial_mcap)
-from quad_mrp_control.ros import convert
 from quad_mrp_control.ros.run import StartupError
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -105,7 +103,7 @@ def _own(msg) -> bool:
 
 def _values(st) -> dict:
     """A status's values as the launcher and the analysis read them."""
-    return {k: parse_diagnostic_value(v) for k, v in convert.diagnostic_values(st).items()}
+    return diagnostics.parse_values(st.values)
 
 
 class _Statuses:

@@ -10,7 +10,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from conftest import config_overrides
 from node_helpers import Harness
-from quad_mrp_control.analysis.series import parse_diagnostic_value
+from quad_mrp_control import diagnostics
 from quad_mrp_control.reference_node import ReferenceNode
 from quad_mrp_control.ros import convert
 
@@ -63,7 +63,7 @@ class _Listener:
         for st in msg.status:
             if st.name == STATUS_NAME:
                 assert st.hardware_id == "base_link"
-                vals = {k: parse_diagnostic_value(v) for k, v in convert.diagnostic_values(st).items()}
+                vals = diagnostics.parse_values(st.values)
                 self.statuses.append((st.level, st.message, vals))
 
     def status_where(self, h: Harness, cond, timeout: float = 20.0):

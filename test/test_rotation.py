@@ -8,7 +8,9 @@ from hypothesis import assume, given, settings, strategies as st
 
 from quad_mrp_control.core.rotation import (
     exp_so3,
+    euler_zyx_rates_many,
     euler_zyx_to_rot,
+    euler_zyx_to_rot_many,
     mrp_kinematics,
     mrp_to_quat,
     mrp_to_rot,
@@ -17,15 +19,19 @@ from quad_mrp_control.core.rotation import (
     quat_to_mrp,
     quat_to_mrp_shadow,
     quat_to_rot,
+    quat_to_rot_many,
     rot_to_euler_zyx,
+    rot_to_euler_zyx_many,
     rot_to_quat,
     rot_x,
     rot_y,
     rot_z,
     rotation_angle,
+    rotation_angle_many,
     shadow,
     skew,
     vee,
+    wrap_angle,
 )
 
 fast = settings(max_examples=40, deadline=None)
@@ -347,3 +353,63 @@ def test_orthonormalize_of_arbitrary_matrix_returns_rotation(seed):
 def test_rotation_angle_of_quaternion_rotation(q):
     th = 2.0 * math.atan2(np.linalg.norm(q[1:]), abs(q[0]))
     assert rotation_angle(quat_to_rot(q)) == pytest.approx(th, abs=1e-6)
+
+
+# --------------------------------------- vectorised forms equal the scalar ones row by row
+
+@st.composite
+def quaternion_rows(draw, max_rows=12):
+    """(N, 4) unit quaternions (w, x, y, z), N ≥ 1, from a drawn seed, with the edge cases
+    (identity, half turns about each axis, gimbal lock) among them when drawn."""
+    rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
+    q = rng.standard_normal((draw(st.integers(1, max_rows)), 4))
+    if draw(st.booleans()):
+        s = math.sqrt(0.5)
+        q = np.vstack([q, [1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1],
+                       [s, 0, s, 0], [s, 0, -s, 0]])        # the last two: pitch ±90°
+    return q / np.linalg.norm(q, axis=1, keepdims=True)
+
+
+@given(q=quaternion_rows())
+@fast
+def test_vectorised_rotation_functions_equal_the_scalar_ones_row_by_row(q):
+    R = quat_to_rot_many(q)
+    rpy = rot_to_euler_zyx_many(R)
+    R_back = euler_zyx_to_rot_many(rpy)
+    ang = rotation_angle_many(R)
+    assert R.shape == (len(q), 3, 3) and rpy.shape == (len(q), 3) and ang.shape == (len(q),)
+    for i in range(len(q)):
+        np.testing.assert_allclose(R[i], quat_to_rot(q[i]), rtol=0, atol=1e-15)
+        np.testing.assert_allclose(rpy[i], rot_to_euler_zyx(R[i]), rtol=0, atol=1e-15)
+        np.testing.assert_allclose(R_back[i], euler_zyx_to_rot(*rpy[i]), rtol=0, atol=1e-15)
+        assert ang[i] == pytest.approx(rotation_angle(R[i]), abs=1e-15)
+
+
+@given(q=quaternion_rows(), seed=st.integers(0, 2**32 - 1))
+@fast
+def test_vectorised_euler_rates_are_the_derivative_of_the_scalar_euler_angles(q, seed):
+    """Along Ṙ = R [ω]× (body rates), d/dt rot_to_euler_zyx(R) = euler_zyx_rates_many."""
+    R0 = quat_to_rot_many(q)
+    w = np.random.default_rng(seed).uniform(-3.0, 3.0, (len(q), 3))
+    rates = euler_zyx_rates_many(rot_to_euler_zyx_many(R0), w)
+    h = 1e-6
+    for i in range(len(q)):
+        if abs(R0[i, 2, 0]) > 0.95:              # near gimbal lock the rates blow up
+            continue
+        a = rot_to_euler_zyx(R0[i] @ exp_so3(-h * w[i]))
+        b = rot_to_euler_zyx(R0[i] @ exp_so3(h * w[i]))
+        fd = np.array([math.remainder(x, 2 * math.pi) for x in b - a]) / (2 * h)
+        np.testing.assert_allclose(rates[i], fd, rtol=1e-5, atol=1e-5)
+
+
+@given(a=st.lists(st.floats(-50.0, 50.0, allow_nan=False), min_size=1, max_size=20))
+@fast
+def test_wrap_angle_is_the_remainder_by_a_full_turn_in_minus_pi_to_pi(a):
+    out = wrap_angle(a)
+    for x, y in zip(a, out):
+        assert -math.pi < y <= math.pi
+        r = math.remainder(x, 2 * math.pi)
+        assert abs(math.remainder(y - r, 2 * math.pi)) < 1e-12      # the same angle
+        assert abs(y - r) < 1e-12 or abs(abs(y - r) - 2 * math.pi) < 1e-12
+    assert wrap_angle(-math.pi) == math.pi and wrap_angle(math.pi) == math.pi
+    np.testing.assert_allclose(wrap_angle([3 * np.pi / 2, -3 * np.pi / 2, 0.1]), [-np.pi / 2, np.pi / 2, 0.1])

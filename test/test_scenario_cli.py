@@ -8,6 +8,11 @@ from pathlib import Path
 
 import numpy as np
 
+from quad_mrp_control.analysis.metrics import TRACKING_BLOCKS
+from quad_mrp_control.core.closed_loop import simulate
+from quad_mrp_control.core.config import load_config
+from quad_mrp_control.scenario import summarize_log
+
 ROOT = Path(__file__).resolve().parent.parent
 
 
@@ -25,9 +30,14 @@ def test_hover_scenario_writes_npz_log_and_summary(tmp_path):
     for key in ("thrust", "torque", "rotors", "pd", "sigma_theta", "theta_err", "mrp_set"):
         assert key in log.files
     s = json.loads((tmp_path / "h" / "summary.json").read_text())
-    assert s["certified"] and s["within_certified_bounds"]
-    assert set(s["phases"]["start"]) >= {"position_error", "mrp_error", "yaw_error"}
+    assert s["certified"] and s["margins"]["within_certified_bounds"]
+    assert set(s["phases"]["start"]) >= {"position_error_m", "attitude_error_mrp", "yaw_error_deg"}
+    assert set(s["tracking"]) == set(TRACKING_BLOCKS)
     assert "mean |p~| last 5 s" in r.stdout
+    assert f"mean |p~| last 5 s {s['tracking']['position_error_m']['mean_last_5s']:.4f} m" in r.stdout
+    # the CLI's figures are analysis.metrics' of the same run (summarize_log, as the launcher's)
+    cfg = load_config(ROOT / "config" / "hover.yaml")
+    assert s == json.loads(json.dumps(summarize_log(cfg, simulate(cfg, 3.0))))
 
 
 def test_csv_format_has_a_header_and_one_row_per_step(tmp_path):

@@ -100,8 +100,8 @@ def test_two_namespaced_vehicles_on_one_domain_fly_as_they_fly_alone(tmp_path):
 
     alone = {ns: solo[ns]["summary"] for ns in VEHICLES}
     # the two vehicles fly differently: a cross-wired pair could not match both solo runs
-    assert abs(alone["/uav1"]["tracking"]["rms_position_error_m"]
-               - alone["/uav2"]["tracking"]["rms_position_error_m"]) > 0.05, alone
+    assert abs(alone["/uav1"]["tracking"]["position_error_m"]["rms_whole_flight"]
+               - alone["/uav2"]["tracking"]["position_error_m"]["rms_whole_flight"]) > 0.05, alone
     for ns in VEHICLES:
         s, a = pair[ns]["summary"], alone[ns]
         where = f"{ns}: {json.dumps(s.get('tracking'))} vs alone {json.dumps(a.get('tracking'))}"
@@ -120,7 +120,8 @@ def test_two_namespaced_vehicles_on_one_domain_fly_as_they_fly_alone(tmp_path):
         assert dev < 1e-3, f"{ns}: {dev:.3g} m from its solo run; {where}"
         # (the summary's error is over the run as far as each one went, a step or two apart,
         # around a start error of a metre: the per-stamp comparison above is the one that counts)
-        assert abs(s["tracking"]["rms_position_error_m"] - a["tracking"]["rms_position_error_m"]) < 0.05, where
+        assert abs(s["tracking"]["position_error_m"]["rms_whole_flight"]
+                   - a["tracking"]["position_error_m"]["rms_whole_flight"]) < 0.05, where
         assert not [m for m in modes if m.startswith("failsafe")], modes
         # the stop lands a few steps past the duration, as the monitor's polling and the call
         # allow (6 steps apart seen on a loaded machine): the counts agree to a tenth of a second

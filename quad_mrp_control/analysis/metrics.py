@@ -1,8 +1,18 @@
 """Metrics of a flight: pure functions on arrays (numpy only; no rosbags, no rclpy).
 
-The same functions serve a recorded bag and the core's in-memory log: both
-arrive as a :class:`~quad_mrp_control.analysis.series.Series` (duck-typed
-here: ``channels``, ``levels``, ``diagnostics``, ``latency`` ...).
+The same functions serve a recorded bag, the core's in-memory log and the
+launcher's live streams: each arrives as a
+:class:`~quad_mrp_control.analysis.series.Series` (duck-typed here:
+``channels``, ``levels``, ``diagnostics``, ``latency`` ...). They are the one
+implementation of a run's figures, with one key set: :func:`run_summary`
+(``tracking``, ``margins``, ``hybrid_jumps``) is what the scenario CLI and the
+launcher write to summary.json, and :func:`compute_metrics` (analyze's
+metrics.json) holds the same blocks, its tracking ones at its top level:
+``position_error_m`` {``rms``, ``max``, ``mean``, ``samples`` (after convergence),
+``rms_whole_flight``, ``max_whole_flight``, ``mean_last_5s``, ``max_last_5s``},
+``attitude_error_mrp`` (the same but ``rms_whole_flight``), ``yaw_error_deg``
+{``rms``, ``max``, ``samples``, ``max_last_5s``}, ``attitude_error_angle_deg``,
+``attitude_recovery`` and ``convergence`` (units in the block's name).
 
 Definitions (all times are message stamps, s since the first odometry):
 
@@ -17,6 +27,8 @@ Definitions (all times are message stamps, s since the first odometry):
   threshold to the end of the record (``None`` if it ends above it).
 * "after convergence": samples with ``t ≥`` the convergence time, or
   ``t ≥ after`` when ``after`` is given (``--after``).
+* "last 5 s": samples with ``t ≥`` the signal's last time − 5 s.
+* attitude recovery: the first time the angle of ``R_dᵀR`` is below 10°.
 * margins: certified bound (40)/(60) or actuator limit minus the largest
   thrust / |torque| over the whole flight (negative: exceeded).
 * command latency (``command_latency_ms``, ``source`` says whose): the
@@ -42,14 +54,17 @@ import math
 
 import numpy as np
 
+from ..core.rotation import rotation_angle_many, wrap_angle
+
+LAST_S = 5.0                    # s: the "last 5 s" of each error signal, to its last sample
+ATTITUDE_RECOVERY_DEG = 10.0    # the attitude has recovered once R_dᵀR turns by less than this
+#: the blocks of :func:`tracking_metrics`: summary.json's ``tracking`` (scenario CLI, launcher),
+#: and the top level of analyze's metrics.json, by the same names
+TRACKING_BLOCKS = ("convergence", "position_error_m", "attitude_error_mrp", "attitude_error_angle_deg",
+                   "attitude_recovery", "yaw_error_deg")
+
 
 # -- small pure functions ------------------------------------------------------------------
-def wrap_pi(a):
-    """Angles wrapped to (−π, π]."""
-    a = np.asarray(a, float)
-    return np.pi - np.mod(np.pi - a, 2.0 * np.pi)
-
-
 def hermite(t, tk, yk, dyk=None, max_gap: float | None = None) -> np.ndarray:
     """Interpolate samples ``yk`` (n, ...) at times ``tk`` (increasing) to ``t``.
 
@@ -157,13 +172,6 @@ def interval_stats(t, nominal: float | None = None, max_gaps: int = 20) -> dict:
             "gaps": [{"after_s": float(t[j]), "interval_s": float(dt[j])} for j in big[:max_gaps]]}
 
 
-def rotation_angles(R) -> np.ndarray:
-    """Principal angles (n,) in [0, π] of rotation matrices (n,3,3)."""
-    R = np.asarray(R, float)
-    c = 0.5 * (np.trace(R, axis1=1, axis2=2) - 1.0)
-    return np.arccos(np.clip(c, -1.0, 1.0))
-
-
 def match_nearest(t_query, t_src, tol: float) -> np.ndarray:
     """Index into ``t_src`` (increasing) of the sample nearest each query, −1 if farther than ``tol``."""
     tq, ts = np.asarray(t_query, float), np.asarray(t_src, float)
@@ -232,7 +240,7 @@ def derived(series) -> dict:
         ok = j >= 0
         if ok.any():
             Rerr = np.einsum("nji,njk->nik", d["R"][ok], att["R"][j[ok]])
-            a = rotation_angles(Rerr)
+            a = rotation_angle_many(Rerr)
             ang = {"t": d.t[ok], "angle": a, "source": f"R_dᵀR, R from the {out['attitude_source']}"}
             if th is None:
                 th = {"t": d.t[ok], "vec": None, "norm": np.tan(a / 4.0),
@@ -244,7 +252,7 @@ def derived(series) -> dict:
     if att is not None and ref is not None and len(ref) >= 2:
         gap = 10.0 * max(_median_dt(ref.t), 1e-9)
         psi_d = hermite(att.t, ref.t, ref["yaw"], ref["yaw_rate"], max_gap=gap)
-        e = wrap_pi(att["rpy"][:, 2] - psi_d)
+        e = wrap_angle(att["rpy"][:, 2] - psi_d)
         ok = np.isfinite(e)
         if ok.any():
             ye = {"t": att.t[ok], "err": e[ok], "yaw_d": psi_d[ok]}
@@ -276,37 +284,50 @@ def _clean(x):
     return x
 
 
-def compute_metrics(series, converge_threshold: float = 0.1, after: float | None = None,
-                    d: dict | None = None) -> dict:
-    """Every metric of one flight as a JSON-ready dict (see the module docstring)."""
-    d = derived(series) if d is None else d
-    lv = series.levels or {}
+def _last(d: dict, key: str) -> np.ndarray:
+    """``d[key]`` over the last :data:`LAST_S` s of ``d["t"]``."""
+    return d[key][d["t"] >= d["t"][-1] - LAST_S]
+
+
+def _stats_block(st: dict) -> dict:
+    return {"rms": st["rms"], "max": st["max"], "mean": st["mean"], "samples": st["n"]}
+
+
+def tracking_metrics(d: dict, converge_threshold: float = 0.1, after: float | None = None) -> dict:
+    """The tracking figures of a flight from its :func:`derived` signals: the blocks of
+    :data:`TRACKING_BLOCKS` (``None`` for a signal the flight lacks).
+
+    ``rms``/``max``/``mean``/``samples``: after convergence (or ``after``); ``*_whole_flight``:
+    every sample; ``*_last_5s``: the last :data:`LAST_S` s of the signal. Units in the block's
+    name (m, MRP, deg); times in s.
+    """
     pe, th, ye, ang = d["position_error"], d["mrp_error"], d["yaw_error"], d["attitude_angle_error"]
-    att_name, att = series.attitude_channel()
-    out: dict = {"label": series.label, "source": series.source, "run_dir": getattr(series, "run_dir", None),
-                 "namespace": series.namespace or "/",
-                 "duration_s": float(att.t[-1] - att.t[0]) if att is not None and len(att) else None,
-                 "position_error_source": pe["source"] if pe else None,
-                 "attitude_error_source": th["source"] if th else None,
-                 "attitude_source": d["attitude_source"], "levels_source": series.levels_source}
-    # convergence and the window after it
     t_conv = convergence_time(pe["t"], pe["norm"], converge_threshold) if pe else None
     t_start = float(after) if after is not None else t_conv
-    out["convergence"] = {"threshold_m": float(converge_threshold), "time_s": t_conv,
-                          "window_start_s": t_start,
-                          "window_from": "--after" if after is not None else "convergence time"}
+    out: dict = {"convergence": {"threshold_m": float(converge_threshold), "time_s": t_conv,
+                                 "window_start_s": t_start,
+                                 "window_from": "--after" if after is not None else "convergence time"}}
+
+    def after_stats(sig, key, deg=False):
+        if t_start is None:
+            return error_stats([])
+        x = _after(sig, key, t_start)
+        return error_stats(np.degrees(x) if deg else x)
+
     if pe is not None:
-        st = error_stats(_after(pe, "norm", t_start)) if t_start is not None else error_stats([])
-        last = pe["t"] >= pe["t"][-1] - 5.0
-        out["position_error_m"] = {"rms": st["rms"], "max": st["max"], "mean": st["mean"], "samples": st["n"],
-                                   "max_whole_flight": float(np.max(pe["norm"])),
-                                   "mean_last_5s": float(np.mean(pe["norm"][last]))}
+        n = pe["norm"]
+        out["position_error_m"] = dict(_stats_block(after_stats(pe, "norm")),
+                                       rms_whole_flight=float(np.sqrt(np.mean(n * n))),
+                                       max_whole_flight=float(np.max(n)),
+                                       mean_last_5s=float(np.mean(_last(pe, "norm"))),
+                                       max_last_5s=float(np.max(_last(pe, "norm"))))
     else:
         out["position_error_m"] = None
     if th is not None:
-        st = error_stats(_after(th, "norm", t_start)) if t_start is not None else error_stats([])
-        out["attitude_error_mrp"] = {"rms": st["rms"], "max": st["max"], "mean": st["mean"], "samples": st["n"],
-                                     "max_whole_flight": float(np.max(th["norm"]))}
+        out["attitude_error_mrp"] = dict(_stats_block(after_stats(th, "norm")),
+                                         max_whole_flight=float(np.max(th["norm"])),
+                                         mean_last_5s=float(np.mean(_last(th, "norm"))),
+                                         max_last_5s=float(np.max(_last(th, "norm"))))
     else:
         out["attitude_error_mrp"] = None
     if ang is not None and t_start is not None:
@@ -314,20 +335,31 @@ def compute_metrics(series, converge_threshold: float = 0.1, after: float | None
         out["attitude_error_angle_deg"] = {"rms": st["rms"], "max": st["max"]}
     else:
         out["attitude_error_angle_deg"] = None
+    if ang is not None:
+        below = np.nonzero(ang["angle"] < math.radians(ATTITUDE_RECOVERY_DEG))[0]
+        out["attitude_recovery"] = {"threshold_deg": ATTITUDE_RECOVERY_DEG,
+                                    "time_s": float(ang["t"][below[0]]) if below.size else None,
+                                    "initial_error_deg": float(np.degrees(ang["angle"][0]))}
+    else:
+        out["attitude_recovery"] = None
     if ye is not None:
-        st = error_stats(np.degrees(_after(ye, "err", t_start))) if t_start is not None else error_stats([])
-        out["yaw_error_deg"] = {"rms": st["rms"], "max": st["max"], "samples": st["n"]}
+        st = after_stats(ye, "err", deg=True)
+        out["yaw_error_deg"] = {"rms": st["rms"], "max": st["max"], "samples": st["n"],
+                                "max_last_5s": float(np.degrees(np.max(np.abs(_last(ye, "err")))))}
     else:
         out["yaw_error_deg"] = None
-    if t_start is None and pe is not None:
-        out.setdefault("notes_metrics", []).append(
-            f"‖p̃‖ does not stay below {converge_threshold} m: no after-convergence statistics "
-            "(raise --converge-threshold or give --after)")
-    # bounds and limits
-    w = series.channels.get("wrench") if series.has("wrench") else None
+    return out
+
+
+def margin_metrics(series) -> dict | None:
+    """The commands against the certified bounds (40)/(60) and the actuator limits of
+    ``series.levels``: maxima, :func:`margins`, whether every command was within the certified
+    bounds and finite. None without commands."""
+    lv = series.levels or {}
     mg: dict = {}
-    if w is not None:
-        T, tau = w["thrust"], w["torque"]
+    if series.has("wrench"):
+        w = series.channels["wrench"]
+        T, tau = np.asarray(w["thrust"], float), np.asarray(w["torque"], float)
         mg["thrust_max_N"], mg["thrust_min_N"] = float(np.max(T)), float(np.min(T))
         mg["torque_max_abs_Nm"] = np.max(np.abs(tau), axis=0).tolist()
         mg["thrust_certified"] = margins(T, lv.get("thrust_bound"))
@@ -337,20 +369,110 @@ def compute_metrics(series, converge_threshold: float = 0.1, after: float | None
         if lv.get("thrust_bound") is not None and lv.get("torque_bound") is not None:
             mg["within_certified_bounds"] = bool(np.all(T < lv["thrust_bound"]) and
                                                  np.all(np.abs(tau) <= np.asarray(lv["torque_bound"])))
+        mg["all_finite"] = bool(np.all(np.isfinite(T)) and np.all(np.isfinite(tau)))
     if series.has("rotors") and lv.get("rotor_limit") is not None:
         mg["rotor_actuator"] = margins(series.channels["rotors"]["thrust"], lv["rotor_limit"])
-    out["margins"] = mg or None
-    # hybrid jumps
+    return mg or None
+
+
+def hybrid_jumps(series) -> tuple[int | None, str | None]:
+    """(the controller's hybrid jumps, where from: ``~/jumps`` or ``/diagnostics``)."""
     ctrl = (series.diagnostics or {}).get("controller", {})
     if series.has("jumps"):
-        out["hybrid_jumps"] = int(np.max(series.channels["jumps"]["value"]))
-        out["hybrid_jumps_source"] = "~/jumps"
-    elif "hybrid_jumps" in ctrl:
-        out["hybrid_jumps"], out["hybrid_jumps_source"] = ctrl["hybrid_jumps"], "/diagnostics"
-    else:
-        out["hybrid_jumps"], out["hybrid_jumps_source"] = None, None
+        return int(np.max(series.channels["jumps"]["value"])), "~/jumps"
+    if "hybrid_jumps" in ctrl:
+        return ctrl["hybrid_jumps"], "/diagnostics"
+    return None, None
+
+
+def run_summary(series, converge_threshold: float = 0.1, after: float | None = None,
+                d: dict | None = None) -> dict:
+    """The figures every summary of a run reports, by one key set: ``tracking``
+    (:func:`tracking_metrics`), ``margins`` (:func:`margin_metrics`) and ``hybrid_jumps``.
+    The scenario CLI and the launcher write them to summary.json; analyze's metrics.json
+    holds the same blocks (:func:`compute_metrics`, the tracking blocks at its top level)."""
+    d = derived(series) if d is None else d
+    return _clean({"tracking": tracking_metrics(d, converge_threshold, after),
+                   "margins": margin_metrics(series), "hybrid_jumps": hybrid_jumps(series)[0]})
+
+
+def flip_phases(flip_times, t_end: float) -> list[tuple[str, float, float]]:
+    """Named intervals ``(name, t0, t1)`` of a flight between its flips: ``start``, then
+    ``after_flip_1`` ... (flips at or after ``t_end`` do not count); the last ends at ``t_end``."""
+    edges, names = [0.0], []
+    for i, tf in enumerate(sorted(flip_times)):
+        if tf < t_end:
+            names.append("start" if i == 0 else f"after_flip_{i}")
+            edges.append(float(tf))
+    names.append("start" if not names else f"after_flip_{len(names)}")
+    edges.append(float(t_end) + 1e-9)
+    return list(zip(names, edges[:-1], edges[1:]))
+
+
+def mode_at(modes, t) -> np.ndarray | None:
+    """The controller's mode at each time ``t`` from its changes ``[(t, mode)]`` (the first
+    before the first change); None without any."""
+    if not modes:
+        return None
+    tm = np.array([float(x[0]) for x in modes])
+    i = np.clip(np.searchsorted(tm, np.asarray(t, float), side="right") - 1, 0, len(tm) - 1)
+    return np.asarray([x[1] for x in modes], dtype=object)[i]
+
+
+def phase_metrics(series, d: dict, phases) -> dict:
+    """Per phase ``(name, t0, t1)`` (e.g. :func:`flip_phases`): the errors while the controller
+    tracks (its flips left out): ``position_error_m``, ``attitude_error_mrp`` and
+    ``yaw_error_deg``, each rms, max, mean and samples (None for a signal the flight lacks)."""
+    end = series_end(series)
+    signals = []
+    for block, sig, key, deg in (("position_error_m", d["position_error"], "norm", False),
+                                 ("attitude_error_mrp", d["mrp_error"], "norm", False),
+                                 ("yaw_error_deg", d["yaw_error"], "err", True)):
+        if sig is not None:
+            mode = mode_at(series.modes, sig["t"])
+            x = np.degrees(sig[key]) if deg else sig[key]
+            signals.append((block, sig["t"], x, np.ones(len(x), bool) if mode is None else mode == "tracking"))
+        else:
+            signals.append((block, None, None, None))
+    out = {}
+    for name, a, b in phases:
+        ph: dict = {"t0_s": float(a), "t1_s": float(b) if end is None else min(float(b), end)}
+        for block, t, x, tracking in signals:
+            ph[block] = None if t is None else _stats_block(error_stats(x[(t >= a) & (t < b) & tracking]))
+        out[name] = ph
+    return _clean(out)
+
+
+def series_end(series) -> float | None:
+    """The last time of the flight's attitude source (ground truth, else odometry), s."""
+    _, att = series.attitude_channel()
+    return float(att.t[-1]) if att is not None and len(att) else None
+
+
+def compute_metrics(series, converge_threshold: float = 0.1, after: float | None = None,
+                    d: dict | None = None) -> dict:
+    """Every metric of one flight as a JSON-ready dict (see the module docstring); the blocks
+    of :func:`run_summary` under the same names (its ``tracking`` ones at the top level)."""
+    d = derived(series) if d is None else d
+    att_name, att = series.attitude_channel()
+    pe, th = d["position_error"], d["mrp_error"]
+    out: dict = {"label": series.label, "source": series.source, "run_dir": getattr(series, "run_dir", None),
+                 "namespace": series.namespace or "/",
+                 "duration_s": float(att.t[-1] - att.t[0]) if att is not None and len(att) else None,
+                 "position_error_source": pe["source"] if pe else None,
+                 "attitude_error_source": th["source"] if th else None,
+                 "attitude_source": d["attitude_source"], "levels_source": series.levels_source}
+    out.update(tracking_metrics(d, converge_threshold, after))
+    notes_metrics = []
+    if out["convergence"]["window_start_s"] is None and pe is not None:
+        notes_metrics.append(
+            f"‖p̃‖ does not stay below {converge_threshold} m: no after-convergence statistics "
+            "(raise --converge-threshold or give --after)")
+    out["margins"] = margin_metrics(series)
+    out["hybrid_jumps"], out["hybrid_jumps_source"] = hybrid_jumps(series)
     if series.has("mrp_set"):
         out["mrp_set_changes"] = int(np.sum(np.diff(series.channels["mrp_set"]["value"]) != 0))
+    ctrl = (series.diagnostics or {}).get("controller", {})
     # timing: the simulator's latency when the bag has it, the recorder's view in any case
     sim = (series.diagnostics or {}).get("simulator", {})
     rec = latency_stats(series.latency)
@@ -406,5 +528,5 @@ def compute_metrics(series, converge_threshold: float = 0.1, after: float | None
         g = out["odometry"]["gaps"][0]
         notes.append(f"odometry has {out['odometry']['gaps_over_2x_nominal']} gaps over twice the nominal "
                      f"interval (first after t = {g['after_s']:.3f} s: {g['interval_s'] * 1e3:.0f} ms)")
-    out["notes"] = list(series.notes) + d["notes"] + out.pop("notes_metrics", []) + notes
+    out["notes"] = list(series.notes) + d["notes"] + notes_metrics + notes
     return _clean(out)

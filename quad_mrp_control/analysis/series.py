@@ -40,6 +40,9 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import diagnostics
+from ..core.rotation import (euler_zyx_rates_many, euler_zyx_to_rot_many, quat_to_rot_many,
+                             rot_to_euler_zyx_many)
 from ..topics import (CLOCK, DIAGNOSTICS, INT8, JOINT_STATE, ODOMETRY, QUATERNION,  # noqa: F401
                       RECORDED_TOPICS, SIGMAS, STRING, TRAJECTORY, UINT32, VECTOR3, WRENCH)
 from ..topics import DEBUG_VECTORS as _DEBUG_TOPICS
@@ -106,40 +109,36 @@ class Series:
 
 
 # -- pure helpers (numpy) -----------------------------------------------------------
-def quats_to_rots(q_wxyz) -> np.ndarray:
-    """Rotation matrices (n,3,3) of quaternions (n,4) in the core's order (w, x, y, z)."""
+def _quats_to_rots(q_wxyz) -> np.ndarray:
+    """Rotation matrices (n,3,3) of the quaternions (n,4), (w, x, y, z), as recorded: each
+    normalised first (the messages carry unit quaternions to their float precision)."""
     q = np.asarray(q_wxyz, float).reshape(-1, 4)
     n = np.linalg.norm(q, axis=1, keepdims=True)
-    q = q / np.where(n > 0, n, 1.0)
-    w, x, y, z = q.T
-    R = np.empty((len(q), 3, 3))
-    R[:, 0, 0] = 1 - 2 * (y * y + z * z)
-    R[:, 0, 1] = 2 * (x * y - w * z)
-    R[:, 0, 2] = 2 * (x * z + w * y)
-    R[:, 1, 0] = 2 * (x * y + w * z)
-    R[:, 1, 1] = 1 - 2 * (x * x + z * z)
-    R[:, 1, 2] = 2 * (y * z - w * x)
-    R[:, 2, 0] = 2 * (x * z - w * y)
-    R[:, 2, 1] = 2 * (y * z + w * x)
-    R[:, 2, 2] = 1 - 2 * (x * x + y * y)
-    return R
+    return quat_to_rot_many(q / np.where(n > 0, n, 1.0))
 
 
-def rots_to_euler(R) -> np.ndarray:
-    """(roll, pitch, yaw) (n,3) in rad of ``R = Rz Ry Rx``, as core.rotation.rot_to_euler_zyx."""
+def pose_channel(t, p, q_wxyz, v_body, w_body) -> Channel:
+    """An ``odom`` / ``truth`` channel of a nav_msgs/Odometry stream: stamps ``t`` (n,) s,
+    positions ``p`` (n,3) world (ENU), attitudes ``q_wxyz`` (n,4) body (FLU) → world, and
+    the twist in the body frame as the message carries it (``v_body``, ``w_body`` (n,3))."""
+    R = _quats_to_rots(q_wxyz)
+    return Channel(np.asarray(t, float), {"p": np.asarray(p, float).reshape(-1, 3), "R": R,
+                                          "v": np.einsum("nij,nj->ni", R, np.asarray(v_body, float)),
+                                          "w": np.asarray(w_body, float).reshape(-1, 3),
+                                          "rpy": rot_to_euler_zyx_many(R)})
+
+
+def reference_channel(t, p, v, a, R, w) -> Channel:
+    """A ``reference`` channel: at times ``t`` (n,) s, pd, ṗd, p̈d (n,3) world, Rr (n,3,3) and
+    ωr (n,3) in Rr's body frame; ψd (unwrapped) and ψ̇d are Rr's ZYX yaw and its rate."""
     R = np.asarray(R, float).reshape(-1, 3, 3)
-    pitch = np.arcsin(np.clip(-R[:, 2, 0], -1.0, 1.0))
-    roll = np.arctan2(R[:, 2, 1], R[:, 2, 2])
-    yaw = np.arctan2(R[:, 1, 0], R[:, 0, 0])
-    return np.stack([roll, pitch, yaw], axis=1)
-
-
-def euler_yaw_rate(rpy, w_body) -> np.ndarray:
-    """ψ̇ of ZYX Euler angles from the body rates: (sin φ ωy + cos φ ωz)/cos θ."""
-    rpy, w = np.asarray(rpy, float), np.asarray(w_body, float)
-    c = np.cos(rpy[:, 1])
-    with np.errstate(divide="ignore", invalid="ignore"):
-        return (np.sin(rpy[:, 0]) * w[:, 1] + np.cos(rpy[:, 0]) * w[:, 2]) / c
+    w = np.asarray(w, float).reshape(-1, 3)
+    rpy = rot_to_euler_zyx_many(R)
+    return Channel(np.asarray(t, float), {"p": np.asarray(p, float).reshape(-1, 3),
+                                          "v": np.asarray(v, float).reshape(-1, 3),
+                                          "a": np.asarray(a, float).reshape(-1, 3), "R": R, "w": w,
+                                          "yaw": np.unwrap(rpy[:, 2]),
+                                          "yaw_rate": euler_zyx_rates_many(rpy, w)[:, 2]})
 
 
 def merge_reference_points(messages) -> tuple[np.ndarray, dict]:
@@ -165,25 +164,6 @@ def merge_reference_points(messages) -> tuple[np.ndarray, dict]:
             arr[j] = messages[m][1][k][i]
         out[k] = arr
     return np.asarray(keys, np.int64), out
-
-
-def parse_diagnostic_value(text: str):
-    """A /diagnostics value as the controller prints it (convert._fmt): int, float, bool, list, or text."""
-    s = text.strip()
-    if s in ("True", "False"):
-        return s == "True"
-    if s.startswith("[") and s.endswith("]"):
-        inner = s[1:-1].strip()
-        if not inner:
-            return []
-        items = [parse_diagnostic_value(x) for x in inner.split(",")]
-        return items
-    for cast in (int, float):
-        try:
-            return cast(s)
-        except ValueError:
-            pass
-    return s
 
 
 def levels_from_config(cfg) -> dict:
@@ -244,13 +224,7 @@ def series_from_core_log(log: dict, cfg, label: str = "core") -> Series:
                        "w": truth["w"], "rpy": rpy})
     rpy_r = np.asarray(log["rpy_r"], float)
     yaw = np.unwrap(rpy_r[:, 2])
-    cr, sr = np.cos(rpy_r[:, 0]), np.sin(rpy_r[:, 0])
-    cp, sp = np.cos(rpy_r[:, 1]), np.sin(rpy_r[:, 1])
-    cy, sy = np.cos(rpy_r[:, 2]), np.sin(rpy_r[:, 2])
-    Rr = np.empty((len(t), 3, 3))
-    Rr[:, 0] = np.stack([cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr], 1)
-    Rr[:, 1] = np.stack([sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr], 1)
-    Rr[:, 2] = np.stack([-sp, cp * sr, cp * cr], 1)
+    Rr = euler_zyx_to_rot_many(rpy_r)
     yaw_rate = np.gradient(yaw, t) if len(t) > 1 else np.zeros(len(t))
     ref = Channel(t, {"p": np.asarray(log["pd"]), "v": np.asarray(log["vd"]),
                       "a": np.zeros((len(t), 3)), "R": Rr,
@@ -411,7 +385,7 @@ def _row_diagnostics(m):
     out = []
     for st in m.status:
         level = st.level if isinstance(st.level, int) else int.from_bytes(bytes(st.level), "little")
-        out.append((st.name, level, st.message, {kv.key: parse_diagnostic_value(kv.value) for kv in st.values}))
+        out.append((st.name, level, st.message, diagnostics.parse_values(st.values)))
     return out
 
 
@@ -435,10 +409,8 @@ def _odometry_channel(rows, t0_ns) -> tuple[Channel, np.ndarray, int]:
     logs = np.array([rows[j][0] for j in keep], np.int64)
     order = np.argsort(stamps, kind="stable")
     stamps, a, logs = stamps[order], a[order], logs[order]
-    R = quats_to_rots(a[:, 3:7])
-    v = np.einsum("nij,nj->ni", R, a[:, 7:10])          # body → world
-    ch = Channel((stamps - t0_ns) * 1e-9, {"p": a[:, 0:3], "R": R, "v": v, "w": a[:, 10:13],
-                                            "rpy": rots_to_euler(R), "stamp_ns": stamps})
+    ch = pose_channel((stamps - t0_ns) * 1e-9, a[:, 0:3], a[:, 3:7], a[:, 7:10], a[:, 10:13])
+    ch.data["stamp_ns"] = stamps
     return ch, logs, dup
 
 
@@ -448,11 +420,8 @@ def _reference_channel(rows, t0_ns) -> Channel:
     if not len(times):
         return Channel(np.zeros(0), {})
     a = merged["x"]
-    R = quats_to_rots(a[:, 3:7])
-    rpy = rots_to_euler(R)
-    w = a[:, 10:13]
-    return Channel((times - t0_ns) * 1e-9, {"p": a[:, 0:3], "v": a[:, 7:10], "a": a[:, 13:16], "R": R, "w": w,
-                                             "yaw": np.unwrap(rpy[:, 2]), "yaw_rate": euler_yaw_rate(rpy, w)})
+    return reference_channel((times - t0_ns) * 1e-9, a[:, 0:3], a[:, 7:10], a[:, 13:16],
+                             _quats_to_rots(a[:, 3:7]), a[:, 10:13])
 
 
 def _stamped_channel(rows, t0_ns, split) -> Channel:
@@ -589,7 +558,7 @@ def series_from_bag(path, config=None, namespace: str | None = None, label: str 
         ch[k] = _stamped_channel(raw[f"controller_node/{k}"], t0_ns, {"value": slice(0, 3)})
     if raw["controller_node/desired_attitude"]:
         c = _stamped_channel(raw["controller_node/desired_attitude"], t0_ns, {"q": slice(0, 4)})
-        c.data["R"] = quats_to_rots(c.data.pop("q"))
+        c.data["R"] = _quats_to_rots(c.data.pop("q"))
         ch["desired_attitude"] = c
     # unstamped topics: receive time mapped onto the odometry's stamps
     all_logs = np.array([lg for lg, _ in odom_rows], np.int64)

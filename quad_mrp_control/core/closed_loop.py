@@ -14,7 +14,6 @@ import math
 
 import numpy as np
 
-from .certifier import certify
 from .controller import VehicleState
 from .dynamics import Quadrotor
 from .supervisor import Supervisor
@@ -84,60 +83,3 @@ def simulate(cfg, duration: float | None = None) -> dict:
         log["att_err_angle"][k] = rotation_angle(terms.R_d.T @ Rtrue)
         quad.step(dt, rotor_cmd=cmd.rotor_thrusts)
     return log
-
-
-def _stats(x):
-    x = np.asarray(x)
-    if x.size == 0:
-        return {"rms": None, "max": None}
-    return {"rms": float(np.sqrt(np.mean(x ** 2))), "max": float(np.max(np.abs(x)))}
-
-
-def phases(cfg, duration: float) -> list[tuple[str, float, float]]:
-    """Named intervals between the scenario's events (flips)."""
-    s = cfg.simulation
-    edges, names = [0.0], []
-    for i, tf in enumerate(sorted(s.flip_times)):
-        if tf < duration:
-            names.append("start" if i == 0 else f"after_flip_{i}")
-            edges.append(tf)
-    names.append("start" if not names else f"after_flip_{len(names)}")
-    edges.append(duration + 1e-9)
-    return list(zip(names, edges[:-1], edges[1:]))
-
-
-def summarize(cfg, log: dict) -> dict:
-    """Summary figures of a run (SI units, angles in rad unless named _deg)."""
-    t = log["t"]
-    duration = float(t[-1])
-    cert = certify(cfg)
-    pe = np.linalg.norm(log["p_err"], axis=1)
-    th = np.linalg.norm(log["theta_err"], axis=1)
-    tracking = log["mode"] == 0
-    out = {"config": cfg.name, "duration": duration, "certified": cert.certified,
-           "lambda_ddot": cert.lambda_ddot, "phases": {}}
-    for name, a, b in phases(cfg, duration):
-        m = (t >= a) & (t < b) & tracking
-        out["phases"][name] = {"t0": a, "t1": min(b, duration),
-                               "position_error": _stats(pe[m]), "mrp_error": _stats(th[m]),
-                               "yaw_error": _stats(log["yaw_err"][m])}
-    last5 = t >= duration - 5.0
-    out["mean_position_error_last_5s"] = float(np.mean(pe[last5]))
-    out["max_position_error_last_5s"] = float(np.max(pe[last5]))
-    out["mean_mrp_error_last_5s"] = float(np.mean(th[last5]))
-    out["max_abs_yaw_error_last_5s_deg"] = float(np.degrees(np.max(np.abs(log["yaw_err"][last5]))))
-    out["thrust"] = {"max": float(np.max(log["thrust"])), "min": float(np.min(log["thrust"])),
-                     "certified_bound": cert.thrust_max, "actuator_limit": cfg.vehicle.thrust_max}
-    out["torque"] = {"max_abs": [float(x) for x in np.max(np.abs(log["torque"]), axis=0)],
-                     "certified_bound": list(cert.torque_max),
-                     "actuator_limit": list(cfg.vehicle.torque_max)}
-    out["within_certified_bounds"] = bool(
-        np.all(log["thrust"] < cert.thrust_max)
-        and np.all(np.abs(log["torque"]) <= np.asarray(cert.torque_max)))
-    out["rotor_saturated_steps"] = int(np.sum(log["rotor_saturated"]))
-    out["hybrid_jumps"] = int(log["jumps"][-1])
-    # attitude recovery: first time the attitude error angle falls below 10°
-    ok = np.nonzero(log["att_err_angle"] < math.radians(10.0))[0]
-    out["attitude_recovery_time"] = float(t[ok[0]]) if ok.size else None
-    out["initial_attitude_error_deg"] = float(np.degrees(log["att_err_angle"][0]))
-    return out

@@ -182,3 +182,56 @@ def rotation_angle(R) -> float:
     """Principal angle in [0, π] of a rotation matrix."""
     c = 0.5 * (np.trace(R) - 1.0)
     return math.acos(max(-1.0, min(1.0, c)))
+
+
+# -- vectorised forms (rows of arrays; the analysis of a flight's time series) -------------
+# Frames as above: R maps body (FLU) to world (ENU) coordinates, angular velocities are in
+# the body frame, quaternions are (w, x, y, z). Each equals its scalar function row by row
+# (test/test_rotation.py).
+def rot_to_euler_zyx_many(R) -> np.ndarray:
+    """:func:`rot_to_euler_zyx` of each of (N, 3, 3) body(FLU)→world(ENU) rotation matrices:
+    (N, 3) rows (roll, pitch, yaw) in rad of ``R = Rz(yaw) Ry(pitch) Rx(roll)``."""
+    R = np.asarray(R, dtype=float).reshape(-1, 3, 3)
+    pitch = np.arcsin(np.clip(-R[:, 2, 0], -1.0, 1.0))
+    roll = np.arctan2(R[:, 2, 1], R[:, 2, 2])
+    yaw = np.arctan2(R[:, 1, 0], R[:, 0, 0])
+    return np.stack([roll, pitch, yaw], axis=1)
+
+
+def euler_zyx_to_rot_many(rpy) -> np.ndarray:
+    """:func:`euler_zyx_to_rot` of each row (roll, pitch, yaw) in rad of an (N, 3) array:
+    (N, 3, 3) body(FLU)→world(ENU) matrices ``Rz(yaw) Ry(pitch) Rx(roll)``."""
+    r, p, y = np.asarray(rpy, dtype=float).reshape(-1, 3).T
+    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
+    R = np.empty((r.size, 3, 3))
+    R[:, 0, 0], R[:, 0, 1], R[:, 0, 2] = cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr
+    R[:, 1, 0], R[:, 1, 1], R[:, 1, 2] = sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr
+    R[:, 2, 0], R[:, 2, 1], R[:, 2, 2] = -sp, cp * sr, cp * cr
+    return R
+
+
+def euler_zyx_rates_many(rpy, w_body) -> np.ndarray:
+    """(N, 3) rates (roll̇, pitcḣ, yaẇ) in rad/s of the ZYX Euler angles ``rpy`` (N, 3) of a
+    body(FLU)→world(ENU) attitude turning at the body-frame rates ``w_body`` (N, 3), rad/s
+    (``Ṙ = R [ω]×``): yaẇ = (sin φ ωy + cos φ ωz)/cos θ. Infinite or NaN at cos θ = 0
+    (gimbal lock)."""
+    rpy, w = np.asarray(rpy, dtype=float).reshape(-1, 3), np.asarray(w_body, dtype=float).reshape(-1, 3)
+    sr, cr, cp = np.sin(rpy[:, 0]), np.cos(rpy[:, 0]), np.cos(rpy[:, 1])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        tp = np.tan(rpy[:, 1])
+        yaw_rate = (sr * w[:, 1] + cr * w[:, 2]) / cp
+    return np.stack([w[:, 0] + tp * (sr * w[:, 1] + cr * w[:, 2]), cr * w[:, 1] - sr * w[:, 2], yaw_rate], axis=1)
+
+
+def rotation_angle_many(R) -> np.ndarray:
+    """:func:`rotation_angle` of each of (N, 3, 3) rotation matrices: (N,) in [0, π] rad."""
+    R = np.asarray(R, dtype=float).reshape(-1, 3, 3)
+    c = 0.5 * (np.trace(R, axis1=1, axis2=2) - 1.0)
+    return np.arccos(np.clip(c, -1.0, 1.0))
+
+
+def wrap_angle(a):
+    """Angles (rad; a scalar or an array) wrapped to (−π, π]: ``math.remainder(a, 2π)``
+    but for −π, which is π here."""
+    a = np.asarray(a, dtype=float)
+    return np.pi - np.mod(np.pi - a, 2.0 * np.pi)

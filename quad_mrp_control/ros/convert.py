@@ -27,6 +27,7 @@ from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
+from .. import diagnostics
 from ..core.controller import CheckedState, InputError
 from ..core.reference_buffer import ReferenceError, ReferencePoints
 from ..core.rotation import quat_to_rot, quat_to_rot_many, rot_to_quat
@@ -298,20 +299,14 @@ def diagnostic_array(stamp, *statuses: DiagnosticStatus) -> DiagnosticArray:
 
 
 def diagnostic_status(name: str, hardware_id: str, level, message: str, values: dict) -> DiagnosticStatus:
-    """``level``: DiagnosticStatus.OK/WARN/ERROR (bytes) or an int."""
+    """``level``: DiagnosticStatus.OK/WARN/ERROR (bytes) or an int; ``values`` written by the
+    typed schema of :mod:`quad_mrp_control.diagnostics`."""
     s = DiagnosticStatus(name=name, hardware_id=hardware_id, message=message)
     s.level = level if isinstance(level, bytes) else bytes([level])
-    s.values = [KeyValue(key=str(k), value=_fmt(v)) for k, v in values.items()]
+    s.values = [KeyValue(key=k, value=text) for k, text in diagnostics.format_values(values)]
     return s
 
 
-def _fmt(v) -> str:
-    if isinstance(v, float):
-        return f"{v:.6g}"
-    if isinstance(v, (list, tuple, np.ndarray)):
-        return "[" + ", ".join(_fmt(float(x)) if not isinstance(x, str) else x for x in v) + "]"
-    return str(v)
-
-
 def diagnostic_values(status: DiagnosticStatus) -> dict:
+    """The status's values as text (:func:`quad_mrp_control.diagnostics.parse_values` types them)."""
     return {kv.key: kv.value for kv in status.values}
