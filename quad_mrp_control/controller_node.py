@@ -53,8 +53,8 @@ DEFER_WHILE_ODOM_AGE_BELOW = 0.05   # s: odometry that fresh is streaming; see _
 # queued for the reference thread at most, and the GIL switch interval while it runs
 REFERENCE_KEEP_S = 1.0
 REFERENCE_BACKLOG_CAPS = 4      # bytes waiting for the reference thread ≤ this × max_reference_bytes
-SYNC_REFERENCE_BYTES = bytes_for_points(5000)   # before tracking, taken in at once up to this (~ms)
-REFERENCE_SWITCH_INTERVAL = 0.001   # s (CPython's default 5 ms would delay an odometry that long)
+SYNC_REFERENCE_BYTES = bytes_for_points(5000)   # before tracking, taken in at once up to this
+REFERENCE_SWITCH_INTERVAL = 0.001   # s: the reference thread's GIL switch (CPython's default would delay an odometry that long)
 
 # name: (default, description, read_only); the Supervisor's parameters (SUPERVISOR_KEYS) too
 NODE_PARAMETERS = {
@@ -146,11 +146,11 @@ class ControllerNode(Node):
             self.msg_Rd.header.frame_id = self.world
             self.pub_mrp_set = quiet_publisher(self, Int8, "~/mrp_set", STREAM_DEPTH)
             self.pub_jumps = quiet_publisher(self, UInt32, "~/jumps", STREAM_DEPTH)
-        # raw, like the reference: the few fields read straight from the bytes (~30 µs less
-        # per odometry than rclpy's message objects, in the latency path)
+        # raw, like the reference: the few fields read straight from the bytes, in the
+        # latency path (docs/performance.md)
         self.create_subscription(Odometry, "odom", self._on_odom, odom_qos, raw=True)
         # raw: a trajectory is decoded straight into arrays (ros/cdr_trajectory.py); rclpy's
-        # per-point Python objects would stall the odometry callbacks for milliseconds
+        # per-point Python objects would stall the odometry callbacks
         self.create_subscription(MultiDOFJointTrajectory, "reference", self._on_reference, ref_qos,
                                  raw=True)
         self._start_reference_thread()
@@ -269,7 +269,7 @@ class ControllerNode(Node):
         (:meth:`_reference_worker`), which decodes, checks and merges it into a new buffer
         and prunes it; :meth:`_swap_references` swaps that buffer in (one assignment) as
         soon as it is built. While tracking, the thread starts a message in the slack after
-        a command (where the merge of a window, ~1 ms, delays no command); in any other mode
+        a command (where the merge of a window delays no command); in any other mode
         at once."""
         raw = isinstance(msg, (bytes, bytearray, memoryview))
         size = len(msg) if raw else 0
@@ -463,8 +463,8 @@ class ControllerNode(Node):
 
     def warm_up(self) -> None:
         """Make the first calls here, before the run (``run_node`` calls this): numpy loads
-        some routines on first use (``np.median`` 6 ms, the first law evaluation several),
-        which in the loop cost a burst of missed cycles at 500 Hz."""
+        some routines on first use (``np.median``, the first law evaluation), which in the
+        loop would cost missed cycles (docs/performance.md)."""
         state = VehicleState(np.zeros(3), np.zeros(3), np.eye(3), np.zeros(3))
         TrackingController(self.sup.cfg).update(0.0, state, hold_reference(state))
         np.median(np.zeros(3))
@@ -522,7 +522,7 @@ class ControllerNode(Node):
     def _on_diagnostics_timer(self) -> None:
         """While odometry streams in (the last one younger than DEFER_WHILE_ODOM_AGE_BELOW),
         the status goes out right after the next command, in the slack before the odometry
-        after it (a status costs ~1 ms cold), or at the next tick; at once otherwise."""
+        after it, or at the next tick; at once otherwise."""
         age = self.sup.odometry_age(self._now())
         if (self.sup.mode in ("tracking", "flip") and age is not None
                 and age < DEFER_WHILE_ODOM_AGE_BELOW and not self._diagnostics_due):

@@ -186,7 +186,7 @@ def _ros_args(node: str, args, config: Path, duration: float) -> list[str]:
                 "-p", f"debug_decimation:={debug_decimation(args)}"]
     if node == "reference_node":
         # the whole run in the first message: the node then cuts every moving window from
-        # its serialized bytes (a window past the horizon costs it milliseconds of CPU)
+        # its serialized bytes (a window past the horizon is built point by point)
         out += ["-p", f"horizon:={float(duration) + REFERENCE_HORIZON_MARGIN_S}"]
     return out
 
@@ -231,8 +231,8 @@ class Monitor:
         n = self.node
         n.create_subscription(Clock, self.clock_topic, self._on_clock, 10)
         # The per-step streams are taken in batches (poll_streams) from a node that no
-        # executor spins, as raw bytes decoded once for the summary: an executor callback
-        # per sample cost the monitor a third of a core at 500 Hz, beside the loop it measures.
+        # executor spins, as raw bytes decoded once for the summary: an executor callback per
+        # sample would cost the monitor CPU beside the loop it measures (docs/performance.md).
         self.Odometry, self.WrenchStamped = Odometry, WrenchStamped
         self.stream_node = rclpy.create_node(MONITOR_NAMES[1], namespace=ns or "/", context=self.ctx)
         deep = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE)
