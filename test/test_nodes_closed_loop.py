@@ -3,6 +3,18 @@
 The ROS loop must fly the core's closed loop: same vehicle, same noise, the
 reference rebuilt from 50 Hz samples; so it reaches and tracks the reference
 as the core run does, step for step.
+
+The simulator runs with ``lockstep_timeout = 0``: it waits for every step's
+command however long the wall clock says. With the default 0.5 s timeout the run
+depended on the machine's load: the three nodes share one executor, which runs a
+node's ready timers before its subscriptions (the simulator's first), so when the
+process was held up for more than 0.5 s between an odometry and its answer (the
+controller's work and the other two nodes' callbacks in one thread, or the
+process descheduled on a loaded machine), the watchdog stepped on before the
+answer was taken: one lockstep timeout, then a run that departs from the core's.
+Without a wall-clock timeout every step is integrated with its own command, so
+the run depends on the configuration only. A lost command would stop the run
+instead, and the wait for ``DURATION`` below fails naming the simulator's stats.
 """
 
 from __future__ import annotations
@@ -26,7 +38,8 @@ DURATION = 20.0     # s: the recovery from upside-down and 5 s of tracking
 
 def test_ros_loop_reproduces_the_core_closed_loop(ros_context):
     ctx = ros_context
-    sim = SimNode(context=ctx, parameter_overrides=config_overrides("paper_sim", mode="lockstep"))
+    sim = SimNode(context=ctx, parameter_overrides=config_overrides("paper_sim", mode="lockstep",
+                                                                    lockstep_timeout=0.0))
     ctl = ControllerNode(context=ctx, parameter_overrides=config_overrides(
         "paper_sim", use_sim_time=True, odom_reliability="reliable"))
     ref = ReferenceNode(context=ctx, parameter_overrides=config_overrides("paper_sim", use_sim_time=True))

@@ -1,4 +1,6 @@
-"""sim_node in-process: physics equal to the core's, lockstep, determinism, reset."""
+"""sim_node in-process, through DDS: the wiring of the stepper (its decisions are tested
+without DDS in test_stepper.py): odometry, ground truth and /clock conversion and QoS,
+both command inputs, the timers of both modes, the services, the parameters."""
 
 from __future__ import annotations
 
@@ -107,37 +109,16 @@ def test_known_torque_response_matches_the_core(ros_context):
     np.testing.assert_allclose(w[:, 1:], 0.0, atol=1e-12)
 
 
-def test_lockstep_runs_are_identical(ros_context):
-    """Noise on, rotor lag on: two lockstep runs give bit-identical odometry."""
-    steps = 60
-
-    def policy(msg):   # a deterministic answer that depends on the odometry
-        z = msg.pose.pose.position.z
-        return np.full(4, 1.2 + 0.1 * (1.0 - z))
-
-    runs = []
-    for _ in range(2):
-        _, drv = _run(ros_context, config_overrides("hover", mode="lockstep"), policy, steps)
-        runs.append([(m.header.stamp.sec, m.header.stamp.nanosec, m.pose.pose.position.x,
-                      m.pose.pose.position.z, m.pose.pose.orientation.w, m.twist.twist.angular.y)
-                     for m in drv.odom[:steps]])
-    assert len(runs[0]) == steps
-    assert runs[0] == runs[1]
-
-
-def test_waits_for_the_first_command_then_counts_lockstep_timeouts(ros_context):
-    ov = config_overrides("hover", mode="lockstep", lockstep_timeout=0.05, **QUIET)
+def test_lockstep_watchdog_steps_an_unanswered_run_on_with_timeouts(ros_context):
+    """The watchdog timer reaches the stepper: without answers, each step times out."""
+    ov = config_overrides("hover", mode="lockstep", lockstep_timeout=0.05, wait_for_command=False, **QUIET)
     sim = SimNode(context=ros_context, parameter_overrides=ov)
     drv = Driver(ros_context, lambda m: np.zeros(4), answer=False)
     h = Harness(ros_context, sim, drv.node)
     try:
-        h.spin_for(0.5)
-        assert sim.k == 0 and not sim.started           # no command: holds step 0
-        m = JointState(name=list(convert.ROTOR_NAMES), effort=[1.0] * 4)
-        m.header.stamp = convert.sec_to_stamp(0.0)
-        drv.pub.publish(m)
-        assert h.spin_until(lambda: sim.k >= 5, timeout=20.0)
-        assert sim.stats()["lockstep_timeouts"] >= 3    # later steps were never answered
+        assert h.spin_until(lambda: sim.stepper.k >= 5 and len(drv.odom) >= 3, timeout=20.0), sim.stats()
+        st = sim.stats()
+        assert st["lockstep_timeouts"] >= 4 and st["missed_cycles"] >= 4, st
     finally:
         h.close()
 
@@ -149,11 +130,11 @@ def test_reset_service_restores_the_initial_state(ros_context):
     h = Harness(ros_context, sim, drv.node)
     cli = drv.node.create_client(Trigger, "sim_node/reset")
     try:
-        assert h.spin_until(lambda: sim.k >= 30, timeout=30.0)
-        z_fallen = sim.quad.state.p[2]
+        assert h.spin_until(lambda: sim.stepper.k >= 30, timeout=30.0)
+        z_fallen = sim.stepper.quad.state.p[2]
         fut = cli.call_async(Trigger.Request())
         assert h.spin_until(fut.done, timeout=10.0) and fut.result().success
-        assert sim.quad.state.p[2] > z_fallen + 0.03
+        assert sim.stepper.quad.state.p[2] > z_fallen + 0.03
         assert sim.t > 0.29                              # the clock goes on
     finally:
         h.close()
@@ -165,6 +146,13 @@ def test_bad_parameters_refuse_to_start(ros_context):
         SimNode(context=ros_context, parameter_overrides=config_overrides("hover", mode="fast"))
     with pytest.raises(StartupError, match="vehicle.mass"):
         SimNode(context=ros_context, parameter_overrides=config_overrides("hover", **{"vehicle.mass": -1.0}))
+    with pytest.raises(StartupError, match="lockstep_timeout"):
+        SimNode(context=ros_context, parameter_overrides=config_overrides("hover", lockstep_timeout=-1.0))
+    with pytest.raises(StartupError, match="real_time_factor"):
+        SimNode(context=ros_context, parameter_overrides=config_overrides("hover", real_time_factor=0.0))
+    # 0: wait forever (the stepper's "no timeout")
+    SimNode(context=ros_context, parameter_overrides=config_overrides(
+        "hover", mode="lockstep", lockstep_timeout=0.0)).destroy_node()
 
 
 def test_malformed_command_is_rejected_and_counted(ros_context):
@@ -177,23 +165,22 @@ def test_malformed_command_is_rejected_and_counted(ros_context):
             m = JointState(name=list(convert.ROTOR_NAMES), effort=eff)
             drv.pub.publish(m)
         assert h.spin_until(lambda: sim.rejected == 2, timeout=10.0)
-        assert not sim.started and np.all(np.isfinite(sim.rotor_cmd))
+        assert not sim.stepper.started and np.all(np.isfinite(sim.stepper.held))
     finally:
         h.close()
 
 
-@pytest.mark.parametrize("answer", [True, False])
-def test_realtime_clock_is_published_once_per_clock_step_answered_or_not(ros_context, answer):
-    """In real time a step's /clock waits for its command (or the next tick): each
-    clock step still appears exactly once, in order, and never ahead of the odometry."""
+def test_realtime_clock_is_published_once_per_clock_step(ros_context):
+    """Real time through DDS: the tick timer, the answers and /clock (each clock step
+    exactly once, in order, never ahead of the odometry)."""
     from rosgraph_msgs.msg import Clock as ClockMsg
     ov = config_overrides("hover", mode="realtime", odom_rate=200.0, clock_rate=50.0,
                           wait_for_command=False, **QUIET)
     sim = SimNode(context=ros_context, parameter_overrides=ov)
-    drv = Driver(ros_context, lambda m: np.full(4, 1.0), answer=answer)
+    drv = Driver(ros_context, lambda m: np.full(4, 1.0))
     clocks: list = []
     drv.node.create_subscription(ClockMsg, "/clock", lambda m: clocks.append(
-        (convert.stamp_to_sec(m.clock), sim.k)), 100)
+        (convert.stamp_to_sec(m.clock), sim.stepper.k)), 100)
     h = Harness(ros_context, sim, drv.node)
     try:
         assert h.spin_until(lambda: len(clocks) >= 12, timeout=30.0), sim.stats()
@@ -204,33 +191,11 @@ def test_realtime_clock_is_published_once_per_clock_step_answered_or_not(ros_con
     assert all(tc <= k * 0.005 + 1e-9 for tc, k in clocks)          # never ahead of the sim
 
 
-def test_a_late_command_does_not_replace_a_newer_one(ros_context):
-    """Commands act in stamp order: one answering an older step, arriving after the answer
-    to a newer one, is counted late and leaves the newer command in force."""
-    sim = SimNode(context=ros_context, parameter_overrides=config_overrides(
-        "hover", mode="realtime", wait_for_command=False, **QUIET))
-    try:
-        for _ in range(3):
-            sim._advance()                                   # now at step 3
-
-        def command(k, thrust):
-            m = JointState(name=list(convert.ROTOR_NAMES), effort=[thrust] * 4)
-            m.header.stamp = convert.sec_to_stamp(k * sim.dt)
-            sim._on_rotors(m)
-        command(3, 1.5)
-        assert sim.answered and sim.rotor_cmd.tolist() == [1.5] * 4
-        command(2, 0.5)                                      # the late answer to step 2
-        assert sim.rotor_cmd.tolist() == [1.5] * 4 and sim.late == 1
-    finally:
-        sim.destroy_node()
-
-
-@pytest.mark.parametrize("mode", ["lockstep", "realtime"])
-def test_stop_ends_the_run_and_the_node_publishes_nothing_more(ros_context, mode):
+def test_stop_ends_the_run_and_the_node_publishes_nothing_more(ros_context):
     """~/stop at the end of a run: no step, odometry, ground truth or /clock after it, and
     ~/start is refused; the node stays up (a recorder still takes what it sent)."""
     from rosgraph_msgs.msg import Clock as ClockMsg
-    ov = config_overrides("hover", mode=mode, **QUIET)
+    ov = config_overrides("hover", mode="lockstep", **QUIET)
     sim = SimNode(context=ros_context, parameter_overrides=ov)
     drv = Driver(ros_context, lambda m: np.full(4, 1.2))
     clocks: list = []
@@ -239,15 +204,15 @@ def test_stop_ends_the_run_and_the_node_publishes_nothing_more(ros_context, mode
     start = drv.node.create_client(Trigger, "sim_node/start")
     h = Harness(ros_context, sim, drv.node)
     try:
-        assert h.spin_until(lambda: sim.k >= 20, timeout=30.0), sim.stats()
+        assert h.spin_until(lambda: sim.stepper.k >= 20, timeout=30.0), sim.stats()
         fut = stop.call_async(Trigger.Request())
         assert h.spin_until(fut.done, timeout=10.0) and fut.result().success
-        assert f"step {sim.k}" in fut.result().message
+        assert f"step {sim.stepper.k}" in fut.result().message
         h.spin_for(0.5)                                 # anything in flight arrives
-        k, n_odom, n_truth, n_clock = sim.k, len(drv.odom), len(drv.truth), len(clocks)
+        k, n_odom, n_truth, n_clock = sim.stepper.k, len(drv.odom), len(drv.truth), len(clocks)
         before = sim.stats()
         h.spin_for(1.0)                                 # 100 steps' worth of time
-        assert (sim.k, len(drv.odom), len(drv.truth), len(clocks)) == (k, n_odom, n_truth, n_clock)
+        assert (sim.stepper.k, len(drv.odom), len(drv.truth), len(clocks)) == (k, n_odom, n_truth, n_clock)
         st = sim.stats()
         assert st["stopped"] and not st["running"]
         # nothing was due after the stop: no step counted as missed or timed out

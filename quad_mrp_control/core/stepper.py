@@ -1,0 +1,341 @@
+"""The simulator's stepping decisions and its integration, without ROS.
+
+:class:`SimStepper` decides what sim_node does and when: which step k is
+current and whether its command has arrived, when the vehicle is integrated to
+k+1, which command is held, the start gate, the stop, the reset, and which
+steps carry a ``/clock``. Each event method returns the outputs it decided, in
+order (:class:`SendStep`, :class:`SendClock`, ...); the node turns them into
+messages. Every time passed in is a plain float of seconds on a wall (steady)
+clock of the caller's choosing, so that a test drives the stepper with a fake
+clock; sim time is ``k / odom_rate`` s and advances only by steps.
+
+Steps. Step k is the vehicle at sim time ``t = k / odom_rate`` s, stamped
+``round(t · 1e9)`` ns. Its measurement (one noise draw) is taken once, when
+the step is made, and every re-send of the step carries the same one, so that
+a run does not depend on how often step 0 went out before the start. Frames
+and units are those of :mod:`.dynamics`: position (m) and velocity (m/s) in
+world ENU, R body (FLU, REP-103) to world, ω (rad/s) in the body frame.
+
+Modes (``StepperParams.mode``):
+
+``lockstep``  step k goes out, and the integration to k+1 waits for the command
+              stamped with step k. Without it, ``lockstep_timeout`` wall seconds
+              after step k went out, the stepper steps on with the held command
+              and counts a timeout (once per step: the next step waits afresh).
+              ``lockstep_timeout = 0`` (or inf) waits forever: a run then cannot
+              depend on the machine's load (a lost command stops it instead).
+``realtime``  each :meth:`SimStepper.tick` advances one step with the command held
+              then (zero-order hold). The answer to step k integrates to k+1 at
+              once, so that the tick only sends the step prepared in the slack.
+
+Start. The run starts once the gate is open (``wait_for_start``: after
+:meth:`SimStepper.open_gate`) and a command has arrived (``wait_for_command``);
+until then step 0 is re-sent (every tick in real time, every
+:data:`RESEND_INTERVAL` s of wall time in lockstep), and behind a closed gate
+nothing is sent at all. The first command starts the run as the answer to
+step 0.
+
+Commands act in stamp order: a command older than the one held does not replace
+it (the late answer to step k-1 after the answer to step k); a command answering
+a step older than the current one is counted late; one stamped ahead of the
+current step is held but answers nothing.
+
+``/clock``. The steps whose index is a multiple of ``round(odom_rate /
+clock_rate)`` (at least 1: at most one clock per step) carry one. In lockstep,
+and before the start, it goes out right after the step; in real time, after the
+answer to the step, or at the next tick without one, so that the nodes on sim
+time wake in the slack after the controller's answer.
+
+Stop ends the run: no step and no output but an :class:`Answered` after it
+(:meth:`SimStepper.open_gate` does nothing). Reset puts the vehicle back in its
+initial state at the current step: the clock goes on.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from collections.abc import Callable
+
+import numpy as np
+
+from .dynamics import Quadrotor
+
+MODES = ("realtime", "lockstep")
+COMMAND_INPUTS = ("rotors", "wrench")
+RESEND_INTERVAL = 0.05      # wall s between re-sends of step 0 in lockstep, before the start
+
+
+@dataclass(frozen=True)
+class StepperParams:
+    """How the simulation steps; a bad value raises ValueError naming the key."""
+
+    mode: str = "realtime"            # realtime | lockstep
+    odom_rate: float = 100.0          # Hz: steps per second of sim time
+    clock_rate: float = 100.0         # Hz of sim time: /clock on every round(odom_rate/clock_rate)-th step
+    lockstep_timeout: float = 0.5     # wall s to wait for a step's command in lockstep; 0 or inf: forever
+    wait_for_command: bool = True     # hold step 0 until the first command arrives
+    wait_for_start: bool = False      # hold step 0, sending nothing, until open_gate()
+    command_input: str = "rotors"     # rotors: thrusts (N, 4) | wrench: an ideal (T N, τ N m body FLU)
+
+    def __post_init__(self):
+        if self.mode not in MODES:
+            raise ValueError(f"'mode' = {self.mode!r}: must be one of {list(MODES)}")
+        if self.command_input not in COMMAND_INPUTS:
+            raise ValueError(f"'command_input' = {self.command_input!r}: "
+                             f"must be one of {list(COMMAND_INPUTS)}")
+        for key in ("odom_rate", "clock_rate"):
+            if not getattr(self, key) > 0:
+                raise ValueError(f"'{key}' = {getattr(self, key)!r}: must be > 0")
+        if not self.lockstep_timeout >= 0:
+            raise ValueError(f"'lockstep_timeout' = {self.lockstep_timeout!r}: "
+                             "must be ≥ 0 (0: wait forever)")
+
+
+@dataclass(frozen=True, eq=False, slots=True)
+class Step:
+    """Step ``k``: sim time ``t`` (s), its stamp (ns), and the vehicle then as
+    ``(p, v, R, ω)`` (p m and v m/s in world ENU, R body FLU → world, ω rad/s in
+    the body frame), measured (with the configured noise: what motion capture
+    reports) and true. Compared by identity: a re-sent step is the same object."""
+
+    k: int
+    t: float
+    stamp_ns: int
+    measured: tuple
+    truth: tuple
+
+
+# -- outputs, in the order the node is to carry them out --------------------------
+@dataclass(frozen=True, slots=True)
+class SendStep:
+    """Publish the step's odometry (measured) and ground truth: it is the current step."""
+    step: Step
+
+
+@dataclass(frozen=True, slots=True)
+class SendClock:
+    """Publish ``/clock`` at the step's time."""
+    step: Step
+
+
+@dataclass(frozen=True, slots=True)
+class Prepared:
+    """The next step is integrated and measured; a later :class:`SendStep` sends it
+    (its messages may be built now, in the slack)."""
+    step: Step
+
+
+@dataclass(frozen=True, slots=True)
+class Answered:
+    """The command stamped with step ``k`` arrived ``latency`` wall s after step k went out."""
+    k: int
+    latency: float
+
+
+@dataclass(frozen=True, slots=True)
+class TimedOut:
+    """Lockstep: no command for step ``k`` within the timeout; stepping on with the held one."""
+    k: int
+
+
+@dataclass(frozen=True, slots=True)
+class Started:
+    """The run started at step ``k`` (the gate is open and a command arrived)."""
+    k: int
+
+
+class SimStepper:
+    """The stepping state of one simulated vehicle; see the module docstring.
+
+    ``make_quad()`` builds the vehicle in its initial state, at the start and at
+    each :meth:`reset` (``Quadrotor.from_config`` in :meth:`from_config`). The
+    held command starts as hover: each rotor at its initial thrust, or the
+    wrench ``(m g, 0)``. Read-only attributes: ``k``, ``t``, ``step`` (current),
+    ``next`` (prepared, or None), ``held`` (the command held) and ``applied_ns``
+    (its stamp), ``started``, ``answered``, ``gate_open``, ``halted``,
+    ``started_wall`` (wall s of the start, or None), and the counters ``missed``
+    (steps left without their command), ``timeouts``, ``late``.
+    """
+
+    def __init__(self, make_quad: Callable[[], Quadrotor], params: StepperParams = StepperParams()):
+        self.params = params
+        self.lockstep = params.mode == "lockstep"
+        self.rotor_input = params.command_input == "rotors"
+        self.dt = 1.0 / params.odom_rate
+        self.clock_every = max(1, int(round(params.odom_rate / params.clock_rate)))
+        self.timeout = params.lockstep_timeout if params.lockstep_timeout > 0 else math.inf
+        self._make_quad = make_quad
+        self.quad = make_quad()
+        q = self.quad
+        self.held = q.state.rotors.copy() if self.rotor_input else (q.m * q.g, np.zeros(3))
+        self.applied_ns = -1
+        self.k = 0
+        self.gate_open = not params.wait_for_start
+        self.have_command = not params.wait_for_command
+        self.started = False
+        self.halted = False
+        self.answered = False             # the current step got its command
+        self.sent_wall = -math.inf        # wall s the current step went out
+        self.started_wall: float | None = None
+        self.missed = self.timeouts = self.late = 0
+        self._clock_due = False           # the current step's /clock is still to go out
+        self.step = self._measure(0)
+        self.next: Step | None = None
+
+    @classmethod
+    def from_config(cls, cfg, params: StepperParams = StepperParams()) -> "SimStepper":
+        """The vehicle of ``cfg`` (a core :class:`~.config.Config`), reset to it by :meth:`reset`."""
+        return cls(lambda: Quadrotor.from_config(cfg), params)
+
+    @property
+    def t(self) -> float:
+        """Sim time of the current step, s."""
+        return self.k * self.dt
+
+    # -- events -------------------------------------------------------------------
+    def begin(self, wall: float) -> list:
+        """Once, when the node is up: step 0 goes out (unless behind the gate), and the
+        run starts at once if it waits for nothing."""
+        out: list = []
+        self._send(out, wall)
+        self._maybe_start(out, wall)
+        return out
+
+    def command(self, stamp_ns: int, value, wall: float) -> list:
+        """A command stamped ``stamp_ns`` arrived at ``wall``: rotor thrusts (N, 4) or an
+        ideal wrench ``(T, τ)`` (N, N m, body FLU), as ``command_input`` says."""
+        out: list = []
+        if stamp_ns >= self.applied_ns:    # an older command than the one held would undo it
+            self.held = value
+            self.applied_ns = stamp_ns
+        if not self.started:
+            self.have_command = True
+            self._maybe_start(out, wall)
+            return out
+        current = self.step.stamp_ns
+        if stamp_ns == current and not self.answered:
+            out.append(Answered(self.k, wall - self.sent_wall))
+            self.answered = True
+            if self.lockstep:
+                self._advance(out, wall)
+            elif not self.halted:
+                self._send_clock(out)
+                self._prepare(out)
+        elif stamp_ns < current:
+            self.late += 1
+        return out
+
+    def tick(self, wall: float) -> list:
+        """Real time: one step (the node calls it every ``1/(odom_rate · real_time_factor)``
+        wall s), or step 0 again before the start. Lockstep: the watchdog (called often:
+        the timeout is checked only here), which re-sends step 0 before the start."""
+        out: list = []
+        if self.lockstep:
+            if self.halted:
+                return out                  # no step is pending: nothing is late
+            age = wall - self.sent_wall
+            if not self.started:
+                if age > RESEND_INTERVAL:
+                    self._send(out, wall)
+            elif age > self.timeout:
+                self.timeouts += 1
+                out.append(TimedOut(self.k))
+                self._advance(out, wall)
+        elif not self.started:
+            self._send(out, wall)           # step 0 again until the first command
+        else:
+            self._advance(out, wall)
+        return out
+
+    def open_gate(self, wall: float) -> list:
+        """``wait_for_start``'s gate opens: step 0 goes out now (nothing went out behind
+        the gate) and the run starts if a command has arrived. Nothing after :meth:`stop`."""
+        out: list = []
+        if self.halted:
+            return out
+        if not self.gate_open:
+            self.gate_open = True
+            self._send(out, wall)
+        self._maybe_start(out, wall)
+        return out
+
+    def stop(self) -> None:
+        """The end of the run: no further step and no further output but :class:`Answered`;
+        final (:meth:`open_gate` does nothing after it)."""
+        self.halted = True
+        self.gate_open = False
+
+    def reset(self) -> None:
+        """The vehicle back in its initial state (a new ``make_quad()``: the noise sequence
+        restarts too) at the current step: the clock goes on. The step prepared from the
+        old state is dropped; a held rotor command returns to the initial rotor thrusts
+        (a held wrench is kept)."""
+        self.quad = self._make_quad()
+        if self.rotor_input:
+            self.held = self.quad.state.rotors.copy()
+        self.next = None
+
+    def sent(self, step: Step, wall: float) -> None:
+        """The node published ``step`` at ``wall``: if it is the current step, its latency
+        and lockstep timeout count from then (else from the wall time of the call that
+        sent it)."""
+        if step is self.step:
+            self.sent_wall = wall
+
+    # -- internals ----------------------------------------------------------------
+    def _measure(self, k: int) -> Step:
+        t = k * self.dt
+        x = self.quad.state
+        return Step(k, t, int(round(t * 1e9)), self.quad.measure(), (x.p, x.v, x.R, x.w))
+
+    def _send(self, out: list, wall: float) -> None:
+        """(Re-)send the current step; behind a closed gate nothing goes out. Its /clock goes
+        with it in lockstep and before the start; in real time it waits for the answer."""
+        self.answered = False
+        if not self.gate_open:
+            return
+        self.sent_wall = wall
+        out.append(SendStep(self.step))
+        self._clock_due = self.k % self.clock_every == 0
+        if self.lockstep or not self.started:
+            self._send_clock(out)
+
+    def _send_clock(self, out: list) -> None:
+        if self._clock_due and not self.halted:
+            self._clock_due = False
+            out.append(SendClock(self.step))
+
+    def _prepare(self, out: list) -> None:
+        """Integrate k → k+1 with the command held now and measure step k+1. In real time
+        this runs as soon as step k is answered: the command cannot change before the tick
+        (one command per step), so the physics is that of integrating at the tick."""
+        if self.rotor_input:
+            self.quad.step(self.dt, rotor_cmd=self.held)
+        else:
+            self.quad.step(self.dt, wrench=self.held)
+        self.next = self._measure(self.k + 1)
+        out.append(Prepared(self.next))
+
+    def _advance(self, out: list, wall: float) -> None:
+        if self.halted:
+            return
+        if not self.answered:
+            self.missed += 1
+        self._send_clock(out)
+        if self.next is None:
+            self._prepare(out)
+        assert self.next is not None            # _prepare made it
+        self.k += 1
+        self.step, self.next = self.next, None
+        self._send(out, wall)
+
+    def _maybe_start(self, out: list, wall: float) -> None:
+        if self.started or not (self.gate_open and self.have_command):
+            return
+        self.started = True
+        self.started_wall = wall
+        out.append(Started(self.k))
+        self.answered = True                # the first command answers step 0
+        if self.lockstep:
+            self._advance(out, wall)
