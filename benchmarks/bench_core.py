@@ -33,9 +33,9 @@ if str(ROOT) not in sys.path:
 import numpy as np  # noqa: E402
 
 from quad_mrp_control.core.config import load_config  # noqa: E402
-from quad_mrp_control.core.controller import TrackingController, VehicleState  # noqa: E402
-from quad_mrp_control.core.dynamics import Quadrotor  # noqa: E402
-from quad_mrp_control.core.trajectory import make_trajectory  # noqa: E402
+from quad_mrp_control.core.law.controller import TrackingController, VehicleState  # noqa: E402
+from quad_mrp_control.core.sim.dynamics import Quadrotor  # noqa: E402
+from quad_mrp_control.core.reference.trajectory import make_trajectory  # noqa: E402
 
 REPEATS = 5
 CONFIG = ROOT / "config" / "paper_sim.yaml"

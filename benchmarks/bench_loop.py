@@ -16,7 +16,7 @@ Everything is measured in one run, one case after the other:
     A third baseline, "ping-pong", sends the next ping as soon as the echo
     arrives (the lockstep pattern): its rate / 100 Hz is the real-time factor
     a lockstep loop at 100 Hz could reach if the nodes computed nothing.
-(2) the package's loop: ``python -m quad_mrp_control.launch --scenario hover
+(2) the package's loop: ``python -m quad_mrp_control.tools.orchestrator --scenario hover
     --mode realtime --odom-rate R --duration D`` for R = 100 and 500 Hz, read
     from the summary.json it writes (sim_node's latency odometry k -> command
     stamped k, missed cycles, commands);
@@ -215,7 +215,7 @@ def _stop(p: subprocess.Popen, timeout: float = 10.0) -> int:
     """SIGINT, wait, escalate: the launcher's own stop."""
     if str(ROOT) not in sys.path:
         sys.path.insert(0, str(ROOT))
-    from quad_mrp_control.launch import _stop as stop_all
+    from quad_mrp_control.tools.orchestrator import _stop as stop_all
     return stop_all({"p": p}, timeout)["p"]
 
 
@@ -258,7 +258,7 @@ def run_baseline(rates, duration: float, pingpong_duration: float, out: Path) ->
 def run_launch(label: str, extra: list[str], duration: float, out: Path) -> dict:
     domain = random.randint(100, 199)
     d = out / label
-    cmd = [sys.executable, "-m", "quad_mrp_control.launch", *extra, "--duration", str(duration),
+    cmd = [sys.executable, "-m", "quad_mrp_control.tools.orchestrator", *extra, "--duration", str(duration),
            "--out", str(d), "--domain-id", str(domain)]
     print(f"bench_loop: {label}: {' '.join(cmd[1:])}", flush=True)
     d.mkdir(parents=True, exist_ok=True)

@@ -39,8 +39,8 @@ if str(ROOT) not in sys.path:
 import numpy as np  # noqa: E402
 
 from quad_mrp_control.core.config import load_config  # noqa: E402
-from quad_mrp_control.core.reference_buffer import ReferenceBuffer, ReferencePoints  # noqa: E402
-from quad_mrp_control.core.trajectory import certified_envelope, make_trajectory  # noqa: E402
+from quad_mrp_control.core.reference.reference_buffer import ReferenceBuffer, ReferencePoints  # noqa: E402
+from quad_mrp_control.core.reference.trajectory import certified_envelope, make_trajectory  # noqa: E402
 
 RATE, WINDOW, KEEP = 50, 3.0, 1.0      # Hz of the points, s ahead per window, s kept behind
 FIELDS = ("position", "velocity", "acceleration", "rotation", "angular_velocity", "angular_acceleration")

@@ -21,7 +21,7 @@ needed) and writes to ``--out`` (default: ``<run dir>/analysis``, else
   tracking blocks (``position_error_m`` with ``mean_last_5s`` ..., at the top
   level), ``margins`` and ``hybrid_jumps`` are those of the launcher's and the
   scenario CLI's summary.json (its ``tracking``, ``margins``), by the same keys
-  and from the same code (:func:`quad_mrp_control.analysis.metrics.run_summary`).
+  and from the same code (:func:`quad_mrp_control.tools.analysis.metrics.run_summary`).
 
 Two latency lines: "command latency" is the simulator's own measurement
 (its odometry k published → command k received, from its ``/diagnostics``)
@@ -47,9 +47,9 @@ import json
 import sys
 from pathlib import Path
 
-from .analysis.figures import make_figures
-from .analysis.metrics import compute_metrics, derived
-from .analysis.series import BagError, series_from_bag
+from .tools.analysis.figures import make_figures
+from .tools.analysis.metrics import compute_metrics, derived
+from .tools.analysis.series import BagError, series_from_bag
 from .core.config import ConfigError
 
 

@@ -13,7 +13,7 @@ import argparse
 import json
 import sys
 
-from .core.certifier import certify
+from .core.law.certifier import certify
 from .core.config import ConfigError, load_config
 
 

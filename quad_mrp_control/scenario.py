@@ -6,7 +6,7 @@ Scenarios are the config files shipped in ``config/`` (``paper_sim``,
 ``paper_experiment``, ``hover``); ``--config`` runs any other file. Writes
 ``DIR/log.npz`` (or ``log.csv``) with time, state, reference, commands and
 diagnostics at every control step, and ``DIR/summary.json``: the figures of
-:func:`summarize_log`, computed by :mod:`quad_mrp_control.analysis.metrics` as
+:func:`summarize_log`, computed by :mod:`quad_mrp_control.tools.analysis.metrics` as
 the launcher's summary.json and analyze's metrics.json are, by the same keys.
 """
 
@@ -20,10 +20,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .analysis.metrics import derived, flip_phases, phase_metrics, run_summary
-from .analysis.series import series_from_core_log
-from .core.certifier import certify
-from .core.closed_loop import simulate
+from .tools.analysis.metrics import derived, flip_phases, phase_metrics, run_summary
+from .tools.analysis.series import series_from_core_log
+from .core.law.certifier import certify
+from .core.sim.closed_loop import simulate
 from .core.config import ConfigError, load_config
 
 
@@ -55,9 +55,9 @@ def find_config(name: str) -> Path:
 
 def summarize_log(cfg, log: dict, converge_threshold: float = 0.1) -> dict:
     """summary.json of a closed-loop log: the figures of
-    :func:`quad_mrp_control.analysis.metrics.run_summary` (``tracking``, ``margins``,
+    :func:`quad_mrp_control.tools.analysis.metrics.run_summary` (``tracking``, ``margins``,
     ``hybrid_jumps``: the launcher's and analyze's, by the same keys), the phases between
-    the flips (:func:`~quad_mrp_control.analysis.metrics.phase_metrics`), the certificate."""
+    the flips (:func:`~quad_mrp_control.tools.analysis.metrics.phase_metrics`), the certificate."""
     series = series_from_core_log(log, cfg, label=cfg.name)
     d = derived(series)
     cert = certify(cfg)

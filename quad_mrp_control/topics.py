@@ -4,7 +4,7 @@
 Relative names take the vehicle's namespace; absolute ones (``/diagnostics``, ``/clock``)
 do not (the launcher remaps a namespaced vehicle's ``/clock`` to ``<ns>/clock``). The
 recorder records these by default, ``analyze`` reads them, the controller publishes the
-debug vectors from the :class:`~quad_mrp_control.core.controller.LawTerms` attributes named
+debug vectors from the :class:`~quad_mrp_control.core.law.controller.LawTerms` attributes named
 here.
 """
 

@@ -33,7 +33,7 @@ command that answers it (matched by stamp) and missed cycles are reported on
 ``~/stop`` ends the run: no step and no message after it, the node stays up.
 
 The decisions (which step, when to integrate, which command holds, the gate,
-stop, reset, when a /clock is due) are :class:`quad_mrp_control.core.stepper.SimStepper`'s;
+stop, reset, when a /clock is due) are :class:`quad_mrp_control.core.sim.stepper.SimStepper`'s;
 this node holds the ROS side: parameters, topics, timers, services, message
 conversion and diagnostics. It calls the stepper and publishes what it says.
 """
@@ -54,8 +54,8 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from quad_mrp_control.core.controller import InputError
-from quad_mrp_control.core.stepper import (Answered, Prepared, SendClock, SendStep, SimStepper, Started,
+from quad_mrp_control.core.law.controller import InputError
+from quad_mrp_control.core.sim.stepper import (Answered, Prepared, SendClock, SendStep, SimStepper, Started,
                                            StepperParams, TimedOut)
 from quad_mrp_control.ros import convert
 from quad_mrp_control.ros.events import quiet_publisher

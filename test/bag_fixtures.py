@@ -1,6 +1,6 @@
 """Test bags from a core closed-loop run, written with rosbags (no ROS, no DDS).
 
-:func:`write_bag` turns a :func:`quad_mrp_control.core.closed_loop.simulate`
+:func:`write_bag` turns a :func:`quad_mrp_control.core.sim.closed_loop.simulate`
 log into the topics a recorder writes during a ROS run (names, types and
 encodings as the nodes publish them, see ``quad_mrp_control/ros/convert.py``):
 odometry (the measured position; attitude and rates from the true state) and
@@ -29,9 +29,9 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from quad_mrp_control import diagnostics  # noqa: E402
-from quad_mrp_control.core.certifier import certify  # noqa: E402
-from quad_mrp_control.core.rotation import rot_to_quat  # noqa: E402
-from quad_mrp_control.core.trajectory import make_trajectory  # noqa: E402
+from quad_mrp_control.core.law.certifier import certify  # noqa: E402
+from quad_mrp_control.core.law.rotation import rot_to_quat  # noqa: E402
+from quad_mrp_control.core.reference.trajectory import make_trajectory  # noqa: E402
 
 GROUPS = ("odom", "truth", "reference", "commands", "debug", "diagnostics", "clock")
 SIGMAS = ("sigma_p", "sigma_theta", "sigma_v", "sigma_omega", "sigma_zeta", "sigma_eps")
@@ -278,7 +278,7 @@ def bare_file(bag_dir, dest) -> Path:
 def main(argv=None) -> int:
     import argparse
 
-    from quad_mrp_control.core.closed_loop import simulate
+    from quad_mrp_control.core.sim.closed_loop import simulate
     from quad_mrp_control.core.config import load_config
 
     ap = argparse.ArgumentParser(description="write a run directory (bag/, config.yaml, summary.json) "

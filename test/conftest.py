@@ -30,7 +30,7 @@ def _hold_domain_lock(domain: int):
     session runs: a launcher choosing a free domain for itself passes this one over."""
     import fcntl
     try:
-        from quad_mrp_control.launch import lock_dir
+        from quad_mrp_control.tools.orchestrator import lock_dir
         d = lock_dir()
         d.mkdir(parents=True, exist_ok=True)
         f = open(d / f"domain-{domain}.lock", "a")

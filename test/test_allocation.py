@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from quad_mrp_control.core.allocation import Allocation
+from quad_mrp_control.core.law.allocation import Allocation
 
 G = 9.81
 fast = settings(max_examples=50, deadline=None)

@@ -20,15 +20,16 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bag_fixtures import (LATENCY_S, REJECTED, SIM_LATENCY_MS, bare_file, write_bag,  # noqa: E402
                           write_run_dir)
 
-from quad_mrp_control import analyze, diagnostics, launch, scenario  # noqa: E402
-from quad_mrp_control.analysis import metrics as M  # noqa: E402
-from quad_mrp_control.analysis.figures import DPI, FIGURES  # noqa: E402
-from quad_mrp_control.analysis.series import (merge_reference_points, series_from_bag,  # noqa: E402
+from quad_mrp_control import analyze, diagnostics, scenario  # noqa: E402
+from quad_mrp_control.tools import orchestrator  # noqa: E402
+from quad_mrp_control.tools.analysis import metrics as M  # noqa: E402
+from quad_mrp_control.tools.analysis.figures import DPI, FIGURES  # noqa: E402
+from quad_mrp_control.tools.analysis.series import (merge_reference_points, series_from_bag,  # noqa: E402
                                               series_from_core_log)
-from quad_mrp_control.core.certifier import certify  # noqa: E402
-from quad_mrp_control.core.closed_loop import simulate  # noqa: E402
+from quad_mrp_control.core.law.certifier import certify  # noqa: E402
+from quad_mrp_control.core.sim.closed_loop import simulate  # noqa: E402
 from quad_mrp_control.core.config import load_config  # noqa: E402
-from quad_mrp_control.core.rotation import rot_to_quat  # noqa: E402
+from quad_mrp_control.core.law.rotation import rot_to_quat  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 CONFIG = ROOT / "config"
@@ -115,8 +116,8 @@ def test_diagnostic_values_parse_as_printed():
 
 
 def test_metrics_and_series_import_no_rosbags_or_rclpy():
-    code = ("import sys; import quad_mrp_control.analysis.metrics, quad_mrp_control.analysis.series, "
-            "quad_mrp_control.analysis.figures, quad_mrp_control.diagnostics; "
+    code = ("import sys; import quad_mrp_control.tools.analysis.metrics, quad_mrp_control.tools.analysis.series, "
+            "quad_mrp_control.tools.analysis.figures, quad_mrp_control.diagnostics; "
             "bad = [m for m in ('rosbags', 'rclpy') if m in sys.modules]; assert not bad, bad")
     r = subprocess.run([sys.executable, "-c", code], env=dict(os.environ, PYTHONPATH=str(ROOT)),
                        capture_output=True, text=True, timeout=60)
@@ -390,7 +391,7 @@ def test_the_scenario_cli_the_launcher_and_analyze_give_the_same_figures_of_the_
     cfg, log = paper
     scen = scenario.summarize_log(cfg, log)                        # the scenario CLI's summary.json
     truth, cmds = _monitor_rows(log)
-    mon = launch.stream_summary(cfg, truth, cmds, controller_diagnostics={"hybrid_jumps": int(log["jumps"][-1])})
+    mon = orchestrator.stream_summary(cfg, truth, cmds, controller_diagnostics={"hybrid_jumps": int(log["jumps"][-1])})
     out = tmp_path / "a"
     assert analyze.main([str(paper_run), "--out", str(out)]) == 0
     ana = json.loads((out / "metrics.json").read_text())           # analyze's metrics.json

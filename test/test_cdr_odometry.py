@@ -26,8 +26,8 @@ from rclpy.serialization import deserialize_message, serialize_message
 
 from cdr_helpers import (FLIPS, INT32, PROPERTY, SPECIAL_BITS, STOMPS, TEXT, UINT32, bits_to_double, corrupt,
                          double_bits, double_table, put_u32)
-from quad_mrp_control.core.controller import InputError, VehicleState
-from quad_mrp_control.core.rotation import quat_to_rot
+from quad_mrp_control.core.law.controller import InputError, VehicleState
+from quad_mrp_control.core.law.rotation import quat_to_rot
 from quad_mrp_control.ros import convert
 from quad_mrp_control.ros.cdr_odometry import OdometryFields, decode_odometry, odometry_message_fields
 

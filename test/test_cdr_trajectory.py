@@ -27,8 +27,8 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectory
 
 from cdr_helpers import (FLIPS, INT32, PROPERTY, STOMPS, TEXT, UINT32, bits_to_double, corrupt,
                          double_table, put_u32)
-from quad_mrp_control.core.reference_buffer import ReferenceError, ReferencePoints
-from quad_mrp_control.core.rotation import quat_to_rot
+from quad_mrp_control.core.reference.reference_buffer import ReferenceError, ReferencePoints
+from quad_mrp_control.core.law.rotation import quat_to_rot
 from quad_mrp_control.ros import convert
 from quad_mrp_control.ros.cdr_trajectory import (POINT_BYTES, bytes_for_points, peek_stamp_sec,
                                                  TrajectoryArrays, TrajectoryWindows, decode_trajectory,

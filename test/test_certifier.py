@@ -10,11 +10,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from quad_mrp_control.core.certifier import Condition, certify
+from quad_mrp_control.core.law.certifier import Condition, certify
 from quad_mrp_control.core.config import ConfigError, load_config
-from quad_mrp_control.core.rotation import vee
-from quad_mrp_control.core.saturation import FAMILIES, Saturation
-from quad_mrp_control.core.trajectory import make_trajectory
+from quad_mrp_control.core.law.rotation import vee
+from quad_mrp_control.core.law.saturation import FAMILIES, Saturation
+from quad_mrp_control.core.reference.trajectory import make_trajectory
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG_DIR = ROOT / "config"

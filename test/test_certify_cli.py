@@ -68,7 +68,7 @@ def test_json_has_the_documented_keys_and_types(experiment_json):
 
 
 def test_json_matches_the_library_certificate(experiment_json):
-    from quad_mrp_control.core.certifier import certify
+    from quad_mrp_control.core.law.certifier import certify
     from quad_mrp_control.core.config import load_config
 
     cert = certify(load_config(EXPERIMENT))

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from quad_mrp_control.core import certify, load_config
-from quad_mrp_control.core.closed_loop import simulate
+from quad_mrp_control.core.sim.closed_loop import simulate
 from quad_mrp_control.scenario import summarize_log
 
 CONFIG = Path(__file__).resolve().parent.parent / "config"

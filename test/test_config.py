@@ -17,7 +17,7 @@ import pytest
 import yaml
 
 from quad_mrp_control.core import config as config_module
-from quad_mrp_control.core.attitude import ATTITUDE_INTEGRALS
+from quad_mrp_control.core.law.attitude import ATTITUDE_INTEGRALS
 from quad_mrp_control.core.config import (KEYS, MAX_MAGNITUDE, PARAMETER_DOCS, SECTIONS, TABLE, Config,
                                           ConfigError, Flag, Integer, OneOf, Real, Vector, check_keys,
                                           config_from_dict, load_config, markdown, read_params_file,

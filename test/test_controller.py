@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from quad_mrp_control.core import load_config, make_trajectory
-from quad_mrp_control.core.controller import InputError, TrackingController, VehicleState
-from quad_mrp_control.core.rotation import rot_z
+from quad_mrp_control.core.law.controller import InputError, TrackingController, VehicleState
+from quad_mrp_control.core.law.rotation import rot_z
 
 CONFIG = Path(__file__).resolve().parent.parent / "config"
 
@@ -135,7 +135,7 @@ def test_large_errors_keep_thrust_and_torque_bounded(cfg):
     ctrl = TrackingController(cfg)
     rng = np.random.default_rng(0)
     ref = make_trajectory(cfg).sample(0.0)
-    from quad_mrp_control.core.rotation import quat_to_rot
+    from quad_mrp_control.core.law.rotation import quat_to_rot
     for k in range(300):
         q = rng.normal(size=4)
         state = VehicleState(rng.normal(scale=50, size=3), rng.normal(scale=20, size=3),

@@ -35,11 +35,11 @@ from std_srvs.srv import SetBool, Trigger
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from conftest import CONFIG_DIR, config_overrides
-from quad_mrp_control.controller_node import ControllerNode
+from quad_mrp_control.nodes.controller_node import ControllerNode
 from quad_mrp_control.core import (Reference, TrackingController, VehicleState, load_config,
                                    make_trajectory)
-from quad_mrp_control.core.reference_buffer import ReferenceBuffer
-from quad_mrp_control.core.rotation import euler_zyx_to_rot, quat_to_rot, rot_to_quat, rot_x, rot_z
+from quad_mrp_control.core.reference.reference_buffer import ReferenceBuffer
+from quad_mrp_control.core.law.rotation import euler_zyx_to_rot, quat_to_rot, rot_to_quat, rot_x, rot_z
 from quad_mrp_control.ros import convert
 from quad_mrp_control.ros.run import StartupError
 
@@ -679,7 +679,7 @@ def test_a_safety_parameter_of_1e300_is_refused_at_run_time_naming_it(ros_contex
 
 
 def test_an_out_of_range_parameter_at_start_exits_1():
-    from quad_mrp_control.controller_node import main
+    from quad_mrp_control.nodes.controller_node import main
     assert main(["--ros-args", "--params-file", str(CONFIG_DIR / "hover.yaml"),
                  "-p", "odom_timeout:=1e300"]) == 1
 

@@ -27,11 +27,11 @@ import numpy as np
 import pytest
 
 from quad_mrp_control.core.config import load_config
-from quad_mrp_control.core.desired_attitude import DesiredAttitudeError, desired_attitude
-from quad_mrp_control.core.position import position_law
-from quad_mrp_control.core.rotation import E3, rot_x, rot_z, vee
-from quad_mrp_control.core.saturation import FAMILIES, Saturation
-from quad_mrp_control.core.trajectory import make_trajectory
+from quad_mrp_control.core.law.desired_attitude import DesiredAttitudeError, desired_attitude
+from quad_mrp_control.core.law.position import position_law
+from quad_mrp_control.core.law.rotation import E3, rot_x, rot_z, vee
+from quad_mrp_control.core.law.saturation import FAMILIES, Saturation
+from quad_mrp_control.core.reference.trajectory import make_trajectory
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER_SIM = ROOT / "config" / "paper_sim.yaml"

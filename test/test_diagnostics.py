@@ -98,9 +98,9 @@ def test_every_key_each_node_publishes_is_in_the_schema(ros_context, tmp_path):
     from rclpy.parameter import Parameter
 
     from conftest import config_overrides
-    from quad_mrp_control.controller_node import ControllerNode
-    from quad_mrp_control.recorder_node import RecorderNode
-    from quad_mrp_control.reference_node import ReferenceNode
+    from quad_mrp_control.nodes.controller_node import ControllerNode
+    from quad_mrp_control.nodes.recorder_node import RecorderNode
+    from quad_mrp_control.nodes.reference_node import ReferenceNode
     from sim_node.node import SimNode
 
     nodes = []

@@ -9,10 +9,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from quad_mrp_control.core.allocation import Allocation
+from quad_mrp_control.core.law.allocation import Allocation
 from quad_mrp_control.core.config import load_config
-from quad_mrp_control.core.dynamics import Quadrotor
-from quad_mrp_control.core.rotation import E3, rot_to_euler_zyx, rot_x, rot_y, rot_z
+from quad_mrp_control.core.sim.dynamics import Quadrotor
+from quad_mrp_control.core.law.rotation import E3, rot_to_euler_zyx, rot_x, rot_y, rot_z
 
 ROOT = Path(__file__).resolve().parents[1]
 G = 9.81

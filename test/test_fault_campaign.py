@@ -20,7 +20,7 @@ import numpy as np
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
 
-from quad_mrp_control.core.certifier import certify
+from quad_mrp_control.core.law.certifier import certify
 from quad_mrp_control.ros import convert
 from test_controller_node import (HOVER, P_HOVER, T0, Harness, hover_reference_msg, make_odom,
                                   overrides, stamp_key)

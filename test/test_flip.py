@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from quad_mrp_control.core.flip import Flip
-from quad_mrp_control.core.rotation import euler_zyx_to_rot, rot_x, vee
+from quad_mrp_control.core.sim.flip import Flip
+from quad_mrp_control.core.law.rotation import euler_zyx_to_rot, rot_x, vee
 
 
 @pytest.mark.parametrize("axis", ["roll", "pitch"])

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from quad_mrp_control.core.hybrid_mrp import HybridMRP
-from quad_mrp_control.core.rotation import exp_so3, mrp_to_rot, quat_to_rot, rot_to_quat, shadow
+from quad_mrp_control.core.law.hybrid_mrp import HybridMRP
+from quad_mrp_control.core.law.rotation import exp_so3, mrp_to_rot, quat_to_rot, rot_to_quat, shadow
 
 DT = 0.01
 

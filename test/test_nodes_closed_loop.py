@@ -26,10 +26,10 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from conftest import CONFIG_DIR, config_overrides
 from node_helpers import Harness
-from quad_mrp_control.controller_node import ControllerNode
+from quad_mrp_control.nodes.controller_node import ControllerNode
 from quad_mrp_control.core import load_config
-from quad_mrp_control.core.closed_loop import simulate
-from quad_mrp_control.reference_node import ReferenceNode
+from quad_mrp_control.core.sim.closed_loop import simulate
+from quad_mrp_control.nodes.reference_node import ReferenceNode
 from quad_mrp_control.ros import convert
 from sim_node.node import SimNode
 

@@ -17,9 +17,9 @@ from rcl_interfaces.srv import GetParameters, ListParameters
 from rclpy.executors import SingleThreadedExecutor
 
 from conftest import CONFIG_DIR, config_overrides
-from quad_mrp_control.controller_node import ControllerNode
+from quad_mrp_control.nodes.controller_node import ControllerNode
 from quad_mrp_control.core import load_config
-from quad_mrp_control.reference_node import ReferenceNode
+from quad_mrp_control.nodes.reference_node import ReferenceNode
 from quad_mrp_control.ros.params import config_from_node
 from sim_node.node import SimNode
 

@@ -2,7 +2,7 @@
 ``--ros-args --params-file F`` (exit 1, "cannot start") refuse the same bad files with
 one line that names the key, the value and the file (issue 10, item 6).
 
-Every case runs ``python -m quad_mrp_control.controller_node`` as a child process with
+Every case runs ``python -m quad_mrp_control.nodes.controller_node`` as a child process with
 a deadline; sim_node and reference_node run one case each. A refused start makes no
 DDS traffic, so the children need no domain of their own beyond conftest's.
 """
@@ -157,14 +157,14 @@ def test_certify_refuses_the_file_with_one_line_and_exit_2(tmp_path, case):
 def test_controller_node_refuses_the_same_file_with_one_line_and_exit_1(tmp_path, case):
     build, key, value, rule = CASES[case]
     path = build(tmp_path)
-    proc = _start_node("quad_mrp_control.controller_node", path)
+    proc = _start_node("quad_mrp_control.nodes.controller_node", path)
     assert proc.returncode == 1, proc.stderr
     _assert_one_line(proc.stderr, path, key, value, rule, marker="[FATAL] [")
     assert "ready" not in proc.stderr + proc.stdout
 
 
 @pytest.mark.parametrize("module, case", [("sim_node", "missing_mass"),
-                                          ("quad_mrp_control.reference_node", "typo")])
+                                          ("quad_mrp_control.nodes.reference_node", "typo")])
 def test_sim_and_reference_nodes_refuse_the_same_files(tmp_path, module, case):
     build, key, value, rule = CASES[case]
     path = build(tmp_path)
@@ -174,7 +174,7 @@ def test_sim_and_reference_nodes_refuse_the_same_files(tmp_path, module, case):
 
 
 def test_an_unknown_node_parameter_is_refused_and_names_the_node(tmp_path):
-    proc = _start_node("quad_mrp_control.controller_node", EXPERIMENT, "-p", "odom_timout:=0.2")
+    proc = _start_node("quad_mrp_control.nodes.controller_node", EXPERIMENT, "-p", "odom_timout:=0.2")
     assert proc.returncode == 1, proc.stderr
     line, = [ln for ln in proc.stderr.splitlines() if "odom_timout" in ln]
     assert "= 0.2" in line and "controller_node" in line and "unknown parameter" in line
@@ -205,7 +205,7 @@ def test_node_parameters_of_any_node_in_a_shared_file_are_not_flagged(tmp_path):
     d = _doc()
     d["/**"]["ros__parameters"].update({"odom_timeout": 0.3, "mode": "realtime", "use_sim_time": False})
     path = _dump(tmp_path / "shared.yaml", d)
-    out = _starts("quad_mrp_control.controller_node", path, ready="ready:")
+    out = _starts("quad_mrp_control.nodes.controller_node", path, ready="ready:")
     assert "FATAL" not in out
     proc = subprocess.run([sys.executable, "-m", "quad_mrp_control.certify", str(path)],
                           capture_output=True, text=True, env=_env(), timeout=DEADLINE)
@@ -215,7 +215,7 @@ def test_node_parameters_of_any_node_in_a_shared_file_are_not_flagged(tmp_path):
 def test_a_1e300_gain_at_run_time_is_refused_with_an_answer(ros_context):
     """set_parameters with a huge finite gain: refused by the config rules (it used to
     overflow the certifier inside the callback, and the service never answered)."""
-    from quad_mrp_control.controller_node import ControllerNode
+    from quad_mrp_control.nodes.controller_node import ControllerNode
     node = ControllerNode(context=ros_context, parameter_overrides=config_overrides("paper_experiment"))
     try:
         result, = node.set_parameters([Parameter("controller.k_p", value=1e300)])

@@ -29,9 +29,10 @@ from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Int8, String
 
 from node_helpers import Harness
-from quad_mrp_control import diagnostics, recorder_node
-from quad_mrp_control.recorder_node import RecorderNode
-from quad_mrp_control.recording import (RecordingError, ament_prefixes, SegmentedBag, TopicInfo, TypeCatalog,
+from quad_mrp_control import diagnostics
+from quad_mrp_control.nodes import recorder_node
+from quad_mrp_control.nodes.recorder_node import RecorderNode
+from quad_mrp_control.tools.recording import (RecordingError, ament_prefixes, SegmentedBag, TopicInfo, TypeCatalog,
                                         qos_from_profile, requested_qos, scan_partial_mcap)
 from quad_mrp_control.ros.run import StartupError
 
@@ -597,7 +598,7 @@ def _env():
 
 def _start_recorder(tmp_path, bag: Path, *params: str, fsize: int | None = None) -> subprocess.Popen:
     """The recorder as a program; ``fsize``: its RLIMIT_FSIZE (bytes), SIGXFSZ ignored."""
-    args = [sys.executable, "-m", "quad_mrp_control.recorder_node", "--ros-args",
+    args = [sys.executable, "-m", "quad_mrp_control.nodes.recorder_node", "--ros-args",
             "-p", f"output:={bag}", "-p", "discovery_period:=0.2"]
     for p in params:
         args += ["-p", p]
@@ -709,7 +710,7 @@ def test_bad_parameter_exits_non_zero_naming_it(tmp_path, case):
     else:
         args = ["-p", f"output:={bag}"]
         expect = ["'output'", str(bag), "not empty"]
-    r = subprocess.run([sys.executable, "-m", "quad_mrp_control.recorder_node", "--ros-args", *args],
+    r = subprocess.run([sys.executable, "-m", "quad_mrp_control.nodes.recorder_node", "--ros-args", *args],
                        env=_env(), cwd=tmp_path, capture_output=True, text=True, timeout=60)
     assert r.returncode == 1, r.stdout + r.stderr
     for e in expect:
@@ -873,7 +874,7 @@ def test_the_metadata_rewrite_gets_the_reserve_on_a_full_disk(small_fs):
 
 
 def test_a_metadata_that_cannot_be_written_keeps_the_last_good_one_and_says_so(tmp_path, monkeypatch):
-    from quad_mrp_control import recording
+    from quad_mrp_control.tools import recording
 
     real_open = open
     full = [False]

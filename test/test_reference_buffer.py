@@ -11,10 +11,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from quad_mrp_control.core.config import load_config
-from quad_mrp_control.core.reference_buffer import (ReferenceBuffer, ReferenceError, ReferencePoints,
+from quad_mrp_control.core.reference.reference_buffer import (ReferenceBuffer, ReferenceError, ReferencePoints,
                                                     check_points)
-from quad_mrp_control.core.rotation import cross, exp_so3, rot_x, rot_z, skew, vee
-from quad_mrp_control.core.trajectory import (Envelope, LissajousTrajectory, Reference, Yaw,
+from quad_mrp_control.core.law.rotation import cross, exp_so3, rot_x, rot_z, skew, vee
+from quad_mrp_control.core.reference.trajectory import (Envelope, LissajousTrajectory, Reference, Yaw,
                                               certified_envelope, make_trajectory)
 
 CFG = load_config("config/paper_sim.yaml")

@@ -24,7 +24,7 @@ from builtin_interfaces.msg import Time
 from rclpy.serialization import serialize_message
 
 from conftest import CONFIG_DIR
-from quad_mrp_control.controller_node import REFERENCE_KEEP_S
+from quad_mrp_control.nodes.controller_node import REFERENCE_KEEP_S
 from quad_mrp_control.core import load_config, make_trajectory
 from quad_mrp_control.ros import convert
 from quad_mrp_control.ros.cdr import Reader

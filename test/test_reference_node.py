@@ -11,7 +11,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 from conftest import config_overrides
 from node_helpers import Harness
 from quad_mrp_control import diagnostics
-from quad_mrp_control.reference_node import ReferenceNode
+from quad_mrp_control.nodes.reference_node import ReferenceNode
 from quad_mrp_control.ros import convert
 
 STATUS_NAME = "/reference_node: reference"

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from hypothesis import assume, given, settings, strategies as st
 
-from quad_mrp_control.core.rotation import (
+from quad_mrp_control.core.law.rotation import (
     exp_so3,
     euler_zyx_rates_many,
     euler_zyx_to_rot,

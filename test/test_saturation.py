@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from quad_mrp_control.core.saturation import FAMILIES, Saturation
+from quad_mrp_control.core.law.saturation import FAMILIES, Saturation
 
 REL = 1e-12  # floating-point slack on the inequalities of Definition 1
 

@@ -8,8 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
-from quad_mrp_control.analysis.metrics import TRACKING_BLOCKS
-from quad_mrp_control.core.closed_loop import simulate
+from quad_mrp_control.tools.analysis.metrics import TRACKING_BLOCKS
+from quad_mrp_control.core.sim.closed_loop import simulate
 from quad_mrp_control.core.config import load_config
 from quad_mrp_control.scenario import summarize_log
 

@@ -16,7 +16,7 @@ from std_srvs.srv import Trigger
 from conftest import config_overrides
 from node_helpers import Harness
 from quad_mrp_control.core import load_config
-from quad_mrp_control.core.dynamics import Quadrotor
+from quad_mrp_control.core.sim.dynamics import Quadrotor
 from quad_mrp_control.ros import convert
 from sim_node.node import SimNode
 

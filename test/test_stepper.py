@@ -13,8 +13,8 @@ import pytest
 
 from conftest import CONFIG_DIR
 from quad_mrp_control.core import load_config
-from quad_mrp_control.core.dynamics import Quadrotor
-from quad_mrp_control.core.stepper import (RESEND_INTERVAL, Answered, SimStepper, StepperParams)
+from quad_mrp_control.core.sim.dynamics import Quadrotor
+from quad_mrp_control.core.sim.stepper import (RESEND_INTERVAL, Answered, SimStepper, StepperParams)
 
 CFG = load_config(CONFIG_DIR / "hover.yaml")                     # noise and rotor lag on
 QUIET = CFG.with_(simulation={"noise": False, "rotor_lag": False})
@@ -370,7 +370,7 @@ def test_bad_parameters_raise_naming_the_key(key, value):
 
 
 def test_the_stepper_imports_no_ros():
-    code = ("import sys, quad_mrp_control.core.stepper; "
+    code = ("import sys, quad_mrp_control.core.sim.stepper; "
             "bad = [m for m in sys.modules if m.split('.')[0] in ('rclpy', 'rosidl_runtime_py')]; "
             "assert not bad, bad")
     subprocess.run([sys.executable, "-c", code], check=True)

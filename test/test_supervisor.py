@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 
 from quad_mrp_control.core.config import load_config
-from quad_mrp_control.core.controller import InputError, VehicleState
-from quad_mrp_control.core.reference_buffer import ReferenceBuffer, ReferenceError, ReferencePoints
+from quad_mrp_control.core.law.controller import InputError, VehicleState
+from quad_mrp_control.core.reference.reference_buffer import ReferenceBuffer, ReferenceError, ReferencePoints
 from quad_mrp_control.core.supervisor import Supervisor, SupervisorParams
-from quad_mrp_control.core.trajectory import make_trajectory
+from quad_mrp_control.core.reference.trajectory import make_trajectory
 
 CFG = load_config("config/paper_sim.yaml")
 TRAJ = make_trajectory(CFG)
@@ -358,7 +358,7 @@ MG_HOVER = HOVER.vehicle.mass * HOVER.vehicle.gravity
 
 
 def still(p, yaw=0.0, w=(0.0, 0.0, 0.0)) -> VehicleState:
-    from quad_mrp_control.core.rotation import rot_z
+    from quad_mrp_control.core.law.rotation import rot_z
     return VehicleState(np.asarray(p, float), np.zeros(3), rot_z(yaw), np.asarray(w, float))
 
 
@@ -379,7 +379,7 @@ def test_starting_disarmed_answers_odometry_with_zero_until_armed():
 
 
 def test_hold_before_a_reference_pulls_back_to_the_first_pose_like_the_bare_law():
-    from quad_mrp_control.core.controller import TrackingController
+    from quad_mrp_control.core.law.controller import TrackingController
     from quad_mrp_control.core.supervisor import hold_reference
     sup = Supervisor(HOVER)
     p0, yaw0 = [0.3, -0.2, 1.0], 0.6
@@ -396,7 +396,7 @@ def test_hold_before_a_reference_pulls_back_to_the_first_pose_like_the_bare_law(
 
 
 def test_a_reference_ends_the_hold_and_tracking_equals_the_bare_law_on_that_buffer(sup):
-    from quad_mrp_control.core.controller import TrackingController
+    from quad_mrp_control.core.law.controller import TrackingController
     law = TrackingController(CFG)
     for k in range(20):
         t = k * DT
@@ -408,7 +408,7 @@ def test_a_reference_ends_the_hold_and_tracking_equals_the_bare_law_on_that_buff
 
 
 def test_a_closed_form_trajectory_is_sampled_exactly_instead_of_a_buffer():
-    from quad_mrp_control.core.controller import TrackingController
+    from quad_mrp_control.core.law.controller import TrackingController
     sup, law = Supervisor(CFG, trajectory=TRAJ), TrackingController(CFG)
     for k in range(10):
         t = k * DT
@@ -508,7 +508,7 @@ def test_disarm_cancels_a_flip_and_arming_again_clears_the_law(flying):
 
 
 def test_reset_clears_integrals_hybrid_state_and_retakes_the_hold():
-    from quad_mrp_control.core.rotation import rot_x
+    from quad_mrp_control.core.law.rotation import rot_x
     sup = Supervisor(HOVER)
     p0 = np.array([0.0, 0.0, 1.0])
     sup.on_odometry(0.0, still(p0), 0.0)
@@ -573,7 +573,7 @@ def test_a_repeated_stamp_is_a_duplicate_answered_with_nothing(flying):
 
 
 def test_a_state_is_checked_once_and_a_bad_one_from_the_api_is_rejected_by_field(flying):
-    from quad_mrp_control.core.controller import CheckedState, check_state
+    from quad_mrp_control.core.law.controller import CheckedState, check_state
     good = check_state(on_track(0.05))
     assert isinstance(good, CheckedState) and check_state(good) is good   # not checked again
     bad = on_track(0.05)

@@ -25,7 +25,7 @@ import numpy as np
 import yaml
 
 from conftest import CONFIG_DIR
-from quad_mrp_control.analysis.series import series_from_bag
+from quad_mrp_control.tools.analysis.series import series_from_bag
 from proc_helpers import clean_env, kill_all, wait_gone
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -49,7 +49,7 @@ def _start(tmp_path, ns: str, config: Path, out: Path, domain: str | None) -> su
     env = clean_env(PYTHONPATH=str(ROOT))
     env.pop("ROS_DOMAIN_ID", None)
     env.pop("ROS_AUTOMATIC_DISCOVERY_RANGE", None)
-    cmd = [sys.executable, "-m", "quad_mrp_control.launch", "--config", str(config), "--namespace", ns,
+    cmd = [sys.executable, "-m", "quad_mrp_control.tools.orchestrator", "--config", str(config), "--namespace", ns,
            "--duration", DURATION, "--mode", "lockstep", "--out", str(out)]
     if domain is not None:
         cmd += ["--domain-id", domain]

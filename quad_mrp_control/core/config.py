@@ -25,8 +25,8 @@ from pathlib import Path
 
 import yaml
 
-from .attitude import ATTITUDE_INTEGRALS
-from .saturation import FAMILIES
+from .law.attitude import ATTITUDE_INTEGRALS
+from .law.saturation import FAMILIES
 
 
 class ConfigError(ValueError):

@@ -56,14 +56,14 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .certifier import Certificate, certify
+from .law.certifier import Certificate, certify
 from .config import ConfigError, Flag, Integer, OneOf, Real, key, keys_of
-from .controller import (Actuation, Command, InputError, LawTerms, TrackingController, VehicleState,
+from .law.controller import (Actuation, Command, InputError, LawTerms, TrackingController, VehicleState,
                          check_state)
-from .flip import Flip
-from .reference_buffer import ReferenceBuffer, ReferencePoints
-from .rotation import E3, rot_z
-from .trajectory import Reference, Trajectory, certified_envelope
+from .sim.flip import Flip
+from .reference.reference_buffer import ReferenceBuffer, ReferencePoints
+from .law.rotation import E3, rot_z
+from .reference.trajectory import Reference, Trajectory, certified_envelope
 
 FAILSAFES = ("hover_then_cut", "cut")
 

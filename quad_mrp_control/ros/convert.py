@@ -28,9 +28,9 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
 from .. import diagnostics
-from ..core.controller import CheckedState, InputError
-from ..core.reference_buffer import ReferenceError, ReferencePoints
-from ..core.rotation import quat_to_rot, quat_to_rot_many, rot_to_quat
+from ..core.law.controller import CheckedState, InputError
+from ..core.reference.reference_buffer import ReferenceError, ReferencePoints
+from ..core.law.rotation import quat_to_rot, quat_to_rot_many, rot_to_quat
 from .cdr_odometry import OdometryFields, decode_odometry, odometry_message_fields
 from .cdr_trajectory import TrajectoryArrays, decode_trajectory, trajectory_message_arrays
 

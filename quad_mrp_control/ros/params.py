@@ -128,10 +128,10 @@ def package_node_parameters() -> set:
     """The node-level parameter names of every node of the package: a ``/**`` entry
     reaches every node, so one node's name in it is no typo for another. Imported
     only when an override is not the node's own (the recorder's import is heavy)."""
-    from ..controller_node import NODE_PARAMETERS as controller
+    from ..nodes.controller_node import NODE_PARAMETERS as controller
     from ..core.supervisor import SUPERVISOR_KEYS
-    from ..recorder_node import PARAMETERS as recorder
-    from ..reference_node import NODE_PARAMETERS as reference
+    from ..nodes.recorder_node import PARAMETERS as recorder
+    from ..nodes.reference_node import NODE_PARAMETERS as reference
     from sim_node.node import NODE_PARAMETERS as sim
     return (set(controller) | {k.name for k in SUPERVISOR_KEYS} | set(recorder) | set(reference)
             | set(sim))

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .rotation import rot_x, rot_y
+from ..law.rotation import rot_x, rot_y
 
 AXES = {"roll": 0, "pitch": 1}
 

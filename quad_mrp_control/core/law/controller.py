@@ -30,7 +30,7 @@ from .hybrid_mrp import HybridMRP
 from .position import position_law
 from .rotation import E3, I3
 from .saturation import Saturation
-from .trajectory import Reference
+from ..reference.trajectory import Reference
 
 
 class InputError(ValueError):

@@ -20,8 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .allocation import Allocation
-from .rotation import euler_zyx_to_rot, quat_multiply, quat_to_rot, rot_to_quat
+from ..law.allocation import Allocation
+from ..law.rotation import euler_zyx_to_rot, quat_multiply, quat_to_rot, rot_to_quat
 
 
 @dataclass

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .rotation import rot_z
+from ..law.rotation import rot_z
 
 
 @dataclass(frozen=True)

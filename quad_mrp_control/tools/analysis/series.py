@@ -40,12 +40,12 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import diagnostics
-from ..core.rotation import (euler_zyx_rates_many, euler_zyx_to_rot_many, quat_to_rot_many,
+from ... import diagnostics
+from ...core.law.rotation import (euler_zyx_rates_many, euler_zyx_to_rot_many, quat_to_rot_many,
                              rot_to_euler_zyx_many)
-from ..topics import (CLOCK, DIAGNOSTICS, INT8, JOINT_STATE, ODOMETRY, QUATERNION,  # noqa: F401
+from ...topics import (CLOCK, DIAGNOSTICS, INT8, JOINT_STATE, ODOMETRY, QUATERNION,  # noqa: F401
                       RECORDED_TOPICS, SIGMAS, STRING, TRAJECTORY, UINT32, VECTOR3, WRENCH)
-from ..topics import DEBUG_VECTORS as _DEBUG_TOPICS
+from ...topics import DEBUG_VECTORS as _DEBUG_TOPICS
 
 DEBUG_VECTORS = tuple(_DEBUG_TOPICS)             # the ~/ vector topics, in order
 LEVEL_KEYS = ("M_p", "M_theta", "M_v", "M_omega", "M_zeta", "M_eps")
@@ -168,7 +168,7 @@ def merge_reference_points(messages) -> tuple[np.ndarray, dict]:
 
 def levels_from_config(cfg) -> dict:
     """Saturation levels, certified bounds (40)/(60) and actuator limits of a config."""
-    from ..core.certifier import certify
+    from ...core.law.certifier import certify
 
     cert = certify(cfg)
     c, v = cfg.controller, cfg.vehicle
@@ -210,7 +210,7 @@ def _mode_changes(times, modes) -> list:
 
 # -- the core's in-memory log ----------------------------------------------------------
 def series_from_core_log(log: dict, cfg, label: str = "core") -> Series:
-    """The :class:`Series` of a :func:`quad_mrp_control.core.closed_loop.simulate` log.
+    """The :class:`Series` of a :func:`quad_mrp_control.core.sim.closed_loop.simulate` log.
 
     ``truth`` is the true state; ``odom`` the measured position with the true
     attitude and rates (the log keeps no other measurement); the reference,
@@ -465,7 +465,7 @@ def series_from_bag(path, config=None, namespace: str | None = None, label: str 
     from rosbags.highlevel import AnyReader
     from rosbags.typesys import Stores, get_typestore
 
-    from ..core.config import Config, ConfigError, load_config
+    from ...core.config import Config, ConfigError, load_config
 
     bag, run_dir = resolve_input(path)
     notes: list[str] = []

@@ -14,11 +14,11 @@ import math
 
 import numpy as np
 
-from .controller import VehicleState
+from ..law.controller import VehicleState
 from .dynamics import Quadrotor
-from .supervisor import Supervisor
-from .rotation import rot_to_euler_zyx, rotation_angle
-from .trajectory import make_trajectory
+from ..supervisor import Supervisor
+from ..law.rotation import rot_to_euler_zyx, rotation_angle
+from ..reference.trajectory import make_trajectory
 
 
 def simulate(cfg, duration: float | None = None) -> dict:

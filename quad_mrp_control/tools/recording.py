@@ -1,6 +1,6 @@
 """Bag recording without ROS: segmented rosbag2 (MCAP, version 9) writing, metadata, QoS, types.
 
-The recorder node (:mod:`quad_mrp_control.recorder_node`) hands raw CDR bytes
+The recorder node (:mod:`quad_mrp_control.nodes.recorder_node`) hands raw CDR bytes
 to :class:`SegmentedBag`; everything that decides what goes on disk is here,
 without an rclpy import, so it can be tested with a fake clock.
 

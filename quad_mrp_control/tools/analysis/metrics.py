@@ -2,7 +2,7 @@
 
 The same functions serve a recorded bag, the core's in-memory log and the
 launcher's live streams: each arrives as a
-:class:`~quad_mrp_control.analysis.series.Series` (duck-typed here:
+:class:`~quad_mrp_control.tools.analysis.series.Series` (duck-typed here:
 ``channels``, ``levels``, ``diagnostics``, ``latency`` ...). They are the one
 implementation of a run's figures, with one key set: :func:`run_summary`
 (``tracking``, ``margins``, ``hybrid_jumps``) is what the scenario CLI and the
@@ -54,7 +54,7 @@ import math
 
 import numpy as np
 
-from ..core.rotation import rotation_angle_many, wrap_angle
+from ...core.law.rotation import rotation_angle_many, wrap_angle
 
 LAST_S = 5.0                    # s: the "last 5 s" of each error signal, to its last sample
 ATTITUDE_RECOVERY_DEG = 10.0    # the attitude has recovered once R_dᵀR turns by less than this

@@ -14,7 +14,7 @@ import yaml
 
 from conftest import CONFIG_DIR
 from proc_helpers import LineReader, children, clean_env, environ_of, gone, kill_all, wait_gone
-from quad_mrp_control.launch import DOMAIN_RANGE, Monitor, discovery_range
+from quad_mrp_control.tools.orchestrator import DOMAIN_RANGE, Monitor, discovery_range
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -22,7 +22,7 @@ ROOT = Path(__file__).resolve().parent.parent
 def _launch(tmp_path, *args, timeout=240, env=None):
     env = dict(os.environ if env is None else env, PYTHONPATH=str(ROOT))
     env.pop("ROS_DOMAIN_ID", None)           # the launcher picks a domain of its own
-    return subprocess.run([sys.executable, "-m", "quad_mrp_control.launch", *args],
+    return subprocess.run([sys.executable, "-m", "quad_mrp_control.tools.orchestrator", *args],
                           capture_output=True, text=True, timeout=timeout, env=env, cwd=tmp_path)
 
 
@@ -143,7 +143,7 @@ class _FakeMonitor:
 
 
 def test_drain_waits_until_the_recorder_counts_stand_still_but_for_diagnostics():
-    from quad_mrp_control.launch import Monitor
+    from quad_mrp_control.tools.orchestrator import Monitor
 
     lagging = [{"written./odom": 100, "written./cmd_wrench": 90, "written./diagnostics": 5},
                {"written./odom": 120, "written./cmd_wrench": 115, "written./diagnostics": 6},
@@ -163,7 +163,7 @@ def _start(tmp_path, *args, env_extra=None, **popen):
     env = clean_env(PYTHONPATH=str(ROOT), **(env_extra or {}))
     env.pop("ROS_DOMAIN_ID", None)
     env.pop("ROS_AUTOMATIC_DISCOVERY_RANGE", None)
-    p = subprocess.Popen([sys.executable, "-m", "quad_mrp_control.launch", *args],
+    p = subprocess.Popen([sys.executable, "-m", "quad_mrp_control.tools.orchestrator", *args],
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
                          cwd=tmp_path, **popen)
     return p, LineReader(p.stdout), LineReader(p.stderr)

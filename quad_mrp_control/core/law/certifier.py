@@ -53,7 +53,7 @@ import numpy as np
 
 from .allocation import Allocation
 from .saturation import Saturation
-from .trajectory import Envelope, certified_envelope, make_trajectory
+from ..reference.trajectory import Envelope, certified_envelope, make_trajectory
 
 
 @dataclass(frozen=True)

@@ -1,7 +1,7 @@
 """recorder: a rosbag2 (MCAP, version 9) recorder of the flight's topics, usable beside a real rig.
 
     ros2 run quad_mrp_control recorder --ros-args -p output:=/path/bag [-p topics:="[odom, /clock]"]
-    python -m quad_mrp_control.recorder_node --ros-args -r __ns:=/uav1 -p segment_s:=5.0
+    python -m quad_mrp_control.nodes.recorder_node --ros-args -r __ns:=/uav1 -p segment_s:=5.0
 
 Subscribes each topic of ``topics`` (relative names resolve in the node's
 namespace, so ``-r __ns:=/uav1`` records that vehicle) once a publisher of it
@@ -15,7 +15,7 @@ go into the bag's metadata. A timer repeats the discovery, so topics that
 appear later are picked up.
 
 The bag is written in closed segments of ``segment_s`` seconds
-(:mod:`quad_mrp_control.recording` explains the layout): on SIGINT or
+(:mod:`quad_mrp_control.tools.recording` explains the layout): on SIGINT or
 SIGTERM the node takes what the middleware already received, then closes the
 bag completely; a hard kill loses at most the open segment. An unknown
 type, publishers that disagree on the type, a write error: a throttled
@@ -31,7 +31,7 @@ does not list because its rewrite failed. The last log line then says, at
 ERROR, how many messages were lost per topic and why (``LOST 472 of 708
 messages: /big 236, /odom 236; why: No space left on device (472)``),
 preceded by what is kept for ``mcap recover`` and the complete segments the
-metadata lacks (:meth:`~quad_mrp_control.recording.SegmentedBag.report`).
+metadata lacks (:meth:`~quad_mrp_control.tools.recording.SegmentedBag.report`).
 Why 3 and not 1: a caller can tell "no bag" from "a bag with a hole"; both
 are failures to the launcher, which prints the recorder's last log lines. Topics that could not be recorded at all (an
 unknown type, publishers that disagree) are named in the summary but do not
@@ -39,7 +39,7 @@ change the status: nothing of theirs was given to the bag.
 
 Status: a DiagnosticArray on ``/diagnostics`` every ``1/diagnostics_rate``
 s (wall time), named ``<node>: recorder``, with the bag's own counts
-(:meth:`~quad_mrp_control.recording.SegmentedBag.stats`): messages written
+(:meth:`~quad_mrp_control.tools.recording.SegmentedBag.stats`): messages written
 (in total and ``written.<topic>``), in closed segments, lost, segments closed
 and failed, write errors (``write_errors.<topic>``) and the last error's
 text, bytes on disk, the bag path; topics that cannot be recorded as
@@ -80,13 +80,13 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import uninstall_signal_handlers
 
-from .recording import (RecordingError, SegmentedBag, TopicInfo, TypeCatalog, UnknownType,
+from ..tools.recording import (RecordingError, SegmentedBag, TopicInfo, TypeCatalog, UnknownType,
                         check_output, qos_from_profile, requested_qos)
-from .ros import convert
-from .ros.events import quiet_publisher
-from .ros.run import StartupError, run_node
-from .ros.throttle import WarnThrottle
-from .topics import RECORDED_TOPICS
+from ..ros import convert
+from ..ros.events import quiet_publisher
+from ..ros.run import StartupError, run_node
+from ..ros.throttle import WarnThrottle
+from ..topics import RECORDED_TOPICS
 
 DEFAULT_TOPICS = list(RECORDED_TOPICS)      # the package's one table (topics.py)
 

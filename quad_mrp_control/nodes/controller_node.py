@@ -34,18 +34,18 @@ from std_msgs.msg import Int8, String, UInt32
 from std_srvs.srv import SetBool, Trigger
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-from .core.certifier import certify
-from .core.config import ConfigError
-from .core.controller import InputError, TrackingController, VehicleState
-from .core.reference_buffer import ReferenceBuffer, ReferenceError
-from .core.supervisor import SUPERVISOR_KEYS, Supervisor, SupervisorParams, hold_reference
-from .ros import convert
-from .ros.cdr_trajectory import HEADER_BYTES, POINT_BYTES, bytes_for_points, peek_stamp_sec
-from .ros.events import quiet_publisher
-from .ros.run import StartupError, run_node
-from .ros.params import changed_config, declare, declare_config, descriptor, is_config_key, override_value
-from .ros.throttle import WarnThrottle
-from .topics import DEBUG_VECTORS
+from ..core.law.certifier import certify
+from ..core.config import ConfigError
+from ..core.law.controller import InputError, TrackingController, VehicleState
+from ..core.reference.reference_buffer import ReferenceBuffer, ReferenceError
+from ..core.supervisor import SUPERVISOR_KEYS, Supervisor, SupervisorParams, hold_reference
+from ..ros import convert
+from ..ros.cdr_trajectory import HEADER_BYTES, POINT_BYTES, bytes_for_points, peek_stamp_sec
+from ..ros.events import quiet_publisher
+from ..ros.run import StartupError, run_node
+from ..ros.params import changed_config, declare, declare_config, descriptor, is_config_key, override_value
+from ..ros.throttle import WarnThrottle
+from ..topics import DEBUG_VECTORS
 
 STREAM_DEPTH = 200     # history of the per-command topics (see __init__)
 DEFER_WHILE_ODOM_AGE_BELOW = 0.05   # s: odometry that fresh is streaming; see _on_diagnostics_timer

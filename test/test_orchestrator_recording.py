@@ -26,7 +26,7 @@ def run_dir(tmp_path_factory):
     out = tmp / "run"
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     env.pop("ROS_DOMAIN_ID", None)
-    r = subprocess.run([sys.executable, "-m", "quad_mrp_control.launch", "--scenario", "hover",
+    r = subprocess.run([sys.executable, "-m", "quad_mrp_control.tools.orchestrator", "--scenario", "hover",
                         "--duration", str(DURATION), "--mode", "lockstep", "--segment-s", "1.0",
                         "--out", str(out)], capture_output=True, text=True, timeout=300, env=env, cwd=tmp)
     assert r.returncode == 0, r.stdout + r.stderr
@@ -120,10 +120,10 @@ def test_nothing_the_loop_sent_is_missing_from_the_bag(run_dir):
 def test_analysis_of_the_recorded_run_matches_the_core_run_and_draws_the_figures(run_dir, tmp_path):
     import numpy as np
 
-    from quad_mrp_control.analysis import compute_metrics, series_from_bag, series_from_core_log
+    from quad_mrp_control.tools.analysis import compute_metrics, series_from_bag, series_from_core_log
     from quad_mrp_control.analyze import main as analyze
     from quad_mrp_control.core import load_config
-    from quad_mrp_control.core.closed_loop import simulate
+    from quad_mrp_control.core.sim.closed_loop import simulate
 
     out = tmp_path / "figures"
     assert analyze([str(run_dir), "--out", str(out)]) == 0

@@ -10,7 +10,7 @@ starts late still gets the reference (the latest window) and a long run
 never runs out. Trajectory time τ = 0 is at ``start_time`` on the node's
 clock (sim time with ``use_sim_time``); a negative ``start_time`` means "when
 the node starts". The samples come from the core's trajectories
-(:func:`quad_mrp_control.core.trajectory.make_trajectory`), exactly.
+(:func:`quad_mrp_control.core.reference.trajectory.make_trajectory`), exactly.
 
 Status: a DiagnosticArray on ``/diagnostics`` every ``1/diagnostics_rate``
 s (wall time, so that it comes while a simulation's clock is stopped), named
@@ -33,12 +33,12 @@ from rclpy.serialization import serialize_message
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-from .core.trajectory import make_trajectory
-from .ros import convert
-from .ros.cdr_trajectory import TrajectoryWindows
-from .ros.events import quiet_publisher
-from .ros.run import StartupError, run_node
-from .ros.params import declare_node
+from ..core.reference.trajectory import make_trajectory
+from ..ros import convert
+from ..ros.cdr_trajectory import TrajectoryWindows
+from ..ros.events import quiet_publisher
+from ..ros.run import StartupError, run_node
+from ..ros.params import declare_node
 
 NODE_PARAMETERS = {
     "sample_rate": (50.0, "Hz of the published samples"),

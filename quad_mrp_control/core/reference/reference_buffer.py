@@ -40,7 +40,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .rotation import exp_so3
+from ..law.rotation import exp_so3
 from .trajectory import Envelope, Reference
 
 ORTHONORMAL_TOL = 1e-6

@@ -1,0 +1,1 @@
+"""The control law of the paper, equation by equation (plain numpy)."""

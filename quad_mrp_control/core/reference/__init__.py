@@ -1,0 +1,1 @@
+"""References: trajectories in closed form and the buffer of received points."""

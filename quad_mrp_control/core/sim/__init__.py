@@ -1,0 +1,1 @@
+"""Simulation: the vehicle dynamics, the flips, the closed loop and the simulator's stepper."""

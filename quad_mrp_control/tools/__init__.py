@@ -1,0 +1,1 @@
+"""Tools beside the nodes: the process orchestrator (quad_mrp_launch), bag recording, analysis."""

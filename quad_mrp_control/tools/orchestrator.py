@@ -1,0 +1,873 @@
+"""quad_mrp_launch: run a scenario with sim_node, controller_node, reference_node and a recorder.
+
+    python3 -m quad_mrp_control.tools.orchestrator --scenario paper_sim --mode lockstep
+    quad_mrp_launch --scenario hover --duration 10 --mode realtime --out runs/hover-test
+
+Starts the recorder and the three nodes as separate processes with the
+scenario's config file (``config/<scenario>.yaml``, or ``--config``), on a
+ROS_DOMAIN_ID of their own unless one is given (environment or
+``--domain-id``; else a free one of 100-199: its lock file held for the run,
+no node seen there), each node dying with the launcher (the parent-death
+signal, even if the launcher is SIGKILLed). Before it starts anything it
+refuses (exit 2, naming them) nodes of its names in its namespace, or a
+publisher of its clock topic (``/clock``, ``<ns>/clock`` with ``--namespace``:
+every node of a namespaced vehicle runs on its own clock), already on the
+domain. It waits until each is up and the recorder has subscribed,
+runs the scenario for its duration on sim time (lockstep: as fast as the
+loop allows, deterministic; realtime: at ``--real-time-factor``), calls
+``controller_node/flip`` at the scenario's ``simulation.flip_times``, then
+stops every process with SIGINT (the recorder last) and waits. Exit status:
+0 when every node ran and exited cleanly, 1 when a node died, failed to start
+or did not stop, the run was interrupted (SIGINT, SIGTERM) or ``summary.json``
+could not be written (the summary is printed all the same), 2 for bad
+arguments, a bad config or a refusal to start. Prints a summary (tracking error from the ground
+truth, bound margins, loop rate and latency from the stamps) and writes the
+run directory (``--out``, default ``runs/<scenario>-<YYYYmmdd-HHMMSS>/``):
+``bag/`` (rosbag2, MCAP; ``--no-record`` for none), ``summary.json``, the
+``config.yaml`` used and ``logs/``. ``python3 -m quad_mrp_control.analyze
+RUN_DIR`` turns it into the paper's figures.
+"""
+
+from __future__ import annotations
+
+import argparse
+import fcntl
+import json
+import math
+import os
+import random
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .. import diagnostics
+from .analysis.metrics import run_summary
+from .analysis.series import Channel, Series, levels_from_config, pose_channel, reference_channel
+from ..core.config import ConfigError, load_config
+from ..core.reference.trajectory import make_trajectory
+from ..scenario import find_config
+
+NODES = (("sim_node", "sim_node.node"), ("controller_node", "quad_mrp_control.nodes.controller_node"),
+         ("reference_node", "quad_mrp_control.nodes.reference_node"))
+RECORDER = ("recorder", "quad_mrp_control.nodes.recorder_node")
+FLIP_LEAD_S = 0.5     # sim s before a flip time at which the launcher schedules it
+REFERENCE_HORIZON_MARGIN_S = 10.0   # s of reference past the run (the windows look 3 s ahead)
+DRAIN_TIMEOUT_S = 20.0    # wall s the nodes stay up after the sim stops, for the recorder to catch up
+END_WALL_TIMEOUT_S = 60.0  # the controller's wall_timeout after the end of a run (its maximum; > the drain)
+
+
+DISCOVERY_RANGES = ("LOCALHOST", "SUBNET", "OFF", "SYSTEM_DEFAULT")
+NODE_NAMES = tuple(name for name, _ in NODES + (RECORDER,))
+MONITOR_NAMES = ("quad_mrp_launch", "quad_mrp_launch_streams")
+PREFLIGHT_S = 1.5      # wall s of discovery before a launcher decides its domain is free for it
+DOMAIN_RANGE = range(100, 200)     # the domains a launcher chooses from when none is given
+DOMAIN_PROBES = 5      # domains (free of lock) probed by discovery before giving up
+# one lock file per domain, held for the run; in /tmp, shared by every user of the host
+# like its DDS domains are ($QUAD_MRP_LAUNCH_LOCK_DIR for another place)
+LOCK_DIR_DEFAULT = "/tmp/quad_mrp_launch-domains"
+
+
+def lock_dir() -> Path:
+    return Path(os.environ.get("QUAD_MRP_LAUNCH_LOCK_DIR") or LOCK_DIR_DEFAULT)
+
+
+# The children's first code after fork (a separate interpreter, so that no Python runs
+# in a forked copy of this multi-threaded process, as preexec_fn would): the node gets
+# SIGTERM when the launcher dies, even by SIGKILL (Linux's parent-death signal, kept
+# across exec), and SIGINT/SIGTERM back to their defaults (a launcher started with
+# SIGINT ignored would pass that on, and the node could not be stopped with it).
+_CHILD_WRAPPER = """\
+import ctypes, os, signal, sys
+if ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGTERM), 0, 0, 0) != 0:  # PR_SET_PDEATHSIG
+    sys.exit("quad_mrp_launch: prctl(PR_SET_PDEATHSIG): " + os.strerror(ctypes.get_errno()))
+if os.getppid() != int(sys.argv[1]):    # the launcher died before the prctl
+    sys.exit(1)
+signal.signal(signal.SIGINT, signal.SIG_DFL)
+signal.signal(signal.SIGTERM, signal.SIG_DFL)
+os.execvp(sys.argv[2], sys.argv[2:])
+"""
+
+
+class LaunchError(RuntimeError):
+    pass
+
+
+def discovery_range(option: str | None, environ) -> tuple[str, str]:
+    """The nodes' ROS_AUTOMATIC_DISCOVERY_RANGE and where it came from: ``--discovery-range``,
+    else the environment's, else LOCALHOST (a simulation stays on this host by default)."""
+    if option:
+        return option, "--discovery-range"
+    env = environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "").strip().upper()
+    if env:
+        if env not in DISCOVERY_RANGES:
+            raise ValueError(f"ROS_AUTOMATIC_DISCOVERY_RANGE={env!r} in the environment: must be one of "
+                             + ", ".join(DISCOVERY_RANGES))
+        return env, "$ROS_AUTOMATIC_DISCOVERY_RANGE"
+    return "LOCALHOST", "default for a simulation"
+
+
+def node_command(exe: str, module: str) -> list[str]:
+    """The installed executable when this launcher runs from an install prefix, else ``python -m``."""
+    here = Path(__file__).resolve()
+    for prefix in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep):
+        if prefix and Path(prefix).resolve() in here.parents:
+            cand = Path(prefix) / "lib" / "quad_mrp_control" / exe
+            if cand.is_file() and os.access(cand, os.X_OK):
+                return [str(cand)]
+    return [sys.executable, "-m", module]
+
+
+def child_command(cmd: list[str]) -> list[str]:
+    """``cmd`` started so that it dies with this process (see ``_CHILD_WRAPPER``). Call from
+    the main thread: the parent-death signal fires when the thread that forked ends."""
+    return [sys.executable, "-I", "-S", "-c", _CHILD_WRAPPER, str(os.getpid()), *cmd]
+
+
+def normalize_namespace(ns: str) -> str:
+    """``uav1``, ``/uav1/`` → ``/uav1``; the root namespace → ``""``."""
+    ns = (ns or "").strip().strip("/")
+    return f"/{ns}" if ns else ""
+
+
+def clock_topic(ns: str) -> str:
+    """The vehicle's clock: ``/clock`` in the root namespace, else ``<ns>/clock`` (one clock per
+    vehicle: two simulators on one ``/clock`` made each controller's time jump back and forth)."""
+    return f"{ns}/clock" if ns else "/clock"
+
+
+def _lock_domain(domain: int, exclusive: bool):
+    """The lock file of ``domain``, flock'ed (exclusive: a domain this launcher chose for itself;
+    shared: one it was given, which vehicles of other namespaces may share). The open file,
+    or None when the lock is held elsewhere or the lock directory is not usable. The kernel
+    drops the lock when this process ends, however it ends: no stale lock."""
+    try:
+        d = lock_dir()
+        if not d.is_dir():
+            d.mkdir(parents=True, exist_ok=True)
+            try:
+                os.chmod(d, 0o1777)           # every user's launchers share the host's domains
+            except OSError:
+                pass
+        fd = os.open(d / f"domain-{domain}.lock", os.O_RDONLY | os.O_CREAT, 0o666)
+    except OSError:
+        return None
+    try:
+        fcntl.flock(fd, (fcntl.LOCK_EX if exclusive else fcntl.LOCK_SH) | fcntl.LOCK_NB)
+    except OSError:
+        os.close(fd)
+        return None
+    return os.fdopen(fd, "rb")
+
+
+def _ros_args(node: str, args, config: Path, duration: float) -> list[str]:
+    out = ["--ros-args", "--params-file", str(config)]
+    if args.namespace:
+        # the vehicle's clock for every node of it, the sim's publisher and every
+        # subscriber's (rclpy's time source subscribes "/clock", which the rule renames)
+        out += ["-r", f"__ns:={args.namespace}", "-r", f"/clock:={clock_topic(args.namespace)}"]
+    if node == "recorder":
+        return out + ["-p", f"output:={Path(args.out) / 'bag'}", "-p", f"segment_s:={float(args.segment_s)}"]
+    if node == "sim_node":
+        out += ["-p", f"mode:={args.mode}", "-p", f"real_time_factor:={float(args.real_time_factor)}",
+                "-p", "wait_for_start:=true"]
+        if args.odom_rate:
+            out += ["-p", f"odom_rate:={float(args.odom_rate)}"]
+    else:
+        out += ["-p", "use_sim_time:=true"]
+    if node == "controller_node":
+        # lockstep must not lose a step (a lost odometry costs a lockstep timeout); in real
+        # time, best effort is what a mocap stream is and spares the acknowledgements
+        out += ["-p", f"odom_reliability:={'reliable' if args.mode == 'lockstep' else 'best_effort'}",
+                "-p", f"debug_decimation:={debug_decimation(args)}"]
+    if node == "reference_node":
+        # the whole run in the first message: the node then cuts every moving window from
+        # its serialized bytes (a window past the horizon is built point by point)
+        out += ["-p", f"horizon:={float(duration) + REFERENCE_HORIZON_MARGIN_S}"]
+    return out
+
+
+def debug_decimation(args) -> int:
+    """--debug-decimation, or by default the ~/ topics at about 100 Hz whatever the odometry rate."""
+    if args.debug_decimation:
+        return args.debug_decimation
+    return max(1, round((args.odom_rate or 100.0) / 100.0))
+
+
+class Monitor:
+    """The launcher's own node: waits for the others, calls the flips, collects the summary."""
+
+    def __init__(self, cfg, args, domain_id: int):
+        import rclpy
+        from diagnostic_msgs.msg import DiagnosticArray
+        from geometry_msgs.msg import WrenchStamped
+        from nav_msgs.msg import Odometry
+        from rclpy.context import Context
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        from rclpy.signals import SignalHandlerOptions
+        from rosgraph_msgs.msg import Clock
+        from std_srvs.srv import Trigger
+
+        self.rclpy, self.Trigger = rclpy, Trigger
+        self.ctx = Context()
+        rclpy.init(context=self.ctx, domain_id=domain_id,
+                   signal_handler_options=SignalHandlerOptions.NO)
+        ns = self.ns = args.namespace          # normalized by main
+        self.clock_topic = clock_topic(ns)
+        # in the vehicle's namespace: two vehicles' launchers are two distinct nodes
+        self.node = rclpy.create_node(MONITOR_NAMES[0], namespace=ns or "/", context=self.ctx)
+        self.ex = SingleThreadedExecutor(context=self.ctx)
+        self.ex.add_node(self.node)
+        self.t_sim = -1.0
+        self.truth: list = []
+        self.cmds: list = []
+        self.diag: dict = {}
+        self.traj = make_trajectory(cfg)
+        n = self.node
+        n.create_subscription(Clock, self.clock_topic, self._on_clock, 10)
+        # The per-step streams are taken in batches (poll_streams) from a node that no
+        # executor spins, as raw bytes decoded once for the summary: an executor callback per
+        # sample would cost the monitor CPU beside the loop it measures (docs/performance.md).
+        self.Odometry, self.WrenchStamped = Odometry, WrenchStamped
+        self.stream_node = rclpy.create_node(MONITOR_NAMES[1], namespace=ns or "/", context=self.ctx)
+        deep = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE)
+        self.streams = [
+            (self.stream_node.create_subscription(Odometry, f"{ns}/ground_truth/odom", lambda m: None,
+                                                  deep, raw=True), self.truth),
+            (self.stream_node.create_subscription(WrenchStamped, f"{ns}/cmd_wrench", lambda m: None,
+                                                  deep, raw=True), self.cmds)]
+        n.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, 50)
+        from rcl_interfaces.srv import SetParameters
+        self.SetParameters = SetParameters
+        self.flip_client = n.create_client(Trigger, f"{ns}/controller_node/flip")
+        self.param_client = n.create_client(SetParameters, f"{ns}/controller_node/set_parameters")
+        self.start_client = n.create_client(Trigger, f"{ns}/sim_node/start")
+        self.stop_client = n.create_client(Trigger, f"{ns}/sim_node/stop")
+        self.services = {name: n.create_client(Trigger, f"{ns}/{name}/{srv}") for name, srv in
+                         (("sim_node", "reset"), ("controller_node", "reset"))}
+
+    def _on_clock(self, msg):
+        self.t_sim = msg.clock.sec + 1e-9 * msg.clock.nanosec
+
+    def status_name(self, kind: str) -> str:
+        """The name of this vehicle's status of ``kind`` on /diagnostics (the global topic
+        every vehicle's nodes publish on): ``<ns>/sim_node: simulator`` and so on."""
+        node = {"simulator": "sim_node", "controller": "controller_node",
+                "reference": "reference_node", "recorder": "recorder"}[kind]
+        return f"{self.ns}/{node}: {kind}"
+
+    def preflight(self, seconds: float, any_node: bool) -> list[str]:
+        """What stands in this launcher's way on its domain, after ``seconds`` of discovery:
+        nodes of its names in its namespace, another launcher of its namespace, another
+        publisher of its clock topic (every node but its own when ``any_node``: a domain
+        the launcher chose for itself must be empty, and the first node found settles it;
+        else the whole time, so that the refusal names all it found)."""
+        end = time.monotonic() + seconds
+        while True:
+            self.spin(0.1)
+            found = self._conflicts(any_node)
+            if (found and any_node) or time.monotonic() >= end:
+                return found
+
+    def _conflicts(self, any_node: bool) -> list[str]:
+        here = self.ns or "/"
+        nodes = list(self.node.get_node_names_and_namespaces())
+        for mine in MONITOR_NAMES:                # this launcher's own two nodes, once each
+            if (mine, here) in nodes:
+                nodes.remove((mine, here))
+        if any_node:
+            return [f"node {n}" for n in sorted({f"{nsp.rstrip('/')}/{name}" for name, nsp in nodes})]
+        out = [f"node {nsp.rstrip('/')}/{name}" for name, nsp in sorted(set(nodes))
+               if nsp == here and name in NODE_NAMES + MONITOR_NAMES]
+        for info in self.node.get_publishers_info_by_topic(self.clock_topic):
+            who = f"{info.node_namespace.rstrip('/')}/{info.node_name}"
+            out.append(f"a publisher of {self.clock_topic}: {who}")
+        return sorted(set(out))
+
+    def poll_streams(self) -> None:
+        """Take every sample waiting on the stream subscriptions (raw bytes, receive time)."""
+        for sub, out in self.streams:
+            while True:
+                with sub.handle:
+                    got = sub.handle.take_message(sub.msg_type, True)
+                if got is None:
+                    break
+                raw, info = got
+                ts = info.get("received_timestamp", 0) if info else 0
+                out.append((raw, (ts if ts > 0 else time.time_ns()) * 1e-9))
+
+    def _decoded(self):
+        """(truth rows t, p, q (w, x, y, z), v, ω (body); command rows t, wall, T, τ) from the
+        raw samples (:func:`stream_series` takes them)."""
+        from rclpy.serialization import deserialize_message
+        self.poll_streams()
+        truth = []
+        for raw, _ in self.truth:
+            m = deserialize_message(raw, self.Odometry)
+            p, q = m.pose.pose.position, m.pose.pose.orientation
+            v, w = m.twist.twist.linear, m.twist.twist.angular
+            truth.append((m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec, p.x, p.y, p.z,
+                          q.w, q.x, q.y, q.z, v.x, v.y, v.z, w.x, w.y, w.z))
+        cmds = []
+        for raw, wall in self.cmds:
+            m = deserialize_message(raw, self.WrenchStamped)
+            w = m.wrench
+            cmds.append((m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec, wall,
+                         w.force.z, w.torque.x, w.torque.y, w.torque.z))
+        return truth, cmds
+
+    def _on_diag(self, msg):
+        for s in msg.status:
+            # this vehicle's nodes only: /diagnostics is global, and every vehicle's
+            # simulator is "...sim_node: simulator"
+            if s.name.split(": ", 1)[0].rsplit("/", 1)[0] != self.ns:
+                continue
+            self.diag[s.name] = {"level": int.from_bytes(s.level, "little") if isinstance(s.level, bytes)
+                                 else int(s.level), "message": s.message, "received": time.monotonic(),
+                                 **diagnostics.parse_values(s.values)}
+
+    def wait_diagnostics(self, since: float, timeout: float = 3.0) -> None:
+        """Until every node's status has been received after ``since`` (monotonic)."""
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            fresh = [d for n, d in self.diag.items() if d["received"] > since
+                     and n in (self.status_name("simulator"), self.status_name("controller"))]
+            if len(fresh) >= 2:
+                return
+            self.spin(0.05)
+
+    def recorder_drained(self, since: float, timeout: float) -> bool:
+        """Until two statuses of the recorder received after ``since`` (monotonic) hold the
+        same per-topic counts (``/diagnostics`` aside, which goes on): the recorder has taken
+        everything the stopped simulation made. False at ``timeout``."""
+        end = time.monotonic() + timeout
+        last_seen, last_counts = None, None
+        while time.monotonic() < end:
+            self.spin(0.05)
+            st = self.diag.get(self.status_name("recorder"))
+            if st is None or st["received"] <= since or st["received"] == last_seen:
+                continue
+            counts = sorted((k, v) for k, v in st.items()
+                            if k.startswith("written.") and not k.endswith("/diagnostics"))
+            if counts and counts == last_counts:
+                return True
+            last_seen, last_counts = st["received"], counts
+        return False
+
+    def spin(self, seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while True:
+            left = end - time.monotonic()
+            if left <= 0:
+                self.poll_streams()
+                return
+            self.ex.spin_once(timeout_sec=min(left, 0.05))
+
+    def _resolve(self, topic: str) -> str:
+        """A recorder topic as the recorder resolves it (the clock remapped with a namespace)."""
+        if topic == "/clock":
+            return self.clock_topic
+        return topic if topic.startswith("/") else f"{self.ns}/{topic}"
+
+    def _recorded_topics(self) -> list[str]:
+        """The recorder's default topics that have a publisher now."""
+        from ..nodes.recorder_node import DEFAULT_TOPICS
+        out = []
+        for t in DEFAULT_TOPICS:
+            if any(i.node_name not in MONITOR_NAMES
+                   for i in self.node.get_publishers_info_by_topic(self._resolve(t))):
+                out.append(t)
+        return out
+
+    def recorder_has(self, topic: str) -> bool:
+        return any(i.node_name == "recorder" and i.node_namespace == (self.ns or "/")
+                   for i in self.node.get_subscriptions_info_by_topic(self._resolve(topic)))
+
+    def wait_up(self, procs, timeout: float) -> None:
+        """Until every node answers (services, the reference publisher), the monitor's
+        subscriptions have their publishers and the recorder (if any) has subscribed."""
+        end = time.monotonic() + timeout
+        pending = set(self.services) | {"reference_node", "cmd_wrench", "ground_truth/odom"}
+        recording = "recorder" in procs
+        while pending:
+            for name, p in procs.items():
+                if p.poll() is not None:
+                    raise LaunchError(f"{name} exited with code {p.returncode} during start-up")
+            for name in list(pending):
+                if name.startswith("recorder:"):
+                    if self.recorder_has(name.split(":", 1)[1]):
+                        pending.discard(name)
+                elif name in ("reference_node", "cmd_wrench", "ground_truth/odom"):
+                    topic = "reference" if name == "reference_node" else name
+                    if self.node.count_publishers(f"{self.ns}/{topic}") > 0:
+                        pending.discard(name)
+                elif self.services[name].service_is_ready():
+                    pending.discard(name)
+            if not pending and recording:
+                # every node is up, so every topic it publishes has its publisher: the
+                # simulation starts only once the recorder has subscribed to all of them
+                pending = {f"recorder:{t}" for t in self._recorded_topics()}
+                recording = False
+            if time.monotonic() > end:
+                raise LaunchError(f"not up after {timeout} s: {sorted(pending)}")
+            self.spin(0.05)
+
+    def set_controller_double(self, name: str, value: float) -> str | None:
+        """Set one double parameter of the controller; None, or why it was not set."""
+        from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+        req = self.SetParameters.Request(parameters=[Parameter(
+            name=name, value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=float(value)))])
+        res = self._call(self.param_client, req)
+        if res is None or not res.results[0].successful:
+            return f"{name} not set ({'no answer' if res is None else res.results[0].reason})"
+        return None
+
+    def flip(self, start: float) -> str:
+        """Schedule the controller's flip at sim time ``start`` (its ``flip_start_time``), then
+        call ``~/flip``: the flip starts at the odometry stamped ``start``, whenever the call lands."""
+        why = self.set_controller_double("flip_start_time", start)
+        if why:
+            return f"refused: {why}"
+        return self.call(self.flip_client)
+
+    def end_run(self) -> str:
+        """Stop the simulation (``sim_node/stop``). The controller's wall-clock watchdog
+        would take the silence that follows (odometry and /clock both stop while the
+        recorder drains) for a dead input and fail safe into the bag: right after the stop
+        (the stop first, so that the run ends as close to its duration as the call allows;
+        the watchdog's default is seconds, the call milliseconds) it is given the longest
+        timeout it takes, longer than the drain."""
+        stop = self.call(self.stop_client)
+        why = self.set_controller_double("wall_timeout", END_WALL_TIMEOUT_S)
+        return stop if why is None else f"{stop} (controller {why})"
+
+    def _call(self, client, request):
+        fut = client.call_async(request)
+        end = time.monotonic() + 5.0
+        while not fut.done() and time.monotonic() < end:
+            self.spin(0.01)
+        return fut.result() if fut.done() else None
+
+    def call(self, client) -> str:
+        """Call a std_srvs/Trigger service; its answer as text."""
+        r = self._call(client, self.Trigger.Request())
+        if r is None:
+            return "no answer"
+        return ("ok: " if r.success else "refused: ") + r.message
+
+    def close(self) -> None:
+        self.stream_node.destroy_node()
+        self.node.destroy_node()
+        self.rclpy.try_shutdown(context=self.ctx)
+
+    def summary(self, cfg, duration: float) -> dict:
+        """The run's summary: the figures of :func:`~quad_mrp_control.tools.analysis.metrics.run_summary`
+        (``tracking``: the ground truth against the scenario's trajectory; ``margins`` of the
+        commands; ``hybrid_jumps``: the scenario CLI's and analyze's figures, by their keys), the
+        loop's rate, and this vehicle's simulator and controller diagnostics."""
+        out: dict = {"duration_s": duration, "sim_time_reached_s": self.t_sim}
+        truth_rows, cmd_rows = self._decoded()
+        out.update(stream_summary(cfg, truth_rows, cmd_rows, self.traj,
+                                  self.diag.get(self.status_name("controller"))))
+        cmds = np.asarray(cmd_rows) if cmd_rows else np.zeros((0, 6))
+        if cmds.size:
+            span_sim = cmds[-1, 0] - cmds[0, 0]
+            span_wall = cmds[-1, 1] - cmds[0, 1]
+            out["loop"] = {"commands": int(len(cmds)),
+                           "rate_hz_sim": float((len(cmds) - 1) / span_sim) if span_sim > 0 else None,
+                           "real_time_factor": float(span_sim / span_wall) if span_wall > 0 else None}
+        d = self.diag.get(self.status_name("simulator"))
+        if d is not None:
+            out["simulator"] = {"name": self.status_name("simulator"),
+                                **{k: d.get(k) for k in ("latency_ms_p50", "latency_ms_p99",
+                                                         "latency_ms_max", "missed_cycles",
+                                                         "late_commands", "lockstep_timeouts",
+                                                         "real_time_factor", "steps", "callback_errors")}}
+        d = self.diag.get(self.status_name("controller"))
+        if d is not None:
+            out["controller"] = {"name": self.status_name("controller"),
+                                 **{k: v for k, v in d.items()
+                                    if k in ("mode", "rejected_total", "hybrid_jumps", "flips",
+                                             "compute_ms_p50", "compute_ms_max", "duplicates",
+                                             "callback_errors")
+                                    or k.startswith("rejected.")}}
+        return out
+
+
+def stream_series(cfg, truth_rows, cmd_rows, traj=None, controller_diagnostics: dict | None = None,
+                  label: str = "launcher") -> Series:
+    """The :class:`~quad_mrp_control.tools.analysis.series.Series` of the launcher's live streams:
+    ``truth`` of the ground-truth rows ``(t, p, q (w, x, y, z), v, ω)`` (v and ω in the body
+    frame, as nav_msgs/Odometry carries them; one per stamp), the ``reference`` of the
+    scenario's trajectory ``traj`` sampled at their stamps, ``wrench`` of the command rows
+    ``(t, wall, T, τ)``; the levels and bounds of ``cfg``. Times: s since the first
+    ground-truth stamp (a bag's: since its first odometry, the same step)."""
+    traj = make_trajectory(cfg) if traj is None else traj
+    truth = np.asarray(truth_rows, float).reshape(-1, 14)
+    cmds = np.asarray(cmd_rows, float).reshape(-1, 6)
+    if len(truth):
+        truth = truth[np.argsort(truth[:, 0], kind="stable")]
+        truth = truth[np.r_[True, np.diff(truth[:, 0]) > 0]]
+    t0 = float(truth[0, 0]) if len(truth) else (float(np.min(cmds[:, 0])) if len(cmds) else 0.0)
+    ch: dict = {}
+    if len(truth):
+        t = truth[:, 0] - t0
+        ch["truth"] = pose_channel(t, truth[:, 1:4], truth[:, 4:8], truth[:, 8:11], truth[:, 11:14])
+        refs = [traj.sample(x) for x in truth[:, 0]]
+        ch["reference"] = reference_channel(t, [r.position for r in refs], [r.velocity for r in refs],
+                                            [r.acceleration for r in refs], [r.rotation for r in refs],
+                                            [r.angular_velocity for r in refs])
+    if len(cmds):
+        cmds = cmds[np.argsort(cmds[:, 0], kind="stable")]
+        ch["wrench"] = Channel(cmds[:, 0] - t0, {"thrust": cmds[:, 2], "torque": cmds[:, 3:6]})
+    return Series(label=label, source="launcher streams", channels=ch, levels=levels_from_config(cfg),
+                  levels_source=f"config {cfg.name}",
+                  diagnostics={"controller": dict(controller_diagnostics)} if controller_diagnostics else {})
+
+
+def stream_summary(cfg, truth_rows, cmd_rows, traj=None, controller_diagnostics: dict | None = None) -> dict:
+    """``tracking`` (when there is ground truth), ``margins`` (when there are commands) and
+    ``hybrid_jumps`` of :func:`~quad_mrp_control.tools.analysis.metrics.run_summary` on
+    :func:`stream_series`: the launcher's figures, by the keys of the scenario CLI and analyze."""
+    figs = run_summary(stream_series(cfg, truth_rows, cmd_rows, traj, controller_diagnostics))
+    out: dict = {}
+    if figs["tracking"]["position_error_m"] is not None:
+        out["tracking"] = figs["tracking"]
+    if figs["margins"] is not None:
+        out["margins"] = figs["margins"]
+    out["hybrid_jumps"] = figs["hybrid_jumps"]
+    return out
+
+
+def _raise_interrupt(signum, frame):
+    raise KeyboardInterrupt(f"signal {signum}")
+
+
+def _stop(procs, timeout: float = 10.0) -> dict:
+    """SIGINT every process, wait, escalate; return the exit codes."""
+    for p in procs.values():
+        if p.poll() is None:
+            p.send_signal(signal.SIGINT)
+    end = time.monotonic() + timeout
+    for p in procs.values():
+        try:
+            p.wait(timeout=max(end - time.monotonic(), 0.1))
+        except subprocess.TimeoutExpired:
+            p.terminate()
+            try:
+                p.wait(timeout=3.0)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+    return {name: p.returncode for name, p in procs.items()}
+
+
+def _print_summary(s: dict) -> None:
+    print(f"scenario: sim time {s.get('sim_time_reached_s', -1):.2f} s of {s['duration_s']:.2f} s")
+    pe = (s.get("tracking") or {}).get("position_error_m")
+    if pe:
+        print(f"  tracking: mean ‖p̃‖ over the last 5 s {100 * pe['mean_last_5s']:.2f} cm, "
+              f"max {100 * pe['max_last_5s']:.2f} cm")
+    b = s.get("margins")
+    if b and b.get("thrust_certified") and b.get("torque_certified"):
+        print(f"  thrust: max {b['thrust_max_N']:.3f} N < bound {b['thrust_certified']['bound']:.3f} N; |τ| max "
+              f"({', '.join(f'{x:.3f}' for x in b['torque_max_abs_Nm'])}) ≤ "
+              f"({', '.join(f'{x:.3f}' for x in b['torque_certified']['bound'])}) N m; "
+              f"within bounds: {b['within_certified_bounds']}")
+    lp, sm = s.get("loop"), s.get("simulator")
+    if lp:
+        rate = lp['rate_hz_sim'] or float('nan')
+        rtf = lp['real_time_factor'] or float('nan')
+        print(f"  loop: {lp['commands']} commands, {rate:.1f} Hz (sim), real-time factor {rtf:.2f}")
+    if sm:
+        print(f"  simulator {str(sm.get('name')).split(': ')[0]}: latency odometry → command: p50 {sm['latency_ms_p50']} ms, p99 {sm['latency_ms_p99']} ms; "
+              f"missed cycles {sm['missed_cycles']}, lockstep timeouts {sm['lockstep_timeouts']}")
+    c = s.get("controller")
+    if c:
+        print(f"  controller: mode {c.get('mode')}, rejected {c.get('rejected_total')}, "
+              f"hybrid jumps {c.get('hybrid_jumps')}, flips {c.get('flips')}")
+    for who, d in (("controller", c), ("simulator", sm)):
+        if d and d.get("callback_errors"):
+            print(f"  WARNING: {who}: {d['callback_errors']} callbacks failed (see its log)")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="quad_mrp_launch", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--scenario", default="paper_sim", help="config/<name>.yaml: paper_sim, paper_experiment, hover, ...")
+    ap.add_argument("--config", help="config file to use instead of the scenario's")
+    ap.add_argument("--duration", type=float, help="sim seconds (default: simulation.duration)")
+    ap.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
+    ap.add_argument("--real-time-factor", type=float, default=1.0)
+    ap.add_argument("--odom-rate", type=float, help="Hz of the simulated odometry (default 100)")
+    ap.add_argument("--debug-decimation", type=int,
+                    help="controller ~/ topics with every n-th command (default: about 100 Hz)")
+    ap.add_argument("--out", help="run directory: bag/, summary.json, config.yaml, logs/ "
+                                  "(default runs/<scenario>-<YYYYmmdd-HHMMSS>)")
+    ap.add_argument("--no-record", dest="record", action="store_false",
+                    help="do not start the recorder (no bag)")
+    ap.add_argument("--segment-s", type=float, default=10.0,
+                    help="bag segment length, s (a hard kill loses at most one)")
+    ap.add_argument("--domain-id", type=int,
+                    help="ROS_DOMAIN_ID (default: $ROS_DOMAIN_ID, else a free one of 100-199)")
+    ap.add_argument("--namespace", default="", help="namespace of the vehicle's nodes, e.g. /uav1")
+    ap.add_argument("--discovery-range", type=str.upper, choices=DISCOVERY_RANGES,
+                    help="ROS_AUTOMATIC_DISCOVERY_RANGE of every node: LOCALHOST (default for a "
+                         "simulation: tools on other hosts do not see it), SUBNET (a ground station "
+                         "on the network sees it), OFF, SYSTEM_DEFAULT; default: "
+                         "$ROS_AUTOMATIC_DISCOVERY_RANGE, else LOCALHOST")
+    ap.add_argument("--startup-timeout", type=float, default=60.0, help="wall s for the nodes to come up")
+    args = ap.parse_args(argv)
+    args.namespace = normalize_namespace(args.namespace)
+    # A parent that reads these lines (a script, a test, a CI log) sees each as it is
+    # printed: a pipe is block-buffered by default and "all nodes up" stayed in the buffer.
+    sys.stdout.reconfigure(line_buffering=True)
+    try:
+        config = Path(args.config) if args.config else find_config(args.scenario)
+        cfg = load_config(config)
+    except ConfigError as e:
+        print(f"quad_mrp_launch: {e}", file=sys.stderr)
+        return 2
+    duration = cfg.simulation.duration if args.duration is None else args.duration
+    if not (math.isfinite(duration) and duration > 0):
+        print(f"quad_mrp_launch: --duration {duration!r}: must be > 0", file=sys.stderr)
+        return 2
+    if args.debug_decimation is not None and args.debug_decimation < 1:
+        print(f"quad_mrp_launch: --debug-decimation {args.debug_decimation}: must be ≥ 1", file=sys.stderr)
+        return 2
+    if args.real_time_factor <= 0 or (args.odom_rate is not None and args.odom_rate <= 0):
+        print("quad_mrp_launch: --real-time-factor and --odom-rate must be > 0", file=sys.stderr)
+        return 2
+    domain, domain_from = args.domain_id, "--domain-id"
+    if domain is None and os.environ.get("ROS_DOMAIN_ID", "").strip():
+        domain_from = "$ROS_DOMAIN_ID"
+        try:
+            domain = int(os.environ["ROS_DOMAIN_ID"])
+        except ValueError:
+            domain = -1
+    if domain is not None and not 0 <= domain <= 232:
+        print(f"quad_mrp_launch: {domain_from} {domain}: must be 0-232", file=sys.stderr)
+        return 2
+    if domain is None:
+        domain_from = "free: its lock file held for the run, no node seen on it"
+    try:
+        discovery, discovery_from = discovery_range(args.discovery_range, os.environ)
+    except ValueError as e:
+        print(f"quad_mrp_launch: {e}", file=sys.stderr)
+        return 2
+    if not args.out:
+        args.out = str(Path("runs") / f"{args.scenario if not args.config else config.stem}-"
+                                      f"{time.strftime('%Y%m%d-%H%M%S')}")
+    out = Path(args.out)
+    if args.record and (out / "bag").exists():
+        print(f"quad_mrp_launch: --out {out}: already holds a bag; choose a new directory", file=sys.stderr)
+        return 2
+    # Ctrl-C and SIGTERM (a `timeout`, a CI runner, systemd) stop the nodes. SIGINT is set
+    # explicitly: a launcher started in the background of a script inherits it ignored.
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGTERM, _raise_interrupt)
+    # the launcher's own node (the monitor) discovers like the nodes it watches
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = discovery
+    # Before anything starts: a domain of its own (a lock file per domain, then discovery),
+    # or on the domain it was given, no node of its names in its namespace and no clock
+    # publisher on its clock topic (another run's nodes answered this one's calls).
+    try:
+        # domain_lock is not read: held open (in this frame) until the launcher exits
+        monitor, domain, domain_lock, refusal = _claim_domain(cfg, args, domain)
+    except KeyboardInterrupt:
+        print("quad_mrp_launch: FAILED: interrupted", file=sys.stderr)
+        return 1
+    if refusal:
+        print(f"quad_mrp_launch: {refusal}", file=sys.stderr)
+        return 2
+    try:
+        (out / "logs").mkdir(parents=True, exist_ok=True)
+        shutil.copy(config, out / "config.yaml")
+    except OSError as e:
+        monitor.close()
+        print(f"quad_mrp_launch: --out {out}: cannot write the run directory: {e}", file=sys.stderr)
+        return 2
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain))
+    pkg_root = str(Path(__file__).resolve().parent.parent)
+    env["PYTHONPATH"] = pkg_root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+    print(f"quad_mrp_launch: {args.scenario if not args.config else config} for {duration} s, {args.mode}, "
+          f"ROS_DOMAIN_ID={domain} ({domain_from}), namespace {args.namespace or '/'}, "
+          f"logs in {out / 'logs'}")
+    print(f"quad_mrp_launch: discovery {discovery} ({discovery_from})"
+          + ("; tools on other hosts do not see these nodes (--discovery-range subnet to let them)"
+             if discovery == "LOCALHOST" else ""))
+
+    procs: dict[str, subprocess.Popen] = {}
+    commands: dict[str, list[str]] = {}
+    failed: list[str] = []
+    flips_log: list = []
+    summary: dict = {}
+    sim_stop = None
+    interrupted = False
+    try:
+        for name, module in ((RECORDER,) if args.record else ()) + NODES:
+            log = open(out / "logs" / f"{name}.log", "w")
+            commands[name] = node_command(name, module) + _ros_args(name, args, out / "config.yaml", duration)
+            # from this (the main) thread: each node dies with the launcher, even a SIGKILLed one
+            procs[name] = subprocess.Popen(child_command(commands[name]),
+                                           stdout=log, stderr=subprocess.STDOUT, env=env,
+                                           start_new_session=True)
+            log.close()
+        monitor.wait_up(procs, args.startup_timeout)
+        monitor.spin(0.5)                 # let the monitor's readers match their writers
+        print(f"quad_mrp_launch: all nodes up; sim_node/start: {monitor.call(monitor.start_client)}")
+        flips = sorted(t for t in cfg.simulation.flip_times if t < duration)
+        wall_limit = time.monotonic() + max(120.0, 20.0 * duration / args.real_time_factor)
+        while monitor.t_sim < duration:
+            monitor.spin(0.02)
+            if flips and monitor.t_sim >= flips[0] - FLIP_LEAD_S:
+                tf = flips.pop(0)
+                res = monitor.flip(tf)
+                flips_log.append({"time_s": tf, "called_at_s": monitor.t_sim, "result": res})
+                print(f"quad_mrp_launch: flip at t = {monitor.t_sim:.3f} s: {res}")
+            dead = [n for n, p in procs.items() if p.poll() is not None]
+            if dead:
+                failed += [f"{n} died (exit {procs[n].returncode})" for n in dead]
+                break
+            if time.monotonic() > wall_limit:
+                failed.append(f"sim time stuck at {monitor.t_sim:.3f} s")
+                break
+        # the run ends at its duration: the sim steps no further while the summary is made
+        # and the nodes are stopped (it stays up, so that the recorder gets what it sent)
+        sim_stop = monitor.end_run()
+        monitor.wait_diagnostics(time.monotonic())
+        summary = monitor.summary(cfg, duration)
+    except LaunchError as e:
+        failed.append(str(e))
+    except KeyboardInterrupt:
+        interrupted = True
+        failed.append("interrupted")
+    finally:
+        # The simulation is stopped (~/stop) so that nothing new is made, and every node
+        # stays up until the recorder has taken what it sent (a reliable writer that exits
+        # takes its unacknowledged samples with it: a recorder behind on a loaded machine
+        # lost the last second of commands, or of odometry); then the nodes, the recorder last.
+        if "recorder" in procs and "sim_node" in procs:
+            try:
+                if sim_stop is None and procs["sim_node"].poll() is None:
+                    sim_stop = monitor.end_run()      # a failed or interrupted run
+                since = time.monotonic()
+                if procs["recorder"].poll() is None and not monitor.recorder_drained(since, DRAIN_TIMEOUT_S):
+                    print(f"quad_mrp_launch: the recorder was still taking messages {DRAIN_TIMEOUT_S:.0f} s "
+                          "after the simulation stopped; stopping it", file=sys.stderr)
+            except KeyboardInterrupt:           # a second Ctrl-C: stop now, but stop everything
+                interrupted = True
+        codes = _stop({n: p for n, p in procs.items() if n != "recorder"})
+        if "recorder" in procs:
+            codes.update(_stop({"recorder": procs["recorder"]}, timeout=30.0))
+        monitor.close()
+    for name, code in codes.items():
+        if code != 0 and not (interrupted and code in (-signal.SIGINT, 130)):
+            failed.append(f"{name} exited with code {code}")
+    summary.update({"scenario": args.scenario, "config": str(config), "mode": args.mode,
+                    "domain_id": domain, "namespace": args.namespace or "/",
+                    "clock_topic": clock_topic(args.namespace),
+                    "discovery_range": discovery, "sim_stop": sim_stop,
+                    "flips": flips_log, "exit_codes": codes,
+                    "pids": {n: p.pid for n, p in procs.items()}, "commands": commands,
+                    "bag": str(out / "bag") if args.record else None,
+                    "failures": failed})
+    # the terminal has the summary whatever the disk does (a full disk left a 0-byte file
+    # and a traceback): printed first, then written whole or not at all
+    if "duration_s" in summary:
+        _print_summary(summary)
+    try:
+        _write_atomically(out / "summary.json", json.dumps(summary, indent=2))
+    except OSError as e:
+        failed.append(f"could not write {out / 'summary.json'}: {e}")
+        if "duration_s" not in summary:
+            print(json.dumps(summary, indent=2))
+    for f in failed:
+        print(f"quad_mrp_launch: FAILED: {f}", file=sys.stderr)
+    if failed:
+        for name in procs:
+            try:
+                text = (out / "logs" / f"{name}.log").read_text(errors="replace").splitlines()
+            except OSError as e:
+                text = [f"(unreadable: {e})"]
+            print(f"--- last lines of {name}.log ---\n" + "\n".join(text[-15:]), file=sys.stderr)
+    return 1 if failed else 0
+
+
+def _write_atomically(path: Path, text: str) -> None:
+    """``path`` holds ``text`` whole, or keeps what it held (no 0-byte file on a full disk)."""
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        with open(tmp, "w") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except OSError:
+        try:
+            tmp.unlink()
+        except OSError:
+            pass
+        raise
+
+
+def _probe(cfg, args, domain: int, any_node: bool):
+    """(the monitor on ``domain``, []) when its preflight finds nothing there, else
+    (None, what it found), the monitor closed."""
+    monitor = Monitor(cfg, args, domain)
+    try:
+        found = monitor.preflight(PREFLIGHT_S, any_node=any_node)
+    except BaseException:
+        monitor.close()
+        raise
+    if found:
+        monitor.close()
+        return None, found
+    return monitor, []
+
+
+def _claim_domain(cfg, args, domain: int | None):
+    """(monitor, domain, lock, refusal): the launcher's monitor on the domain it runs on.
+
+    Given a domain (``--domain-id``, ``$ROS_DOMAIN_ID``): its lock file shared (vehicles of
+    other namespaces may fly there too), refused (text) if nodes of this launcher's names
+    in its namespace, another launcher of it, or a publisher of its clock topic are there.
+    Else the first of the domains 100-199 (in random order) whose lock file it can hold
+    alone, and on which discovery finds no node at all within ``PREFLIGHT_S``: the lock
+    settles launchers of this host that start together (two that probed the same empty
+    domain by discovery alone would both take it), discovery the processes that hold no
+    lock (a test session, ``ros2`` tools, another host with SUBNET)."""
+    if domain is not None:
+        lock = _lock_domain(domain, exclusive=False)
+        monitor, found = _probe(cfg, args, domain, any_node=False)
+        if found:
+            return None, domain, lock, (
+                f"ROS_DOMAIN_ID={domain}, namespace {args.namespace or '/'}: already has "
+                + ", ".join(found) + "; not starting (another run of this vehicle? stop it, "
+                "or use another --namespace or --domain-id)")
+        return monitor, domain, lock, None
+    candidates = list(DOMAIN_RANGE)
+    random.shuffle(candidates)
+    probed: list[str] = []
+    for cand in candidates:
+        lock = _lock_domain(cand, exclusive=True)
+        if lock is None:
+            continue
+        monitor, found = _probe(cfg, args, cand, any_node=True)
+        if not found:
+            return monitor, cand, lock, None
+        lock.close()
+        probed.append(f"{cand} ({found[0]}{', ...' if len(found) > 1 else ''})")
+        if len(probed) >= DOMAIN_PROBES:
+            break
+    return None, None, None, ("no free ROS_DOMAIN_ID in 100-199: "
+                              + ("in use: " + "; ".join(probed) if probed else
+                                 "every lock file is held") + "; give one with --domain-id")
+
+
+if __name__ == "__main__":
+    sys.exit(main())
