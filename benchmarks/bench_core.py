@@ -34,12 +34,12 @@ import numpy as np  # noqa: E402
 
 from quad_mrp_control.core.config import load_config  # noqa: E402
 from quad_mrp_control.core.law.controller import TrackingController, VehicleState  # noqa: E402
-from quad_mrp_control.core.sim.dynamics import Quadrotor  # noqa: E402
 from quad_mrp_control.core.reference.trajectory import make_trajectory  # noqa: E402
+from quad_mrp_control.core.sim.dynamics import Quadrotor  # noqa: E402
 
 REPEATS = 5
 CONFIG = ROOT / "config" / "paper_sim.yaml"
-SIM_TIME = {100.0: 5.0, 500.0: 2.0}      # simulated seconds per repeat (before the flip at 10 s)
+SIM_TIME = {100.0: 5.0, 500.0: 2.0}  # simulated seconds per repeat (before the flip at 10 s)
 
 
 def closed_loop_once(cfg, rate: float) -> dict:
@@ -68,8 +68,7 @@ def closed_loop_once(cfg, rate: float) -> dict:
         t_meas += t1 - t0
         t_upd += t3 - t2
         t_step += t4 - t3
-    return {"calls": n, "measure": t_meas / n * 1e6, "update": t_upd / n * 1e6,
-            "step": t_step / n * 1e6}
+    return {"calls": n, "measure": t_meas / n * 1e6, "update": t_upd / n * 1e6, "step": t_step / n * 1e6}
 
 
 def matvec_once(n: int) -> float:
@@ -92,17 +91,21 @@ def main() -> None:
     runs = {rate: [] for rate in SIM_TIME}
     base = []
     n_calls = int(round(SIM_TIME[100.0] * 100.0))
-    closed_loop_once(cfg, 100.0)                      # warm-up (imports, caches)
+    closed_loop_once(cfg, 100.0)  # warm-up (imports, caches)
     for _ in range(REPEATS):
         for rate in SIM_TIME:
             runs[rate].append(closed_loop_once(cfg, rate))
         base.append(matvec_once(n_calls))
-    med = {rate: {key: statistics.median(r[key] for r in rs) for key in ("measure", "update", "step")}
-           for rate, rs in runs.items()}
+    med = {
+        rate: {key: statistics.median(r[key] for r in rs) for key in ("measure", "update", "step")}
+        for rate, rs in runs.items()
+    }
     b = statistics.median(base)
 
-    print(f"bench_core: {CONFIG.relative_to(ROOT)}, physics_rate {s.physics_rate:g} Hz, "
-          f"rotor_lag {s.rotor_lag}, noise {s.noise}; median of {REPEATS} repeats")
+    print(
+        f"bench_core: {CONFIG.relative_to(ROOT)}, physics_rate {s.physics_rate:g} Hz, "
+        f"rotor_lag {s.rotor_lag}, noise {s.noise}; median of {REPEATS} repeats"
+    )
     print(f"python {sys.version.split()[0]}, numpy {np.__version__}")
     print()
     print(f"{'':48s} {'µs/call':>10s} {'x baseline':>11s}")

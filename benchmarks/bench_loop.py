@@ -55,6 +55,7 @@ TARGETS = {"500": "p99 ≤ 1.5 ms, no missed cycle", "lockstep": "≥ 5× real t
 # ----------------------------------------------------------------------------- roles (rclpy)
 def _qos():
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+
     return QoSProfile(depth=5, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)
 
 
@@ -86,6 +87,7 @@ def role_echo() -> int:
 
 def _pct(xs, q):
     import numpy as np
+
     return float(np.percentile(np.asarray(xs) * 1e3, q)) if len(xs) else None
 
 
@@ -100,11 +102,11 @@ def role_pinger(rate: float, duration: float, warmup: float = 1.0) -> int:
     rclpy.init()
     node = rclpy.create_node("bench_loop_pinger")
     pub = node.create_publisher(Odometry, ODOM_TOPIC, _qos())
-    period_ns = int(round(1e9 / rate)) if rate > 0 else 10_000_000   # stamps as sim_node: k * dt
+    period_ns = int(round(1e9 / rate)) if rate > 0 else 10_000_000  # stamps as sim_node: k * dt
     st = {"k": 0, "answered": True, "measuring": False, "running": True, "t_last": 0.0}
     t_pub: dict[int, float] = {}
-    on_time: list[float] = []          # latency of answers received before the next ping
-    every: list[float] = []            # latency of every answer
+    on_time: list[float] = []  # latency of answers received before the next ping
+    every: list[float] = []  # latency of every answer
     counts = {"sent": 0, "missed": 0, "late": 0, "received": 0}
     msg = Odometry()
     msg.header.frame_id, msg.child_frame_id = "world", "base_link"
@@ -151,9 +153,11 @@ def role_pinger(rate: float, duration: float, warmup: float = 1.0) -> int:
     if rate > 0:
         timer = node.create_timer(1.0 / rate, ping, clock=steady)
     else:
-        def rescue() -> None:             # a ping that got no answer in 50 ms (start-up): send another
+
+        def rescue() -> None:  # a ping that got no answer in 50 ms (start-up): send another
             if st["running"] and not st["answered"] and time.perf_counter() - st["t_last"] > 0.05:
                 ping()
+
         timer = node.create_timer(0.05, rescue, clock=steady)
 
     def spin_for(sec: float) -> None:
@@ -172,15 +176,23 @@ def role_pinger(rate: float, duration: float, warmup: float = 1.0) -> int:
     st["measuring"] = False
     st["running"] = False
     timer.cancel()
-    spin_for(0.5)                       # stragglers
-    res = {"rate_hz": rate, "duration_s": duration, "wall_s": wall, **counts,
-           "lost": counts["sent"] - counts["received"], "answered_in_time": len(on_time),
-           "achieved_rate_hz": ticks / wall if wall > 0 else None,
-           "real_time_factor": (ticks * period_ns * 1e-9 / wall) if wall > 0 else None,
-           "latency_ms_p50": _pct(on_time, 50), "latency_ms_p99": _pct(on_time, 99),
-           "latency_ms_max": max(on_time) * 1e3 if on_time else None,
-           "all_latency_ms_p50": _pct(every, 50), "all_latency_ms_p99": _pct(every, 99),
-           "all_latency_ms_max": max(every) * 1e3 if every else None}
+    spin_for(0.5)  # stragglers
+    res = {
+        "rate_hz": rate,
+        "duration_s": duration,
+        "wall_s": wall,
+        **counts,
+        "lost": counts["sent"] - counts["received"],
+        "answered_in_time": len(on_time),
+        "achieved_rate_hz": ticks / wall if wall > 0 else None,
+        "real_time_factor": (ticks * period_ns * 1e-9 / wall) if wall > 0 else None,
+        "latency_ms_p50": _pct(on_time, 50),
+        "latency_ms_p99": _pct(on_time, 99),
+        "latency_ms_max": max(on_time) * 1e3 if on_time else None,
+        "all_latency_ms_p50": _pct(every, 50),
+        "all_latency_ms_p99": _pct(every, 99),
+        "all_latency_ms_max": max(every) * 1e3 if every else None,
+    }
     node.destroy_node()
     rclpy.try_shutdown()
     print(json.dumps(res))
@@ -216,6 +228,7 @@ def _stop(p: subprocess.Popen, timeout: float = 10.0) -> int:
     if str(ROOT) not in sys.path:
         sys.path.insert(0, str(ROOT))
     from quad_mrp_control.tools.orchestrator import _stop as stop_all
+
     return stop_all({"p": p}, timeout)["p"]
 
 
@@ -227,22 +240,36 @@ def run_baseline(rates, duration: float, pingpong_duration: float, out: Path) ->
     print(f"bench_loop: baseline rclpy round trip, ROS_DOMAIN_ID={domain}", flush=True)
     with CpuMeter() as cm_all:
         echo_log = open(out / "baseline_echo.log", "w")
-        echo = subprocess.Popen(me + ["--role", "echo"], env=env, stdout=echo_log,
-                                stderr=subprocess.STDOUT, start_new_session=True)
+        echo = subprocess.Popen(
+            me + ["--role", "echo"],
+            env=env,
+            stdout=echo_log,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
+        )
         echo_log.close()
         try:
             for rate, dur in [(r, duration) for r in rates] + [(0.0, pingpong_duration)]:
                 name = f"{rate:g}" if rate > 0 else "pingpong"
-                print(f"bench_loop:   pinger {name + ' Hz' if rate > 0 else 'ping-pong'} for {dur:g} s",
-                      flush=True)
+                print(
+                    f"bench_loop:   pinger {name + ' Hz' if rate > 0 else 'ping-pong'} for {dur:g} s",
+                    flush=True,
+                )
                 with CpuMeter() as cm:
-                    p = subprocess.run(me + ["--role", "pinger", "--rate", str(rate), "--duration", str(dur)],
-                                       env=env, capture_output=True, text=True, timeout=dur + 90)
+                    p = subprocess.run(
+                        me + ["--role", "pinger", "--rate", str(rate), "--duration", str(dur)],
+                        env=env,
+                        capture_output=True,
+                        text=True,
+                        timeout=dur + 90,
+                    )
                 (out / f"baseline_pinger_{name}.log").write_text(p.stdout + p.stderr)
                 try:
                     r = json.loads(p.stdout.strip().splitlines()[-1])
                 except (ValueError, IndexError):
-                    r = {"error": f"pinger exit {p.returncode}: " + (p.stderr.strip().splitlines() or [""])[-1]}
+                    r = {
+                        "error": f"pinger exit {p.returncode}: " + (p.stderr.strip().splitlines() or [""])[-1]
+                    }
                 r["cpu_pinger_per_wall"] = cm.cpu / cm.wall if cm.wall else None
                 r["load1_after"] = cm.load
                 results[name] = r
@@ -258,20 +285,41 @@ def run_baseline(rates, duration: float, pingpong_duration: float, out: Path) ->
 def run_launch(label: str, extra: list[str], duration: float, out: Path) -> dict:
     domain = random.randint(100, 199)
     d = out / label
-    cmd = [sys.executable, "-m", "quad_mrp_control.tools.orchestrator", *extra, "--duration", str(duration),
-           "--out", str(d), "--domain-id", str(domain)]
+    cmd = [
+        sys.executable,
+        "-m",
+        "quad_mrp_control.tools.orchestrator",
+        *extra,
+        "--duration",
+        str(duration),
+        "--out",
+        str(d),
+        "--domain-id",
+        str(domain),
+    ]
     print(f"bench_loop: {label}: {' '.join(cmd[1:])}", flush=True)
     d.mkdir(parents=True, exist_ok=True)
     with CpuMeter() as cm:
         with open(out / f"{label}.launch.log", "w") as log:
             try:
-                p = subprocess.run(cmd, cwd=ROOT, env=_env(domain), stdout=log, stderr=subprocess.STDOUT,
-                                   timeout=300 + 30 * duration)
+                p = subprocess.run(
+                    cmd,
+                    cwd=ROOT,
+                    env=_env(domain),
+                    stdout=log,
+                    stderr=subprocess.STDOUT,
+                    timeout=300 + 30 * duration,
+                )
                 code = p.returncode
             except subprocess.TimeoutExpired:
                 code = "timeout"
-    res: dict = {"exit": code, "cpu_per_wall": cm.cpu / cm.wall if cm.wall else None,
-                 "wall_s": cm.wall, "load1_after": cm.load, "launch_log": str(out / f"{label}.launch.log")}
+    res: dict = {
+        "exit": code,
+        "cpu_per_wall": cm.cpu / cm.wall if cm.wall else None,
+        "wall_s": cm.wall,
+        "load1_after": cm.load,
+        "launch_log": str(out / f"{label}.launch.log"),
+    }
     try:
         res["summary"] = json.loads((d / "summary.json").read_text())
     except (OSError, ValueError) as e:
@@ -306,36 +354,64 @@ def _loop_row(case: str, rate: str, r: dict, base: dict | None, target: str = ""
     sm, lp = s.get("simulator") or {}, s.get("loop") or {}
     steps, missed = _f(sm.get("steps")), _f(sm.get("missed_cycles"))
     answered = steps - missed if steps is not None and missed is not None else None
-    return {"case": case, "rate": rate, "p50": sm.get("latency_ms_p50"), "p99": sm.get("latency_ms_p99"),
-            "max": sm.get("latency_ms_max"), "n": answered, "steps": steps, "missed": missed,
-            "late": sm.get("late_commands"), "cmds": lp.get("commands"),
-            "rtf": f"{_num(lp.get('real_time_factor'), '{:.2f}')}/{_num(sm.get('real_time_factor'), '{:.2f}')}",
-            "cpu": r.get("cpu_per_wall"), "base": base, "target": target,
-            "note": "" if r.get("exit") == 0 and "error" not in r else f"launcher exit {r.get('exit')}"
-            + (f", {r['error']}" if "error" in r else "")}
+    return {
+        "case": case,
+        "rate": rate,
+        "p50": sm.get("latency_ms_p50"),
+        "p99": sm.get("latency_ms_p99"),
+        "max": sm.get("latency_ms_max"),
+        "n": answered,
+        "steps": steps,
+        "missed": missed,
+        "late": sm.get("late_commands"),
+        "cmds": lp.get("commands"),
+        "rtf": f"{_num(lp.get('real_time_factor'), '{:.2f}')}/{_num(sm.get('real_time_factor'), '{:.2f}')}",
+        "cpu": r.get("cpu_per_wall"),
+        "base": base,
+        "target": target,
+        "note": ""
+        if r.get("exit") == 0 and "error" not in r
+        else f"launcher exit {r.get('exit')}" + (f", {r['error']}" if "error" in r else ""),
+    }
 
 
 def _base_row(case: str, rate: str, b: dict) -> dict:
-    return {"case": case, "rate": rate, "p50": b.get("latency_ms_p50"), "p99": b.get("latency_ms_p99"),
-            "max": b.get("latency_ms_max"), "n": b.get("answered_in_time"), "steps": b.get("sent"),
-            "missed": b.get("missed"), "late": b.get("late"), "cmds": b.get("received"),
-            "rtf": _num(b.get("real_time_factor"), "{:.2f}"), "cpu": b.get("cpu_pinger_per_wall"),
-            "base": None, "target": "", "note": b.get("error", "")}
+    return {
+        "case": case,
+        "rate": rate,
+        "p50": b.get("latency_ms_p50"),
+        "p99": b.get("latency_ms_p99"),
+        "max": b.get("latency_ms_max"),
+        "n": b.get("answered_in_time"),
+        "steps": b.get("sent"),
+        "missed": b.get("missed"),
+        "late": b.get("late"),
+        "cmds": b.get("received"),
+        "rtf": _num(b.get("real_time_factor"), "{:.2f}"),
+        "cpu": b.get("cpu_pinger_per_wall"),
+        "base": None,
+        "target": "",
+        "note": b.get("error", ""),
+    }
 
 
 def print_table(rows: list[dict]) -> None:
-    hdr = (f"{'case':<30} {'rate':>8} {'p50 ms':>8} {'p99 ms':>8} {'max ms':>8} {'p50/b':>7} {'p99/b':>7} "
-           f"{'in time':>8} {'steps':>7} {'missed':>7} {'late':>6} {'answers':>7} {'RTF':>11} {'CPU':>5}  target")
+    hdr = (
+        f"{'case':<30} {'rate':>8} {'p50 ms':>8} {'p99 ms':>8} {'max ms':>8} {'p50/b':>7} {'p99/b':>7} "
+        f"{'in time':>8} {'steps':>7} {'missed':>7} {'late':>6} {'answers':>7} {'RTF':>11} {'CPU':>5}  target"
+    )
     print(hdr)
     print("-" * len(hdr))
     for r in rows:
         b = r["base"] or {}
-        line = (f"{r['case']:<30} {r['rate']:>8} {_num(r['p50']):>8} {_num(r['p99']):>8} {_num(r['max']):>8} "
-                f"{_ratio(r['p50'], b.get('latency_ms_p50')) if b else '':>7} "
-                f"{_ratio(r['p99'], b.get('latency_ms_p99')) if b else '':>7} "
-                f"{_num(r['n'], '{:.0f}'):>8} {_num(r['steps'], '{:.0f}'):>7} {_num(r['missed'], '{:.0f}'):>7} "
-                f"{_num(r['late'], '{:.0f}'):>6} {_num(r['cmds'], '{:.0f}'):>7} {r['rtf']:>11} "
-                f"{_num(r['cpu'], '{:.2f}'):>5}  {r['target']}")
+        line = (
+            f"{r['case']:<30} {r['rate']:>8} {_num(r['p50']):>8} {_num(r['p99']):>8} {_num(r['max']):>8} "
+            f"{_ratio(r['p50'], b.get('latency_ms_p50')) if b else '':>7} "
+            f"{_ratio(r['p99'], b.get('latency_ms_p99')) if b else '':>7} "
+            f"{_num(r['n'], '{:.0f}'):>8} {_num(r['steps'], '{:.0f}'):>7} {_num(r['missed'], '{:.0f}'):>7} "
+            f"{_num(r['late'], '{:.0f}'):>6} {_num(r['cmds'], '{:.0f}'):>7} {r['rtf']:>11} "
+            f"{_num(r['cpu'], '{:.2f}'):>5}  {r['target']}"
+        )
         print(line + (f"  [{r['note']}]" if r["note"] else ""))
 
 
@@ -354,20 +430,33 @@ def machine_info() -> dict:
         pass
     try:
         import rclpy
+
         rmw = rclpy.get_rmw_implementation_identifier()
     except Exception as e:  # noqa: BLE001 - informational only
         rmw = f"? ({e})"
-    return {"nproc": os.cpu_count(), "usable_cpus": affinity, "cpu_model": cpu,
-            "loadavg_start": os.getloadavg(), "python": platform.python_version(),
-            "platform": platform.platform(), "rmw": os.environ.get("RMW_IMPLEMENTATION") or rmw}
+    return {
+        "nproc": os.cpu_count(),
+        "usable_cpus": affinity,
+        "cpu_model": cpu,
+        "loadavg_start": os.getloadavg(),
+        "python": platform.python_version(),
+        "platform": platform.platform(),
+        "rmw": os.environ.get("RMW_IMPLEMENTATION") or rmw,
+    }
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--duration", type=float, help="s per realtime case and baseline rate (default 60, 10 with --quick)")
-    ap.add_argument("--lockstep-duration", type=float, help="sim s of paper_sim lockstep (default 45, 15 with --quick)")
+    ap.add_argument(
+        "--duration", type=float, help="s per realtime case and baseline rate (default 60, 10 with --quick)"
+    )
+    ap.add_argument(
+        "--lockstep-duration", type=float, help="sim s of paper_sim lockstep (default 45, 15 with --quick)"
+    )
     ap.add_argument("--quick", action="store_true", help="shorter runs: 10 s realtime, 15 s lockstep")
-    ap.add_argument("--out", help="directory for the logs, the summaries and bench_loop.json (default: a temp dir)")
+    ap.add_argument(
+        "--out", help="directory for the logs, the summaries and bench_loop.json (default: a temp dir)"
+    )
     ap.add_argument("--role", choices=("echo", "pinger"), help=argparse.SUPPRESS)
     ap.add_argument("--rate", type=float, default=100.0, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
@@ -381,34 +470,47 @@ def main(argv=None) -> int:
     out = Path(args.out) if args.out else Path(tempfile.mkdtemp(prefix="bench_loop_"))
     out.mkdir(parents=True, exist_ok=True)
     info = machine_info()
-    print(f"machine: nproc {info['nproc']} (usable {info['usable_cpus']}), {info['cpu_model']}; "
-          f"load average at start {' '.join(f'{x:.2f}' for x in info['loadavg_start'])}; "
-          f"Python {info['python']}, {info['rmw']}; {info['platform']}")
+    print(
+        f"machine: nproc {info['nproc']} (usable {info['usable_cpus']}), {info['cpu_model']}; "
+        f"load average at start {' '.join(f'{x:.2f}' for x in info['loadavg_start'])}; "
+        f"Python {info['python']}, {info['rmw']}; {info['platform']}"
+    )
     print(f"bench_loop: realtime cases {dur:g} s each, lockstep {ldur:g} s sim; output in {out}", flush=True)
 
     t0 = time.perf_counter()
     base = run_baseline((100.0, 500.0), dur, min(dur, 15.0), out)
-    loops = {rate: run_launch(f"hover_realtime_{rate}hz",
-                              ["--scenario", "hover", "--mode", "realtime", "--odom-rate", str(rate),
-                               "--no-record"], dur, out)
-             for rate in (100, 500)}
-    lock = run_launch("paper_sim_lockstep", ["--scenario", "paper_sim", "--mode", "lockstep", "--no-record"],
-                      ldur, out)
-    lock_rec = run_launch("paper_sim_lockstep_recorded", ["--scenario", "paper_sim", "--mode", "lockstep"],
-                          ldur, out)
+    loops = {
+        rate: run_launch(
+            f"hover_realtime_{rate}hz",
+            ["--scenario", "hover", "--mode", "realtime", "--odom-rate", str(rate), "--no-record"],
+            dur,
+            out,
+        )
+        for rate in (100, 500)
+    }
+    lock = run_launch(
+        "paper_sim_lockstep", ["--scenario", "paper_sim", "--mode", "lockstep", "--no-record"], ldur, out
+    )
+    lock_rec = run_launch(
+        "paper_sim_lockstep_recorded", ["--scenario", "paper_sim", "--mode", "lockstep"], ldur, out
+    )
     total = time.perf_counter() - t0
 
     b100, b500, bpp = base.get("100", {}), base.get("500", {}), base.get("pingpong", {})
-    rows = [_base_row("baseline rclpy echo", "100 Hz", b100),
-            _loop_row("hover realtime (launch)", "100 Hz", loops[100], b100),
-            _base_row("baseline rclpy echo", "500 Hz", b500),
-            _loop_row("hover realtime (launch)", "500 Hz", loops[500], b500, TARGETS["500"]),
-            _base_row("baseline ping-pong (no timer)", "max", bpp),
-            _loop_row("paper_sim lockstep (launch)", "100 Hz st", lock, bpp, TARGETS["lockstep"]),
-            _loop_row("  same, recording a bag", "100 Hz st", lock_rec, bpp)]
+    rows = [
+        _base_row("baseline rclpy echo", "100 Hz", b100),
+        _loop_row("hover realtime (launch)", "100 Hz", loops[100], b100),
+        _base_row("baseline rclpy echo", "500 Hz", b500),
+        _loop_row("hover realtime (launch)", "500 Hz", loops[500], b500, TARGETS["500"]),
+        _base_row("baseline ping-pong (no timer)", "max", bpp),
+        _loop_row("paper_sim lockstep (launch)", "100 Hz st", lock, bpp, TARGETS["lockstep"]),
+        _loop_row("  same, recording a bag", "100 Hz st", lock_rec, bpp),
+    ]
     print()
-    print(f"bench_loop results ({dur:g} s realtime, {ldur:g} s lockstep; total wall {total:.0f} s; "
-          f"load average at start {info['loadavg_start'][0]:.2f}, nproc {info['nproc']})")
+    print(
+        f"bench_loop results ({dur:g} s realtime, {ldur:g} s lockstep; total wall {total:.0f} s; "
+        f"load average at start {info['loadavg_start'][0]:.2f}, nproc {info['nproc']})"
+    )
     print_table(rows)
     print("""
 columns: latency = wall time odometry/ping k published -> command/echo stamped k received, over the answers
@@ -420,25 +522,47 @@ columns: latency = wall time odometry/ping k published -> command/echo stamped k
   CPU = CPU s of the case's processes / wall s (baseline: the pinger only).""")
     for name, b in (("100 Hz", b100), ("500 Hz", b500), ("ping-pong", bpp)):
         if b.get("received"):
-            print(f"baseline {name}: every echo (in time or late): p50 {_num(b.get('all_latency_ms_p50'))} ms, "
-                  f"p99 {_num(b.get('all_latency_ms_p99'))} ms, max {_num(b.get('all_latency_ms_max'))} ms; "
-                  f"lost {b.get('lost')}; achieved {_num(b.get('achieved_rate_hz'), '{:.1f}')} Hz")
+            print(
+                f"baseline {name}: every echo (in time or late): p50 {_num(b.get('all_latency_ms_p50'))} ms, "
+                f"p99 {_num(b.get('all_latency_ms_p99'))} ms, max {_num(b.get('all_latency_ms_max'))} ms; "
+                f"lost {b.get('lost')}; achieved {_num(b.get('achieved_rate_hz'), '{:.1f}')} Hz"
+            )
     if bpp.get("achieved_rate_hz"):
-        print(f"baseline ping-pong: {bpp['achieved_rate_hz']:.0f} round trips/s = a lockstep ceiling of "
-              f"{bpp['achieved_rate_hz'] / 100:.1f}× real time at 100 Hz with no computation")
-    for label, r in (("hover 100 Hz", loops[100]), ("hover 500 Hz", loops[500]), ("paper_sim lockstep", lock),
-                     ("paper_sim lockstep recorded", lock_rec)):
+        print(
+            f"baseline ping-pong: {bpp['achieved_rate_hz']:.0f} round trips/s = a lockstep ceiling of "
+            f"{bpp['achieved_rate_hz'] / 100:.1f}× real time at 100 Hz with no computation"
+        )
+    for label, r in (
+        ("hover 100 Hz", loops[100]),
+        ("hover 500 Hz", loops[500]),
+        ("paper_sim lockstep", lock),
+        ("paper_sim lockstep recorded", lock_rec),
+    ):
         s = r.get("summary", {})
         c, sm = s.get("controller") or {}, s.get("simulator") or {}
-        print(f"{label}: sim time {_num(s.get('sim_time_reached_s'), '{:.2f}')} s of "
-              f"{_num(s.get('duration_s'), '{:.0f}')} s, lockstep timeouts {sm.get('lockstep_timeouts', '-')}, "
-              f"controller compute p50 {c.get('compute_ms_p50', '-')} ms max {c.get('compute_ms_max', '-')} ms, "
-              f"rejected {c.get('rejected_total', '-')}, failures {s.get('failures', '-')}")
+        print(
+            f"{label}: sim time {_num(s.get('sim_time_reached_s'), '{:.2f}')} s of "
+            f"{_num(s.get('duration_s'), '{:.0f}')} s, lockstep timeouts {sm.get('lockstep_timeouts', '-')}, "
+            f"controller compute p50 {c.get('compute_ms_p50', '-')} ms max {c.get('compute_ms_max', '-')} ms, "
+            f"rejected {c.get('rejected_total', '-')}, failures {s.get('failures', '-')}"
+        )
     print("targets: 500 Hz: p99 ≤ 1.5 ms, no missed cycle; lockstep ≥ 5× real time")
-    (out / "bench_loop.json").write_text(json.dumps(
-        {"machine": info, "duration_s": dur, "lockstep_duration_s": ldur, "baseline": base,
-         "loop": {str(k): v for k, v in loops.items()}, "lockstep": lock, "lockstep_recorded": lock_rec, "total_wall_s": total},
-        indent=2, default=str))
+    (out / "bench_loop.json").write_text(
+        json.dumps(
+            {
+                "machine": info,
+                "duration_s": dur,
+                "lockstep_duration_s": ldur,
+                "baseline": base,
+                "loop": {str(k): v for k, v in loops.items()},
+                "lockstep": lock,
+                "lockstep_recorded": lock_rec,
+                "total_wall_s": total,
+            },
+            indent=2,
+            default=str,
+        )
+    )
     print(f"bench_loop: details in {out / 'bench_loop.json'}")
     return 0
 

@@ -42,7 +42,7 @@ from quad_mrp_control.core.config import load_config  # noqa: E402
 from quad_mrp_control.core.reference.reference_buffer import ReferenceBuffer, ReferencePoints  # noqa: E402
 from quad_mrp_control.core.reference.trajectory import certified_envelope, make_trajectory  # noqa: E402
 
-RATE, WINDOW, KEEP = 50, 3.0, 1.0      # Hz of the points, s ahead per window, s kept behind
+RATE, WINDOW, KEEP = 50, 3.0, 1.0  # Hz of the points, s ahead per window, s kept behind
 FIELDS = ("position", "velocity", "acceleration", "rotation", "angular_velocity", "angular_acceleration")
 
 
@@ -60,7 +60,7 @@ def sampled(sim_s: float) -> ReferencePoints:
     traj = make_trajectory(load_config(ROOT / "config" / "paper_sim.yaml"))
     ts = np.arange(int((sim_s + WINDOW) * RATE) + 1) / RATE
     out = {f: np.empty((ts.size, 3, 3) if f == "rotation" else (ts.size, 3)) for f in FIELDS}
-    for i, t in enumerate(ts):                      # no list of Reference objects: RSS stays low
+    for i, t in enumerate(ts):  # no list of Reference objects: RSS stays low
         r = traj.sample(float(t))
         for f in FIELDS:
             out[f][i] = getattr(r, f)
@@ -72,7 +72,7 @@ def buffer_mb(buf: ReferenceBuffer) -> float:
     if buf.empty():
         return 0.0
     arrays = [getattr(buf._pts, f) for f in ReferencePoints.__dataclass_fields__] + [buf._C]
-    return (sum(a.nbytes for a in arrays) + 32 * len(buf)) / 2 ** 20
+    return (sum(a.nbytes for a in arrays) + 32 * len(buf)) / 2**20
 
 
 def run_variant(variant: str, sim_s: int, every: int) -> None:
@@ -93,9 +93,20 @@ def run_variant(variant: str, sim_s: int, every: int) -> None:
         merge_ms.append((time.perf_counter() - c0) * 1e3)
         buf.sample(now)
         if (k + 1) % every == 0:
-            print(json.dumps({"t": k + 1, "points": len(buf), "merge_ms_p50": statistics.median(merge_ms),
-                              "merge_ms_max": max(merge_ms), "rss_mb": rss_mb(),
-                              "rss_growth_mb": rss_mb() - rss0, "buffer_mb": buffer_mb(buf)}), flush=True)
+            print(
+                json.dumps(
+                    {
+                        "t": k + 1,
+                        "points": len(buf),
+                        "merge_ms_p50": statistics.median(merge_ms),
+                        "merge_ms_max": max(merge_ms),
+                        "rss_mb": rss_mb(),
+                        "rss_growth_mb": rss_mb() - rss0,
+                        "buffer_mb": buffer_mb(buf),
+                    }
+                ),
+                flush=True,
+            )
             merge_ms = []
 
 
@@ -111,9 +122,22 @@ def main() -> None:
     rows = {}
     for variant in ("pruned", "unpruned"):
         c0 = time.perf_counter()
-        out = subprocess.run([sys.executable, __file__, "--variant", variant, "--sim-s", str(a.sim_s),
-                              "--every", str(a.every)], check=True, capture_output=True, text=True,
-                             env={**os.environ, "PYTHONPATH": str(ROOT)})
+        out = subprocess.run(
+            [
+                sys.executable,
+                __file__,
+                "--variant",
+                variant,
+                "--sim-s",
+                str(a.sim_s),
+                "--every",
+                str(a.every),
+            ],
+            check=True,
+            capture_output=True,
+            text=True,
+            env={**os.environ, "PYTHONPATH": str(ROOT)},
+        )
         rows[variant] = [json.loads(line) for line in out.stdout.splitlines() if line.startswith("{")]
         print(f"{variant}: {time.perf_counter() - c0:.1f} s wall for {a.sim_s} sim s")
     print(f"\nwindows: 1 Hz, {WINDOW:g} s at {RATE} Hz (50 new points each); pruned {KEEP:g} s behind now")
@@ -124,12 +148,18 @@ def main() -> None:
 
     def cells(r):
         rss = f"{r['rss_mb']:.1f}(+{r['rss_growth_mb']:.1f})"
-        return (f"{r['points']:>7} {r['merge_ms_p50']:>7.2f}/{r['merge_ms_max']:<8.2f} "
-                f"{rss:>16} {r['buffer_mb']:>6.2f}")
+        return (
+            f"{r['points']:>7} {r['merge_ms_p50']:>7.2f}/{r['merge_ms_max']:<8.2f} "
+            f"{rss:>16} {r['buffer_mb']:>6.2f}"
+        )
+
     for p, u in zip(rows["pruned"], rows["unpruned"]):
-        print(f"{p['t']:>6} | {cells(p)} | {cells(u)} | {u['points'] / p['points']:>6.0f} "
-              f"{u['merge_ms_p50'] / p['merge_ms_p50']:>5.1f} {u['rss_mb'] / p['rss_mb']:>5.2f} "
-              f"{u['buffer_mb'] / p['buffer_mb']:>6.0f}")
+        print(
+            f"{p['t']:>6} | {cells(p)} | {cells(u)} | {u['points'] / p['points']:>6.0f} "
+            f"{u['merge_ms_p50'] / p['merge_ms_p50']:>5.1f} {u['rss_mb'] / p['rss_mb']:>5.2f} "
+            f"{u['buffer_mb'] / p['buffer_mb']:>6.0f}"
+        )
+
 
 if __name__ == "__main__":
     main()

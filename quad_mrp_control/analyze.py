@@ -47,10 +47,10 @@ import json
 import sys
 from pathlib import Path
 
+from .core.config import ConfigError
 from .tools.analysis.figures import make_figures
 from .tools.analysis.metrics import compute_metrics, derived
 from .tools.analysis.series import BagError, series_from_bag
-from .core.config import ConfigError
 
 
 def _f(x, fmt="{:.3g}", scale=1.0, unit=""):
@@ -82,24 +82,33 @@ def _latency_cell(lat: dict | None) -> str:
     if not lat:
         return "–"
     if lat.get("source") == "simulator":
-        return (f"{_ms(lat)}, measured by the simulator: wall time from odometry k published to command k "
-                f"received ({_commands(lat.get('n'))}, to its last /diagnostics)")
-    return (f"{_ms(lat)}, recorder's view (no simulator latency in the bag): receive times at the recorder, "
-            f"including its queueing ({_commands(lat.get('n'))})")
+        return (
+            f"{_ms(lat)}, measured by the simulator: wall time from odometry k published to command k "
+            f"received ({_commands(lat.get('n'))}, to its last /diagnostics)"
+        )
+    return (
+        f"{_ms(lat)}, recorder's view (no simulator latency in the bag): receive times at the recorder, "
+        f"including its queueing ({_commands(lat.get('n'))})"
+    )
 
 
 def _recorder_cell(rec: dict | None) -> str:
     if not rec:
         return "–"
-    return (f"{_ms(rec)} ({_commands(rec.get('n'))}; receive times at the recorder, including its "
-            "queueing: not the loop latency)")
+    return (
+        f"{_ms(rec)} ({_commands(rec.get('n'))}; receive times at the recorder, including its "
+        "queueing: not the loop latency)"
+    )
 
 
 def metric_rows(m: dict) -> list[tuple[str, str]]:
     """The short table of metrics.md (and of the printed summary)."""
     conv = m.get("convergence") or {}
-    win = ("from the convergence time" if conv.get("window_from") == "convergence time"
-           else f"from t = {_f(conv.get('window_start_s'), '{:.2f}')} s (--after)")
+    win = (
+        "from the convergence time"
+        if conv.get("window_from") == "convergence time"
+        else f"from t = {_f(conv.get('window_start_s'), '{:.2f}')} s (--after)"
+    )
     pe, th, ye = m.get("position_error_m"), m.get("attitude_error_mrp"), m.get("yaw_error_deg")
     mg = m.get("margins") or {}
     lat, rec, od = m.get("command_latency_ms"), m.get("recorder_latency_ms"), m.get("odometry") or {}
@@ -107,34 +116,62 @@ def metric_rows(m: dict) -> list[tuple[str, str]]:
     rows = [
         ("position error source", m.get("position_error_source") or "none (no reference)"),
         ("attitude error source", m.get("attitude_error_source") or "none"),
-        (f"convergence time (‖p̃‖ < {_f(conv.get('threshold_m'), '{:g}')} m from then on)",
-         _f(conv.get("time_s"), "{:.2f}", unit="s") if conv.get("time_s") is not None else "not converged"),
-        (f"‖p̃‖ RMS / max, {win}", f"{_f(_get(pe, 'rms'), '{:.2f}', 100)} / {_f(_get(pe, 'max'), '{:.2f}', 100)} cm"),
+        (
+            f"convergence time (‖p̃‖ < {_f(conv.get('threshold_m'), '{:g}')} m from then on)",
+            _f(conv.get("time_s"), "{:.2f}", unit="s") if conv.get("time_s") is not None else "not converged",
+        ),
+        (
+            f"‖p̃‖ RMS / max, {win}",
+            f"{_f(_get(pe, 'rms'), '{:.2f}', 100)} / {_f(_get(pe, 'max'), '{:.2f}', 100)} cm",
+        ),
         ("‖p̃‖ mean over the last 5 s", _f(_get(pe, "mean_last_5s"), "{:.2f}", 100, "cm")),
         ("‖p̃‖ max, whole flight", _f(_get(pe, "max_whole_flight"), "{:.3f}", unit="m")),
         (f"‖ϑ̃‖ RMS / max, {win}", f"{_f(_get(th, 'rms'), '{:.4f}')} / {_f(_get(th, 'max'), '{:.4f}')}"),
-        (f"yaw error RMS / max, {win}", f"{_f(_get(ye, 'rms'), '{:.2f}')} / {_f(_get(ye, 'max'), '{:.2f}')} deg"),
-        ("thrust max / certified bound (40) → margin",
-         f"{_f(mg.get('thrust_max_N'), '{:.3f}')} / {_f(_get(mg, 'thrust_certified', 'bound'), '{:.3f}')} N → "
-         f"{_f(_get(mg, 'thrust_certified', 'margin'), '{:.3f}')} N"),
-        ("max |τ| / certified bounds (60) → min margin",
-         f"{_f(mg.get('torque_max_abs_Nm'), '{:.3f}')} / {_f(_get(mg, 'torque_certified', 'bound'), '{:.3f}')} N m"
-         f" → {_f(_get(mg, 'torque_certified', 'min_margin'), '{:.3f}')} N m"),
-        ("margin to actuator limits: thrust / torque / rotors",
-         f"{_f(_get(mg, 'thrust_actuator', 'min_margin'), '{:.3f}')} N / "
-         f"{_f(_get(mg, 'torque_actuator', 'min_margin'), '{:.3f}')} N m / "
-         f"{_f(_get(mg, 'rotor_actuator', 'min_margin'), '{:.3f}')} N"),
-        ("within the certified bounds", "–" if mg.get("within_certified_bounds") is None
-         else ("yes" if mg["within_certified_bounds"] else "**no**")),
+        (
+            f"yaw error RMS / max, {win}",
+            f"{_f(_get(ye, 'rms'), '{:.2f}')} / {_f(_get(ye, 'max'), '{:.2f}')} deg",
+        ),
+        (
+            "thrust max / certified bound (40) → margin",
+            f"{_f(mg.get('thrust_max_N'), '{:.3f}')} / {_f(_get(mg, 'thrust_certified', 'bound'), '{:.3f}')} N → "
+            f"{_f(_get(mg, 'thrust_certified', 'margin'), '{:.3f}')} N",
+        ),
+        (
+            "max |τ| / certified bounds (60) → min margin",
+            f"{_f(mg.get('torque_max_abs_Nm'), '{:.3f}')} / {_f(_get(mg, 'torque_certified', 'bound'), '{:.3f}')} N m"
+            f" → {_f(_get(mg, 'torque_certified', 'min_margin'), '{:.3f}')} N m",
+        ),
+        (
+            "margin to actuator limits: thrust / torque / rotors",
+            f"{_f(_get(mg, 'thrust_actuator', 'min_margin'), '{:.3f}')} N / "
+            f"{_f(_get(mg, 'torque_actuator', 'min_margin'), '{:.3f}')} N m / "
+            f"{_f(_get(mg, 'rotor_actuator', 'min_margin'), '{:.3f}')} N",
+        ),
+        (
+            "within the certified bounds",
+            "–"
+            if mg.get("within_certified_bounds") is None
+            else ("yes" if mg["within_certified_bounds"] else "**no**"),
+        ),
         ("hybrid jumps", _f(m.get("hybrid_jumps"), "{}")),
         ("command latency p50 / p99 / max", _latency_cell(lat)),
         ("recorder's view: command − odometry receive time, p50 / p99 / max", _recorder_cell(rec)),
-        ("odometry rate / largest interval / gaps > 2× nominal",
-         f"{_f(od.get('rate_hz'), '{:.1f}')} Hz / {_f(od.get('max_interval_s'), '{:.3f}')} s / "
-         f"{_f(od.get('gaps_over_2x_nominal'), '{}')}"),
-        ("rejected inputs (diagnostics)", "–" if not rej else
-         f"{rej.get('total')}" + (f" ({', '.join(f'{k}: {v}' for k, v in rej['by_field'].items())})"
-                                  if rej.get("by_field") else "")),
+        (
+            "odometry rate / largest interval / gaps > 2× nominal",
+            f"{_f(od.get('rate_hz'), '{:.1f}')} Hz / {_f(od.get('max_interval_s'), '{:.3f}')} s / "
+            f"{_f(od.get('gaps_over_2x_nominal'), '{}')}",
+        ),
+        (
+            "rejected inputs (diagnostics)",
+            "–"
+            if not rej
+            else f"{rej.get('total')}"
+            + (
+                f" ({', '.join(f'{k}: {v}' for k, v in rej['by_field'].items())})"
+                if rej.get("by_field")
+                else ""
+            ),
+        ),
         ("levels and limits from", m.get("levels_source") or "none"),
         ("missing topics", ", ".join(m.get("missing_topics") or []) or "none"),
     ]
@@ -149,12 +186,18 @@ def write_markdown(path: Path, metrics: list[dict], figures: dict) -> None:
     lines = ["# Flight analysis", ""]
     if len(metrics) == 1:
         m = metrics[0]
-        lines += [f"Run `{m['label']}` ({m['source']}), {_f(m.get('duration_s'), '{:.1f}')} s.", "",
-                  "| metric | value |", "|---|---|"]
+        lines += [
+            f"Run `{m['label']}` ({m['source']}), {_f(m.get('duration_s'), '{:.1f}')} s.",
+            "",
+            "| metric | value |",
+            "|---|---|",
+        ]
         lines += [f"| {_cell(a)} | {_cell(b)} |" for a, b in metric_rows(m)]
     else:
-        lines += ["| metric | " + " | ".join(f"`{m['label']}`" for m in metrics) + " |",
-                  "|---|" + "---|" * len(metrics)]
+        lines += [
+            "| metric | " + " | ".join(f"`{m['label']}`" for m in metrics) + " |",
+            "|---|" + "---|" * len(metrics),
+        ]
         rows = [metric_rows(m) for m in metrics]
         for i, (name, _) in enumerate(rows[0]):
             lines.append(f"| {_cell(name)} | " + " | ".join(_cell(r[i][1]) for r in rows) + " |")
@@ -168,19 +211,37 @@ def write_markdown(path: Path, metrics: list[dict], figures: dict) -> None:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="analyze", description=__doc__.split("\n\n")[0],
-                                 formatter_class=argparse.RawDescriptionHelpFormatter,
-                                 epilog=__doc__.split("\n\n", 2)[2])
+    ap = argparse.ArgumentParser(
+        prog="analyze",
+        description=__doc__.split("\n\n")[0],
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog=__doc__.split("\n\n", 2)[2],
+    )
     ap.add_argument("input", nargs="?", help="bag directory, .mcap/.db3 file, or run directory")
     ap.add_argument("--out", help="output directory (default: <run dir>/analysis, else ./analysis_<name>)")
-    ap.add_argument("--config", help="config file for the saturation levels and limits "
-                                     "(default: the run directory's config.yaml)")
-    ap.add_argument("--converge-threshold", type=float, default=0.1, metavar="M",
-                    help="‖p̃‖ threshold of the convergence time, m (default 0.1)")
-    ap.add_argument("--after", type=float, metavar="S",
-                    help="compute the after-convergence statistics from t = S s instead")
-    ap.add_argument("--compare", nargs=2, metavar=("RUN_A", "RUN_B"),
-                    help="overlay two runs in the same figures (labels from the directory names)")
+    ap.add_argument(
+        "--config",
+        help="config file for the saturation levels and limits (default: the run directory's config.yaml)",
+    )
+    ap.add_argument(
+        "--converge-threshold",
+        type=float,
+        default=0.1,
+        metavar="M",
+        help="‖p̃‖ threshold of the convergence time, m (default 0.1)",
+    )
+    ap.add_argument(
+        "--after",
+        type=float,
+        metavar="S",
+        help="compute the after-convergence statistics from t = S s instead",
+    )
+    ap.add_argument(
+        "--compare",
+        nargs=2,
+        metavar=("RUN_A", "RUN_B"),
+        help="overlay two runs in the same figures (labels from the directory names)",
+    )
     ap.add_argument("--namespace", help="vehicle namespace, e.g. /uav1 (default: detected)")
     args = ap.parse_args(argv)
     if (args.input is None) == (args.compare is None):
@@ -219,15 +280,20 @@ def main(argv=None) -> int:
         runs.append((s, d, compute_metrics(s, args.converge_threshold, args.after, d)))
     figs = make_figures(runs, out, threshold=args.converge_threshold)
     metrics = [r[2] for r in runs]
-    doc = dict(metrics[0]) if len(metrics) == 1 else {"compare": [m["label"] for m in metrics],
-                                                      "runs": {m["label"]: m for m in metrics}}
+    doc = (
+        dict(metrics[0])
+        if len(metrics) == 1
+        else {"compare": [m["label"] for m in metrics], "runs": {m["label"]: m for m in metrics}}
+    )
     doc["figures"] = {"written": [Path(p).name for p in figs["written"]], "skipped": figs["skipped"]}
     (out / "metrics.json").write_text(json.dumps(doc, indent=2, ensure_ascii=False))
     write_markdown(out / "metrics.md", metrics, figs)
 
     for s, _, m in runs:
-        print(f"analyze: {s.label}: {s.source}, namespace '{s.namespace or '/'}', "
-              f"{_f(m.get('duration_s'), '{:.1f}')} s")
+        print(
+            f"analyze: {s.label}: {s.source}, namespace '{s.namespace or '/'}', "
+            f"{_f(m.get('duration_s'), '{:.1f}')} s"
+        )
         if m["missing_topics"]:
             print(f"  missing topics: {', '.join(m['missing_topics'])}")
         for name, val in metric_rows(m)[:-1]:

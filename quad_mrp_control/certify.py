@@ -13,8 +13,8 @@ import argparse
 import json
 import sys
 
-from .core.law.certifier import certify
 from .core.config import ConfigError, load_config
+from .core.law.certifier import certify
 
 
 def format_table(cert, cfg) -> str:
@@ -22,21 +22,25 @@ def format_table(cert, cfg) -> str:
     w = max(len(c.name) for c in cert.conditions)
     lines.append(f"{'condition':<{w}}  {'lhs':>12}    {'rhs':>12}  holds  meaning")
     for c in cert.conditions:
-        lines.append(f"{c.name:<{w}}  {c.lhs:12.5g} {c.relation:>2} {c.rhs:12.5g}  "
-                     f"{'yes' if c.holds else 'NO ':<5}  {c.description}")
+        lines.append(
+            f"{c.name:<{w}}  {c.lhs:12.5g} {c.relation:>2} {c.rhs:12.5g}  "
+            f"{'yes' if c.holds else 'NO ':<5}  {c.description}"
+        )
     lam = cert.lambdas
     env = cert.envelope
-    lines += ["",
-              "envelope: " + ", ".join(f"{k}={v:.5g}" for k, v in env.as_dict().items()),
-              f"Lemma 5: Λu̇={lam['Lambda_u_dot']:.4g} 1/s, Λü={lam['Lambda_u_ddot']:.4g} 1/s², "
-              f"Λω={lam['Lambda_omega']:.4g} rad/s, Λω̇={lam['Lambda_omega_dot']:.4g} rad/s², "
-              f"ι={lam['iota']:.4g} N m",
-              f"thrust bound (40): T < {cert.thrust_max:.4f} N   (actuator limit {cfg.vehicle.thrust_max} N)",
-              "torque bounds (60): |τ| <= (" + ", ".join(f"{x:.4f}" for x in cert.torque_max)
-              + f") N m   (actuator limits {tuple(cfg.vehicle.torque_max)} N m)",
-              "",
-              "CERTIFIED" if cert.certified else
-              "NOT CERTIFIED: fails " + ", ".join(c.name for c in cert.failing)]
+    lines += [
+        "",
+        "envelope: " + ", ".join(f"{k}={v:.5g}" for k, v in env.as_dict().items()),
+        f"Lemma 5: Λu̇={lam['Lambda_u_dot']:.4g} 1/s, Λü={lam['Lambda_u_ddot']:.4g} 1/s², "
+        f"Λω={lam['Lambda_omega']:.4g} rad/s, Λω̇={lam['Lambda_omega_dot']:.4g} rad/s², "
+        f"ι={lam['iota']:.4g} N m",
+        f"thrust bound (40): T < {cert.thrust_max:.4f} N   (actuator limit {cfg.vehicle.thrust_max} N)",
+        "torque bounds (60): |τ| <= ("
+        + ", ".join(f"{x:.4f}" for x in cert.torque_max)
+        + f") N m   (actuator limits {tuple(cfg.vehicle.torque_max)} N m)",
+        "",
+        "CERTIFIED" if cert.certified else "NOT CERTIFIED: fails " + ", ".join(c.name for c in cert.failing),
+    ]
     return "\n".join(lines)
 
 
@@ -44,8 +48,12 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="certify", description=__doc__.split("\n\n")[0])
     ap.add_argument("config", help="ROS 2 parameter YAML file (config/*.yaml)")
     ap.add_argument("--json", action="store_true", help="print JSON instead of a table")
-    ap.add_argument("--lambda-ddot", choices=("printed", "complete"), default=None,
-                    help="reading of Lemma 5's Λü (default: the config's controller.lambda_ddot)")
+    ap.add_argument(
+        "--lambda-ddot",
+        choices=("printed", "complete"),
+        default=None,
+        help="reading of Lemma 5's Λü (default: the config's controller.lambda_ddot)",
+    )
     args = ap.parse_args(argv)
     try:
         cfg = load_config(args.config)

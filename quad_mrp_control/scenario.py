@@ -20,17 +20,19 @@ from pathlib import Path
 
 import numpy as np
 
-from .tools.analysis.metrics import derived, flip_phases, phase_metrics, run_summary
-from .tools.analysis.series import series_from_core_log
+from .core.config import ConfigError, load_config
 from .core.law.certifier import certify
 from .core.sim.closed_loop import simulate
-from .core.config import ConfigError, load_config
+from .tools.analysis.metrics import derived, flip_phases, phase_metrics, run_summary
+from .tools.analysis.series import series_from_core_log
 
 
 def config_dirs() -> list[Path]:
     """Where the shipped configs are: the source tree, then installed share dirs."""
-    dirs = [Path(__file__).resolve().parent.parent / "config",
-            Path(sys.prefix) / "share" / "quad_mrp_control" / "config"]
+    dirs = [
+        Path(__file__).resolve().parent.parent / "config",
+        Path(sys.prefix) / "share" / "quad_mrp_control" / "config",
+    ]
     for prefix in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep):
         if prefix:
             dirs.append(Path(prefix) / "share" / "quad_mrp_control" / "config")
@@ -62,8 +64,12 @@ def summarize_log(cfg, log: dict, converge_threshold: float = 0.1) -> dict:
     d = derived(series)
     cert = certify(cfg)
     t_end = float(np.asarray(log["t"])[-1])
-    out = {"config": cfg.name, "duration_s": t_end, "certified": bool(cert.certified),
-           "lambda_ddot": cert.lambda_ddot}
+    out = {
+        "config": cfg.name,
+        "duration_s": t_end,
+        "certified": bool(cert.certified),
+        "lambda_ddot": cert.lambda_ddot,
+    }
     out.update(run_summary(series, converge_threshold, d=d))
     out["phases"] = phase_metrics(series, d, flip_phases(cfg.simulation.flip_times, t_end))
     if "rotor_saturated" in log:
@@ -87,8 +93,12 @@ def write_csv(path: Path, log: dict) -> None:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="scenario", description=__doc__.split("\n\n")[0])
-    ap.add_argument("scenario", nargs="?", default="paper_sim",
-                    help="scenario name (a config in config/): paper_sim, paper_experiment, hover")
+    ap.add_argument(
+        "scenario",
+        nargs="?",
+        default="paper_sim",
+        help="scenario name (a config in config/): paper_sim, paper_experiment, hover",
+    )
     ap.add_argument("--config", help="config file to use instead of the scenario's")
     ap.add_argument("--duration", type=float, help="seconds (default: simulation.duration)")
     ap.add_argument("--out", default=None, help="output directory (default: out/<scenario>)")
@@ -114,18 +124,24 @@ def main(argv=None) -> int:
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     tr, mg = summary["tracking"], summary["margins"]
     rec = tr["attitude_recovery"] or {}
-    print(f"{cfg.name}: {summary['duration_s']:.1f} s, certified={summary['certified']}, "
-          f"attitude recovered (<{rec.get('threshold_deg', 10):g}°) at {rec.get('time_s')} s, "
-          f"hybrid jumps {summary['hybrid_jumps']}")
+    print(
+        f"{cfg.name}: {summary['duration_s']:.1f} s, certified={summary['certified']}, "
+        f"attitude recovered (<{rec.get('threshold_deg', 10):g}°) at {rec.get('time_s')} s, "
+        f"hybrid jumps {summary['hybrid_jumps']}"
+    )
     for name, ph in summary["phases"].items():
         pe, th = ph["position_error_m"], ph["attitude_error_mrp"]
         if pe["rms"] is not None:
-            print(f"  {name:<14} t {ph['t0_s']:5.1f}-{ph['t1_s']:5.1f} s  |p~| rms {pe['rms']:.3f} "
-                  f"max {pe['max']:.3f} m  |theta~| rms {th['rms']:.4f}")
-    print(f"  mean |p~| last 5 s {tr['position_error_m']['mean_last_5s']:.4f} m; "
-          f"max thrust {mg['thrust_max_N']:.3f} < {mg['thrust_certified']['bound']:.3f} N; "
-          f"max |tau| {np.round(mg['torque_max_abs_Nm'], 3).tolist()} <= "
-          f"{np.round(mg['torque_certified']['bound'], 3).tolist()} N m")
+            print(
+                f"  {name:<14} t {ph['t0_s']:5.1f}-{ph['t1_s']:5.1f} s  |p~| rms {pe['rms']:.3f} "
+                f"max {pe['max']:.3f} m  |theta~| rms {th['rms']:.4f}"
+            )
+    print(
+        f"  mean |p~| last 5 s {tr['position_error_m']['mean_last_5s']:.4f} m; "
+        f"max thrust {mg['thrust_max_N']:.3f} < {mg['thrust_certified']['bound']:.3f} N; "
+        f"max |tau| {np.round(mg['torque_max_abs_Nm'], 3).tolist()} <= "
+        f"{np.round(mg['torque_certified']['bound'], 3).tolist()} N m"
+    )
     print(f"wrote {out}/log.{args.format} and {out}/summary.json")
     return 0
 

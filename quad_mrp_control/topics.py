@@ -25,8 +25,12 @@ CLOCK = "rosgraph_msgs/msg/Clock"
 # the six saturation terms of the law, (13)-(19) and (45)-(48)
 SIGMAS = ("sigma_p", "sigma_theta", "sigma_v", "sigma_omega", "sigma_zeta", "sigma_eps")
 # controller ~/ vector topic: the LawTerms attribute it carries (p̃ world, ϑ̃, ωd body)
-DEBUG_VECTORS: dict[str, str] = {**{k: k for k in SIGMAS}, "position_error": "p_err",
-                                 "mrp_error": "theta_err", "desired_angular_velocity": "omega_d"}
+DEBUG_VECTORS: dict[str, str] = {
+    **{k: k for k in SIGMAS},
+    "position_error": "p_err",
+    "mrp_error": "theta_err",
+    "desired_angular_velocity": "omega_d",
+}
 
 # a full recording of one vehicle: topic → message type
 RECORDED_TOPICS: dict[str, str] = {

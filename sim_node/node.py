@@ -55,32 +55,45 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from quad_mrp_control.core.law.controller import InputError
-from quad_mrp_control.core.sim.stepper import (Answered, Prepared, SendClock, SendStep, SimStepper, Started,
-                                           StepperParams, TimedOut)
+from quad_mrp_control.core.sim.stepper import (
+    Answered,
+    Prepared,
+    SendClock,
+    SendStep,
+    SimStepper,
+    Started,
+    StepperParams,
+    TimedOut,
+)
 from quad_mrp_control.ros import convert
 from quad_mrp_control.ros.events import quiet_publisher
-from quad_mrp_control.ros.stats import LatencyHistogram
-from quad_mrp_control.ros.run import StartupError, run_node
 from quad_mrp_control.ros.params import declare_node
+from quad_mrp_control.ros.run import StartupError, run_node
+from quad_mrp_control.ros.stats import LatencyHistogram
 
-_SP = StepperParams()        # the defaults of the stepping parameters
+_SP = StepperParams()  # the defaults of the stepping parameters
 STEPPER_KEYS = tuple(f.name for f in dataclasses.fields(StepperParams))
-WATCHDOG_PERIOD = 0.01       # wall s between the lockstep watchdog's checks
+WATCHDOG_PERIOD = 0.01  # wall s between the lockstep watchdog's checks
 
 NODE_PARAMETERS = {
     "mode": (_SP.mode, "realtime | lockstep"),
     "real_time_factor": (1.0, "sim seconds per wall second in realtime mode"),
     "odom_rate": (_SP.odom_rate, "Hz of the odometry (and of the simulation step)"),
     "command_input": (_SP.command_input, "rotors: cmd_rotor_thrusts | wrench: cmd_wrench (ideal actuators)"),
-    "lockstep_timeout": (_SP.lockstep_timeout, "wall s to wait for the command of a step in lockstep mode "
-                         "(0: wait forever)"),
+    "lockstep_timeout": (
+        _SP.lockstep_timeout,
+        "wall s to wait for the command of a step in lockstep mode (0: wait forever)",
+    ),
     "wait_for_command": (_SP.wait_for_command, "hold step 0 until the first command arrives"),
     "wait_for_start": (_SP.wait_for_start, "also hold step 0 until ~/start is called (the launcher's gate)"),
     "world_frame": ("world", "frame_id of the odometry (world ENU)"),
     "body_frame": ("base_link", "child_frame_id of the odometry (body FLU)"),
     "diagnostics_rate": (1.0, "Hz of /diagnostics (wall time)"),
-    "clock_rate": (_SP.clock_rate, "Hz (sim time) of /clock, at most one per step; every node with "
-                   "use_sim_time wakes for each, so 500 Hz odometry does not need a 500 Hz clock"),
+    "clock_rate": (
+        _SP.clock_rate,
+        "Hz (sim time) of /clock, at most one per step; every node with "
+        "use_sim_time wakes for each, so 500 Hz odometry does not need a 500 Hz clock",
+    ),
 }
 
 
@@ -103,7 +116,7 @@ class SimNode(Node):
         self.stepper = SimStepper.from_config(self.cfg, stepping)
         self.latency = LatencyHistogram()  # wall s from odometry k to the command stamped k
         self.rejected = 0
-        self._built: tuple = ()            # ((step, its messages), ...): the current and the next
+        self._built: tuple = ()  # ((step, its messages), ...): the current and the next
 
         # a history of 200 (1 s at 200 Hz): a reliable KEEP_LAST writer overwrites what a slow
         # reader (a recorder) has not acknowledged yet; subscriptions keep their own depth
@@ -115,23 +128,28 @@ class SimNode(Node):
         self.pub_truth = quiet_publisher(self, Odometry, "ground_truth/odom", reliable)
         self.pub_diag = quiet_publisher(self, DiagnosticArray, "/diagnostics", 10)
         if p["command_input"] == "rotors":
-            self._command_sub = self.create_subscription(JointState, "cmd_rotor_thrusts", self._on_rotors,
-                                                         reliable)
+            self._command_sub = self.create_subscription(
+                JointState, "cmd_rotor_thrusts", self._on_rotors, reliable
+            )
         else:
-            self._command_sub = self.create_subscription(WrenchStamped, "cmd_wrench", self._on_wrench,
-                                                         reliable)
+            self._command_sub = self.create_subscription(
+                WrenchStamped, "cmd_wrench", self._on_wrench, reliable
+            )
         self.create_service(Trigger, "~/reset", self._srv_reset)
         self.create_service(Trigger, "~/start", self._srv_start)
         self.create_service(Trigger, "~/stop", self._srv_stop)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         st = self.stepper
         # lockstep: the watchdog (timeouts, re-sends of step 0); real time: the step
-        self.create_timer(WATCHDOG_PERIOD if st.lockstep else st.dt / p["real_time_factor"], self._on_tick,
-                          clock=steady)
+        self.create_timer(
+            WATCHDOG_PERIOD if st.lockstep else st.dt / p["real_time_factor"], self._on_tick, clock=steady
+        )
         self.create_timer(1.0 / p["diagnostics_rate"], self._publish_diagnostics, clock=steady)
         self._carry_out(st.begin(time.perf_counter()))
-        self.get_logger().info(f"{p['mode']} at {p['odom_rate']} Hz, commands from "
-                               f"{'cmd_rotor_thrusts' if p['command_input'] == 'rotors' else 'cmd_wrench'}")
+        self.get_logger().info(
+            f"{p['mode']} at {p['odom_rate']} Hz, commands from "
+            f"{'cmd_rotor_thrusts' if p['command_input'] == 'rotors' else 'cmd_wrench'}"
+        )
 
     @property
     def t(self) -> float:
@@ -159,9 +177,11 @@ class SimNode(Node):
             elif kind is Answered:
                 self.latency.add(out.latency)
             elif kind is TimedOut:
-                self.get_logger().warning(f"lockstep: no command for step {out.k} in "
-                                          f"{self.p['lockstep_timeout']} s; stepping with the last one",
-                                          throttle_duration_sec=1.0)
+                self.get_logger().warning(
+                    f"lockstep: no command for step {out.k} in "
+                    f"{self.p['lockstep_timeout']} s; stepping with the last one",
+                    throttle_duration_sec=1.0,
+                )
             elif kind is Started:
                 self.get_logger().info("simulation running")
 
@@ -172,9 +192,11 @@ class SimNode(Node):
             if s is step:
                 return msgs
         stamp = convert.sec_to_stamp(step.t)
-        msgs = (ClockMsg(clock=stamp),
-                convert.state_to_odometry(stamp, *step.measured, self.world, self.body),
-                convert.state_to_odometry(stamp, *step.truth, self.world, self.body))
+        msgs = (
+            ClockMsg(clock=stamp),
+            convert.state_to_odometry(stamp, *step.measured, self.world, self.body),
+            convert.state_to_odometry(stamp, *step.truth, self.world, self.body),
+        )
         self._built = ((step, msgs),) + self._built[:1]
         return msgs
 
@@ -194,8 +216,9 @@ class SimNode(Node):
             self.get_logger().warning(f"rejected {topic}: {e}", throttle_duration_sec=1.0)
             return
         stamp = msg.header.stamp
-        self._carry_out(self.stepper.command(stamp.sec * 1_000_000_000 + stamp.nanosec, value,
-                                             time.perf_counter()))
+        self._carry_out(
+            self.stepper.command(stamp.sec * 1_000_000_000 + stamp.nanosec, value, time.perf_counter())
+        )
 
     def _on_tick(self) -> None:
         st = self.stepper
@@ -254,27 +277,45 @@ class SimNode(Node):
         p50, p99 = h.percentiles((50, 99))
         wall = time.perf_counter() - st.started_wall if st.started_wall is not None else 0.0
         return {
-            "mode": self.p["mode"], "running": st.started and not st.halted, "stopped": st.halted,
-            "steps": st.k, "sim_time_s": self.t,
+            "mode": self.p["mode"],
+            "running": st.started and not st.halted,
+            "stopped": st.halted,
+            "steps": st.k,
+            "sim_time_s": self.t,
             "real_time_factor": (self.t / wall) if wall > 0 else 0.0,
             "latency_ms_p50": p50 * 1e3 if h.n else -1.0,
             "latency_ms_p99": p99 * 1e3 if h.n else -1.0,
             "latency_ms_max": h.max * 1e3 if h.n else -1.0,
-            "answered": h.n, "missed_cycles": st.missed,
-            "late_commands": st.late, "lockstep_timeouts": st.timeouts,
+            "answered": h.n,
+            "missed_cycles": st.missed,
+            "late_commands": st.late,
+            "lockstep_timeouts": st.timeouts,
             "rejected_commands": self.rejected,
             "callback_errors": getattr(self, "callback_errors", 0),
         }
 
     def _publish_diagnostics(self) -> None:
         s = self.stats()
-        level = (DiagnosticStatus.OK if (s["running"] or s["stopped"]) and not s["lockstep_timeouts"]
-                 else DiagnosticStatus.WARN)
-        msg = (f"{s['mode']}: t = {s['sim_time_s']:.2f} s" if s["running"]
-               else f"stopped at t = {s['sim_time_s']:.2f} s" if s["stopped"]
-               else "waiting for the first command")
-        self.pub_diag.publish(convert.diagnostic_array(convert.sec_to_stamp(self.t), convert.diagnostic_status(
-            f"{self.get_fully_qualified_name()}: simulator", self.body, level, msg, s)))
+        level = (
+            DiagnosticStatus.OK
+            if (s["running"] or s["stopped"]) and not s["lockstep_timeouts"]
+            else DiagnosticStatus.WARN
+        )
+        msg = (
+            f"{s['mode']}: t = {s['sim_time_s']:.2f} s"
+            if s["running"]
+            else f"stopped at t = {s['sim_time_s']:.2f} s"
+            if s["stopped"]
+            else "waiting for the first command"
+        )
+        self.pub_diag.publish(
+            convert.diagnostic_array(
+                convert.sec_to_stamp(self.t),
+                convert.diagnostic_status(
+                    f"{self.get_fully_qualified_name()}: simulator", self.body, level, msg, s
+                ),
+            )
+        )
 
 
 def main(args=None) -> int:

@@ -29,15 +29,17 @@ def _hold_domain_lock(domain: int):
     """A shared lock on the launcher's lock file of this session's domain, held while the
     session runs: a launcher choosing a free domain for itself passes this one over."""
     import fcntl
+
     try:
         from quad_mrp_control.tools.orchestrator import lock_dir
+
         d = lock_dir()
         d.mkdir(parents=True, exist_ok=True)
         f = open(d / f"domain-{domain}.lock", "a")
         fcntl.flock(f, fcntl.LOCK_SH | fcntl.LOCK_NB)
         return f
     except (OSError, ImportError):
-        return None                     # no lock directory here: discovery still decides
+        return None  # no lock directory here: discovery still decides
 
 
 _DOMAIN_LOCK = _hold_domain_lock(int(os.environ["ROS_DOMAIN_ID"]))

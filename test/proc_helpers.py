@@ -27,7 +27,7 @@ class LineReader:
     def _run(self, stream) -> None:
         for line in iter(stream.readline, ""):
             self._q.put(line)
-        self._q.put(None)                       # end of stream
+        self._q.put(None)  # end of stream
 
     @property
     def text(self) -> str:
@@ -109,6 +109,7 @@ def wait_gone(pids, timeout: float) -> list[int]:
 def kill_all(pids) -> None:
     """SIGKILL every pid of ``pids`` still there (a failed test leaves nothing running)."""
     import signal
+
     for pid in pids:
         if not gone(pid):
             try:

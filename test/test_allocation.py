@@ -4,9 +4,12 @@ import itertools
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from quad_mrp_control.core.law.allocation import Allocation
+
+pytestmark = pytest.mark.core  # plain values, no ROS: the fast core run (-m core)
 
 G = 9.81
 fast = settings(max_examples=50, deadline=None)
@@ -18,9 +21,7 @@ tmax = st.floats(1.0, 10.0)
 
 @st.composite
 def allocations(draw):
-    return Allocation(draw(arm),
-                      tuple(draw(coef) for _ in range(4)),
-                      tuple(draw(tmax) for _ in range(4)))
+    return Allocation(draw(arm), tuple(draw(coef) for _ in range(4)), tuple(draw(tmax) for _ in range(4)))
 
 
 def vertices(alloc):
@@ -36,6 +37,7 @@ def producible_bounds(alloc):
 
 
 # --------------------------------------------------------------- matrix
+
 
 @given(alloc=allocations())
 @fast
@@ -62,8 +64,12 @@ def test_rotor_layout_gives_right_handed_torques():
 
 # ------------------------------------------------------------ round trips
 
-@given(alloc=allocations(), thrust=st.floats(0.0, 30.0),
-       torque=st.lists(st.floats(-1.0, 1.0), min_size=3, max_size=3))
+
+@given(
+    alloc=allocations(),
+    thrust=st.floats(0.0, 30.0),
+    torque=st.lists(st.floats(-1.0, 1.0), min_size=3, max_size=3),
+)
 @fast
 def test_wrench_to_rotors_to_wrench_round_trip(alloc, thrust, torque):
     rotors = alloc.rotors_from_wrench(thrust, torque)
@@ -93,6 +99,7 @@ def test_wrench_from_rotors_is_matrix_product(alloc, frac):
 
 # ------------------------------------------------------------- saturation
 
+
 @given(alloc=allocations(), rotors=st.lists(st.floats(-20.0, 20.0), min_size=4, max_size=4))
 @fast
 def test_saturate_clips_each_rotor_to_its_range(alloc, rotors):
@@ -106,8 +113,11 @@ def test_saturate_clips_each_rotor_to_its_range(alloc, rotors):
     np.testing.assert_array_equal(out[r > Tm], Tm[r > Tm])
 
 
-@given(alloc=allocations(), thrust=st.floats(-5.0, 60.0),
-       torque=st.lists(st.floats(-5.0, 5.0), min_size=3, max_size=3))
+@given(
+    alloc=allocations(),
+    thrust=st.floats(-5.0, 60.0),
+    torque=st.lists(st.floats(-5.0, 5.0), min_size=3, max_size=3),
+)
 @fast
 def test_clipped_wrench_stays_inside_producible_set(alloc, thrust, torque):
     rotors = alloc.saturate(alloc.rotors_from_wrench(thrust, torque))
@@ -133,7 +143,7 @@ def test_wrench_needing_negative_rotor_thrust_is_clipped_to_zero():
 
 def test_wrench_needing_excess_rotor_thrust_is_clipped_to_maximum():
     alloc = Allocation(0.1, (0.02, 0.02, 0.02, 0.02), (4.0,) * 4)
-    rotors = alloc.rotors_from_wrench(15.0, [0.2, 0.0, 0.0])   # rotors 1, 4 beyond 4 N
+    rotors = alloc.rotors_from_wrench(15.0, [0.2, 0.0, 0.0])  # rotors 1, 4 beyond 4 N
     assert np.max(rotors) > 4.0
     sat = alloc.saturate(rotors)
     assert np.all(sat <= 4.0) and np.all(sat >= 0.0)
@@ -143,6 +153,7 @@ def test_wrench_needing_excess_rotor_thrust_is_clipped_to_maximum():
 
 
 # -------------------------------------------------------------- hover
+
 
 @given(L=arm, c=coef, Tm=tmax, mass=st.floats(0.1, 2.0))
 @fast
@@ -161,6 +172,7 @@ def test_hover_of_paper_mass_with_illustrative_rotors():
 
 
 # ------------------------------------------------------------ sufficiency
+
 
 @given(alloc=allocations())
 @fast
@@ -192,8 +204,10 @@ def test_sufficiency_flags_roll_torque_above_arm_times_rotor_pair(alloc, excess)
     T = alloc.rotor_thrust_max
     L = alloc.arm_length
     roll_cap = L * min(T[0] + T[3], T[1] + T[2])
-    rel = {name.split(":")[0]: (lhs, rhs)
-           for name, lhs, rhs in alloc.sufficiency(0.5 * sum(T), (excess * roll_cap, 0.0, 0.0))}
+    rel = {
+        name.split(":")[0]: (lhs, rhs)
+        for name, lhs, rhs in alloc.sufficiency(0.5 * sum(T), (excess * roll_cap, 0.0, 0.0))
+    }
     lhs, rhs = rel["rotor_roll"]
     assert lhs == pytest.approx(excess * roll_cap)
     assert rhs == pytest.approx(roll_cap)

@@ -10,26 +10,35 @@ import subprocess
 import sys
 from pathlib import Path
 
+import matplotlib  # noqa: F401
 import numpy as np
 import pytest
 import rosbags  # noqa: F401  (required: a missing one fails, not skips)
-import matplotlib  # noqa: F401
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from bag_fixtures import (LATENCY_S, REJECTED, SIM_LATENCY_MS, bare_file, write_bag,  # noqa: E402
-                          write_run_dir)
+from bag_fixtures import (
+    LATENCY_S,
+    REJECTED,
+    SIM_LATENCY_MS,
+    bare_file,
+    write_bag,  # noqa: E402
+    write_run_dir,
+)
 
 from quad_mrp_control import analyze, diagnostics, scenario  # noqa: E402
+from quad_mrp_control.core.config import load_config  # noqa: E402
+from quad_mrp_control.core.law.certifier import certify  # noqa: E402
+from quad_mrp_control.core.law.rotation import rot_to_quat  # noqa: E402
+from quad_mrp_control.core.sim.closed_loop import simulate  # noqa: E402
 from quad_mrp_control.tools import orchestrator  # noqa: E402
 from quad_mrp_control.tools.analysis import metrics as M  # noqa: E402
 from quad_mrp_control.tools.analysis.figures import DPI, FIGURES  # noqa: E402
-from quad_mrp_control.tools.analysis.series import (merge_reference_points, series_from_bag,  # noqa: E402
-                                              series_from_core_log)
-from quad_mrp_control.core.law.certifier import certify  # noqa: E402
-from quad_mrp_control.core.sim.closed_loop import simulate  # noqa: E402
-from quad_mrp_control.core.config import load_config  # noqa: E402
-from quad_mrp_control.core.law.rotation import rot_to_quat  # noqa: E402
+from quad_mrp_control.tools.analysis.series import (
+    merge_reference_points,
+    series_from_bag,  # noqa: E402
+    series_from_core_log,
+)
 
 ROOT = Path(__file__).resolve().parent.parent
 CONFIG = ROOT / "config"
@@ -55,7 +64,7 @@ def hover():
 @pytest.fixture(scope="module")
 def paper():
     cfg = load_config(CONFIG / "paper_sim.yaml")
-    return cfg, simulate(cfg, 11.5)          # the upside-down start and the first flip (10 s)
+    return cfg, simulate(cfg, 11.5)  # the upside-down start and the first flip (10 s)
 
 
 @pytest.fixture(scope="module")
@@ -67,8 +76,9 @@ def hover_bag(hover, tmp_path_factory):
 @pytest.fixture(scope="module")
 def paper_run(paper, tmp_path_factory):
     cfg, log = paper
-    return write_run_dir(tmp_path_factory.mktemp("runs") / "paper_sim-20260101T000000", log, cfg,
-                         CONFIG / "paper_sim.yaml")
+    return write_run_dir(
+        tmp_path_factory.mktemp("runs") / "paper_sim-20260101T000000", log, cfg, CONFIG / "paper_sim.yaml"
+    )
 
 
 def close(a, b, tol=1e-6):
@@ -80,7 +90,7 @@ def close(a, b, tol=1e-6):
 # -- pure pieces ---------------------------------------------------------------------------------
 def test_hermite_convergence_intervals_and_wrap():
     tk = np.linspace(0.0, 2.0, 11)
-    y, dy = tk ** 3 - tk, 3 * tk ** 2 - 1           # a cubic: Hermite is exact
+    y, dy = tk**3 - tk, 3 * tk**2 - 1  # a cubic: Hermite is exact
     t = np.linspace(-0.5, 2.5, 301)
     out = M.hermite(t, tk, y, dy)
     inside = (t >= 0) & (t <= 2)
@@ -116,11 +126,18 @@ def test_diagnostic_values_parse_as_printed():
 
 
 def test_metrics_and_series_import_no_rosbags_or_rclpy():
-    code = ("import sys; import quad_mrp_control.tools.analysis.metrics, quad_mrp_control.tools.analysis.series, "
-            "quad_mrp_control.tools.analysis.figures, quad_mrp_control.diagnostics; "
-            "bad = [m for m in ('rosbags', 'rclpy') if m in sys.modules]; assert not bad, bad")
-    r = subprocess.run([sys.executable, "-c", code], env=dict(os.environ, PYTHONPATH=str(ROOT)),
-                       capture_output=True, text=True, timeout=60)
+    code = (
+        "import sys; import quad_mrp_control.tools.analysis.metrics, quad_mrp_control.tools.analysis.series, "
+        "quad_mrp_control.tools.analysis.figures, quad_mrp_control.diagnostics; "
+        "bad = [m for m in ('rosbags', 'rclpy') if m in sys.modules]; assert not bad, bad"
+    )
+    r = subprocess.run(
+        [sys.executable, "-c", code],
+        env=dict(os.environ, PYTHONPATH=str(ROOT)),
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert r.returncode == 0, r.stderr
 
 
@@ -150,7 +167,9 @@ def test_bag_metrics_equal_the_core_logs(hover, hover_bag):
     assert np.all(pe[after] < 0.1) and pe[np.nonzero(~after)[0][-1]] >= 0.1
     # what only a bag has
     lat = bag["recorder_latency_ms"]
-    assert abs(lat["p50"] - (LATENCY_S * 1e3 + 0.2)) < 1e-3 and abs(lat["max"] - (LATENCY_S * 1e3 + 0.4)) < 1e-3
+    assert (
+        abs(lat["p50"] - (LATENCY_S * 1e3 + 0.2)) < 1e-3 and abs(lat["max"] - (LATENCY_S * 1e3 + 0.4)) < 1e-3
+    )
     assert lat["n"] == len(log["t"]) and lat["unmatched_commands"] == 0
     cmd = bag["command_latency_ms"]
     assert cmd["source"] == "simulator" and (cmd["p50"], cmd["p99"], cmd["max"]) == SIM_LATENCY_MS
@@ -176,7 +195,7 @@ def test_cli_on_a_run_directory_writes_the_figures_and_metrics(paper, paper_run,
     assert m["label"] == "paper_sim-20260101T000000" and m["run_dir"] == str(paper_run)
     assert m["levels_source"].startswith("config") and m["levels_source"].endswith("config.yaml")
     assert m["convergence"]["window_from"] == "--after" and m["convergence"]["window_start_s"] == 3.0
-    assert m["convergence"]["time_s"] is None            # 1.5 s after the flip it is still off the path
+    assert m["convergence"]["time_s"] is None  # 1.5 s after the flip it is still off the path
     core = M.compute_metrics(series_from_core_log(log, cfg), 0.1, after=3.0)
     for k in KEYS:
         for f in core[k]:
@@ -196,15 +215,25 @@ def test_cli_on_a_run_directory_writes_the_figures_and_metrics(paper, paper_run,
 
 def test_bag_without_ground_truth_and_debug_topics(hover, tmp_path, capsys):
     cfg, log = hover
-    bag = write_bag(tmp_path / "rig", log, cfg, namespace="/uav1", drop_odom=(200, 201, 202),
-                    groups=("odom", "reference", "commands", "clock"))
+    bag = write_bag(
+        tmp_path / "rig",
+        log,
+        cfg,
+        namespace="/uav1",
+        drop_odom=(200, 201, 202),
+        groups=("odom", "reference", "commands", "clock"),
+    )
     out = tmp_path / "out"
     assert analyze.main([str(bag), "--out", str(out)]) == 0
     text = capsys.readouterr().out
     m = json.loads((out / "metrics.json").read_text())
     assert m["namespace"] == "/uav1"
-    for t in ("/uav1/ground_truth/odom", "/uav1/controller_node/sigma_p", "/uav1/controller_node/mrp_error",
-              "/diagnostics"):
+    for t in (
+        "/uav1/ground_truth/odom",
+        "/uav1/controller_node/sigma_p",
+        "/uav1/controller_node/mrp_error",
+        "/diagnostics",
+    ):
         assert t in m["missing_topics"] and t in text
     assert "/uav1/odom" not in m["missing_topics"]
     assert m["position_error_source"] == "odometry − reference"
@@ -234,19 +263,22 @@ def _latency_lines(text: str) -> tuple[str, str]:
 
 
 def test_bag_with_simulator_diagnostics_reports_the_simulators_latency_with_the_recorders_view_apart(
-        hover, tmp_path, capsys):
+    hover, tmp_path, capsys
+):
     # lockstep as it went wrong: the recorder queues (0.25 s between the receive times), the
     # simulator measured about 1 ms; the command latency is the simulator's
     cfg, log = hover
-    bag = write_bag(tmp_path / "lockstep", log, cfg, latency_s=0.25, sim_latency_ms=(0.9, 1.1, 1.3),
-                    sim_mode="lockstep")
+    bag = write_bag(
+        tmp_path / "lockstep", log, cfg, latency_s=0.25, sim_latency_ms=(0.9, 1.1, 1.3), sim_mode="lockstep"
+    )
     out = tmp_path / "out"
     assert analyze.main([str(bag), "--out", str(out), "--config", str(CONFIG / "hover.yaml")]) == 0
     cmd_line, rec_line = _latency_lines(capsys.readouterr().out)
     assert "command latency p50 / p99 / max: 0.90 / 1.10 / 1.30 ms, measured by the simulator" in cmd_line
     assert "odometry k published to command k received" in cmd_line and "250." not in cmd_line
-    assert rec_line.strip().startswith("recorder's view: command − odometry receive time, "
-                                       "p50 / p99 / max: 250.20 / ")
+    assert rec_line.strip().startswith(
+        "recorder's view: command − odometry receive time, p50 / p99 / max: 250.20 / "
+    )
     assert "receive times at the recorder" in rec_line and "not the loop latency" in rec_line
     assert f"({len(log['t'])} commands;" in rec_line
     m = json.loads((out / "metrics.json").read_text())
@@ -260,7 +292,9 @@ def test_bag_with_simulator_diagnostics_reports_the_simulators_latency_with_the_
     assert "| recorder's view: command − odometry receive time, p50 / p99 / max | 250.20 / " in md
 
 
-def test_bag_without_simulator_diagnostics_reports_the_recorders_view_labelled_as_such(hover, tmp_path, capsys):
+def test_bag_without_simulator_diagnostics_reports_the_recorders_view_labelled_as_such(
+    hover, tmp_path, capsys
+):
     cfg, log = hover
     bag = write_bag(tmp_path / "rig", log, cfg, groups=("odom", "reference", "commands"))
     out = tmp_path / "out"
@@ -279,12 +313,16 @@ def test_bag_without_simulator_diagnostics_reports_the_recorders_view_labelled_a
 
 
 def test_simulator_latency_only_when_it_answered():
-    assert M.simulator_latency({"latency_ms_p50": 2.0, "latency_ms_p99": 3.0, "latency_ms_max": 4.0,
-                                "answered": 7, "steps": 8}) == {"p50": 2.0, "p99": 3.0, "max": 4.0,
-                                                                "n": 7, "steps": 8}
+    assert M.simulator_latency(
+        {"latency_ms_p50": 2.0, "latency_ms_p99": 3.0, "latency_ms_max": 4.0, "answered": 7, "steps": 8}
+    ) == {"p50": 2.0, "p99": 3.0, "max": 4.0, "n": 7, "steps": 8}
     # sim_node reports −1 before its first answered command; an older one had no latency keys
-    assert M.simulator_latency({"latency_ms_p50": -1.0, "latency_ms_p99": -1.0, "latency_ms_max": -1.0,
-                                "answered": 0}) is None
+    assert (
+        M.simulator_latency(
+            {"latency_ms_p50": -1.0, "latency_ms_p99": -1.0, "latency_ms_max": -1.0, "answered": 0}
+        )
+        is None
+    )
     assert M.simulator_latency({"steps": 3}) is None and M.simulator_latency(None) is None
 
 
@@ -342,8 +380,12 @@ def test_bad_inputs_exit_2_with_a_message(hover, tmp_path, capsys):
     (tmp_path / "notes.txt").write_text("not a bag")
     (tmp_path / "empty").mkdir()
     (tmp_path / "junk.mcap").write_bytes(b"\x00" * 64)
-    for p, words in ((tmp_path / "notes.txt", "not a bag"), (tmp_path / "empty", "not a bag"),
-                     (tmp_path / "missing", "no such file"), (tmp_path / "junk.mcap", "not a readable bag")):
+    for p, words in (
+        (tmp_path / "notes.txt", "not a bag"),
+        (tmp_path / "empty", "not a bag"),
+        (tmp_path / "missing", "no such file"),
+        (tmp_path / "junk.mcap", "not a readable bag"),
+    ):
         assert analyze.main([str(p), "--out", str(tmp_path / "o")]) == 2, p
         assert words in capsys.readouterr().err, p
     nodom = write_bag(tmp_path / "nodom", log, cfg, groups=("commands", "diagnostics"))
@@ -352,11 +394,18 @@ def test_bad_inputs_exit_2_with_a_message(hover, tmp_path, capsys):
     assert analyze.main(["--out", str(tmp_path / "o")]) == 2
     assert analyze.main([str(nodom), "--namespace", "/uav9", "--out", str(tmp_path / "o")]) == 2
     assert "no odometry" in capsys.readouterr().err
-    assert analyze.main([str(nodom), "--config", str(tmp_path / "notes.txt"), "--out", str(tmp_path / "o")]) == 2
+    assert (
+        analyze.main([str(nodom), "--config", str(tmp_path / "notes.txt"), "--out", str(tmp_path / "o")]) == 2
+    )
     assert "config" in capsys.readouterr().err
     # the module runs as a script with the same exit status
-    r = subprocess.run([sys.executable, "-m", "quad_mrp_control.analyze", str(tmp_path / "notes.txt")],
-                       env=dict(os.environ, PYTHONPATH=str(ROOT)), capture_output=True, text=True, timeout=60)
+    r = subprocess.run(
+        [sys.executable, "-m", "quad_mrp_control.analyze", str(tmp_path / "notes.txt")],
+        env=dict(os.environ, PYTHONPATH=str(ROOT)),
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert r.returncode == 2 and "not a bag" in r.stderr
 
 
@@ -365,8 +414,10 @@ def _monitor_rows(log):
     """The launcher monitor's rows of a core run, as its streams bring them: ground truth
     ``(t, p, q, v, ω)`` (twist in the body frame, as sim_node publishes it) and commands
     ``(t, wall, T, τ)``."""
-    truth = [(t, *p, *rot_to_quat(R), *(R.T @ v), *w)
-             for t, p, R, v, w in zip(log["t"], log["p"], log["R"], log["v"], log["w"])]
+    truth = [
+        (t, *p, *rot_to_quat(R), *(R.T @ v), *w)
+        for t, p, R, v, w in zip(log["t"], log["p"], log["R"], log["v"], log["w"])
+    ]
     cmds = [(t, 1000.0 + t, T, *tau) for t, T, tau in zip(log["t"], log["thrust"], log["torque"])]
     return truth, cmds
 
@@ -387,25 +438,31 @@ def _same(a, b, tol, where):
 
 
 def test_the_scenario_cli_the_launcher_and_analyze_give_the_same_figures_of_the_same_run(
-        paper, paper_run, tmp_path):
+    paper, paper_run, tmp_path
+):
     cfg, log = paper
-    scen = scenario.summarize_log(cfg, log)                        # the scenario CLI's summary.json
+    scen = scenario.summarize_log(cfg, log)  # the scenario CLI's summary.json
     truth, cmds = _monitor_rows(log)
-    mon = orchestrator.stream_summary(cfg, truth, cmds, controller_diagnostics={"hybrid_jumps": int(log["jumps"][-1])})
+    mon = orchestrator.stream_summary(
+        cfg, truth, cmds, controller_diagnostics={"hybrid_jumps": int(log["jumps"][-1])}
+    )
     out = tmp_path / "a"
     assert analyze.main([str(paper_run), "--out", str(out)]) == 0
-    ana = json.loads((out / "metrics.json").read_text())           # analyze's metrics.json
+    ana = json.loads((out / "metrics.json").read_text())  # analyze's metrics.json
     # one key set: the tracking blocks, the margins, the hybrid jumps
     assert set(scen["tracking"]) == set(mon["tracking"]) == set(M.TRACKING_BLOCKS)
     for k in M.TRACKING_BLOCKS:
         _same(scen["tracking"][k], ana[k], 1e-6, f"scenario/analyze {k}")
-        if mon["tracking"][k] is not None:            # the launcher has no ~/mrp_error, no R_d
+        if mon["tracking"][k] is not None:  # the launcher has no ~/mrp_error, no R_d
             _same(mon["tracking"][k], scen["tracking"][k], 1e-12, f"launcher/scenario {k}")
             _same(mon["tracking"][k], ana[k], 1e-6, f"launcher/analyze {k}")
     assert {k for k in M.TRACKING_BLOCKS if mon["tracking"][k] is None} == {
-        "attitude_error_mrp", "attitude_error_angle_deg", "attitude_recovery"}
+        "attitude_error_mrp",
+        "attitude_error_angle_deg",
+        "attitude_recovery",
+    }
     _same(scen["margins"], ana["margins"], 1e-9, "margins")
-    rotor = {"rotor_actuator"}                            # the launcher does not take the rotor thrusts
+    rotor = {"rotor_actuator"}  # the launcher does not take the rotor thrusts
     _same(mon["margins"], {k: v for k, v in scen["margins"].items() if k not in rotor}, 1e-12, "margins")
     assert scen["hybrid_jumps"] == mon["hybrid_jumps"] == ana["hybrid_jumps"] == int(log["jumps"][-1])
     # and the figures are the log's own
@@ -414,13 +471,15 @@ def test_the_scenario_cli_the_launcher_and_analyze_give_the_same_figures_of_the_
     for s in (scen["tracking"], mon["tracking"], ana):
         assert close(s["position_error_m"]["mean_last_5s"], np.mean(pe[last]))
         assert close(s["position_error_m"]["max_last_5s"], np.max(pe[last]))
-        assert close(s["position_error_m"]["rms_whole_flight"], np.sqrt(np.mean(pe ** 2)))
+        assert close(s["position_error_m"]["rms_whole_flight"], np.sqrt(np.mean(pe**2)))
         assert close(s["yaw_error_deg"]["max_last_5s"], np.degrees(np.max(np.abs(log["yaw_err"][last]))))
     th = np.linalg.norm(log["theta_err"], axis=1)
     assert close(scen["tracking"]["attitude_error_mrp"]["mean_last_5s"], np.mean(th[last]))
     rec = scen["tracking"]["attitude_recovery"]
     ok = np.nonzero(log["att_err_angle"] < np.radians(10.0))[0]
-    assert rec["time_s"] == log["t"][ok[0]] and close(rec["initial_error_deg"], np.degrees(log["att_err_angle"][0]))
+    assert rec["time_s"] == log["t"][ok[0]] and close(
+        rec["initial_error_deg"], np.degrees(log["att_err_angle"][0])
+    )
     # the run directory's summary.json is the scenario CLI's
     assert json.loads((paper_run / "summary.json").read_text()) == json.loads(json.dumps(scen))
 

@@ -20,28 +20,42 @@ from fractions import Fraction
 
 import numpy as np
 import pytest
-from hypothesis import event, given, strategies as st
+from cdr_helpers import (
+    FLIPS,
+    INT32,
+    PROPERTY,
+    SPECIAL_BITS,
+    STOMPS,
+    TEXT,
+    UINT32,
+    bits_to_double,
+    corrupt,
+    double_bits,
+    double_table,
+    put_u32,
+)
+from hypothesis import event, given
+from hypothesis import strategies as st
 from nav_msgs.msg import Odometry
 from rclpy.serialization import deserialize_message, serialize_message
 
-from cdr_helpers import (FLIPS, INT32, PROPERTY, SPECIAL_BITS, STOMPS, TEXT, UINT32, bits_to_double, corrupt,
-                         double_bits, double_table, put_u32)
 from quad_mrp_control.core.law.controller import InputError, VehicleState
 from quad_mrp_control.core.law.rotation import quat_to_rot
 from quad_mrp_control.ros import convert
 from quad_mrp_control.ros.cdr_odometry import OdometryFields, decode_odometry, odometry_message_fields
 
-
 FRAME_IDS = st.text(TEXT, max_size=12)
 # characters by the length of their UTF-8 encoding
-CHARS_OF_WIDTH = {1: st.characters(min_codepoint=0x01, max_codepoint=0x7F),
-                  2: st.characters(min_codepoint=0x80, max_codepoint=0x7FF),
-                  3: st.characters(min_codepoint=0x800, max_codepoint=0xFFFF, exclude_categories=("Cs",)),
-                  4: st.characters(min_codepoint=0x10000, max_codepoint=0x10FFFF)}
+CHARS_OF_WIDTH = {
+    1: st.characters(min_codepoint=0x01, max_codepoint=0x7F),
+    2: st.characters(min_codepoint=0x80, max_codepoint=0x7FF),
+    3: st.characters(min_codepoint=0x800, max_codepoint=0xFFFF, exclude_categories=("Cs",)),
+    4: st.characters(min_codepoint=0x10000, max_codepoint=0x10FFFF),
+}
 
 TUPLE_FIELDS = {"position": 3, "quaternion_wxyz": 4, "linear": 3, "angular": 3}
 STATE_FIELDS = tuple(f.name for f in dataclasses.fields(VehicleState))
-BODY_SIZE = (7 + 36 + 6 + 36) * 8          # pose, pose covariance, twist, twist covariance
+BODY_SIZE = (7 + 36 + 6 + 36) * 8  # pose, pose covariance, twist, twist covariance
 
 
 # -- strategies --------------------------------------------------------------------------
@@ -94,9 +108,16 @@ def header_strings(draw):
     return frame, child
 
 
-def make_odom(frame_id="world", child_frame_id="base_link", sec=0, nanosec=0,
-              pose=(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0), twist=(0.0,) * 6,
-              pose_cov=None, twist_cov=None) -> Odometry:
+def make_odom(
+    frame_id="world",
+    child_frame_id="base_link",
+    sec=0,
+    nanosec=0,
+    pose=(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0),
+    twist=(0.0,) * 6,
+    pose_cov=None,
+    twist_cov=None,
+) -> Odometry:
     """An Odometry: pose (x, y, z, qx, qy, qz, qw), twist (linear, angular), covariances."""
     m = Odometry()
     m.header.stamp.sec, m.header.stamp.nanosec = sec, nanosec
@@ -117,8 +138,9 @@ def any_odometry(draw) -> Odometry:
     """Any doubles in every pose and twist field and both covariances, random header."""
     frame, child = draw(header_strings())
     v = draw(double_row(7 + 6 + 36 + 36))
-    return make_odom(frame, child, draw(INT32), draw(UINT32), v[0:7].tolist(), v[7:13].tolist(),
-                     v[13:49], v[49:85])
+    return make_odom(
+        frame, child, draw(INT32), draw(UINT32), v[0:7].tolist(), v[7:13].tolist(), v[13:49], v[49:85]
+    )
 
 
 @st.composite
@@ -133,8 +155,16 @@ def valid_odometry(draw) -> Odometry:
     q = q / np.linalg.norm(q) * draw(st.sampled_from([1.0, 1.0, 1.0 - 9e-4, 1.0 + 9e-4]))
     vecs = draw(double_row(9, finite=True))
     cov = draw(double_row(72))
-    return make_odom(frame, child, draw(INT32), draw(UINT32), vecs[0:3].tolist() + q.tolist(),
-                     vecs[3:9].tolist(), cov[:36], cov[36:])
+    return make_odom(
+        frame,
+        child,
+        draw(INT32),
+        draw(UINT32),
+        vecs[0:3].tolist() + q.tolist(),
+        vecs[3:9].tolist(),
+        cov[:36],
+        cov[36:],
+    )
 
 
 # -- helpers -------------------------------------------------------------------------------
@@ -160,8 +190,9 @@ def assert_same_state(a, b) -> None:
     for name in STATE_FIELDS:
         x, y = np.asarray(getattr(sa, name)), np.asarray(getattr(sb, name))
         assert x.shape == y.shape and x.dtype == y.dtype == np.float64, name
-        assert np.array_equal(np.ascontiguousarray(x).view(np.uint64),
-                              np.ascontiguousarray(y).view(np.uint64)), name
+        assert np.array_equal(
+            np.ascontiguousarray(x).view(np.uint64), np.ascontiguousarray(y).view(np.uint64)
+        ), name
 
 
 def cov_bits(a) -> list:
@@ -172,7 +203,7 @@ def rclpy_fields(data: bytes) -> OdometryFields | None:
     """What rclpy deserializes from ``data``, or None when it refuses them."""
     try:
         msg = deserialize_message(data, Odometry)
-    except Exception:   # noqa: BLE001 (rclpy raises several types for bad data)
+    except Exception:  # noqa: BLE001 (rclpy raises several types for bad data)
         return None
     return odometry_message_fields(msg)
 
@@ -180,7 +211,7 @@ def rclpy_fields(data: bytes) -> OdometryFields | None:
 def decode_never_raises(data) -> OdometryFields | None:
     try:
         f = decode_odometry(data)
-    except Exception as e:   # noqa: BLE001
+    except Exception as e:  # noqa: BLE001
         pytest.fail(f"decode_odometry raised {type(e).__name__}: {e} on {len(data)} bytes")
     assert f is None or isinstance(f, OdometryFields)
     return f
@@ -193,7 +224,7 @@ def fields_or_input_error(data):
         f = convert.odometry_fields(data)
     except InputError as e:
         return e
-    except Exception as e:   # noqa: BLE001
+    except Exception as e:  # noqa: BLE001
         pytest.fail(f"convert.odometry_fields raised {type(e).__name__} (not InputError): {e}")
     assert isinstance(f, OdometryFields)
     return f
@@ -238,7 +269,7 @@ def test_any_odometry_decodes_bit_for_bit_like_rclpy(msg):
     assert f is not None
     back = deserialize_message(data, Odometry)
     assert_same_fields(f, odometry_message_fields(back))
-    assert_same_fields(f, odometry_message_fields(msg))          # and equals what was sent
+    assert_same_fields(f, odometry_message_fields(msg))  # and equals what was sent
     assert (f.frame_id, f.child_frame_id) == (frame, child)
     assert (f.stamp_sec, f.stamp_nanosec) == (msg.header.stamp.sec, msg.header.stamp.nanosec)
     # the covariances the decoder skips made the round trip too (so the twist offset is tested)
@@ -252,11 +283,12 @@ def test_every_pose_alignment_is_decoded():
     pose; distinct doubles everywhere, so reading at a wrong offset cannot go unnoticed."""
     values = np.arange(1.0, 86.0) * np.pi
     seen = set()
-    for frame in ("", "w", "é", "wé", "map", "world", "wörld", "€", "\U0001F681", "odomé" * 2):
+    for frame in ("", "w", "é", "wé", "map", "world", "wörld", "€", "\U0001f681", "odomé" * 2):
         for n in range(13):
             child = ("bé\u20ac" * 5)[:n]
-            msg = make_odom(frame, child, -7, 999_999_999, values[:7], values[7:13], values[13:49],
-                            values[49:85])
+            msg = make_odom(
+                frame, child, -7, 999_999_999, values[:7], values[7:13], values[13:49], values[49:85]
+            )
             data = serialize_message(msg)
             assert len(data) == pose_offset(frame, child) + BODY_SIZE
             seen.add(pose_padding_class(frame, child))
@@ -275,8 +307,10 @@ def test_decoder_accepts_bytearray_and_memoryview():
     for view in (bytearray(data), memoryview(data)):
         assert_same_fields(decode_odometry(view), expected)
         assert_same_fields(convert.odometry_fields(view), expected)
-        assert_same_state(convert.odometry_to_state(view, "world", "base_link"),
-                          convert.odometry_to_state(msg, "world", "base_link"))
+        assert_same_state(
+            convert.odometry_to_state(view, "world", "base_link"),
+            convert.odometry_to_state(msg, "world", "base_link"),
+        )
 
 
 # -- 2. (t, VehicleState): the bytes path equals the message path ------------------------------
@@ -284,7 +318,7 @@ def test_decoder_accepts_bytearray_and_memoryview():
 @given(msg=valid_odometry(), epochs=st.lists(INT32, min_size=1, max_size=3), check_frames=st.booleans())
 def test_state_from_bytes_equals_state_from_the_message(msg, epochs, check_frames):
     data = serialize_message(msg)
-    assert decode_odometry(data) is not None                     # the fast path is the one tested
+    assert decode_odometry(data) is not None  # the fast path is the one tested
     event(f"pose padding class {pose_padding_class(msg.header.frame_id, msg.child_frame_id)}")
     world, body = (msg.header.frame_id, msg.child_frame_id) if check_frames else (None, None)
     s = msg.header.stamp
@@ -292,8 +326,9 @@ def test_state_from_bytes_equals_state_from_the_message(msg, epochs, check_frame
         from_bytes = convert.odometry_to_state(data, world, body, epoch)
         from_msg = convert.odometry_to_state(msg, world, body, epoch)
         assert_same_state(from_bytes, from_msg)
-        assert_same_state(convert.odometry_fields_to_state(decode_odometry(data), world, body, epoch),
-                          from_msg)
+        assert_same_state(
+            convert.odometry_fields_to_state(decode_odometry(data), world, body, epoch), from_msg
+        )
         t, state = from_bytes
         exact = Fraction(s.sec - epoch) + Fraction(s.nanosec, 10**9)
         assert abs(Fraction(t) - exact) <= 2 * math.ulp(abs(s.sec - epoch) + 5.0) + 1e-15
@@ -318,11 +353,19 @@ def _robust_messages() -> list:
     cov = (specials * 3)[:36]
     return [
         make_odom("world", "base_link"),
-        make_odom("", "", 0, 0, [1.5, -0.0, nan, 0.0, 0.0, 0.0, 1.0], [math.inf, -math.inf, 5e-324, 1e308,
-                                                                     -1e-308, 2.0], cov, cov[::-1]),
+        make_odom(
+            "",
+            "",
+            0,
+            0,
+            [1.5, -0.0, nan, 0.0, 0.0, 0.0, 1.0],
+            [math.inf, -math.inf, 5e-324, 1e308, -1e-308, 2.0],
+            cov,
+            cov[::-1],
+        ),
         make_odom("é", "bé", -5, 2**32 - 1, specials[:7], specials[7:13], cov, cov),
-        make_odom("odom", "wörld\U0001F681", 2**31 - 1, 7, np.arange(7.0), np.arange(6.0)),
-        make_odom("map", "x", -2**31, 1, [0.1, 0.2, 0.3, 0.5, 0.5, 0.5, 0.5], [1, 2, 3, 4, 5, 6]),
+        make_odom("odom", "wörld\U0001f681", 2**31 - 1, 7, np.arange(7.0), np.arange(6.0)),
+        make_odom("map", "x", -(2**31), 1, [0.1, 0.2, 0.3, 0.5, 0.5, 0.5, 0.5], [1, 2, 3, 4, 5, 6]),
     ]
 
 
@@ -349,9 +392,19 @@ def test_every_strict_prefix_is_refused_and_never_crashes_convert(k):
         check_bytes(prefix)
 
 
-@pytest.mark.parametrize("data", [b"", b"\x00", b"\x00\x01", b"\x00\x01\x00", b"\x00\x01\x00\x00",
-                                  b"\x01\x00\x00\x00", b"\x00\x01\x00\x00" + b"\xff" * 16,
-                                  b"\x00\x01\x00\x00" + b"\x00" * 8])
+@pytest.mark.parametrize(
+    "data",
+    [
+        b"",
+        b"\x00",
+        b"\x00\x01",
+        b"\x00\x01\x00",
+        b"\x00\x01\x00\x00",
+        b"\x01\x00\x00\x00",
+        b"\x00\x01\x00\x00" + b"\xff" * 16,
+        b"\x00\x01\x00\x00" + b"\x00" * 8,
+    ],
+)
 def test_empty_and_tiny_buffers_are_reported_as_undeserializable(data):
     assert decode_never_raises(data) is None
     assert check_bytes(data) == "declined, InputError(message)"
@@ -427,15 +480,17 @@ def test_invalid_utf8_frame_id_is_left_to_rclpy():
 
 
 def _embedded_nul_cases():
-    data = ROBUST_BYTES[0]                                     # frame_id "world", child "base_link"
+    data = ROBUST_BYTES[0]  # frame_id "world", child "base_link"
     assert data[12:22] == b"\x06\x00\x00\x00world\x00"
     inner = bytearray(data)
-    inner[18] = 0                                              # "wo\0ld\0"
+    inner[18] = 0  # "wo\0ld\0"
     padded = bytearray(data)
-    padded[22] = 0                                             # the padding byte after "world\0"
-    padded[12:16] = struct.pack("<I", 7)                       # length 7: "world\0\0"
-    return [pytest.param(bytes(inner), "wo", id="nul-inside"),
-            pytest.param(bytes(padded), "world", id="length-over-nul-padding")]
+    padded[22] = 0  # the padding byte after "world\0"
+    padded[12:16] = struct.pack("<I", 7)  # length 7: "world\0\0"
+    return [
+        pytest.param(bytes(inner), "wo", id="nul-inside"),
+        pytest.param(bytes(padded), "world", id="length-over-nul-padding"),
+    ]
 
 
 @pytest.mark.parametrize("data, rclpy_frame", _embedded_nul_cases())
@@ -450,10 +505,13 @@ def test_string_with_an_embedded_nul_decodes_like_rclpy(data, rclpy_frame):
 
 
 @PROPERTY
-@given(k=st.integers(0, len(ROBUST) - 1), flips=FLIPS, stomps=STOMPS,
-       cut=st.one_of(st.none(), st.integers(0, 800)))
-def test_corrupt_bytes_never_raise_from_the_decoder_and_only_input_error_from_convert(k, flips, stomps,
-                                                                                      cut):
+@given(
+    k=st.integers(0, len(ROBUST) - 1),
+    flips=FLIPS,
+    stomps=STOMPS,
+    cut=st.one_of(st.none(), st.integers(0, 800)),
+)
+def test_corrupt_bytes_never_raise_from_the_decoder_and_only_input_error_from_convert(k, flips, stomps, cut):
     """Random byte flips, 4-byte words overwritten with extreme values, optionally truncated."""
     data = corrupt(ROBUST_BYTES[k], flips, stomps)
     data = data if cut is None else data[:cut]
@@ -485,10 +543,19 @@ BAD_CASES = {
     "wrong child_frame_id": ("world", "body", GOOD_POSE, GOOD_TWIST, "child_frame_id"),
     "empty child_frame_id": ("world", "", GOOD_POSE, GOOD_TWIST, "child_frame_id"),
     "NaN in position": ("world", "base_link", *_bad(1, math.nan), "pose.pose.position"),
-    "NaN payload in position": ("world", "base_link", *_bad(2, bits_to_double(0xFFF8DEADBEEF0001)),
-                                "pose.pose.position"),
-    "zero quaternion": ("world", "base_link", [1.0, 2.0, 3.0, 0.0, 0.0, 0.0, 0.0], GOOD_TWIST,
-                        "pose.pose.orientation"),
+    "NaN payload in position": (
+        "world",
+        "base_link",
+        *_bad(2, bits_to_double(0xFFF8DEADBEEF0001)),
+        "pose.pose.position",
+    ),
+    "zero quaternion": (
+        "world",
+        "base_link",
+        [1.0, 2.0, 3.0, 0.0, 0.0, 0.0, 0.0],
+        GOOD_TWIST,
+        "pose.pose.orientation",
+    ),
     "long quaternion": ("world", "base_link", *_bad(6, 1.002), "pose.pose.orientation"),
     "inf in quaternion": ("world", "base_link", *_bad(3, math.inf), "pose.pose.orientation"),
     "-inf in twist.linear": ("world", "base_link", *_bad(8, -math.inf), "twist.twist.linear"),
@@ -497,8 +564,12 @@ BAD_CASES = {
     # the first bad field wins: frames before values, position before the twist
     "wrong frame_id and NaN": ("map", "body", *_bad(0, math.nan), "header.frame_id"),
     "wrong child and zero quaternion": ("world", "body", [0.0] * 7, GOOD_TWIST, "child_frame_id"),
-    "NaN position and inf twist": ("world", "base_link", *_bad(0, math.nan, twist=[math.inf] * 6),
-                                   "pose.pose.position"),
+    "NaN position and inf twist": (
+        "world",
+        "base_link",
+        *_bad(0, math.nan, twist=[math.inf] * 6),
+        "pose.pose.position",
+    ),
 }
 
 
@@ -508,7 +579,7 @@ def test_errors_name_the_same_field_through_bytes_and_message(name):
     for epoch in (0, 1_700_000_000):
         msg = make_odom(frame, child, 1_700_000_123, 5, pose, twist)
         data = serialize_message(msg)
-        assert decode_odometry(data) is not None                 # the fast path reports it
+        assert decode_odometry(data) is not None  # the fast path reports it
         e = input_error(data, epoch=epoch)
         m = input_error(msg, epoch=epoch)
         assert e.field == m.field == field
@@ -541,8 +612,9 @@ def test_errors_through_the_rclpy_fallback_name_the_same_field(k):
     data[nul] = ord("X")
     data = bytes(data)
     assert decode_odometry(data) is None
-    fixed = make_odom(msg.header.frame_id + "X", msg.child_frame_id, msg.header.stamp.sec,
-                      msg.header.stamp.nanosec)
+    fixed = make_odom(
+        msg.header.frame_id + "X", msg.child_frame_id, msg.header.stamp.sec, msg.header.stamp.nanosec
+    )
     fixed.pose, fixed.twist = msg.pose, msg.twist
     try:
         want = convert.odometry_to_state(fixed, msg.header.frame_id + "X", msg.child_frame_id)
@@ -550,5 +622,6 @@ def test_errors_through_the_rclpy_fallback_name_the_same_field(k):
         e = input_error(data, msg.header.frame_id + "X", msg.child_frame_id)
         assert (e.field, str(e)) == (m.field, str(m))
     else:
-        assert_same_state(convert.odometry_to_state(data, msg.header.frame_id + "X", msg.child_frame_id),
-                          want)
+        assert_same_state(
+            convert.odometry_to_state(data, msg.header.frame_id + "X", msg.child_frame_id), want
+        )

@@ -20,19 +20,36 @@ from fractions import Fraction
 import numpy as np
 import pytest
 from builtin_interfaces.msg import Duration, Time
+from cdr_helpers import (
+    FLIPS,
+    INT32,
+    PROPERTY,
+    STOMPS,
+    TEXT,
+    UINT32,
+    bits_to_double,
+    corrupt,
+    double_table,
+    put_u32,
+)
 from geometry_msgs.msg import Quaternion, Transform, Twist, Vector3
-from hypothesis import event, given, settings, strategies as st
+from hypothesis import event, given, settings
+from hypothesis import strategies as st
 from rclpy.serialization import deserialize_message, serialize_message
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
-from cdr_helpers import (FLIPS, INT32, PROPERTY, STOMPS, TEXT, UINT32, bits_to_double, corrupt,
-                         double_table, put_u32)
-from quad_mrp_control.core.reference.reference_buffer import ReferenceError, ReferencePoints
 from quad_mrp_control.core.law.rotation import quat_to_rot
+from quad_mrp_control.core.reference.reference_buffer import ReferenceError, ReferencePoints
 from quad_mrp_control.ros import convert
-from quad_mrp_control.ros.cdr_trajectory import (POINT_BYTES, bytes_for_points, peek_stamp_sec,
-                                                 TrajectoryArrays, TrajectoryWindows, decode_trajectory,
-                                                 trajectory_message_arrays)
+from quad_mrp_control.ros.cdr_trajectory import (
+    POINT_BYTES,
+    TrajectoryArrays,
+    TrajectoryWindows,
+    bytes_for_points,
+    decode_trajectory,
+    peek_stamp_sec,
+    trajectory_message_arrays,
+)
 
 FEW = settings(PROPERTY, max_examples=60)
 
@@ -40,10 +57,16 @@ FRAME_IDS = st.text(TEXT, max_size=9)
 JOINT_NAMES = st.lists(st.text(TEXT, max_size=12), max_size=3)
 
 FLOAT_FIELDS = ("translation", "rotation_xyzw", "linear", "angular", "linear_acc", "angular_acc")
-WIDTHS = {"translation": 3, "rotation_xyzw": 4, "linear": 3, "angular": 3, "linear_acc": 3,
-          "angular_acc": 3}
-POINT_FIELDS = ("t", "position", "velocity", "acceleration", "rotation", "angular_velocity",
-                "angular_acceleration")
+WIDTHS = {"translation": 3, "rotation_xyzw": 4, "linear": 3, "angular": 3, "linear_acc": 3, "angular_acc": 3}
+POINT_FIELDS = (
+    "t",
+    "position",
+    "velocity",
+    "acceleration",
+    "rotation",
+    "angular_velocity",
+    "angular_acceleration",
+)
 
 
 # -- strategies --------------------------------------------------------------------------
@@ -54,8 +77,9 @@ def vec(v) -> Vector3:
 def make_point(tfs, vels, accs, sec=0, nanosec=0) -> MultiDOFJointTrajectoryPoint:
     """A point from rows of floats: transforms (x, y, z, qx, qy, qz, qw), twists (lin, ang)."""
     p = MultiDOFJointTrajectoryPoint()
-    p.transforms = [Transform(translation=vec(r[:3]), rotation=Quaternion(x=r[3], y=r[4], z=r[5], w=r[6]))
-                    for r in tfs]
+    p.transforms = [
+        Transform(translation=vec(r[:3]), rotation=Quaternion(x=r[3], y=r[4], z=r[5], w=r[6])) for r in tfs
+    ]
     p.velocities = [Twist(linear=vec(r[:3]), angular=vec(r[3:6])) for r in vels]
     p.accelerations = [Twist(linear=vec(r[:3]), angular=vec(r[3:6])) for r in accs]
     p.time_from_start = Duration(sec=sec, nanosec=nanosec)
@@ -81,11 +105,12 @@ def common_messages(draw, max_points=40):
     n = draw(st.integers(0, max_points))
     values = draw(double_table(n, 19))
     times = draw(st.lists(st.tuples(INT32, UINT32), min_size=n, max_size=n))
-    return make_msg(common_points(values, times), draw(FRAME_IDS), draw(JOINT_NAMES), draw(INT32),
-                    draw(UINT32))
+    return make_msg(
+        common_points(values, times), draw(FRAME_IDS), draw(JOINT_NAMES), draw(INT32), draw(UINT32)
+    )
 
 
-COUNTS = st.tuples(st.integers(0, 3), st.integers(0, 3), st.integers(0, 3))   # transforms, vel, acc
+COUNTS = st.tuples(st.integers(0, 3), st.integers(0, 3), st.integers(0, 3))  # transforms, vel, acc
 
 
 @st.composite
@@ -104,8 +129,8 @@ def other_layout_messages(draw, max_points=12):
     times = draw(st.lists(st.tuples(INT32, UINT32), min_size=len(counts), max_size=len(counts)))
     pts = []
     for (ntf, nv, na), r, (s, ns) in zip(counts, values.tolist(), times):
-        tfs = [r[7 * j:7 * j + 7] for j in range(ntf)]
-        twists = [r[21 + 6 * j:27 + 6 * j] for j in range(nv + na)]
+        tfs = [r[7 * j : 7 * j + 7] for j in range(ntf)]
+        twists = [r[21 + 6 * j : 27 + 6 * j] for j in range(nv + na)]
         pts.append(make_point(tfs, twists[:nv], twists[nv:], s, ns))
     return make_msg(pts, draw(FRAME_IDS), draw(JOINT_NAMES), draw(INT32), draw(UINT32))
 
@@ -116,7 +141,7 @@ def unit_quaternions_xyzw(draw, n: int) -> np.ndarray:
     rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
     q = rng.standard_normal((n, 4))
     for i in draw(st.lists(st.integers(0, n - 1), max_size=3)) if n else ():
-        q[i] = np.eye(4)[draw(st.integers(0, 3))]                 # identity or a half turn
+        q[i] = np.eye(4)[draw(st.integers(0, 3))]  # identity or a half turn
     return q / np.linalg.norm(q, axis=1, keepdims=True)
 
 
@@ -130,13 +155,20 @@ def valid_messages(draw, max_points=40):
     values[:, 3:7] = q
     times = draw(st.lists(st.tuples(INT32, UINT32), min_size=n, max_size=n))
     common = draw(st.booleans())
-    counts = [(1, 1, 1)] * n if common else draw(st.lists(
-        st.tuples(st.integers(1, 2), st.integers(0, 2), st.integers(0, 2)), min_size=n, max_size=n))
+    counts = (
+        [(1, 1, 1)] * n
+        if common
+        else draw(
+            st.lists(
+                st.tuples(st.integers(1, 2), st.integers(0, 2), st.integers(0, 2)), min_size=n, max_size=n
+            )
+        )
+    )
     if not common and set(counts) == {(1, 1, 1)}:
-        counts[-1] = (2, 1, 1)                                   # at least one point off the layout
+        counts[-1] = (2, 1, 1)  # at least one point off the layout
     pts = []
     for (ntf, nv, na), r, (s, ns) in zip(counts, values.tolist(), times):
-        twists = [r[14 + 6 * j:20 + 6 * j] for j in range(nv + na)]
+        twists = [r[14 + 6 * j : 20 + 6 * j] for j in range(nv + na)]
         pts.append(make_point([r[0:7], r[7:14]][:ntf], twists[:nv], twists[nv:], s, ns))
     msg = make_msg(pts, draw(st.sampled_from(["world", ""])), draw(JOINT_NAMES), draw(INT32), draw(UINT32))
     return msg, common
@@ -146,8 +178,10 @@ def valid_messages(draw, max_points=40):
 def first_point_offset(frame_id: str, joint_names) -> int:
     """Where the first point starts, counted from the byte after the encapsulation header
     (XCDR1: stamp, frame_id, joint_names, then the point count)."""
+
     def string(pos, s):
         return (pos + 3) // 4 * 4 + 4 + len(s.encode()) + 1
+
     pos = string(8, frame_id)
     pos = (pos + 3) // 4 * 4 + 4
     for name in joint_names:
@@ -226,7 +260,7 @@ def test_common_layout_decodes_bit_for_bit_like_rclpy(msg):
     assert arr is not None
     expected = trajectory_message_arrays(deserialize_message(data, MultiDOFJointTrajectory))
     assert_same_arrays(arr, expected)
-    assert_same_arrays(arr, trajectory_message_arrays(msg))      # and equals what was sent
+    assert_same_arrays(arr, trajectory_message_arrays(msg))  # and equals what was sent
     assert arr.frame_id == msg.header.frame_id
     assert arr.has_transform.all()
 
@@ -237,11 +271,16 @@ def test_both_first_point_alignments_are_decoded():
     seen = set()
     for length in range(10):
         for joints in ([], ["j"], ["ab", "cde"], ["é", "", "joint_3"]):
-            frame = ("wé" * 5)[:length]                            # non-ASCII: bytes != chars
+            frame = ("wé" * 5)[:length]  # non-ASCII: bytes != chars
             offset = first_point_offset(frame, joints)
             n = 3
-            msg = make_msg(common_points(rng.standard_normal((n, 19)), [(i, 7 * i) for i in range(n)]),
-                           frame, joints, -5, 999_999_999)
+            msg = make_msg(
+                common_points(rng.standard_normal((n, 19)), [(i, 7 * i) for i in range(n)]),
+                frame,
+                joints,
+                -5,
+                999_999_999,
+            )
             data = serialize_message(msg)
             # the layout the decoder assumes: a 180-byte first point at 4 mod 8, else 184 bytes each
             assert len(data) == 4 + offset + 184 * n - (4 if offset % 8 else 0)
@@ -273,7 +312,7 @@ def test_points_without_exactly_one_of_each_fall_back_to_rclpy(msg):
     assert np.array_equal(expected.has_transform, [len(p.transforms) > 0 for p in msg.points])
 
 
-DECOY = bits_to_double(1)     # 5e-324: its low word reads as a count of 1
+DECOY = bits_to_double(1)  # 5e-324: its low word reads as a count of 1
 
 
 @pytest.mark.parametrize("count", [0, 2, 3])
@@ -288,9 +327,13 @@ def test_one_odd_point_anywhere_is_refused_even_when_its_bytes_look_common(kind,
             for i in range(n):
                 msg = unit_msg(n, frame)
                 pt = msg.points[i]
-                decoy = (Transform(translation=vec([DECOY] * 3),
-                                   rotation=Quaternion(x=DECOY, y=DECOY, z=DECOY, w=DECOY))
-                         if kind == "transforms" else Twist(linear=vec([DECOY] * 3), angular=vec([DECOY] * 3)))
+                decoy = (
+                    Transform(
+                        translation=vec([DECOY] * 3), rotation=Quaternion(x=DECOY, y=DECOY, z=DECOY, w=DECOY)
+                    )
+                    if kind == "transforms"
+                    else Twist(linear=vec([DECOY] * 3), angular=vec([DECOY] * 3))
+                )
                 setattr(pt, kind, (list(getattr(pt, kind)) + [decoy] * 2)[:count])
                 data = serialize_message(msg)
                 assert decode_trajectory(data) is None, (frame, n, i)
@@ -303,9 +346,11 @@ def _robust_messages() -> list:
     nan = bits_to_double(0x7FF4000000000123)
     row = [1.5, -0.0, nan, 0.0, 0.0, 0.0, 1.0] + [math.inf, -math.inf, 5e-324, 1e308, -1e-308, 2.0] * 2
     rows = np.array([row, row, row])
-    other = [make_point([row[:7], row[:7]], [], [row[7:13]], 1, 2),
-             make_point([], [row[7:13]], [row[7:13]], 3, 4),
-             make_point([row[:7]], [row[7:13]], [row[7:13]], 5, 6)]
+    other = [
+        make_point([row[:7], row[:7]], [], [row[7:13]], 1, 2),
+        make_point([], [row[7:13]], [row[7:13]], 3, 4),
+        make_point([row[:7]], [row[7:13]], [row[7:13]], 5, 6),
+    ]
     return [
         make_msg([], "world"),
         make_msg(common_points(rows[:1], [(1, 2)]), "world", ["body"], 10, 20),
@@ -337,8 +382,10 @@ def test_every_truncation_is_refused_by_the_decoder_and_never_crashes_convert(k)
             assert_consistent(out)
 
 
-@pytest.mark.parametrize("data", [b"", b"\x00", b"\x00\x01", b"\x00\x01\x00", b"\x00\x01\x00\x00",
-                                  b"\x00\x01\x00\x00" + b"\xff" * 16])
+@pytest.mark.parametrize(
+    "data",
+    [b"", b"\x00", b"\x00\x01", b"\x00\x01\x00", b"\x00\x01\x00\x00", b"\x00\x01\x00\x00" + b"\xff" * 16],
+)
 def test_empty_and_tiny_buffers_are_reported_as_undeserializable(data):
     assert decode_trajectory(data) is None
     with pytest.raises(ReferenceError) as e:
@@ -361,15 +408,15 @@ def test_big_endian_encapsulation_is_left_to_rclpy(k):
 def test_absurd_counts_and_lengths_never_raise_from_the_decoder(k, count):
     """The point count, joint_names count or frame_id length overwritten with any uint32."""
     msg, data = ROBUST[k], ROBUST_BYTES[k]
-    points_at = first_point_offset(msg.header.frame_id, msg.joint_names)   # + 4 header - 4 count
+    points_at = first_point_offset(msg.header.frame_id, msg.joint_names)  # + 4 header - 4 count
     joints_at = 4 + (8 + 4 + len(msg.header.frame_id.encode()) + 1 + 3) // 4 * 4
-    for pos in (points_at, joints_at, 12):                          # 12: frame_id length
+    for pos in (points_at, joints_at, 12):  # 12: frame_id length
         bad = put_u32(data, pos, count)
         arr = decode_trajectory(bad)
         if arr is not None:
             assert_consistent(arr)
             if pos == points_at:
-                assert count <= len(msg.points)                      # fewer points than sent: a prefix
+                assert count <= len(msg.points)  # fewer points than sent: a prefix
         out = arrays_or_reference_error(bad)
         if isinstance(out, TrajectoryArrays):
             assert_consistent(out)
@@ -379,8 +426,7 @@ def test_absurd_counts_and_lengths_never_raise_from_the_decoder(k, count):
 
 @PROPERTY
 @given(k=st.integers(0, len(ROBUST) - 1), flips=FLIPS, stomps=STOMPS)
-def test_corrupt_bytes_never_raise_from_the_decoder_and_only_reference_error_from_convert(k, flips,
-                                                                                          stomps):
+def test_corrupt_bytes_never_raise_from_the_decoder_and_only_reference_error_from_convert(k, flips, stomps):
     """Random byte flips and 4-byte words overwritten with extreme counts."""
     data = corrupt(ROBUST_BYTES[k], flips, stomps)
     arr = decode_trajectory(data)
@@ -390,7 +436,7 @@ def test_corrupt_bytes_never_raise_from_the_decoder_and_only_reference_error_fro
     out = arrays_or_reference_error(data)
     event(type(out).__name__)
     if arr is not None:
-        assert_same_arrays(out, arr)          # convert returns the decoder's result when there is one
+        assert_same_arrays(out, arr)  # convert returns the decoder's result when there is one
     elif isinstance(out, TrajectoryArrays):
         assert_consistent(out)
 
@@ -411,7 +457,7 @@ def test_points_from_bytes_equal_points_from_the_message(case, epoch):
     for i, p in enumerate(msg.points):
         d = p.time_from_start
         exact = Fraction(st_.sec - epoch) + Fraction(st_.nanosec, 10**9) + d.sec + Fraction(d.nanosec, 10**9)
-        bound = abs(st_.sec - epoch) + abs(d.sec) + 10.0                  # every partial sum is below
+        bound = abs(st_.sec - epoch) + abs(d.sec) + 10.0  # every partial sum is below
         assert abs(Fraction(from_bytes.t[i]) - exact) <= 2 * math.ulp(bound) + 1e-15, i
         tf, v, a = p.transforms[0], p.velocities, p.accelerations
         assert from_bytes.position[i].tolist() == [tf.translation.x, tf.translation.y, tf.translation.z]
@@ -424,7 +470,10 @@ def test_points_from_bytes_equal_points_from_the_message(case, epoch):
 
 
 def test_times_near_the_epoch_are_exact_to_the_nanosecond():
-    pts = [make_point([[0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]], [], [], s, ns) for s, ns in [(0, 0), (0, 20_000_000), (1, 999_999_999)]]
+    pts = [
+        make_point([[0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]], [], [], s, ns)
+        for s, ns in [(0, 0), (0, 20_000_000), (1, 999_999_999)]
+    ]
     msg = make_msg(pts, "world", [], 1_700_000_123, 456_000_000)
     t = convert.trajectory_to_points(serialize_message(msg), "world", 1_700_000_123).t
     assert np.allclose(t, [0.456, 0.476, 2.455999999], rtol=0, atol=2e-15)
@@ -450,7 +499,7 @@ def test_invalid_utf8_frame_id_is_left_to_rclpy():
     """The decoder declines; rclpy's string (replacement characters) is what convert returns."""
     msg = unit_msg(3, "world")
     data = bytearray(serialize_message(msg))
-    data[16] = 0xFF                                              # first byte of "world"
+    data[16] = 0xFF  # first byte of "world"
     data = bytes(data)
     assert decode_trajectory(data) is None
     arr = convert.trajectory_arrays(data)
@@ -462,11 +511,11 @@ def test_invalid_utf8_frame_id_is_left_to_rclpy():
 def test_frame_id_without_its_terminating_nul_decodes_like_rclpy():
     data = bytearray(serialize_message(unit_msg(1, "world")))
     assert data[12:22] == b"\x06\x00\x00\x00world\x00"
-    data[21] = ord("X")                                          # the NUL after "world"
+    data[21] = ord("X")  # the NUL after "world"
     data = bytes(data)
-    expected = deserialize_message(data, MultiDOFJointTrajectory).header.frame_id   # 'worldX'
+    expected = deserialize_message(data, MultiDOFJointTrajectory).header.frame_id  # 'worldX'
     arr = decode_trajectory(data)
-    assert arr is None or arr.frame_id == expected               # the decoder declines
+    assert arr is None or arr.frame_id == expected  # the decoder declines
 
 
 def test_empty_frame_id_is_accepted_as_the_world():
@@ -493,7 +542,7 @@ def test_non_unit_quaternion_is_reported_with_its_index(n, data):
     scale = data.draw(st.sampled_from(BAD_SCALES), label="scale")
     q = data.draw(unit_quaternions_xyzw(n), label="q")
     with np.errstate(invalid="ignore"):
-        q[i] = q[i] * scale                                       # inf * 0 is NaN: also bad
+        q[i] = q[i] * scale  # inf * 0 is NaN: also bad
     msg = unit_msg(n, "world", q)
     raw = serialize_message(msg)
     assert decode_trajectory(raw) is not None
@@ -562,6 +611,7 @@ def test_rotations_equal_quat_to_rot_of_each_point(n, data):
 
 # -- windows cut from a serialized trajectory (the reference node's moving window) ------------
 
+
 @settings(max_examples=150, deadline=None, derandomize=True)
 @given(common_messages(max_points=12), st.data())
 def test_a_window_cut_from_the_bytes_deserializes_to_the_points_it_names(msg, data):
@@ -575,8 +625,13 @@ def test_a_window_cut_from_the_bytes_deserializes_to_the_points_it_names(msg, da
     i0 = data.draw(st.integers(0, n - 1))
     i1 = data.draw(st.integers(i0, n - 1))
     got = w.window(i0, i1)
-    want = make_msg(msg.points[i0:i1 + 1], msg.header.frame_id, list(msg.joint_names),
-                    msg.header.stamp.sec, msg.header.stamp.nanosec)
+    want = make_msg(
+        msg.points[i0 : i1 + 1],
+        msg.header.frame_id,
+        list(msg.joint_names),
+        msg.header.stamp.sec,
+        msg.header.stamp.nanosec,
+    )
     assert len(got) == len(serialize_message(want))
     back = deserialize_message(got, MultiDOFJointTrajectory)
     assert_same_arrays(trajectory_message_arrays(back), trajectory_message_arrays(want))
@@ -596,15 +651,20 @@ def test_windows_refuse_other_layouts_and_ranges_outside_the_trajectory():
 
 # -- the size cap and the stamp, read before decoding ----------------------------------------
 
+
 @settings(max_examples=30, deadline=None)
-@given(st.integers(0, 30), st.integers(-2 ** 31, 2 ** 31 - 1), st.integers(0, 10 ** 9 - 1),
-       st.sampled_from(["", "world", "a_much_longer_frame_name"]))
+@given(
+    st.integers(0, 30),
+    st.integers(-(2**31), 2**31 - 1),
+    st.integers(0, 10**9 - 1),
+    st.sampled_from(["", "world", "a_much_longer_frame_name"]),
+)
 def test_common_layout_size_is_points_times_point_bytes_within_the_cap_and_the_stamp_peeks(
-        n, sec, nanosec, frame):
+    n, sec, nanosec, frame
+):
     """bytes_for_points(n) admits any common-layout trajectory of n points (one joint name),
     and peek_stamp_sec reads header.stamp.sec without decoding, in either byte order."""
-    msg = make_msg(unit_msg(n).points, frame_id=frame, joint_names=["base_link"], sec=sec,
-                   nanosec=nanosec)
+    msg = make_msg(unit_msg(n).points, frame_id=frame, joint_names=["base_link"], sec=sec, nanosec=nanosec)
     data = serialize_message(msg)
     assert len(data) <= bytes_for_points(n) and len(data) > n * POINT_BYTES - 4
     assert peek_stamp_sec(data) == sec
@@ -613,7 +673,9 @@ def test_common_layout_size_is_points_times_point_bytes_within_the_cap_and_the_s
     assert peek_stamp_sec(bytearray(data)) == sec and peek_stamp_sec(memoryview(data)) == sec
 
 
-@pytest.mark.parametrize("data", [b"", b"\x00\x01\x00\x00", b"\x01\x00\x00\x00\x01\x00\x00\x00",
-                                  b"\x00\x07\x00\x00\x01\x00\x00\x00"])
+@pytest.mark.parametrize(
+    "data",
+    [b"", b"\x00\x01\x00\x00", b"\x01\x00\x00\x00\x01\x00\x00\x00", b"\x00\x07\x00\x00\x01\x00\x00\x00"],
+)
 def test_stamp_of_short_or_unknown_encodings_is_not_guessed(data):
     assert peek_stamp_sec(data) is None

@@ -10,11 +10,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from quad_mrp_control.core.law.certifier import Condition, certify
 from quad_mrp_control.core.config import ConfigError, load_config
+from quad_mrp_control.core.law.certifier import Condition, certify
 from quad_mrp_control.core.law.rotation import vee
 from quad_mrp_control.core.law.saturation import FAMILIES, Saturation
 from quad_mrp_control.core.reference.trajectory import make_trajectory
+
+pytestmark = pytest.mark.core  # plain values, no ROS: the fast core run (-m core)
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG_DIR = ROOT / "config"
@@ -50,8 +52,7 @@ def test_experiment_thrust_bound_is_9_01_N(experiment):
     cert = certify(experiment)
     assert round(cert.thrust_max, 2) == 9.01
     m, g = 0.46, 9.81
-    assert cert.thrust_max == pytest.approx(m * (g + math.sqrt(3) * 5.5 + math.sqrt(2) * F ** 2),
-                                            rel=1e-12)
+    assert cert.thrust_max == pytest.approx(m * (g + math.sqrt(3) * 5.5 + math.sqrt(2) * F**2), rel=1e-12)
 
 
 def test_experiment_torque_bounds_are_the_papers(experiment):
@@ -67,11 +68,12 @@ def test_experiment_lemma5_constants(experiment):
     assert lam["Lambda_omega_dot"] == pytest.approx(91.0, abs=1.0)
     # Λω = (3Λu̇² + Kω²)^½ with the slow yaw Kω = 2π/90
     assert lam["Lambda_omega"] == pytest.approx(
-        math.sqrt(3 * lam["Lambda_u_dot"] ** 2 + (2 * math.pi / 90) ** 2), rel=1e-12)
+        math.sqrt(3 * lam["Lambda_u_dot"] ** 2 + (2 * math.pi / 90) ** 2), rel=1e-12
+    )
     # ι = (1 + (1+δ)²) Mϑ/4 + Mω + Mϵ
-    assert lam["iota"] == pytest.approx((1 + 1.06 ** 2) * 0.3 / 4 + 0.05 + 0.02, rel=1e-12)
+    assert lam["iota"] == pytest.approx((1 + 1.06**2) * 0.3 / 4 + 0.05 + 0.02, rel=1e-12)
     # the denominator D = g - Ka3 - σv(Mv) - σζ(Mζ)
-    assert lam["D"] == pytest.approx(9.81 - F ** 2 - 4 * math.tanh(1) - 1.5 * math.tanh(1), rel=1e-12)
+    assert lam["D"] == pytest.approx(9.81 - F**2 - 4 * math.tanh(1) - 1.5 * math.tanh(1), rel=1e-12)
 
 
 def test_torque_bound_formula_60(experiment):
@@ -80,7 +82,9 @@ def test_torque_bound_formula_60(experiment):
     J = np.asarray(experiment.vehicle.inertia)
     for i in range(3):
         j, k = [a for a in range(3) if a != i]
-        expected = J[i] * lam["Lambda_omega_dot"] + 0.5 * abs(J[k] - J[j]) * lam["Lambda_omega"] ** 2 + lam["iota"]
+        expected = (
+            J[i] * lam["Lambda_omega_dot"] + 0.5 * abs(J[k] - J[j]) * lam["Lambda_omega"] ** 2 + lam["iota"]
+        )
         assert cert.torque_max[i] == pytest.approx(expected, rel=1e-12)
         assert cert.condition(("51a", "51b", "51c")[i]).lhs == pytest.approx(expected, rel=1e-12)
 
@@ -102,20 +106,22 @@ def test_complete_lambda_ddot_raises_the_torque_bounds(experiment, how):
     extra = 6.0 * 0.75 * (sv.alpha + sv.sigma_M / 2)
     assert extra == pytest.approx(13.78, abs=0.005)
     assert (cert.lambdas["Lambda_u_ddot"] - printed.lambdas["Lambda_u_ddot"]) == pytest.approx(
-        extra / printed.lambdas["D"], rel=1e-12)
+        extra / printed.lambdas["D"], rel=1e-12
+    )
     assert cert.thrust_max == printed.thrust_max
-    assert cert.certified            # the experiment's actuators still cover it
+    assert cert.certified  # the experiment's actuators still cover it
 
 
 def test_sim_config_is_certified_with_larger_torque_bounds(sim, experiment):
     cs, ce = certify(sim), certify(experiment)
     assert cs.certified, [c.name for c in cs.failing]
-    assert cs.envelope.K_omega == pytest.approx(1.1 * math.pi ** 2, rel=1e-12)
+    assert cs.envelope.K_omega == pytest.approx(1.1 * math.pi**2, rel=1e-12)
     assert cs.envelope.K_omega_dot == pytest.approx(
-        math.pi * (1.1 * math.pi) ** 2 * 4 / (3 * math.sqrt(3)), rel=1e-12)
+        math.pi * (1.1 * math.pi) ** 2 * 4 / (3 * math.sqrt(3)), rel=1e-12
+    )
     assert all(s > e + 0.2 for s, e in zip(cs.torque_max, ce.torque_max))
     assert cs.lambdas["Lambda_omega"] > 12.0
-    assert round(cs.thrust_max, 2) == 9.01     # the yaw turn does not change (40)
+    assert round(cs.thrust_max, 2) == 9.01  # the yaw turn does not change (40)
 
 
 def test_hover_config_is_certified():
@@ -127,9 +133,26 @@ def test_certificate_lists_every_condition_once_with_both_sides(experiment):
     cert = certify(experiment)
     names = [c.name for c in cert.conditions]
     assert len(names) == len(set(names))
-    for needed in ("10a", "10b", "10c", "10d", "10e", "22a", "22b", "22c", "22d_vertical",
-                   "22d_thrust", "40_thrust", "51a", "51b", "51c", "eps_capacity",
-                   "zeta_capacity", "lemma5_denominator", "envelope"):
+    for needed in (
+        "10a",
+        "10b",
+        "10c",
+        "10d",
+        "10e",
+        "22a",
+        "22b",
+        "22c",
+        "22d_vertical",
+        "22d_thrust",
+        "40_thrust",
+        "51a",
+        "51b",
+        "51c",
+        "eps_capacity",
+        "zeta_capacity",
+        "lemma5_denominator",
+        "envelope",
+    ):
         assert needed in names
         c = cert.condition(needed)
         assert isinstance(c, Condition) and c.name == needed
@@ -156,8 +179,13 @@ def test_every_saturation_family_gets_finite_bounds(experiment, family):
 # ---------------------------------------------------------------------------
 # each condition can be broken and is then reported by name
 # ---------------------------------------------------------------------------
-BIG_ACTUATORS = {"thrust_max": 20.0, "rotor_thrust_max": (6.0,) * 4, "torque_max": (5.0,) * 3,
-                 "arm_length": 1.0, "yaw_coefficients": (1.0,) * 4}
+BIG_ACTUATORS = {
+    "thrust_max": 20.0,
+    "rotor_thrust_max": (6.0,) * 4,
+    "torque_max": (5.0,) * 3,
+    "arm_length": 1.0,
+    "yaw_coefficients": (1.0,) * 4,
+}
 
 # name → (with_ arguments, expected failing set or None for "name among others")
 BREAKERS = {
@@ -165,8 +193,7 @@ BREAKERS = {
     "22b_b_Mp": ("22b", {"controller": {"b_Mp": 0.1}}, {"22b"}),
     "22c": ("22c", {"controller": {"k_v": 5.0}}, {"22c"}),
     # the vertical part of (22d), which the paper's 'max' would hide, fails alone
-    "22d_vertical": ("22d_vertical", {"envelope": {"K_a3": 4.5}, "vehicle": BIG_ACTUATORS},
-                     {"22d_vertical"}),
+    "22d_vertical": ("22d_vertical", {"envelope": {"K_a3": 4.5}, "vehicle": BIG_ACTUATORS}, {"22d_vertical"}),
     # (22d)'s thrust part and (40) are the same inequality rearranged
     "22d_thrust": ("22d_thrust", {"vehicle": {"thrust_max": 9.0}}, {"22d_thrust", "40_thrust"}),
     "51a": ("51a", {"vehicle": {"torque_max": (0.48, 0.65, 0.80)}}, {"51a"}),
@@ -201,8 +228,7 @@ def test_22a_is_refused_by_the_config_and_reported_by_the_certifier(experiment):
         experiment.with_(controller={"M_v": 1.0})
     assert info.value.key == "controller.M_v" and "22a" in info.value.rule
     for M_v in (1.0, 0.9):
-        bad = dataclasses.replace(experiment,
-                                  controller=dataclasses.replace(experiment.controller, M_v=M_v))
+        bad = dataclasses.replace(experiment, controller=dataclasses.replace(experiment.controller, M_v=M_v))
         cert = certify(bad)
         assert cert.certified is False
         assert "22a" in failing_names(cert)
@@ -228,17 +254,24 @@ def test_modelled_disturbance_beyond_the_integral_capacity_is_reported(sim):
 # ---------------------------------------------------------------------------
 def test_paper_trajectory_envelope_closed_form(sim):
     env = make_trajectory(sim).envelope()
-    assert env.K_a12 == pytest.approx(F ** 2, rel=1e-12)
-    assert env.K_a3 == pytest.approx(F ** 2, rel=1e-12)
-    assert env.K_j == pytest.approx(math.sqrt(2) * F ** 3, rel=1e-12)
-    assert env.K_s == pytest.approx(math.sqrt(2) * F ** 4, rel=1e-12)
-    assert env.K_omega == pytest.approx(1.1 * math.pi ** 2, rel=1e-12)
+    assert env.K_a12 == pytest.approx(F**2, rel=1e-12)
+    assert env.K_a3 == pytest.approx(F**2, rel=1e-12)
+    assert env.K_j == pytest.approx(math.sqrt(2) * F**3, rel=1e-12)
+    assert env.K_s == pytest.approx(math.sqrt(2) * F**4, rel=1e-12)
+    assert env.K_omega == pytest.approx(1.1 * math.pi**2, rel=1e-12)
 
 
 def _lissajous(sim, yaw):
-    return sim.with_(trajectory={"type": "lissajous", "center": (0.0, 0.0, 2.0),
-                                 "amplitude": (1.2, 0.8, 0.4), "angular_frequency": (0.6, 0.9, 1.3),
-                                 "phase": (0.3, 0.0, 1.1), **yaw})
+    return sim.with_(
+        trajectory={
+            "type": "lissajous",
+            "center": (0.0, 0.0, 2.0),
+            "amplitude": (1.2, 0.8, 0.4),
+            "angular_frequency": (0.6, 0.9, 1.3),
+            "phase": (0.3, 0.0, 1.1),
+            **yaw,
+        }
+    )
 
 
 ENVELOPE_CASES = {
@@ -246,7 +279,8 @@ ENVELOPE_CASES = {
     "paper_rate": lambda sim: load_config(CONFIG_DIR / "paper_experiment.yaml"),
     "hover_constant": lambda sim: load_config(CONFIG_DIR / "hover.yaml"),
     "hover_tanh_turn": lambda sim: load_config(CONFIG_DIR / "hover.yaml").with_(
-        trajectory={"yaw_profile": "tanh_turn", "yaw_turn_time": 20.0, "yaw_turn_gain": 2.0}),
+        trajectory={"yaw_profile": "tanh_turn", "yaw_turn_time": 20.0, "yaw_turn_gain": 2.0}
+    ),
     "lissajous_rate": lambda sim: _lissajous(sim, {"yaw_profile": "rate", "yaw_rate": -0.4}),
     "lissajous_tanh_turn": lambda sim: _lissajous(sim, {"yaw_profile": "tanh_turn"}),
 }
@@ -270,7 +304,7 @@ def test_envelope_bounds_densely_sampled_trajectory(sim, case):
     cfg = ENVELOPE_CASES[case](sim)
     traj = make_trajectory(cfg)
     env = traj.envelope().as_dict()
-    t = np.arange(60001) * 1e-3                   # 0 … 60 s at 1 ms
+    t = np.arange(60001) * 1e-3  # 0 … 60 s at 1 ms
     norms = _sampled_norms(traj, t)
     for key, vals in norms.items():
         assert vals.max() <= env[key] + 1e-9, (case, key, vals.max(), env[key])
@@ -294,9 +328,13 @@ def test_trajectory_derivatives_match_central_differences(sim, case):
     traj = make_trajectory(ENVELOPE_CASES[case](sim))
     h = 1e-4
     times = np.concatenate((np.linspace(0.0, 60.0, 41), np.linspace(29.0, 31.0, 41)))
-    pairs = (("position", "velocity"), ("velocity", "acceleration"),
-             ("acceleration", "jerk"), ("jerk", "snap"),
-             ("angular_velocity", "angular_acceleration"))
+    pairs = (
+        ("position", "velocity"),
+        ("velocity", "acceleration"),
+        ("acceleration", "jerk"),
+        ("jerk", "snap"),
+        ("angular_velocity", "angular_acceleration"),
+    )
     for t in times:
         r, rp, rm = traj.sample(t), traj.sample(t + h), traj.sample(t - h)
         for base, deriv in pairs:
@@ -306,7 +344,8 @@ def test_trajectory_derivatives_match_central_differences(sim, case):
         # ωr is the body rate of Rr: Ṙr = Rr[ωr]×
         fd_w = vee(r.rotation.T @ (rp.rotation - rm.rotation) / (2 * h))
         assert np.linalg.norm(fd_w - r.angular_velocity) <= 1e-6 * max(
-            np.linalg.norm(r.angular_velocity), 1e-2), t
+            np.linalg.norm(r.angular_velocity), 1e-2
+        ), t
         # Assumption 2: e3ᵀ Rr e3 ≥ 0
         assert r.rotation[2, 2] >= 0.0
 
@@ -317,12 +356,11 @@ def test_paper_yaw_turn_makes_one_full_turn(sim):
     psi60 = traj.yaw.sample(60.0)[0]
     assert psi0 == pytest.approx(0.0, abs=1e-12)
     assert psi60 == pytest.approx(-2 * math.pi, abs=1e-12)
-    assert traj.sample(30.0).angular_velocity[2] == pytest.approx(-1.1 * math.pi ** 2)
+    assert traj.sample(30.0).angular_velocity[2] == pytest.approx(-1.1 * math.pi**2)
 
 
 def test_paper_trajectory_matches_the_formula(sim):
     traj = make_trajectory(sim)
     for t in (0.0, 3.3, 17.0):
         p = traj.sample(t).position
-        np.testing.assert_allclose(p, [math.cos(F * t), math.sin(F * t), 4.5 - math.cos(F * t)],
-                                   atol=1e-14)
+        np.testing.assert_allclose(p, [math.cos(F * t), math.sin(F * t), 4.5 - math.cos(F * t)], atol=1e-14)

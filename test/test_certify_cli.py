@@ -20,8 +20,14 @@ EXPERIMENT = CONFIG_DIR / "paper_experiment.yaml"
 def run_cli(*args, cwd=None):
     env = dict(os.environ)
     env["PYTHONPATH"] = str(ROOT)
-    return subprocess.run([sys.executable, "-m", "quad_mrp_control.certify", *map(str, args)],
-                          capture_output=True, text=True, env=env, cwd=cwd, timeout=60)
+    return subprocess.run(
+        [sys.executable, "-m", "quad_mrp_control.certify", *map(str, args)],
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=cwd,
+        timeout=60,
+    )
 
 
 def _variant(tmp_path, section, key, value, name="variant.yaml"):
@@ -40,17 +46,28 @@ def experiment_json():
 
 
 def test_table_for_a_certified_config_exits_0(tmp_path):
-    proc = run_cli(EXPERIMENT, cwd=tmp_path)          # PYTHONPATH, not the cwd, finds the package
+    proc = run_cli(EXPERIMENT, cwd=tmp_path)  # PYTHONPATH, not the cwd, finds the package
     assert proc.returncode == 0, proc.stderr
     out = proc.stdout
-    for name in ("10a", "22a", "22b", "22c", "22d_vertical", "22d_thrust", "40_thrust",
-                 "51a", "51b", "51c", "eps_capacity"):
+    for name in (
+        "10a",
+        "22a",
+        "22b",
+        "22c",
+        "22d_vertical",
+        "22d_thrust",
+        "40_thrust",
+        "51a",
+        "51b",
+        "51c",
+        "eps_capacity",
+    ):
         assert name in out
     assert "CERTIFIED" in out and "NOT CERTIFIED" not in out
-    assert "9.0088" in out                             # thrust bound (40)
-    assert "0.4922" in out and "0.5685" in out and "0.7314" in out   # torque bounds (60)
+    assert "9.0088" in out  # thrust bound (40)
+    assert "0.4922" in out and "0.5685" in out and "0.7314" in out  # torque bounds (60)
     with pytest.raises(json.JSONDecodeError):
-        json.loads(out)                                # a table, not JSON
+        json.loads(out)  # a table, not JSON
 
 
 def test_json_has_the_documented_keys_and_types(experiment_json):
@@ -68,8 +85,8 @@ def test_json_has_the_documented_keys_and_types(experiment_json):
 
 
 def test_json_matches_the_library_certificate(experiment_json):
-    from quad_mrp_control.core.law.certifier import certify
     from quad_mrp_control.core.config import load_config
+    from quad_mrp_control.core.law.certifier import certify
 
     cert = certify(load_config(EXPERIMENT))
     d = experiment_json
@@ -123,12 +140,15 @@ def test_broken_yaml_exits_2(tmp_path):
     assert "YAML" in proc.stderr and proc.stdout == ""
 
 
-@pytest.mark.parametrize("section, key, value", [
-    ("controller", "k_v", -6.0),
-    ("controller", "M_v", 1.0),
-    ("controller", "saturation", "sigmoid"),
-    ("vehicle", "inertia", [2.24e-3, 2.9e-3]),
-])
+@pytest.mark.parametrize(
+    "section, key, value",
+    [
+        ("controller", "k_v", -6.0),
+        ("controller", "M_v", 1.0),
+        ("controller", "saturation", "sigmoid"),
+        ("vehicle", "inertia", [2.24e-3, 2.9e-3]),
+    ],
+)
 def test_invalid_value_exits_2_and_names_the_key(tmp_path, section, key, value):
     proc = run_cli(_variant(tmp_path, section, key, value), "--json")
     assert proc.returncode == 2

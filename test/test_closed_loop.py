@@ -17,6 +17,8 @@ from quad_mrp_control.core import certify, load_config
 from quad_mrp_control.core.sim.closed_loop import simulate
 from quad_mrp_control.scenario import summarize_log
 
+pytestmark = pytest.mark.core  # plain values, no ROS: the fast core run (-m core)
+
 CONFIG = Path(__file__).resolve().parent.parent / "config"
 
 
@@ -37,7 +39,10 @@ def test_scenario_is_certified_and_long_enough(run):
 def test_attitude_recovered_from_upside_down_within_3s(run):
     _, cfg, log, s = run
     assert s["tracking"]["attitude_recovery"]["initial_error_deg"] > 170.0
-    assert s["tracking"]["attitude_recovery"]["time_s"] is not None and s["tracking"]["attitude_recovery"]["time_s"] <= 3.0
+    assert (
+        s["tracking"]["attitude_recovery"]["time_s"] is not None
+        and s["tracking"]["attitude_recovery"]["time_s"] <= 3.0
+    )
 
 
 def test_both_flips_roll_through_360_degrees_and_reconverge(run):

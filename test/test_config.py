@@ -17,11 +17,29 @@ import pytest
 import yaml
 
 from quad_mrp_control.core import config as config_module
+from quad_mrp_control.core.config import (
+    KEYS,
+    MAX_MAGNITUDE,
+    PARAMETER_DOCS,
+    REQUIRED_KEYS,
+    SECTIONS,
+    TABLE,
+    Config,
+    ConfigError,
+    Flag,
+    Integer,
+    OneOf,
+    Real,
+    Vector,
+    check_keys,
+    config_from_dict,
+    load_config,
+    markdown,
+    read_params_file,
+)
 from quad_mrp_control.core.law.attitude import ATTITUDE_INTEGRALS
-from quad_mrp_control.core.config import (KEYS, MAX_MAGNITUDE, PARAMETER_DOCS, SECTIONS, TABLE, Config,
-                                          ConfigError, Flag, Integer, OneOf, Real, Vector, check_keys,
-                                          config_from_dict, load_config, markdown, read_params_file,
-                                          REQUIRED_KEYS)
+
+pytestmark = pytest.mark.core  # plain values, no ROS: the fast core run (-m core)
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG_DIR = ROOT / "config"
@@ -51,7 +69,7 @@ def _variant(tmp_path, section, key, value):
 def _raises_config_error(path):
     with pytest.raises(ConfigError) as info:
         load_config(path)
-    assert info.type is ConfigError          # exactly ConfigError, not a subclass or other error
+    assert info.type is ConfigError  # exactly ConfigError, not a subclass or other error
     return info.value
 
 
@@ -110,24 +128,27 @@ def test_a_named_node_entry_is_read(tmp_path):
 # ---------------------------------------------------------------------------
 # bad values in a file: one ConfigError naming key and value
 # ---------------------------------------------------------------------------
-@pytest.mark.parametrize("section, key, value, rule_part", [
-    ("controller", "k_v", -6.0, "> 0"),                           # negative gain
-    ("controller", "k_theta", 0.0, "> 0"),                        # zero gain
-    ("controller", "M_v", 1.0, "22a"),                            # M_v = M_p
-    ("controller", "M_v", 0.5, "22a"),                            # M_v < M_p
-    ("controller", "saturation", "sigmoid", "must be one of"),    # unknown family
-    ("controller", "k_p", "abc", "number"),                       # non-number
-    ("controller", "k_p", True, "number"),                        # a bool is not a number
-    ("controller", "b_Mp", -0.1, ">= 0"),
-    ("vehicle", "inertia", [2.24e-3, 2.9e-3], "3 elements"),      # wrong length
-    ("vehicle", "rotor_thrust_max", [3.0, 3.0, 3.0], "4 elements"),
-    ("vehicle", "torque_max", [0.55, -0.65, 0.8], "> 0"),
-    ("vehicle", "mass", -0.46, "> 0"),
-    ("trajectory", "type", "spiral", "must be one of"),
-    ("simulation", "physics_rate", 50.0, "control_rate"),
-    ("simulation", "rotor_lag", "yes", "true or false"),
-    ("simulation", "seed", 1.5, "integer"),
-])
+@pytest.mark.parametrize(
+    "section, key, value, rule_part",
+    [
+        ("controller", "k_v", -6.0, "> 0"),  # negative gain
+        ("controller", "k_theta", 0.0, "> 0"),  # zero gain
+        ("controller", "M_v", 1.0, "22a"),  # M_v = M_p
+        ("controller", "M_v", 0.5, "22a"),  # M_v < M_p
+        ("controller", "saturation", "sigmoid", "must be one of"),  # unknown family
+        ("controller", "k_p", "abc", "number"),  # non-number
+        ("controller", "k_p", True, "number"),  # a bool is not a number
+        ("controller", "b_Mp", -0.1, ">= 0"),
+        ("vehicle", "inertia", [2.24e-3, 2.9e-3], "3 elements"),  # wrong length
+        ("vehicle", "rotor_thrust_max", [3.0, 3.0, 3.0], "4 elements"),
+        ("vehicle", "torque_max", [0.55, -0.65, 0.8], "> 0"),
+        ("vehicle", "mass", -0.46, "> 0"),
+        ("trajectory", "type", "spiral", "must be one of"),
+        ("simulation", "physics_rate", 50.0, "control_rate"),
+        ("simulation", "rotor_lag", "yes", "true or false"),
+        ("simulation", "seed", 1.5, "integer"),
+    ],
+)
 def test_bad_value_raises_config_error_naming_key_and_value(tmp_path, section, key, value, rule_part):
     err = _raises_config_error(_variant(tmp_path, section, key, value))
     _assert_names(err, f"{section}.{key}", value)
@@ -179,7 +200,7 @@ def test_unknown_section_raises_config_error(tmp_path):
 
 def test_file_that_is_not_a_ros_parameter_file_raises_config_error(tmp_path):
     doc = _experiment_doc()
-    path = _write(tmp_path, _params(doc))            # the sections without node/ros__parameters
+    path = _write(tmp_path, _params(doc))  # the sections without node/ros__parameters
     err = _raises_config_error(path)
     assert "ros__parameters" in err.key and "ros__parameters" in str(err)
     assert repr(err.value) in str(err)
@@ -277,17 +298,20 @@ def test_with_replaces_fields_and_leaves_the_original_alone(experiment):
     assert experiment.controller.k_p == 0.75 and experiment.vehicle.mass == 0.46
 
 
-@pytest.mark.parametrize("section, values, key", [
-    ("controller", {"k_v": -6.0}, "controller.k_v"),
-    ("controller", {"M_v": 1.0}, "controller.M_v"),
-    ("controller", {"M_p": 4.5}, "controller.M_v"),
-    ("controller", {"saturation": "sigmoid"}, "controller.saturation"),
-    ("controller", {"k_p": float("nan")}, "controller.k_p"),
-    ("controller", {"alpha_l": 1.0}, "controller.alpha_l"),
-    ("vehicle", {"torque_max": (0.5, 0.0, 0.7)}, "vehicle.torque_max"),
-    ("simulation", {"physics_rate": 10.0}, "simulation.physics_rate"),
-    ("envelope", {"K_j": -1.0}, "envelope.K_j"),
-])
+@pytest.mark.parametrize(
+    "section, values, key",
+    [
+        ("controller", {"k_v": -6.0}, "controller.k_v"),
+        ("controller", {"M_v": 1.0}, "controller.M_v"),
+        ("controller", {"M_p": 4.5}, "controller.M_v"),
+        ("controller", {"saturation": "sigmoid"}, "controller.saturation"),
+        ("controller", {"k_p": float("nan")}, "controller.k_p"),
+        ("controller", {"alpha_l": 1.0}, "controller.alpha_l"),
+        ("vehicle", {"torque_max": (0.5, 0.0, 0.7)}, "vehicle.torque_max"),
+        ("simulation", {"physics_rate": 10.0}, "simulation.physics_rate"),
+        ("envelope", {"K_j": -1.0}, "envelope.K_j"),
+    ],
+)
 def test_with_validates_the_result(experiment, section, values, key):
     with pytest.raises(ConfigError) as info:
         experiment.with_(**{section: values})
@@ -295,13 +319,17 @@ def test_with_validates_the_result(experiment, section, values, key):
     assert info.value.key == key and key in str(info.value)
 
 
-@pytest.mark.parametrize("section, values, key", [
-    ("vehicle", {"inertia": (2.24e-3, 2.9e-3)}, "vehicle.inertia"),     # wrong length
-    ("controller", {"k_p": "abc"}, "controller.k_p"),                    # non-number
-    ("controller", {"k_p": math.inf}, "controller.k_p"),                 # non-finite
-])
+@pytest.mark.parametrize(
+    "section, values, key",
+    [
+        ("vehicle", {"inertia": (2.24e-3, 2.9e-3)}, "vehicle.inertia"),  # wrong length
+        ("controller", {"k_p": "abc"}, "controller.k_p"),  # non-number
+        ("controller", {"k_p": math.inf}, "controller.k_p"),  # non-finite
+    ],
+)
 def test_with_applies_the_same_type_length_and_finiteness_rules_as_the_loader(
-        experiment, section, values, key):
+    experiment, section, values, key
+):
     """The loader rejects these three (see the file tests above); ``with_``
     must not produce a Config the loader would refuse."""
     with pytest.raises(ConfigError) as info:
@@ -321,8 +349,10 @@ def _text_variant(tmp_path, old, new, name="variant.yaml"):
     return path
 
 
-@pytest.mark.parametrize("text, value", [("1e3", 1000.0), ("1.0e3", 1000.0), ("1E-1", 0.1),
-                                         ("2.5", 2.5), ("1.5e+1", 15.0), (".5", 0.5)])
+@pytest.mark.parametrize(
+    "text, value",
+    [("1e3", 1000.0), ("1.0e3", 1000.0), ("1E-1", 0.1), ("2.5", 2.5), ("1.5e+1", 15.0), (".5", 0.5)],
+)
 def test_numbers_with_an_exponent_are_floats_as_rcl_reads_them(tmp_path, text, value):
     """PyYAML's YAML 1.1 reads ``1e3`` and ``1.0e3`` as strings; rcl (strtod) and YAML 1.2
     as doubles. The loader agrees with rcl."""
@@ -355,10 +385,13 @@ def test_the_magnitude_bound_applies_to_with_too(experiment):
     assert info.value.key == "controller.k_p"
 
 
-@pytest.mark.parametrize("old, new, key, value, lines", [
-    ("      k_p: 0.75", "      k_p: 0.75\n      k_p: 0.5", "controller.k_p", 0.5, "lines 7 and 8"),
-    ("    vehicle:\n", "    vehicle: {mass: 1.0}\n    vehicle:\n", "vehicle", None, "and"),
-])
+@pytest.mark.parametrize(
+    "old, new, key, value, lines",
+    [
+        ("      k_p: 0.75", "      k_p: 0.75\n      k_p: 0.5", "controller.k_p", 0.5, "lines 7 and 8"),
+        ("    vehicle:\n", "    vehicle: {mass: 1.0}\n    vehicle:\n", "vehicle", None, "and"),
+    ],
+)
 def test_a_key_given_twice_is_rejected_naming_it(tmp_path, old, new, key, value, lines):
     err = _raises_config_error(_text_variant(tmp_path, old, new))
     assert err.key == key and "duplicate key" in err.rule and lines in err.rule, str(err)
@@ -393,13 +426,15 @@ def test_check_keys_is_the_rule_of_the_nodes_too():
     """``check_keys`` with a node's names: undotted names must be the node's (or
     rclpy's); dotted ones are config keys, checked as load_config checks them."""
     flat = _flatten_params()
-    check_keys(flat)                                           # certify: a complete file
-    check_keys({**flat, "odom_timeout": 0.2, "use_sim_time": True,
-                "qos_overrides./odom.subscription.depth": 5}, node_names={"odom_timeout"})
+    check_keys(flat)  # certify: a complete file
+    check_keys(
+        {**flat, "odom_timeout": 0.2, "use_sim_time": True, "qos_overrides./odom.subscription.depth": 5},
+        node_names={"odom_timeout"},
+    )
     with pytest.raises(ConfigError) as info:
         check_keys({**flat, "odom_timout": 0.2}, node_names={"odom_timeout"}, where="controller_node")
     assert info.value.key == "odom_timout" and "controller_node" in info.value.rule
-    check_keys({**flat, "odom_timout": 0.2})                   # no node: undotted names pass
+    check_keys({**flat, "odom_timout": 0.2})  # no node: undotted names pass
     for bad, rule in (("controller.k_q", "unknown key in section"), ("gains.k_p", "no section 'gains'")):
         with pytest.raises(ConfigError) as info:
             check_keys({**flat, bad: 1.0}, node_names=set())
@@ -434,8 +469,8 @@ RULES = (Real, Integer, Flag, OneOf, Vector)
 @pytest.mark.parametrize("key", TABLE, ids=lambda k: k.name)
 def test_every_key_has_a_doc_a_unit_a_symbol_and_a_rule(key):
     assert isinstance(key.doc, str) and key.doc.strip() and "\n" not in key.doc, key.name
-    assert isinstance(key.unit, str) and "\n" not in key.unit        # '' if none
-    assert isinstance(key.symbol, str) and "\n" not in key.symbol    # '' if the paper has none
+    assert isinstance(key.unit, str) and "\n" not in key.unit  # '' if none
+    assert isinstance(key.symbol, str) and "\n" not in key.symbol  # '' if the paper has none
     assert isinstance(key.rule, RULES) and key.rule.text
     assert key.section in SECTIONS and KEYS[key.name] is key
     assert PARAMETER_DOCS[key.name] == key.description and key.doc in key.description
@@ -471,7 +506,7 @@ def test_the_section_dataclasses_are_the_table():
             assert f.default == k.default and getattr(getattr(default, sec), f.name) == k.default
     assert set(REQUIRED_KEYS) == {k.name for k in TABLE if k.required}
     assert list(PARAMETER_DOCS) == [k.name for k in TABLE]
-    assert pickle.loads(pickle.dumps(default)) == default          # picklable (worker processes)
+    assert pickle.loads(pickle.dumps(default)) == default  # picklable (worker processes)
     with pytest.raises(dataclasses.FrozenInstanceError):
         default.controller.k_p = 1.0
 
@@ -479,11 +514,17 @@ def test_the_section_dataclasses_are_the_table():
 def _breaking_values(rule):
     """(value, a part of the rule the loader must name) for every way to break ``rule``."""
     if isinstance(rule, (Real, Integer)):
-        out = [("abc", "must be a number" if isinstance(rule, Real) else "must be an integer"),
-               (True, "must be")]
+        out = [
+            ("abc", "must be a number" if isinstance(rule, Real) else "must be an integer"),
+            (True, "must be"),
+        ]
         if isinstance(rule, Real):
-            out += [(math.nan, "must be finite"), (math.inf, "must be finite"),
-                    (MAX_MAGNITUDE * 10, "magnitude"), (-MAX_MAGNITUDE * 10, "magnitude")]
+            out += [
+                (math.nan, "must be finite"),
+                (math.inf, "must be finite"),
+                (MAX_MAGNITUDE * 10, "magnitude"),
+                (-MAX_MAGNITUDE * 10, "magnitude"),
+            ]
         else:
             out += [(1.5, "must be an integer")]
         step = 1 if isinstance(rule, Integer) else 1.0
@@ -498,22 +539,36 @@ def _breaking_values(rule):
         return [(1.0, "must be a string"), ("no_such_option", "must be one of")]
     if isinstance(rule, Vector):
         n = rule.length or 2
-        out = [("abc", "list of numbers"), ([1.0, "x"] + [1.0] * (n - 2), "list of numbers"),
-               ([math.nan] * n, "finite"), ([MAX_MAGNITUDE * 10] * n, "magnitude")]
+        out = [
+            ("abc", "list of numbers"),
+            ([1.0, "x"] + [1.0] * (n - 2), "list of numbers"),
+            ([math.nan] * n, "finite"),
+            ([MAX_MAGNITUDE * 10] * n, "magnitude"),
+        ]
         if rule.length is not None:
             out += [([1.0] * (n + 1), f"exactly {n} elements"), ([1.0] * (n - 1), f"exactly {n} elements")]
         e = rule.element
         if e.lo is not None:
-            out.append(([e.lo if e.lo_open else e.lo - 1.0] + [abs(e.lo) + 1.0] * (n - 1),
-                        f"every element must be {e.bound}"))
+            out.append(
+                (
+                    [e.lo if e.lo_open else e.lo - 1.0] + [abs(e.lo) + 1.0] * (n - 1),
+                    f"every element must be {e.bound}",
+                )
+            )
         if e.hi is not None:
-            out.append(([e.hi if e.hi_open else e.hi + 1.0] + [e.hi - 1.0] * (n - 1),
-                        f"every element must be {e.bound}"))
+            out.append(
+                (
+                    [e.hi if e.hi_open else e.hi + 1.0] + [e.hi - 1.0] * (n - 1),
+                    f"every element must be {e.bound}",
+                )
+            )
         return out
     raise AssertionError(f"no breaking values known for {rule!r}: extend _breaking_values")
 
 
-_BREAKS = [pytest.param(k, v, part, id=f"{k.name}={v!r}") for k in TABLE for v, part in _breaking_values(k.rule)]
+_BREAKS = [
+    pytest.param(k, v, part, id=f"{k.name}={v!r}") for k in TABLE for v, part in _breaking_values(k.rule)
+]
 
 
 @pytest.mark.parametrize("key, value, rule_part", _BREAKS)
@@ -538,12 +593,12 @@ def test_the_default_of_every_key_loads(key):
     """The table's default obeys its own rule in a file too (Key checks it at import)."""
     params = _params(_experiment_doc())
     value = list(key.default) if isinstance(key.default, tuple) else key.default
-    if key.default is None:                      # optional (envelope.*): unset is its default
+    if key.default is None:  # optional (envelope.*): unset is its default
         params.get(key.section, {}).pop(key.field, None)
     else:
         params.setdefault(key.section, {})[key.field] = value
     if key.name == "simulation.physics_rate":
-        params["simulation"]["control_rate"] = 100.0          # the cross-key rule (>= control_rate)
+        params["simulation"]["control_rate"] = 100.0  # the cross-key rule (>= control_rate)
     cfg = config_from_dict(params)
     assert getattr(getattr(cfg, key.section), key.field) == key.default
 
@@ -566,7 +621,10 @@ def test_a_node_level_table_builds_its_keys_from_the_dataclass_and_checks_the_sa
     class ProbeParams:
         resync_count: int = config_module.key(5, "", Integer(2, 100), "", "backward stamps that re-sync")
         odom_timeout: float = config_module.key(0.2, "s", Real(0.001, 1.0), "", "odometry age limit")
-        failsafe: str = config_module.key("cut", "", OneOf(("hover_then_cut", "cut")), "", "hover_then_cut or cut")
+        failsafe: str = config_module.key(
+            "cut", "", OneOf(("hover_then_cut", "cut")), "", "hover_then_cut or cut"
+        )
+
     keys = config_module.keys_of(ProbeParams)
     assert dataclasses.asdict(ProbeParams()) == {"resync_count": 5, "odom_timeout": 0.2, "failsafe": "cut"}
     assert [k.section for k in keys] == ["", "", ""] and keys[0].field == "resync_count"
@@ -575,7 +633,9 @@ def test_a_node_level_table_builds_its_keys_from_the_dataclass_and_checks_the_sa
     assert str(info.value) == "config key 'resync_count' = 1: must be in [2, 100]"
     with pytest.raises(ConfigError, match="must be an integer"):
         keys[0].coerce(2.5)
-    assert config_module.markdown_rows(keys)[2].startswith("| `resync_count` |  | `5` |  | integer in [2, 100] |")
+    assert config_module.markdown_rows(keys)[2].startswith(
+        "| `resync_count` |  | `5` |  | integer in [2, 100] |"
+    )
     assert [k.name for k in SUPERVISOR_KEYS] == [f.name for f in dataclasses.fields(SupervisorParams)]
     assert all(k.doc and k.rule.text for k in SUPERVISOR_KEYS)
 
@@ -592,6 +652,8 @@ def test_docs_parameters_md_is_the_generated_table():
     """docs/parameters.md is generated from TABLE (key, symbol, default, unit, rule, doc);
     regenerate it with the command it names when the table changes."""
     path = ROOT / "docs" / "parameters.md"
-    assert path.read_text() == markdown(), f"docs/parameters.md is stale; run: {config_module.MARKDOWN_COMMAND}"
+    assert path.read_text() == markdown(), (
+        f"docs/parameters.md is stale; run: {config_module.MARKDOWN_COMMAND}"
+    )
     for k in TABLE:
         assert f"| `{k.name}` |" in markdown()

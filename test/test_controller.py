@@ -9,6 +9,8 @@ from quad_mrp_control.core import load_config, make_trajectory
 from quad_mrp_control.core.law.controller import InputError, TrackingController, VehicleState
 from quad_mrp_control.core.law.rotation import rot_z
 
+pytestmark = pytest.mark.core  # plain values, no ROS: the fast core run (-m core)
+
 CONFIG = Path(__file__).resolve().parent.parent / "config"
 
 
@@ -39,14 +41,19 @@ def test_rotated_vehicle_gets_a_restoring_torque(cfg):
     state, ref = at_reference(cfg)
     state = VehicleState(state.position, state.velocity, rot_z(0.5), state.angular_velocity)
     cmd = ctrl.update(0.0, state, ref)
-    assert cmd.torque[2] < 0.0          # yawed +0.5 rad: torque back about -z
+    assert cmd.torque[2] < 0.0  # yawed +0.5 rad: torque back about -z
     assert cmd.terms.theta_err[2] == pytest.approx(np.tan(0.5 / 4), rel=1e-9)
 
 
-@pytest.mark.parametrize("field,value", [
-    ("position", [np.nan, 0, 0]), ("velocity", [0, np.inf, 0]),
-    ("angular_velocity", [0, 0, np.nan]), ("rotation", np.full((3, 3), 0.5)),
-])
+@pytest.mark.parametrize(
+    "field,value",
+    [
+        ("position", [np.nan, 0, 0]),
+        ("velocity", [0, np.inf, 0]),
+        ("angular_velocity", [0, 0, np.nan]),
+        ("rotation", np.full((3, 3), 0.5)),
+    ],
+)
 def test_bad_state_raises_naming_the_field_and_leaves_state_unchanged(cfg, field, value):
     ctrl = TrackingController(cfg)
     state, ref = at_reference(cfg)
@@ -87,7 +94,7 @@ def test_integral_state_accumulates_and_reset_clears_it(cfg):
     off = VehicleState(state.position + [0.5, 0, 0], state.velocity, state.rotation, state.angular_velocity)
     for k in range(10):
         ctrl.update(0.01 * k, off, ref)
-    assert ctrl.zeta[0] > 0.0            # ζ̇ = σv(kv z2) > 0 for p̃x > 0
+    assert ctrl.zeta[0] > 0.0  # ζ̇ = σv(kv z2) > 0 for p̃x > 0
     ctrl.reset()
     assert np.all(ctrl.zeta == 0) and np.all(ctrl.eps == 0) and ctrl.t_last is None
     assert ctrl.hybrid.q_hat is None
@@ -99,8 +106,12 @@ def test_a_controller_restored_from_a_snapshot_continues_as_the_original(cfg):
     does not change when the original goes on."""
     ctrl = TrackingController(cfg)
     state, ref = at_reference(cfg)
-    off = VehicleState(state.position + [0.5, -0.2, 0.1], state.velocity + [0.1, 0, 0],
-                       rot_z(2.5) @ state.rotation, np.array([0.3, -0.2, 0.1]))
+    off = VehicleState(
+        state.position + [0.5, -0.2, 0.1],
+        state.velocity + [0.1, 0, 0],
+        rot_z(2.5) @ state.rotation,
+        np.array([0.3, -0.2, 0.1]),
+    )
     for k in range(20):
         ctrl.update(0.01 * k, off, ref)
     snap = ctrl.snapshot()
@@ -124,22 +135,28 @@ def test_attitude_only_update_freezes_zeta_and_clips_thrust(cfg):
     cmd2 = ctrl.update_attitude(0.03, off, np.eye(3), np.zeros(3), np.zeros(3), 1e3)
     assert cmd.mode == "attitude"
     assert np.allclose(ctrl.zeta, cmd.terms.zeta) and not np.allclose(zeta, 0)
-    assert np.array_equal(cmd2.terms.zeta, cmd.terms.zeta)       # frozen
+    assert np.array_equal(cmd2.terms.zeta, cmd.terms.zeta)  # frozen
     c, v = cfg.controller, cfg.vehicle
     assert cmd.thrust == pytest.approx(v.mass * (v.gravity + np.sqrt(3) * (c.M_v + c.M_zeta)))
 
 
 def test_large_errors_keep_thrust_and_torque_bounded(cfg):
     from quad_mrp_control.core import certify
+
     cert = certify(cfg)
     ctrl = TrackingController(cfg)
     rng = np.random.default_rng(0)
     ref = make_trajectory(cfg).sample(0.0)
     from quad_mrp_control.core.law.rotation import quat_to_rot
+
     for k in range(300):
         q = rng.normal(size=4)
-        state = VehicleState(rng.normal(scale=50, size=3), rng.normal(scale=20, size=3),
-                             quat_to_rot(q / np.linalg.norm(q)), rng.normal(scale=20, size=3))
+        state = VehicleState(
+            rng.normal(scale=50, size=3),
+            rng.normal(scale=20, size=3),
+            quat_to_rot(q / np.linalg.norm(q)),
+            rng.normal(scale=20, size=3),
+        )
         cmd = ctrl.update(0.01 * k, state, ref)
         assert 0.0 < cmd.thrust < cert.thrust_max
         # Lemma 5 bounds ωd, ω̇d for every state, so (60) holds everywhere
@@ -148,10 +165,17 @@ def test_large_errors_keep_thrust_and_torque_bounded(cfg):
 
 
 def test_public_api_of_the_issue_runs_as_documented():
-    from quad_mrp_control.core import TrackingController as TC, VehicleState as VS, load_config as lc, make_trajectory as mt
+    from quad_mrp_control.core import TrackingController as TC
+    from quad_mrp_control.core import VehicleState as VS
+    from quad_mrp_control.core import load_config as lc
+    from quad_mrp_control.core import make_trajectory as mt
+
     cfg = lc(CONFIG / "paper_sim.yaml")
     ctrl, traj = TC(cfg), mt(cfg)
     ref = traj.sample(0.0)
-    cmd = ctrl.update(0.0, VS(position=ref.position, velocity=ref.velocity, rotation=ref.rotation,
-                              angular_velocity=np.zeros(3)), ref)
+    cmd = ctrl.update(
+        0.0,
+        VS(position=ref.position, velocity=ref.velocity, rotation=ref.rotation, angular_velocity=np.zeros(3)),
+        ref,
+    )
     assert cmd.thrust > 0 and cmd.torque.shape == (3,) and cmd.rotor_thrusts.shape == (4,)

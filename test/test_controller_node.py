@@ -22,6 +22,7 @@ import numpy as np
 import pytest
 import rclpy
 from builtin_interfaces.msg import Time
+from conftest import CONFIG_DIR, config_overrides
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
@@ -34,21 +35,22 @@ from std_msgs.msg import String
 from std_srvs.srv import SetBool, Trigger
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-from conftest import CONFIG_DIR, config_overrides
-from quad_mrp_control.nodes.controller_node import ControllerNode
-from quad_mrp_control.core import (Reference, TrackingController, VehicleState, load_config,
-                                   make_trajectory)
-from quad_mrp_control.core.reference.reference_buffer import ReferenceBuffer
+from quad_mrp_control.core import Reference, TrackingController, VehicleState, load_config, make_trajectory
 from quad_mrp_control.core.law.rotation import euler_zyx_to_rot, quat_to_rot, rot_to_quat, rot_x, rot_z
+from quad_mrp_control.core.reference.reference_buffer import ReferenceBuffer
+from quad_mrp_control.nodes.controller_node import ControllerNode
 from quad_mrp_control.ros import convert
 from quad_mrp_control.ros.run import StartupError
 
-T0 = 100            # s: the simulated clock starts here (the node's epoch)
-WAIT = 10.0         # s: generous wall timeout of every wait (loaded 2-core CI machines)
+pytestmark = pytest.mark.dds  # nodes or processes on a DDS domain
+
+T0 = 100  # s: the simulated clock starts here (the node's epoch)
+WAIT = 10.0  # s: generous wall timeout of every wait (loaded 2-core CI machines)
 HOVER = load_config(CONFIG_DIR / "hover.yaml")
 MG = HOVER.vehicle.mass * HOVER.vehicle.gravity
 P_HOVER = np.asarray(HOVER.trajectory.position, float)
 Z3 = np.zeros(3)
+I3 = np.eye(3)
 
 
 # -- helpers -------------------------------------------------------------------------
@@ -60,8 +62,7 @@ def stamp_key(s) -> tuple:
     return (s.sec, s.nanosec)
 
 
-def make_odom(t, p, R=np.eye(3), v_body=Z3, w_body=Z3, frame="world", child="base_link",
-              quat_wxyz=None) -> Odometry:
+def make_odom(t, p, R=I3, v_body=Z3, w_body=Z3, frame="world", child="base_link", quat_wxyz=None) -> Odometry:
     """An Odometry built field by field: twist given in the body frame."""
     m = Odometry()
     m.header.stamp, m.header.frame_id, m.child_frame_id = stamp(t), frame, child
@@ -77,8 +78,9 @@ def make_odom(t, p, R=np.eye(3), v_body=Z3, w_body=Z3, frame="world", child="bas
 
 def hover_reference_msg(cfg=HOVER, frame="world") -> MultiDOFJointTrajectory:
     """The configured hover point as a one-point reference at T0."""
-    return convert.references_to_trajectory(Time(sec=T0), float(T0), [float(T0)],
-                                            [make_trajectory(cfg).sample(0.0)], frame, "base_link")
+    return convert.references_to_trajectory(
+        Time(sec=T0), float(T0), [float(T0)], [make_trajectory(cfg).sample(0.0)], frame, "base_link"
+    )
 
 
 def overrides(name="hover", **extra):
@@ -111,9 +113,10 @@ class Harness:
         self.ex.add_node(self.node)
         self.ex.add_node(self.io)
         io = self.io
-        self.pub_odom = io.create_publisher(Odometry, "odom", 10)          # reliable
-        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.pub_odom = io.create_publisher(Odometry, "odom", 10)  # reliable
+        latched = QoSProfile(
+            depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
+        )
         self.pub_ref = io.create_publisher(MultiDOFJointTrajectory, "reference", latched)
         self.pub_clock = io.create_publisher(Clock, "/clock", 10) if clock else None
         self.wrenches: list[WrenchStamped] = []
@@ -123,11 +126,19 @@ class Harness:
         self._subs = [
             io.create_subscription(WrenchStamped, "cmd_wrench", self.wrenches.append, 100),
             io.create_subscription(JointState, "cmd_rotor_thrusts", self.rotors.append, 100),
-            io.create_subscription(DiagnosticArray, "/diagnostics",
-                                   lambda m: self.diags.extend(m.status), 100),
-            io.create_subscription(String, "controller_node/mode", lambda m: self.modes.append(m.data),
-                                   QoSProfile(depth=20, reliability=ReliabilityPolicy.RELIABLE,
-                                              durability=DurabilityPolicy.TRANSIENT_LOCAL)),
+            io.create_subscription(
+                DiagnosticArray, "/diagnostics", lambda m: self.diags.extend(m.status), 100
+            ),
+            io.create_subscription(
+                String,
+                "controller_node/mode",
+                lambda m: self.modes.append(m.data),
+                QoSProfile(
+                    depth=20,
+                    reliability=ReliabilityPolicy.RELIABLE,
+                    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                ),
+            ),
         ]
         self._wait_matched()
 
@@ -157,8 +168,13 @@ class Harness:
     def _wait_matched(self):
         pubs = [self.pub_odom, self.pub_ref] + ([self.pub_clock] if self.pub_clock else [])
         node_pubs = [self.node.pub_wrench, self.node.pub_rotors, self.node.pub_diag, self.node.pub_mode]
-        self.wait(lambda: all(p.get_subscription_count() > 0 for p in pubs + node_pubs)
-                  and all(s.get_publisher_count() > 0 for s in self._subs), "discovery")
+        self.wait(
+            lambda: (
+                all(p.get_subscription_count() > 0 for p in pubs + node_pubs)
+                and all(s.get_publisher_count() > 0 for s in self._subs)
+            ),
+            "discovery",
+        )
 
     # -- time ----------------------------------------------------------------------------
     def set_clock(self, t: float):
@@ -170,10 +186,11 @@ class Harness:
 
         def reached():
             nonlocal last
-            if time.monotonic() - last > 0.5:          # /clock is best effort on the node side
+            if time.monotonic() - last > 0.5:  # /clock is best effort on the node side
                 self.pub_clock.publish(msg)
                 last = time.monotonic()
             return self.node.get_clock().now().nanoseconds == ns
+
         self.wait(reached, f"the node clock at {t}")
 
     # -- inputs ----------------------------------------------------------------------------
@@ -196,12 +213,16 @@ class Harness:
                 self.pub_odom.publish(msg)
                 last = time.monotonic()
             return cond()
+
         self.wait(done, what)
 
     def send_odom(self, msg: Odometry) -> tuple[WrenchStamped, JointState]:
         """Publish good odometry; return the (wrench, rotors) commands stamped with it."""
-        self._publish_odom_until(msg, lambda: self.command_for(msg.header.stamp) is not None,
-                                 f"the command answering odometry at {stamp_key(msg.header.stamp)}")
+        self._publish_odom_until(
+            msg,
+            lambda: self.command_for(msg.header.stamp) is not None,
+            f"the command answering odometry at {stamp_key(msg.header.stamp)}",
+        )
         return self.command_for(msg.header.stamp)
 
     def track_hover(self):
@@ -213,8 +234,9 @@ class Harness:
     def send_bad_odom(self, msg: Odometry, key: str):
         """Publish odometry that must be rejected under ``key``; wait until it is counted."""
         before = self.node.sup.rejected[key]
-        self._publish_odom_until(msg, lambda: self.node.sup.rejected[key] > before,
-                                 f"odometry rejected as {key}")
+        self._publish_odom_until(
+            msg, lambda: self.node.sup.rejected[key] > before, f"odometry rejected as {key}"
+        )
         assert self.node.sup.rejected[key] == before + 1
 
     def send_reference(self, msg: MultiDOFJointTrajectory, accepted=None, rejected_key=None):
@@ -248,14 +270,20 @@ def harness(ros_context, request):
         h = Harness(ros_context, params, **kw)
         made.append(h)
         return h
+
     yield make
     for h in made:
         h.close()
 
 
 def core_command(ctrl: TrackingController, t, p, v_world, R, w_body, ref: Reference):
-    return ctrl.update(t, VehicleState(np.asarray(p, float), np.asarray(v_world, float),
-                                       np.asarray(R, float), np.asarray(w_body, float)), ref)
+    return ctrl.update(
+        t,
+        VehicleState(
+            np.asarray(p, float), np.asarray(v_world, float), np.asarray(R, float), np.asarray(w_body, float)
+        ),
+        ref,
+    )
 
 
 def assert_matches_core(wrench, rotors, cmd, atol=1e-9):
@@ -303,9 +331,9 @@ def test_body_frame_twist_is_rotated_to_the_world_like_the_core_expects(harness)
     ]
     for i, (t, p, R, wb) in enumerate(cases):
         q = rot_to_quat(R)
-        R = quat_to_rot(q)                     # the rotation the node decodes
+        R = quat_to_rot(q)  # the rotation the node decodes
         v_body = R.T @ v_world
-        if i == 0:                             # yawed 90°: world +x is body -y
+        if i == 0:  # yawed 90°: world +x is body -y
             np.testing.assert_allclose(v_body, [0.0, -1.0, 0.0], atol=1e-12)
         w, r = h.send_odom(make_odom(T0 + t, p, R, v_body, wb, quat_wxyz=q))
         expected = core_command(core, t, p, v_world, R, wb, traj.sample(t))
@@ -359,13 +387,21 @@ def test_odometry_timeout_engages_hover_failsafe_then_cut_then_recovers(harness)
     np.testing.assert_allclose(h.rotors[n0].effort, [MG / 4] * 4, rtol=1e-9)
     n1 = len(h.wrenches)
     h.set_clock(T0 + 0.56)
-    h.wait(lambda: sup.mode == "failsafe_cut" and len(h.wrenches) > n1
-           and wrench_values(h.wrenches[-1])[0][2] == 0.0, "failsafe_cut")
+    h.wait(
+        lambda: (
+            sup.mode == "failsafe_cut" and len(h.wrenches) > n1 and wrench_values(h.wrenches[-1])[0][2] == 0.0
+        ),
+        "failsafe_cut",
+    )
     h.wait(lambda: len(h.rotors) >= len(h.wrenches), "rotor thrusts of the cut")
     assert list(h.rotors[-1].effort) == [0.0] * 4
     h.set_clock(T0 + 0.63)
-    h.wait(lambda: any(s.level == DiagnosticStatus.ERROR and s.message.startswith("failsafe_cut")
-                       for s in h.diags), "an ERROR diagnostic naming failsafe_cut")
+    h.wait(
+        lambda: any(
+            s.level == DiagnosticStatus.ERROR and s.message.startswith("failsafe_cut") for s in h.diags
+        ),
+        "an ERROR diagnostic naming failsafe_cut",
+    )
     err = next(s for s in h.diags if s.level == DiagnosticStatus.ERROR)
     assert convert.diagnostic_values(err)["mode"].startswith("failsafe")
     h.wait(lambda: "failsafe_hover" in h.modes and "failsafe_cut" in h.modes, "failsafe modes on ~/mode")
@@ -380,7 +416,7 @@ def test_odometry_timeout_engages_hover_failsafe_then_cut_then_recovers(harness)
 def test_bad_inputs_are_rejected_counted_and_never_commanded(harness):
     h = harness(overrides("hover"))
     sup = h.node.sup
-    h.set_clock(T0)                                   # the clock stays: no failsafe in this test
+    h.set_clock(T0)  # the clock stays: no failsafe in this test
     good = [h.send_odom(make_odom(T0 + 0.10, P_HOVER))[0]]
     assert sup.mode == "hold"
     nan, inf = float("nan"), float("inf")
@@ -391,13 +427,13 @@ def test_bad_inputs_are_rejected_counted_and_never_commanded(harness):
         ("odom.pose.pose.orientation", make_odom(T0 + 0.14, P_HOVER, quat_wxyz=[1.1, 0.0, 0.0, 0.0])),
         ("odom.header.frame_id", make_odom(T0 + 0.15, P_HOVER, frame="map")),
         ("odom.child_frame_id", make_odom(T0 + 0.16, P_HOVER, child="base_footprint")),
-        ("odom.header.stamp", make_odom(T0 + 0.05, P_HOVER)),          # before the last (0.10)
+        ("odom.header.stamp", make_odom(T0 + 0.05, P_HOVER)),  # before the last (0.10)
     ]
     expected = {}
     for key, msg in bad_odom:
         h.send_bad_odom(msg, key)
         expected[key] = expected.get(key, 0) + 1
-    good.append(h.send_odom(make_odom(T0 + 0.20, P_HOVER))[0])       # still working
+    good.append(h.send_odom(make_odom(T0 + 0.20, P_HOVER))[0])  # still working
     # a repeated stamp is a duplicate: counted apart, no command
     dup0 = sup.duplicates
     h.pub_odom.publish(make_odom(T0 + 0.20, P_HOVER))
@@ -415,6 +451,7 @@ def test_bad_inputs_are_rejected_counted_and_never_commanded(harness):
 
     def ref_msg(refs, frame="world"):
         return convert.references_to_trajectory(Time(sec=T0), float(T0), t_ref, refs, frame, "base_link")
+
     nan_p = Reference(np.array([nan, 0.0, 1.5]), Z3, Z3, Z3, Z3, r0.rotation, Z3, Z3)
     flipped = Reference(r0.position, Z3, Z3, Z3, Z3, rot_x(math.pi), Z3, Z3)
     accel = Reference(r0.position, Z3, np.array([0.5, 0.0, 0.0]), Z3, Z3, r0.rotation, Z3, Z3)
@@ -429,7 +466,7 @@ def test_bad_inputs_are_rejected_counted_and_never_commanded(harness):
         assert sup.buffer.empty()
         expected[key] = expected.get(key, 0) + 1
     good.append(h.send_odom(make_odom(T0 + 0.40, P_HOVER))[0])
-    assert sup.mode == "hold"                        # nothing was buffered
+    assert sup.mode == "hold"  # nothing was buffered
     h.send_reference(ref_msg([ok, ok]))
     good.append(h.send_odom(make_odom(T0 + 0.50, P_HOVER))[0])
     assert sup.mode == "tracking"
@@ -441,17 +478,21 @@ def test_bad_inputs_are_rejected_counted_and_never_commanded(harness):
 
 
 # -- 6 -----------------------------------------------------------------------------------
-@pytest.mark.parametrize("extra, condition", [
-    ({"vehicle.torque_max": [0.01, 0.01, 0.01]}, "51a"),
-    ({"controller.M_eps": 0.01}, "eps_capacity"),
-])
+@pytest.mark.parametrize(
+    "extra, condition",
+    [
+        ({"vehicle.torque_max": [0.01, 0.01, 0.01]}, "51a"),
+        ({"controller.M_eps": 0.01}, "eps_capacity"),
+    ],
+)
 def test_uncertified_parameters_are_refused_at_start(ros_context, harness, extra, condition):
     with pytest.raises(StartupError) as e:
         ControllerNode(context=ros_context, parameter_overrides=config_overrides("hover", **extra))
     text = str(e.value)
     assert "not certified" in text and f"({condition})" in text and "allow_uncertified" in text
-    h = harness(config_overrides("hover", allow_uncertified=True, diagnostics_rate=20.0, **extra),
-                clock=False)                         # wall time: diagnostics at 20 Hz
+    h = harness(
+        config_overrides("hover", allow_uncertified=True, diagnostics_rate=20.0, **extra), clock=False
+    )  # wall time: diagnostics at 20 Hz
     assert not h.node.sup.certificate.certified
     h.wait(lambda: bool(h.diags), "diagnostics")
     s = h.diags[-1]
@@ -459,16 +500,19 @@ def test_uncertified_parameters_are_refused_at_start(ros_context, harness, extra
     assert convert.diagnostic_values(s)["certified"] == "False"
 
 
-@pytest.mark.parametrize("extra, key", [
-    ({"controller.k_p": "fast"}, "controller.k_p"),
-    ({"controller.M_v": 0.5}, "controller.M_v"),
-    ({"failsafe": "panic"}, "failsafe"),
-    ({"odom_timeout": 1e300}, "'odom_timeout' = 1e+300"),
-    ({"cut_timeout": 1e300}, "'cut_timeout' = 1e+300"),
-    ({"envelope_tolerance": 1e300}, "'envelope_tolerance' = 1e+300"),
-    ({"max_stamp_lead": 60.0}, "'max_stamp_lead' = 60.0"),
-    ({"resync_count": 0}, "'resync_count' = 0"),
-])
+@pytest.mark.parametrize(
+    "extra, key",
+    [
+        ({"controller.k_p": "fast"}, "controller.k_p"),
+        ({"controller.M_v": 0.5}, "controller.M_v"),
+        ({"failsafe": "panic"}, "failsafe"),
+        ({"odom_timeout": 1e300}, "'odom_timeout' = 1e+300"),
+        ({"cut_timeout": 1e300}, "'cut_timeout' = 1e+300"),
+        ({"envelope_tolerance": 1e300}, "'envelope_tolerance' = 1e+300"),
+        ({"max_stamp_lead": 60.0}, "'max_stamp_lead' = 60.0"),
+        ({"resync_count": 0}, "'resync_count' = 0"),
+    ],
+)
 def test_bad_parameter_values_are_refused_at_start_naming_the_key(ros_context, extra, key):
     with pytest.raises(StartupError) as e:
         ControllerNode(context=ros_context, parameter_overrides=config_overrides("hover", **extra))
@@ -493,7 +537,7 @@ def test_runtime_parameter_changes_are_recertified(ros_context):
         assert sup.cfg is cfg_before and tuple(sup.cfg.vehicle.torque_max) == tq
         assert tuple(node.get_parameter("vehicle.torque_max").value) == tq
 
-        [res] = node.set_parameters([Parameter("controller.M_v", value=0.5)])   # below M_p = 1
+        [res] = node.set_parameters([Parameter("controller.M_v", value=0.5)])  # below M_p = 1
         assert not res.successful and "controller.M_v" in res.reason
         assert sup.cfg is cfg_before and node.get_parameter("controller.M_v").value == 4.0
 
@@ -503,7 +547,7 @@ def test_runtime_parameter_changes_are_recertified(ros_context):
 
         [res] = node.set_parameters([Parameter("odom_timeout", value=0.3)])
         assert res.successful and sup.params.odom_timeout == 0.3
-        assert sup.cfg is cfg_before                  # no config key: not reconfigured
+        assert sup.cfg is cfg_before  # no config key: not reconfigured
     finally:
         node.destroy_node()
 
@@ -542,9 +586,12 @@ def test_reset_clears_integrals_and_hybrid_state_and_enable_gates_the_thrust(har
     sup = h.node.sup
     h.set_clock(T0)
     h.send_odom(make_odom(T0 + 0.00, P_HOVER))
-    for k in (1, 2):                  # off the held point: ζ integrates from the second step
-        h.send_odom(make_odom(T0 + 0.02 * k, P_HOVER + [0.3, 0.0, -0.2], rot_x(math.radians(60.0)),
-                              w_body=[1.0, 0.0, 0.0]))
+    for k in (1, 2):  # off the held point: ζ integrates from the second step
+        h.send_odom(
+            make_odom(
+                T0 + 0.02 * k, P_HOVER + [0.3, 0.0, -0.2], rot_x(math.radians(60.0)), w_body=[1.0, 0.0, 0.0]
+            )
+        )
     assert np.abs(sup.ctrl.zeta).max() > 0
     assert h.call(Trigger, "controller_node/reset", Trigger.Request()).success
     assert not sup.ctrl.zeta.any() and not sup.ctrl.eps.any() and sup.ctrl.t_last is None
@@ -587,7 +634,7 @@ def test_disarm_mid_flight_publishes_one_command_per_stamp_and_zero_after_it(har
     for msgs in (h.wrenches, h.rotors):
         keys = [stamp_key(m.header.stamp) for m in msgs]
         assert len(keys) == len(set(keys)), f"a stamp answered twice: {keys}"
-        assert keys == sent + after                # one per odometry, nothing else
+        assert keys == sent + after  # one per odometry, nothing else
     for st in after:
         w, r = h.command_for(Time(sec=st[0], nanosec=st[1]))
         f, tq = wrench_values(w)
@@ -602,16 +649,17 @@ def test_sampled_paper_trajectory_is_tracked_like_the_core_with_the_same_samples
     h = harness(overrides("paper_sim"))
     h.set_clock(T0)
     traj = make_trajectory(cfg)
-    taus = np.arange(0, 101) * 0.02                              # 2 s at 50 Hz
-    msg = convert.references_to_trajectory(Time(sec=T0), float(T0), T0 + taus,
-                                           [traj.sample(float(s)) for s in taus], "world", "base_link")
+    taus = np.arange(0, 101) * 0.02  # 2 s at 50 Hz
+    msg = convert.references_to_trajectory(
+        Time(sec=T0), float(T0), T0 + taus, [traj.sample(float(s)) for s in taus], "world", "base_link"
+    )
     h.send_reference(msg)
     assert len(h.node.sup.buffer) == taus.size
     buf = ReferenceBuffer()
     buf.insert(convert.trajectory_to_points(msg, "world", T0))
     core_buf, core_exact = TrackingController(cfg), TrackingController(cfg)
     for k in range(5):
-        tau = 0.5 + 0.013 * k                                    # between knots
+        tau = 0.5 + 0.013 * k  # between knots
         ref = traj.sample(tau)
         p = ref.position + [0.05, -0.03, 0.02]
         v = ref.velocity + [0.01, 0.0, -0.02]
@@ -652,8 +700,13 @@ def test_warm_up_leaves_the_node_as_it_was_and_the_next_command_like_the_core(ha
     h = harness(overrides("hover"))
     h.node.warm_up()
     sup = h.node.sup
-    assert (sup.mode, h.node.n_odom, h.node.n_cmd, sup.ctrl.t_last, sup.ctrl.hybrid.q_hat) == \
-        ("waiting", 0, 0, None, None)
+    assert (sup.mode, h.node.n_odom, h.node.n_cmd, sup.ctrl.t_last, sup.ctrl.hybrid.q_hat) == (
+        "waiting",
+        0,
+        0,
+        None,
+        None,
+    )
     assert not sup.ctrl.zeta.any() and not sup.ctrl.eps.any() and not h.wrenches
     h.set_clock(T0)
     h.send_reference(hover_reference_msg())
@@ -664,9 +717,20 @@ def test_warm_up_leaves_the_node_as_it_was_and_the_next_command_like_the_core(ha
 
 
 # -- 12 ----------------------------------------------------------------------------------
-@pytest.mark.parametrize("name", ["odom_timeout", "cut_timeout", "envelope_tolerance", "max_stamp_lead",
-                                  "wall_timeout", "max_angular_rate", "max_speed", "max_position",
-                                  "position_jump_margin"])
+@pytest.mark.parametrize(
+    "name",
+    [
+        "odom_timeout",
+        "cut_timeout",
+        "envelope_tolerance",
+        "max_stamp_lead",
+        "wall_timeout",
+        "max_angular_rate",
+        "max_speed",
+        "max_position",
+        "position_jump_margin",
+    ],
+)
 def test_a_safety_parameter_of_1e300_is_refused_at_run_time_naming_it(ros_context, name):
     node = ControllerNode(context=ros_context, parameter_overrides=config_overrides("hover"))
     try:
@@ -680,8 +744,11 @@ def test_a_safety_parameter_of_1e300_is_refused_at_run_time_naming_it(ros_contex
 
 def test_an_out_of_range_parameter_at_start_exits_1():
     from quad_mrp_control.nodes.controller_node import main
-    assert main(["--ros-args", "--params-file", str(CONFIG_DIR / "hover.yaml"),
-                 "-p", "odom_timeout:=1e300"]) == 1
+
+    assert (
+        main(["--ros-args", "--params-file", str(CONFIG_DIR / "hover.yaml"), "-p", "odom_timeout:=1e300"])
+        == 1
+    )
 
 
 def test_future_stamped_and_implausible_odometry_is_rejected_and_the_next_answered(harness):
@@ -694,24 +761,28 @@ def test_future_stamped_and_implausible_odometry_is_rejected_and_the_next_answer
     h.send_bad_odom(make_odom(T0 + 0.02, P_HOVER, w_body=[100.0, 0.0, 0.0]), "odom.twist.twist.angular")
     h.send_bad_odom(make_odom(T0 + 0.03, P_HOVER, v_body=[1e300, 0.0, 0.0]), "odom.twist.twist.linear")
     h.send_bad_odom(make_odom(T0 + 0.04, [1e300, 0.0, 1.5]), "odom.pose.pose.position")
-    w, _ = h.send_odom(make_odom(T0 + 0.05, P_HOVER))          # not "goes backwards"
+    w, _ = h.send_odom(make_odom(T0 + 0.05, P_HOVER))  # not "goes backwards"
     assert sup.mode == "tracking" and finite_command(w)
     assert wrench_values(w)[0][2] == pytest.approx(MG, rel=1e-6)
-    np.testing.assert_array_equal(sup.ctrl.eps, Z3)             # no spike reached ϵ̃
-    h.wait(lambda: any("rejected.odom.twist.twist.angular" in convert.diagnostic_values(s)
-                       for s in h.diags), "the rejection counted on /diagnostics")
+    np.testing.assert_array_equal(sup.ctrl.eps, Z3)  # no spike reached ϵ̃
+    h.wait(
+        lambda: any("rejected.odom.twist.twist.angular" in convert.diagnostic_values(s) for s in h.diags),
+        "the rejection counted on /diagnostics",
+    )
 
 
 def test_with_sim_time_and_the_clock_dead_the_node_still_fails_safe_and_says_error(harness):
     h = harness(overrides("hover", wall_timeout=0.3, cut_timeout=0.5, diagnostics_rate=20.0))
     sup = h.node.sup
     h.track_hover()
-    n0 = len(h.wrenches)                                        # /clock and odometry stop here
+    n0 = len(h.wrenches)  # /clock and odometry stop here
     h.wait(lambda: sup.mode == "failsafe_hover" and len(h.wrenches) > n0, "failsafe_hover on wall time")
     f, tq = wrench_values(h.wrenches[n0])
     assert f[2] == pytest.approx(MG, rel=1e-12) and not tq.any()
-    h.wait(lambda: any(s.level == DiagnosticStatus.ERROR and "wall time" in s.message for s in h.diags),
-           "an ERROR status naming the wall time")
+    h.wait(
+        lambda: any(s.level == DiagnosticStatus.ERROR and "wall time" in s.message for s in h.diags),
+        "an ERROR status naming the wall time",
+    )
     h.wait(lambda: sup.mode == "failsafe_cut" and wrench_values(h.wrenches[-1])[0][2] == 0.0, "failsafe_cut")
     keys = [stamp_key(w.header.stamp) for w in h.wrenches]
-    assert keys == sorted(set(keys))                            # one command per stamp
+    assert keys == sorted(set(keys))  # one command per stamp

@@ -33,13 +33,15 @@ from quad_mrp_control.core.law.rotation import E3, rot_x, rot_z, vee
 from quad_mrp_control.core.law.saturation import FAMILIES, Saturation
 from quad_mrp_control.core.reference.trajectory import make_trajectory
 
+pytestmark = pytest.mark.core  # plain values, no ROS: the fast core run (-m core)
+
 ROOT = Path(__file__).resolve().parents[1]
 PAPER_SIM = ROOT / "config" / "paper_sim.yaml"
 
-H_FD = 1e-4          # finite-difference half-width, s
-H_RUN = 5e-3         # RK4 step of the long run, s
-REL_TOL = 1e-4       # required relative agreement
-FLOOR = 1e-2         # below this norm a quantity is "tiny": the tolerance becomes absolute
+H_FD = 1e-4  # finite-difference half-width, s
+H_RUN = 5e-3  # RK4 step of the long run, s
+REL_TOL = 1e-4  # required relative agreement
+FLOOR = 1e-2  # below this norm a quantity is "tiny": the tolerance becomes absolute
 
 
 # ---------------------------------------------------------------------------
@@ -58,9 +60,22 @@ class NominalLoop:
     def law(self, t, x):
         c = self.cfg.controller
         r = self.traj.sample(t)
-        out = position_law(x[:3], x[3:6], x[6:], r.position, r.velocity, r.acceleration,
-                           r.jerk, r.snap, c.k_p, c.k_v, c.k_zeta, *self.sats,
-                           self.cfg.vehicle.mass, self.g)
+        out = position_law(
+            x[:3],
+            x[3:6],
+            x[6:],
+            r.position,
+            r.velocity,
+            r.acceleration,
+            r.jerk,
+            r.snap,
+            c.k_p,
+            c.k_v,
+            c.k_zeta,
+            *self.sats,
+            self.cfg.vehicle.mass,
+            self.g,
+        )
         return out, r
 
     def f(self, t, x):
@@ -76,13 +91,21 @@ class NominalLoop:
 
     def initial_state(self, t0, dp=(1.5, -0.8, 0.6), dv=(0.5, 0.3, -0.4), zeta=(0.3, -0.2, 0.1)):
         r = self.traj.sample(t0)
-        return np.concatenate((r.position + np.asarray(dp), r.velocity + np.asarray(dv),
-                               np.asarray(zeta, float)))
+        return np.concatenate(
+            (r.position + np.asarray(dp), r.velocity + np.asarray(dv), np.asarray(zeta, float))
+        )
 
 
 def _desired(out, r, exact=True):
-    return desired_attitude(out.u_p, out.u_p_dot, out.u_p_ddot, r.rotation,
-                            r.angular_velocity, r.angular_acceleration, exact_yaw_rate=exact)
+    return desired_attitude(
+        out.u_p,
+        out.u_p_dot,
+        out.u_p_ddot,
+        r.rotation,
+        r.angular_velocity,
+        r.angular_acceleration,
+        exact_yaw_rate=exact,
+    )
 
 
 def collect_samples(cfg, t0, t1, sample_every):
@@ -99,8 +122,20 @@ def collect_samples(cfg, t0, t1, sample_every):
             o, r = loop.law(t, x)
             op, rp = loop.law(t + H_FD, loop.rk4(t, x, H_FD))
             om, rm = loop.law(t - H_FD, loop.rk4(t, x, -H_FD))
-            samples.append(dict(t=t, o=o, op=op, om=om, r=r, rp=rp, rm=rm,
-                                D=_desired(o, r), Dp=_desired(op, rp), Dm=_desired(om, rm)))
+            samples.append(
+                dict(
+                    t=t,
+                    o=o,
+                    op=op,
+                    om=om,
+                    r=r,
+                    rp=rp,
+                    rm=rm,
+                    D=_desired(o, r),
+                    Dp=_desired(op, rp),
+                    Dm=_desired(om, rm),
+                )
+            )
         if k < n:
             x = loop.rk4(t, x, H_RUN)
     return samples
@@ -112,10 +147,18 @@ def rel_err(closed, fd):
 
 
 def lissajous_cfg():
-    return load_config(PAPER_SIM).with_(trajectory={
-        "type": "lissajous", "center": (0.0, 0.0, 2.0), "amplitude": (1.2, 0.8, 0.4),
-        "angular_frequency": (0.6, 0.9, 1.3), "phase": (0.3, 0.0, 1.1),
-        "yaw_profile": "rate", "yaw0": 0.4, "yaw_rate": 0.5})
+    return load_config(PAPER_SIM).with_(
+        trajectory={
+            "type": "lissajous",
+            "center": (0.0, 0.0, 2.0),
+            "amplitude": (1.2, 0.8, 0.4),
+            "angular_frequency": (0.6, 0.9, 1.3),
+            "phase": (0.3, 0.0, 1.1),
+            "yaw_profile": "rate",
+            "yaw0": 0.4,
+            "yaw_rate": 0.5,
+        }
+    )
 
 
 @pytest.fixture(scope="module")
@@ -163,15 +206,19 @@ def test_nominal_run_crosses_the_yaw_turn_with_a_saturated_transient(paper_run):
 # ---------------------------------------------------------------------------
 @pytest.mark.parametrize("which", ["paper", "lissajous"])
 def test_u_p_dot_matches_central_difference_of_u_p(which, paper_run, lissajous_run):
-    worst = max(rel_err(s["o"].u_p_dot, (s["op"].u_p - s["om"].u_p) / (2 * H_FD))
-                for s in _runs(paper_run, lissajous_run)[which])
+    worst = max(
+        rel_err(s["o"].u_p_dot, (s["op"].u_p - s["om"].u_p) / (2 * H_FD))
+        for s in _runs(paper_run, lissajous_run)[which]
+    )
     assert worst <= REL_TOL
 
 
 @pytest.mark.parametrize("which", ["paper", "lissajous"])
 def test_u_p_ddot_matches_central_difference_of_u_p_dot(which, paper_run, lissajous_run):
-    worst = max(rel_err(s["o"].u_p_ddot, (s["op"].u_p_dot - s["om"].u_p_dot) / (2 * H_FD))
-                for s in _runs(paper_run, lissajous_run)[which])
+    worst = max(
+        rel_err(s["o"].u_p_ddot, (s["op"].u_p_dot - s["om"].u_p_dot) / (2 * H_FD))
+        for s in _runs(paper_run, lissajous_run)[which]
+    )
     assert worst <= REL_TOL
 
 
@@ -209,8 +256,10 @@ def test_omega_d_matches_finite_difference_of_R_d(which, paper_run, lissajous_ru
 
 @pytest.mark.parametrize("which", ["paper", "lissajous"])
 def test_omega_d_dot_matches_finite_difference_of_omega_d(which, paper_run, lissajous_run):
-    worst = max(rel_err(s["D"][2], (s["Dp"][1] - s["Dm"][1]) / (2 * H_FD))
-                for s in _runs(paper_run, lissajous_run)[which])
+    worst = max(
+        rel_err(s["D"][2], (s["Dp"][1] - s["Dm"][1]) / (2 * H_FD))
+        for s in _runs(paper_run, lissajous_run)[which]
+    )
     assert worst <= REL_TOL
 
 
@@ -252,8 +301,8 @@ def test_saturation_families_give_different_control_laws(family_run):
 # the yaw (third) component: exact twist of Rs vs the paper's printed ωr3
 # ---------------------------------------------------------------------------
 TILT = math.radians(30.0)
-CONE_RATE = -0.8     # rad/s, the thrust axis precesses about e3 at 30° tilt
-YAW_RATE = 0.7       # rad/s, ωr = (0, 0, 0.7)
+CONE_RATE = -0.8  # rad/s, the thrust axis precesses about e3 at 30° tilt
+YAW_RATE = 0.7  # rad/s, ωr = (0, 0, 0.7)
 N_UP = 10.0
 
 
@@ -288,15 +337,16 @@ def test_paper_yaw_rate_option_is_omega_r3_and_misses_the_twist():
     t = 0.37
     Rd_p, w_paper, wd_paper = _coning_desired(t, False)
     Rd_e, w_exact, wd_exact = _coning_desired(t, True)
-    np.testing.assert_allclose(Rd_p, Rd_e, atol=0)            # same Rd
-    assert w_paper[2] == YAW_RATE                              # printed (42): e3ᵀωr
-    assert wd_paper[2] == 0.0                                  # printed: e3ᵀω̇r
+    np.testing.assert_allclose(Rd_p, Rd_e, atol=0)  # same Rd
+    assert w_paper[2] == YAW_RATE  # printed (42): e3ᵀωr
+    assert wd_paper[2] == 0.0  # printed: e3ᵀω̇r
     np.testing.assert_allclose(w_paper[:2], w_exact[:2], atol=0)  # first two are exact
     # a measurable difference: 0.807 vs 0.700 rad/s
     assert w_exact[2] - w_paper[2] == pytest.approx(0.107, abs=2e-3)
     # and the paper's form is not the rate of Rd
-    fd = vee(Rd_p.T @ (_coning_desired(t + H_FD, False)[0]
-                       - _coning_desired(t - H_FD, False)[0]) / (2 * H_FD))
+    fd = vee(
+        Rd_p.T @ (_coning_desired(t + H_FD, False)[0] - _coning_desired(t - H_FD, False)[0]) / (2 * H_FD)
+    )
     assert abs(fd[2] - w_paper[2]) > 0.1
 
 
@@ -313,7 +363,7 @@ def test_exact_and_paper_yaw_rates_coincide_with_the_thrust_axis_on_R_r_e3():
     Rr = rot_x(0.4) @ rot_z(0.3)
     wr = np.array([0.0, 0.0, 1.3])
     u = 7.0 * (Rr @ E3)
-    ud = 7.0 * (Rr @ np.cross(wr, E3))          # = 0 for a pure body-z rate
+    ud = 7.0 * (Rr @ np.cross(wr, E3))  # = 0 for a pure body-z rate
     _, we, _ = desired_attitude(u, ud, np.zeros(3), Rr, wr, np.zeros(3), exact_yaw_rate=True)
     _, wp, _ = desired_attitude(u, ud, np.zeros(3), Rr, wr, np.zeros(3), exact_yaw_rate=False)
     np.testing.assert_allclose(we, wp, atol=1e-12)

@@ -11,11 +11,15 @@ import pytest
 
 from quad_mrp_control import diagnostics as D
 
-SAMPLES = {D.FLOAT: [0.0, -1.0, 9.00905, 1.5e-7, 123456.0, math.inf],
-           D.INT: [0, 3, -2, 1_765_000_000_000_000_000],
-           D.BOOL: [True, False],
-           D.STRING: ["tracking", "failsafe: odometry lost", ""],
-           D.VECTOR: [[0.806, 0.972, 1.18], [], [1.0, 2.0]]}
+pytestmark = pytest.mark.dds  # nodes or processes on a DDS domain
+
+SAMPLES = {
+    D.FLOAT: [0.0, -1.0, 9.00905, 1.5e-7, 123456.0, math.inf],
+    D.INT: [0, 3, -2, 1_765_000_000_000_000_000],
+    D.BOOL: [True, False],
+    D.STRING: ["tracking", "failsafe: odometry lost", ""],
+    D.VECTOR: [[0.806, 0.972, 1.18], [], [1.0, 2.0]],
+}
 
 
 def test_every_key_and_family_round_trips_by_its_kind():
@@ -25,7 +29,9 @@ def test_every_key_and_family_round_trips_by_its_kind():
         for v in SAMPLES[kind]:
             text = D.format(key, v)
             back = D.parse(key, text)
-            assert type(back) is {D.FLOAT: float, D.INT: int, D.BOOL: bool, D.STRING: str, D.VECTOR: list}[kind]
+            assert (
+                type(back) is {D.FLOAT: float, D.INT: int, D.BOOL: bool, D.STRING: str, D.VECTOR: list}[kind]
+            )
             if kind == D.FLOAT:
                 assert back == pytest.approx(v, rel=1e-5)
             elif kind == D.VECTOR:
@@ -40,16 +46,23 @@ def test_the_text_is_as_the_nodes_have_always_written_it():
     assert D.format("torque_bound_Nm", [np.float64(0.5), 1]) == "[0.5, 1]"
     assert D.format("hybrid_jumps", np.int64(3)) == "3" and D.format("certified", np.bool_(True)) == "True"
     assert D.format("compute_ms_p50", 0) == "0" and D.format("mode", "flip") == "flip"
-    assert D.parse("odometry_age_s", "nan") != D.parse("odometry_age_s", "nan")     # NaN
+    assert D.parse("odometry_age_s", "nan") != D.parse("odometry_age_s", "nan")  # NaN
     assert D.parse("rejected.odom.header.frame_id", "2") == 2
     assert D.parse("written./uav1/odom", "120") == 120 and D.parse("problem./x", "3") == "3"
     assert D.kind("write_errors") == D.INT and D.kind("write_errors./odom") == D.INT
-    assert D.kind("rejected.") is None                    # a family needs a member
+    assert D.kind("rejected.") is None  # a family needs a member
 
 
 def test_a_value_of_the_wrong_type_for_its_key_is_refused():
-    for key, v in (("hybrid_jumps", 2.5), ("hybrid_jumps", True), ("certified", 1), ("thrust_bound_N", "9"),
-                   ("thrust_bound_N", None), ("torque_bound_Nm", 1.0), ("torque_bound_Nm", "[1, 2]")):
+    for key, v in (
+        ("hybrid_jumps", 2.5),
+        ("hybrid_jumps", True),
+        ("certified", 1),
+        ("thrust_bound_N", "9"),
+        ("thrust_bound_N", None),
+        ("torque_bound_Nm", 1.0),
+        ("torque_bound_Nm", "[1, 2]"),
+    ):
         with pytest.raises(TypeError, match=key):
             D.format(key, v)
 
@@ -90,14 +103,14 @@ def _check_status(st, role):
     typed = D.parse_values(st.values)
     for k, v in typed.items():
         assert not isinstance(v, str) or D.kind(k) == D.STRING, (role, k, text[k])
-        assert D.format(k, v) == text[k], (role, k)            # text → value → the same text
+        assert D.format(k, v) == text[k], (role, k)  # text → value → the same text
     return typed
 
 
 def test_every_key_each_node_publishes_is_in_the_schema(ros_context, tmp_path):
+    from conftest import config_overrides
     from rclpy.parameter import Parameter
 
-    from conftest import config_overrides
     from quad_mrp_control.nodes.controller_node import ControllerNode
     from quad_mrp_control.nodes.recorder_node import RecorderNode
     from quad_mrp_control.nodes.reference_node import ReferenceNode
@@ -116,16 +129,23 @@ def test_every_key_each_node_publishes_is_in_the_schema(ros_context, tmp_path):
         for k, x in stats.items():
             back = D.parse(k, D.format(k, x))
             assert back == (pytest.approx(x, rel=1e-5) if D.kind(k) == D.FLOAT else x), k
-        ref = ReferenceNode(context=ros_context, parameter_overrides=config_overrides(
-            "hover", start_time=0.0, horizon=4.0, window_rate=0.0))
+        ref = ReferenceNode(
+            context=ros_context,
+            parameter_overrides=config_overrides("hover", start_time=0.0, horizon=4.0, window_rate=0.0),
+        )
         nodes.append(ref)
         if ref.last is None:
             ref.publish_span(0.0, 1.0)
         _check_status(ref.status(), "reference")
-        rec = RecorderNode(context=ros_context, parameter_overrides=[
-            Parameter("output", value=str(tmp_path / "bag")), Parameter("discovery_period", value=0.2)])
+        rec = RecorderNode(
+            context=ros_context,
+            parameter_overrides=[
+                Parameter("output", value=str(tmp_path / "bag")),
+                Parameter("discovery_period", value=0.2),
+            ],
+        )
         nodes.append(rec)
         _check_status(rec.status(), "recorder")
     finally:
         for n in reversed(nodes):
-            n.destroy_node()                # the recorder's closes its bag
+            n.destroy_node()  # the recorder's closes its bag

@@ -9,21 +9,24 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from quad_mrp_control.core.law.allocation import Allocation
 from quad_mrp_control.core.config import load_config
-from quad_mrp_control.core.sim.dynamics import Quadrotor
+from quad_mrp_control.core.law.allocation import Allocation
 from quad_mrp_control.core.law.rotation import E3, rot_to_euler_zyx, rot_x, rot_y, rot_z
+from quad_mrp_control.core.sim.dynamics import Quadrotor
+
+pytestmark = pytest.mark.core  # plain values, no ROS: the fast core run (-m core)
 
 ROOT = Path(__file__).resolve().parents[1]
 G = 9.81
 MASS = 0.5
-J_ASYM = np.array([0.011, 0.019, 0.031])          # generic, all three different
+J_ASYM = np.array([0.011, 0.019, 0.031])  # generic, all three different
 ALLOC = Allocation(0.12, (0.02, 0.02, 0.02, 0.02), (4.0, 4.0, 4.0, 4.0))
 
 
 def make_quad(**kw):
-    args = dict(mass=MASS, inertia=J_ASYM, gravity=G, allocation=ALLOC, rotor_time_constant=0.0,
-                physics_rate=1000.0)
+    args = dict(
+        mass=MASS, inertia=J_ASYM, gravity=G, allocation=ALLOC, rotor_time_constant=0.0, physics_rate=1000.0
+    )
     args.update(kw)
     return Quadrotor(**args)
 
@@ -44,8 +47,9 @@ def test_free_fall_follows_the_ballistic_parabola():
         t = 0.01 * k
         expected_p = p0 + v0 * t - 0.5 * G * t * t * E3
         expected_v = v0 - G * t * E3
-        worst = max(worst, np.max(np.abs(quad.state.p - expected_p)),
-                    np.max(np.abs(quad.state.v - expected_v)))
+        worst = max(
+            worst, np.max(np.abs(quad.state.p - expected_p)), np.max(np.abs(quad.state.v - expected_v))
+        )
     assert quad.t == pytest.approx(2.0)
     np.testing.assert_array_equal(quad.state.rotors, np.zeros(4))
     assert worst < 1e-9
@@ -55,7 +59,7 @@ def test_constant_force_disturbance_adds_dp_over_m_to_the_hover_acceleration():
     dp = np.array([0.2, -0.1, 0.3])
     quad = make_quad(force_disturbance=dp)
     p0 = np.array([0.0, 0.0, 1.0])
-    quad.reset(p0, np.zeros(3), np.eye(3), np.zeros(3))           # rotors at m g/4
+    quad.reset(p0, np.zeros(3), np.eye(3), np.zeros(3))  # rotors at m g/4
     hover = np.full(4, MASS * G / 4)
     for _ in range(100):
         quad.step(0.01, rotor_cmd=hover)
@@ -81,7 +85,7 @@ def test_constant_torque_disturbance_gives_angular_acceleration_d_over_J(axis):
 def test_hover_rotor_thrusts_of_m_g_over_4_keep_the_vehicle_still(tau_r):
     quad = make_quad(rotor_time_constant=tau_r)
     p0 = np.array([0.3, -0.2, 1.5])
-    R0 = rot_z(0.7)                                               # any yaw
+    R0 = rot_z(0.7)  # any yaw
     quad.reset(p0, np.zeros(3), R0, np.zeros(3))
     T, tau = quad.wrench(np.full(4, MASS * G / 4))
     assert T == pytest.approx(MASS * G, rel=1e-15)
@@ -97,8 +101,8 @@ def test_hover_rotor_thrusts_of_m_g_over_4_keep_the_vehicle_still(tau_r):
 # ---------------------------------------------------------------------------
 # torque-free rotation and SO(3): one long run shared by the tests below
 # ---------------------------------------------------------------------------
-SPIN_STEPS_PER_CALL = 100      # step(0.1) at physics_rate 1000 → 100 RK4 substeps
-SPIN_CALLS = 1000              # → 1e5 RK4 steps, 100 s of simulated time
+SPIN_STEPS_PER_CALL = 100  # step(0.1) at physics_rate 1000 → 100 RK4 substeps
+SPIN_CALLS = 1000  # → 1e5 RK4 steps, 100 s of simulated time
 
 
 def _invariants(quad):
@@ -133,8 +137,16 @@ def torque_free_run():
         dE.append(abs(E - E0) / E0)
         orth.append(np.linalg.norm(R.T @ R - np.eye(3)))
         det.append(np.linalg.det(R))
-    return dict(t=np.array(times), dL=np.array(dL), dE=np.array(dE), orth=np.array(orth),
-                det=np.array(det), n_rk4=n_rk4, quad=quad, w0=np.array([2.0, -3.0, 1.5]))
+    return dict(
+        t=np.array(times),
+        dL=np.array(dL),
+        dE=np.array(dE),
+        orth=np.array(orth),
+        det=np.array(det),
+        n_rk4=n_rk4,
+        quad=quad,
+        w0=np.array([2.0, -3.0, 1.5]),
+    )
 
 
 def test_torque_free_rotation_really_tumbles(torque_free_run):
@@ -195,7 +207,7 @@ def test_rotor_lag_reaches_63_percent_after_one_time_constant():
     np.testing.assert_allclose(ratio_half, 1 - math.exp(-0.5), rtol=0.01)
     quad.step(tau_r / 2, rotor_cmd=cmd)
     ratio = quad.state.rotors / cmd
-    np.testing.assert_allclose(ratio, 1 - math.exp(-1.0), rtol=0.01)       # 63.2 %
+    np.testing.assert_allclose(ratio, 1 - math.exp(-1.0), rtol=0.01)  # 63.2 %
     for _ in range(9):
         quad.step(tau_r / 2, rotor_cmd=cmd)
     np.testing.assert_allclose(quad.state.rotors / cmd, 1 - math.exp(-5.5), rtol=0.01)
@@ -215,7 +227,7 @@ def test_rotor_commands_beyond_the_limits_are_clipped(tau_r):
     quad = make_quad(rotor_time_constant=tau_r)
     quad.reset(np.zeros(3), np.zeros(3), np.eye(3), np.zeros(3))
     cmd = np.array([10.0, -1.0, 2.0, 4.5])
-    for _ in range(50):                        # 0.5 s = 50 τr: the lag has settled
+    for _ in range(50):  # 0.5 s = 50 τr: the lag has settled
         quad.step(0.01, rotor_cmd=cmd)
     np.testing.assert_allclose(quad.state.rotors, [4.0, 0.0, 2.0, 4.0], atol=1e-9)
     assert np.all(quad.state.rotors <= 4.0 + 1e-12) and np.all(quad.state.rotors >= -1e-12)
@@ -233,13 +245,17 @@ def test_clipped_rotors_set_the_thrust():
 # ---------------------------------------------------------------------------
 # measurements
 # ---------------------------------------------------------------------------
-NOISE = (0.01, 0.02, 0.03, 0.04)     # position m, attitude rad, velocity m/s, rate rad/s
+NOISE = (0.01, 0.02, 0.03, 0.04)  # position m, attitude rad, velocity m/s, rate rad/s
 
 
 def _noisy(seed):
     quad = make_quad(noise_std=NOISE, seed=seed)
-    quad.reset(np.array([1.0, 2.0, 3.0]), np.array([0.1, 0.2, 0.3]), rot_z(0.5) @ rot_x(0.3),
-               np.array([0.3, -0.2, 0.1]))
+    quad.reset(
+        np.array([1.0, 2.0, 3.0]),
+        np.array([0.1, 0.2, 0.3]),
+        rot_z(0.5) @ rot_x(0.3),
+        np.array([0.3, -0.2, 0.1]),
+    )
     return quad
 
 
@@ -269,7 +285,7 @@ def test_measurement_noise_has_the_configured_standard_deviation():
         dp.append(p - p_true)
         dv.append(v - v_true)
         dw.append(w - w_true)
-        E = R_true.T @ R                                    # body-frame noise rotation
+        E = R_true.T @ R  # body-frame noise rotation
         da.append(0.5 * np.array([E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1]]))
     for samples, std in ((dp, NOISE[0]), (da, NOISE[1]), (dv, NOISE[2]), (dw, NOISE[3])):
         s = np.asarray(samples)
@@ -301,7 +317,7 @@ def test_from_config_paper_sim_starts_upside_down_at_5_m():
     assert roll == pytest.approx(-179.0, abs=1e-9)
     assert pitch == pytest.approx(0.0, abs=1e-9)
     assert yaw == pytest.approx(100.0, abs=1e-9)
-    assert quad.state.R[2, 2] < -0.99                     # thrust axis points down
+    assert quad.state.R[2, 2] < -0.99  # thrust axis points down
     assert quad.t == 0.0
     # the rest of the scenario comes from the file too (values read from it:
     # other engineers tune e.g. the rotor time constant)
@@ -309,9 +325,13 @@ def test_from_config_paper_sim_starts_upside_down_at_5_m():
     assert s.rotor_lag and quad.tau_r == v.rotor_time_constant > 0.0
     np.testing.assert_allclose(quad.dp, s.force_disturbance)
     np.testing.assert_allclose(quad.dth, s.torque_disturbance)
-    assert np.any(quad.dp != 0.0) and np.any(quad.dth != 0.0)     # the paper's disturbances
-    assert s.noise and quad.noise_std == (s.position_noise, s.attitude_noise,
-                                          s.velocity_noise, s.angular_velocity_noise)
+    assert np.any(quad.dp != 0.0) and np.any(quad.dth != 0.0)  # the paper's disturbances
+    assert s.noise and quad.noise_std == (
+        s.position_noise,
+        s.attitude_noise,
+        s.velocity_noise,
+        s.angular_velocity_noise,
+    )
     assert quad.h_max == pytest.approx(1.0 / s.physics_rate)
     assert quad.m == v.mass and tuple(quad.J) == tuple(v.inertia)
     np.testing.assert_allclose(quad.alloc.rotor_thrust_max, v.rotor_thrust_max)
@@ -319,7 +339,8 @@ def test_from_config_paper_sim_starts_upside_down_at_5_m():
 
 def test_from_config_switches_off_lag_and_noise_when_asked():
     cfg = load_config(ROOT / "config" / "paper_sim.yaml").with_(
-        simulation={"rotor_lag": False, "noise": False})
+        simulation={"rotor_lag": False, "noise": False}
+    )
     quad = Quadrotor.from_config(cfg)
     assert quad.tau_r == 0.0
     assert quad.noise_std == (0.0, 0.0, 0.0, 0.0)

@@ -17,17 +17,28 @@ import time
 from collections import Counter
 
 import numpy as np
+import pytest
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
+from test_controller_node import (
+    HOVER,
+    P_HOVER,
+    T0,
+    Harness,
+    hover_reference_msg,
+    make_odom,
+    overrides,
+    stamp_key,
+)
 
 from quad_mrp_control.core.law.certifier import certify
 from quad_mrp_control.ros import convert
-from test_controller_node import (HOVER, P_HOVER, T0, Harness, hover_reference_msg, make_odom,
-                                  overrides, stamp_key)
+
+pytestmark = pytest.mark.dds  # nodes or processes on a DDS domain
 
 N_ODOM = 20_000
 N_REFERENCES = 300
-BURST = 4                     # < the controller's odometry reader depth (5): nothing dropped
+BURST = 4  # < the controller's odometry reader depth (5): nothing dropped
 NAN, INF = float("nan"), float("inf")
 
 
@@ -37,13 +48,13 @@ def _odometry_cases(rng: random.Random):
     Good stamps climb by 0.1 ms from T0 (the node clock stands at T0, well inside
     max_stamp_lead); a bad message carries a stamp of its own that is never reused."""
     t_good = float(T0)
-    bad_t = float(T0) + 0.00005                    # between good stamps, never equal to one
+    bad_t = float(T0) + 0.00005  # between good stamps, never equal to one
     e = np.eye(3)
     kinds = [
         ("pose.pose.position", lambda t: make_odom(t, [NAN, 0.0, 1.5])),
         ("pose.pose.position", lambda t: make_odom(t, [0.0, INF, 1.5])),
         ("pose.pose.position", lambda t: make_odom(t, [0.0, 0.0, -INF])),
-        ("pose.pose.position", lambda t: make_odom(t, [1e300, 0.0, 1.5])),          # finite spike
+        ("pose.pose.position", lambda t: make_odom(t, [1e300, 0.0, 1.5])),  # finite spike
         ("pose.pose.position", lambda t: make_odom(t, P_HOVER + [5.0, 0.0, 0.0])),  # a jump
         ("pose.pose.orientation", lambda t: make_odom(t, P_HOVER, quat_wxyz=[0.0, 0.0, 0.0, 0.0])),
         ("pose.pose.orientation", lambda t: make_odom(t, P_HOVER, quat_wxyz=[1.1, 0.0, 0.0, 0.0])),
@@ -57,9 +68,9 @@ def _odometry_cases(rng: random.Random):
         ("header.frame_id", lambda t: make_odom(t, P_HOVER, frame="map")),
         ("header.frame_id", lambda t: make_odom(t, P_HOVER, frame="")),
         ("child_frame_id", lambda t: make_odom(t, P_HOVER, child="base_footprint")),
-        ("header.stamp", lambda t: make_odom(t + 100.0, P_HOVER)),                 # far ahead
-        ("message", lambda t: serialize_message(make_odom(t, P_HOVER))[:37]),      # truncated
-        ("message", lambda t: b"\x00\x01\x00\x00" + b"\xff" * 7),                  # garbage
+        ("header.stamp", lambda t: make_odom(t + 100.0, P_HOVER)),  # far ahead
+        ("message", lambda t: serialize_message(make_odom(t, P_HOVER))[:37]),  # truncated
+        ("message", lambda t: b"\x00\x01\x00\x00" + b"\xff" * 7),  # garbage
     ]
     out = []
     while len(out) < N_ODOM:
@@ -83,8 +94,11 @@ def test_twenty_thousand_bad_and_good_odometry_each_answered_or_counted_by_field
     h = Harness(ros_context, overrides("hover", odom_reliability="reliable"))
     try:
         node, sup = h.node, h.node.sup
-        pub = h.io.create_publisher(type(make_odom(0, P_HOVER)), "odom",
-                                    QoSProfile(depth=BURST, reliability=ReliabilityPolicy.RELIABLE))
+        pub = h.io.create_publisher(
+            type(make_odom(0, P_HOVER)),
+            "odom",
+            QoSProfile(depth=BURST, reliability=ReliabilityPolicy.RELIABLE),
+        )
         h.wait(lambda: pub.get_subscription_count() > 0, "discovery")
         h.set_clock(T0)
         cases = _odometry_cases(rng)
@@ -93,14 +107,18 @@ def test_twenty_thousand_bad_and_good_odometry_each_answered_or_counted_by_field
         wire = [m if isinstance(m, bytes) else serialize_message(m) for _, m in cases]
         n0, t0 = node.n_odom, time.perf_counter()
         for i in range(0, len(wire), BURST):
-            burst = wire[i:i + BURST]
+            burst = wire[i : i + BURST]
             for raw in burst:
                 pub.publish(raw)
             target = n0 + i + len(burst)
-            h.wait(lambda: node.n_odom >= target, f"odometry {target - n0} of {len(wire)} taken")
+            h.wait(
+                lambda target=target: node.n_odom >= target, f"odometry {target - n0} of {len(wire)} taken"
+            )
         elapsed = time.perf_counter() - t0
-        h.wait(lambda: len(h.wrenches) >= len(good_stamps) and len(h.rotors) >= len(good_stamps),
-               "every good odometry answered")
+        h.wait(
+            lambda: len(h.wrenches) >= len(good_stamps) and len(h.rotors) >= len(good_stamps),
+            "every good odometry answered",
+        )
         got = {k: v for k, v in sup.rejected.items() if k.startswith("odom.")}
         assert got == dict(sent_bad), (got, dict(sent_bad))
         assert sup.duplicates == 0 and node.n_odom - n0 == N_ODOM
@@ -124,11 +142,14 @@ def test_twenty_thousand_bad_and_good_odometry_each_answered_or_counted_by_field
                     v = convert.diagnostic_values(s)
                     return {k: int(x) for k, x in v.items() if k.startswith("rejected.odom.")}
             return None
+
         expected = {f"rejected.{k}": v for k, v in sent_bad.items()}
         h.wait(lambda: reported() == expected, f"/diagnostics to report {expected}", timeout=15.0)
-        print(f"\nfault campaign: {N_ODOM} odometry ({sum(sent_bad.values())} bad in "
-              f"{len(sent_bad)} fields, {len(good_stamps)} good) in {elapsed:.1f} s "
-              f"({N_ODOM / elapsed:.0f} msg/s)")
+        print(
+            f"\nfault campaign: {N_ODOM} odometry ({sum(sent_bad.values())} bad in "
+            f"{len(sent_bad)} fields, {len(good_stamps)} good) in {elapsed:.1f} s "
+            f"({N_ODOM / elapsed:.0f} msg/s)"
+        )
     finally:
         h.close()
 
@@ -154,19 +175,21 @@ def test_three_hundred_bad_and_good_references_each_merged_or_counted_by_field(r
         def flipped():
             m = hover_reference_msg()
             q = m.points[0].transforms[0].rotation
-            q.w, q.x, q.y, q.z = 0.0, 1.0, 0.0, 0.0                   # upside down: e3ᵀRr e3 < 0
+            q.w, q.x, q.y, q.z = 0.0, 1.0, 0.0, 0.0  # upside down: e3ᵀRr e3 < 0
             return serialize_message(m)
 
         def accelerating():
             m = hover_reference_msg()
-            m.points[0].accelerations[0].linear.x = 50.0              # outside the hover envelope
+            m.points[0].accelerations[0].linear.x = 50.0  # outside the hover envelope
             return serialize_message(m)
 
-        kinds = [("reference.header.frame_id", lambda: framed("map")),
-                 ("reference.position", nan_position),
-                 ("reference.rotation", flipped),
-                 ("reference.acceleration", accelerating),
-                 (None, lambda: good_raw)]
+        kinds = [
+            ("reference.header.frame_id", lambda: framed("map")),
+            ("reference.position", nan_position),
+            ("reference.rotation", flipped),
+            ("reference.acceleration", accelerating),
+            (None, lambda: good_raw),
+        ]
         sent = Counter()
         for i in range(N_REFERENCES):
             key, build = rng.choice(kinds)
@@ -178,7 +201,9 @@ def test_three_hundred_bad_and_good_references_each_merged_or_counted_by_field(r
             sent[key] += 1
             before = sup.rejected[key]
             pub.publish(raw)
-            h.wait(lambda: sup.rejected[key] > before, f"reference {i} rejected as {key}")
+            h.wait(
+                lambda key=key, before=before: sup.rejected[key] > before, f"reference {i} rejected as {key}"
+            )
         got = {k: v for k, v in sup.rejected.items() if k.startswith("reference.")}
         assert got == {k: v for k, v in sent.items() if k != "good"}, (got, sent)
         # (a good one may be replaced in the latched writer by the bad one after it before

@@ -5,8 +5,10 @@ import math
 import numpy as np
 import pytest
 
-from quad_mrp_control.core.sim.flip import Flip
 from quad_mrp_control.core.law.rotation import euler_zyx_to_rot, rot_x, vee
+from quad_mrp_control.core.sim.flip import Flip
+
+pytestmark = pytest.mark.core  # plain values, no ROS: the fast core run (-m core)
 
 
 @pytest.mark.parametrize("axis", ["roll", "pitch"])
@@ -18,7 +20,7 @@ def test_flip_turns_360_degrees_with_exact_rates(axis):
         Rm, _, _, _ = f.sample(t - h, m, g)
         Rp, _, _, _ = f.sample(t + h, m, g)
         R, w, wd, _ = f.sample(t, m, g)
-        w_fd = vee(R.T @ (Rp - Rm) / (2 * h))          # Ṙd = Rd[ωd]×
+        w_fd = vee(R.T @ (Rp - Rm) / (2 * h))  # Ṙd = Rd[ωd]×
         assert np.allclose(w, w_fd, rtol=1e-6, atol=1e-6)
         _, wm, _, _ = f.sample(t - h, m, g)
         _, wp, _, _ = f.sample(t + h, m, g)
@@ -41,4 +43,4 @@ def test_flip_thrust_holds_height_when_upright_and_drops_when_inverted():
     f = Flip(0.0, 1.0, rot_x(0.0))
     m, g = 0.46, 9.81
     assert f.sample(0.0, m, g)[3] == pytest.approx(m * g)
-    assert f.sample(0.5, m, g)[3] == pytest.approx(0.2 * m * g)      # inverted at mid-flip
+    assert f.sample(0.5, m, g)[3] == pytest.approx(0.2 * m * g)  # inverted at mid-flip

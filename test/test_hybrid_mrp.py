@@ -4,10 +4,13 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from quad_mrp_control.core.law.hybrid_mrp import HybridMRP
 from quad_mrp_control.core.law.rotation import exp_so3, mrp_to_rot, quat_to_rot, rot_to_quat, shadow
+
+pytestmark = pytest.mark.core  # plain values, no ROS: the fast core run (-m core)
 
 DT = 0.01
 
@@ -67,6 +70,7 @@ path_params = dict(
 
 
 # ----------------------------------------------------------- invariants
+
 
 @given(**path_params)
 @settings(max_examples=10, deadline=None)
@@ -134,6 +138,7 @@ def test_quaternion_sign_of_input_does_not_change_output(seed, rate):
 
 # ---------------------------------------------------- hysteresis near 180°
 
+
 def held_attitude(rng, angle, n_steps, noise, approach_steps=0):
     """Rotate from identity to ``angle`` about a random axis, then hold with noise."""
     n = unit(rng)
@@ -177,8 +182,7 @@ def test_excursion_past_switching_angle_jumps_exactly_once(seed):
     174° ± 3° and never reaches the boundary again."""
     rng = np.random.default_rng(seed)
     h = HybridMRP(0.06)
-    assert run(h, held_attitude(rng, math.radians(186.0), 2000, math.radians(3.0),
-                                approach_steps=400)) == 1
+    assert run(h, held_attitude(rng, math.radians(186.0), 2000, math.radians(3.0), approach_steps=400)) == 1
     assert h.m == -1
 
 
@@ -213,14 +217,15 @@ def test_full_turns_jump_once_per_turn(turns):
     n = unit(rng)
     h = HybridMRP(0.06)
     total = turns * 2.0 * math.pi
-    steps = int(round(total / 0.01))          # 1 rad/s at 10 ms
+    steps = int(round(total / 0.01))  # 1 rad/s at 10 ms
     for k in range(steps + 1):
         th = h.update(expm_so3(n * total * k / steps))
     assert h.jumps == turns
-    assert np.linalg.norm(th) < 1e-9          # back at identity, in whichever set
+    assert np.linalg.norm(th) < 1e-9  # back at identity, in whichever set
 
 
 # -------------------------------------------------------- state, validation
+
 
 def test_reset_clears_state():
     n = np.array([1.0, 0.0, 0.0])

@@ -20,33 +20,43 @@ instead, and the wait for ``DURATION`` below fails naming the simulator's stats.
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import rclpy
+from conftest import CONFIG_DIR, config_overrides
 from nav_msgs.msg import Odometry
+from node_helpers import Harness
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
-from conftest import CONFIG_DIR, config_overrides
-from node_helpers import Harness
-from quad_mrp_control.nodes.controller_node import ControllerNode
 from quad_mrp_control.core import load_config
 from quad_mrp_control.core.sim.closed_loop import simulate
+from quad_mrp_control.nodes.controller_node import ControllerNode
 from quad_mrp_control.nodes.reference_node import ReferenceNode
 from quad_mrp_control.ros import convert
 from sim_node.node import SimNode
 
-DURATION = 20.0     # s: the recovery from upside-down and 5 s of tracking
+pytestmark = pytest.mark.dds  # nodes or processes on a DDS domain
+
+DURATION = 20.0  # s: the recovery from upside-down and 5 s of tracking
 
 
 def test_ros_loop_reproduces_the_core_closed_loop(ros_context):
     ctx = ros_context
-    sim = SimNode(context=ctx, parameter_overrides=config_overrides("paper_sim", mode="lockstep",
-                                                                    lockstep_timeout=0.0))
-    ctl = ControllerNode(context=ctx, parameter_overrides=config_overrides(
-        "paper_sim", use_sim_time=True, odom_reliability="reliable"))
+    sim = SimNode(
+        context=ctx, parameter_overrides=config_overrides("paper_sim", mode="lockstep", lockstep_timeout=0.0)
+    )
+    ctl = ControllerNode(
+        context=ctx,
+        parameter_overrides=config_overrides("paper_sim", use_sim_time=True, odom_reliability="reliable"),
+    )
     ref = ReferenceNode(context=ctx, parameter_overrides=config_overrides("paper_sim", use_sim_time=True))
     probe = rclpy.create_node("probe", context=ctx)
     truth = []
-    probe.create_subscription(Odometry, "ground_truth/odom", truth.append,
-                              QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+    probe.create_subscription(
+        Odometry,
+        "ground_truth/odom",
+        truth.append,
+        QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE),
+    )
     h = Harness(ctx, sim, ctl, ref, probe)
     try:
         assert h.spin_until(lambda: sim.t >= DURATION, timeout=240.0), sim.stats()
@@ -67,5 +77,5 @@ def test_ros_loop_reproduces_the_core_closed_loop(ros_context):
     p_core = log["p"][:n]
     diff = np.linalg.norm(p_ros - p_core, axis=1)
     assert diff.max() < 1e-3, f"ROS loop departs from the core run by {diff.max():.3g} m"
-    err = np.linalg.norm(p_ros[n - 500:] - log["pd"][n - 500:n], axis=1)
-    assert err.mean() < 0.05      # tracking again, 5 s after the recovery from upside-down
+    err = np.linalg.norm(p_ros[n - 500 :] - log["pd"][n - 500 : n], axis=1)
+    assert err.mean() < 0.05  # tracking again, 5 s after the recovery from upside-down

@@ -11,25 +11,33 @@ from pathlib import Path
 
 import pytest
 import yaml
-
 from conftest import CONFIG_DIR
 from proc_helpers import LineReader, children, clean_env, environ_of, gone, kill_all, wait_gone
+
 from quad_mrp_control.tools.orchestrator import DOMAIN_RANGE, Monitor, discovery_range
+
+pytestmark = pytest.mark.dds  # nodes or processes on a DDS domain
 
 ROOT = Path(__file__).resolve().parent.parent
 
 
 def _launch(tmp_path, *args, timeout=240, env=None):
     env = dict(os.environ if env is None else env, PYTHONPATH=str(ROOT))
-    env.pop("ROS_DOMAIN_ID", None)           # the launcher picks a domain of its own
-    return subprocess.run([sys.executable, "-m", "quad_mrp_control.tools.orchestrator", *args],
-                          capture_output=True, text=True, timeout=timeout, env=env, cwd=tmp_path)
+    env.pop("ROS_DOMAIN_ID", None)  # the launcher picks a domain of its own
+    return subprocess.run(
+        [sys.executable, "-m", "quad_mrp_control.tools.orchestrator", *args],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        env=env,
+        cwd=tmp_path,
+    )
 
 
 def _end(p: subprocess.Popen, nodes: list[int]) -> None:
     """A failed test leaves nothing running: the launcher gets SIGTERM (it stops its
     nodes), then SIGKILL; nodes that outlive it (they run in sessions of their own) too."""
-    import signal
+
     if p.poll() is None:
         p.terminate()
         try:
@@ -66,7 +74,7 @@ def test_uncertified_config_fails_with_exit_code_1_and_the_reason(tmp_path):
     r = _launch(tmp_path, "--config", str(bad), "--duration", "2", "--out", str(tmp_path / "run"))
     assert r.returncode == 1
     assert "controller_node exited with code 1" in r.stderr
-    assert "not certified" in r.stderr               # the node's log tail names the reason
+    assert "not certified" in r.stderr  # the node's log tail names the reason
     s = json.loads((tmp_path / "run" / "summary.json").read_text())
     assert all(gone(pid) for pid in s["pids"].values())
 
@@ -107,9 +115,14 @@ def test_sigterm_stops_every_node_and_reports_the_interruption(tmp_path):
 
 
 def test_discovery_range_is_the_option_else_the_environment_else_localhost():
-    assert discovery_range("SUBNET", {"ROS_AUTOMATIC_DISCOVERY_RANGE": "OFF"}) == ("SUBNET", "--discovery-range")
+    assert discovery_range("SUBNET", {"ROS_AUTOMATIC_DISCOVERY_RANGE": "OFF"}) == (
+        "SUBNET",
+        "--discovery-range",
+    )
     assert discovery_range(None, {"ROS_AUTOMATIC_DISCOVERY_RANGE": "subnet"}) == (
-        "SUBNET", "$ROS_AUTOMATIC_DISCOVERY_RANGE")
+        "SUBNET",
+        "$ROS_AUTOMATIC_DISCOVERY_RANGE",
+    )
     assert discovery_range(None, {}) == ("LOCALHOST", "default for a simulation")
     assert discovery_range(None, {"ROS_AUTOMATIC_DISCOVERY_RANGE": ""})[0] == "LOCALHOST"
     with pytest.raises(ValueError, match="'EVERYWHERE'"):
@@ -136,41 +149,54 @@ class _FakeMonitor:
 
     def spin(self, seconds):
         import time
+
         if self._statuses:
             self._n += 1
-            self.diag["/recorder: recorder"] = {"received": time.monotonic() + self._n,
-                                                **self._statuses.pop(0)}
+            self.diag["/recorder: recorder"] = {
+                "received": time.monotonic() + self._n,
+                **self._statuses.pop(0),
+            }
 
 
 def test_drain_waits_until_the_recorder_counts_stand_still_but_for_diagnostics():
     from quad_mrp_control.tools.orchestrator import Monitor
 
-    lagging = [{"written./odom": 100, "written./cmd_wrench": 90, "written./diagnostics": 5},
-               {"written./odom": 120, "written./cmd_wrench": 115, "written./diagnostics": 6},
-               {"written./odom": 120, "written./cmd_wrench": 120, "written./diagnostics": 7},
-               {"written./odom": 120, "written./cmd_wrench": 120, "written./diagnostics": 8}]
+    lagging = [
+        {"written./odom": 100, "written./cmd_wrench": 90, "written./diagnostics": 5},
+        {"written./odom": 120, "written./cmd_wrench": 115, "written./diagnostics": 6},
+        {"written./odom": 120, "written./cmd_wrench": 120, "written./diagnostics": 7},
+        {"written./odom": 120, "written./cmd_wrench": 120, "written./diagnostics": 8},
+    ]
     fake = _FakeMonitor(lagging)
     assert Monitor.recorder_drained(fake, since=0.0, timeout=10.0)
-    assert fake._statuses == []                       # it waited for the fourth status
+    assert fake._statuses == []  # it waited for the fourth status
     behind = [{"written./odom": 100 + i} for i in range(1000)]
     assert not Monitor.recorder_drained(_FakeMonitor(behind), since=0.0, timeout=0.3)
 
 
 # -- issue 10: the launcher's processes, domains and namespaces --------------------------------
 
+
 def _start(tmp_path, *args, env_extra=None, **popen):
     """A launcher as a user's shell starts it; its stdout and stderr read on threads."""
     env = clean_env(PYTHONPATH=str(ROOT), **(env_extra or {}))
     env.pop("ROS_DOMAIN_ID", None)
     env.pop("ROS_AUTOMATIC_DISCOVERY_RANGE", None)
-    p = subprocess.Popen([sys.executable, "-m", "quad_mrp_control.tools.orchestrator", *args],
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
-                         cwd=tmp_path, **popen)
+    p = subprocess.Popen(
+        [sys.executable, "-m", "quad_mrp_control.tools.orchestrator", *args],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+        cwd=tmp_path,
+        **popen,
+    )
     return p, LineReader(p.stdout), LineReader(p.stderr)
 
 
 def _domain_of(stdout_text: str) -> int:
     import re
+
     return int(re.search(r"ROS_DOMAIN_ID=(\d+)", stdout_text).group(1))
 
 
@@ -178,8 +204,9 @@ def _domain_of(stdout_text: str) -> int:
 def _hover_running(tmp_path, out, **popen):
     """A 600 s real-time hover started as a user's shell starts it (:func:`_start`), once
     all its nodes are up: (process, stdout, stderr, node pids); nothing is left running."""
-    p, stdout, stderr = _start(tmp_path, "--scenario", "hover", "--duration", "600", "--mode", "realtime",
-                               "--out", str(out), **popen)
+    p, stdout, stderr = _start(
+        tmp_path, "--scenario", "hover", "--duration", "600", "--mode", "realtime", "--out", str(out), **popen
+    )
     kids: list[int] = []
     try:
         assert stdout.wait_for("all nodes up", timeout=120), stdout.text + stderr.rest(0.1)
@@ -205,17 +232,30 @@ def test_a_sigkilled_launcher_takes_its_nodes_with_it(tmp_path):
 def test_a_second_launcher_of_the_same_vehicle_and_domain_refuses_naming_the_nodes(tmp_path):
     with _hover_running(tmp_path, tmp_path / "first") as (p, stdout, _, _):
         domain = _domain_of(stdout.text)
-        r = _launch(tmp_path, "--scenario", "hover", "--duration", "2", "--domain-id", str(domain),
-                    "--out", str(tmp_path / "second"), timeout=60)
-        assert p.poll() is None                          # the first run goes on
+        r = _launch(
+            tmp_path,
+            "--scenario",
+            "hover",
+            "--duration",
+            "2",
+            "--domain-id",
+            str(domain),
+            "--out",
+            str(tmp_path / "second"),
+            timeout=60,
+        )
+        assert p.poll() is None  # the first run goes on
     assert r.returncode == 2, r.stdout + r.stderr
     # it names what it found in its 1.5 s of discovery (on a loaded machine not always
     # all four), and only the first run's nodes
-    named = [n for n in ("/sim_node", "/controller_node", "/reference_node", "/recorder")
-             if f"node {n}" in r.stderr]
+    named = [
+        n
+        for n in ("/sim_node", "/controller_node", "/reference_node", "/recorder")
+        if f"node {n}" in r.stderr
+    ]
     assert len(named) >= 2, r.stderr
     assert "not starting" in r.stderr and f"ROS_DOMAIN_ID={domain}" in r.stderr
-    assert not (tmp_path / "second").exists()            # nothing started, nothing written
+    assert not (tmp_path / "second").exists()  # nothing started, nothing written
 
 
 def test_a_clock_publisher_the_launcher_did_not_start_is_refused(ros_context, tmp_path):
@@ -226,8 +266,20 @@ def test_a_clock_publisher_the_launcher_did_not_start_is_refused(ros_context, tm
     node = rclpy.create_node("other_sim", context=ros_context)
     try:
         node.create_publisher(Clock, "/uav3/clock", 10)
-        r = _launch(tmp_path, "--scenario", "hover", "--duration", "2", "--namespace", "/uav3",
-                    "--domain-id", os.environ["ROS_DOMAIN_ID"], "--out", str(tmp_path / "run"), timeout=60)
+        r = _launch(
+            tmp_path,
+            "--scenario",
+            "hover",
+            "--duration",
+            "2",
+            "--namespace",
+            "/uav3",
+            "--domain-id",
+            os.environ["ROS_DOMAIN_ID"],
+            "--out",
+            str(tmp_path / "run"),
+            timeout=60,
+        )
     finally:
         node.destroy_node()
     assert r.returncode == 2, r.stdout + r.stderr
@@ -241,14 +293,18 @@ def test_a_launcher_started_with_sigint_ignored_still_stops_on_sigint(tmp_path):
     import signal
 
     out = tmp_path / "run"
-    with _hover_running(tmp_path, out, preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN)) \
-            as (p, _, stderr, kids):
+    with _hover_running(tmp_path, out, preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN)) as (
+        p,
+        _,
+        stderr,
+        kids,
+    ):
         p.send_signal(signal.SIGINT)
         p.wait(timeout=45)
         err = stderr.rest()
     assert p.returncode == 1, err
     s = json.loads((out / "summary.json").read_text())
-    assert s["failures"] == ["interrupted"], s["failures"]        # every node stopped on SIGINT
+    assert s["failures"] == ["interrupted"], s["failures"]  # every node stopped on SIGINT
     assert set(s["exit_codes"]) == {"sim_node", "controller_node", "reference_node", "recorder"}
     assert wait_gone(kids, timeout=5) == []
 
@@ -269,8 +325,20 @@ def test_two_launchers_without_a_domain_get_different_free_domains(tmp_path):
             fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
             held.append(f)
     env = {"QUAD_MRP_LAUNCH_LOCK_DIR": str(locks)}
-    runs = [_start(tmp_path, "--scenario", "hover", "--duration", "1", "--no-record",
-                   "--out", str(tmp_path / f"run{i}"), env_extra=env) for i in range(2)]
+    runs = [
+        _start(
+            tmp_path,
+            "--scenario",
+            "hover",
+            "--duration",
+            "1",
+            "--no-record",
+            "--out",
+            str(tmp_path / f"run{i}"),
+            env_extra=env,
+        )
+        for i in range(2)
+    ]
     try:
         for p, _, _ in runs:
             p.wait(timeout=120)
@@ -291,14 +359,15 @@ def test_the_summary_is_printed_when_it_cannot_be_written(tmp_path):
     """A full disk had left a traceback and a 0-byte summary.json: the terminal has it all
     the same, and the launcher says what it could not write (exit 1)."""
     out = tmp_path / "run"
-    (out / "summary.json").mkdir(parents=True)           # as unwritable as a full disk, even for root
-    r = _launch(tmp_path, "--scenario", "hover", "--duration", "1", "--no-record", "--out", str(out),
-                timeout=120)
+    (out / "summary.json").mkdir(parents=True)  # as unwritable as a full disk, even for root
+    r = _launch(
+        tmp_path, "--scenario", "hover", "--duration", "1", "--no-record", "--out", str(out), timeout=120
+    )
     assert r.returncode == 1, r.stdout + r.stderr
     assert "tracking:" in r.stdout and "loop:" in r.stdout, r.stdout
     assert f"FAILED: could not write {out / 'summary.json'}" in r.stderr, r.stderr
     assert "Traceback" not in r.stderr
-    assert [x.name for x in out.iterdir() if x.name.startswith(".")] == []   # no temporary left
+    assert [x.name for x in out.iterdir() if x.name.startswith(".")] == []  # no temporary left
 
 
 def test_the_monitor_takes_the_statuses_of_its_own_namespace_only():
@@ -309,8 +378,14 @@ def test_the_monitor_takes_the_statuses_of_its_own_namespace_only():
         return SimpleNamespace(name=name, level=0, message="ok", values=[])
 
     fake = SimpleNamespace(ns="/uav1", diag={})
-    msg = SimpleNamespace(status=[status("/uav2/sim_node: simulator"), status("/uav1/sim_node: simulator"),
-                                  status("/sim_node: simulator"), status("/uav1/x/sim_node: simulator")])
+    msg = SimpleNamespace(
+        status=[
+            status("/uav2/sim_node: simulator"),
+            status("/uav1/sim_node: simulator"),
+            status("/sim_node: simulator"),
+            status("/uav1/x/sim_node: simulator"),
+        ]
+    )
     Monitor._on_diag(fake, msg)
     assert set(fake.diag) == {"/uav1/sim_node: simulator"}
     root = SimpleNamespace(ns="", diag={})

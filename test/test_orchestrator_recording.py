@@ -16,6 +16,8 @@ from pathlib import Path
 import pytest
 import yaml
 
+pytestmark = pytest.mark.dds  # nodes or processes on a DDS domain
+
 ROOT = Path(__file__).resolve().parent.parent
 DURATION = 8.0
 
@@ -26,9 +28,28 @@ def run_dir(tmp_path_factory):
     out = tmp / "run"
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     env.pop("ROS_DOMAIN_ID", None)
-    r = subprocess.run([sys.executable, "-m", "quad_mrp_control.tools.orchestrator", "--scenario", "hover",
-                        "--duration", str(DURATION), "--mode", "lockstep", "--segment-s", "1.0",
-                        "--out", str(out)], capture_output=True, text=True, timeout=300, env=env, cwd=tmp)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "quad_mrp_control.tools.orchestrator",
+            "--scenario",
+            "hover",
+            "--duration",
+            str(DURATION),
+            "--mode",
+            "lockstep",
+            "--segment-s",
+            "1.0",
+            "--out",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env=env,
+        cwd=tmp,
+    )
     assert r.returncode == 0, r.stdout + r.stderr
     return out
 
@@ -36,15 +57,19 @@ def run_dir(tmp_path_factory):
 def _read(bag: Path):
     """{topic: [(log_time_ns, msgtype, raw bytes, rosbags message)]} of the whole bag."""
     from rosbags.highlevel import AnyReader
+
     out: dict = {}
     with AnyReader([bag]) as reader:
         for conn, ts, raw in reader.messages():
-            out.setdefault(conn.topic, []).append((ts, conn.msgtype, raw, reader.deserialize(raw, conn.msgtype)))
+            out.setdefault(conn.topic, []).append(
+                (ts, conn.msgtype, raw, reader.deserialize(raw, conn.msgtype))
+            )
     return out
 
 
 def _rclpy_type(msgtype: str):
     import importlib
+
     pkg, _, name = msgtype.split("/")
     return getattr(importlib.import_module(f"{pkg}.msg"), name)
 
@@ -56,12 +81,21 @@ def _ns(stamp) -> int:
 def test_the_run_directory_holds_a_jazzy_mcap_bag_with_config_and_summary(run_dir):
     meta = yaml.safe_load((run_dir / "bag" / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     assert meta["version"] == 9 and meta["storage_identifier"] == "mcap"
-    assert len(meta["relative_file_paths"]) >= 2                     # segments of 1 s
+    assert len(meta["relative_file_paths"]) >= 2  # segments of 1 s
     assert all((run_dir / "bag" / f).is_file() for f in meta["relative_file_paths"])
     topics = {t["topic_metadata"]["name"]: t for t in meta["topics_with_message_count"]}
-    for name in ("/odom", "/ground_truth/odom", "/reference", "/cmd_wrench", "/cmd_rotor_thrusts",
-                 "/controller_node/sigma_p", "/controller_node/desired_attitude", "/controller_node/mode",
-                 "/diagnostics", "/clock"):
+    for name in (
+        "/odom",
+        "/ground_truth/odom",
+        "/reference",
+        "/cmd_wrench",
+        "/cmd_rotor_thrusts",
+        "/controller_node/sigma_p",
+        "/controller_node/desired_attitude",
+        "/controller_node/mode",
+        "/diagnostics",
+        "/clock",
+    ):
         assert name in topics and topics[name]["message_count"] > 0, name
         assert topics[name]["topic_metadata"]["offered_qos_profiles"], name
     summary = json.loads((run_dir / "summary.json").read_text())
@@ -72,27 +106,31 @@ def test_the_run_directory_holds_a_jazzy_mcap_bag_with_config_and_summary(run_di
 
 def test_every_message_decodes_alike_with_rclpy_and_rosbags(run_dir):
     from rclpy.serialization import deserialize_message
+
     msgs = _read(run_dir / "bag")
     meta = yaml.safe_load((run_dir / "bag" / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     counts = {t["topic_metadata"]["name"]: t["message_count"] for t in meta["topics_with_message_count"]}
     assert {k: len(v) for k, v in msgs.items()} == {k: v for k, v in counts.items() if v}
-    for topic, rows in msgs.items():
+    for rows in msgs.values():
         cls = _rclpy_type(rows[0][1])
-        for ts, _, raw, m in rows:
+        for _, _, raw, m in rows:
             r = deserialize_message(bytes(raw), cls)
             if hasattr(r, "header"):
                 assert _ns(r.header.stamp) == m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
     odom_r = deserialize_message(bytes(msgs["/odom"][-1][2]), _rclpy_type("nav_msgs/msg/Odometry"))
     odom_b = msgs["/odom"][-1][3]
-    assert (odom_r.pose.pose.position.x, odom_r.pose.pose.orientation.w, odom_r.twist.twist.angular.z) == \
-        (odom_b.pose.pose.position.x, odom_b.pose.pose.orientation.w, odom_b.twist.twist.angular.z)
+    assert (odom_r.pose.pose.position.x, odom_r.pose.pose.orientation.w, odom_r.twist.twist.angular.z) == (
+        odom_b.pose.pose.position.x,
+        odom_b.pose.pose.orientation.w,
+        odom_b.twist.twist.angular.z,
+    )
     assert odom_r.child_frame_id == odom_b.child_frame_id == "base_link"
 
 
 def test_nothing_the_loop_sent_is_missing_from_the_bag(run_dir):
     msgs = _read(run_dir / "bag")
     summary = json.loads((run_dir / "summary.json").read_text())
-    dt_ns = 10_000_000                                              # 100 Hz
+    dt_ns = 10_000_000  # 100 Hz
     odom = sorted({_ns(m.header.stamp) for *_, m in msgs["/odom"]})
     truth = sorted({_ns(m.header.stamp) for *_, m in msgs["/ground_truth/odom"]})
     # every step from 0 to the last one, no gap, in both the measured and the true odometry
@@ -108,7 +146,7 @@ def test_nothing_the_loop_sent_is_missing_from_the_bag(run_dir):
         # none missing but at the very end: the last step may be unanswered, and SIGINT may
         # stop the controller between the rotor thrusts and the wrench of the step before it
         assert set(odom[:-2]) <= set(stamps)
-        assert stamps[0] == 0                                       # the first command is there too
+        assert stamps[0] == 0  # the first command is there too
     # the launcher's monitor stops counting at the summary, the nodes run on until SIGINT
     assert len(msgs["/cmd_wrench"]) >= summary["loop"]["commands"] > 0
     # debug topics: one sample per command (hover: debug_decimation 1 at 100 Hz)
@@ -120,16 +158,22 @@ def test_nothing_the_loop_sent_is_missing_from_the_bag(run_dir):
 def test_analysis_of_the_recorded_run_matches_the_core_run_and_draws_the_figures(run_dir, tmp_path):
     import numpy as np
 
-    from quad_mrp_control.tools.analysis import compute_metrics, series_from_bag, series_from_core_log
     from quad_mrp_control.analyze import main as analyze
     from quad_mrp_control.core import load_config
     from quad_mrp_control.core.sim.closed_loop import simulate
+    from quad_mrp_control.tools.analysis import compute_metrics, series_from_bag, series_from_core_log
 
     out = tmp_path / "figures"
     assert analyze([str(run_dir), "--out", str(out)]) == 0
     m = json.loads((out / "metrics.json").read_text())
     assert m["missing_topics"] == [] and m["position_error_source"] == "ground truth − reference"
-    for png in ("fig5_position_attitude", "fig6_saturations", "fig7_thrust_torque", "fig8_path3d", "fig9_errors"):
+    for png in (
+        "fig5_position_attitude",
+        "fig6_saturations",
+        "fig7_thrust_torque",
+        "fig8_path3d",
+        "fig9_errors",
+    ):
         head = (out / f"{png}.png").read_bytes()[:24]
         assert head[:8] == b"\x89PNG\r\n\x1a\n"
         w, h = int.from_bytes(head[16:20], "big"), int.from_bytes(head[20:24], "big")
@@ -139,11 +183,13 @@ def test_analysis_of_the_recorded_run_matches_the_core_run_and_draws_the_figures
     # the same scenario in the core alone (same seed, same steps) gives the same metrics
     cfg = load_config(run_dir / "config.yaml")
     bag = series_from_bag(run_dir / "bag", config=cfg)
-    t_end = float(np.round(bag.channels["truth"].t[-1], 2))       # the nodes run on until SIGINT
+    t_end = float(np.round(bag.channels["truth"].t[-1], 2))  # the nodes run on until SIGINT
     core_log = simulate(cfg, duration=t_end)
     mb = compute_metrics(bag, 0.1, after=1.0)
     mc = compute_metrics(series_from_core_log(core_log, cfg), 0.1, after=1.0)
     assert abs(mb["position_error_m"]["rms"] - mc["position_error_m"]["rms"]) < 1e-3
     assert abs(mb["position_error_m"]["max"] - mc["position_error_m"]["max"]) < 2e-3
-    assert abs(mb["margins"]["thrust_certified"]["margin"] - mc["margins"]["thrust_certified"]["margin"]) < 1e-3
+    assert (
+        abs(mb["margins"]["thrust_certified"]["margin"] - mc["margins"]["thrust_certified"]["margin"]) < 1e-3
+    )
     assert mb["margins"]["within_certified_bounds"] is True

@@ -12,18 +12,20 @@ import dataclasses
 
 import pytest
 import rclpy
+from conftest import CONFIG_DIR, config_overrides
 from rcl_interfaces.msg import ParameterType
 from rcl_interfaces.srv import GetParameters, ListParameters
 from rclpy.executors import SingleThreadedExecutor
 
-from conftest import CONFIG_DIR, config_overrides
-from quad_mrp_control.nodes.controller_node import ControllerNode
 from quad_mrp_control.core import load_config
+from quad_mrp_control.nodes.controller_node import ControllerNode
 from quad_mrp_control.nodes.reference_node import ReferenceNode
 from quad_mrp_control.ros.params import config_from_node
 from sim_node.node import SimNode
 
-WAIT = 10.0         # s: wall deadline of every service wait (loaded 2-core CI machines)
+pytestmark = pytest.mark.dds  # nodes or processes on a DDS domain
+
+WAIT = 10.0  # s: wall deadline of every service wait (loaded 2-core CI machines)
 CONFIGS = sorted(p.stem for p in CONFIG_DIR.glob("*.yaml"))
 NODES = {"controller_node": ControllerNode, "sim_node": SimNode, "reference_node": ReferenceNode}
 
@@ -47,13 +49,22 @@ def test_every_declared_parameter_answers_a_get_for_every_shipped_config(ros_con
         ex.add_node(n)
     where = f"{node_name} with config/{config}.yaml"
     try:
-        listed = call(ex, client.create_client(ListParameters, f"/{node_name}/list_parameters"),
-                      ListParameters.Request(), f"{where}: list_parameters").result.names
+        listed = call(
+            ex,
+            client.create_client(ListParameters, f"/{node_name}/list_parameters"),
+            ListParameters.Request(),
+            f"{where}: list_parameters",
+        ).result.names
         assert listed, f"{where}: list_parameters listed nothing"
-        values = call(ex, client.create_client(GetParameters, f"/{node_name}/get_parameters"),
-                      GetParameters.Request(names=listed), f"{where}: get_parameters").values
+        values = call(
+            ex,
+            client.create_client(GetParameters, f"/{node_name}/get_parameters"),
+            GetParameters.Request(names=listed),
+            f"{where}: get_parameters",
+        ).values
         assert len(values) == len(listed), (
-            f"{where}: get_parameters answered {len(values)} values for {len(listed)} names")
+            f"{where}: get_parameters answered {len(values)} values for {len(listed)} names"
+        )
         unset = [name for name, v in zip(listed, values) if v.type == ParameterType.PARAMETER_NOT_SET]
         assert not unset, f"{where}: parameters without a value: {unset}"
     finally:

@@ -17,19 +17,22 @@ from pathlib import Path
 
 import pytest
 import yaml
-from rclpy.parameter import Parameter
-
 from conftest import CONFIG_DIR, config_overrides
 from proc_helpers import LineReader
+from rclpy.parameter import Parameter
+
+pytestmark = pytest.mark.dds  # nodes or processes on a DDS domain
 
 ROOT = Path(__file__).resolve().parents[1]
 EXPERIMENT = CONFIG_DIR / "paper_experiment.yaml"
-DEADLINE = 60.0          # s: a refused start takes about 1 s; loaded 2-core CI machines
+DEADLINE = 60.0  # s: a refused start takes about 1 s; loaded 2-core CI machines
 
 
 def _env():
     env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join([str(ROOT)] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p])
+    env["PYTHONPATH"] = os.pathsep.join(
+        [str(ROOT)] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p]
+    )
     env["PYTHONUNBUFFERED"] = "1"
     return env
 
@@ -137,16 +140,27 @@ def _assert_one_line(stderr: str, path: Path, key: str, value, rule: str, marker
 
 
 def _start_node(module: str, path: Path, *extra: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", module, "--ros-args", "--params-file", str(path), *extra],
-                          capture_output=True, text=True, env=_env(), timeout=DEADLINE, cwd=ROOT)
+    return subprocess.run(
+        [sys.executable, "-m", module, "--ros-args", "--params-file", str(path), *extra],
+        capture_output=True,
+        text=True,
+        env=_env(),
+        timeout=DEADLINE,
+        cwd=ROOT,
+    )
 
 
 @pytest.mark.parametrize("case", CASES)
 def test_certify_refuses_the_file_with_one_line_and_exit_2(tmp_path, case):
     build, key, value, rule = CASES[case]
     path = build(tmp_path)
-    proc = subprocess.run([sys.executable, "-m", "quad_mrp_control.certify", str(path)],
-                          capture_output=True, text=True, env=_env(), timeout=DEADLINE)
+    proc = subprocess.run(
+        [sys.executable, "-m", "quad_mrp_control.certify", str(path)],
+        capture_output=True,
+        text=True,
+        env=_env(),
+        timeout=DEADLINE,
+    )
     assert proc.returncode == 2, proc.stdout + proc.stderr
     assert proc.stdout == ""
     _assert_one_line(proc.stderr, path, key, value, rule, marker="certify: bad config")
@@ -163,8 +177,9 @@ def test_controller_node_refuses_the_same_file_with_one_line_and_exit_1(tmp_path
     assert "ready" not in proc.stderr + proc.stdout
 
 
-@pytest.mark.parametrize("module, case", [("sim_node", "missing_mass"),
-                                          ("quad_mrp_control.nodes.reference_node", "typo")])
+@pytest.mark.parametrize(
+    "module, case", [("sim_node", "missing_mass"), ("quad_mrp_control.nodes.reference_node", "typo")]
+)
 def test_sim_and_reference_nodes_refuse_the_same_files(tmp_path, module, case):
     build, key, value, rule = CASES[case]
     path = build(tmp_path)
@@ -176,14 +191,20 @@ def test_sim_and_reference_nodes_refuse_the_same_files(tmp_path, module, case):
 def test_an_unknown_node_parameter_is_refused_and_names_the_node(tmp_path):
     proc = _start_node("quad_mrp_control.nodes.controller_node", EXPERIMENT, "-p", "odom_timout:=0.2")
     assert proc.returncode == 1, proc.stderr
-    line, = [ln for ln in proc.stderr.splitlines() if "odom_timout" in ln]
+    (line,) = [ln for ln in proc.stderr.splitlines() if "odom_timout" in ln]
     assert "= 0.2" in line and "controller_node" in line and "unknown parameter" in line
 
 
 def _starts(module: str, path: Path, *extra: str, ready: str) -> str:
     """Start the node, wait for its ``ready`` line, end it with SIGINT; its output."""
-    p = subprocess.Popen([sys.executable, "-m", module, "--ros-args", "--params-file", str(path), *extra],
-                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=_env(), cwd=ROOT)
+    p = subprocess.Popen(
+        [sys.executable, "-m", module, "--ros-args", "--params-file", str(path), *extra],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=_env(),
+        cwd=ROOT,
+    )
     reader = LineReader(p.stderr)
     try:
         ok = reader.wait_for(ready, DEADLINE)
@@ -207,8 +228,13 @@ def test_node_parameters_of_any_node_in_a_shared_file_are_not_flagged(tmp_path):
     path = _dump(tmp_path / "shared.yaml", d)
     out = _starts("quad_mrp_control.nodes.controller_node", path, ready="ready:")
     assert "FATAL" not in out
-    proc = subprocess.run([sys.executable, "-m", "quad_mrp_control.certify", str(path)],
-                          capture_output=True, text=True, env=_env(), timeout=DEADLINE)
+    proc = subprocess.run(
+        [sys.executable, "-m", "quad_mrp_control.certify", str(path)],
+        capture_output=True,
+        text=True,
+        env=_env(),
+        timeout=DEADLINE,
+    )
     assert proc.returncode == 0, proc.stderr
 
 
@@ -216,9 +242,10 @@ def test_a_1e300_gain_at_run_time_is_refused_with_an_answer(ros_context):
     """set_parameters with a huge finite gain: refused by the config rules (it used to
     overflow the certifier inside the callback, and the service never answered)."""
     from quad_mrp_control.nodes.controller_node import ControllerNode
+
     node = ControllerNode(context=ros_context, parameter_overrides=config_overrides("paper_experiment"))
     try:
-        result, = node.set_parameters([Parameter("controller.k_p", value=1e300)])
+        (result,) = node.set_parameters([Parameter("controller.k_p", value=1e300)])
         assert not result.successful
         assert "controller.k_p" in result.reason and "magnitude" in result.reason
         assert node.get_parameter("controller.k_p").value == 0.75
@@ -231,31 +258,38 @@ def test_a_1e300_gain_at_run_time_is_refused_with_an_answer(ros_context):
 # ---------------------------------------------------------------------------
 def _table():
     from quad_mrp_control.core.config import TABLE
+
     return TABLE
 
 
 @pytest.mark.parametrize("key", _table(), ids=lambda k: k.name)
 def test_every_descriptor_is_generated_from_the_table(key):
     from rcl_interfaces.msg import ParameterType
+
     from quad_mrp_control.core.config import Integer, OneOf, Real, Vector
     from quad_mrp_control.ros.params import descriptor
+
     d = descriptor(key.name)
     assert d.name == key.name and d.description == key.description and key.doc in d.description
     assert d.additional_constraints == key.rule.text
     rule = key.rule
     if isinstance(rule, Real) and rule.bounded and not rule.optional:
-        r, = d.floating_point_range
+        (r,) = d.floating_point_range
         assert r.step == 0.0 and not d.integer_range
         assert r.from_value == (rule.lo if rule.lo is not None else -sys.float_info.max)
         assert r.to_value == (rule.hi if rule.hi is not None else sys.float_info.max)
-        if rule.lo_open or rule.hi_open:           # ROS ranges are closed: the open end is said
+        if rule.lo_open or rule.hi_open:  # ROS ranges are closed: the open end is said
             assert d.additional_constraints.startswith(("> ", "< ", "in ("))
     else:
         assert not d.floating_point_range and not d.integer_range
     if isinstance(rule, OneOf):
         assert d.additional_constraints == "one of: " + ", ".join(rule.options)
-    expected = {Real: ParameterType.PARAMETER_DOUBLE, Integer: ParameterType.PARAMETER_INTEGER,
-                OneOf: ParameterType.PARAMETER_STRING, Vector: ParameterType.PARAMETER_DOUBLE_ARRAY}
+    expected = {
+        Real: ParameterType.PARAMETER_DOUBLE,
+        Integer: ParameterType.PARAMETER_INTEGER,
+        OneOf: ParameterType.PARAMETER_STRING,
+        Vector: ParameterType.PARAMETER_DOUBLE_ARRAY,
+    }
     assert d.type == expected.get(type(rule), ParameterType.PARAMETER_BOOL)
 
 
@@ -263,27 +297,37 @@ def test_an_integer_range_becomes_an_integer_range_descriptor():
     """No config key is a bounded integer yet (the supervisor's resync_count will be)."""
     from quad_mrp_control.core.config import Integer, Key
     from quad_mrp_control.ros.params import descriptor
+
     d = descriptor(Key("simulation.some_count", 5, "", Integer(2, 100), "", "a count"))
-    r, = d.integer_range
+    (r,) = d.integer_range
     assert (r.from_value, r.to_value, r.step) == (2, 100, 1) and not d.floating_point_range
     assert d.additional_constraints == "integer in [2, 100]"
 
 
-@pytest.mark.parametrize("key, value, rule", [
-    ("controller.k_v", -6.0, "must be > 0"),               # the range [0, max] refuses it
-    ("controller.b_Mp", -0.1, "must be >= 0"),
-    ("controller.alpha_l", 1.5, "must be in (0, 1)"),
-    ("controller.alpha_l", 1.0, "must be in (0, 1)"),      # the closed ROS range takes it, the rule not
-    ("controller.k_theta", 0.0, "must be > 0"),            # likewise
-    ("simulation.position_noise", -1.0, "must be >= 0"),
-])
-def test_a_bad_override_at_declaration_is_a_config_error_naming_key_value_and_rule(ros_context, key, value,
-                                                                                     rule):
+@pytest.mark.parametrize(
+    "key, value, rule",
+    [
+        ("controller.k_v", -6.0, "must be > 0"),  # the range [0, max] refuses it
+        ("controller.b_Mp", -0.1, "must be >= 0"),
+        ("controller.alpha_l", 1.5, "must be in (0, 1)"),
+        ("controller.alpha_l", 1.0, "must be in (0, 1)"),  # the closed ROS range takes it, the rule not
+        ("controller.k_theta", 0.0, "must be > 0"),  # likewise
+        ("simulation.position_noise", -1.0, "must be >= 0"),
+    ],
+)
+def test_a_bad_override_at_declaration_is_a_config_error_naming_key_value_and_rule(
+    ros_context, key, value, rule
+):
     import rclpy
+
     from quad_mrp_control.core.config import ConfigError
     from quad_mrp_control.ros.params import declare_config
-    node = rclpy.create_node("declare_probe", context=ros_context,
-                             parameter_overrides=config_overrides("paper_experiment", **{key: value}))
+
+    node = rclpy.create_node(
+        "declare_probe",
+        context=ros_context,
+        parameter_overrides=config_overrides("paper_experiment", **{key: value}),
+    )
     try:
         with pytest.raises(ConfigError) as info:
             declare_config(node)
@@ -297,18 +341,21 @@ def test_a_bad_override_at_declaration_is_a_config_error_naming_key_value_and_ru
 
 def test_a_run_time_value_outside_a_range_is_refused_naming_the_key(ros_context):
     import rclpy
+
     from quad_mrp_control.ros.params import declare_config
-    node = rclpy.create_node("range_probe", context=ros_context,
-                             parameter_overrides=config_overrides("paper_experiment"))
+
+    node = rclpy.create_node(
+        "range_probe", context=ros_context, parameter_overrides=config_overrides("paper_experiment")
+    )
     try:
         declare_config(node)
         for key, bad in (("controller.b_Mp", -0.1), ("controller.alpha_l", 2.0), ("controller.k_p", -1.0)):
             before = node.get_parameter(key).value
-            result, = node.set_parameters([Parameter(key, value=bad)])
+            (result,) = node.set_parameters([Parameter(key, value=bad)])
             assert not result.successful and key in result.reason and str(bad) in result.reason
             assert node.get_parameter(key).value == before
         d = node.describe_parameter("controller.alpha_l")
         assert d.floating_point_range[0].to_value == 1.0 and d.additional_constraints == "in (0, 1)"
-        assert node.get_parameter("envelope.K_j").value == -1.0          # unset: the trajectory's own
+        assert node.get_parameter("envelope.K_j").value == -1.0  # unset: the trajectory's own
     finally:
         node.destroy_node()

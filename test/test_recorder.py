@@ -18,6 +18,7 @@ import yaml
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, WrenchStamped
 from nav_msgs.msg import Goals, Odometry
+from node_helpers import Harness
 from rclpy.context import Context
 from rclpy.duration import Duration
 from rclpy.parameter import Parameter
@@ -28,23 +29,34 @@ from rosbags.rosbag2 import Writer
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Int8, String
 
-from node_helpers import Harness
 from quad_mrp_control import diagnostics
 from quad_mrp_control.nodes import recorder_node
 from quad_mrp_control.nodes.recorder_node import RecorderNode
-from quad_mrp_control.tools.recording import (RecordingError, ament_prefixes, SegmentedBag, TopicInfo, TypeCatalog,
-                                        qos_from_profile, requested_qos, scan_partial_mcap)
 from quad_mrp_control.ros.run import StartupError
+from quad_mrp_control.tools.recording import (
+    RecordingError,
+    SegmentedBag,
+    TopicInfo,
+    TypeCatalog,
+    ament_prefixes,
+    qos_from_profile,
+    requested_qos,
+    scan_partial_mcap,
+)
+
+pytestmark = pytest.mark.dds  # nodes or processes on a DDS domain
 
 ROOT = Path(__file__).resolve().parent.parent
 RELIABLE = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE)
 BEST_EFFORT = QoSProfile(depth=200, reliability=ReliabilityPolicy.BEST_EFFORT)
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
-OWN_STATUS = "/recorder: recorder"          # the recorder's own status (it records /diagnostics too)
+LATCHED = QoSProfile(
+    depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
+)
+OWN_STATUS = "/recorder: recorder"  # the recorder's own status (it records /diagnostics too)
 
 
 # -- messages with distinct contents --------------------------------------------------
+
 
 def _odom(i: int) -> Odometry:
     m = Odometry()
@@ -65,8 +77,13 @@ def _wrench(i: int) -> WrenchStamped:
 
 
 def _diag(i: int) -> DiagnosticArray:
-    st = DiagnosticStatus(level=DiagnosticStatus.WARN, name=f"controller_node: {i}", message="ok",
-                          hardware_id="uav", values=[KeyValue(key="n", value=str(i))])
+    st = DiagnosticStatus(
+        level=DiagnosticStatus.WARN,
+        name=f"controller_node: {i}",
+        message="ok",
+        hardware_id="uav",
+        values=[KeyValue(key="n", value=str(i))],
+    )
     m = DiagnosticArray(status=[st])
     m.header.stamp.sec = i
     return m
@@ -79,6 +96,7 @@ def _clock(i: int) -> Clock:
 
 
 # -- reading a bag back ---------------------------------------------------------------------
+
 
 def _meta(bag: Path) -> dict:
     return yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
@@ -120,29 +138,36 @@ class _Statuses:
     def where(self, h: Harness, cond, timeout: float = 20.0):
         """The first status received from now on whose values satisfy ``cond``."""
         start = len(self.got)
-        assert h.spin_until(lambda: any(cond(v) for _, _, v in self.got[start:]), timeout=timeout), \
-            self.got[-2:]
+        assert h.spin_until(lambda: any(cond(v) for _, _, v in self.got[start:]), timeout=timeout), self.got[
+            -2:
+        ]
         return next(s for s in self.got[start:] if cond(s[2]))
 
 
 def _wait_matched(h: Harness, pubs, timeout=30.0):
-    assert h.spin_until(lambda: all(p.get_subscription_count() >= 1 for p in pubs), timeout=timeout), \
-        [(p.topic_name, p.get_subscription_count()) for p in pubs]
+    assert h.spin_until(lambda: all(p.get_subscription_count() >= 1 for p in pubs), timeout=timeout), [
+        (p.topic_name, p.get_subscription_count()) for p in pubs
+    ]
 
 
 # -- in process ------------------------------------------------------------------------------
+
 
 def test_recorded_messages_decode_equal_to_the_published_ones(ros_context, tmp_path):
     bag = tmp_path / "flight"
     src = rclpy.create_node("rec_test_source", context=ros_context)
     mode = src.create_publisher(String, "controller_node/mode", LATCHED)
-    mode.publish(String(data="tracking"))                    # latched, before the recorder exists
-    pubs = {"/odom": (src.create_publisher(Odometry, "odom", BEST_EFFORT), _odom),
-            "/cmd_wrench": (src.create_publisher(WrenchStamped, "cmd_wrench", RELIABLE), _wrench),
-            "/diagnostics": (src.create_publisher(DiagnosticArray, "/diagnostics", RELIABLE), _diag)}
-    rec = RecorderNode(context=ros_context, parameter_overrides=[
-        Parameter("output", value=str(bag)), Parameter("discovery_period", value=0.2)])
-    wire = []                                                # the bytes as they arrive, for comparison
+    mode.publish(String(data="tracking"))  # latched, before the recorder exists
+    pubs = {
+        "/odom": (src.create_publisher(Odometry, "odom", BEST_EFFORT), _odom),
+        "/cmd_wrench": (src.create_publisher(WrenchStamped, "cmd_wrench", RELIABLE), _wrench),
+        "/diagnostics": (src.create_publisher(DiagnosticArray, "/diagnostics", RELIABLE), _diag),
+    }
+    rec = RecorderNode(
+        context=ros_context,
+        parameter_overrides=[Parameter("output", value=str(bag)), Parameter("discovery_period", value=0.2)],
+    )
+    wire = []  # the bytes as they arrive, for comparison
     src.create_subscription(WrenchStamped, "cmd_wrench", wire.append, RELIABLE, raw=True)
     h = Harness(ros_context, src, rec)
     n = 30
@@ -161,14 +186,20 @@ def test_recorded_messages_decode_equal_to_the_published_ones(ros_context, tmp_p
         want = {t: n for t in pubs} | {"/controller_node/mode": 1}
         # /diagnostics also gets the recorder's own statuses: the test's n are all written once
         # the count reaches n plus every status published so far
-        assert h.spin_until(lambda: all(rec.bag.written.get(t, 0) >= c + (rec.statuses_published
-                                                                          if t == "/diagnostics" else 0)
-                                        for t, c in want.items())
-                            and len(wire) == n, timeout=20.0), rec.bag.written
+        assert h.spin_until(
+            lambda: (
+                all(
+                    rec.bag.written.get(t, 0) >= c + (rec.statuses_published if t == "/diagnostics" else 0)
+                    for t, c in want.items()
+                )
+                and len(wire) == n
+            ),
+            timeout=20.0,
+        ), rec.bag.written
         t1 = time.time_ns()
         hashes = {t: str(src.get_publishers_info_by_topic(t)[0].topic_type_hash) for t in want}
     finally:
-        h.close()                                            # destroys the recorder: bag closed
+        h.close()  # destroys the recorder: bag closed
 
     got = _read(bag)
     own = [x for x in got["/diagnostics"] if _own(x[2])]
@@ -177,8 +208,11 @@ def test_recorded_messages_decode_equal_to_the_published_ones(ros_context, tmp_p
     assert meta["version"] == 9 and meta["storage_identifier"] == "mcap" and meta["ros_distro"] == "jazzy"
     assert meta["compression_format"] == "" and meta["compression_mode"] == ""
     assert meta["relative_file_paths"] == [f["path"] for f in meta["files"]]
-    assert meta["message_count"] == sum(want.values()) + len(own) \
+    assert (
+        meta["message_count"]
+        == sum(want.values()) + len(own)
         == sum(f["message_count"] for f in meta["files"])
+    )
     tmeta = _topic_meta(meta)
     for topic, count in want.items():
         assert tmeta[topic]["message_count"] == count + (len(own) if topic == "/diagnostics" else 0)
@@ -187,24 +221,26 @@ def test_recorded_messages_decode_equal_to_the_published_ones(ros_context, tmp_p
         # graph when the recorder subscribes)
         assert len(offered) == (2 if topic == "/diagnostics" else 1), (topic, offered)
         assert all(q["history"] == "unknown" for q in offered)
-        assert tmeta[topic]["topic_metadata"]["type_description_hash"] == hashes[topic]   # rclpy's
+        assert tmeta[topic]["topic_metadata"]["type_description_hash"] == hashes[topic]  # rclpy's
     assert tmeta["/odom"]["topic_metadata"]["offered_qos_profiles"][0]["reliability"] == "best_effort"
     assert tmeta["/cmd_wrench"]["topic_metadata"]["offered_qos_profiles"][0]["reliability"] == "reliable"
     latched_qos = tmeta["/controller_node/mode"]["topic_metadata"]["offered_qos_profiles"][0]
     assert latched_qos["durability"] == "transient_local"
-    assert latched_qos["deadline"] == {"sec": 9223372036, "nsec": 854775807}      # infinite, as Jazzy writes it
+    assert latched_qos["deadline"] == {"sec": 9223372036, "nsec": 854775807}  # infinite, as Jazzy writes it
 
     assert {t: len(v) for t, v in got.items()} == want
-    for topic, (pub, make) in pubs.items():
+    for topic, (_, make) in pubs.items():
         cls = type(make(0))
-        for i, (t, raw, msg) in enumerate(got[topic]):
+        for i, (t, raw, _) in enumerate(got[topic]):
             assert deserialize_message(raw, cls) == make(i), (topic, i)
-            assert t0 <= t <= t1                              # wall-clock receive time
+            assert t0 <= t <= t1  # wall-clock receive time
     assert [raw for _, raw, _ in got["/cmd_wrench"]] == wire  # the CDR bytes unchanged, padding included
-    (_, raw, msg), = got["/controller_node/mode"]
+    ((_, raw, msg),) = got["/controller_node/mode"]
     assert msg.data == "tracking" and deserialize_message(raw, String).data == "tracking"
     odom = [m for _, _, m in got["/odom"]]
-    assert [(m.header.stamp.sec, m.pose.pose.position.x) for m in odom] == [(1000 + i, 0.25 * i) for i in range(n)]
+    assert [(m.header.stamp.sec, m.pose.pose.position.x) for m in odom] == [
+        (1000 + i, 0.25 * i) for i in range(n)
+    ]
     assert got["/diagnostics"][3][2].status[0].values[0].value == "3"
 
 
@@ -214,10 +250,14 @@ def test_ament_prefixes_add_the_wheels_prefix_that_the_path_lacks(tmp_path):
     (wheels / "share" / "ament_index").mkdir(parents=True)
     assert ament_prefixes({}, prefix=str(wheels)) == [str(wheels)]
     assert ament_prefixes({"AMENT_PREFIX_PATH": "/opt/ros/jazzy"}, prefix=str(wheels)) == [
-        "/opt/ros/jazzy", str(wheels)]
+        "/opt/ros/jazzy",
+        str(wheels),
+    ]
     assert ament_prefixes({"AMENT_PREFIX_PATH": f"{wheels}:/opt/ros/jazzy"}, prefix=str(wheels)) == [
-        str(wheels), "/opt/ros/jazzy"]
-    assert ament_prefixes({}, prefix=str(tmp_path / "plain")) == []     # not an ament prefix
+        str(wheels),
+        "/opt/ros/jazzy",
+    ]
+    assert ament_prefixes({}, prefix=str(tmp_path / "plain")) == []  # not an ament prefix
 
 
 def test_type_missing_from_the_typestore_is_read_from_the_ament_index(ros_context, tmp_path):
@@ -225,9 +265,14 @@ def test_type_missing_from_the_typestore_is_read_from_the_ament_index(ros_contex
     bag = tmp_path / "goals"
     src = rclpy.create_node("rec_test_goals", context=ros_context)
     pub = src.create_publisher(Goals, "goals", RELIABLE)
-    rec = RecorderNode(context=ros_context, parameter_overrides=[
-        Parameter("output", value=str(bag)), Parameter("topics", value=["goals"]),
-        Parameter("discovery_period", value=0.2)])
+    rec = RecorderNode(
+        context=ros_context,
+        parameter_overrides=[
+            Parameter("output", value=str(bag)),
+            Parameter("topics", value=["goals"]),
+            Parameter("discovery_period", value=0.2),
+        ],
+    )
     h = Harness(ros_context, src, rec)
     msgs = []
     for i in range(3):
@@ -252,18 +297,23 @@ def test_unrecordable_topics_warn_and_the_others_are_recorded(ros_context, tmp_p
     monkeypatch.setattr(recorder_node, "TypeCatalog", lambda: TypeCatalog(prefixes=[]))
     bag = tmp_path / "partial"
     src = rclpy.create_node("rec_test_bad", context=ros_context)
-    goals = src.create_publisher(Goals, "goals", RELIABLE)               # unknown without the ament index
-    other = Context()                        # one participant cannot hold a topic under two types
+    goals = src.create_publisher(Goals, "goals", RELIABLE)  # unknown without the ament index
+    other = Context()  # one participant cannot hold a topic under two types
     rclpy.init(context=other, domain_id=int(os.environ["ROS_DOMAIN_ID"]))
     src2 = rclpy.create_node("rec_test_bad2", context=other)
     clash = [src.create_publisher(String, "clash", RELIABLE), src2.create_publisher(Int8, "clash", RELIABLE)]
     odom = src.create_publisher(Odometry, "odom", RELIABLE)
-    end = time.monotonic() + 30.0               # both clashing publishers known before the recorder looks
+    end = time.monotonic() + 30.0  # both clashing publishers known before the recorder looks
     while len(src.get_publishers_info_by_topic("/clash")) < 2 and time.monotonic() < end:
         time.sleep(0.05)
-    rec = RecorderNode(context=ros_context, parameter_overrides=[
-        Parameter("output", value=str(bag)), Parameter("topics", value=["goals", "clash", "odom"]),
-        Parameter("discovery_period", value=0.2)])
+    rec = RecorderNode(
+        context=ros_context,
+        parameter_overrides=[
+            Parameter("output", value=str(bag)),
+            Parameter("topics", value=["goals", "clash", "odom"]),
+            Parameter("discovery_period", value=0.2),
+        ],
+    )
     h = Harness(ros_context, src, rec)
     try:
         _wait_matched(h, [odom])
@@ -277,7 +327,7 @@ def test_unrecordable_topics_warn_and_the_others_are_recorded(ros_context, tmp_p
         late = src.create_publisher(Odometry, "odom", BEST_EFFORT)
         assert h.spin_until(lambda: "/odom" in rec.problems, timeout=20.0)
         late.publish(_odom(99))
-        h.spin_for(0.5)                                   # a few more discoveries: still no crash
+        h.spin_for(0.5)  # a few more discoveries: still no crash
     finally:
         h.close()
         src2.destroy_node()
@@ -294,13 +344,18 @@ def test_messages_not_yet_taken_are_written_at_close(ros_context, tmp_path):
     """What the middleware already holds when the recorder stops (a signal) goes into the bag."""
     src = rclpy.create_node("rec_test_drain", context=ros_context)
     pub = src.create_publisher(WrenchStamped, "cmd_wrench", RELIABLE)
-    rec = RecorderNode(context=ros_context, parameter_overrides=[
-        Parameter("output", value=str(tmp_path / "drain")), Parameter("topics", value=["cmd_wrench"]),
-        Parameter("discovery_period", value=0.2)])
+    rec = RecorderNode(
+        context=ros_context,
+        parameter_overrides=[
+            Parameter("output", value=str(tmp_path / "drain")),
+            Parameter("topics", value=["cmd_wrench"]),
+            Parameter("discovery_period", value=0.2),
+        ],
+    )
     h = Harness(ros_context, src, rec)
     try:
         _wait_matched(h, [pub])
-        h.ex.remove_node(rec)                                # nobody takes the messages any more
+        h.ex.remove_node(rec)  # nobody takes the messages any more
         h.nodes.remove(rec)
         for i in range(25):
             pub.publish(_wrench(i))
@@ -332,9 +387,14 @@ def test_write_errors_are_named_throttled_and_recording_goes_on(ros_context, tmp
     _failing_writes(monkeypatch, 3)
     src = rclpy.create_node("rec_test_werr", context=ros_context)
     pub = src.create_publisher(Odometry, "odom", RELIABLE)
-    rec = RecorderNode(context=ros_context, parameter_overrides=[
-        Parameter("output", value=str(tmp_path / "werr")), Parameter("topics", value=["odom"]),
-        Parameter("discovery_period", value=0.2)])
+    rec = RecorderNode(
+        context=ros_context,
+        parameter_overrides=[
+            Parameter("output", value=str(tmp_path / "werr")),
+            Parameter("topics", value=["odom"]),
+            Parameter("discovery_period", value=0.2),
+        ],
+    )
     warnings = []
     rec.warn.logger = type("L", (), {"warning": lambda self, text: warnings.append(text)})()
     h = Harness(ros_context, src, rec)
@@ -356,15 +416,21 @@ def test_status_reports_what_was_written_and_the_bag_holds_it(ros_context, tmp_p
     src = rclpy.create_node("rec_test_status", context=ros_context)
     statuses = _Statuses(src)
     odom = src.create_publisher(Odometry, "odom", RELIABLE)
-    rec = RecorderNode(context=ros_context, parameter_overrides=[
-        Parameter("output", value=str(bag)), Parameter("topics", value=["odom", "/diagnostics"]),
-        Parameter("discovery_period", value=0.2), Parameter("diagnostics_rate", value=5.0),
-        Parameter("segment_s", value=0.5)])
+    rec = RecorderNode(
+        context=ros_context,
+        parameter_overrides=[
+            Parameter("output", value=str(bag)),
+            Parameter("topics", value=["odom", "/diagnostics"]),
+            Parameter("discovery_period", value=0.2),
+            Parameter("diagnostics_rate", value=5.0),
+            Parameter("segment_s", value=0.5),
+        ],
+    )
     h = Harness(ros_context, src, rec)
     n = 40
     try:
         _wait_matched(h, [odom])
-        assert h.spin_until(lambda: "/diagnostics" in rec.subs, timeout=30.0)   # its own status
+        assert h.spin_until(lambda: "/diagnostics" in rec.subs, timeout=30.0)  # its own status
         for i in range(n):
             odom.publish(_odom(i))
         level, text, v = statuses.where(h, lambda v: v.get("written./odom") == n)
@@ -386,7 +452,7 @@ def test_status_reports_what_was_written_and_the_bag_holds_it(ros_context, tmp_p
     k = v2["segments_closed"]
     assert k >= 1 and v2["messages_closed"] == sum(f["message_count"] for f in meta["files"][:k])
     sizes = [(bag / f["path"]).stat().st_size for f in meta["files"]]
-    assert sum(sizes[:k]) <= v2["bytes_on_disk"] <= sum(sizes[:k + 1])    # + the open one, as flushed
+    assert sum(sizes[:k]) <= v2["bytes_on_disk"] <= sum(sizes[: k + 1])  # + the open one, as flushed
     # its own statuses are recorded, each counting only the /diagnostics written before it
     own = [_values(m.status[0]) for _, _, m in got["/diagnostics"]]
     assert len(own) == len(got["/diagnostics"]) >= 2 and all(_own(m) for _, _, m in got["/diagnostics"])
@@ -396,22 +462,29 @@ def test_status_reports_what_was_written_and_the_bag_holds_it(ros_context, tmp_p
     assert odom_counts == sorted(odom_counts) and odom_counts[-1] == n, odom_counts
 
 
-def test_status_warns_after_write_errors_and_is_an_error_while_writes_fail(ros_context, tmp_path,
-                                                                          monkeypatch):
+def test_status_warns_after_write_errors_and_is_an_error_while_writes_fail(
+    ros_context, tmp_path, monkeypatch
+):
     failures = _failing_writes(monkeypatch, 3)
     src = rclpy.create_node("rec_test_status_err", context=ros_context)
     statuses = _Statuses(src)
     pub = src.create_publisher(Odometry, "odom", RELIABLE)
-    rec = RecorderNode(context=ros_context, parameter_overrides=[
-        Parameter("output", value=str(tmp_path / "err")), Parameter("topics", value=["odom"]),
-        Parameter("discovery_period", value=0.2), Parameter("diagnostics_rate", value=5.0)])
+    rec = RecorderNode(
+        context=ros_context,
+        parameter_overrides=[
+            Parameter("output", value=str(tmp_path / "err")),
+            Parameter("topics", value=["odom"]),
+            Parameter("discovery_period", value=0.2),
+            Parameter("diagnostics_rate", value=5.0),
+        ],
+    )
     h = Harness(ros_context, src, rec)
     try:
         _wait_matched(h, [pub])
-        for i in range(10):                               # 3 fail, then the disk has room again
+        for i in range(10):  # 3 fail, then the disk has room again
             pub.publish(_odom(i))
         level, text, warn = statuses.where(h, lambda v: v.get("written./odom") == 7)
-        failures[0] = 10 ** 9                             # full for good
+        failures[0] = 10**9  # full for good
         for i in range(10, 15):
             pub.publish(_odom(i))
         level2, text2, err = statuses.where(h, lambda v: v["write_errors"] == 8)
@@ -442,30 +515,41 @@ def test_relative_topics_resolve_in_the_namespace(ros_context, tmp_path, monkeyp
         assert len(rec.wanted) == len(recorder_node.DEFAULT_TOPICS)
     finally:
         rec.destroy_node()
-    bag, = tmp_path.iterdir()                                 # the default output: bag_<date>_<time>
+    (bag,) = tmp_path.iterdir()  # the default output: bag_<date>_<time>
     assert re.fullmatch(r"bag_\d{8}_\d{6}", bag.name)
-    assert _meta(bag)["message_count"] == 0                   # an empty bag is still a valid bag
+    assert _meta(bag)["message_count"] == 0  # an empty bag is still a valid bag
     empty = tmp_path / "empty"
-    empty.mkdir()                                             # an existing empty directory is used
-    RecorderNode(context=ros_context, parameter_overrides=[Parameter("output", value=str(empty))]).destroy_node()
+    empty.mkdir()  # an existing empty directory is used
+    RecorderNode(
+        context=ros_context, parameter_overrides=[Parameter("output", value=str(empty))]
+    ).destroy_node()
     assert (empty / "metadata.yaml").is_file()
 
 
-@pytest.mark.parametrize("name, value, match", [
-    ("segment_s", 0.0, "'segment_s' = 0.0"),
-    ("segment_s", -2, "'segment_s' = -2"),
-    ("discovery_period", float("inf"), "'discovery_period' = inf"),
-    ("depth", 0, "'depth' = 0"),
-    ("topics", ["odom", "bad topic!"], "'bad topic!'"),
-])
+@pytest.mark.parametrize(
+    "name, value, match",
+    [
+        ("segment_s", 0.0, "'segment_s' = 0.0"),
+        ("segment_s", -2, "'segment_s' = -2"),
+        ("discovery_period", float("inf"), "'discovery_period' = inf"),
+        ("depth", 0, "'depth' = 0"),
+        ("topics", ["odom", "bad topic!"], "'bad topic!'"),
+    ],
+)
 def test_bad_parameters_refuse_to_start(ros_context, tmp_path, name, value, match):
     with pytest.raises(StartupError, match=match):
-        RecorderNode(context=ros_context, parameter_overrides=[
-            Parameter("output", value=str(tmp_path / "b")), Parameter(name, value=value)])
+        RecorderNode(
+            context=ros_context,
+            parameter_overrides=[
+                Parameter("output", value=str(tmp_path / "b")),
+                Parameter(name, value=value),
+            ],
+        )
     assert not (tmp_path / "b").exists()
 
 
 # -- the pure part -------------------------------------------------------------------------------
+
 
 def test_segments_rotate_and_the_metadata_lists_only_closed_ones(tmp_path):
     cat = TypeCatalog()
@@ -475,14 +559,14 @@ def test_segments_rotate_and_the_metadata_lists_only_closed_ones(tmp_path):
     bag = SegmentedBag(tmp_path / "seg", 1.0, clock=lambda: now[0])
     bag.open()
     bag.add_topic(TopicInfo("/s", "std_msgs/msg/String", msgdef, rihs, (qos,)))
-    for i in range(7):                     # 0.0 .. 1.8 s: segment 0 gets 4, segment 1 is open
+    for i in range(7):  # 0.0 .. 1.8 s: segment 0 gets 4, segment 1 is open
         bag.write("/s", 10 + i, serialize_message(String(data=str(i))))
         now[0] += 0.3
-    meta = _meta(tmp_path / "seg")         # what a hard kill now would leave
+    meta = _meta(tmp_path / "seg")  # what a hard kill now would leave
     assert meta["relative_file_paths"] == ["seg_0.mcap"] and meta["message_count"] == 4
     assert [m.data for _, _, m in _read(tmp_path / "seg")["/s"]] == ["0", "1", "2", "3"]
     now[0] += 1.0
-    assert bag.rotate_if_due()             # a quiet second: the timer closes segment 1
+    assert bag.rotate_if_due()  # a quiet second: the timer closes segment 1
     bag.write("/s", 20, serialize_message(String(data="7")))
     bag.close()
     meta = _meta(tmp_path / "seg")
@@ -493,7 +577,11 @@ def test_segments_rotate_and_the_metadata_lists_only_closed_ones(tmp_path):
     assert meta["starting_time"]["nanoseconds_since_epoch"] == 10 and meta["duration"]["nanoseconds"] == 10
     assert [m.data for _, _, m in _read(tmp_path / "seg")["/s"]] == [str(i) for i in range(8)]
     assert sorted(p.name for p in (tmp_path / "seg").iterdir()) == [
-        "metadata.yaml", "seg_0.mcap", "seg_1.mcap", "seg_2.mcap"]
+        "metadata.yaml",
+        "seg_0.mcap",
+        "seg_1.mcap",
+        "seg_2.mcap",
+    ]
 
 
 def test_a_segment_that_fails_to_close_is_left_out_and_recording_goes_on(tmp_path, monkeypatch):
@@ -512,12 +600,16 @@ def test_a_segment_that_fails_to_close_is_left_out_and_recording_goes_on(tmp_pat
     bag = SegmentedBag(tmp_path / "io", 1.0, clock=lambda: now[0], on_error=lambda k, t: errors.append(t))
     bag.open()
     bag.add_topic(TopicInfo("/s", "std_msgs/msg/String", msgdef, rihs, (qos_from_profile(RELIABLE),)))
-    for i in range(6):                                  # segments of 2 messages; the second fails
+    for i in range(6):  # segments of 2 messages; the second fails
         bag.write("/s", i, serialize_message(String(data=str(i))))
         now[0] += 0.5
     s = bag.stats()
-    assert (s["segments_closed"], s["segments_failed"], s["messages_lost"], s["open_segment_messages"]) == \
-        (1, 1, 2, 2)
+    assert (s["segments_closed"], s["segments_failed"], s["messages_lost"], s["open_segment_messages"]) == (
+        1,
+        1,
+        2,
+        2,
+    )
     level, text = bag.health()
     assert level == "warn" and "segments lost: 1" in text and "io_1.mcap" in s["last_error"], text
     bag.close()
@@ -551,7 +643,7 @@ def test_bag_counts_what_it_wrote_and_what_it_could_not(tmp_path, monkeypatch):
 
     real_write = Writer.write
 
-    def full(self, conn, timestamp, payload):             # the target fails: no space left
+    def full(self, conn, timestamp, payload):  # the target fails: no space left
         raise OSError(28, "No space left on device")
 
     monkeypatch.setattr(Writer, "write", full)
@@ -563,50 +655,74 @@ def test_bag_counts_what_it_wrote_and_what_it_could_not(tmp_path, monkeypatch):
     assert level == "error" and text.startswith("cannot write: /b") and "No space left" in text
     assert bag.failing and bag.stats()["writing"] is False
     monkeypatch.setattr(Writer, "write", real_write)
-    bag.write("/a", 12, data[5])                           # room again: no longer failing, but it did
+    bag.write("/a", 12, data[5])  # room again: no longer failing, but it did
     level, text = bag.health()
     assert level == "warn" and "write errors: 2" in text and "No space left" in text and not bag.failing
     s = bag.stats()
     assert s["write_errors"] == 2 and s["writing"] is True and s["last_error"].startswith("/b: ")
-    assert s["messages_written"] == 5 == (s["messages_closed"] + s["messages_lost"]
-                                          + s["open_segment_messages"])
+    assert (
+        s["messages_written"] == 5 == (s["messages_closed"] + s["messages_lost"] + s["open_segment_messages"])
+    )
     bag.close()
     s = bag.stats()
     files = sorted((tmp_path / "n").glob("*.mcap"))
     assert [f.name for f in files] == ["n_0.mcap", "n_1.mcap"]
     assert s["bytes_on_disk"] == sum(f.stat().st_size for f in files)
     assert s["messages_closed"] == s["messages_written"] == _meta(tmp_path / "n")["message_count"] == 5
-    assert bag.health()[0] == "error" and "closed" in bag.health()[1]       # it can no longer write
+    assert bag.health()[0] == "error" and "closed" in bag.health()[1]  # it can no longer write
     with pytest.raises(RecordingError, match="closed"):
         bag.write("/a", 13, data[0])
-    assert bag.stats()["write_errors"] == 3 and errors == []   # on_error: segments and metadata only
+    assert bag.stats()["write_errors"] == 3 and errors == []  # on_error: segments and metadata only
 
 
 def test_requested_qos_follows_the_weakest_publisher():
     rel, be = qos_from_profile(LATCHED), qos_from_profile(BEST_EFFORT)
-    assert (requested_qos([rel]).reliability, requested_qos([rel]).durability) == ("reliable", "transient_local")
+    assert (requested_qos([rel]).reliability, requested_qos([rel]).durability) == (
+        "reliable",
+        "transient_local",
+    )
     mixed = requested_qos([rel, be])
-    assert (mixed.reliability, mixed.durability) == ("best_effort", "volatile") and "best effort" in mixed.note
+    assert (mixed.reliability, mixed.durability) == (
+        "best_effort",
+        "volatile",
+    ) and "best effort" in mixed.note
 
 
 # -- subprocesses ---------------------------------------------------------------------------------
 
+
 def _env():
-    return dict(os.environ, PYTHONPATH=os.pathsep.join(
-        [str(ROOT)] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p]))
+    return dict(
+        os.environ,
+        PYTHONPATH=os.pathsep.join(
+            [str(ROOT)] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p]
+        ),
+    )
 
 
 def _start_recorder(tmp_path, bag: Path, *params: str, fsize: int | None = None) -> subprocess.Popen:
     """The recorder as a program; ``fsize``: its RLIMIT_FSIZE (bytes), SIGXFSZ ignored."""
-    args = [sys.executable, "-m", "quad_mrp_control.nodes.recorder_node", "--ros-args",
-            "-p", f"output:={bag}", "-p", "discovery_period:=0.2"]
+    args = [
+        sys.executable,
+        "-m",
+        "quad_mrp_control.nodes.recorder_node",
+        "--ros-args",
+        "-p",
+        f"output:={bag}",
+        "-p",
+        "discovery_period:=0.2",
+    ]
     for p in params:
         args += ["-p", p]
-    if fsize:              # set in the child, then exec (no preexec_fn: this process has threads)
-        args = [sys.executable, "-c",
-                "import os, resource, signal, sys; signal.signal(signal.SIGXFSZ, signal.SIG_IGN); "
-                "n = int(sys.argv[1]); resource.setrlimit(resource.RLIMIT_FSIZE, (n, n)); "
-                "os.execv(sys.executable, [sys.executable] + sys.argv[2:])", str(fsize)] + args[1:]
+    if fsize:  # set in the child, then exec (no preexec_fn: this process has threads)
+        args = [
+            sys.executable,
+            "-c",
+            "import os, resource, signal, sys; signal.signal(signal.SIGXFSZ, signal.SIG_IGN); "
+            "n = int(sys.argv[1]); resource.setrlimit(resource.RLIMIT_FSIZE, (n, n)); "
+            "os.execv(sys.executable, [sys.executable] + sys.argv[2:])",
+            str(fsize),
+        ] + args[1:]
     with open(tmp_path / "recorder.log", "w") as log:
         return subprocess.Popen(args, env=_env(), cwd=tmp_path, stdout=log, stderr=subprocess.STDOUT)
 
@@ -626,8 +742,11 @@ def _stop(proc: subprocess.Popen, sig) -> int:
         raise
 
 
-@pytest.mark.parametrize("sig, times", [(signal.SIGINT, 1), (signal.SIGTERM, 1), (signal.SIGINT, 2)],
-                         ids=["SIGINT", "SIGTERM", "SIGINT-twice"])
+@pytest.mark.parametrize(
+    "sig, times",
+    [(signal.SIGINT, 1), (signal.SIGTERM, 1), (signal.SIGINT, 2)],
+    ids=["SIGINT", "SIGTERM", "SIGINT-twice"],
+)
 def test_signal_closes_a_complete_bag_with_every_message(ros_context, tmp_path, sig, times):
     bag = tmp_path / "sig"
     src = rclpy.create_node("rec_test_sig", context=ros_context)
@@ -647,7 +766,7 @@ def test_signal_closes_a_complete_bag_with_every_message(ros_context, tmp_path, 
         # every message is in the recorder's reader queue (reliable, acknowledged) before the signal
         for p in (odom, wrench, mode):
             assert p.wait_for_all_acked(Duration(seconds=20))
-        for _ in range(times - 1):                           # an impatient user: the close is not cut short
+        for _ in range(times - 1):  # an impatient user: the close is not cut short
             proc.send_signal(sig)
             time.sleep(0.05)
         rc = _stop(proc, sig)
@@ -658,13 +777,13 @@ def test_signal_closes_a_complete_bag_with_every_message(ros_context, tmp_path, 
         h.close()
     assert rc == 0, _log(tmp_path)
     got = _read(bag)
-    assert all(_own(m) for _, _, m in got.pop("/diagnostics", []))      # its own statuses, nothing else
+    assert all(_own(m) for _, _, m in got.pop("/diagnostics", []))  # its own statuses, nothing else
     assert {t: len(v) for t, v in got.items()} == {"/odom": n, "/cmd_wrench": n, "/controller_node/mode": 1}
     assert [deserialize_message(raw, Odometry) for _, raw, _ in got["/odom"]] == [_odom(i) for i in range(n)]
     assert [m.wrench.force.z for _, _, m in got["/cmd_wrench"]] == [4.5 + i for i in range(n)]
     assert _topic_meta(_meta(bag))["/odom"]["message_count"] == n
     assert not (bag / ".open_segment").exists()
-    assert "/odom: 60" in _log(tmp_path)                     # the shutdown summary
+    assert "/odom: 60" in _log(tmp_path)  # the shutdown summary
 
 
 def test_sigkill_loses_at_most_the_open_segment(ros_context, tmp_path):
@@ -695,7 +814,7 @@ def test_sigkill_loses_at_most_the_open_segment(ros_context, tmp_path):
     assert meta["message_count"] == sum(f["message_count"] for f in meta["files"])
     assert len(got) == _topic_meta(meta)["/odom"]["message_count"]
     stamps = [m.header.stamp.sec - 1000 for _, _, m in got]
-    assert stamps == list(range(len(got))) and len(got) <= sent       # a prefix: no gaps
+    assert stamps == list(range(len(got))) and len(got) <= sent  # a prefix: no gaps
     assert [deserialize_message(raw, Odometry) for _, raw, _ in got[:5]] == [_odom(i) for i in range(5)]
 
 
@@ -710,8 +829,14 @@ def test_bad_parameter_exits_non_zero_naming_it(tmp_path, case):
     else:
         args = ["-p", f"output:={bag}"]
         expect = ["'output'", str(bag), "not empty"]
-    r = subprocess.run([sys.executable, "-m", "quad_mrp_control.nodes.recorder_node", "--ros-args", *args],
-                       env=_env(), cwd=tmp_path, capture_output=True, text=True, timeout=60)
+    r = subprocess.run(
+        [sys.executable, "-m", "quad_mrp_control.nodes.recorder_node", "--ros-args", *args],
+        env=_env(),
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert r.returncode == 1, r.stdout + r.stderr
     for e in expect:
         assert e in r.stderr, r.stderr
@@ -724,6 +849,7 @@ def test_bad_parameter_exits_non_zero_naming_it(tmp_path, case):
 # test_a_full_disk_injected_in_the_mcap_file_loses_only_the_open_segment gives the same ENOSPC
 # from the MCAP writer's own file object.
 
+
 @pytest.fixture
 def small_fs(tmp_path):
     """``mount(size)`` -> a fresh tmpfs of ``size`` bytes; unmounted at the end, whatever happened."""
@@ -732,8 +858,12 @@ def small_fs(tmp_path):
     def mount(size: int) -> Path:
         d = tmp_path / f"fs{len(mounted)}"
         d.mkdir()
-        r = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(d)],
-                           capture_output=True, text=True, timeout=30)
+        r = subprocess.run(
+            ["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(d)],
+            capture_output=True,
+            text=True,
+            timeout=30,
+        )
         if r.returncode != 0:
             pytest.skip(f"cannot mount a small tmpfs here ({r.stderr.strip() or r.returncode})")
         mounted.append(d)
@@ -744,7 +874,7 @@ def small_fs(tmp_path):
     finally:
         for d in reversed(mounted):
             r = subprocess.run(["umount", str(d)], capture_output=True, text=True, timeout=30)
-            if r.returncode != 0:                       # a file still open: detach it anyway
+            if r.returncode != 0:  # a file still open: detach it anyway
                 subprocess.run(["umount", "-l", str(d)], capture_output=True, timeout=30)
 
 
@@ -757,7 +887,7 @@ def _fill(path: Path, leave: int = 0) -> int:
         chunk = b"\0" * 4096
         while n < free - leave:
             try:
-                n += f.write(chunk[:min(4096, free - leave - n)])
+                n += f.write(chunk[: min(4096, free - leave - n)])
                 f.flush()
             except OSError:
                 break
@@ -828,10 +958,10 @@ def test_a_full_disk_loses_what_did_not_fit_and_the_bag_stays_consistent(small_f
     ballast = fs / "ballast"
     bag, now, errors, big = _two_topic_bag(fs / "full")
     given = {"/big": 0, "/small": 0}
-    for step in range(80):                        # 4 steps a segment: 160 kB; 20 segments in all
-        if step == 9:                             # 2 segments closed, then the disk is full
+    for step in range(80):  # 4 steps a segment: 160 kB; 20 segments in all
+        if step == 9:  # 2 segments closed, then the disk is full
             _fill(ballast, leave=20_000)
-        if step == 56:                            # someone deletes the ballast: room again
+        if step == 56:  # someone deletes the ballast: room again
             ballast.unlink()
         _write_step(bag, now, given, big, step)
     s = bag.stats()
@@ -840,13 +970,13 @@ def test_a_full_disk_loses_what_did_not_fit_and_the_bag_stays_consistent(small_f
     assert s["segments_failed"] >= 5 and lost["/big"] >= 20 and lost["/small"] >= 20, (s, lost)
     assert all("No space left on device" in e for e in errors) and errors
     assert bag.incomplete and bag.kept_partial == {}
-    assert not (fs / "full" / ".open_segment").exists()           # nothing staged is left
+    assert not (fs / "full" / ".open_segment").exists()  # nothing staged is left
     per_file = _check_consistent(fs / "full")
-    assert "full_0.mcap" in per_file and "full_1.mcap" in per_file   # closed before the disk filled
-    after = [f for f in per_file if int(f[5:-5]) >= 5]            # closed after the room came back
+    assert "full_0.mcap" in per_file and "full_1.mcap" in per_file  # closed before the disk filled
+    after = [f for f in per_file if int(f[5:-5]) >= 5]  # closed after the room came back
     assert after, per_file
     held = {t: sum(c.get(t, 0) for c in per_file.values()) for t in given}
-    for t in given:                               # every message is either in the bag or counted lost
+    for t in given:  # every message is either in the bag or counted lost
         assert held[t] + lost[t] == given[t], (t, held, lost, given)
     last = bag.report()[-1]
     assert last.startswith(f"LOST {sum(lost.values())} of {sum(given.values())} messages: ")
@@ -864,8 +994,8 @@ def test_the_metadata_rewrite_gets_the_reserve_on_a_full_disk(small_fs):
     bag.write("/s", 1, serialize_message(String(data="a")))
     now[0] += 1.0
     bag.rotate_if_due()
-    _fill(fs / "ballast")                         # not a byte left
-    bag.add_topic(_string_topic("/t"))            # a new topic: the metadata must be rewritten
+    _fill(fs / "ballast")  # not a byte left
+    bag.add_topic(_string_topic("/t"))  # a new topic: the metadata must be rewritten
     bag.close()
     assert bag.metadata_errors == 0 and not bag.incomplete and bag.report() == []
     assert "/t" in _topic_meta(_meta(fs / "r"))
@@ -884,10 +1014,11 @@ def test_a_metadata_that_cannot_be_written_keeps_the_last_good_one_and_says_so(t
         if full[0] and str(file).endswith("metadata.yaml.tmp"):
             real_write = f.write
 
-            def write(text):                      # half of it fits
-                real_write(text[:len(text) // 2])
+            def write(text):  # half of it fits
+                real_write(text[: len(text) // 2])
                 f.flush()
                 raise OSError(28, "No space left on device")
+
             f.write = write
         return f
 
@@ -896,25 +1027,25 @@ def test_a_metadata_that_cannot_be_written_keeps_the_last_good_one_and_says_so(t
     bag = SegmentedBag(tmp_path / "m", 1.0, clock=lambda: now[0], on_error=lambda k, t: errors.append(t))
     bag.open()
     bag.add_topic(_string_topic("/s"))
-    (tmp_path / "m" / ".open_segment" / "metadata.reserve").unlink()    # no reserve to give up
-    for i in range(6):                            # 3 segments of 2; the metadata fails from the 2nd
+    (tmp_path / "m" / ".open_segment" / "metadata.reserve").unlink()  # no reserve to give up
+    for i in range(6):  # 3 segments of 2; the metadata fails from the 2nd
         if i == 3:
             full[0] = True
         bag.write("/s", i, serialize_message(String(data=str(i))))
         now[0] += 0.5
     assert bag.stats()["segments_unlisted"] == 1 and bag.stats()["metadata_errors"] == 1
-    assert not (tmp_path / "m" / "metadata.yaml.tmp").exists()          # removed at once
+    assert not (tmp_path / "m" / "metadata.yaml.tmp").exists()  # removed at once
     bag.close()
     assert bag.stats()["segments_unlisted"] == 2 and bag.metadata_errors == 2
     assert _meta(tmp_path / "m")["relative_file_paths"] == ["m_0.mcap"]  # the last good one
     assert sorted(p.name for p in (tmp_path / "m").glob("*.mcap")) == ["m_0.mcap", "m_1.mcap", "m_2.mcap"]
-    assert bag.incomplete and bag.missing() == {}                        # nothing lost, but not listed
-    line, = bag.report()
+    assert bag.incomplete and bag.missing() == {}  # nothing lost, but not listed
+    (line,) = bag.report()
     assert "metadata.yaml could not be rewritten (No space left on device" in line
     assert "lists 1 of 3 segments: m_1.mcap, m_2.mcap (4 messages)" in line and "reindex" in line
     assert errors and all("metadata.yaml" in e for e in errors)
     assert _files_under(tmp_path / "m") == ["m_0.mcap", "m_1.mcap", "m_2.mcap", "metadata.yaml"]
-    full[0] = False                               # a later rewrite (here: by hand) lists them all again
+    full[0] = False  # a later rewrite (here: by hand) lists them all again
     bag._update_metadata()
     assert bag.stats()["segments_unlisted"] == 0 and not bag.incomplete
     _check_consistent(tmp_path / "m")
@@ -953,7 +1084,7 @@ def _closed_segment(tmp_path, n: int, size: int) -> tuple[Path, list[int]]:
     f = tmp_path / "c" / "c_0.mcap"
     data, pos, ends = f.read_bytes(), 8, []
     while pos + 9 <= len(data):
-        op, length = data[pos], int.from_bytes(data[pos + 1:pos + 9], "little")
+        op, length = data[pos], int.from_bytes(data[pos + 1 : pos + 9], "little")
         pos += 9 + length
         if op == 0x06:
             ends.append(pos)
@@ -961,12 +1092,19 @@ def _closed_segment(tmp_path, n: int, size: int) -> tuple[Path, list[int]]:
 
 
 def test_scan_partial_mcap_counts_the_messages_of_complete_chunks(tmp_path):
-    f, ends = _closed_segment(tmp_path, 30, 100_000)         # chunks of 1 MiB: 11 + 11 + 8 messages
+    f, ends = _closed_segment(tmp_path, 30, 100_000)  # chunks of 1 MiB: 11 + 11 + 8 messages
     assert len(ends) == 3
     data = f.read_bytes()
     cut = tmp_path / "cut.mcap"
-    for at, want in [(ends[0] - 1, {}), (ends[0], {"/s": 11}), (ends[1] + 50, {"/s": 22}),
-                     (ends[2], {"/s": 30}), (len(data), {"/s": 30}), (20, {}), (0, {})]:
+    for at, want in [
+        (ends[0] - 1, {}),
+        (ends[0], {"/s": 11}),
+        (ends[1] + 50, {"/s": 22}),
+        (ends[2], {"/s": 30}),
+        (len(data), {"/s": 30}),
+        (20, {}),
+        (0, {}),
+    ]:
         cut.write_bytes(data[:at])
         end, counts = scan_partial_mcap(cut)
         assert counts == want, at
@@ -984,20 +1122,20 @@ def test_a_segment_cut_after_complete_chunks_is_kept_for_mcap_recover(small_fs):
     bag.add_topic(_string_topic("/s"))
     bag.add_topic(_string_topic("/t"))
     written = 0
-    for i in range(40):                           # 4 MB: the first 1 MiB chunk fits, the second not
+    for i in range(40):  # 4 MB: the first 1 MiB chunk fits, the second not
         try:
             bag.write("/s", i, serialize_message(String(data="y" * 100_000)))
             written += 1
         except RecordingError as e:
             assert "No space left on device" in str(e)
     bag.close()
-    rel, = bag.kept_partial
+    (rel,) = bag.kept_partial
     kept = fs / "k" / rel
     assert rel == ".open_segment/k_0/k_0.mcap" and bag.kept_partial[rel] == {"/s": 11}
     assert _files_under(fs / "k") == [".open_segment", ".open_segment/k_0", rel, "metadata.yaml"]
-    assert scan_partial_mcap(kept) == (kept.stat().st_size, {"/s": 11})   # cut after a whole record
+    assert scan_partial_mcap(kept) == (kept.stat().st_size, {"/s": 11})  # cut after a whole record
     assert bag.missing()["/s"] == 40 and bag.lost["/s"] == written
-    assert any(l.startswith(f"kept {rel}") and "11 of the lost" in l for l in bag.report())
+    assert any(line.startswith(f"kept {rel}") and "11 of the lost" in line for line in bag.report())
     assert _meta(fs / "k")["files"] == []
 
 
@@ -1011,7 +1149,8 @@ def _lost_line(log: str) -> tuple[int, int, dict[str, int], str]:
 
 @pytest.mark.parametrize("disk", ["tmpfs", "rlimit"])
 def test_recorder_on_a_full_disk_exits_non_zero_naming_the_loss_and_leaves_a_consistent_bag(
-        ros_context, tmp_path, small_fs, disk):
+    ros_context, tmp_path, small_fs, disk
+):
     """The real recorder process given about 4 MB with room for far less: it exits with
     EXIT_INCOMPLETE, its last log line counts the loss per topic with the reason, no temporary
     or staging file is left, and metadata.yaml lists exactly the segments on disk with the counts
@@ -1040,7 +1179,7 @@ def test_recorder_on_a_full_disk_exits_non_zero_naming_the_loss_and_leaves_a_con
                 odom.publish(_odom(sent))
                 sent += 1
                 time.sleep(period)
-        for p in (big, odom):                             # the recorder has every message
+        for p in (big, odom):  # the recorder has every message
             assert p.wait_for_all_acked(Duration(seconds=30))
         rc = _stop(proc, signal.SIGINT)
     finally:
@@ -1051,20 +1190,22 @@ def test_recorder_on_a_full_disk_exits_non_zero_naming_the_loss_and_leaves_a_con
     log = _log(tmp_path)
     assert rc == recorder_node.EXIT_INCOMPLETE, log[-3000:]
     lost, given, per_topic, why = _lost_line(log)
-    assert log.rstrip().splitlines()[-1].endswith(f"why: {why}")          # the last line
+    assert log.rstrip().splitlines()[-1].endswith(f"why: {why}")  # the last line
     assert given == 2 * sent and lost == sum(per_topic.values()) and why_want in why, why
-    assert per_topic.get("/big", 0) > sent // 3                           # much of it did not fit
+    assert per_topic.get("/big", 0) > sent // 3  # much of it did not fit
     # a segment whose complete chunks reached the disk (only its summary did not fit) is kept for
     # `mcap recover`, named in the log; nothing else is left beside the listed segments
     kept = {f: int(n) for f, n in re.findall(r"kept (\S+) \(unclosed, not listed\): (\d+) of the lost", log)}
     staged = [str(Path(f).parent) for f in kept]
-    assert _files_under(bag) == sorted(["metadata.yaml", *(p.name for p in bag.glob("*.mcap")), *kept, *staged]
-                                       + ([".open_segment"] if kept else []))
+    assert _files_under(bag) == sorted(
+        ["metadata.yaml", *(p.name for p in bag.glob("*.mcap")), *kept, *staged]
+        + ([".open_segment"] if kept else [])
+    )
     for f, n in kept.items():
         end, counts = scan_partial_mcap(bag / f)
         assert end == (bag / f).stat().st_size and sum(counts.values()) == n
     per_file = _check_consistent(bag)
-    assert len(per_file) >= 2, log[-3000:]                                # the slow phase fitted
+    assert len(per_file) >= 2, log[-3000:]  # the slow phase fitted
     for t in ("/big", "/odom"):
         held = sum(c.get(t, 0) for c in per_file.values())
         assert held + per_topic.get(t, 0) == sent, (t, held, per_topic, sent)
@@ -1100,7 +1241,7 @@ class _Disk:
                 return getattr(self.f, name)
 
         def init(writer, *args, **kwargs):
-            disk.free = max(0, disk.free - 8)          # the header (written before the wrapper)
+            disk.free = max(0, disk.free - 8)  # the header (written before the wrapper)
             real_init(writer, *args, **kwargs)
             writer.bio = File(writer.bio)
 
@@ -1113,7 +1254,7 @@ def test_a_full_disk_injected_in_the_mcap_file_loses_only_the_open_segment(tmp_p
     disk = _Disk(monkeypatch, 400_000)
     bag, now, errors, big = _two_topic_bag(tmp_path / "inj")
     given = {"/big": 0, "/small": 0}
-    for step in range(40):                        # 4 steps a segment: 160 kB; 2 fit, then 2 more
+    for step in range(40):  # 4 steps a segment: 160 kB; 2 fit, then 2 more
         # (the file of a failed segment is deleted, which gives nothing back to this disk)
         if step == 24:
             disk.free += 330_000

@@ -11,20 +11,41 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from quad_mrp_control.core.config import load_config
-from quad_mrp_control.core.reference.reference_buffer import (ReferenceBuffer, ReferenceError, ReferencePoints,
-                                                    check_points)
 from quad_mrp_control.core.law.rotation import cross, exp_so3, rot_x, rot_z, skew, vee
-from quad_mrp_control.core.reference.trajectory import (Envelope, LissajousTrajectory, Reference, Yaw,
-                                              certified_envelope, make_trajectory)
+from quad_mrp_control.core.reference.reference_buffer import (
+    ReferenceBuffer,
+    ReferenceError,
+    ReferencePoints,
+    check_points,
+)
+from quad_mrp_control.core.reference.trajectory import (
+    Envelope,
+    LissajousTrajectory,
+    Reference,
+    Yaw,
+    certified_envelope,
+    make_trajectory,
+)
+
+pytestmark = pytest.mark.core  # plain values, no ROS: the fast core run (-m core)
 
 CFG = load_config("config/paper_sim.yaml")
 PAPER = make_trajectory(CFG)
 FIELDS = ("position", "velocity", "acceleration", "rotation", "angular_velocity", "angular_acceleration")
-QUANTITIES = ("position", "velocity", "acceleration", "jerk", "snap", "rotation",
-              "angular_velocity", "angular_acceleration")
+QUANTITIES = (
+    "position",
+    "velocity",
+    "acceleration",
+    "jerk",
+    "snap",
+    "rotation",
+    "angular_velocity",
+    "angular_acceleration",
+)
 # A fast circle-like path: large higher derivatives, so truncation error beats round-off.
-FAST = LissajousTrajectory([0.0, 0.0, 1.5], [1.0, 1.0, 0.5], [6.0, 6.0, 4.0],
-                           [math.pi / 2, 0.0, 0.0], Yaw("constant"))
+FAST = LissajousTrajectory(
+    [0.0, 0.0, 1.5], [1.0, 1.0, 0.5], [6.0, 6.0, 4.0], [math.pi / 2, 0.0, 0.0], Yaw("constant")
+)
 
 
 def points(traj, ts) -> ReferencePoints:
@@ -50,8 +71,9 @@ def max_errors(buf, traj, ts) -> dict:
 
 
 def same_reference(a: Reference, b: Reference, atol=0.0):
-    return all(np.allclose(getattr(a, k), getattr(b, k), rtol=0.0, atol=atol)
-               for k in Reference.__dataclass_fields__)
+    return all(
+        np.allclose(getattr(a, k), getattr(b, k), rtol=0.0, atol=atol) for k in Reference.__dataclass_fields__
+    )
 
 
 class Tumble:
@@ -73,10 +95,26 @@ class Tumble:
 # a 2.4e-10, j 2.4e-7, s 1.5e-4, R 4.7e-8, ω 0.0032, ω̇ 0.023. Position to snap are at the
 # round-off floor of the knot data (the paper path is slow); R, ω, ω̇ are truncation (yaw turn).
 PAPER_BOUNDS = {
-    50: dict(position=1.5e-14, velocity=1e-12, acceleration=1.5e-10, jerk=7.5e-8, snap=2.5e-5,
-             rotation=2e-6, angular_velocity=0.03, angular_acceleration=0.25),
-    100: dict(position=1.5e-14, velocity=2.5e-12, acceleration=7.5e-10, jerk=7.5e-7, snap=4.5e-4,
-              rotation=1.2e-7, angular_velocity=0.008, angular_acceleration=0.06),
+    50: dict(
+        position=1.5e-14,
+        velocity=1e-12,
+        acceleration=1.5e-10,
+        jerk=7.5e-8,
+        snap=2.5e-5,
+        rotation=2e-6,
+        angular_velocity=0.03,
+        angular_acceleration=0.25,
+    ),
+    100: dict(
+        position=1.5e-14,
+        velocity=2.5e-12,
+        acceleration=7.5e-10,
+        jerk=7.5e-7,
+        snap=4.5e-4,
+        rotation=1.2e-7,
+        angular_velocity=0.008,
+        angular_acceleration=0.06,
+    ),
 }
 
 
@@ -84,7 +122,7 @@ PAPER_BOUNDS = {
 def test_interpolation_error_against_the_paper_trajectory_is_small(rate):
     buf = buffer_of(points(PAPER, np.linspace(0.0, 45.0, 45 * rate + 1)))
     rng = np.random.default_rng(rate)
-    ts = np.concatenate((rng.uniform(0, 45, 1000), rng.uniform(29, 31, 300)))   # and the yaw turn
+    ts = np.concatenate((rng.uniform(0, 45, 1000), rng.uniform(29, 31, 300)))  # and the yaw turn
     err = max_errors(buf, PAPER, ts)
     for k, bound in PAPER_BOUNDS[rate].items():
         assert err[k] <= bound, (k, err[k], bound)
@@ -93,14 +131,16 @@ def test_interpolation_error_against_the_paper_trajectory_is_small(rate):
 def test_interpolation_error_shrinks_with_denser_sampling():
     rng = np.random.default_rng(1)
     ts = rng.uniform(0, 5, 600)
-    coarse, fine = (max_errors(buffer_of(points(FAST, np.linspace(0, 5, 5 * r + 1))), FAST, ts)
-                    for r in (25, 100))
+    coarse, fine = (
+        max_errors(buffer_of(points(FAST, np.linspace(0, 5, 5 * r + 1))), FAST, ts) for r in (25, 100)
+    )
     # quintic Hermite: the k-th derivative converges as h^(6-k) (ratios 4096, 1024, 256, 64, 16)
     for k, ratio in dict(position=1000, velocity=250, acceleration=60, jerk=20, snap=6).items():
         assert coarse[k] / fine[k] > ratio, (k, coarse[k], fine[k])
     ts = rng.uniform(29, 31, 400)
-    coarse, fine = (max_errors(buffer_of(points(PAPER, np.linspace(28, 32, 4 * r + 1))), PAPER, ts)
-                    for r in (25, 100))
+    coarse, fine = (
+        max_errors(buffer_of(points(PAPER, np.linspace(28, 32, 4 * r + 1))), PAPER, ts) for r in (25, 100)
+    )
     # rotation h⁴ or better (256), linear ω and ω̇ h² (16)
     for k, ratio in dict(rotation=100, angular_velocity=10, angular_acceleration=10).items():
         assert coarse[k] / fine[k] > ratio, (k, coarse[k], fine[k])
@@ -112,20 +152,21 @@ def test_rotation_with_a_moving_axis_converges_fast_and_matches_the_knot_rates()
         ts = np.arange(0.0, 0.5 + 1e-9, h)
         buf = buffer_of(points(tumble, ts))
         errs.append(max_errors(buf, tumble, np.linspace(0, 0.5, 301))["rotation"])
-        for t1 in ts[1:-1]:     # Ṙ = R[ω]× from both sides of each knot, though the axis turns
+        for t1 in ts[1:-1]:  # Ṙ = R[ω]× from both sides of each knot, though the axis turns
             w = tumble.sample(t1).angular_velocity
             R0, Rm, Rp = (buf.sample(t).rotation for t in (t1, t1 - d, t1 + d))
             assert np.allclose(vee(R0.T @ (R0 - Rm)) / d, w, atol=2e-5)
             assert np.allclose(vee(R0.T @ (Rp - R0)) / d, w, atol=2e-5)
-    assert errs[0] < 1e-6 and errs[0] / errs[1] > 16      # O(h⁵) measured (1.5e-7, 4.7e-9)
+    assert errs[0] < 1e-6 and errs[0] / errs[1] > 16  # O(h⁵) measured (1.5e-7, 4.7e-9)
 
 
 @pytest.mark.parametrize("angle", [0.3, 2.0, 3.0, math.pi - 1e-7])
 def test_rotation_between_far_apart_knots_follows_the_short_geodesic(angle):
-    n = np.array([0.3, -0.2, 0.93]) / np.linalg.norm([0.3, -0.2, 0.93])   # keeps e3ᵀ R e3 > 0
+    n = np.array([0.3, -0.2, 0.93]) / np.linalg.norm([0.3, -0.2, 0.93])  # keeps e3ᵀ R e3 > 0
     phi, z = angle * n, np.zeros((2, 3))
-    pts = ReferencePoints(np.array([0.0, 2.0]), z, z, z, np.array([np.eye(3), exp_so3(phi)]),
-                          np.array([phi, phi]) / 2.0, z)
+    pts = ReferencePoints(
+        np.array([0.0, 2.0]), z, z, z, np.array([np.eye(3), exp_so3(phi)]), np.array([phi, phi]) / 2.0, z
+    )
     buf = buffer_of(pts)
     for s in (0.25, 0.5, 0.9):
         assert np.allclose(buf.sample(2.0 * s).rotation, exp_so3(s * phi), atol=1e-9)
@@ -133,18 +174,26 @@ def test_rotation_between_far_apart_knots_follows_the_short_geodesic(angle):
 
 # -- Hermite properties ---------------------------------------------------------------
 
+
 def random_points(seed: int, n: int) -> ReferencePoints:
     rng = np.random.default_rng(seed)
     t = np.cumsum(rng.uniform(0.05, 0.3, n)) + rng.uniform(-10, 10)
     yaw = np.cumsum(rng.uniform(-0.5, 0.5, n))
     tilt = rng.uniform(-0.6, 0.6, n)
     R = np.array([rot_z(y) @ rot_x(a) for y, a in zip(yaw, tilt)])
-    return ReferencePoints(t, rng.normal(size=(n, 3)), rng.normal(size=(n, 3)), rng.normal(size=(n, 3)),
-                           R, rng.normal(size=(n, 3)), rng.normal(size=(n, 3)))
+    return ReferencePoints(
+        t,
+        rng.normal(size=(n, 3)),
+        rng.normal(size=(n, 3)),
+        rng.normal(size=(n, 3)),
+        R,
+        rng.normal(size=(n, 3)),
+        rng.normal(size=(n, 3)),
+    )
 
 
 @settings(max_examples=25, deadline=None)
-@given(st.integers(0, 2 ** 32 - 1), st.integers(2, 12))
+@given(st.integers(0, 2**32 - 1), st.integers(2, 12))
 def test_hermite_matches_the_knots_and_is_continuous_across_them(seed, n):
     pts = random_points(seed, n)
     buf = buffer_of(pts)
@@ -153,7 +202,7 @@ def test_hermite_matches_the_knots_and_is_continuous_across_them(seed, n):
         r = buf.sample(t)
         for k in FIELDS:
             assert np.allclose(getattr(r, k), getattr(pts, k)[i], rtol=0, atol=1e-9), (k, i)
-        if i > 0:                   # limits from the left: p, v, a, R, ω, ω̇ continuous (not jerk, snap)
+        if i > 0:  # limits from the left: p, v, a, R, ω, ω̇ continuous (not jerk, snap)
             lo = buf.sample(t - eps)
             for k, nxt in (("position", "velocity"), ("velocity", "acceleration"), ("acceleration", "jerk")):
                 drift = 2 * eps * np.linalg.norm(getattr(lo, nxt)) + 1e-9
@@ -164,9 +213,13 @@ def test_hermite_matches_the_knots_and_is_continuous_across_them(seed, n):
 
 def test_finite_differences_of_the_sampled_derivatives_match():
     buf = buffer_of(points(FAST, np.linspace(0, 5, 51)))
-    pairs = (("position", "velocity"), ("velocity", "acceleration"), ("acceleration", "jerk"),
-             ("jerk", "snap"))
-    for t in np.linspace(0.03, 4.93, 50):        # inside segments (knots every 0.1 s)
+    pairs = (
+        ("position", "velocity"),
+        ("velocity", "acceleration"),
+        ("acceleration", "jerk"),
+        ("jerk", "snap"),
+    )
+    for t in np.linspace(0.03, 4.93, 50):  # inside segments (knots every 0.1 s)
         h = 1e-5
         lo, mid, hi = buf.sample(t - h), buf.sample(t), buf.sample(t + h)
         for f, df in pairs:
@@ -199,6 +252,7 @@ def test_sample_is_fast():
 
 # -- buffer semantics -------------------------------------------------------------
 
+
 def subset(pts: ReferencePoints, idx) -> ReferencePoints:
     return ReferencePoints(*[np.asarray(getattr(pts, f))[idx] for f in ReferencePoints.__dataclass_fields__])
 
@@ -209,18 +263,20 @@ def test_insert_replaces_the_overlapping_window_and_keeps_the_rest():
     window = replace(window, t=np.array([3.5, 5.0, 6.5]))
     buf.insert(window)
     assert len(buf) == 11 - 3 + 3 and buf.span() == (0.0, 10.0)
-    for t in (0.0, 1.0, 2.0, 3.0, 7.0, 8.0, 9.0, 10.0):        # kept
+    for t in (0.0, 1.0, 2.0, 3.0, 7.0, 8.0, 9.0, 10.0):  # kept
         assert np.allclose(buf.sample(t).position, PAPER.sample(t).position)
-    for i, t in enumerate(window.t):                              # replaced
+    for i, t in enumerate(window.t):  # replaced
         assert np.allclose(buf.sample(t).position, window.position[i])
     assert not np.allclose(buf.sample(4.0).position, PAPER.sample(4.0).position)
-    buf.insert(points(PAPER, [20.0]))                              # after the end: appended
+    buf.insert(points(PAPER, [20.0]))  # after the end: appended
     assert buf.span() == (0.0, 20.0) and len(buf) == 12
 
 
 @settings(max_examples=40, deadline=None)
-@given(st.lists(st.tuples(st.floats(-5, 15), st.floats(0.0, 6.0), st.integers(1, 6)), min_size=1,
-                max_size=5), st.integers(2, 30))
+@given(
+    st.lists(st.tuples(st.floats(-5, 15), st.floats(0.0, 6.0), st.integers(1, 6)), min_size=1, max_size=5),
+    st.integers(2, 30),
+)
 def test_any_sequence_of_inserts_equals_a_fresh_buffer_of_the_merged_points(windows, max_points):
     """Only the segments touching inserted points are recomputed: that must not show."""
     buf, kept = ReferenceBuffer(max_points), None
@@ -234,8 +290,12 @@ def test_any_sequence_of_inserts_equals_a_fresh_buffer_of_the_merged_points(wind
             kept = new
         else:
             keep = (kept.t < t[0]) | (kept.t > t[-1])
-            merged = ReferencePoints(*[np.concatenate((np.asarray(getattr(kept, f))[keep], getattr(new, f)))
-                                       for f in ReferencePoints.__dataclass_fields__])
+            merged = ReferencePoints(
+                *[
+                    np.concatenate((np.asarray(getattr(kept, f))[keep], getattr(new, f)))
+                    for f in ReferencePoints.__dataclass_fields__
+                ]
+            )
             kept = subset(merged, np.argsort(merged.t))
         kept = subset(kept, slice(max(kept.t.size - max_points, 0), None))
     if kept is None:
@@ -253,9 +313,9 @@ def test_prune_drops_old_points_but_keeps_the_bracketing_one():
     buf.prune(4.5)
     assert buf.span() == (4.0, 10.0) and len(buf) == 7
     assert all(same_reference(buf.sample(t), r) for t, r in before.items())
-    buf.prune(4.0)                                   # nothing older than 4.0
+    buf.prune(4.0)  # nothing older than 4.0
     assert len(buf) == 7
-    buf.prune(100.0)                                 # past the end: the last segment stays
+    buf.prune(100.0)  # past the end: the last segment stays
     assert buf.span() == (9.0, 10.0)
     assert same_reference(buf.sample(50.0), before[12.0])
     buf.clear()
@@ -275,7 +335,7 @@ def test_hold_before_the_first_and_after_the_last_point_with_zero_derivatives():
         assert np.array_equal(r.position, pts.position[i]) and np.array_equal(r.rotation, pts.rotation[i])
         for k in ("velocity", "acceleration", "jerk", "snap", "angular_velocity", "angular_acceleration"):
             assert not getattr(r, k).any(), (t, k)
-    assert np.allclose(buf.sample(31.0).velocity, pts.velocity[-1])   # the last knot itself
+    assert np.allclose(buf.sample(31.0).velocity, pts.velocity[-1])  # the last knot itself
 
 
 def test_single_point_buffer_returns_the_point_from_its_time_on():
@@ -315,6 +375,7 @@ def test_insert_of_bad_points_raises_and_leaves_the_buffer_unchanged():
 
 # -- check_points ------------------------------------------------------------------
 
+
 def paper_points(rate=50):
     return points(PAPER, np.linspace(0.0, 45.0, 45 * rate + 1))
 
@@ -326,8 +387,11 @@ def test_check_points_accepts_the_paper_trajectory_against_its_certified_envelop
 
 
 def test_check_points_accepts_lists_and_returns_float_arrays():
-    out = check_points(ReferencePoints([1], [[0, 0, 1]], [[0, 0, 0]], [[0, 0, 0]], [np.eye(3).tolist()],
-                                       [[0, 0, 0]], [[0, 0, 0]]))
+    out = check_points(
+        ReferencePoints(
+            [1], [[0, 0, 1]], [[0, 0, 0]], [[0, 0, 0]], [np.eye(3).tolist()], [[0, 0, 0]], [[0, 0, 0]]
+        )
+    )
     assert out.position.dtype == float and out.position.shape == (1, 3)
 
 
@@ -355,13 +419,16 @@ def test_check_points_rejects_times_that_do_not_increase(dt):
         check_points(replace(pts, t=t))
 
 
-@pytest.mark.parametrize("bad, rule", [
-    (1.01 * np.eye(3), r"not a rotation matrix: max\|RᵀR - I\| = 0.0201"),
-    (exp_so3([0, 0, 0.3]) + 1e-5, r"not a rotation matrix: max\|RᵀR - I\|"),
-    (np.diag([1.0, 1.0, -1.0]), r"not a rotation matrix: det = -1"),
-    (rot_x(math.pi), r"violates Assumption 2: e3ᵀ Rr e3 = -1 < 0"),
-    (rot_x(math.pi / 2 + 0.01), r"violates Assumption 2"),
-])
+@pytest.mark.parametrize(
+    "bad, rule",
+    [
+        (1.01 * np.eye(3), r"not a rotation matrix: max\|RᵀR - I\| = 0.0201"),
+        (exp_so3([0, 0, 0.3]) + 1e-5, r"not a rotation matrix: max\|RᵀR - I\|"),
+        (np.diag([1.0, 1.0, -1.0]), r"not a rotation matrix: det = -1"),
+        (rot_x(math.pi), r"violates Assumption 2: e3ᵀ Rr e3 = -1 < 0"),
+        (rot_x(math.pi / 2 + 0.01), r"violates Assumption 2"),
+    ],
+)
 def test_check_points_rejects_non_rotations_and_upside_down_references(bad, rule):
     pts = paper_points(10)
     R = pts.rotation.copy()
@@ -369,7 +436,7 @@ def test_check_points_rejects_non_rotations_and_upside_down_references(bad, rule
     with pytest.raises(ReferenceError, match=rf"^rotation\[5\] .*{rule}") as e:
         check_points(replace(pts, rotation=R))
     assert e.value.field == "rotation" and e.value.index == 5
-    R[5] = rot_x(math.pi / 2)                   # e3ᵀ Rr e3 = 0 is allowed
+    R[5] = rot_x(math.pi / 2)  # e3ᵀ Rr e3 = 0 is allowed
     check_points(replace(pts, rotation=R))
 
 
@@ -385,26 +452,30 @@ def test_check_points_rejects_bad_shapes_and_empty_points():
         check_points(replace(pts, position="abc"))
 
 
-@pytest.mark.parametrize("bound, field, what", [
-    ("K_a12", "acceleration", "horizontal norm"),
-    ("K_a3", "acceleration", r"vertical \|a3\|"),
-    ("K_j", "jerk", "norm .* of the interpolant"),
-    ("K_s", "snap", "norm .* of the interpolant"),
-    ("K_omega", "angular_velocity", "norm"),
-    ("K_omega_dot", "angular_acceleration", "norm"),
-])
+@pytest.mark.parametrize(
+    "bound, field, what",
+    [
+        ("K_a12", "acceleration", "horizontal norm"),
+        ("K_a3", "acceleration", r"vertical \|a3\|"),
+        ("K_j", "jerk", "norm .* of the interpolant"),
+        ("K_s", "snap", "norm .* of the interpolant"),
+        ("K_omega", "angular_velocity", "norm"),
+        ("K_omega_dot", "angular_acceleration", "norm"),
+    ],
+)
 def test_check_points_rejects_each_envelope_bound_exceeded(bound, field, what):
     env = certified_envelope(CFG)
     tight = replace(env, **{bound: 0.8 * getattr(env, bound)})
     with pytest.raises(ReferenceError, match=rf"^{field}\[\d+\] {what} .*exceeds envelope {bound} = ") as e:
         check_points(paper_points(), tight)
     assert e.value.field == field and e.value.value > 0.8 * getattr(env, bound) * 1.05
-    check_points(paper_points(), env)           # the true envelope passes
+    check_points(paper_points(), env)  # the true envelope passes
 
 
 def test_envelope_comparison_allows_the_tolerance():
-    one = ReferencePoints([0.0], [[0, 0, 1]], [[0, 0, 0]], [[0.6, 0.8, 0]], [np.eye(3)],
-                          [[0, 0, 0]], [[0, 0, 0]])
+    one = ReferencePoints(
+        [0.0], [[0, 0, 1]], [[0, 0, 0]], [[0.6, 0.8, 0]], [np.eye(3)], [[0, 0, 0]], [[0, 0, 0]]
+    )
     env = Envelope(K_a12=1.0 / 1.04, K_a3=1.0, K_j=0.0, K_s=0.0, K_omega=0.0, K_omega_dot=0.0)
     check_points(one, env, tolerance=0.05)
     with pytest.raises(ReferenceError, match=r"^acceleration\[0\] horizontal norm 1 exceeds envelope K_a12"):
@@ -422,7 +493,9 @@ arrays = st.one_of(
     st.floats(allow_nan=True, allow_infinity=True),
     st.lists(st.floats(allow_nan=True, allow_infinity=True), max_size=4),
     st.lists(st.lists(st.floats(-2, 2), min_size=3, max_size=3), min_size=1, max_size=3),
-    st.just(np.eye(3)[None]), st.just("x"), st.none(),
+    st.just(np.eye(3)[None]),
+    st.just("x"),
+    st.none(),
 )
 
 
@@ -437,18 +510,19 @@ def test_check_points_raises_only_reference_errors(values):
 
 # -- repeated windows ---------------------------------------------------------------
 
+
 def test_known_prefix_counts_the_leading_points_stored_bit_for_bit():
     buf = buffer_of(points(PAPER, np.arange(0.0, 10.0, 0.5)))
-    window = points(PAPER, np.arange(3.0, 12.0, 0.5))               # 3.0–9.5 known, 10.0– new
+    window = points(PAPER, np.arange(3.0, 12.0, 0.5))  # 3.0–9.5 known, 10.0– new
     assert buf.known_prefix(window) == 14
-    assert buf.known_prefix(points(PAPER, [4.0, 4.5])) == 2            # all known
+    assert buf.known_prefix(points(PAPER, [4.0, 4.5])) == 2  # all known
     changed = replace(window, position=window.position.copy())
-    changed.position[5, 1] += 1e-12                                    # one bit off at index 5
+    changed.position[5, 1] += 1e-12  # one bit off at index 5
     assert buf.known_prefix(changed) == 5
-    assert buf.known_prefix(points(PAPER, [3.25, 4.0])) == 0           # starts off the knots
-    assert buf.known_prefix(points(PAPER, [-1.0, 0.0])) == 0           # starts before the buffer
-    assert ReferenceBuffer().known_prefix(window) == 0                 # empty buffer
-    assert buf.known_prefix(replace(window, position=window.position[:, :2])) == 0   # bad shape
+    assert buf.known_prefix(points(PAPER, [3.25, 4.0])) == 0  # starts off the knots
+    assert buf.known_prefix(points(PAPER, [-1.0, 0.0])) == 0  # starts before the buffer
+    assert ReferenceBuffer().known_prefix(window) == 0  # empty buffer
+    assert buf.known_prefix(replace(window, position=window.position[:, :2])) == 0  # bad shape
     assert buf.known_prefix(replace(window, t=np.array([]))) == 0
     assert buf.known_prefix(replace(window, t="later")) == 0
 
@@ -461,6 +535,7 @@ def test_known_prefix_never_matches_nan_points():
 
 
 # -- copies, merging into a copy, pruning while streaming ---------------------------------------
+
 
 def assert_same_bits(a: Reference, b: Reference, where=""):
     for k in Reference.__dataclass_fields__:
@@ -475,19 +550,19 @@ def test_merged_builds_a_new_buffer_and_leaves_the_original_as_it_was():
     ts = np.linspace(-1.0, 12.0, 53)
     before = [buf.sample(t) for t in ts]
     window = points(PAPER, np.arange(3.0, 14.0, 0.5))
-    window.position[:] += 1e-3                                   # a replanned window
+    window.position[:] += 1e-3  # a replanned window
     new = buf.merged(window)
     new.prune(6.2)
-    new.copy().insert(points(PAPER, [20.0]))                     # a copy's insert: not in `new`
+    new.copy().insert(points(PAPER, [20.0]))  # a copy's insert: not in `new`
     for t, r in zip(ts, before):
         assert_same_bits(buf.sample(t), r, t)
     assert len(buf) == pts.t.size and buf.span() == (0.0, 10.5)
-    ref = buffer_of(pts)                                         # as Supervisor.on_reference does
+    ref = buffer_of(pts)  # as Supervisor.on_reference does
     ref.insert(check_points(window))
     for t in np.linspace(6.2, 14.5, 41):
         assert_same_bits(new.sample(t), ref.sample(t), t)
     assert new.span() == (6.0, 13.5)
-    same = buf.merged(points(PAPER, np.arange(2.0, 6.0, 0.5)))   # all known: nothing merged
+    same = buf.merged(points(PAPER, np.arange(2.0, 6.0, 0.5)))  # all known: nothing merged
     assert same is not buf and len(same) == len(buf)
     tight = replace(certified_envelope(CFG), K_a12=1e-6)
     with pytest.raises(ReferenceError, match="K_a12"):
@@ -515,4 +590,4 @@ def test_streamed_windows_with_pruning_stay_bounded_and_sample_like_the_unpruned
         for t in now + np.array([0.0, 0.013, 0.5, 0.99, 2.5, window + 0.5]):
             assert_same_bits(pruned.sample(t), full.sample(t), (k, t))
     assert max(sizes) <= (window + keep) * rate + 2
-    assert len(full) == int((steps - 1 + window) * rate) + 1       # the unpruned one grows
+    assert len(full) == int((steps - 1 + window) * rate) + 1  # the unpruned one grows

@@ -2,21 +2,25 @@
 its status on /diagnostics says what it sent."""
 
 import numpy as np
+import pytest
 import rclpy
+from conftest import config_overrides
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from node_helpers import Harness
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-from conftest import config_overrides
-from node_helpers import Harness
 from quad_mrp_control import diagnostics
 from quad_mrp_control.nodes.reference_node import ReferenceNode
 from quad_mrp_control.ros import convert
 
+pytestmark = pytest.mark.dds  # nodes or processes on a DDS domain
+
 STATUS_NAME = "/reference_node: reference"
-LATCHED = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+LATCHED = QoSProfile(
+    depth=100, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
+)
 
 
 def _points(data):
@@ -25,11 +29,13 @@ def _points(data):
 
 
 def test_windows_inside_and_past_the_horizon_hold_the_trajectory_samples(ros_context):
-    node = ReferenceNode(context=ros_context, parameter_overrides=config_overrides(
-        "paper_sim", start_time=0.0, horizon=4.0, window_rate=0.0))
+    node = ReferenceNode(
+        context=ros_context,
+        parameter_overrides=config_overrides("paper_sim", start_time=0.0, horizon=4.0, window_rate=0.0),
+    )
     try:
         h = 1.0 / node.p["sample_rate"]
-        for tau0, tau1 in ((0.9, 3.0), (2.0, 4.0), (3.5, 6.0), (7.0, 8.0)):   # inside, across, past
+        for tau0, tau1 in ((0.9, 3.0), (2.0, 4.0), (3.5, 6.0), (7.0, 8.0)):  # inside, across, past
             msg, pts = _points(node.publish_span(tau0, tau1))
             k = np.arange(int(np.floor(tau0 / h)), int(np.ceil(tau1 / h)) + 1)
             np.testing.assert_allclose(pts.t, k * h, rtol=0, atol=1e-9)
@@ -39,12 +45,13 @@ def test_windows_inside_and_past_the_horizon_hold_the_trajectory_samples(ros_con
                 np.testing.assert_allclose(pts.position[i], r.position, rtol=0, atol=1e-12)
                 np.testing.assert_allclose(pts.velocity[i], r.velocity, rtol=0, atol=1e-12)
                 np.testing.assert_allclose(pts.rotation[i], r.rotation, rtol=0, atol=1e-9)
-        assert node.n_published == 5                                              # the whole one too
+        assert node.n_published == 5  # the whole one too
     finally:
         node.destroy_node()
 
 
 # -- /diagnostics ------------------------------------------------------------------------
+
 
 class _Listener:
     """A node that keeps the reference node's statuses (level, message, parsed values) and,
@@ -56,8 +63,9 @@ class _Listener:
         self.references: list[bytes] = []
         self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, 50)
         if reference:
-            self.node.create_subscription(MultiDOFJointTrajectory, "reference", self.references.append,
-                                          LATCHED, raw=True)
+            self.node.create_subscription(
+                MultiDOFJointTrajectory, "reference", self.references.append, LATCHED, raw=True
+            )
 
     def _on_diag(self, msg):
         for st in msg.status:
@@ -69,8 +77,9 @@ class _Listener:
     def status_where(self, h: Harness, cond, timeout: float = 20.0):
         """The first status received from now on whose values satisfy ``cond``."""
         start = len(self.statuses)
-        assert h.spin_until(lambda: any(cond(v) for _, _, v in self.statuses[start:]), timeout=timeout), \
+        assert h.spin_until(lambda: any(cond(v) for _, _, v in self.statuses[start:]), timeout=timeout), (
             self.statuses[-3:]
+        )
         return next(s for s in self.statuses[start:] if cond(s[2]))
 
 
@@ -83,8 +92,12 @@ def _tau_span(data):
 
 def test_status_reports_the_messages_sent_and_the_points_of_the_last_one(ros_context):
     listener = _Listener(ros_context, reference=True)
-    node = ReferenceNode(context=ros_context, parameter_overrides=config_overrides(
-        "paper_sim", start_time=-1.0, horizon=4.0, window=1.0, window_rate=5.0, diagnostics_rate=5.0))
+    node = ReferenceNode(
+        context=ros_context,
+        parameter_overrides=config_overrides(
+            "paper_sim", start_time=-1.0, horizon=4.0, window=1.0, window_rate=5.0, diagnostics_rate=5.0
+        ),
+    )
     h = Harness(ros_context, listener.node)
     try:
         # the whole message first (latched), before the node's timers run: every message it
@@ -103,29 +116,33 @@ def test_status_reports_the_messages_sent_and_the_points_of_the_last_one(ros_con
     assert v["subscribers"] == 1 and v["callback_errors"] == 0
     assert 0.0 <= v["last_message_age_s"] < 1.0 and v["last_message_time_ns"] > 0
     assert 0.0 < v["trajectory_time_s"] < 20.0
-    assert _tau_span(listener.references[0]) == (201, 0.0, 4.0)          # the whole one
-    n, tau_first, tau_last = _tau_span(listener.references[m - 1])     # the last one it reported
+    assert _tau_span(listener.references[0]) == (201, 0.0, 4.0)  # the whole one
+    n, tau_first, tau_last = _tau_span(listener.references[m - 1])  # the last one it reported
     assert v["last_points"] == n and n < 201
     np.testing.assert_allclose(v["last_tau_s"], [tau_first, tau_last], rtol=1e-5, atol=1e-9)
 
 
 def test_windows_past_the_horizon_are_a_warning_on_diagnostics(ros_context):
     listener = _Listener(ros_context)
-    node = ReferenceNode(context=ros_context, parameter_overrides=config_overrides(
-        "paper_sim", start_time=-1.0, horizon=1.0, window_rate=0.0, diagnostics_rate=5.0))
+    node = ReferenceNode(
+        context=ros_context,
+        parameter_overrides=config_overrides(
+            "paper_sim", start_time=-1.0, horizon=1.0, window_rate=0.0, diagnostics_rate=5.0
+        ),
+    )
     h = Harness(ros_context, listener.node, node)
     try:
         level, text, v = listener.status_where(h, lambda v: True)
         assert level == DiagnosticStatus.OK and v["messages_published"] == 1
         assert v["windows_past_horizon"] == 0 and v["last_points"] == 51
-        past = node.publish_span(2.0, 3.0)                               # beyond the whole message
+        past = node.publish_span(2.0, 3.0)  # beyond the whole message
         level, text, v = listener.status_where(h, lambda v: v["messages_published"] == 2)
         assert level == DiagnosticStatus.WARN and "past the horizon" in text, text
         assert v["windows_past_horizon"] == 1 and v["windows_published"] == 1
         n, tau_first, tau_last = _tau_span(past)
         assert v["last_points"] == n == 51
         np.testing.assert_allclose(v["last_tau_s"], [tau_first, tau_last], rtol=1e-5, atol=1e-9)
-        node.publish_span(0.2, 0.9)                                     # inside again: OK again
+        node.publish_span(0.2, 0.9)  # inside again: OK again
         level, text, v = listener.status_where(h, lambda v: v["messages_published"] == 3)
         assert level == DiagnosticStatus.OK and v["windows_past_horizon"] == 1
         assert v["last_points"] == 36

@@ -4,13 +4,14 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import assume, given, settings, strategies as st
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
 
 from quad_mrp_control.core.law.rotation import (
-    exp_so3,
     euler_zyx_rates_many,
     euler_zyx_to_rot,
     euler_zyx_to_rot_many,
+    exp_so3,
     mrp_kinematics,
     mrp_to_quat,
     mrp_to_rot,
@@ -34,6 +35,8 @@ from quad_mrp_control.core.law.rotation import (
     wrap_angle,
 )
 
+pytestmark = pytest.mark.core  # plain values, no ROS: the fast core run (-m core)
+
 fast = settings(max_examples=40, deadline=None)
 
 coord = st.floats(min_value=-10.0, max_value=10.0, allow_nan=False, allow_subnormal=False)
@@ -46,8 +49,11 @@ def unit_quaternions(draw):
         rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
         v = rng.standard_normal(4)
     else:
-        v = np.array(draw(st.lists(st.floats(-1.0, 1.0, allow_nan=False, allow_subnormal=False),
-                                   min_size=4, max_size=4)))
+        v = np.array(
+            draw(
+                st.lists(st.floats(-1.0, 1.0, allow_nan=False, allow_subnormal=False), min_size=4, max_size=4)
+            )
+        )
     n = np.linalg.norm(v)
     assume(n > 1e-3)
     return v / n
@@ -66,13 +72,14 @@ def mrps(draw, max_norm=5.0):
 
 
 def is_rotation(R, tol=1e-10):
-    return (np.allclose(R.T @ R, np.eye(3), atol=tol) and abs(np.linalg.det(R) - 1.0) < tol)
+    return np.allclose(R.T @ R, np.eye(3), atol=tol) and abs(np.linalg.det(R) - 1.0) < tol
 
 
 expm_so3 = exp_so3
 
 
 # ----------------------------------------------------------- MRP and shadow
+
 
 @given(q=unit_quaternions())
 @fast
@@ -178,6 +185,7 @@ def test_quat_to_mrp_inverts_mrp_to_quat(theta):
 
 # ----------------------------------------------------------- quaternions
 
+
 @given(q=unit_quaternions())
 @fast
 def test_rot_to_quat_round_trip_up_to_sign(q):
@@ -213,6 +221,7 @@ def test_quat_to_rot_of_elementary_rotations():
 
 # ------------------------------------------------------------- kinematics
 
+
 @given(theta=mrps(max_norm=10.0))
 @fast
 def test_kinematics_matrix_transpose_maps_mrp_to_scaled_mrp(theta):
@@ -237,11 +246,13 @@ def test_kinematics_matrix_at_zero_is_quarter_identity():
     np.testing.assert_array_equal(mrp_kinematics(np.zeros(3)), 0.25 * np.eye(3))
 
 
-@given(q0=unit_quaternions(),
-       seed=st.integers(0, 2**32 - 1),
-       rate=st.floats(0.1, 5.0),
-       t0=st.floats(0.0, 2.0),
-       use_shadow=st.booleans())
+@given(
+    q0=unit_quaternions(),
+    seed=st.integers(0, 2**32 - 1),
+    rate=st.floats(0.1, 5.0),
+    t0=st.floats(0.0, 2.0),
+    use_shadow=st.booleans(),
+)
 @settings(max_examples=80, deadline=None)
 def test_kinematics_matrix_matches_finite_difference_along_rotating_body(q0, seed, rate, t0, use_shadow):
     """ϑ̇ = T(ϑ) ω for R(t) = R0 exp([ω]× t) (body rate ω), in either MRP set."""
@@ -257,11 +268,11 @@ def test_kinematics_matrix_matches_finite_difference_along_rotating_body(q0, see
     q_ref = rot_to_quat(R(t0))
     if use_shadow:
         q_ref = -q_ref
-        assume(1.0 + q_ref[0] > 0.05)          # keep the shadow MRP moderate
+        assume(1.0 + q_ref[0] > 0.05)  # keep the shadow MRP moderate
 
     def theta(t):
         q = rot_to_quat(R(t))
-        if q @ q_ref < 0.0:                     # the sign continuous with q(t0)
+        if q @ q_ref < 0.0:  # the sign continuous with q(t0)
             q = -q
         return quat_to_mrp(q)
 
@@ -274,6 +285,7 @@ def test_kinematics_matrix_matches_finite_difference_along_rotating_body(q0, see
 
 
 # ------------------------------------------------------------- skew / vee
+
 
 @given(x=vectors, s=vectors)
 @fast
@@ -297,9 +309,12 @@ def test_skew_of_vee_is_skew_part(m):
 
 # -------------------------------------------------------------- Euler ZYX
 
-@given(roll=st.floats(-math.pi + 1e-6, math.pi - 1e-6),
-       pitch=st.floats(-math.radians(89.0), math.radians(89.0)),
-       yaw=st.floats(-math.pi + 1e-6, math.pi - 1e-6))
+
+@given(
+    roll=st.floats(-math.pi + 1e-6, math.pi - 1e-6),
+    pitch=st.floats(-math.radians(89.0), math.radians(89.0)),
+    yaw=st.floats(-math.pi + 1e-6, math.pi - 1e-6),
+)
 @fast
 def test_euler_zyx_round_trip_away_from_gimbal_lock(roll, pitch, yaw):
     R = euler_zyx_to_rot(roll, pitch, yaw)
@@ -322,6 +337,7 @@ def test_euler_zyx_body_z_axis_for_pure_roll_of_180_degrees():
 
 
 # ---------------------------------------------------------- orthonormalize
+
 
 @given(q=unit_quaternions(), seed=st.integers(0, 2**32 - 1), eps=st.floats(0.0, 0.1))
 @fast
@@ -357,6 +373,7 @@ def test_rotation_angle_of_quaternion_rotation(q):
 
 # --------------------------------------- vectorised forms equal the scalar ones row by row
 
+
 @st.composite
 def quaternion_rows(draw, max_rows=12):
     """(N, 4) unit quaternions (w, x, y, z), N ≥ 1, from a drawn seed, with the edge cases
@@ -365,8 +382,9 @@ def quaternion_rows(draw, max_rows=12):
     q = rng.standard_normal((draw(st.integers(1, max_rows)), 4))
     if draw(st.booleans()):
         s = math.sqrt(0.5)
-        q = np.vstack([q, [1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1],
-                       [s, 0, s, 0], [s, 0, -s, 0]])        # the last two: pitch ±90°
+        q = np.vstack(
+            [q, [1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1], [s, 0, s, 0], [s, 0, -s, 0]]
+        )  # the last two: pitch ±90°
     return q / np.linalg.norm(q, axis=1, keepdims=True)
 
 
@@ -394,7 +412,7 @@ def test_vectorised_euler_rates_are_the_derivative_of_the_scalar_euler_angles(q,
     rates = euler_zyx_rates_many(rot_to_euler_zyx_many(R0), w)
     h = 1e-6
     for i in range(len(q)):
-        if abs(R0[i, 2, 0]) > 0.95:              # near gimbal lock the rates blow up
+        if abs(R0[i, 2, 0]) > 0.95:  # near gimbal lock the rates blow up
             continue
         a = rot_to_euler_zyx(R0[i] @ exp_so3(-h * w[i]))
         b = rot_to_euler_zyx(R0[i] @ exp_so3(h * w[i]))
@@ -409,7 +427,7 @@ def test_wrap_angle_is_the_remainder_by_a_full_turn_in_minus_pi_to_pi(a):
     for x, y in zip(a, out):
         assert -math.pi < y <= math.pi
         r = math.remainder(x, 2 * math.pi)
-        assert abs(math.remainder(y - r, 2 * math.pi)) < 1e-12      # the same angle
+        assert abs(math.remainder(y - r, 2 * math.pi)) < 1e-12  # the same angle
         assert abs(y - r) < 1e-12 or abs(abs(y - r) - 2 * math.pi) < 1e-12
     assert wrap_angle(-math.pi) == math.pi and wrap_angle(math.pi) == math.pi
     np.testing.assert_allclose(wrap_angle([3 * np.pi / 2, -3 * np.pi / 2, 0.1]), [-np.pi / 2, np.pi / 2, 0.1])

@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import pytest
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 
 from quad_mrp_control.ros.run import spin_resilient
+
+pytestmark = pytest.mark.dds  # nodes or processes on a DDS domain
 
 
 def test_a_failing_callback_is_counted_and_the_node_keeps_spinning(ros_context):
@@ -27,5 +30,5 @@ def test_a_failing_callback_is_counted_and_the_node_keeps_spinning(ros_context):
     finally:
         ex.shutdown(timeout_sec=1.0)
         node.destroy_node()
-    assert len(calls) == 6                  # it went on after the two failures
+    assert len(calls) == 6  # it went on after the two failures
     assert node.callback_errors == 2

@@ -10,16 +10,20 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from quad_mrp_control.core.law.saturation import FAMILIES, Saturation
+
+pytestmark = pytest.mark.core  # plain values, no ROS: the fast core run (-m core)
 
 REL = 1e-12  # floating-point slack on the inequalities of Definition 1
 
 levels = st.floats(min_value=0.01, max_value=100.0, allow_nan=False, allow_infinity=False)
 # arguments from tiny to very large magnitude (no subnormals: s/M would underflow)
-arguments = st.floats(min_value=-1e12, max_value=1e12, allow_nan=False,
-                      allow_infinity=False, allow_subnormal=False)
+arguments = st.floats(
+    min_value=-1e12, max_value=1e12, allow_nan=False, allow_infinity=False, allow_subnormal=False
+)
 scaled = st.floats(min_value=-30.0, max_value=30.0, allow_nan=False, allow_subnormal=False)
 
 family_param = pytest.mark.parametrize("family", FAMILIES)
@@ -27,6 +31,7 @@ fast = settings(max_examples=40, deadline=None)
 
 
 # ---------------------------------------------------------------- (1a)-(1f)
+
 
 @family_param
 @given(M=levels)
@@ -165,6 +170,7 @@ def test_saturation_applies_per_component(family):
 
 # ------------------------------------------------------------- derivatives
 
+
 @family_param
 @given(M=levels, x=st.floats(min_value=-20.0, max_value=20.0, allow_nan=False))
 @settings(max_examples=50, deadline=None)
@@ -196,9 +202,7 @@ GRID = np.linspace(-30.0, 30.0, 600001)  # s/M, step 1e-4
 def _brute_force_constants(sat):
     s = sat.M * GRID
     v, d1, d2 = sat.value(s), sat.d1(s), sat.d2(s)
-    return (float(np.max(np.abs(d1 * v))),
-            float(np.max(np.abs(d2 * v * v))),
-            float(np.max(np.abs(d2 * v))))
+    return (float(np.max(np.abs(d1 * v))), float(np.max(np.abs(d2 * v * v))), float(np.max(np.abs(d2 * v))))
 
 
 @family_param
@@ -244,6 +248,7 @@ def test_default_family_is_tanh():
 
 # ------------------------------------------------------------------- ratio
 
+
 @family_param
 @given(M1=levels, M2=levels)
 @fast
@@ -263,6 +268,7 @@ def test_tanh_ratio_is_inverse_tanh_one(M):
 
 
 # ------------------------------------------------------------- validation
+
 
 def test_unknown_family_raises_value_error():
     with pytest.raises(ValueError):

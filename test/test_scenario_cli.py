@@ -8,18 +8,24 @@ from pathlib import Path
 
 import numpy as np
 
-from quad_mrp_control.tools.analysis.metrics import TRACKING_BLOCKS
-from quad_mrp_control.core.sim.closed_loop import simulate
 from quad_mrp_control.core.config import load_config
+from quad_mrp_control.core.sim.closed_loop import simulate
 from quad_mrp_control.scenario import summarize_log
+from quad_mrp_control.tools.analysis.metrics import TRACKING_BLOCKS
 
 ROOT = Path(__file__).resolve().parent.parent
 
 
 def run(*args, cwd):
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    return subprocess.run([sys.executable, "-m", "quad_mrp_control.scenario", *args], cwd=cwd,
-                          env=env, capture_output=True, text=True, timeout=300)
+    return subprocess.run(
+        [sys.executable, "-m", "quad_mrp_control.scenario", *args],
+        cwd=cwd,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
 
 
 def test_hover_scenario_writes_npz_log_and_summary(tmp_path):

@@ -7,20 +7,20 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import rclpy
+from conftest import CONFIG_DIR, config_overrides
 from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
+from node_helpers import Harness
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from conftest import config_overrides
-from node_helpers import Harness
 from quad_mrp_control.core import load_config
 from quad_mrp_control.core.sim.dynamics import Quadrotor
 from quad_mrp_control.ros import convert
 from sim_node.node import SimNode
 
-from conftest import CONFIG_DIR
+pytestmark = pytest.mark.dds  # nodes or processes on a DDS domain
 
 QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
 QUIET = dict(**{"simulation.noise": False, "simulation.rotor_lag": False})
@@ -44,7 +44,7 @@ class Driver:
 
     def _on_odom(self, msg):
         if self.odom and self.odom[-1].header.stamp == msg.header.stamp:
-            return                         # a re-sent step 0
+            return  # a re-sent step 0
         self.odom.append(msg)
         if not self.answer:
             return
@@ -92,15 +92,20 @@ def test_free_fall_matches_the_core_dynamics(ros_context):
     np.testing.assert_allclose(t, np.arange(steps + 1) * 0.01, atol=1e-9)
     np.testing.assert_allclose(p, np.array(expect), atol=1e-12)
     # and it is free fall: z = z0 - g t²/2
-    np.testing.assert_allclose(p[:, 2], p[0, 2] - 0.5 * 9.81 * t ** 2, atol=1e-9)
+    np.testing.assert_allclose(p[:, 2], p[0, 2] - 0.5 * 9.81 * t**2, atol=1e-9)
     assert sim.stats()["lockstep_timeouts"] == 0
 
 
 def test_known_torque_response_matches_the_core(ros_context):
     steps = 40
     tau = np.array([0.004, 0.0, 0.0])
-    ov = config_overrides("hover", mode="lockstep", command_input="wrench",
-                          **{"simulation.initial_rpy_deg": [0.0, 0.0, 0.0]}, **QUIET)
+    ov = config_overrides(
+        "hover",
+        mode="lockstep",
+        command_input="wrench",
+        **{"simulation.initial_rpy_deg": [0.0, 0.0, 0.0]},
+        **QUIET,
+    )
     sim, drv = _run(ros_context, ov, lambda m: (0.0, tau), steps, wrench=True)
     t, _, w = _truth_arrays(drv.truth[: steps + 1])
     J = load_config(CONFIG_DIR / "hover.yaml").vehicle.inertia
@@ -135,13 +140,14 @@ def test_reset_service_restores_the_initial_state(ros_context):
         fut = cli.call_async(Trigger.Request())
         assert h.spin_until(fut.done, timeout=10.0) and fut.result().success
         assert sim.stepper.quad.state.p[2] > z_fallen + 0.03
-        assert sim.t > 0.29                              # the clock goes on
+        assert sim.t > 0.29  # the clock goes on
     finally:
         h.close()
 
 
 def test_bad_parameters_refuse_to_start(ros_context):
     from quad_mrp_control.ros.run import StartupError
+
     with pytest.raises(StartupError, match="mode"):
         SimNode(context=ros_context, parameter_overrides=config_overrides("hover", mode="fast"))
     with pytest.raises(StartupError, match="vehicle.mass"):
@@ -151,8 +157,10 @@ def test_bad_parameters_refuse_to_start(ros_context):
     with pytest.raises(StartupError, match="real_time_factor"):
         SimNode(context=ros_context, parameter_overrides=config_overrides("hover", real_time_factor=0.0))
     # 0: wait forever (the stepper's "no timeout")
-    SimNode(context=ros_context, parameter_overrides=config_overrides(
-        "hover", mode="lockstep", lockstep_timeout=0.0)).destroy_node()
+    SimNode(
+        context=ros_context,
+        parameter_overrides=config_overrides("hover", mode="lockstep", lockstep_timeout=0.0),
+    ).destroy_node()
 
 
 def test_malformed_command_is_rejected_and_counted(ros_context):
@@ -174,27 +182,31 @@ def test_realtime_clock_is_published_once_per_clock_step(ros_context):
     """Real time through DDS: the tick timer, the answers and /clock (each clock step
     exactly once, in order, never ahead of the odometry)."""
     from rosgraph_msgs.msg import Clock as ClockMsg
-    ov = config_overrides("hover", mode="realtime", odom_rate=200.0, clock_rate=50.0,
-                          wait_for_command=False, **QUIET)
+
+    ov = config_overrides(
+        "hover", mode="realtime", odom_rate=200.0, clock_rate=50.0, wait_for_command=False, **QUIET
+    )
     sim = SimNode(context=ros_context, parameter_overrides=ov)
     drv = Driver(ros_context, lambda m: np.full(4, 1.0))
     clocks: list = []
-    drv.node.create_subscription(ClockMsg, "/clock", lambda m: clocks.append(
-        (convert.stamp_to_sec(m.clock), sim.stepper.k)), 100)
+    drv.node.create_subscription(
+        ClockMsg, "/clock", lambda m: clocks.append((convert.stamp_to_sec(m.clock), sim.stepper.k)), 100
+    )
     h = Harness(ros_context, sim, drv.node)
     try:
         assert h.spin_until(lambda: len(clocks) >= 12, timeout=30.0), sim.stats()
     finally:
         h.close()
     t = np.array([c[0] for c in clocks])
-    np.testing.assert_allclose(np.diff(t), 0.02, atol=1e-9)        # every 4th step, none twice
-    assert all(tc <= k * 0.005 + 1e-9 for tc, k in clocks)          # never ahead of the sim
+    np.testing.assert_allclose(np.diff(t), 0.02, atol=1e-9)  # every 4th step, none twice
+    assert all(tc <= k * 0.005 + 1e-9 for tc, k in clocks)  # never ahead of the sim
 
 
 def test_stop_ends_the_run_and_the_node_publishes_nothing_more(ros_context):
     """~/stop at the end of a run: no step, odometry, ground truth or /clock after it, and
     ~/start is refused; the node stays up (a recorder still takes what it sent)."""
     from rosgraph_msgs.msg import Clock as ClockMsg
+
     ov = config_overrides("hover", mode="lockstep", **QUIET)
     sim = SimNode(context=ros_context, parameter_overrides=ov)
     drv = Driver(ros_context, lambda m: np.full(4, 1.2))
@@ -208,16 +220,18 @@ def test_stop_ends_the_run_and_the_node_publishes_nothing_more(ros_context):
         fut = stop.call_async(Trigger.Request())
         assert h.spin_until(fut.done, timeout=10.0) and fut.result().success
         assert f"step {sim.stepper.k}" in fut.result().message
-        h.spin_for(0.5)                                 # anything in flight arrives
+        h.spin_for(0.5)  # anything in flight arrives
         k, n_odom, n_truth, n_clock = sim.stepper.k, len(drv.odom), len(drv.truth), len(clocks)
         before = sim.stats()
-        h.spin_for(1.0)                                 # 100 steps' worth of time
+        h.spin_for(1.0)  # 100 steps' worth of time
         assert (sim.stepper.k, len(drv.odom), len(drv.truth), len(clocks)) == (k, n_odom, n_truth, n_clock)
         st = sim.stats()
         assert st["stopped"] and not st["running"]
         # nothing was due after the stop: no step counted as missed or timed out
-        assert (st["lockstep_timeouts"], st["missed_cycles"]) == (before["lockstep_timeouts"],
-                                                                  before["missed_cycles"]), (before, st)
+        assert (st["lockstep_timeouts"], st["missed_cycles"]) == (
+            before["lockstep_timeouts"],
+            before["missed_cycles"],
+        ), (before, st)
         fut = start.call_async(Trigger.Request())
         assert h.spin_until(fut.done, timeout=10.0)
         assert not fut.result().success and "stopped" in fut.result().message

@@ -10,15 +10,17 @@ import sys
 
 import numpy as np
 import pytest
-
 from conftest import CONFIG_DIR
+
 from quad_mrp_control.core import load_config
 from quad_mrp_control.core.sim.dynamics import Quadrotor
-from quad_mrp_control.core.sim.stepper import (RESEND_INTERVAL, Answered, SimStepper, StepperParams)
+from quad_mrp_control.core.sim.stepper import RESEND_INTERVAL, Answered, SimStepper, StepperParams
 
-CFG = load_config(CONFIG_DIR / "hover.yaml")                     # noise and rotor lag on
+pytestmark = pytest.mark.core  # plain values, no ROS: the fast core run (-m core)
+
+CFG = load_config(CONFIG_DIR / "hover.yaml")  # noise and rotor lag on
 QUIET = CFG.with_(simulation={"noise": False, "rotor_lag": False})
-DT = 0.01                                                        # s: the default odom_rate, 100 Hz
+DT = 0.01  # s: the default odom_rate, 100 Hz
 
 
 def make(cfg=QUIET, **params) -> SimStepper:
@@ -52,13 +54,13 @@ def test_lockstep_waits_for_the_first_command_re_sending_step_zero():
     s = make(mode="lockstep")
     first = s.begin(0.0)
     assert kinds(first) == [("SendStep", 0), ("SendClock", 0)]
-    assert s.tick(RESEND_INTERVAL - 0.01) == []                   # not yet due again
+    assert s.tick(RESEND_INTERVAL - 0.01) == []  # not yet due again
     again = s.tick(RESEND_INTERVAL + 0.01)
     assert kinds(again) == [("SendStep", 0), ("SendClock", 0)]
-    assert again[0].step is first[0].step                          # the same measurement: no new noise draw
-    s.tick(100.0)                                                  # a long wait before the start: no timeout
+    assert again[0].step is first[0].step  # the same measurement: no new noise draw
+    s.tick(100.0)  # a long wait before the start: no timeout
     assert (s.k, s.started, s.timeouts, s.missed) == (0, False, 0, 0)
-    out = s.command(ns(0), thrust(1.0), 100.5)                     # the first command answers step 0
+    out = s.command(ns(0), thrust(1.0), 100.5)  # the first command answers step 0
     assert kinds(out) == [("Started", 0), ("Prepared", 1), ("SendStep", 1), ("SendClock", 1)]
     assert s.started and s.started_wall == 100.5 and s.missed == 0
 
@@ -69,15 +71,21 @@ def test_realtime_re_sends_step_zero_every_tick_until_the_first_command():
     for i in range(3):
         assert kinds(s.tick(0.01 * (i + 1))) == [("SendStep", 0), ("SendClock", 0)]
     assert kinds(s.command(ns(0), thrust(1.0), 0.035)) == [("Started", 0)]
-    assert s.k == 0                                                # real time steps on the tick only
+    assert s.k == 0  # real time steps on the tick only
     assert kinds(s.tick(0.04)) == [("Prepared", 1), ("SendStep", 1)]
-    assert s.missed == 0                                           # the first command answered step 0
+    assert s.missed == 0  # the first command answered step 0
 
 
 def test_without_wait_for_command_lockstep_steps_at_once_with_the_hover_command():
     s = make(mode="lockstep", wait_for_command=False)
-    assert kinds(s.begin(0.0)) == [("SendStep", 0), ("SendClock", 0), ("Started", 0), ("Prepared", 1),
-                                   ("SendStep", 1), ("SendClock", 1)]
+    assert kinds(s.begin(0.0)) == [
+        ("SendStep", 0),
+        ("SendClock", 0),
+        ("Started", 0),
+        ("Prepared", 1),
+        ("SendStep", 1),
+        ("SendClock", 1),
+    ]
     quad = Quadrotor.from_config(QUIET)
     hover = quad.state.rotors.copy()
     quad.step(DT, rotor_cmd=hover)
@@ -88,12 +96,18 @@ def test_behind_the_closed_gate_nothing_is_sent_even_with_a_command():
     s = make(mode="lockstep", wait_for_start=True)
     assert s.begin(0.0) == []
     assert s.tick(1.0) == [] and s.tick(2.0) == []
-    assert s.command(ns(0), thrust(1.0), 2.5) == []                # held, but the gate is closed
+    assert s.command(ns(0), thrust(1.0), 2.5) == []  # held, but the gate is closed
     assert not s.started and s.k == 0
     # the gate opens: step 0 goes out, and the command that came starts the run
-    assert kinds(s.open_gate(3.0)) == [("SendStep", 0), ("SendClock", 0), ("Started", 0), ("Prepared", 1),
-                                       ("SendStep", 1), ("SendClock", 1)]
-    assert s.open_gate(3.1) == []                                  # open already: nothing more
+    assert kinds(s.open_gate(3.0)) == [
+        ("SendStep", 0),
+        ("SendClock", 0),
+        ("Started", 0),
+        ("Prepared", 1),
+        ("SendStep", 1),
+        ("SendClock", 1),
+    ]
+    assert s.open_gate(3.1) == []  # open already: nothing more
 
 
 def test_the_open_gate_sends_step_zero_and_waits_for_the_first_command():
@@ -110,18 +124,18 @@ def test_lockstep_advances_on_the_command_stamped_with_the_current_step():
     s = running("lockstep")
     out = s.command(ns(1), thrust(1.0), 0.002)
     assert kinds(out) == [("Answered", 1), ("Prepared", 2), ("SendStep", 2), ("SendClock", 2)]
-    assert out[0].latency == pytest.approx(0.002)                  # step 1 went out at wall 0
+    assert out[0].latency == pytest.approx(0.002)  # step 1 went out at wall 0
     assert (s.k, s.answered, s.missed, s.late) == (2, False, 0, 0)
 
 
 def test_lockstep_ignores_a_stale_stamp_and_counts_it_late():
     s = running("lockstep")
     s.command(ns(1), thrust(1.0), 0.01)
-    s.command(ns(2), thrust(1.1), 0.02)                            # now at step 3
+    s.command(ns(2), thrust(1.1), 0.02)  # now at step 3
     held = s.held
-    assert s.command(ns(1), thrust(0.5), 0.03) == []               # the answer to step 1, again
+    assert s.command(ns(1), thrust(0.5), 0.03) == []  # the answer to step 1, again
     assert (s.k, s.late, s.answered) == (3, 1, False)
-    assert s.held is held and s.applied_ns == ns(2)                # older than the held one: not taken
+    assert s.held is held and s.applied_ns == ns(2)  # older than the held one: not taken
 
 
 def test_a_command_stamped_ahead_of_the_current_step_is_held_but_answers_nothing():
@@ -139,12 +153,12 @@ def test_a_command_stamped_ahead_of_the_current_step_is_held_but_answers_nothing
 
 
 def test_lockstep_timeout_steps_on_with_the_held_command_counted_once_per_step():
-    s = running("lockstep", lockstep_timeout=0.5)                  # step 1 went out at wall 0
-    assert s.tick(0.5) == []                                       # not past the timeout yet
+    s = running("lockstep", lockstep_timeout=0.5)  # step 1 went out at wall 0
+    assert s.tick(0.5) == []  # not past the timeout yet
     out = s.tick(0.51)
     assert kinds(out) == [("TimedOut", 1), ("Prepared", 2), ("SendStep", 2), ("SendClock", 2)]
     assert (s.k, s.timeouts, s.missed) == (2, 1, 1)
-    assert s.tick(0.6) == [] and s.tick(1.0) == []                 # step 2 waits afresh from 0.51
+    assert s.tick(0.6) == [] and s.tick(1.0) == []  # step 2 waits afresh from 0.51
     assert s.timeouts == 1
     assert kinds(s.tick(1.02))[0] == ("TimedOut", 2)
     assert (s.k, s.timeouts, s.missed) == (3, 2, 2)
@@ -152,10 +166,10 @@ def test_lockstep_timeout_steps_on_with_the_held_command_counted_once_per_step()
 
 def test_the_late_answer_to_a_timed_out_step_is_late_but_newer_than_the_held_command():
     s = running("lockstep", lockstep_timeout=0.5)
-    s.tick(0.6)                                                    # step 1 timed out: now at step 2
+    s.tick(0.6)  # step 1 timed out: now at step 2
     assert s.command(ns(1), thrust(1.3), 0.7) == []
     assert s.late == 1 and s.k == 2
-    np.testing.assert_array_equal(s.held, thrust(1.3))             # in stamp order, it is the newest
+    np.testing.assert_array_equal(s.held, thrust(1.3))  # in stamp order, it is the newest
 
 
 @pytest.mark.parametrize("timeout", [0.0, math.inf])
@@ -170,13 +184,13 @@ def test_lockstep_timeout_zero_or_inf_waits_forever(timeout):
 
 def test_latency_and_timeout_count_from_when_the_node_sent_the_step():
     s = running("lockstep", lockstep_timeout=0.5)
-    s.sent(s.step, 0.3)                                            # the node published step 1 at 0.3
-    assert s.tick(0.7) == []                                       # 0.4 s after it: no timeout
+    s.sent(s.step, 0.3)  # the node published step 1 at 0.3
+    assert s.tick(0.7) == []  # 0.4 s after it: no timeout
     out = s.command(ns(1), thrust(1.0), 0.75)
     assert out[0] == Answered(1, pytest.approx(0.45))
     stale = s.step
     s.command(ns(2), thrust(1.0), 0.8)
-    s.sent(stale, 5.0)                                             # not the current step: ignored
+    s.sent(stale, 5.0)  # not the current step: ignored
     assert s.sent_wall == 0.8
 
 
@@ -184,6 +198,7 @@ def test_lockstep_run_equals_the_core_integration_whatever_the_wall_timing():
     """Noise and rotor lag on: one measurement per step, whatever the re-sends of step 0 and
     the latencies, so two runs differing only in wall timing are identical, and both are the
     core's Quadrotor stepped with the same commands."""
+
     def policy(step):
         return thrust(1.2 + 0.1 * (1.0 - step.measured[0][2]))
 
@@ -218,21 +233,21 @@ def test_lockstep_run_equals_the_core_integration_whatever_the_wall_timing():
 # -- real time ----------------------------------------------------------------------------
 def test_realtime_holds_the_last_command_over_unanswered_ticks():
     s = running("realtime")
-    s.command(ns(0), thrust(1.4), 0.001)                           # step 0 answered in time
+    s.command(ns(0), thrust(1.4), 0.001)  # step 0 answered in time
     for i in range(1, 4):
         s.tick(0.01 * i)
-    assert (s.k, s.missed) == (3, 2)                               # steps 1 and 2 had no answer
+    assert (s.k, s.missed) == (3, 2)  # steps 1 and 2 had no answer
     quad = Quadrotor.from_config(QUIET)
     for _ in range(3):
-        quad.step(DT, rotor_cmd=thrust(1.4))                       # zero-order hold
+        quad.step(DT, rotor_cmd=thrust(1.4))  # zero-order hold
     np.testing.assert_array_equal(s.step.truth[0], quad.state.p)
 
 
 def test_realtime_answer_integrates_at_once_and_the_tick_only_sends():
     s = running("realtime")
-    s.tick(0.01)                                                   # step 1
+    s.tick(0.01)  # step 1
     assert kinds(s.command(ns(1), thrust(1.0), 0.012)) == [("Answered", 1), ("SendClock", 1), ("Prepared", 2)]
-    assert s.k == 1                                                # integrated, not sent: the tick sends
+    assert s.k == 1  # integrated, not sent: the tick sends
     assert kinds(s.tick(0.02)) == [("SendStep", 2)]
     assert s.missed == 0
 
@@ -243,7 +258,7 @@ def test_realtime_a_second_answer_to_the_same_step_integrates_nothing_more():
     s.command(ns(1), thrust(1.0), 0.011)
     assert s.command(ns(1), thrust(1.5), 0.012) == []
     assert (s.k, s.late) == (1, 0)
-    np.testing.assert_array_equal(s.held, thrust(1.5))             # held (same stamp) for the next tick
+    np.testing.assert_array_equal(s.held, thrust(1.5))  # held (same stamp) for the next tick
 
 
 def test_a_late_command_does_not_replace_the_newer_held_one():
@@ -251,16 +266,18 @@ def test_a_late_command_does_not_replace_the_newer_held_one():
     to a newer one, is counted late and leaves the newer command in force."""
     s = running("realtime")
     for i in range(1, 4):
-        s.tick(0.01 * i)                                           # now at step 3
+        s.tick(0.01 * i)  # now at step 3
     s.command(ns(3), thrust(1.5), 0.031)
     assert s.answered and s.held.tolist() == [1.5] * 4
-    assert s.command(ns(2), thrust(0.5), 0.032) == []              # the late answer to step 2
+    assert s.command(ns(2), thrust(0.5), 0.032) == []  # the late answer to step 2
     assert s.held.tolist() == [1.5] * 4 and s.late == 1 and s.applied_ns == ns(3)
 
 
 # -- /clock -------------------------------------------------------------------------------
-@pytest.mark.parametrize("odom_rate, clock_rate, every", [(200.0, 50.0, 4), (100.0, 100.0, 1),
-                                                           (100.0, 500.0, 1), (500.0, 100.0, 5)])
+@pytest.mark.parametrize(
+    "odom_rate, clock_rate, every",
+    [(200.0, 50.0, 4), (100.0, 100.0, 1), (100.0, 500.0, 1), (500.0, 100.0, 5)],
+)
 def test_lockstep_clock_goes_out_on_every_odom_rate_over_clock_rate_th_step(odom_rate, clock_rate, every):
     s = make(mode="lockstep", odom_rate=odom_rate, clock_rate=clock_rate, wait_for_command=False)
     out = s.begin(0.0)
@@ -269,7 +286,7 @@ def test_lockstep_clock_goes_out_on_every_odom_rate_over_clock_rate_th_step(odom
     sent = kinds(out)
     clocks = [k for kind, k in sent if kind == "SendClock"]
     assert clocks == list(range(0, s.k + 1, every))
-    for k in clocks:                                               # each right after its step
+    for k in clocks:  # each right after its step
         assert sent[sent.index(("SendClock", k)) - 1] == ("SendStep", k)
 
 
@@ -285,10 +302,10 @@ def test_realtime_clock_goes_out_once_per_clock_step_after_its_answer_or_at_the_
         events += s.tick(wall)
     sent = kinds(events)
     clocks = [k for kind, k in sent if kind == "SendClock"]
-    assert clocks == list(range(0, 40, 4))                         # every 4th step, in order, none twice
+    assert clocks == list(range(0, 40, 4))  # every 4th step, in order, none twice
     for k in clocks[1:]:
         i = sent.index(("SendClock", k))
-        assert ("SendStep", k) in sent[:i]                         # never ahead of its odometry
+        assert ("SendStep", k) in sent[:i]  # never ahead of its odometry
         # with the answer (before the next step is integrated), or at the next tick
         assert sent[i - 1] == (("Answered", k) if answer else ("SendStep", k))
         assert sent[i + 1] == ("Prepared", k + 1)
@@ -305,25 +322,27 @@ def test_stop_ends_the_run_no_step_and_no_output_after_it(mode):
     k, p = s.k, s.quad.state.p
     counts = (s.missed, s.timeouts, s.late)
     for wall in (1.0, 10.0, 100.0):
-        assert s.tick(wall) == []                                  # no step, no timeout, no clock
+        assert s.tick(wall) == []  # no step, no timeout, no clock
     assert kinds(s.command(s.step.stamp_ns, thrust(1.0), 100.1)) == [("Answered", k)]
-    assert s.open_gate(101.0) == [] and not s.gate_open            # final
-    assert s.k == k and s.quad.state.p is p                        # nothing integrated
+    assert s.open_gate(101.0) == [] and not s.gate_open  # final
+    assert s.k == k and s.quad.state.p is p  # nothing integrated
     assert (s.missed, s.timeouts, s.late) == counts
 
 
 def test_reset_restores_the_initial_state_and_the_clock_goes_on():
     s = running("lockstep", cfg=CFG)
     for _ in range(30):
-        s.command(s.step.stamp_ns, np.zeros(4), 0.0)               # free fall
+        s.command(s.step.stamp_ns, np.zeros(4), 0.0)  # free fall
     z_fallen = s.quad.state.p[2]
     s.reset()
     fresh = Quadrotor.from_config(CFG)
-    for got, want in zip((s.quad.state.p, s.quad.state.v, s.quad.state.q, s.quad.state.w),
-                         (fresh.state.p, fresh.state.v, fresh.state.q, fresh.state.w)):
+    for got, want in zip(
+        (s.quad.state.p, s.quad.state.v, s.quad.state.q, s.quad.state.w),
+        (fresh.state.p, fresh.state.v, fresh.state.q, fresh.state.w),
+    ):
         np.testing.assert_array_equal(got, want)
     assert s.quad.state.p[2] > z_fallen + 0.03
-    assert s.k == 31 and s.t == pytest.approx(0.31)                # the clock goes on
+    assert s.k == 31 and s.t == pytest.approx(0.31)  # the clock goes on
     # the next step integrates from the initial state, and its noise restarts with the seed
     s.command(s.step.stamp_ns, thrust(1.0), 0.0)
     fresh.step(DT, rotor_cmd=thrust(1.0))
@@ -337,21 +356,21 @@ def test_reset_drops_the_step_prepared_from_the_old_state():
     for i in range(1, 11):
         s.command(s.step.stamp_ns, np.zeros(4), 0.01 * i - 0.005)
         s.tick(0.01 * i)
-    s.command(s.step.stamp_ns, np.zeros(4), 0.105)                 # step 11 prepared from the fall
+    s.command(s.step.stamp_ns, np.zeros(4), 0.105)  # step 11 prepared from the fall
     old = s.next
     s.reset()
     np.testing.assert_array_equal(s.held, Quadrotor.from_config(QUIET).state.rotors)
     out = s.tick(0.11)
     assert kinds(out) == [("Prepared", 11), ("SendStep", 11)] and out[1].step is not old
     fresh = Quadrotor.from_config(QUIET)
-    fresh.step(DT, rotor_cmd=fresh.state.rotors.copy())            # the held command is hover again
+    fresh.step(DT, rotor_cmd=fresh.state.rotors.copy())  # the held command is hover again
     np.testing.assert_array_equal(s.step.truth[0], fresh.state.p)
 
 
 # -- the wrench input, the parameters ---------------------------------------------------
 def test_wrench_input_integrates_the_ideal_wrench_from_hover():
     cfg = QUIET.with_(simulation={"initial_rpy_deg": [0.0, 0.0, 0.0]})
-    s = running("lockstep", cfg=cfg, command_input="wrench")       # step 0 → 1 with (m g, 0): at rest
+    s = running("lockstep", cfg=cfg, command_input="wrench")  # step 0 → 1 with (m g, 0): at rest
     np.testing.assert_allclose(s.step.truth[1], 0.0, atol=1e-12)
     tau = np.array([0.004, 0.0, 0.0])
     for _ in range(10):
@@ -361,16 +380,26 @@ def test_wrench_input_integrates_the_ideal_wrench_from_hover():
     np.testing.assert_allclose(s.step.truth[3], [tau[0] / J[0] * 10 * DT, 0.0, 0.0], rtol=1e-9, atol=1e-12)
 
 
-@pytest.mark.parametrize("key, value", [("mode", "fast"), ("command_input", "thrust"), ("odom_rate", 0.0),
-                                        ("clock_rate", -1.0), ("lockstep_timeout", -0.1),
-                                        ("lockstep_timeout", math.nan)])
+@pytest.mark.parametrize(
+    "key, value",
+    [
+        ("mode", "fast"),
+        ("command_input", "thrust"),
+        ("odom_rate", 0.0),
+        ("clock_rate", -1.0),
+        ("lockstep_timeout", -0.1),
+        ("lockstep_timeout", math.nan),
+    ],
+)
 def test_bad_parameters_raise_naming_the_key(key, value):
     with pytest.raises(ValueError, match=key):
         StepperParams(**{key: value})
 
 
 def test_the_stepper_imports_no_ros():
-    code = ("import sys, quad_mrp_control.core.sim.stepper; "
-            "bad = [m for m in sys.modules if m.split('.')[0] in ('rclpy', 'rosidl_runtime_py')]; "
-            "assert not bad, bad")
+    code = (
+        "import sys, quad_mrp_control.core.sim.stepper; "
+        "bad = [m for m in sys.modules if m.split('.')[0] in ('rclpy', 'rosidl_runtime_py')]; "
+        "assert not bad, bad"
+    )
     subprocess.run([sys.executable, "-c", code], check=True)

@@ -13,8 +13,10 @@ import pytest
 from quad_mrp_control.core.config import load_config
 from quad_mrp_control.core.law.controller import InputError, VehicleState
 from quad_mrp_control.core.reference.reference_buffer import ReferenceBuffer, ReferenceError, ReferencePoints
-from quad_mrp_control.core.supervisor import Supervisor, SupervisorParams
 from quad_mrp_control.core.reference.trajectory import make_trajectory
+from quad_mrp_control.core.supervisor import Supervisor, SupervisorParams
+
+pytestmark = pytest.mark.core  # plain values, no ROS: the fast core run (-m core)
 
 CFG = load_config("config/paper_sim.yaml")
 TRAJ = make_trajectory(CFG)
@@ -59,7 +61,7 @@ def test_a_window_that_extends_the_buffer_equals_one_fresh_insert(sup):
 
 def test_a_bad_point_after_the_repeated_part_is_rejected_and_changes_nothing(sup):
     window = points(knots(3.0, 5.0))
-    window.acceleration[-3] = [50.0, 0.0, 0.0]                    # far outside the envelope (Ka12)
+    window.acceleration[-3] = [50.0, 0.0, 0.0]  # far outside the envelope (Ka12)
     before = (sup.buffer.span(), len(sup.buffer))
     with pytest.raises(ReferenceError):
         sup.on_reference(window)
@@ -68,17 +70,17 @@ def test_a_bad_point_after_the_repeated_part_is_rejected_and_changes_nothing(sup
 
 def test_a_window_that_changes_stored_points_replaces_them(sup):
     ts = knots(2.0, 3.0)
-    window = points(ts + 1e-9)                                    # a re-plan: 1 ns later, other bits
+    window = points(ts + 1e-9)  # a re-plan: 1 ns later, other bits
     window = ReferencePoints(ts, *[getattr(window, f) for f in FIELDS])
     assert sup.buffer.known_prefix(window) == 0
     sup.on_reference(window)
-    assert sup.buffer.known_prefix(window) == ts.size             # now stored bit for bit
+    assert sup.buffer.known_prefix(window) == ts.size  # now stored bit for bit
     assert sup.buffer.span() == (0.0, 4.0)
 
 
 # -- one command per stamp ------------------------------------------------------------------
-DT = 0.01          # s between odometry stamps
-TIMEOUT = 0.2      # s: SupervisorParams.odom_timeout
+DT = 0.01  # s between odometry stamps
+TIMEOUT = 0.2  # s: SupervisorParams.odom_timeout
 
 
 def on_track(t) -> VehicleState:
@@ -96,7 +98,7 @@ class Recorder:
     def odom(self, t, now=None):
         cmd = self.sup.on_odometry(t, on_track(t), t if now is None else now)
         if cmd is not None:
-            assert cmd.t == t                    # the node stamps it with the odometry's stamp
+            assert cmd.t == t  # the node stamps it with the odometry's stamp
             self.sent.append(cmd)
         return cmd
 
@@ -108,7 +110,7 @@ class Recorder:
 
     def disarm(self, now):
         self.sup.set_enabled(False)
-        return self.tick(now)                    # what the node's ~/enable calls
+        return self.tick(now)  # what the node's ~/enable calls
 
     def stamps_ns(self):
         return [round(c.t * 1e9) for c in self.sent]
@@ -134,40 +136,41 @@ def flying(sup):
 
 def test_disarm_with_the_odometry_flowing_answers_the_next_stamp_with_zero_and_repeats_none(flying):
     rec, sup = flying, flying.sup
-    k = 4 * DT                                    # the stamp just answered
-    assert rec.disarm(now=k + 0.001) is None      # nothing now: stamp k is answered already
+    k = 4 * DT  # the stamp just answered
+    assert rec.disarm(now=k + 0.001) is None  # nothing now: stamp k is answered already
     assert sup.mode == "disarmed"
-    assert rec.odom(k) is None                    # stamp k again (a re-send): not answered again
-    zero = rec.odom(k + DT)                       # the next stamp: zero thrust
+    assert rec.odom(k) is None  # stamp k again (a re-send): not answered again
+    zero = rec.odom(k + DT)  # the next stamp: zero thrust
     assert zero is not None and zero.mode == "disarmed" and is_zero(zero)
     for j in range(2, 5):
         assert is_zero(rec.odom(k + j * DT))
     for now in (k + 4 * DT + 0.005, k + 4 * DT + TIMEOUT + 0.01, k + 4 * DT + 2.0):
-        assert rec.tick(now) is None              # the last command is zero: nothing more
+        assert rec.tick(now) is None  # the last command is zero: nothing more
     rec.assert_one_command_per_stamp()
-    assert [round(c.t * 1e9) for c in rec.sent if c.mode == "disarmed"] == \
-        [round((k + j * DT) * 1e9) for j in range(1, 5)]
+    assert [round(c.t * 1e9) for c in rec.sent if c.mode == "disarmed"] == [
+        round((k + j * DT) * 1e9) for j in range(1, 5)
+    ]
 
 
 def test_disarm_after_the_odometry_stopped_sends_one_zero_at_a_stamp_not_answered(flying):
     rec, sup = flying, flying.sup
     k = 4 * DT
     now = k + TIMEOUT + 0.05
-    hover = rec.tick(now)                         # the failsafe engages: hover thrust
+    hover = rec.tick(now)  # the failsafe engages: hover thrust
     assert sup.mode == "failsafe_hover" and hover.thrust > 0
-    zero = rec.disarm(now)                        # the same clock value (sim time standing still)
+    zero = rec.disarm(now)  # the same clock value (sim time standing still)
     assert zero is not None and zero.mode == "disarmed" and is_zero(zero)
-    assert round(zero.t * 1e9) == round(hover.t * 1e9) + 1      # 1 ns after the hover command
+    assert round(zero.t * 1e9) == round(hover.t * 1e9) + 1  # 1 ns after the hover command
     assert rec.tick(now) is None and rec.tick(now + 0.02) is None and rec.tick(now + 1.5) is None
     rec.assert_one_command_per_stamp()
 
 
 def test_disarm_whose_next_odometry_never_comes_sends_the_zero_after_odom_timeout(flying):
-    rec, sup = flying, flying.sup
+    rec = flying
     k = 4 * DT
-    assert rec.disarm(now=k) is None              # the odometry flows: the next one answers
-    assert rec.tick(k + TIMEOUT) is None          # not stale yet
-    zero = rec.tick(k + TIMEOUT + 0.02)           # it did not come: the zero goes out
+    assert rec.disarm(now=k) is None  # the odometry flows: the next one answers
+    assert rec.tick(k + TIMEOUT) is None  # not stale yet
+    zero = rec.tick(k + TIMEOUT + 0.02)  # it did not come: the zero goes out
     assert zero is not None and is_zero(zero) and zero.t > k
     assert rec.tick(k + TIMEOUT + 0.04) is None
     rec.assert_one_command_per_stamp()
@@ -179,7 +182,7 @@ def test_failsafe_ticks_with_the_clock_standing_still_send_one_command_per_stamp
     now = k + TIMEOUT + 0.01
     first = rec.tick(now)
     assert first is not None and sup.mode == "failsafe_hover"
-    assert rec.tick(now) is None and rec.tick(now) is None      # 20 ms timers, the clock stays
+    assert rec.tick(now) is None and rec.tick(now) is None  # 20 ms timers, the clock stays
     later = rec.tick(now + 0.02)
     assert later is not None and later.t > first.t
     cut = rec.tick(now + 1.5)
@@ -192,10 +195,10 @@ def test_odometry_stamped_at_or_before_a_failsafe_command_is_taken_but_not_answe
     rec, sup = flying, flying.sup
     k = 4 * DT
     hover = rec.tick(k + TIMEOUT + 0.05)
-    s = hover.t                                   # k + 0.25
-    assert rec.odom(s - 0.005, now=s + 0.01) is None      # before it: the sim would drop it as late
-    assert sup.mode == "tracking"                 # the state is taken: the failsafe ended
-    assert rec.odom(s, now=s + 0.02) is None      # at it: a second command at that stamp
+    s = hover.t  # k + 0.25
+    assert rec.odom(s - 0.005, now=s + 0.01) is None  # before it: the sim would drop it as late
+    assert sup.mode == "tracking"  # the state is taken: the failsafe ended
+    assert rec.odom(s, now=s + 0.02) is None  # at it: a second command at that stamp
     assert sup.unanswered == 2
     nxt = rec.odom(s + DT, now=s + 0.03)
     assert nxt is not None and nxt.mode != "disarmed" and nxt.thrust > 0
@@ -208,7 +211,7 @@ def test_a_stamp_far_ahead_of_the_clock_is_rejected_and_does_not_lock_out_the_ne
     with pytest.raises(InputError, match=r"header.stamp .* ahead of the node clock") as e:
         sup.on_odometry(2e9, on_track(0.05), 0.05)
     assert e.value.field == "header.stamp" and sup.rejected["odom.header.stamp"] == 1
-    for k in range(5, 30):                       # well past odom_timeout: still answered, tracking
+    for k in range(5, 30):  # well past odom_timeout: still answered, tracking
         assert rec.odom(k * DT) is not None and sup.mode == "tracking"
     assert sup.rejected["odom.header.stamp"] == 1
     rec.assert_one_command_per_stamp()
@@ -230,16 +233,16 @@ def test_a_restarted_source_is_resynced_after_resync_count_consistent_stamps(fly
     rec, sup = flying, flying.sup
     n = sup.params.resync_count
     out = restart(rec, n + 3)
-    assert out[:n - 1] == ["rejected"] * (n - 1)
-    assert all(c is not None and c.mode == "tracking" for c in out[n - 1:])
+    assert out[: n - 1] == ["rejected"] * (n - 1)
+    assert all(c is not None and c.mode == "tracking" for c in out[n - 1 :])
     assert sup.resyncs == 1 and "re-synced" in sup.last_resync
     assert sup.rejected["odom.header.stamp"] == n - 1
-    assert all(np.isfinite(c.torque).all() for c in out[n - 1:])
+    assert all(np.isfinite(c.torque).all() for c in out[n - 1 :])
 
 
 def test_backward_stamps_that_do_not_advance_with_the_clock_never_resync(flying):
-    rec, sup = flying, flying.sup
-    for j in range(20):                          # 1 s per message while the clock moves 10 ms
+    sup = flying.sup
+    for j in range(20):  # 1 s per message while the clock moves 10 ms
         with pytest.raises(InputError, match="goes backwards"):
             sup.on_odometry(-30.0 + j * 1.0, on_track(0.0), 0.05 + j * DT)
     assert sup.resyncs == 0
@@ -271,13 +274,16 @@ def law_state(sup):
     return (c.zeta.copy(), c.eps.copy(), c.t_last, c.hybrid.m, c.hybrid.jumps)
 
 
-@pytest.mark.parametrize("field, value", [
-    ("twist.twist.angular", [100.0, 0.0, 0.0]),
-    ("twist.twist.angular", [1e300, 0.0, 0.0]),
-    ("twist.twist.linear", [1e300, 0.0, 0.0]),
-    ("pose.pose.position", [1e300, 0.0, 0.0]),
-    ("pose.pose.position", [0.0, 0.0, 7.0]),     # 2 m from the last position within 10 ms
-])
+@pytest.mark.parametrize(
+    "field, value",
+    [
+        ("twist.twist.angular", [100.0, 0.0, 0.0]),
+        ("twist.twist.angular", [1e300, 0.0, 0.0]),
+        ("twist.twist.linear", [1e300, 0.0, 0.0]),
+        ("pose.pose.position", [1e300, 0.0, 0.0]),
+        ("pose.pose.position", [0.0, 0.0, 7.0]),  # 2 m from the last position within 10 ms
+    ],
+)
 def test_a_finite_spike_is_rejected_by_field_and_leaves_the_law_untouched(flying, field, value):
     rec, sup = flying, flying.sup
     twin = Supervisor(CFG)
@@ -292,15 +298,15 @@ def test_a_finite_spike_is_rejected_by_field_and_leaves_the_law_untouched(flying
     assert sup.rejected[f"odom.{field}"] == 1
     for a, b in zip(law_state(sup), before):
         np.testing.assert_array_equal(a, b)
-    cmd = rec.odom(6 * DT)                       # the next one: as if the spike never came
+    cmd = rec.odom(6 * DT)  # the next one: as if the spike never came
     ref = twin.on_odometry(6 * DT, on_track(6 * DT), 6 * DT)
     np.testing.assert_array_equal(cmd.torque, ref.torque)
     assert cmd.thrust == ref.thrust
 
 
 def test_a_real_position_jump_is_taken_once_max_speed_dt_covers_it(flying):
-    rec, sup = flying, flying.sup
-    p = on_track(0.04).position + [1.0, 0.0, 0.0]   # 1 m: needs dt ≥ (1 - 0.5)/30 s
+    sup = flying.sup
+    p = on_track(0.04).position + [1.0, 0.0, 0.0]  # 1 m: needs dt ≥ (1 - 0.5)/30 s
     with pytest.raises(InputError, match="jumps"):
         sup.on_odometry(0.05, VehicleState(p, np.zeros(3), np.eye(3), np.zeros(3)), 0.05)
     assert sup.on_odometry(0.06, VehicleState(p, np.zeros(3), np.eye(3), np.zeros(3)), 0.06) is not None
@@ -311,7 +317,7 @@ def test_the_default_angular_rate_bound_is_a_multiple_of_the_certified_lambda_om
     lam = sup.certificate.lambdas["Lambda_omega"]
     assert sup.max_angular_rate == pytest.approx(4.0 * lam)
     s = on_track(0.05)
-    s.angular_velocity[:] = [1.5 * lam, 0.0, 0.0]     # beyond Λω, as on an upside-down start: taken
+    s.angular_velocity[:] = [1.5 * lam, 0.0, 0.0]  # beyond Λω, as on an upside-down start: taken
     assert sup.on_odometry(0.05, s, 0.05) is not None
 
 
@@ -321,12 +327,12 @@ def test_a_dead_node_clock_fails_safe_on_the_steady_time_one_command_per_stamp(s
     rec = Recorder(sup)
     for k in range(5):
         rec.sent.append(sup.on_odometry(k * DT, on_track(k * DT), k * DT, steady=1000.0 + k * DT))
-    now, st = 4 * DT, 1000.0 + 4 * DT             # the node clock stops here; the steady one goes on
+    now, st = 4 * DT, 1000.0 + 4 * DT  # the node clock stops here; the steady one goes on
     assert sup.on_tick(now, st + 0.4) is None
     hover = sup.on_tick(now, st + 0.51)
     assert hover is not None and sup.mode == "failsafe_hover" and hover.thrust > 0
     rec.sent.append(hover)
-    assert round(hover.t * 1e9) == round(4 * DT * 1e9) + 1         # 1 ns after the last answer
+    assert round(hover.t * 1e9) == round(4 * DT * 1e9) + 1  # 1 ns after the last answer
     assert "wall time" in sup.failsafe_reason
     assert sup.on_tick(now, st + 0.6) is None and sup.on_tick(now, st + 1.0) is None
     cut = sup.on_tick(now, st + 1.52)
@@ -339,13 +345,27 @@ def test_a_dead_node_clock_fails_safe_on_the_steady_time_one_command_per_stamp(s
 
 
 # -- safety parameters are bounded ------------------------------------------------------------------
-@pytest.mark.parametrize("name, value", [
-    ("odom_timeout", 1e300), ("odom_timeout", 2.0), ("odom_timeout", float("nan")),
-    ("cut_timeout", 1e300), ("cut_timeout", 11.0), ("envelope_tolerance", 1e300),
-    ("envelope_tolerance", 1.5), ("max_stamp_lead", 1e300), ("wall_timeout", 1e300),
-    ("resync_count", 1), ("resync_count", 2.5), ("max_angular_rate", 1e300), ("max_speed", 1e300),
-    ("max_position", 1e300), ("position_jump_margin", 1e300), ("position_jump_margin", -1.0),
-])
+@pytest.mark.parametrize(
+    "name, value",
+    [
+        ("odom_timeout", 1e300),
+        ("odom_timeout", 2.0),
+        ("odom_timeout", float("nan")),
+        ("cut_timeout", 1e300),
+        ("cut_timeout", 11.0),
+        ("envelope_tolerance", 1e300),
+        ("envelope_tolerance", 1.5),
+        ("max_stamp_lead", 1e300),
+        ("wall_timeout", 1e300),
+        ("resync_count", 1),
+        ("resync_count", 2.5),
+        ("max_angular_rate", 1e300),
+        ("max_speed", 1e300),
+        ("max_position", 1e300),
+        ("position_jump_margin", 1e300),
+        ("position_jump_margin", -1.0),
+    ],
+)
 def test_safety_parameters_out_of_their_range_are_refused_by_name(name, value):
     with pytest.raises(InputError, match=rf"^{name} must be .* got {re.escape(repr(value))}$") as e:
         Supervisor(CFG, SupervisorParams(**{name: value}))
@@ -359,6 +379,7 @@ MG_HOVER = HOVER.vehicle.mass * HOVER.vehicle.gravity
 
 def still(p, yaw=0.0, w=(0.0, 0.0, 0.0)) -> VehicleState:
     from quad_mrp_control.core.law.rotation import rot_z
+
     return VehicleState(np.asarray(p, float), np.zeros(3), rot_z(yaw), np.asarray(w, float))
 
 
@@ -381,6 +402,7 @@ def test_starting_disarmed_answers_odometry_with_zero_until_armed():
 def test_hold_before_a_reference_pulls_back_to_the_first_pose_like_the_bare_law():
     from quad_mrp_control.core.law.controller import TrackingController
     from quad_mrp_control.core.supervisor import hold_reference
+
     sup = Supervisor(HOVER)
     p0, yaw0 = [0.3, -0.2, 1.0], 0.6
     first = sup.on_odometry(0.5, still(p0, yaw0), 0.5)
@@ -388,15 +410,16 @@ def test_hold_before_a_reference_pulls_back_to_the_first_pose_like_the_bare_law(
     np.testing.assert_allclose(first.torque, 0.0, atol=1e-9)
     law, held = TrackingController(HOVER), hold_reference(still(p0, yaw0))
     law.update(0.5, still(p0, yaw0), held)
-    moved = still(np.add(p0, [0.2, 0.1, -0.1]), yaw0 + 0.4)   # displaced and turned
+    moved = still(np.add(p0, [0.2, 0.1, -0.1]), yaw0 + 0.4)  # displaced and turned
     cmd = sup.on_odometry(0.52, moved, 0.52)
     bare = law.update(0.52, moved, held)
-    assert sup.mode == "hold" and cmd.thrust == bare.thrust > MG_HOVER   # below the held height
+    assert sup.mode == "hold" and cmd.thrust == bare.thrust > MG_HOVER  # below the held height
     np.testing.assert_array_equal(cmd.torque, bare.torque)
 
 
 def test_a_reference_ends_the_hold_and_tracking_equals_the_bare_law_on_that_buffer(sup):
     from quad_mrp_control.core.law.controller import TrackingController
+
     law = TrackingController(CFG)
     for k in range(20):
         t = k * DT
@@ -409,6 +432,7 @@ def test_a_reference_ends_the_hold_and_tracking_equals_the_bare_law_on_that_buff
 
 def test_a_closed_form_trajectory_is_sampled_exactly_instead_of_a_buffer():
     from quad_mrp_control.core.law.controller import TrackingController
+
     sup, law = Supervisor(CFG, trajectory=TRAJ), TrackingController(CFG)
     for k in range(10):
         t = k * DT
@@ -418,9 +442,9 @@ def test_a_closed_form_trajectory_is_sampled_exactly_instead_of_a_buffer():
 
 
 def test_stale_odometry_engages_hover_then_cuts_after_cut_timeout_then_recovers(flying):
-    rec, sup = flying, flying.sup               # odom_timeout 0.2 s, cut_timeout 1.0 s
+    rec, sup = flying, flying.sup  # odom_timeout 0.2 s, cut_timeout 1.0 s
     last = 4 * DT
-    assert rec.tick(last + TIMEOUT) is None and sup.mode == "tracking"        # not older yet
+    assert rec.tick(last + TIMEOUT) is None and sup.mode == "tracking"  # not older yet
     hover = rec.tick(last + TIMEOUT + 0.01)
     assert sup.mode == "failsafe_hover" and hover.mode == "failsafe_hover"
     assert hover.thrust == pytest.approx(CFG.vehicle.mass * CFG.vehicle.gravity, rel=1e-12)
@@ -428,7 +452,7 @@ def test_stale_odometry_engages_hover_then_cuts_after_cut_timeout_then_recovers(
     np.testing.assert_allclose(hover.rotor_thrusts, hover.thrust / 4, rtol=1e-9)
     assert hover.t == pytest.approx(last + TIMEOUT + 0.01) and "odometry is" in sup.failsafe_reason
     engaged = last + TIMEOUT + 0.01
-    assert rec.tick(engaged + 1.0).mode == "failsafe_hover"                 # cut_timeout not past
+    assert rec.tick(engaged + 1.0).mode == "failsafe_hover"  # cut_timeout not past
     cut = rec.tick(engaged + 1.01)
     assert sup.mode == "failsafe_cut" and is_zero(cut)
     rec.assert_one_command_per_stamp()
@@ -436,8 +460,8 @@ def test_stale_odometry_engages_hover_then_cuts_after_cut_timeout_then_recovers(
     zeta = sup.ctrl.zeta.copy()
     back = rec.odom(t_back)
     assert sup.mode == "tracking" and back.thrust > 0.0
-    np.testing.assert_array_equal(sup.ctrl.zeta, zeta)      # no integration over the gap
-    assert rec.tick(t_back + 0.01) is None                  # fresh odometry: no failsafe command
+    np.testing.assert_array_equal(sup.ctrl.zeta, zeta)  # no integration over the gap
+    assert rec.tick(t_back + 0.01) is None  # fresh odometry: no failsafe command
 
 
 def test_the_cut_failsafe_goes_to_zero_thrust_at_once(flying):
@@ -454,8 +478,7 @@ def test_a_flip_runs_the_attitude_loop_for_its_duration_then_tracking_resumes(fl
     assert sup.request_flip() == (False, "flip refused: a flip is already running or scheduled")
     D = CFG.simulation.flip_duration
     t0 = sup.flip.t0
-    modes = [(k * DT, sup.mode) for k in range(5, 5 + int(round(D / DT)) + 3)
-             if rec.odom(k * DT) is not None]
+    modes = [(k * DT, sup.mode) for k in range(5, 5 + int(round(D / DT)) + 3) if rec.odom(k * DT) is not None]
     assert all(m == "flip" for t, m in modes if t < t0 + D - 1e-9)
     assert all(m == "tracking" for t, m in modes if t >= t0 + D)
     assert sup.flips_done == 1 and sup.flip is None
@@ -465,12 +488,12 @@ def test_a_flip_scheduled_at_a_start_time_starts_at_the_first_odometry_at_or_aft
     rec, sup = flying, flying.sup
     ok, msg = sup.request_flip(start=0.075)
     assert ok and "scheduled at t = 0.075" in msg
-    assert not sup.request_flip(start=0.2)[0]                # one at a time
+    assert not sup.request_flip(start=0.2)[0]  # one at a time
     modes = []
     for k in range(5, 10):
         rec.odom(k * DT)
         modes.append(sup.mode)
-    assert modes == ["tracking"] * 3 + ["flip"] * 2          # from t = 0.08
+    assert modes == ["tracking"] * 3 + ["flip"] * 2  # from t = 0.08
     assert sup.flip.t0 == pytest.approx(0.075, abs=1e-12)
 
 
@@ -509,10 +532,11 @@ def test_disarm_cancels_a_flip_and_arming_again_clears_the_law(flying):
 
 def test_reset_clears_integrals_hybrid_state_and_retakes_the_hold():
     from quad_mrp_control.core.law.rotation import rot_x
+
     sup = Supervisor(HOVER)
     p0 = np.array([0.0, 0.0, 1.0])
     sup.on_odometry(0.0, still(p0), 0.0)
-    for k, roll in enumerate((60.0, 130.0, 200.0, 200.0), start=1):   # through 180°: a jump
+    for k, roll in enumerate((60.0, 130.0, 200.0, 200.0), start=1):  # through 180°: a jump
         s = VehicleState(p0 + [0.3, 0.0, -0.2], np.zeros(3), rot_x(np.radians(roll)), np.array([1.0, 0, 0]))
         sup.on_odometry(0.02 * k, s, 0.02 * k)
     c = sup.ctrl
@@ -531,7 +555,7 @@ def test_reconfigure_keeps_the_law_state_and_continues_like_a_controller_never_s
     twin.on_reference(points(knots(0.0, 4.0)))
     for k in range(5):
         twin.on_odometry(k * DT, on_track(k * DT), k * DT)
-    sup.reconfigure(CFG.with_(controller={"k_p": CFG.controller.k_p}))   # same values, new objects
+    sup.reconfigure(CFG.with_(controller={"k_p": CFG.controller.k_p}))  # same values, new objects
     a, b = rec.odom(5 * DT), twin.on_odometry(5 * DT, on_track(5 * DT), 5 * DT)
     assert a.thrust == b.thrust and np.array_equal(a.torque, b.torque)
     sup.reconfigure(CFG.with_(controller={"k_p": 2 * CFG.controller.k_p}))
@@ -549,7 +573,9 @@ def test_the_guard_clips_past_the_certified_bounds_and_replaces_a_non_finite_com
             cmd = law(t, state, ref)
             act = replace(cmd.actuation, thrust=cmd.thrust * scale, torque=cmd.torque + scale)
             return replace(cmd, actuation=act)
+
         return update
+
     monkeypatch.setattr(sup.ctrl, "update", wild(1e3))
     cmd = rec.odom(5 * DT)
     assert cmd.thrust == cert.thrust_max and np.array_equal(np.abs(cmd.torque), cert.torque_max)
@@ -574,8 +600,9 @@ def test_a_repeated_stamp_is_a_duplicate_answered_with_nothing(flying):
 
 def test_a_state_is_checked_once_and_a_bad_one_from_the_api_is_rejected_by_field(flying):
     from quad_mrp_control.core.law.controller import CheckedState, check_state
+
     good = check_state(on_track(0.05))
-    assert isinstance(good, CheckedState) and check_state(good) is good   # not checked again
+    assert isinstance(good, CheckedState) and check_state(good) is good  # not checked again
     bad = on_track(0.05)
     bad.position[1] = float("nan")
     with pytest.raises(InputError, match="state.position must be finite") as e:

@@ -22,11 +22,14 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 import yaml
-
 from conftest import CONFIG_DIR
-from quad_mrp_control.tools.analysis.series import series_from_bag
 from proc_helpers import clean_env, kill_all, wait_gone
+
+from quad_mrp_control.tools.analysis.series import series_from_bag
+
+pytestmark = pytest.mark.dds  # nodes or processes on a DDS domain
 
 ROOT = Path(__file__).resolve().parent.parent
 DURATION = "5"
@@ -49,11 +52,26 @@ def _start(tmp_path, ns: str, config: Path, out: Path, domain: str | None) -> su
     env = clean_env(PYTHONPATH=str(ROOT))
     env.pop("ROS_DOMAIN_ID", None)
     env.pop("ROS_AUTOMATIC_DISCOVERY_RANGE", None)
-    cmd = [sys.executable, "-m", "quad_mrp_control.tools.orchestrator", "--config", str(config), "--namespace", ns,
-           "--duration", DURATION, "--mode", "lockstep", "--out", str(out)]
+    cmd = [
+        sys.executable,
+        "-m",
+        "quad_mrp_control.tools.orchestrator",
+        "--config",
+        str(config),
+        "--namespace",
+        ns,
+        "--duration",
+        DURATION,
+        "--mode",
+        "lockstep",
+        "--out",
+        str(out),
+    ]
     if domain is not None:
         cmd += ["--domain-id", domain]
-    return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, cwd=tmp_path)
+    return subprocess.Popen(
+        cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, cwd=tmp_path
+    )
 
 
 def _run_together(tmp_path, runs: dict[str, tuple[Path, Path]], domain: str | None) -> dict[str, dict]:
@@ -68,7 +86,7 @@ def _run_together(tmp_path, runs: dict[str, tuple[Path, Path]], domain: str | No
         pids = []
         for ns, p in procs.items():
             if p.poll() is None:
-                p.kill()               # its nodes get the parent-death signal
+                p.kill()  # its nodes get the parent-death signal
                 p.wait(timeout=30)
             out = runs[ns][1]
             if (out / "summary.json").is_file():
@@ -76,8 +94,10 @@ def _run_together(tmp_path, runs: dict[str, tuple[Path, Path]], domain: str | No
         kill_all(wait_gone(pids, timeout=20))
     for ns, p in procs.items():
         assert p.returncode == 0, f"{ns}: exit {p.returncode}\n{texts[ns]}"
-    return {ns: {"summary": json.loads((out / "summary.json").read_text()), "stdout": texts[ns], "out": out}
-            for ns, (_, out) in runs.items()}
+    return {
+        ns: {"summary": json.loads((out / "summary.json").read_text()), "stdout": texts[ns], "out": out}
+        for ns, (_, out) in runs.items()
+    }
 
 
 def _truth_and_modes(out: Path, ns: str):
@@ -90,18 +110,25 @@ def _truth_and_modes(out: Path, ns: str):
 def test_two_namespaced_vehicles_on_one_domain_fly_as_they_fly_alone(tmp_path):
     cfgs = _configs(tmp_path)
     # alone: each on a domain of its own (the launcher chooses two free ones), at the same time
-    solo = _run_together(tmp_path, {ns: (cfgs[ns], tmp_path / f"solo{ns.replace('/', '_')}") for ns in VEHICLES},
-                         domain=None)
+    solo = _run_together(
+        tmp_path, {ns: (cfgs[ns], tmp_path / f"solo{ns.replace('/', '_')}") for ns in VEHICLES}, domain=None
+    )
     assert solo["/uav1"]["summary"]["domain_id"] != solo["/uav2"]["summary"]["domain_id"]
     # together: one domain, two namespaces
-    domain = os.environ["ROS_DOMAIN_ID"]          # this test session's own (conftest)
-    pair = _run_together(tmp_path, {ns: (cfgs[ns], tmp_path / f"pair{ns.replace('/', '_')}") for ns in VEHICLES},
-                         domain=domain)
+    domain = os.environ["ROS_DOMAIN_ID"]  # this test session's own (conftest)
+    pair = _run_together(
+        tmp_path, {ns: (cfgs[ns], tmp_path / f"pair{ns.replace('/', '_')}") for ns in VEHICLES}, domain=domain
+    )
 
     alone = {ns: solo[ns]["summary"] for ns in VEHICLES}
     # the two vehicles fly differently: a cross-wired pair could not match both solo runs
-    assert abs(alone["/uav1"]["tracking"]["position_error_m"]["rms_whole_flight"]
-               - alone["/uav2"]["tracking"]["position_error_m"]["rms_whole_flight"]) > 0.05, alone
+    assert (
+        abs(
+            alone["/uav1"]["tracking"]["position_error_m"]["rms_whole_flight"]
+            - alone["/uav2"]["tracking"]["position_error_m"]["rms_whole_flight"]
+        )
+        > 0.05
+    ), alone
     for ns in VEHICLES:
         s, a = pair[ns]["summary"], alone[ns]
         where = f"{ns}: {json.dumps(s.get('tracking'))} vs alone {json.dumps(a.get('tracking'))}"
@@ -120,15 +147,22 @@ def test_two_namespaced_vehicles_on_one_domain_fly_as_they_fly_alone(tmp_path):
         assert dev < 1e-3, f"{ns}: {dev:.3g} m from its solo run; {where}"
         # (the summary's error is over the run as far as each one went, a step or two apart,
         # around a start error of a metre: the per-stamp comparison above is the one that counts)
-        assert abs(s["tracking"]["position_error_m"]["rms_whole_flight"]
-                   - a["tracking"]["position_error_m"]["rms_whole_flight"]) < 0.05, where
+        assert (
+            abs(
+                s["tracking"]["position_error_m"]["rms_whole_flight"]
+                - a["tracking"]["position_error_m"]["rms_whole_flight"]
+            )
+            < 0.05
+        ), where
         assert not [m for m in modes if m.startswith("failsafe")], modes
         # the stop lands a few steps past the duration, as the monitor's polling and the call
         # allow (6 steps apart seen on a loaded machine): the counts agree to a tenth of a second
         assert abs(s["loop"]["commands"] - a["loop"]["commands"]) <= 10, (ns, s["loop"], a["loop"])
         assert 5.0 <= s["sim_time_reached_s"] < 5.6, s["sim_time_reached_s"]
         # no failsafe, nothing rejected, no lost step
-        assert s["controller"]["mode"] == "tracking" and s["controller"]["rejected_total"] == 0, s["controller"]
+        assert s["controller"]["mode"] == "tracking" and s["controller"]["rejected_total"] == 0, s[
+            "controller"
+        ]
         assert s["simulator"]["lockstep_timeouts"] == 0, s["simulator"]
         log = (pair[ns]["out"] / "logs" / "controller_node.log").read_text()
         assert "mode: failsafe" not in log, log[-2000:]

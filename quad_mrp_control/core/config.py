@@ -20,8 +20,8 @@ from __future__ import annotations
 import math
 import re
 from dataclasses import dataclass, field, fields, replace
-from typing import Any
 from pathlib import Path
+from typing import Any
 
 import yaml
 
@@ -34,7 +34,7 @@ class ConfigError(ValueError):
 
     def __init__(self, key: str, value, rule: str, path=None):
         self.key, self.value, self.rule = key, value, rule
-        self.path = None if path is None else str(path)      # the file, when one was read
+        self.path = None if path is None else str(path)  # the file, when one was read
         where = f" [in {self.path}]" if self.path and key != "<file>" else ""
         super().__init__(f"config key '{key}' = {value!r}: {rule}{where}")
 
@@ -69,7 +69,7 @@ class _Interval:
     lo_open: bool = False
     hi_open: bool = False
 
-    def holds(self, v) -> bool:        # False for NaN against any bound
+    def holds(self, v) -> bool:  # False for NaN against any bound
         if self.lo is not None and not (v > self.lo if self.lo_open else v >= self.lo):
             return False
         return self.hi is None or bool(v < self.hi if self.hi_open else v <= self.hi)
@@ -232,12 +232,14 @@ class Key:
         sec, dot, fname = self.name.partition(".")
         if dot and (sec not in SECTIONS or not fname.isidentifier()):
             raise ValueError(f"key {self.name!r}: not 'section.field' with a section of {list(SECTIONS)}")
-        if not dot and not sec.isidentifier():      # a node-level parameter (not in TABLE)
+        if not dot and not sec.isidentifier():  # a node-level parameter (not in TABLE)
             raise ValueError(f"key {self.name!r}: not a parameter name")
         if not (self.default is None and getattr(self.rule, "optional", False)):
-            coerced = self.rule.coerce(self.name, self.default)   # the default obeys its own rule
+            coerced = self.rule.coerce(self.name, self.default)  # the default obeys its own rule
             if coerced != self.default or type(coerced) is not type(self.default):
-                raise ValueError(f"key {self.name!r}: default {self.default!r} is not a {self.rule.type.__name__}")
+                raise ValueError(
+                    f"key {self.name!r}: default {self.default!r} is not a {self.rule.type.__name__}"
+                )
             self.rule.check(self.name, self.default)
 
     @property
@@ -280,15 +282,17 @@ SECTIONS = {
 }
 
 _ENVELOPE = Real(0.0, optional=True)
-_KEY = "quad_mrp_control.key"     # the dataclass field metadata that holds a key's row
+_KEY = "quad_mrp_control.key"  # the dataclass field metadata that holds a key's row
 
 
 def key(default, unit: str, rule, symbol: str, doc: str, required: bool = False) -> Any:
     """A field of a section dataclass and its row of :data:`TABLE`: the default, the SI unit
     ('' if none), the rule, the paper's symbol ('' if none), one line of doc, and whether a
     parameter file must give the key (see :class:`Key`)."""
-    return field(default=default, metadata={_KEY: dict(unit=unit, rule=rule, symbol=symbol, doc=doc,
-                                                         required=required)})
+    return field(
+        default=default,
+        metadata={_KEY: dict(unit=unit, rule=rule, symbol=symbol, doc=doc, required=required)},
+    )
 
 
 # fmt: off
@@ -417,8 +421,13 @@ class SimulationParams:
     flip_axis: str = key("roll", "", OneOf(("roll", "pitch")), "", "flip axis: roll or pitch")
 # fmt: on
 
-_SECTIONS = {"controller": ControllerParams, "vehicle": VehicleParams, "trajectory": TrajectoryParams,
-             "envelope": EnvelopeParams, "simulation": SimulationParams}      # in the order of SECTIONS
+_SECTIONS = {
+    "controller": ControllerParams,
+    "vehicle": VehicleParams,
+    "trajectory": TrajectoryParams,
+    "envelope": EnvelopeParams,
+    "simulation": SimulationParams,
+}  # in the order of SECTIONS
 
 
 def keys_of(cls, prefix: str = "") -> tuple:
@@ -449,7 +458,7 @@ class Config:
     simulation: SimulationParams = field(default_factory=SimulationParams)
     name: str = "default"
 
-    def with_(self, **sections) -> "Config":
+    def with_(self, **sections) -> Config:
         """A copy with some fields of some sections replaced: ``cfg.with_(controller={'k_p': 1.0})``."""
         out = self
         for sec, values in sections.items():
@@ -459,7 +468,9 @@ class Config:
                     key = KEYS.get(f"{sec}.{k}")
                     if key is None:
                         raise ConfigError(f"{sec}.{k}", v, f"unknown key in section '{sec}'")
-                    checked[k] = None if (v is None and getattr(key.rule, "optional", False)) else key.coerce(v)
+                    checked[k] = (
+                        None if (v is None and getattr(key.rule, "optional", False)) else key.coerce(v)
+                    )
                 out = replace(out, **{sec: replace(getattr(out, sec), **checked)})
             else:
                 out = replace(out, **{sec: values})
@@ -483,11 +494,16 @@ def validate(cfg: Config) -> None:
     if not c.M_v > c.M_p:
         raise ConfigError("controller.M_v", c.M_v, f"must be > controller.M_p = {c.M_p} (22a)")
     if c.attitude_integral in ("rate_mrp", "mrp") and not c.c_eps > 0.0:
-        raise ConfigError("controller.c_eps", c.c_eps, "must be > 0 when attitude_integral is 'rate_mrp' or 'mrp'")
+        raise ConfigError(
+            "controller.c_eps", c.c_eps, "must be > 0 when attitude_integral is 'rate_mrp' or 'mrp'"
+        )
     s = cfg.simulation
     if s.physics_rate < s.control_rate:
-        raise ConfigError("simulation.physics_rate", s.physics_rate,
-                          f"must be >= simulation.control_rate = {s.control_rate}")
+        raise ConfigError(
+            "simulation.physics_rate",
+            s.physics_rate,
+            f"must be >= simulation.control_rate = {s.control_rate}",
+        )
 
 
 # The rules of validate that span keys, for docs/parameters.md.
@@ -526,12 +542,18 @@ def check_keys(flat: dict, node_names=None, where: str = "") -> None:
         if len(parts) == 1:
             if node_names is None or key in node_names:
                 continue
-            raise ConfigError(key, value, f"unknown parameter: not a config key (sections: {list(SECTIONS)})"
-                              f" nor a parameter of {where or 'the node'}")
+            raise ConfigError(
+                key,
+                value,
+                f"unknown parameter: not a config key (sections: {list(SECTIONS)})"
+                f" nor a parameter of {where or 'the node'}",
+            )
         if parts[0] not in SECTIONS:
             if node_names is None and parts[0] in _NODE_LEVEL:
                 continue
-            raise ConfigError(key, value, f"unknown key: no section '{parts[0]}' (sections: {list(SECTIONS)})")
+            raise ConfigError(
+                key, value, f"unknown key: no section '{parts[0]}' (sections: {list(SECTIONS)})"
+            )
         if key not in KEYS:
             known = sorted(_FIELDS[parts[0]])
             raise ConfigError(key, value, f"unknown key in section '{parts[0]}' (known: {known})")
@@ -548,7 +570,7 @@ def config_from_dict(params: dict, name: str = "config") -> Config:
     for key, value in flat.items():
         k = KEYS.get(key)
         if k is None:
-            continue   # node-level parameters, not the core's (check_keys let them pass)
+            continue  # node-level parameters, not the core's (check_keys let them pass)
         sections[k.section][k.field] = k.coerce(value)
     cfg = Config(**{sec: _SECTIONS[sec](**vals) for sec, vals in sections.items()}, name=name)
     validate(cfg)
@@ -564,15 +586,20 @@ class _Loader(yaml.SafeLoader):
 
 _Loader.yaml_implicit_resolvers = {
     ch: [(tag, rx) for tag, rx in rs if tag != "tag:yaml.org,2002:float"]
-    for ch, rs in yaml.SafeLoader.yaml_implicit_resolvers.items()}
+    for ch, rs in yaml.SafeLoader.yaml_implicit_resolvers.items()
+}
 _Loader.add_implicit_resolver(
     "tag:yaml.org,2002:float",
-    re.compile(r"""^(?:[-+]?[0-9][0-9_]*\.[0-9_]*(?:[eE][-+]?[0-9]+)?
+    re.compile(
+        r"""^(?:[-+]?[0-9][0-9_]*\.[0-9_]*(?:[eE][-+]?[0-9]+)?
                   |[-+]?[0-9][0-9_]*[eE][-+]?[0-9]+
                   |[-+]?\.[0-9_]+(?:[eE][-+]?[0-9]+)?
                   |[-+]?\.(?:inf|Inf|INF)
-                  |\.(?:nan|NaN|NAN))$""", re.X),
-    list("-+0123456789."))
+                  |\.(?:nan|NaN|NAN))$""",
+        re.X,
+    ),
+    list("-+0123456789."),
+)
 
 
 def _dotted(path: tuple) -> str:
@@ -588,9 +615,13 @@ def _check_duplicates(loader, node, path: tuple, where: str) -> None:
             key = k.value if isinstance(k, yaml.ScalarNode) else str(loader.construct_object(k, deep=True))
             if key in seen:
                 value = loader.construct_object(v, deep=True)
-                raise ConfigError(_dotted(path + (key,)), value,
-                                  f"duplicate key (lines {seen[key] + 1} and {k.start_mark.line + 1};"
-                                  " YAML readers keep the last silently): give each key once", where)
+                raise ConfigError(
+                    _dotted(path + (key,)),
+                    value,
+                    f"duplicate key (lines {seen[key] + 1} and {k.start_mark.line + 1};"
+                    " YAML readers keep the last silently): give each key once",
+                    where,
+                )
             seen[key] = k.start_mark.line
             _check_duplicates(loader, v, path + (key,), where)
     elif isinstance(node, yaml.SequenceNode):
@@ -620,8 +651,12 @@ def read_params_file(path) -> dict:
     try:
         node = loader.get_single_node()
         if node is None:
-            raise ConfigError("<file>", str(path), "is empty: a parameter file needs "
-                              "'/**: ros__parameters: {controller: ..., vehicle: ..., trajectory: ...}'")
+            raise ConfigError(
+                "<file>",
+                str(path),
+                "is empty: a parameter file needs "
+                "'/**: ros__parameters: {controller: ..., vehicle: ..., trajectory: ...}'",
+            )
         _check_duplicates(loader, node, (), str(path))
         doc = loader.construct_document(node)
     except yaml.YAMLError as e:
@@ -651,7 +686,9 @@ def _config_from_doc(doc: dict, node: str | None, name: str) -> Config:
             entry = doc[k]
             break
     if not isinstance(entry, dict) or "ros__parameters" not in entry:
-        raise ConfigError(f"{keys[0]}.ros__parameters", None, "missing: the file must be a ROS 2 parameter file")
+        raise ConfigError(
+            f"{keys[0]}.ros__parameters", None, "missing: the file must be a ROS 2 parameter file"
+        )
     params = entry["ros__parameters"]
     if not isinstance(params, dict):
         raise ConfigError("ros__parameters", params, "must be a mapping")
@@ -681,8 +718,10 @@ def choices(key: str):
 # ---------------------------------------------------------------------------
 # (not ``python3 -m quad_mrp_control.core.config``: the package imports this module first,
 # and runpy warns of running it twice)
-MARKDOWN_COMMAND = ("python3 -c 'import quad_mrp_control.core.config as c; print(c.markdown(), end=\"\")'"
-                    " > docs/parameters.md")
+MARKDOWN_COMMAND = (
+    "python3 -c 'import quad_mrp_control.core.config as c; print(c.markdown(), end=\"\")'"
+    " > docs/parameters.md"
+)
 
 
 def _format_default(v) -> str:
@@ -692,7 +731,7 @@ def _format_default(v) -> str:
         return "true" if v else "false"
     if isinstance(v, float):
         s = f"{v:.10g}"
-        return s if any(ch in s for ch in ".en") else s + ".0"     # 6.0: a double, as ROS reads it
+        return s if any(ch in s for ch in ".en") else s + ".0"  # 6.0: a double, as ROS reads it
     if isinstance(v, tuple):
         return "[" + ", ".join(_format_default(x) for x in v) + "]"
     return str(v)
@@ -704,22 +743,34 @@ def _cell(text: str) -> str:
 
 def markdown() -> str:
     """The reference table of every key (docs/parameters.md), generated from :data:`TABLE`."""
-    lines = ["# Configuration keys", "",
-             f"Generated from `TABLE` in `quad_mrp_control/core/config.py` by `{MARKDOWN_COMMAND}`;",
-             "edit the table, not this file (a test compares the two).", "",
-             "The keys are the dotted ROS 2 parameter names of `config/*.yaml`",
-             "(`/**: ros__parameters: {controller: {k_p: 0.75}}` is `controller.k_p`).",
-             f"Every number is finite and at most {MAX_MAGNITUDE:g} in magnitude;",
-             "units are SI, angles ending in `_deg` are degrees.",
-             "Keys marked **required** must be in every parameter file; the others take the default.",
-             "", "Rules across keys:", ""]
+    lines = [
+        "# Configuration keys",
+        "",
+        f"Generated from `TABLE` in `quad_mrp_control/core/config.py` by `{MARKDOWN_COMMAND}`;",
+        "edit the table, not this file (a test compares the two).",
+        "",
+        "The keys are the dotted ROS 2 parameter names of `config/*.yaml`",
+        "(`/**: ros__parameters: {controller: {k_p: 0.75}}` is `controller.k_p`).",
+        f"Every number is finite and at most {MAX_MAGNITUDE:g} in magnitude;",
+        "units are SI, angles ending in `_deg` are degrees.",
+        "Keys marked **required** must be in every parameter file; the others take the default.",
+        "",
+        "Rules across keys:",
+        "",
+    ]
     lines += [f"- {r}" for r in CROSS_KEY_RULES]
     for sec, doc in SECTIONS.items():
         lines += ["", f"## {sec}", "", doc.replace("``", "`"), ""]
         lines += markdown_rows(k for k in TABLE if k.section == sec)
-    from .supervisor import SUPERVISOR_KEYS, SupervisorParams   # it reads this module's rules
-    lines += ["", "## controller_node: safety parameters", "",
-              " ".join((SupervisorParams.__doc__ or "").split()).replace("``", "`"), ""]
+    from .supervisor import SUPERVISOR_KEYS, SupervisorParams  # it reads this module's rules
+
+    lines += [
+        "",
+        "## controller_node: safety parameters",
+        "",
+        " ".join((SupervisorParams.__doc__ or "").split()).replace("``", "`"),
+        "",
+    ]
     lines += markdown_rows(SUPERVISOR_KEYS)
     return "\n".join(lines) + "\n"
 
@@ -729,6 +780,12 @@ def markdown_rows(keys) -> list:
     lines = ["| key | symbol | default | unit | rule | doc |", "|---|---|---|---|---|---|"]
     for k in keys:
         rule = f"**required**; {k.rule.text}" if k.required else k.rule.text
-        lines.append("| " + " | ".join(_cell(c) for c in (
-            f"`{k.name}`", k.symbol, f"`{_format_default(k.default)}`", k.unit, rule, k.doc)) + " |")
+        lines.append(
+            "| "
+            + " | ".join(
+                _cell(c)
+                for c in (f"`{k.name}`", k.symbol, f"`{_format_default(k.default)}`", k.unit, rule, k.doc)
+            )
+            + " |"
+        )
     return lines

@@ -56,14 +56,21 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .law.certifier import Certificate, certify
 from .config import ConfigError, Flag, Integer, OneOf, Real, key, keys_of
-from .law.controller import (Actuation, Command, InputError, LawTerms, TrackingController, VehicleState,
-                         check_state)
-from .sim.flip import Flip
-from .reference.reference_buffer import ReferenceBuffer, ReferencePoints
+from .law.certifier import Certificate, certify
+from .law.controller import (
+    Actuation,
+    Command,
+    InputError,
+    LawTerms,
+    TrackingController,
+    VehicleState,
+    check_state,
+)
 from .law.rotation import E3, rot_z
+from .reference.reference_buffer import ReferenceBuffer, ReferencePoints
 from .reference.trajectory import Reference, Trajectory, certified_envelope
+from .sim.flip import Flip
 
 FAILSAFES = ("hover_then_cut", "cut")
 
@@ -72,11 +79,19 @@ def hold_reference(state: VehicleState) -> Reference:
     """Hover at the position and yaw of ``state`` (Rr = Rz(ψ), all derivatives zero)."""
     R = state.rotation
     z = np.zeros(3)
-    return Reference(state.position.copy(), z, z.copy(), z.copy(), z.copy(),
-                     rot_z(math.atan2(R[1, 0], R[0, 0])), z.copy(), z.copy())
+    return Reference(
+        state.position.copy(),
+        z,
+        z.copy(),
+        z.copy(),
+        z.copy(),
+        rot_z(math.atan2(R[1, 0], R[0, 0])),
+        z.copy(),
+        z.copy(),
+    )
 
 
-ANGULAR_RATE_FACTOR = 4.0   # |ω| bound = 4 Λω by default: paper_sim peaks at 1.15 Λω (upside-down start)
+ANGULAR_RATE_FACTOR = 4.0  # |ω| bound = 4 Λω by default: paper_sim peaks at 1.15 Λω (upside-down start)
 
 
 # fmt: off

@@ -34,27 +34,29 @@ from std_msgs.msg import Int8, String, UInt32
 from std_srvs.srv import SetBool, Trigger
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-from ..core.law.certifier import certify
 from ..core.config import ConfigError
+from ..core.law.certifier import certify
 from ..core.law.controller import InputError, TrackingController, VehicleState
 from ..core.reference.reference_buffer import ReferenceBuffer, ReferenceError
 from ..core.supervisor import SUPERVISOR_KEYS, Supervisor, SupervisorParams, hold_reference
 from ..ros import convert
 from ..ros.cdr_trajectory import HEADER_BYTES, POINT_BYTES, bytes_for_points, peek_stamp_sec
 from ..ros.events import quiet_publisher
+from ..ros.params import changed_config, declare, declare_config, descriptor, is_config_key
 from ..ros.run import StartupError, run_node
-from ..ros.params import changed_config, declare, declare_config, descriptor, is_config_key, override_value
 from ..ros.throttle import WarnThrottle
 from ..topics import DEBUG_VECTORS
 
-STREAM_DEPTH = 200     # history of the per-command topics (see __init__)
-DEFER_WHILE_ODOM_AGE_BELOW = 0.05   # s: odometry that fresh is streaming; see _on_diagnostics_timer
+STREAM_DEPTH = 200  # history of the per-command topics (see __init__)
+DEFER_WHILE_ODOM_AGE_BELOW = 0.05  # s: odometry that fresh is streaming; see _on_diagnostics_timer
 # reference intake (see _on_reference): points kept behind the last command's time, references
 # queued for the reference thread at most, and the GIL switch interval while it runs
 REFERENCE_KEEP_S = 1.0
-REFERENCE_BACKLOG_CAPS = 4      # bytes waiting for the reference thread ≤ this × max_reference_bytes
-SYNC_REFERENCE_BYTES = bytes_for_points(5000)   # before tracking, taken in at once up to this
-REFERENCE_SWITCH_INTERVAL = 0.001   # s: the reference thread's GIL switch (CPython's default would delay an odometry that long)
+REFERENCE_BACKLOG_CAPS = 4  # bytes waiting for the reference thread ≤ this × max_reference_bytes
+SYNC_REFERENCE_BYTES = bytes_for_points(5000)  # before tracking, taken in at once up to this
+REFERENCE_SWITCH_INTERVAL = (
+    0.001  # s: the reference thread's GIL switch (CPython's default would delay an odometry that long)
+)
 
 # name: (default, description, read_only); the Supervisor's parameters (SUPERVISOR_KEYS) too
 NODE_PARAMETERS = {
@@ -64,17 +66,32 @@ NODE_PARAMETERS = {
     "control_rate": (0.0, "Hz; 0: run the law on each new odometry (event-driven)", True),
     "diagnostics_rate": (1.0, "Hz of /diagnostics", True),
     "publish_debug": (True, "publish the ~/ diagnostic topics", True),
-    "flip_start_time": (-1.0, "time (s, of the node's clock) at which ~/flip starts the flip; "
-                        "in the past or negative: at the next odometry", False),
-    "debug_decimation": (1, "publish the ~/ topics with every n-th command (1: all; "
-                         "5 at 500 Hz gives 100 Hz plots for a fifth of the cost)", False),
+    "flip_start_time": (
+        -1.0,
+        "time (s, of the node's clock) at which ~/flip starts the flip; "
+        "in the past or negative: at the next odometry",
+        False,
+    ),
+    "debug_decimation": (
+        1,
+        "publish the ~/ topics with every n-th command (1: all; "
+        "5 at 500 Hz gives 100 Hz plots for a fifth of the cost)",
+        False,
+    ),
     "odom_reliability": ("best_effort", "QoS of the odom subscription: best_effort | reliable", True),
-    "reference_durability": ("transient_local", "QoS of the reference subscription: "
-                             "transient_local | volatile", True),
-    "max_reference_bytes": (bytes_for_points(20000), "larger reference messages are rejected "
-                            f"before decoding (default: 20000 points of {POINT_BYTES} bytes)", True),
+    "reference_durability": (
+        "transient_local",
+        "QoS of the reference subscription: transient_local | volatile",
+        True,
+    ),
+    "max_reference_bytes": (
+        bytes_for_points(20000),
+        "larger reference messages are rejected "
+        f"before decoding (default: 20000 points of {POINT_BYTES} bytes)",
+        True,
+    ),
 }
-_SUPERVISOR_KEYS = tuple(k.name for k in SUPERVISOR_KEYS if k.name != "start_enabled")   # changeable
+_SUPERVISOR_KEYS = tuple(k.name for k in SUPERVISOR_KEYS if k.name != "start_enabled")  # changeable
 
 
 def _failure(c) -> str:
@@ -87,7 +104,7 @@ class ControllerNode(Node):
         for name, (default, text, ro) in NODE_PARAMETERS.items():
             self.declare_parameter(name, default, ParameterDescriptor(description=text, read_only=ro))
         try:
-            for k in SUPERVISOR_KEYS:           # their ranges are refused by rclpy too
+            for k in SUPERVISOR_KEYS:  # their ranges are refused by rclpy too
                 d = descriptor(k)
                 d.read_only = k.name == "start_enabled"
                 declare(self, k, k.default, d)
@@ -100,9 +117,11 @@ class ControllerNode(Node):
         cert = certify(cfg)
         self._log_certificate(cert)
         if not cert.certified and not self._p("allow_uncertified"):
-            raise StartupError("not certified: " + "; ".join(
-                _failure(c) for c in cert.failing)
-                + " (set allow_uncertified:=true to fly anyway)")
+            raise StartupError(
+                "not certified: "
+                + "; ".join(_failure(c) for c in cert.failing)
+                + " (set allow_uncertified:=true to fly anyway)"
+            )
         try:
             self.sup = Supervisor(cfg, self._supervisor_params(), cert)
         except InputError as e:
@@ -114,20 +133,31 @@ class ControllerNode(Node):
         rel = self._p("odom_reliability")
         dur = self._p("reference_durability")
         if rel not in ("best_effort", "reliable") or dur not in ("transient_local", "volatile"):
-            raise StartupError(f"odom_reliability = {rel!r} / reference_durability = {dur!r}: "
-                               "must be best_effort|reliable / transient_local|volatile")
-        odom_qos = QoSProfile(depth=5, reliability=(ReliabilityPolicy.BEST_EFFORT if rel == "best_effort"
-                                                    else ReliabilityPolicy.RELIABLE))
-        ref_qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                             durability=(DurabilityPolicy.TRANSIENT_LOCAL if dur == "transient_local"
-                                         else DurabilityPolicy.VOLATILE))
-        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+            raise StartupError(
+                f"odom_reliability = {rel!r} / reference_durability = {dur!r}: "
+                "must be best_effort|reliable / transient_local|volatile"
+            )
+        odom_qos = QoSProfile(
+            depth=5,
+            reliability=(
+                ReliabilityPolicy.BEST_EFFORT if rel == "best_effort" else ReliabilityPolicy.RELIABLE
+            ),
+        )
+        ref_qos = QoSProfile(
+            depth=1,
+            reliability=ReliabilityPolicy.RELIABLE,
+            durability=(
+                DurabilityPolicy.TRANSIENT_LOCAL if dur == "transient_local" else DurabilityPolicy.VOLATILE
+            ),
+        )
+        latched = QoSProfile(
+            depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
+        )
         # reliable KEEP_LAST writers overwrite what a slow reader has not acknowledged: a
         # history of STREAM_DEPTH (1 s at 200 Hz) keeps a recorder that lags from losing samples
         self.pub_wrench = self.create_publisher(WrenchStamped, "cmd_wrench", STREAM_DEPTH)
         self.pub_rotors = self.create_publisher(JointState, "cmd_rotor_thrusts", STREAM_DEPTH)
-        self.msg_wrench, self.msg_rotors = WrenchStamped(), JointState()   # refilled per command
+        self.msg_wrench, self.msg_rotors = WrenchStamped(), JointState()  # refilled per command
         self.pub_diag = quiet_publisher(self, DiagnosticArray, "/diagnostics", 10)
         self.pub_mode = quiet_publisher(self, String, "~/mode", latched)
         self.debug = bool(self._p("publish_debug"))
@@ -137,7 +167,9 @@ class ControllerNode(Node):
         self._n_debug = 0
         if self.debug:
             # messages built once and refilled per command (the constructors cost more than publish)
-            self.pub_vec = {k: quiet_publisher(self, Vector3Stamped, f"~/{k}", STREAM_DEPTH) for k in DEBUG_VECTORS}
+            self.pub_vec = {
+                k: quiet_publisher(self, Vector3Stamped, f"~/{k}", STREAM_DEPTH) for k in DEBUG_VECTORS
+            }
             self.msg_vec = {k: Vector3Stamped() for k in DEBUG_VECTORS}
             for k, m in self.msg_vec.items():
                 m.header.frame_id = self.world if k == "position_error" else self.body
@@ -151,8 +183,7 @@ class ControllerNode(Node):
         self.create_subscription(Odometry, "odom", self._on_odom, odom_qos, raw=True)
         # raw: a trajectory is decoded straight into arrays (ros/cdr_trajectory.py); rclpy's
         # per-point Python objects would stall the odometry callbacks
-        self.create_subscription(MultiDOFJointTrajectory, "reference", self._on_reference, ref_qos,
-                                 raw=True)
+        self.create_subscription(MultiDOFJointTrajectory, "reference", self._on_reference, ref_qos, raw=True)
         self._start_reference_thread()
         self.create_service(Trigger, "~/reset", self._srv_reset)
         self.create_service(SetBool, "~/enable", self._srv_enable)
@@ -167,15 +198,17 @@ class ControllerNode(Node):
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(0.02, self._on_tick, clock=steady)
         self._diagnostics_due = False
-        self.create_timer(1.0 / max(float(self._p("diagnostics_rate")), 1e-3), self._on_diagnostics_timer,
-                          clock=steady)
+        self.create_timer(
+            1.0 / max(float(self._p("diagnostics_rate")), 1e-3), self._on_diagnostics_timer, clock=steady
+        )
         self._resyncs_logged = 0
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._mode_sent = None
         self._window_reset()
         self.n_odom = self.n_cmd = 0
-        self.get_logger().info(f"ready: mode '{self.sup.mode}', "
-                               f"{'event-driven' if rate <= 0 else f'{rate} Hz timer'}")
+        self.get_logger().info(
+            f"ready: mode '{self.sup.mode}', {'event-driven' if rate <= 0 else f'{rate} Hz timer'}"
+        )
 
     # -- helpers ---------------------------------------------------------------
     def _p(self, name):
@@ -198,8 +231,10 @@ class ControllerNode(Node):
 
     def _log_certificate(self, cert) -> None:
         tq = ", ".join(f"{x:.3f}" for x in cert.torque_max)
-        text = (f"certifier: {'CERTIFIED' if cert.certified else 'NOT CERTIFIED'}: "
-                f"thrust < {cert.thrust_max:.3f} N, |τ| ≤ ({tq}) N m")
+        text = (
+            f"certifier: {'CERTIFIED' if cert.certified else 'NOT CERTIFIED'}: "
+            f"thrust < {cert.thrust_max:.3f} N, |τ| ≤ ({tq}) N m"
+        )
         # one call site per severity: rclpy refuses a call site that changes its severity
         if cert.certified:
             self.get_logger().info(text)
@@ -224,7 +259,7 @@ class ControllerNode(Node):
         self.n_odom += 1
         self._w_odom += 1
         if self.epoch is None and self.get_clock().now().nanoseconds > 0:
-            self._now()                         # the epoch from the clock, not from a stamp (maybe bad)
+            self._now()  # the epoch from the clock, not from a stamp (maybe bad)
         try:
             f = convert.odometry_fields(msg)
             t, state = convert.odometry_fields_to_state(f, self.world, self.body, self._epoch_of(f.stamp_sec))
@@ -276,10 +311,16 @@ class ControllerNode(Node):
         if raw:
             cap = self._max_reference_bytes
             if size > cap:
-                self._reject_reference(ReferenceError(
-                    "points", None, size, f"message of {size} bytes (~{size // POINT_BYTES} points) "
-                    f"exceeds max_reference_bytes = {cap} (~{max(cap - HEADER_BYTES, 0) // POINT_BYTES} "
-                    "points): not decoded"))
+                self._reject_reference(
+                    ReferenceError(
+                        "points",
+                        None,
+                        size,
+                        f"message of {size} bytes (~{size // POINT_BYTES} points) "
+                        f"exceeds max_reference_bytes = {cap} (~{max(cap - HEADER_BYTES, 0) // POINT_BYTES} "
+                        "points): not decoded",
+                    )
+                )
                 return
             sec = peek_stamp_sec(msg)
         else:
@@ -289,8 +330,11 @@ class ControllerNode(Node):
         if sec is None:
             sec = self.get_clock().now().nanoseconds // 1_000_000_000
         epoch = self._epoch_of(sec)
-        if (size <= SYNC_REFERENCE_BYTES and self.sup.mode not in ("tracking", "flip")
-                and self._ref_pending == 0):
+        if (
+            size <= SYNC_REFERENCE_BYTES
+            and self.sup.mode not in ("tracking", "flip")
+            and self._ref_pending == 0
+        ):
             # Before tracking, a reference of ordinary size is taken in here and now: the
             # first odometry after it tracks it, as in the core's closed loop (a lockstep run
             # is then the core run step for step); nothing is queued ahead of it.
@@ -306,10 +350,16 @@ class ControllerNode(Node):
                 self._ref_pending += 1
                 self._ref_pending_bytes += size
         if full:
-            self._reject_reference(ReferenceError(
-                "backlog", None, self._ref_pending_bytes, f"{self._ref_pending} references "
-                f"({self._ref_pending_bytes} bytes, the limit {limit}) are still being taken in: "
-                "this one is dropped"))
+            self._reject_reference(
+                ReferenceError(
+                    "backlog",
+                    None,
+                    self._ref_pending_bytes,
+                    f"{self._ref_pending} references "
+                    f"({self._ref_pending_bytes} bytes, the limit {limit}) are still being taken in: "
+                    "this one is dropped",
+                )
+            )
             return
         self._ref_jobs.put((msg, epoch, size))
         if self.sup.mode not in ("tracking", "flip"):
@@ -318,22 +368,22 @@ class ControllerNode(Node):
     def _start_reference_thread(self) -> None:
         self._max_reference_bytes = int(self._p("max_reference_bytes"))
         if self._max_reference_bytes < 1:
-            raise StartupError(f"parameter 'max_reference_bytes' = {self._max_reference_bytes}: "
-                               "must be ≥ 1")
-        self._ref_jobs: queue.SimpleQueue = queue.SimpleQueue()   # (message, epoch); None: stop
-        self._ref_lock = threading.Lock()       # guards the three below
-        self._ref_pending = 0                   # queued or being taken in
-        self._ref_pending_bytes = 0             # their serialized size
-        self._ref_done: list = []               # results to take: a ReferenceBuffer or an exception
-        self._ref_latest = self.sup.buffer      # the newest buffer built (taken or not)
-        self._ref_slack = threading.Event()     # set in the slack after a command
+            raise StartupError(f"parameter 'max_reference_bytes' = {self._max_reference_bytes}: must be ≥ 1")
+        self._ref_jobs: queue.SimpleQueue = queue.SimpleQueue()  # (message, epoch); None: stop
+        self._ref_lock = threading.Lock()  # guards the three below
+        self._ref_pending = 0  # queued or being taken in
+        self._ref_pending_bytes = 0  # their serialized size
+        self._ref_done: list = []  # results to take: a ReferenceBuffer or an exception
+        self._ref_latest = self.sup.buffer  # the newest buffer built (taken or not)
+        self._ref_slack = threading.Event()  # set in the slack after a command
         # the thread wakes the executor when a buffer is built: it is swapped in at once, in
         # any mode, whether or not odometry or a tick comes (one waitable more per spin)
         self._ref_wake = self.create_guard_condition(self._swap_references)
         # bounds how long the reference thread holds the GIL while an odometry waits for it
         sys.setswitchinterval(min(sys.getswitchinterval(), REFERENCE_SWITCH_INTERVAL))
-        self._ref_thread = threading.Thread(target=self._reference_worker, daemon=True,
-                                            name="controller_node reference")
+        self._ref_thread = threading.Thread(
+            target=self._reference_worker, daemon=True, name="controller_node reference"
+        )
         self._ref_thread.start()
 
     def _reference_worker(self) -> None:
@@ -347,7 +397,7 @@ class ControllerNode(Node):
                 return
             if self.sup.mode in ("tracking", "flip"):
                 self._ref_slack.clear()
-                self._ref_slack.wait(0.05)      # the next command's slack (or a tick's)
+                self._ref_slack.wait(0.05)  # the next command's slack (or a tick's)
             msg, epoch, size = job
             self._build_reference(msg, epoch, size)
             try:
@@ -394,7 +444,7 @@ class ControllerNode(Node):
                     self.sup.buffer = r
                 elif isinstance(r, (ReferenceError, InputError)):
                     self._reject_reference(r)
-                else:                           # a bug: count and log it as spin_resilient does
+                else:  # a bug: count and log it as spin_resilient does
                     self.callback_errors = getattr(self, "callback_errors", 0) + 1
                     self.get_logger().error(f"reference thread: {r!r}")
 
@@ -483,24 +533,33 @@ class ControllerNode(Node):
         tq = np.asarray(cert.torque_max, float)
         act_tq = np.asarray(sup.cfg.vehicle.torque_max, float)
         values = {
-            "mode": mode, "enabled": sup.enabled, "certified": cert.certified,
-            "thrust_bound_N": cert.thrust_max, "torque_bound_Nm": list(tq),
-            "thrust_limit_N": sup.cfg.vehicle.thrust_max, "torque_limit_Nm": list(act_tq),
+            "mode": mode,
+            "enabled": sup.enabled,
+            "certified": cert.certified,
+            "thrust_bound_N": cert.thrust_max,
+            "torque_bound_Nm": list(tq),
+            "thrust_limit_N": sup.cfg.vehicle.thrust_max,
+            "torque_limit_Nm": list(act_tq),
             "odometry_age_s": -1.0 if age is None else age,
             "odometry_wall_age_s": -1.0 if wall_age is None else wall_age,
             "odometry_rate_hz": self._w_odom / dt,
-            "odometry_received": self.n_odom, "commands_published": self.n_cmd,
-            "rejected_total": rejected, "duplicates": sup.duplicates, "unanswered": sup.unanswered,
+            "odometry_received": self.n_odom,
+            "commands_published": self.n_cmd,
+            "rejected_total": rejected,
+            "duplicates": sup.duplicates,
+            "unanswered": sup.unanswered,
             "callback_errors": getattr(self, "callback_errors", 0),
             "thrust_margin_N": cert.thrust_max - self._w_thrust,
             "torque_margin_Nm": list(tq - self._w_torque),
             "thrust_limit_margin_N": sup.cfg.vehicle.thrust_max - self._w_thrust,
             "torque_limit_margin_Nm": list(act_tq - self._w_torque),
-            "hybrid_jumps": sup.ctrl.hybrid.jumps, "flips": sup.flips_done,
+            "hybrid_jumps": sup.ctrl.hybrid.jumps,
+            "flips": sup.flips_done,
             "reference_points": len(sup.buffer),
             "compute_ms_p50": float(np.median(comp)) if comp.size else 0.0,
             "compute_ms_max": float(np.max(comp)) if comp.size else 0.0,
-            "resyncs": sup.resyncs, "max_angular_rate_rad_s": sup.max_angular_rate,
+            "resyncs": sup.resyncs,
+            "max_angular_rate_rad_s": sup.max_angular_rate,
         }
         for k, n in sorted(sup.rejected.items()):
             values[f"rejected.{k}"] = n
@@ -516,16 +575,21 @@ class ControllerNode(Node):
             level, msg = DiagnosticStatus.WARN, mode
         else:
             level, msg = DiagnosticStatus.OK, mode
-        return convert.diagnostic_status(f"{self.get_fully_qualified_name()}: controller",
-                                         self.body, level, msg, values)
+        return convert.diagnostic_status(
+            f"{self.get_fully_qualified_name()}: controller", self.body, level, msg, values
+        )
 
     def _on_diagnostics_timer(self) -> None:
         """While odometry streams in (the last one younger than DEFER_WHILE_ODOM_AGE_BELOW),
         the status goes out right after the next command, in the slack before the odometry
         after it, or at the next tick; at once otherwise."""
         age = self.sup.odometry_age(self._now())
-        if (self.sup.mode in ("tracking", "flip") and age is not None
-                and age < DEFER_WHILE_ODOM_AGE_BELOW and not self._diagnostics_due):
+        if (
+            self.sup.mode in ("tracking", "flip")
+            and age is not None
+            and age < DEFER_WHILE_ODOM_AGE_BELOW
+            and not self._diagnostics_due
+        ):
             self._diagnostics_due = True
         else:
             self._publish_diagnostics()
@@ -557,7 +621,7 @@ class ControllerNode(Node):
     def _srv_flip(self, req, resp):
         st = float(self._p("flip_start_time"))
         start = None
-        if st >= 0.0:               # through a stamp, as the odometry times are
+        if st >= 0.0:  # through a stamp, as the odometry times are
             start = convert.stamp_to_sec(convert.sec_to_stamp(st), self._epoch_of(int(st)))
         resp.success, resp.message = self.sup.request_flip(start)
         if resp.success:
@@ -570,8 +634,7 @@ class ControllerNode(Node):
     def _on_set_parameters(self, params) -> SetParametersResult:
         cfg_changed = [p for p in params if is_config_key(p.name)]
         node_changes = {p.name: p.value for p in params if p.name in _SUPERVISOR_KEYS}
-        allow = next((p.value for p in params if p.name == "allow_uncertified"),
-                     self._p("allow_uncertified"))
+        allow = next((p.value for p in params if p.name == "allow_uncertified"), self._p("allow_uncertified"))
         dec = next((p.value for p in params if p.name == "debug_decimation"), None)
         if dec is not None and dec < 1:
             return self._refuse(f"parameter 'debug_decimation' = {dec}: must be ≥ 1")
@@ -585,8 +648,7 @@ class ControllerNode(Node):
         if cfg is not None:
             cert = certify(cfg)
             if not cert.certified and not allow:
-                return self._refuse("not certified: " + "; ".join(
-                    _failure(c) for c in cert.failing))
+                return self._refuse("not certified: " + "; ".join(_failure(c) for c in cert.failing))
         self.sup.set_params(sp)
         if dec is not None:
             self.debug_decimation = dec

@@ -80,15 +80,23 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import uninstall_signal_handlers
 
-from ..tools.recording import (RecordingError, SegmentedBag, TopicInfo, TypeCatalog, UnknownType,
-                        check_output, qos_from_profile, requested_qos)
 from ..ros import convert
 from ..ros.events import quiet_publisher
 from ..ros.run import StartupError, run_node
 from ..ros.throttle import WarnThrottle
+from ..tools.recording import (
+    RecordingError,
+    SegmentedBag,
+    TopicInfo,
+    TypeCatalog,
+    UnknownType,
+    check_output,
+    qos_from_profile,
+    requested_qos,
+)
 from ..topics import RECORDED_TOPICS
 
-DEFAULT_TOPICS = list(RECORDED_TOPICS)      # the package's one table (topics.py)
+DEFAULT_TOPICS = list(RECORDED_TOPICS)  # the package's one table (topics.py)
 
 # name: (default, description)
 PARAMETERS = {
@@ -100,7 +108,7 @@ PARAMETERS = {
     "diagnostics_rate": (1.0, "Hz of the recorder's status on /diagnostics (wall time)"),
 }
 WARN_PERIOD = 10.0
-EXIT_INCOMPLETE = 3        # the recorder ran, but the bag lacks messages it received (module docstring)
+EXIT_INCOMPLETE = 3  # the recorder ran, but the bag lacks messages it received (module docstring)
 LEVELS = {"ok": DiagnosticStatus.OK, "warn": DiagnosticStatus.WARN, "error": DiagnosticStatus.ERROR}
 
 
@@ -114,8 +122,9 @@ class RecorderNode(Node):
     def __init__(self, **node_kwargs):
         super().__init__("recorder", **node_kwargs)
         for name, (default, text) in PARAMETERS.items():
-            self.declare_parameter(name, default, ParameterDescriptor(
-                description=text, read_only=True, dynamic_typing=True))
+            self.declare_parameter(
+                name, default, ParameterDescriptor(description=text, read_only=True, dynamic_typing=True)
+            )
         self.segment_s = self._positive("segment_s")
         self.discovery_period = self._positive("discovery_period")
         diagnostics_rate = self._positive("diagnostics_rate", "Hz")
@@ -135,8 +144,8 @@ class RecorderNode(Node):
 
         self.warn = WarnThrottle(self.get_logger(), WARN_PERIOD)
         self.catalog = TypeCatalog()
-        self.problems: dict[str, str] = {}       # topic -> why it is not (fully) recorded
-        self.subs: dict = {}                     # topic -> Subscription
+        self.problems: dict[str, str] = {}  # topic -> why it is not (fully) recorded
+        self.subs: dict = {}  # topic -> Subscription
         self.bag = SegmentedBag(path, self.segment_s, on_error=self._on_bag_error)
         try:
             self.bag.open()
@@ -149,13 +158,15 @@ class RecorderNode(Node):
         # also bounds how long a signal waits for the executor to wake (see the module docstring)
         self.create_timer(max(0.01, min(0.1, self.segment_s / 4)), self.bag.rotate_if_due)
         self.pub_diag = quiet_publisher(self, DiagnosticArray, "/diagnostics", 10)
-        self.hardware_id = socket.gethostname()     # the machine whose disk the bag is on
+        self.hardware_id = socket.gethostname()  # the machine whose disk the bag is on
         self.statuses_published = 0
         # wall time: the recorder reports whether or not a /clock runs
-        self.create_timer(1.0 / diagnostics_rate, self._publish_diagnostics,
-                          clock=Clock(clock_type=ClockType.STEADY_TIME))
-        self.get_logger().info(f"recording {len(self.wanted)} topics into {path} "
-                               f"(segments of {self.segment_s:g} s)")
+        self.create_timer(
+            1.0 / diagnostics_rate, self._publish_diagnostics, clock=Clock(clock_type=ClockType.STEADY_TIME)
+        )
+        self.get_logger().info(
+            f"recording {len(self.wanted)} topics into {path} (segments of {self.segment_s:g} s)"
+        )
         self._discover()
 
     # -- parameters --------------------------------------------------------------
@@ -167,7 +178,7 @@ class RecorderNode(Node):
 
     def _resolve_topics(self) -> list[str]:
         given = self.get_parameter("topics").value
-        if given is None:                      # `topics:=[]` arrives untyped
+        if given is None:  # `topics:=[]` arrives untyped
             given = []
         if isinstance(given, str):
             given = [given]
@@ -200,9 +211,9 @@ class RecorderNode(Node):
                     self._check_types(topic, present[topic])
                     continue
                 infos = self.get_publishers_info_by_topic(topic)
-                if infos:                      # only subscribers so far: no offer to match yet
+                if infos:  # only subscribers so far: no offer to match yet
                     self._subscribe(topic, infos)
-            except Exception as e:             # never let one topic stop the recording
+            except Exception as e:  # never let one topic stop the recording
                 self._problem(topic, f"not recorded: {type(e).__name__}: {e}")
 
     def _check_types(self, topic: str, types) -> None:
@@ -211,50 +222,67 @@ class RecorderNode(Node):
             return
         others = sorted({i.topic_type for i in self.get_publishers_info_by_topic(topic)} - {mine})
         if others:
-            self._problem(topic, f"publishers disagree on the type: {[mine] + others}; "
-                          f"recording {mine} only")
+            self._problem(topic, f"publishers disagree on the type: {[mine] + others}; recording {mine} only")
 
     def _subscribe(self, topic: str, infos) -> None:
         types = sorted({i.topic_type for i in infos})
         if len(types) > 1:
-            return self._problem(topic, f"publishers disagree on the type: {types}; "
-                                 "not recorded until they agree")
+            return self._problem(
+                topic, f"publishers disagree on the type: {types}; not recorded until they agree"
+            )
         msgtype = types[0]
         hashes = sorted({str(i.topic_type_hash) for i in infos if i.topic_type_hash.version > 0})
         if len(hashes) > 1:
-            return self._problem(topic, f"publishers of {msgtype} disagree on its definition "
-                                 f"(hashes {hashes}); not recorded")
+            return self._problem(
+                topic, f"publishers of {msgtype} disagree on its definition (hashes {hashes}); not recorded"
+            )
         try:
             msgdef, rihs01 = self.catalog.resolve(msgtype, hashes[0] if hashes else None)
             cls = message_class(msgtype)
         except UnknownType as e:
             return self._problem(topic, f"unknown type, not recorded: {e}")
         except (ImportError, AttributeError, ValueError) as e:
-            return self._problem(topic, f"unknown type, not recorded: no Python type support "
-                                 f"for {msgtype} ({e})")
+            return self._problem(
+                topic, f"unknown type, not recorded: no Python type support for {msgtype} ({e})"
+            )
         offered = tuple(qos_from_profile(i.qos_profile) for i in infos)
         req = requested_qos(offered)
         qos = QoSProfile(
-            history=HistoryPolicy.KEEP_LAST, depth=self.depth,
-            reliability=(ReliabilityPolicy.RELIABLE if req.reliability == "reliable"
-                         else ReliabilityPolicy.BEST_EFFORT),
-            durability=(DurabilityPolicy.TRANSIENT_LOCAL if req.durability == "transient_local"
-                        else DurabilityPolicy.VOLATILE))
+            history=HistoryPolicy.KEEP_LAST,
+            depth=self.depth,
+            reliability=(
+                ReliabilityPolicy.RELIABLE if req.reliability == "reliable" else ReliabilityPolicy.BEST_EFFORT
+            ),
+            durability=(
+                DurabilityPolicy.TRANSIENT_LOCAL
+                if req.durability == "transient_local"
+                else DurabilityPolicy.VOLATILE
+            ),
+        )
         events = SubscriptionEventCallbacks(
             incompatible_qos=lambda ev, t=topic: self._problem(
-                t, f"a publisher's QoS is incompatible with the recording subscription "
-                   f"({req.reliability}, {req.durability}); its messages are not recorded "
-                   f"({ev.total_count} incompatible so far)"))
+                t,
+                f"a publisher's QoS is incompatible with the recording subscription "
+                f"({req.reliability}, {req.durability}); its messages are not recorded "
+                f"({ev.total_count} incompatible so far)",
+            )
+        )
         sub = self.create_subscription(
-            cls, topic, lambda data, info, t=topic: self._write(t, data, info), qos, raw=True,
-            event_callbacks=events)
+            cls,
+            topic,
+            lambda data, info, t=topic: self._write(t, data, info),
+            qos,
+            raw=True,
+            event_callbacks=events,
+        )
         self.bag.add_topic(TopicInfo(topic, msgtype, msgdef, rihs01, offered))
-        self.subs[topic] = sub                 # no callback runs before this method returns
+        self.subs[topic] = sub  # no callback runs before this method returns
         self.problems.pop(topic, None)
         if req.note:
             self.warn.warn(topic, f"{topic}: {req.note}")
-        self.get_logger().info(f"recording {topic} [{msgtype}] {req.reliability}, {req.durability}, "
-                               f"{len(infos)} publisher(s)")
+        self.get_logger().info(
+            f"recording {topic} [{msgtype}] {req.reliability}, {req.durability}, {len(infos)} publisher(s)"
+        )
 
     # -- writing ---------------------------------------------------------------------
     def _write(self, topic: str, data: bytes, info=None) -> None:
@@ -262,7 +290,7 @@ class RecorderNode(Node):
         # that runs late (a busy executor) must not reorder a command before its odometry
         ts = info.get("received_timestamp", 0) if info else 0
         try:
-            self.bag.write(topic, ts if ts > 0 else time.time_ns(), data)     # counts, and errors
+            self.bag.write(topic, ts if ts > 0 else time.time_ns(), data)  # counts, and errors
         except RecordingError as e:
             self.warn.warn(f"write {topic}", f"write error, message dropped: {e}")
 
@@ -279,18 +307,23 @@ class RecorderNode(Node):
         """The recorder's DiagnosticStatus (also published on /diagnostics): the bag's counts."""
         b = self.bag
         level, message = b.health()
-        values = {"bag": str(b.path), **b.stats(),
-                  "topics_wanted": len(self.wanted), "topics_recorded": len(self.subs),
-                  "callback_errors": getattr(self, "callback_errors", 0)}
-        for t, n in b.written.items():         # every topic of the bag (add_topic)
+        values = {
+            "bag": str(b.path),
+            **b.stats(),
+            "topics_wanted": len(self.wanted),
+            "topics_recorded": len(self.subs),
+            "callback_errors": getattr(self, "callback_errors", 0),
+        }
+        for t, n in b.written.items():  # every topic of the bag (add_topic)
             values[f"written.{t}"] = n
         for what, counts in (("lost", b.lost), ("write_errors", b.write_errors)):
             for t, n in counts.items():
                 values[f"{what}.{t}"] = n
         for t, text in self.problems.items():
             values[f"problem.{t}"] = text
-        return convert.diagnostic_status(f"{self.get_fully_qualified_name()}: recorder", self.hardware_id,
-                                         LEVELS[level], message, values)
+        return convert.diagnostic_status(
+            f"{self.get_fully_qualified_name()}: recorder", self.hardware_id, LEVELS[level], message, values
+        )
 
     def _publish_diagnostics(self) -> None:
         if self._closed:
@@ -321,7 +354,7 @@ class RecorderNode(Node):
             if self._stop_signal is None:
                 self._stop_signal = signum if signum is not None else 0
             self._stop_gc.trigger()
-        except Exception:        # the node may be half destroyed already: nothing left to stop
+        except Exception:  # the node may be half destroyed already: nothing left to stop
             pass
 
     def _on_stop(self) -> None:
@@ -330,7 +363,7 @@ class RecorderNode(Node):
         except ValueError:
             name = "stop request"
         self.get_logger().info(f"{name}: closing the bag {self.bag.path}")
-        self.context.try_shutdown()           # spin returns; run_node then destroys the node
+        self.context.try_shutdown()  # spin returns; run_node then destroys the node
 
     def close(self) -> None:
         """Write what is pending, close the bag, log what it holds; idempotent."""
@@ -341,16 +374,26 @@ class RecorderNode(Node):
         self.bag.close()
         # after a signal the context is gone, and rcl would complain that the node's rosout publisher
         # is invalid: log under a name that has no rosout publisher then
-        log = (self.get_logger() if self.context.ok()
-               else rclpy.logging.get_logger(self.get_logger().name + ".summary"))
+        log = (
+            self.get_logger()
+            if self.context.ok()
+            else rclpy.logging.get_logger(self.get_logger().name + ".summary")
+        )
         b = self.bag
-        lines = [f"bag {b.path}: {sum(s.message_count for s in b.segments)} messages in "
-                 f"{len(b.segments)} file(s)" + (f" ({drained} taken at shutdown)" if drained else "")]
+        lines = [
+            f"bag {b.path}: {sum(s.message_count for s in b.segments)} messages in "
+            f"{len(b.segments)} file(s)" + (f" ({drained} taken at shutdown)" if drained else "")
+        ]
         for topic in self.wanted:
             if topic in b.topics:
-                extra = "".join(f", {n} {what}" for what, n in
-                                (("lost with a segment", b.lost.get(topic, 0)),
-                                 ("write errors", self.write_errors.get(topic, 0))) if n)
+                extra = "".join(
+                    f", {n} {what}"
+                    for what, n in (
+                        ("lost with a segment", b.lost.get(topic, 0)),
+                        ("write errors", self.write_errors.get(topic, 0)),
+                    )
+                    if n
+                )
                 if topic in self.problems:
                     extra += f" ({self.problems[topic]})"
                 lines.append(f"  {topic}: {b.written.get(topic, 0) - b.lost.get(topic, 0)}{extra}")
@@ -377,7 +420,7 @@ class RecorderNode(Node):
 
 def _make_node() -> RecorderNode:
     node = RecorderNode()
-    uninstall_signal_handlers()               # stops rclpy's signal thread (module docstring)
+    uninstall_signal_handlers()  # stops rclpy's signal thread (module docstring)
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, node.request_stop)
     return node

@@ -29,16 +29,16 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.serialization import serialize_message
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import serialize_message
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from ..core.reference.trajectory import make_trajectory
 from ..ros import convert
 from ..ros.cdr_trajectory import TrajectoryWindows
 from ..ros.events import quiet_publisher
-from ..ros.run import StartupError, run_node
 from ..ros.params import declare_node
+from ..ros.run import StartupError, run_node
 
 NODE_PARAMETERS = {
     "sample_rate": (50.0, "Hz of the published samples"),
@@ -67,22 +67,28 @@ class ReferenceNode(Node):
         self.t0 = st if st >= 0 else self.get_clock().now().nanoseconds * 1e-9
         horizon = float(self.p["horizon"])
         self.horizon = horizon if horizon > 0 else self.cfg.simulation.duration
-        qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        qos = QoSProfile(
+            depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
+        )
         self.pub = self.create_publisher(MultiDOFJointTrajectory, "reference", qos)
         self.pub_diag = quiet_publisher(self, DiagnosticArray, "/diagnostics", 10)
         self.n_published = 0
-        self.n_past_horizon = 0      # messages built point by point (beyond the first message)
-        self.last = None             # (node-clock ns, points, τ first, τ last, past the horizon)
-        self._points: dict = {}      # k -> the point at τ = k/sample_rate
-        self._whole: TrajectoryWindows | None = None   # the first message, serialized
+        self.n_past_horizon = 0  # messages built point by point (beyond the first message)
+        self.last = None  # (node-clock ns, points, τ first, τ last, past the horizon)
+        self._points: dict = {}  # k -> the point at τ = k/sample_rate
+        self._whole: TrajectoryWindows | None = None  # the first message, serialized
         self.publish_span(0.0, self.horizon)
         if self.p["window_rate"] > 0:
             self.create_timer(1.0 / self.p["window_rate"], self._on_window)
-        self.create_timer(1.0 / self.p["diagnostics_rate"], self._publish_diagnostics,
-                          clock=Clock(clock_type=ClockType.STEADY_TIME))
-        self.get_logger().info(f"{self.cfg.trajectory.type} trajectory from t = {self.t0:.3f} s, "
-                               f"{self.horizon:.1f} s at {self.p['sample_rate']} Hz")
+        self.create_timer(
+            1.0 / self.p["diagnostics_rate"],
+            self._publish_diagnostics,
+            clock=Clock(clock_type=ClockType.STEADY_TIME),
+        )
+        self.get_logger().info(
+            f"{self.cfg.trajectory.type} trajectory from t = {self.t0:.3f} s, "
+            f"{self.horizon:.1f} s at {self.p['sample_rate']} Hz"
+        )
 
     def publish_span(self, tau0: float, tau1: float) -> bytes:
         """Publish samples at τ = k/sample_rate in [tau0, tau1] (trajectory time); returns
@@ -107,11 +113,14 @@ class ReferenceNode(Node):
                 if pt is None:
                     pt = self._points[k] = convert.reference_point(k * h, self.traj.sample(k * h))
                 pts.append(pt)
-            data = serialize_message(convert.trajectory_message(
-                convert.sec_to_stamp(self.t0), self.p["world_frame"], self.p["body_frame"], pts))
+            data = serialize_message(
+                convert.trajectory_message(
+                    convert.sec_to_stamp(self.t0), self.p["world_frame"], self.p["body_frame"], pts
+                )
+            )
             if self._whole is None and k0 == 0:
                 self._whole = TrajectoryWindows(data)
-                self._points.clear()         # windows inside it are cut from its bytes
+                self._points.clear()  # windows inside it are cut from its bytes
         self.pub.publish(data)
         self.n_published += 1
         self.n_past_horizon += past
@@ -129,25 +138,33 @@ class ReferenceNode(Node):
         t_ns, points, tau_first, tau_last, past = self.last
         kind = self.cfg.trajectory.type
         values = {
-            "trajectory": kind, "messages_published": self.n_published,
-            "windows_published": self.n_published - 1,        # after the first, whole message
+            "trajectory": kind,
+            "messages_published": self.n_published,
+            "windows_published": self.n_published - 1,  # after the first, whole message
             "windows_past_horizon": self.n_past_horizon,
-            "last_points": points, "last_tau_s": [tau_first, tau_last],
-            "last_message_time_ns": t_ns, "last_message_age_s": (now - t_ns) * 1e-9,
+            "last_points": points,
+            "last_tau_s": [tau_first, tau_last],
+            "last_message_time_ns": t_ns,
+            "last_message_age_s": (now - t_ns) * 1e-9,
             "trajectory_time_s": now * 1e-9 - self.t0,
-            "horizon_s": self.horizon, "window_s": self.p["window"],
-            "window_rate_hz": self.p["window_rate"], "sample_rate_hz": self.p["sample_rate"],
+            "horizon_s": self.horizon,
+            "window_s": self.p["window"],
+            "window_rate_hz": self.p["window_rate"],
+            "sample_rate_hz": self.p["sample_rate"],
             "subscribers": self.pub.get_subscription_count(),
             "callback_errors": getattr(self, "callback_errors", 0),
         }
         if past:
             level = DiagnosticStatus.WARN
-            msg = (f"{kind}: window up to τ = {tau_last:.2f} s is past the horizon "
-                   f"({self.horizon:.2f} s): built point by point")
+            msg = (
+                f"{kind}: window up to τ = {tau_last:.2f} s is past the horizon "
+                f"({self.horizon:.2f} s): built point by point"
+            )
         else:
             level, msg = DiagnosticStatus.OK, f"{kind}: {self.n_published} messages, τ = {tau_last:.2f} s"
-        return convert.diagnostic_status(f"{self.get_fully_qualified_name()}: reference",
-                                         self.p["body_frame"], level, msg, values)
+        return convert.diagnostic_status(
+            f"{self.get_fully_qualified_name()}: reference", self.p["body_frame"], level, msg, values
+        )
 
     def _publish_diagnostics(self) -> None:
         self.pub_diag.publish(convert.diagnostic_array(self.get_clock().now().to_msg(), self.status()))

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import struct
 
-CDR_LE = b"\x00\x01"       # encapsulation of little-endian CDR
+CDR_LE = b"\x00\x01"  # encapsulation of little-endian CDR
 
 
 class Reader:
@@ -45,8 +45,8 @@ class Reader:
         n = self.u32()
         if n == 0 or self.pos + n > len(self.data) or self.data[self.pos + n - 1] != 0:
             raise ValueError("bad string (length or terminating NUL)")
-        raw = self.data[self.pos:self.pos + n - 1]
-        if b"\0" in raw:                    # rclpy stops at the first NUL: let it decide
+        raw = self.data[self.pos : self.pos + n - 1]
+        if b"\0" in raw:  # rclpy stops at the first NUL: let it decide
             raise ValueError("NUL inside a string")
         s = raw.decode("utf-8")
         self.pos += n

@@ -21,8 +21,8 @@ from dataclasses import dataclass
 
 from .cdr import Reader
 
-_POSE = struct.Struct("<7d")          # position, orientation (x, y, z, w)
-_TWIST = struct.Struct("<6d")         # linear, angular
+_POSE = struct.Struct("<7d")  # position, orientation (x, y, z, w)
+_TWIST = struct.Struct("<6d")  # linear, angular
 _COVARIANCE = 36 * 8
 
 
@@ -34,10 +34,10 @@ class OdometryFields:
     stamp_nanosec: int
     frame_id: str
     child_frame_id: str
-    position: tuple            # world, m
-    quaternion_wxyz: tuple     # body → world
-    linear: tuple              # twist.twist.linear, body, m/s
-    angular: tuple             # twist.twist.angular, body, rad/s
+    position: tuple  # world, m
+    quaternion_wxyz: tuple  # body → world
+    linear: tuple  # twist.twist.linear, body, m/s
+    angular: tuple  # twist.twist.angular, body, rad/s
 
 
 def decode_odometry(data) -> OdometryFields | None:
@@ -57,14 +57,22 @@ def decode_odometry(data) -> OdometryFields | None:
         return None
     if r.pos + _POSE.size + 2 * _COVARIANCE + _TWIST.size > len(data):
         return None
-    return OdometryFields(sec, nanosec, frame_id, child, pose[0:3], (pose[6], pose[3], pose[4], pose[5]),
-                          tw[0:3], tw[3:6])
+    return OdometryFields(
+        sec, nanosec, frame_id, child, pose[0:3], (pose[6], pose[3], pose[4], pose[5]), tw[0:3], tw[3:6]
+    )
 
 
 def odometry_message_fields(msg) -> OdometryFields:
     """The same fields from a deserialized message."""
     p, q = msg.pose.pose.position, msg.pose.pose.orientation
     lin, ang = msg.twist.twist.linear, msg.twist.twist.angular
-    return OdometryFields(msg.header.stamp.sec, msg.header.stamp.nanosec, msg.header.frame_id,
-                          msg.child_frame_id, (p.x, p.y, p.z), (q.w, q.x, q.y, q.z),
-                          (lin.x, lin.y, lin.z), (ang.x, ang.y, ang.z))
+    return OdometryFields(
+        msg.header.stamp.sec,
+        msg.header.stamp.nanosec,
+        msg.header.frame_id,
+        msg.child_frame_id,
+        (p.x, p.y, p.z),
+        (q.w, q.x, q.y, q.z),
+        (lin.x, lin.y, lin.z),
+        (ang.x, ang.y, ang.z),
+    )

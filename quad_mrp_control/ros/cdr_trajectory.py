@@ -27,14 +27,16 @@ from .cdr import Reader
 # one point starting 8-aligned: transforms[1] (count, pad, 7 f8), velocities[1] (count, pad,
 # 6 f8), accelerations[1] (count, pad, 6 f8), time_from_start (i4 sec, u4 nanosec): 184 bytes,
 # so the next point starts 8-aligned again
-_POINT = np.dtype({
-    "names": ["n_tf", "tf", "n_vel", "vel", "n_acc", "acc", "sec", "nanosec"],
-    "formats": ["<u4", ("<f8", 7), "<u4", ("<f8", 6), "<u4", ("<f8", 6), "<i4", "<u4"],
-    "offsets": [0, 8, 64, 72, 120, 128, 176, 180],
-    "itemsize": 184,
-})
-POINT_BYTES = _POINT.itemsize     # serialized size of one point in the common layout
-HEADER_BYTES = 4096               # room for the header and the joint names in a size cap
+_POINT = np.dtype(
+    {
+        "names": ["n_tf", "tf", "n_vel", "vel", "n_acc", "acc", "sec", "nanosec"],
+        "formats": ["<u4", ("<f8", 7), "<u4", ("<f8", 6), "<u4", ("<f8", 6), "<i4", "<u4"],
+        "offsets": [0, 8, 64, 72, 120, 128, 176, 180],
+        "itemsize": 184,
+    }
+)
+POINT_BYTES = _POINT.itemsize  # serialized size of one point in the common layout
+HEADER_BYTES = 4096  # room for the header and the joint names in a size cap
 
 
 def bytes_for_points(n: int) -> int:
@@ -64,14 +66,14 @@ class TrajectoryArrays:
     frame_id: str
     stamp_sec: int
     stamp_nanosec: int
-    sec: np.ndarray            # time_from_start.sec, (N,) int
-    nanosec: np.ndarray        # time_from_start.nanosec, (N,) int
-    translation: np.ndarray    # (N, 3)
+    sec: np.ndarray  # time_from_start.sec, (N,) int
+    nanosec: np.ndarray  # time_from_start.nanosec, (N,) int
+    translation: np.ndarray  # (N, 3)
     rotation_xyzw: np.ndarray  # (N, 4)
-    linear: np.ndarray         # (N, 3)
-    angular: np.ndarray        # (N, 3)
-    linear_acc: np.ndarray     # (N, 3)
-    angular_acc: np.ndarray    # (N, 3)
+    linear: np.ndarray  # (N, 3)
+    angular: np.ndarray  # (N, 3)
+    linear_acc: np.ndarray  # (N, 3)
+    angular_acc: np.ndarray  # (N, 3)
     has_transform: np.ndarray  # (N,) bool
 
 
@@ -83,7 +85,7 @@ def decode_trajectory(data) -> TrajectoryArrays | None:
     r = Reader(data)
     try:
         stamp_sec, stamp_nanosec, frame_id = r.header()
-        for _ in range(r.u32()):            # joint_names
+        for _ in range(r.u32()):  # joint_names
             r.string()
         n = r.u32()
         if n > (len(data) - r.pos) // 176:  # cannot hold n points: corrupt count
@@ -113,12 +115,24 @@ def decode_trajectory(data) -> TrajectoryArrays | None:
     sec, nanosec = pts["sec"].astype(np.int64), pts["nanosec"].astype(np.int64)
     if rows:
         tf0, vel0, acc0, s0, ns0 = rows[0]
-        tf, vel, acc = (np.vstack((np.asarray(a, float)[None], b)) for a, b in
-                        ((tf0, tf), (vel0, vel), (acc0, acc)))
+        tf, vel, acc = (
+            np.vstack((np.asarray(a, float)[None], b)) for a, b in ((tf0, tf), (vel0, vel), (acc0, acc))
+        )
         sec, nanosec = np.concatenate(([s0], sec)), np.concatenate(([ns0], nanosec))
-    return TrajectoryArrays(frame_id, stamp_sec, stamp_nanosec, sec, nanosec,
-                            tf[:, :3].copy(), tf[:, 3:].copy(), vel[:, :3].copy(), vel[:, 3:].copy(),
-                            acc[:, :3].copy(), acc[:, 3:].copy(), np.ones(n, bool))
+    return TrajectoryArrays(
+        frame_id,
+        stamp_sec,
+        stamp_nanosec,
+        sec,
+        nanosec,
+        tf[:, :3].copy(),
+        tf[:, 3:].copy(),
+        vel[:, :3].copy(),
+        vel[:, 3:].copy(),
+        acc[:, :3].copy(),
+        acc[:, 3:].copy(),
+        np.ones(n, bool),
+    )
 
 
 class TrajectoryWindows:
@@ -136,29 +150,32 @@ class TrajectoryWindows:
     def __init__(self, data):
         data = bytes(data)
         if decode_trajectory(data) is None:
-            raise ValueError("not a little-endian trajectory of one transform, velocity and "
-                             "acceleration per point")
+            raise ValueError(
+                "not a little-endian trajectory of one transform, velocity and acceleration per point"
+            )
         r = Reader(data)
         r.header()
-        for _ in range(r.u32()):            # joint_names
+        for _ in range(r.u32()):  # joint_names
             r.string()
         r.align(4)
-        self._prefix = data[:r.pos]                       # everything before the point count
+        self._prefix = data[: r.pos]  # everything before the point count
         self.n = r.u32()
         first = r.pos
         # store every point in its 8-aligned form (184 bytes); a first point at 4 mod 8 has
         # no padding after its transforms count: 180 bytes
         self._misaligned = (first - 4) % 8 == 4 and self.n > 0
         if self._misaligned:
-            self._body = data[first:first + 4] + bytes(4) + data[first + 4:first + 180 + (self.n - 1) * 184]
+            self._body = (
+                data[first : first + 4] + bytes(4) + data[first + 4 : first + 180 + (self.n - 1) * 184]
+            )
         else:
-            self._body = data[first:first + self.n * 184]
+            self._body = data[first : first + self.n * 184]
 
     def window(self, i0: int, i1: int) -> bytes:
         """The serialized trajectory of points ``i0..i1`` (inclusive, 0 ≤ i0 ≤ i1 < n)."""
         if not 0 <= i0 <= i1 < self.n:
             raise IndexError(f"window [{i0}, {i1}] outside the {self.n} points")
-        body = self._body[i0 * 184:(i1 + 1) * 184]
+        body = self._body[i0 * 184 : (i1 + 1) * 184]
         if self._misaligned:
             body = body[:4] + body[8:]
         return self._prefix + struct.pack("<I", i1 - i0 + 1) + body
@@ -181,6 +198,17 @@ def trajectory_message_arrays(msg) -> TrajectoryArrays:
             if src:
                 lin, ang = src[0].linear, src[0].angular
                 dst[i] = (lin.x, lin.y, lin.z, ang.x, ang.y, ang.z)
-    return TrajectoryArrays(msg.header.frame_id, msg.header.stamp.sec, msg.header.stamp.nanosec,
-                            sec, nanosec, tf[:, :3], tf[:, 3:], vel[:, :3], vel[:, 3:],
-                            acc[:, :3], acc[:, 3:], has_tf)
+    return TrajectoryArrays(
+        msg.header.frame_id,
+        msg.header.stamp.sec,
+        msg.header.stamp.nanosec,
+        sec,
+        nanosec,
+        tf[:, :3],
+        tf[:, 3:],
+        vel[:, :3],
+        vel[:, 3:],
+        acc[:, :3],
+        acc[:, 3:],
+        has_tf,
+    )

@@ -20,8 +20,15 @@ import math
 import numpy as np
 from builtin_interfaces.msg import Duration, Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import (Quaternion, QuaternionStamped, Transform, Twist, Vector3,
-                               Vector3Stamped, WrenchStamped)
+from geometry_msgs.msg import (
+    Quaternion,
+    QuaternionStamped,
+    Transform,
+    Twist,
+    Vector3,
+    Vector3Stamped,
+    WrenchStamped,
+)
 from nav_msgs.msg import Odometry
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
@@ -29,8 +36,8 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectory
 
 from .. import diagnostics
 from ..core.law.controller import CheckedState, InputError
-from ..core.reference.reference_buffer import ReferenceError, ReferencePoints
 from ..core.law.rotation import quat_to_rot, quat_to_rot_many, rot_to_quat
+from ..core.reference.reference_buffer import ReferenceError, ReferencePoints
 from .cdr_odometry import OdometryFields, decode_odometry, odometry_message_fields
 from .cdr_trajectory import TrajectoryArrays, decode_trajectory, trajectory_message_arrays
 
@@ -106,9 +113,13 @@ def quaternion_stamped(R, stamp: Time, frame_id: str) -> QuaternionStamped:
 def odometry_fields(msg) -> OdometryFields:
     """The fields the controller reads, from an Odometry or its serialized bytes (decoded
     by :mod:`.cdr_odometry`, with rclpy's deserializer as the fallback)."""
-    return _decoded(msg, decode_odometry, Odometry, odometry_message_fields,
-                    lambda e: InputError(f"message of {len(msg)} bytes could not be deserialized ({e})",
-                                         field="message"))
+    return _decoded(
+        msg,
+        decode_odometry,
+        Odometry,
+        odometry_message_fields,
+        lambda e: InputError(f"message of {len(msg)} bytes could not be deserialized ({e})", field="message"),
+    )
 
 
 def _decoded(msg, decode, msg_type, from_message, error):
@@ -122,31 +133,37 @@ def _decoded(msg, decode, msg_type, from_message, error):
         return out
     try:
         return from_message(deserialize_message(bytes(msg), msg_type))
-    except Exception as e:     # noqa: BLE001 (rclpy raises several types for bad data)
+    except Exception as e:  # noqa: BLE001 (rclpy raises several types for bad data)
         raise error(e) from None
 
 
-def odometry_to_state(msg, world_frame: str | None = None, body_frame: str | None = None,
-                      epoch: int = 0):
+def odometry_to_state(msg, world_frame: str | None = None, body_frame: str | None = None, epoch: int = 0):
     """(t, VehicleState) from an Odometry or its bytes; :class:`InputError` names the bad field."""
     return odometry_fields_to_state(odometry_fields(msg), world_frame, body_frame, epoch)
 
 
-def odometry_fields_to_state(f: OdometryFields, world_frame: str | None = None,
-                             body_frame: str | None = None, epoch: int = 0):
+def odometry_fields_to_state(
+    f: OdometryFields, world_frame: str | None = None, body_frame: str | None = None, epoch: int = 0
+):
     """(t, VehicleState) of :class:`OdometryFields`; :class:`InputError` names the bad field."""
     if world_frame is not None and f.frame_id != world_frame:
-        raise InputError(f"header.frame_id is '{f.frame_id}', expected '{world_frame}'",
-                         field="header.frame_id")
+        raise InputError(
+            f"header.frame_id is '{f.frame_id}', expected '{world_frame}'", field="header.frame_id"
+        )
     if body_frame is not None and f.child_frame_id != body_frame:
-        raise InputError(f"child_frame_id is '{f.child_frame_id}', expected '{body_frame}'",
-                         field="child_frame_id")
+        raise InputError(
+            f"child_frame_id is '{f.child_frame_id}', expected '{body_frame}'", field="child_frame_id"
+        )
     return (f.stamp_sec - epoch) + 1e-9 * f.stamp_nanosec, _odometry_state(f)
 
 
 _QUAT_NORM_TOL = 1e-3
-_ODOMETRY_VALUES = (("pose.pose.position", "position", 3), ("pose.pose.orientation", "quaternion_wxyz", 4),
-                    ("twist.twist.linear", "linear", 3), ("twist.twist.angular", "angular", 3))
+_ODOMETRY_VALUES = (
+    ("pose.pose.position", "position", 3),
+    ("pose.pose.orientation", "quaternion_wxyz", 4),
+    ("twist.twist.linear", "linear", 3),
+    ("twist.twist.angular", "angular", 3),
+)
 
 
 def _odometry_state(f: OdometryFields) -> CheckedState:
@@ -156,16 +173,20 @@ def _odometry_state(f: OdometryFields) -> CheckedState:
     nav_msgs/Odometry defines it: the world velocity is ``R v_body``."""
     arrs = [np.asarray(getattr(f, attr), dtype=float) for _, attr, _ in _ODOMETRY_VALUES]
     shapes_ok = all(a.shape == (n,) for a, (_, _, n) in zip(arrs, _ODOMETRY_VALUES))
-    if not (shapes_ok and np.isfinite(np.concatenate(arrs)).all()):   # one test on every odometry
+    if not (shapes_ok and np.isfinite(np.concatenate(arrs)).all()):  # one test on every odometry
         for a, (name, attr, n) in zip(arrs, _ODOMETRY_VALUES):
             if a.shape != (n,) or not np.isfinite(a).all():
-                raise InputError(f"{name} must be {n} finite numbers, got {np.asarray(getattr(f, attr)).tolist()}",
-                                 field=name)
+                raise InputError(
+                    f"{name} must be {n} finite numbers, got {np.asarray(getattr(f, attr)).tolist()}",
+                    field=name,
+                )
     p, q, v_b, w_b = arrs
     nq = math.sqrt(float(q @ q))
     if abs(nq - 1.0) > _QUAT_NORM_TOL:
-        raise InputError(f"pose.pose.orientation must be a unit quaternion, got norm {nq:.6g}",
-                         field="pose.pose.orientation")
+        raise InputError(
+            f"pose.pose.orientation must be a unit quaternion, got norm {nq:.6g}",
+            field="pose.pose.orientation",
+        )
     R = quat_to_rot(q / nq)
     return CheckedState(p, R @ v_b, R, w_b)
 
@@ -186,8 +207,13 @@ def state_to_odometry(stamp: Time, p, v_world, R, w_body, frame_id: str, child_f
 def trajectory_arrays(msg) -> TrajectoryArrays:
     """:class:`TrajectoryArrays` of a MultiDOFJointTrajectory, or of its serialized bytes
     (decoded by :mod:`.cdr_trajectory`, with rclpy's deserializer as the fallback)."""
-    return _decoded(msg, decode_trajectory, MultiDOFJointTrajectory, trajectory_message_arrays,
-                    lambda e: ReferenceError("message", None, len(msg), f"could not be deserialized ({e})"))
+    return _decoded(
+        msg,
+        decode_trajectory,
+        MultiDOFJointTrajectory,
+        trajectory_message_arrays,
+        lambda e: ReferenceError("message", None, len(msg), f"could not be deserialized ({e})"),
+    )
 
 
 def trajectory_to_points(msg, world_frame: str | None = None, epoch: int = 0) -> ReferencePoints:
@@ -195,31 +221,41 @@ def trajectory_to_points(msg, world_frame: str | None = None, epoch: int = 0) ->
     return trajectory_arrays_to_points(trajectory_arrays(msg), world_frame, epoch)
 
 
-def trajectory_arrays_to_points(arr: TrajectoryArrays, world_frame: str | None = None,
-                                epoch: int = 0) -> ReferencePoints:
+def trajectory_arrays_to_points(
+    arr: TrajectoryArrays, world_frame: str | None = None, epoch: int = 0
+) -> ReferencePoints:
     """:class:`ReferencePoints` of :class:`TrajectoryArrays` (whole arrays, no per-point loop)."""
     if world_frame is not None and arr.frame_id not in (world_frame, ""):
-        raise ReferenceError("header.frame_id", None, arr.frame_id,
-                             f"is '{arr.frame_id}', expected '{world_frame}'")
+        raise ReferenceError(
+            "header.frame_id", None, arr.frame_id, f"is '{arr.frame_id}', expected '{world_frame}'"
+        )
     n = arr.sec.size
     if n == 0:
         raise ReferenceError("points", None, 0, "is empty")
     q = arr.rotation_xyzw
     with np.errstate(invalid="ignore", over="ignore"):
         nq = np.sqrt(np.einsum("ij,ij->i", q, q))
-    bad_q = ~(np.abs(nq - 1.0) <= 1e-3)                     # also NaN and inf
+    bad_q = ~(np.abs(nq - 1.0) <= 1e-3)  # also NaN and inf
     bad = ~arr.has_transform | bad_q
     if bad.any():
         i = int(np.argmax(bad))
         if not arr.has_transform[i]:
             raise ReferenceError("points.transforms", i, 0, "is empty")
-        raise ReferenceError("points.transforms.rotation", i, float(nq[i]),
-                             f"must be a unit quaternion, got norm {nq[i]:.6g}")
+        raise ReferenceError(
+            "points.transforms.rotation", i, float(nq[i]), f"must be a unit quaternion, got norm {nq[i]:.6g}"
+        )
     R = quat_to_rot_many((q / nq[:, None])[:, [3, 0, 1, 2]])
-    t0 = (arr.stamp_sec - epoch) + 1e-9 * arr.stamp_nanosec      # stamp_to_sec
+    t0 = (arr.stamp_sec - epoch) + 1e-9 * arr.stamp_nanosec  # stamp_to_sec
     t = t0 + arr.sec + 1e-9 * arr.nanosec
-    return ReferencePoints(t, arr.translation.copy(), arr.linear.copy(), arr.linear_acc.copy(), R,
-                           arr.angular.copy(), arr.angular_acc.copy())
+    return ReferencePoints(
+        t,
+        arr.translation.copy(),
+        arr.linear.copy(),
+        arr.linear_acc.copy(),
+        R,
+        arr.angular.copy(),
+        arr.angular_acc.copy(),
+    )
 
 
 def reference_point(tau: float, ref) -> MultiDOFJointTrajectoryPoint:
@@ -241,11 +277,13 @@ def trajectory_message(stamp: Time, frame_id: str, joint: str, points) -> MultiD
     return m
 
 
-def references_to_trajectory(stamp: Time, t0: float, times, refs, frame_id: str,
-                             joint: str) -> MultiDOFJointTrajectory:
+def references_to_trajectory(
+    stamp: Time, t0: float, times, refs, frame_id: str, joint: str
+) -> MultiDOFJointTrajectory:
     """A MultiDOFJointTrajectory of core References sampled at absolute ``times`` (≥ t0)."""
-    return trajectory_message(stamp, frame_id, joint,
-                              [reference_point(t - t0, r) for t, r in zip(times, refs)])
+    return trajectory_message(
+        stamp, frame_id, joint, [reference_point(t - t0, r) for t, r in zip(times, refs)]
+    )
 
 
 # -- commands ------------------------------------------------------------------

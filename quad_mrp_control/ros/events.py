@@ -21,5 +21,6 @@ from rclpy.event_handler import PublisherEventCallbacks
 
 def quiet_publisher(node, msg_type, topic: str, qos):
     """``node.create_publisher`` without the default QoS event handlers."""
-    return node.create_publisher(msg_type, topic, qos,
-                                 event_callbacks=PublisherEventCallbacks(use_default_callbacks=False))
+    return node.create_publisher(
+        msg_type, topic, qos, event_callbacks=PublisherEventCallbacks(use_default_callbacks=False)
+    )

@@ -11,24 +11,46 @@ from __future__ import annotations
 import sys
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
-from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
-                              ParameterUninitializedException)
+from rclpy.exceptions import (
+    InvalidParameterTypeException,
+    InvalidParameterValueException,
+    ParameterUninitializedException,
+)
 from rclpy.parameter import Parameter
 
-from ..core.config import (KEYS, SECTIONS, Config, ConfigError, Flag, Integer, Key, OneOf, Real, Vector,
-                           check_keys, config_from_dict)
+from ..core.config import (
+    KEYS,
+    SECTIONS,
+    Config,
+    ConfigError,
+    Flag,
+    Integer,
+    Key,
+    OneOf,
+    Real,
+    Vector,
+    check_keys,
+    config_from_dict,
+)
 
 _BIG = sys.float_info.max
 
 
-_ROS_TYPES = {Real: ParameterType.PARAMETER_DOUBLE, Integer: ParameterType.PARAMETER_INTEGER,
-              Flag: ParameterType.PARAMETER_BOOL, OneOf: ParameterType.PARAMETER_STRING,
-              Vector: ParameterType.PARAMETER_DOUBLE_ARRAY}
+_ROS_TYPES = {
+    Real: ParameterType.PARAMETER_DOUBLE,
+    Integer: ParameterType.PARAMETER_INTEGER,
+    Flag: ParameterType.PARAMETER_BOOL,
+    OneOf: ParameterType.PARAMETER_STRING,
+    Vector: ParameterType.PARAMETER_DOUBLE_ARRAY,
+}
 
-_TYPE_NAMES = {ParameterType.PARAMETER_BOOL: "a bool", ParameterType.PARAMETER_INTEGER: "an integer",
-               ParameterType.PARAMETER_DOUBLE: "a double (write 1.0, not 1)",
-               ParameterType.PARAMETER_STRING: "a string",
-               ParameterType.PARAMETER_DOUBLE_ARRAY: "a list of doubles (write [1.0, 2.0])"}
+_TYPE_NAMES = {
+    ParameterType.PARAMETER_BOOL: "a bool",
+    ParameterType.PARAMETER_INTEGER: "an integer",
+    ParameterType.PARAMETER_DOUBLE: "a double (write 1.0, not 1)",
+    ParameterType.PARAMETER_STRING: "a string",
+    ParameterType.PARAMETER_DOUBLE_ARRAY: "a list of doubles (write [1.0, 2.0])",
+}
 
 
 def descriptor(key: str | Key) -> ParameterDescriptor:
@@ -52,8 +74,8 @@ def descriptor(key: str | Key) -> ParameterDescriptor:
         hi = _BIG if rule.hi is None else float(rule.hi)
         d.floating_point_range = [FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]
     elif isinstance(rule, Integer) and rule.bounded:
-        lo = -2 ** 63 if rule.lo is None else int(rule.lo)
-        hi = 2 ** 63 - 1 if rule.hi is None else int(rule.hi)
+        lo = -(2**63) if rule.lo is None else int(rule.lo)
+        hi = 2**63 - 1 if rule.hi is None else int(rule.hi)
         d.integer_range = [IntegerRange(from_value=lo, to_value=hi, step=1)]
     return d
 
@@ -82,7 +104,7 @@ def declare(node, key: str | Key, default, desc: ParameterDescriptor):
             if p.type_ != Parameter.Type.NOT_SET:
                 return p
             empty = Parameter(key, Parameter.Type.DOUBLE_ARRAY, [])
-            result, = node.set_parameters([empty])
+            (result,) = node.set_parameters([empty])
             if not result.successful:
                 raise ConfigError(key, [], f"refused at declaration ({result.reason})")
             return node.get_parameter(key)
@@ -90,8 +112,9 @@ def declare(node, key: str | Key, default, desc: ParameterDescriptor):
         return node.declare_parameter(key, value, desc)
     except InvalidParameterTypeException:
         # the exception carries no value (rclpy 7.1): the bad value is the override's
-        raise ConfigError(key, override_value(node, key),
-                          f"must be {_TYPE_NAMES.get(desc.type, 'of the declared type')}") from None
+        raise ConfigError(
+            key, override_value(node, key), f"must be {_TYPE_NAMES.get(desc.type, 'of the declared type')}"
+        ) from None
     except InvalidParameterValueException:
         # only a descriptor's range refuses a value here (no callback is registered yet):
         # say why by the key's own rule, as load_config would ("must be > 0")
@@ -128,13 +151,14 @@ def package_node_parameters() -> set:
     """The node-level parameter names of every node of the package: a ``/**`` entry
     reaches every node, so one node's name in it is no typo for another. Imported
     only when an override is not the node's own (the recorder's import is heavy)."""
-    from ..nodes.controller_node import NODE_PARAMETERS as controller
+    from sim_node.node import NODE_PARAMETERS as sim
+
     from ..core.supervisor import SUPERVISOR_KEYS
+    from ..nodes.controller_node import NODE_PARAMETERS as controller
     from ..nodes.recorder_node import PARAMETERS as recorder
     from ..nodes.reference_node import NODE_PARAMETERS as reference
-    from sim_node.node import NODE_PARAMETERS as sim
-    return (set(controller) | {k.name for k in SUPERVISOR_KEYS} | set(recorder) | set(reference)
-            | set(sim))
+
+    return set(controller) | {k.name for k in SUPERVISOR_KEYS} | set(recorder) | set(reference) | set(sim)
 
 
 def check_overrides(node) -> None:
@@ -163,6 +187,7 @@ def declare_node(node, table: dict) -> Config:
     (``{name: (default, description)}``) and every config key; a bad value raises
     :class:`~quad_mrp_control.ros.run.StartupError` naming it."""
     from .run import StartupError
+
     for name, (default, text) in table.items():
         node.declare_parameter(name, default, ParameterDescriptor(description=text, read_only=True))
     try:
@@ -198,8 +223,13 @@ def config_from_values(values: dict, name: str = "ros_parameters") -> Config:
 def _is_unset(key: str, v) -> bool:
     """A negative value of an optional key (``envelope.*``): the core's None."""
     k = KEYS.get(key)
-    return (k is not None and getattr(k.rule, "optional", False) and isinstance(v, (int, float))
-            and not isinstance(v, bool) and v < 0)
+    return (
+        k is not None
+        and getattr(k.rule, "optional", False)
+        and isinstance(v, (int, float))
+        and not isinstance(v, bool)
+        and v < 0
+    )
 
 
 def config_from_node(node) -> Config:

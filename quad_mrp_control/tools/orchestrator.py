@@ -46,27 +46,30 @@ from pathlib import Path
 import numpy as np
 
 from .. import diagnostics
-from .analysis.metrics import run_summary
-from .analysis.series import Channel, Series, levels_from_config, pose_channel, reference_channel
 from ..core.config import ConfigError, load_config
 from ..core.reference.trajectory import make_trajectory
 from ..scenario import find_config
+from .analysis.metrics import run_summary
+from .analysis.series import Channel, Series, levels_from_config, pose_channel, reference_channel
 
-NODES = (("sim_node", "sim_node.node"), ("controller_node", "quad_mrp_control.nodes.controller_node"),
-         ("reference_node", "quad_mrp_control.nodes.reference_node"))
+NODES = (
+    ("sim_node", "sim_node.node"),
+    ("controller_node", "quad_mrp_control.nodes.controller_node"),
+    ("reference_node", "quad_mrp_control.nodes.reference_node"),
+)
 RECORDER = ("recorder", "quad_mrp_control.nodes.recorder_node")
-FLIP_LEAD_S = 0.5     # sim s before a flip time at which the launcher schedules it
-REFERENCE_HORIZON_MARGIN_S = 10.0   # s of reference past the run (the windows look 3 s ahead)
-DRAIN_TIMEOUT_S = 20.0    # wall s the nodes stay up after the sim stops, for the recorder to catch up
+FLIP_LEAD_S = 0.5  # sim s before a flip time at which the launcher schedules it
+REFERENCE_HORIZON_MARGIN_S = 10.0  # s of reference past the run (the windows look 3 s ahead)
+DRAIN_TIMEOUT_S = 20.0  # wall s the nodes stay up after the sim stops, for the recorder to catch up
 END_WALL_TIMEOUT_S = 60.0  # the controller's wall_timeout after the end of a run (its maximum; > the drain)
 
 
 DISCOVERY_RANGES = ("LOCALHOST", "SUBNET", "OFF", "SYSTEM_DEFAULT")
 NODE_NAMES = tuple(name for name, _ in NODES + (RECORDER,))
 MONITOR_NAMES = ("quad_mrp_launch", "quad_mrp_launch_streams")
-PREFLIGHT_S = 1.5      # wall s of discovery before a launcher decides its domain is free for it
-DOMAIN_RANGE = range(100, 200)     # the domains a launcher chooses from when none is given
-DOMAIN_PROBES = 5      # domains (free of lock) probed by discovery before giving up
+PREFLIGHT_S = 1.5  # wall s of discovery before a launcher decides its domain is free for it
+DOMAIN_RANGE = range(100, 200)  # the domains a launcher chooses from when none is given
+DOMAIN_PROBES = 5  # domains (free of lock) probed by discovery before giving up
 # one lock file per domain, held for the run; in /tmp, shared by every user of the host
 # like its DDS domains are ($QUAD_MRP_LAUNCH_LOCK_DIR for another place)
 LOCK_DIR_DEFAULT = "/tmp/quad_mrp_launch-domains"
@@ -105,8 +108,10 @@ def discovery_range(option: str | None, environ) -> tuple[str, str]:
     env = environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "").strip().upper()
     if env:
         if env not in DISCOVERY_RANGES:
-            raise ValueError(f"ROS_AUTOMATIC_DISCOVERY_RANGE={env!r} in the environment: must be one of "
-                             + ", ".join(DISCOVERY_RANGES))
+            raise ValueError(
+                f"ROS_AUTOMATIC_DISCOVERY_RANGE={env!r} in the environment: must be one of "
+                + ", ".join(DISCOVERY_RANGES)
+            )
         return env, "$ROS_AUTOMATIC_DISCOVERY_RANGE"
     return "LOCALHOST", "default for a simulation"
 
@@ -150,7 +155,7 @@ def _lock_domain(domain: int, exclusive: bool):
         if not d.is_dir():
             d.mkdir(parents=True, exist_ok=True)
             try:
-                os.chmod(d, 0o1777)           # every user's launchers share the host's domains
+                os.chmod(d, 0o1777)  # every user's launchers share the host's domains
             except OSError:
                 pass
         fd = os.open(d / f"domain-{domain}.lock", os.O_RDONLY | os.O_CREAT, 0o666)
@@ -173,8 +178,14 @@ def _ros_args(node: str, args, config: Path, duration: float) -> list[str]:
     if node == "recorder":
         return out + ["-p", f"output:={Path(args.out) / 'bag'}", "-p", f"segment_s:={float(args.segment_s)}"]
     if node == "sim_node":
-        out += ["-p", f"mode:={args.mode}", "-p", f"real_time_factor:={float(args.real_time_factor)}",
-                "-p", "wait_for_start:=true"]
+        out += [
+            "-p",
+            f"mode:={args.mode}",
+            "-p",
+            f"real_time_factor:={float(args.real_time_factor)}",
+            "-p",
+            "wait_for_start:=true",
+        ]
         if args.odom_rate:
             out += ["-p", f"odom_rate:={float(args.odom_rate)}"]
     else:
@@ -182,8 +193,12 @@ def _ros_args(node: str, args, config: Path, duration: float) -> list[str]:
     if node == "controller_node":
         # lockstep must not lose a step (a lost odometry costs a lockstep timeout); in real
         # time, best effort is what a mocap stream is and spares the acknowledgements
-        out += ["-p", f"odom_reliability:={'reliable' if args.mode == 'lockstep' else 'best_effort'}",
-                "-p", f"debug_decimation:={debug_decimation(args)}"]
+        out += [
+            "-p",
+            f"odom_reliability:={'reliable' if args.mode == 'lockstep' else 'best_effort'}",
+            "-p",
+            f"debug_decimation:={debug_decimation(args)}",
+        ]
     if node == "reference_node":
         # the whole run in the first message: the node then cuts every moving window from
         # its serialized bytes (a window past the horizon is built point by point)
@@ -215,9 +230,8 @@ class Monitor:
 
         self.rclpy, self.Trigger = rclpy, Trigger
         self.ctx = Context()
-        rclpy.init(context=self.ctx, domain_id=domain_id,
-                   signal_handler_options=SignalHandlerOptions.NO)
-        ns = self.ns = args.namespace          # normalized by main
+        rclpy.init(context=self.ctx, domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO)
+        ns = self.ns = args.namespace  # normalized by main
         self.clock_topic = clock_topic(ns)
         # in the vehicle's namespace: two vehicles' launchers are two distinct nodes
         self.node = rclpy.create_node(MONITOR_NAMES[0], namespace=ns or "/", context=self.ctx)
@@ -237,19 +251,31 @@ class Monitor:
         self.stream_node = rclpy.create_node(MONITOR_NAMES[1], namespace=ns or "/", context=self.ctx)
         deep = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE)
         self.streams = [
-            (self.stream_node.create_subscription(Odometry, f"{ns}/ground_truth/odom", lambda m: None,
-                                                  deep, raw=True), self.truth),
-            (self.stream_node.create_subscription(WrenchStamped, f"{ns}/cmd_wrench", lambda m: None,
-                                                  deep, raw=True), self.cmds)]
+            (
+                self.stream_node.create_subscription(
+                    Odometry, f"{ns}/ground_truth/odom", lambda m: None, deep, raw=True
+                ),
+                self.truth,
+            ),
+            (
+                self.stream_node.create_subscription(
+                    WrenchStamped, f"{ns}/cmd_wrench", lambda m: None, deep, raw=True
+                ),
+                self.cmds,
+            ),
+        ]
         n.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, 50)
         from rcl_interfaces.srv import SetParameters
+
         self.SetParameters = SetParameters
         self.flip_client = n.create_client(Trigger, f"{ns}/controller_node/flip")
         self.param_client = n.create_client(SetParameters, f"{ns}/controller_node/set_parameters")
         self.start_client = n.create_client(Trigger, f"{ns}/sim_node/start")
         self.stop_client = n.create_client(Trigger, f"{ns}/sim_node/stop")
-        self.services = {name: n.create_client(Trigger, f"{ns}/{name}/{srv}") for name, srv in
-                         (("sim_node", "reset"), ("controller_node", "reset"))}
+        self.services = {
+            name: n.create_client(Trigger, f"{ns}/{name}/{srv}")
+            for name, srv in (("sim_node", "reset"), ("controller_node", "reset"))
+        }
 
     def _on_clock(self, msg):
         self.t_sim = msg.clock.sec + 1e-9 * msg.clock.nanosec
@@ -257,8 +283,12 @@ class Monitor:
     def status_name(self, kind: str) -> str:
         """The name of this vehicle's status of ``kind`` on /diagnostics (the global topic
         every vehicle's nodes publish on): ``<ns>/sim_node: simulator`` and so on."""
-        node = {"simulator": "sim_node", "controller": "controller_node",
-                "reference": "reference_node", "recorder": "recorder"}[kind]
+        node = {
+            "simulator": "sim_node",
+            "controller": "controller_node",
+            "reference": "reference_node",
+            "recorder": "recorder",
+        }[kind]
         return f"{self.ns}/{node}: {kind}"
 
     def preflight(self, seconds: float, any_node: bool) -> list[str]:
@@ -277,13 +307,16 @@ class Monitor:
     def _conflicts(self, any_node: bool) -> list[str]:
         here = self.ns or "/"
         nodes = list(self.node.get_node_names_and_namespaces())
-        for mine in MONITOR_NAMES:                # this launcher's own two nodes, once each
+        for mine in MONITOR_NAMES:  # this launcher's own two nodes, once each
             if (mine, here) in nodes:
                 nodes.remove((mine, here))
         if any_node:
             return [f"node {n}" for n in sorted({f"{nsp.rstrip('/')}/{name}" for name, nsp in nodes})]
-        out = [f"node {nsp.rstrip('/')}/{name}" for name, nsp in sorted(set(nodes))
-               if nsp == here and name in NODE_NAMES + MONITOR_NAMES]
+        out = [
+            f"node {nsp.rstrip('/')}/{name}"
+            for name, nsp in sorted(set(nodes))
+            if nsp == here and name in NODE_NAMES + MONITOR_NAMES
+        ]
         for info in self.node.get_publishers_info_by_topic(self.clock_topic):
             who = f"{info.node_namespace.rstrip('/')}/{info.node_name}"
             out.append(f"a publisher of {self.clock_topic}: {who}")
@@ -305,20 +338,45 @@ class Monitor:
         """(truth rows t, p, q (w, x, y, z), v, ω (body); command rows t, wall, T, τ) from the
         raw samples (:func:`stream_series` takes them)."""
         from rclpy.serialization import deserialize_message
+
         self.poll_streams()
         truth = []
         for raw, _ in self.truth:
             m = deserialize_message(raw, self.Odometry)
             p, q = m.pose.pose.position, m.pose.pose.orientation
             v, w = m.twist.twist.linear, m.twist.twist.angular
-            truth.append((m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec, p.x, p.y, p.z,
-                          q.w, q.x, q.y, q.z, v.x, v.y, v.z, w.x, w.y, w.z))
+            truth.append(
+                (
+                    m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec,
+                    p.x,
+                    p.y,
+                    p.z,
+                    q.w,
+                    q.x,
+                    q.y,
+                    q.z,
+                    v.x,
+                    v.y,
+                    v.z,
+                    w.x,
+                    w.y,
+                    w.z,
+                )
+            )
         cmds = []
         for raw, wall in self.cmds:
             m = deserialize_message(raw, self.WrenchStamped)
             w = m.wrench
-            cmds.append((m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec, wall,
-                         w.force.z, w.torque.x, w.torque.y, w.torque.z))
+            cmds.append(
+                (
+                    m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec,
+                    wall,
+                    w.force.z,
+                    w.torque.x,
+                    w.torque.y,
+                    w.torque.z,
+                )
+            )
         return truth, cmds
 
     def _on_diag(self, msg):
@@ -327,16 +385,23 @@ class Monitor:
             # simulator is "...sim_node: simulator"
             if s.name.split(": ", 1)[0].rsplit("/", 1)[0] != self.ns:
                 continue
-            self.diag[s.name] = {"level": int.from_bytes(s.level, "little") if isinstance(s.level, bytes)
-                                 else int(s.level), "message": s.message, "received": time.monotonic(),
-                                 **diagnostics.parse_values(s.values)}
+            self.diag[s.name] = {
+                "level": int.from_bytes(s.level, "little") if isinstance(s.level, bytes) else int(s.level),
+                "message": s.message,
+                "received": time.monotonic(),
+                **diagnostics.parse_values(s.values),
+            }
 
     def wait_diagnostics(self, since: float, timeout: float = 3.0) -> None:
         """Until every node's status has been received after ``since`` (monotonic)."""
         end = time.monotonic() + timeout
         while time.monotonic() < end:
-            fresh = [d for n, d in self.diag.items() if d["received"] > since
-                     and n in (self.status_name("simulator"), self.status_name("controller"))]
+            fresh = [
+                d
+                for n, d in self.diag.items()
+                if d["received"] > since
+                and n in (self.status_name("simulator"), self.status_name("controller"))
+            ]
             if len(fresh) >= 2:
                 return
             self.spin(0.05)
@@ -352,8 +417,9 @@ class Monitor:
             st = self.diag.get(self.status_name("recorder"))
             if st is None or st["received"] <= since or st["received"] == last_seen:
                 continue
-            counts = sorted((k, v) for k, v in st.items()
-                            if k.startswith("written.") and not k.endswith("/diagnostics"))
+            counts = sorted(
+                (k, v) for k, v in st.items() if k.startswith("written.") and not k.endswith("/diagnostics")
+            )
             if counts and counts == last_counts:
                 return True
             last_seen, last_counts = st["received"], counts
@@ -377,16 +443,21 @@ class Monitor:
     def _recorded_topics(self) -> list[str]:
         """The recorder's default topics that have a publisher now."""
         from ..nodes.recorder_node import DEFAULT_TOPICS
+
         out = []
         for t in DEFAULT_TOPICS:
-            if any(i.node_name not in MONITOR_NAMES
-                   for i in self.node.get_publishers_info_by_topic(self._resolve(t))):
+            if any(
+                i.node_name not in MONITOR_NAMES
+                for i in self.node.get_publishers_info_by_topic(self._resolve(t))
+            ):
                 out.append(t)
         return out
 
     def recorder_has(self, topic: str) -> bool:
-        return any(i.node_name == "recorder" and i.node_namespace == (self.ns or "/")
-                   for i in self.node.get_subscriptions_info_by_topic(self._resolve(topic)))
+        return any(
+            i.node_name == "recorder" and i.node_namespace == (self.ns or "/")
+            for i in self.node.get_subscriptions_info_by_topic(self._resolve(topic))
+        )
 
     def wait_up(self, procs, timeout: float) -> None:
         """Until every node answers (services, the reference publisher), the monitor's
@@ -420,8 +491,15 @@ class Monitor:
     def set_controller_double(self, name: str, value: float) -> str | None:
         """Set one double parameter of the controller; None, or why it was not set."""
         from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
-        req = self.SetParameters.Request(parameters=[Parameter(
-            name=name, value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=float(value)))])
+
+        req = self.SetParameters.Request(
+            parameters=[
+                Parameter(
+                    name=name,
+                    value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=float(value)),
+                )
+            ]
+        )
         res = self._call(self.param_client, req)
         if res is None or not res.results[0].successful:
             return f"{name} not set ({'no answer' if res is None else res.results[0].reason})"
@@ -472,35 +550,66 @@ class Monitor:
         loop's rate, and this vehicle's simulator and controller diagnostics."""
         out: dict = {"duration_s": duration, "sim_time_reached_s": self.t_sim}
         truth_rows, cmd_rows = self._decoded()
-        out.update(stream_summary(cfg, truth_rows, cmd_rows, self.traj,
-                                  self.diag.get(self.status_name("controller"))))
+        out.update(
+            stream_summary(
+                cfg, truth_rows, cmd_rows, self.traj, self.diag.get(self.status_name("controller"))
+            )
+        )
         cmds = np.asarray(cmd_rows) if cmd_rows else np.zeros((0, 6))
         if cmds.size:
             span_sim = cmds[-1, 0] - cmds[0, 0]
             span_wall = cmds[-1, 1] - cmds[0, 1]
-            out["loop"] = {"commands": int(len(cmds)),
-                           "rate_hz_sim": float((len(cmds) - 1) / span_sim) if span_sim > 0 else None,
-                           "real_time_factor": float(span_sim / span_wall) if span_wall > 0 else None}
+            out["loop"] = {
+                "commands": int(len(cmds)),
+                "rate_hz_sim": float((len(cmds) - 1) / span_sim) if span_sim > 0 else None,
+                "real_time_factor": float(span_sim / span_wall) if span_wall > 0 else None,
+            }
         d = self.diag.get(self.status_name("simulator"))
         if d is not None:
-            out["simulator"] = {"name": self.status_name("simulator"),
-                                **{k: d.get(k) for k in ("latency_ms_p50", "latency_ms_p99",
-                                                         "latency_ms_max", "missed_cycles",
-                                                         "late_commands", "lockstep_timeouts",
-                                                         "real_time_factor", "steps", "callback_errors")}}
+            out["simulator"] = {
+                "name": self.status_name("simulator"),
+                **{
+                    k: d.get(k)
+                    for k in (
+                        "latency_ms_p50",
+                        "latency_ms_p99",
+                        "latency_ms_max",
+                        "missed_cycles",
+                        "late_commands",
+                        "lockstep_timeouts",
+                        "real_time_factor",
+                        "steps",
+                        "callback_errors",
+                    )
+                },
+            }
         d = self.diag.get(self.status_name("controller"))
         if d is not None:
-            out["controller"] = {"name": self.status_name("controller"),
-                                 **{k: v for k, v in d.items()
-                                    if k in ("mode", "rejected_total", "hybrid_jumps", "flips",
-                                             "compute_ms_p50", "compute_ms_max", "duplicates",
-                                             "callback_errors")
-                                    or k.startswith("rejected.")}}
+            out["controller"] = {
+                "name": self.status_name("controller"),
+                **{
+                    k: v
+                    for k, v in d.items()
+                    if k
+                    in (
+                        "mode",
+                        "rejected_total",
+                        "hybrid_jumps",
+                        "flips",
+                        "compute_ms_p50",
+                        "compute_ms_max",
+                        "duplicates",
+                        "callback_errors",
+                    )
+                    or k.startswith("rejected.")
+                },
+            }
         return out
 
 
-def stream_series(cfg, truth_rows, cmd_rows, traj=None, controller_diagnostics: dict | None = None,
-                  label: str = "launcher") -> Series:
+def stream_series(
+    cfg, truth_rows, cmd_rows, traj=None, controller_diagnostics: dict | None = None, label: str = "launcher"
+) -> Series:
     """The :class:`~quad_mrp_control.tools.analysis.series.Series` of the launcher's live streams:
     ``truth`` of the ground-truth rows ``(t, p, q (w, x, y, z), v, ω)`` (v and ω in the body
     frame, as nav_msgs/Odometry carries them; one per stamp), the ``reference`` of the
@@ -519,15 +628,25 @@ def stream_series(cfg, truth_rows, cmd_rows, traj=None, controller_diagnostics: 
         t = truth[:, 0] - t0
         ch["truth"] = pose_channel(t, truth[:, 1:4], truth[:, 4:8], truth[:, 8:11], truth[:, 11:14])
         refs = [traj.sample(x) for x in truth[:, 0]]
-        ch["reference"] = reference_channel(t, [r.position for r in refs], [r.velocity for r in refs],
-                                            [r.acceleration for r in refs], [r.rotation for r in refs],
-                                            [r.angular_velocity for r in refs])
+        ch["reference"] = reference_channel(
+            t,
+            [r.position for r in refs],
+            [r.velocity for r in refs],
+            [r.acceleration for r in refs],
+            [r.rotation for r in refs],
+            [r.angular_velocity for r in refs],
+        )
     if len(cmds):
         cmds = cmds[np.argsort(cmds[:, 0], kind="stable")]
         ch["wrench"] = Channel(cmds[:, 0] - t0, {"thrust": cmds[:, 2], "torque": cmds[:, 3:6]})
-    return Series(label=label, source="launcher streams", channels=ch, levels=levels_from_config(cfg),
-                  levels_source=f"config {cfg.name}",
-                  diagnostics={"controller": dict(controller_diagnostics)} if controller_diagnostics else {})
+    return Series(
+        label=label,
+        source="launcher streams",
+        channels=ch,
+        levels=levels_from_config(cfg),
+        levels_source=f"config {cfg.name}",
+        diagnostics={"controller": dict(controller_diagnostics)} if controller_diagnostics else {},
+    )
 
 
 def stream_summary(cfg, truth_rows, cmd_rows, traj=None, controller_diagnostics: dict | None = None) -> dict:
@@ -571,26 +690,34 @@ def _print_summary(s: dict) -> None:
     print(f"scenario: sim time {s.get('sim_time_reached_s', -1):.2f} s of {s['duration_s']:.2f} s")
     pe = (s.get("tracking") or {}).get("position_error_m")
     if pe:
-        print(f"  tracking: mean ‖p̃‖ over the last 5 s {100 * pe['mean_last_5s']:.2f} cm, "
-              f"max {100 * pe['max_last_5s']:.2f} cm")
+        print(
+            f"  tracking: mean ‖p̃‖ over the last 5 s {100 * pe['mean_last_5s']:.2f} cm, "
+            f"max {100 * pe['max_last_5s']:.2f} cm"
+        )
     b = s.get("margins")
     if b and b.get("thrust_certified") and b.get("torque_certified"):
-        print(f"  thrust: max {b['thrust_max_N']:.3f} N < bound {b['thrust_certified']['bound']:.3f} N; |τ| max "
-              f"({', '.join(f'{x:.3f}' for x in b['torque_max_abs_Nm'])}) ≤ "
-              f"({', '.join(f'{x:.3f}' for x in b['torque_certified']['bound'])}) N m; "
-              f"within bounds: {b['within_certified_bounds']}")
+        print(
+            f"  thrust: max {b['thrust_max_N']:.3f} N < bound {b['thrust_certified']['bound']:.3f} N; |τ| max "
+            f"({', '.join(f'{x:.3f}' for x in b['torque_max_abs_Nm'])}) ≤ "
+            f"({', '.join(f'{x:.3f}' for x in b['torque_certified']['bound'])}) N m; "
+            f"within bounds: {b['within_certified_bounds']}"
+        )
     lp, sm = s.get("loop"), s.get("simulator")
     if lp:
-        rate = lp['rate_hz_sim'] or float('nan')
-        rtf = lp['real_time_factor'] or float('nan')
+        rate = lp["rate_hz_sim"] or float("nan")
+        rtf = lp["real_time_factor"] or float("nan")
         print(f"  loop: {lp['commands']} commands, {rate:.1f} Hz (sim), real-time factor {rtf:.2f}")
     if sm:
-        print(f"  simulator {str(sm.get('name')).split(': ')[0]}: latency odometry → command: p50 {sm['latency_ms_p50']} ms, p99 {sm['latency_ms_p99']} ms; "
-              f"missed cycles {sm['missed_cycles']}, lockstep timeouts {sm['lockstep_timeouts']}")
+        print(
+            f"  simulator {str(sm.get('name')).split(': ')[0]}: latency odometry → command: p50 {sm['latency_ms_p50']} ms, p99 {sm['latency_ms_p99']} ms; "
+            f"missed cycles {sm['missed_cycles']}, lockstep timeouts {sm['lockstep_timeouts']}"
+        )
     c = s.get("controller")
     if c:
-        print(f"  controller: mode {c.get('mode')}, rejected {c.get('rejected_total')}, "
-              f"hybrid jumps {c.get('hybrid_jumps')}, flips {c.get('flips')}")
+        print(
+            f"  controller: mode {c.get('mode')}, rejected {c.get('rejected_total')}, "
+            f"hybrid jumps {c.get('hybrid_jumps')}, flips {c.get('flips')}"
+        )
     for who, d in (("controller", c), ("simulator", sm)):
         if d and d.get("callback_errors"):
             print(f"  WARNING: {who}: {d['callback_errors']} callbacks failed (see its log)")
@@ -598,28 +725,43 @@ def _print_summary(s: dict) -> None:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="quad_mrp_launch", description=__doc__.split("\n\n")[0])
-    ap.add_argument("--scenario", default="paper_sim", help="config/<name>.yaml: paper_sim, paper_experiment, hover, ...")
+    ap.add_argument(
+        "--scenario", default="paper_sim", help="config/<name>.yaml: paper_sim, paper_experiment, hover, ..."
+    )
     ap.add_argument("--config", help="config file to use instead of the scenario's")
     ap.add_argument("--duration", type=float, help="sim seconds (default: simulation.duration)")
     ap.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
     ap.add_argument("--real-time-factor", type=float, default=1.0)
     ap.add_argument("--odom-rate", type=float, help="Hz of the simulated odometry (default 100)")
-    ap.add_argument("--debug-decimation", type=int,
-                    help="controller ~/ topics with every n-th command (default: about 100 Hz)")
-    ap.add_argument("--out", help="run directory: bag/, summary.json, config.yaml, logs/ "
-                                  "(default runs/<scenario>-<YYYYmmdd-HHMMSS>)")
-    ap.add_argument("--no-record", dest="record", action="store_false",
-                    help="do not start the recorder (no bag)")
-    ap.add_argument("--segment-s", type=float, default=10.0,
-                    help="bag segment length, s (a hard kill loses at most one)")
-    ap.add_argument("--domain-id", type=int,
-                    help="ROS_DOMAIN_ID (default: $ROS_DOMAIN_ID, else a free one of 100-199)")
+    ap.add_argument(
+        "--debug-decimation",
+        type=int,
+        help="controller ~/ topics with every n-th command (default: about 100 Hz)",
+    )
+    ap.add_argument(
+        "--out",
+        help="run directory: bag/, summary.json, config.yaml, logs/ "
+        "(default runs/<scenario>-<YYYYmmdd-HHMMSS>)",
+    )
+    ap.add_argument(
+        "--no-record", dest="record", action="store_false", help="do not start the recorder (no bag)"
+    )
+    ap.add_argument(
+        "--segment-s", type=float, default=10.0, help="bag segment length, s (a hard kill loses at most one)"
+    )
+    ap.add_argument(
+        "--domain-id", type=int, help="ROS_DOMAIN_ID (default: $ROS_DOMAIN_ID, else a free one of 100-199)"
+    )
     ap.add_argument("--namespace", default="", help="namespace of the vehicle's nodes, e.g. /uav1")
-    ap.add_argument("--discovery-range", type=str.upper, choices=DISCOVERY_RANGES,
-                    help="ROS_AUTOMATIC_DISCOVERY_RANGE of every node: LOCALHOST (default for a "
-                         "simulation: tools on other hosts do not see it), SUBNET (a ground station "
-                         "on the network sees it), OFF, SYSTEM_DEFAULT; default: "
-                         "$ROS_AUTOMATIC_DISCOVERY_RANGE, else LOCALHOST")
+    ap.add_argument(
+        "--discovery-range",
+        type=str.upper,
+        choices=DISCOVERY_RANGES,
+        help="ROS_AUTOMATIC_DISCOVERY_RANGE of every node: LOCALHOST (default for a "
+        "simulation: tools on other hosts do not see it), SUBNET (a ground station "
+        "on the network sees it), OFF, SYSTEM_DEFAULT; default: "
+        "$ROS_AUTOMATIC_DISCOVERY_RANGE, else LOCALHOST",
+    )
     ap.add_argument("--startup-timeout", type=float, default=60.0, help="wall s for the nodes to come up")
     args = ap.parse_args(argv)
     args.namespace = normalize_namespace(args.namespace)
@@ -660,8 +802,10 @@ def main(argv=None) -> int:
         print(f"quad_mrp_launch: {e}", file=sys.stderr)
         return 2
     if not args.out:
-        args.out = str(Path("runs") / f"{args.scenario if not args.config else config.stem}-"
-                                      f"{time.strftime('%Y%m%d-%H%M%S')}")
+        args.out = str(
+            Path("runs") / f"{args.scenario if not args.config else config.stem}-"
+            f"{time.strftime('%Y%m%d-%H%M%S')}"
+        )
     out = Path(args.out)
     if args.record and (out / "bag").exists():
         print(f"quad_mrp_launch: --out {out}: already holds a bag; choose a new directory", file=sys.stderr)
@@ -694,12 +838,19 @@ def main(argv=None) -> int:
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain))
     pkg_root = str(Path(__file__).resolve().parent.parent)
     env["PYTHONPATH"] = pkg_root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
-    print(f"quad_mrp_launch: {args.scenario if not args.config else config} for {duration} s, {args.mode}, "
-          f"ROS_DOMAIN_ID={domain} ({domain_from}), namespace {args.namespace or '/'}, "
-          f"logs in {out / 'logs'}")
-    print(f"quad_mrp_launch: discovery {discovery} ({discovery_from})"
-          + ("; tools on other hosts do not see these nodes (--discovery-range subnet to let them)"
-             if discovery == "LOCALHOST" else ""))
+    print(
+        f"quad_mrp_launch: {args.scenario if not args.config else config} for {duration} s, {args.mode}, "
+        f"ROS_DOMAIN_ID={domain} ({domain_from}), namespace {args.namespace or '/'}, "
+        f"logs in {out / 'logs'}"
+    )
+    print(
+        f"quad_mrp_launch: discovery {discovery} ({discovery_from})"
+        + (
+            "; tools on other hosts do not see these nodes (--discovery-range subnet to let them)"
+            if discovery == "LOCALHOST"
+            else ""
+        )
+    )
 
     procs: dict[str, subprocess.Popen] = {}
     commands: dict[str, list[str]] = {}
@@ -713,12 +864,16 @@ def main(argv=None) -> int:
             log = open(out / "logs" / f"{name}.log", "w")
             commands[name] = node_command(name, module) + _ros_args(name, args, out / "config.yaml", duration)
             # from this (the main) thread: each node dies with the launcher, even a SIGKILLed one
-            procs[name] = subprocess.Popen(child_command(commands[name]),
-                                           stdout=log, stderr=subprocess.STDOUT, env=env,
-                                           start_new_session=True)
+            procs[name] = subprocess.Popen(
+                child_command(commands[name]),
+                stdout=log,
+                stderr=subprocess.STDOUT,
+                env=env,
+                start_new_session=True,
+            )
             log.close()
         monitor.wait_up(procs, args.startup_timeout)
-        monitor.spin(0.5)                 # let the monitor's readers match their writers
+        monitor.spin(0.5)  # let the monitor's readers match their writers
         print(f"quad_mrp_launch: all nodes up; sim_node/start: {monitor.call(monitor.start_client)}")
         flips = sorted(t for t in cfg.simulation.flip_times if t < duration)
         wall_limit = time.monotonic() + max(120.0, 20.0 * duration / args.real_time_factor)
@@ -754,12 +909,15 @@ def main(argv=None) -> int:
         if "recorder" in procs and "sim_node" in procs:
             try:
                 if sim_stop is None and procs["sim_node"].poll() is None:
-                    sim_stop = monitor.end_run()      # a failed or interrupted run
+                    sim_stop = monitor.end_run()  # a failed or interrupted run
                 since = time.monotonic()
                 if procs["recorder"].poll() is None and not monitor.recorder_drained(since, DRAIN_TIMEOUT_S):
-                    print(f"quad_mrp_launch: the recorder was still taking messages {DRAIN_TIMEOUT_S:.0f} s "
-                          "after the simulation stopped; stopping it", file=sys.stderr)
-            except KeyboardInterrupt:           # a second Ctrl-C: stop now, but stop everything
+                    print(
+                        f"quad_mrp_launch: the recorder was still taking messages {DRAIN_TIMEOUT_S:.0f} s "
+                        "after the simulation stopped; stopping it",
+                        file=sys.stderr,
+                    )
+            except KeyboardInterrupt:  # a second Ctrl-C: stop now, but stop everything
                 interrupted = True
         codes = _stop({n: p for n, p in procs.items() if n != "recorder"})
         if "recorder" in procs:
@@ -768,14 +926,24 @@ def main(argv=None) -> int:
     for name, code in codes.items():
         if code != 0 and not (interrupted and code in (-signal.SIGINT, 130)):
             failed.append(f"{name} exited with code {code}")
-    summary.update({"scenario": args.scenario, "config": str(config), "mode": args.mode,
-                    "domain_id": domain, "namespace": args.namespace or "/",
-                    "clock_topic": clock_topic(args.namespace),
-                    "discovery_range": discovery, "sim_stop": sim_stop,
-                    "flips": flips_log, "exit_codes": codes,
-                    "pids": {n: p.pid for n, p in procs.items()}, "commands": commands,
-                    "bag": str(out / "bag") if args.record else None,
-                    "failures": failed})
+    summary.update(
+        {
+            "scenario": args.scenario,
+            "config": str(config),
+            "mode": args.mode,
+            "domain_id": domain,
+            "namespace": args.namespace or "/",
+            "clock_topic": clock_topic(args.namespace),
+            "discovery_range": discovery,
+            "sim_stop": sim_stop,
+            "flips": flips_log,
+            "exit_codes": codes,
+            "pids": {n: p.pid for n, p in procs.items()},
+            "commands": commands,
+            "bag": str(out / "bag") if args.record else None,
+            "failures": failed,
+        }
+    )
     # the terminal has the summary whatever the disk does (a full disk left a 0-byte file
     # and a traceback): printed first, then written whole or not at all
     if "duration_s" in summary:
@@ -845,10 +1013,17 @@ def _claim_domain(cfg, args, domain: int | None):
         lock = _lock_domain(domain, exclusive=False)
         monitor, found = _probe(cfg, args, domain, any_node=False)
         if found:
-            return None, domain, lock, (
-                f"ROS_DOMAIN_ID={domain}, namespace {args.namespace or '/'}: already has "
-                + ", ".join(found) + "; not starting (another run of this vehicle? stop it, "
-                "or use another --namespace or --domain-id)")
+            return (
+                None,
+                domain,
+                lock,
+                (
+                    f"ROS_DOMAIN_ID={domain}, namespace {args.namespace or '/'}: already has "
+                    + ", ".join(found)
+                    + "; not starting (another run of this vehicle? stop it, "
+                    "or use another --namespace or --domain-id)"
+                ),
+            )
         return monitor, domain, lock, None
     candidates = list(DOMAIN_RANGE)
     random.shuffle(candidates)
@@ -864,9 +1039,16 @@ def _claim_domain(cfg, args, domain: int | None):
         probed.append(f"{cand} ({found[0]}{', ...' if len(found) > 1 else ''})")
         if len(probed) >= DOMAIN_PROBES:
             break
-    return None, None, None, ("no free ROS_DOMAIN_ID in 100-199: "
-                              + ("in use: " + "; ".join(probed) if probed else
-                                 "every lock file is held") + "; give one with --domain-id")
+    return (
+        None,
+        None,
+        None,
+        (
+            "no free ROS_DOMAIN_ID in 100-199: "
+            + ("in use: " + "; ".join(probed) if probed else "every lock file is held")
+            + "; give one with --domain-id"
+        ),
+    )
 
 
 if __name__ == "__main__":

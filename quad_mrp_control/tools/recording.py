@@ -91,8 +91,8 @@ from rosbags.typesys.base import Nodetype
 BAG_VERSION = 9
 ROS_DISTRO = "jazzy"
 STAGING_DIR = ".open_segment"
-RESERVE_NAME = "metadata.reserve"      # in STAGING_DIR: space kept for the last metadata.yaml rewrites
-METADATA_RESERVE = 64 * 1024           # bytes, at least; twice the latest metadata.yaml when larger
+RESERVE_NAME = "metadata.reserve"  # in STAGING_DIR: space kept for the last metadata.yaml rewrites
+METADATA_RESERVE = 64 * 1024  # bytes, at least; twice the latest metadata.yaml when larger
 
 
 class RecordingError(RuntimeError):
@@ -105,6 +105,7 @@ class UnknownType(RecordingError):
 
 # -- QoS ----------------------------------------------------------------------
 
+
 def _policy(enum, value):
     """rclpy policy (IntEnum, or anything with ``.name``) -> the rosbags enum of the same name."""
     name = getattr(value, "name", None)
@@ -115,7 +116,7 @@ def _policy(enum, value):
 
 def _time(duration) -> QosTime:
     ns = duration if isinstance(duration, int) else int(duration.nanoseconds)
-    sec, nsec = divmod(ns, 10 ** 9)
+    sec, nsec = divmod(ns, 10**9)
     return QosTime(sec, nsec)
 
 
@@ -141,23 +142,30 @@ def qos_from_profile(profile) -> Qos:
 
 def qos_to_v9(q: Qos) -> dict:
     """One offered profile as rosbag2 Jazzy (bag version 9) writes it in metadata.yaml."""
+
     def t(x: QosTime) -> dict:
         return {"sec": x.sec, "nsec": x.nsec}
-    return {"history": q.history.name.lower(), "depth": q.depth,
-            "reliability": q.reliability.name.lower(), "durability": q.durability.name.lower(),
-            "deadline": t(q.deadline), "lifespan": t(q.lifespan),
-            "liveliness": q.liveliness.name.lower(),
-            "liveliness_lease_duration": t(q.liveliness_lease_duration),
-            "avoid_ros_namespace_conventions": q.avoid_ros_namespace_conventions}
+
+    return {
+        "history": q.history.name.lower(),
+        "depth": q.depth,
+        "reliability": q.reliability.name.lower(),
+        "durability": q.durability.name.lower(),
+        "deadline": t(q.deadline),
+        "lifespan": t(q.lifespan),
+        "liveliness": q.liveliness.name.lower(),
+        "liveliness_lease_duration": t(q.liveliness_lease_duration),
+        "avoid_ros_namespace_conventions": q.avoid_ros_namespace_conventions,
+    }
 
 
 @dataclass(frozen=True)
 class RequestedQos:
     """What a recording subscription asks for, given the publishers' offers."""
 
-    reliability: str          # "reliable" | "best_effort"
-    durability: str           # "transient_local" | "volatile"
-    note: str = ""            # why a mixed set of offers was resolved this way
+    reliability: str  # "reliable" | "best_effort"
+    durability: str  # "transient_local" | "volatile"
+    note: str = ""  # why a mixed set of offers was resolved this way
 
 
 def requested_qos(offered: Sequence[Qos]) -> RequestedQos:
@@ -174,11 +182,13 @@ def requested_qos(offered: Sequence[Qos]) -> RequestedQos:
         notes.append("some publishers are best effort: subscribing best effort")
     if not tl and any(q.durability == QosDurability.TRANSIENT_LOCAL for q in offered):
         notes.append("some publishers are volatile: subscribing volatile, latched samples are not replayed")
-    return RequestedQos("reliable" if rel else "best_effort",
-                        "transient_local" if tl else "volatile", "; ".join(notes))
+    return RequestedQos(
+        "reliable" if rel else "best_effort", "transient_local" if tl else "volatile", "; ".join(notes)
+    )
 
 
 # -- message types ------------------------------------------------------------
+
 
 def _names_in(node) -> Iterable[str]:
     kind, arg = node
@@ -198,8 +208,9 @@ def ament_prefixes(environ=None, prefix: str | None = None) -> list[str]:
     environ = os.environ if environ is None else environ
     prefix = sys.prefix if prefix is None else prefix
     out = [p for p in environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
-    if (Path(prefix) / "share" / "ament_index").is_dir() and \
-            not any(Path(p).resolve() == Path(prefix).resolve() for p in out):
+    if (Path(prefix) / "share" / "ament_index").is_dir() and not any(
+        Path(p).resolve() == Path(prefix).resolve() for p in out
+    ):
         out.append(prefix)
     return out
 
@@ -208,9 +219,9 @@ class TypeCatalog:
     """Message definition and RIHS01 hash of a type name, as stored in a rosbag2 bag."""
 
     def __init__(self, prefixes: Sequence[str] | None = None):
-        self.store = get_typestore(Stores.ROS2_JAZZY)       # a private copy: register() is local
+        self.store = get_typestore(Stores.ROS2_JAZZY)  # a private copy: register() is local
         self.prefixes = list(ament_prefixes() if prefixes is None else prefixes)
-        self.source: dict[str, str] = {}                    # type -> .msg file it was read from
+        self.source: dict[str, str] = {}  # type -> .msg file it was read from
 
     def resolve(self, msgtype: str, expected_hash: str | None = None) -> tuple[str, str]:
         """``(msgdef, rihs01)``; raises :class:`UnknownType` with the reason."""
@@ -219,8 +230,10 @@ class TypeCatalog:
         rihs01 = self.store.hash_rihs01(msgtype)
         if expected_hash and rihs01 != expected_hash:
             where = self.source.get(msgtype, "rosbags' Jazzy typestore")
-            raise UnknownType(f"type {msgtype}: the publishers' definition (hash {expected_hash}) "
-                              f"differs from the one known here ({rihs01}, from {where})")
+            raise UnknownType(
+                f"type {msgtype}: the publishers' definition (hash {expected_hash}) "
+                f"differs from the one known here ({rihs01}, from {where})"
+            )
         msgdef, _ = self.store.generate_msgdef(msgtype, ros_version=2)
         return msgdef, rihs01
 
@@ -233,8 +246,10 @@ class TypeCatalog:
             f = Path(prefix) / "share" / pkg / "msg" / f"{name}.msg"
             if f.is_file():
                 return f
-        raise UnknownType(f"type {msgtype}: not in rosbags' Jazzy typestore and no {pkg}/msg/{name}.msg "
-                          f"in the ament index ({os.pathsep.join(self.prefixes) or 'AMENT_PREFIX_PATH empty'})")
+        raise UnknownType(
+            f"type {msgtype}: not in rosbags' Jazzy typestore and no {pkg}/msg/{name}.msg "
+            f"in the ament index ({os.pathsep.join(self.prefixes) or 'AMENT_PREFIX_PATH empty'})"
+        )
 
     def _load(self, msgtype: str) -> None:
         typs: dict = {}
@@ -246,7 +261,7 @@ class TypeCatalog:
             f = self._find_msg(t)
             try:
                 parsed = get_types_from_msg(f.read_text(), t)
-            except Exception as e:           # a parse error of someone's .msg file
+            except Exception as e:  # a parse error of someone's .msg file
                 raise UnknownType(f"type {t}: cannot parse {f}: {e}") from None
             typs.update(parsed)
             self.source[t] = str(f)
@@ -261,6 +276,7 @@ class TypeCatalog:
 
 # -- the segmented bag ----------------------------------------------------------
 
+
 @dataclass(frozen=True)
 class TopicInfo:
     name: str
@@ -272,9 +288,9 @@ class TopicInfo:
 
 @dataclass(frozen=True)
 class SegmentInfo:
-    path: str                      # file name, relative to the bag directory
-    starting_time: int             # ns since epoch, earliest message
-    duration: int                  # ns, latest - earliest
+    path: str  # file name, relative to the bag directory
+    starting_time: int  # ns since epoch, earliest message
+    duration: int  # ns, latest - earliest
     message_count: int
     topic_counts: dict[str, int] = field(default_factory=dict)
 
@@ -288,28 +304,42 @@ def bag_metadata(topics: Iterable[TopicInfo], segments: Sequence[SegmentInfo]) -
     total = sum(s.message_count for s in segments)
     start = min((s.starting_time for s in segments), default=0)
     end = max((s.starting_time + s.duration for s in segments), default=0)
-    return {"rosbag2_bagfile_information": {
-        "version": BAG_VERSION,
-        "storage_identifier": "mcap",
-        "duration": {"nanoseconds": end - start},
-        "starting_time": {"nanoseconds_since_epoch": start},
-        "message_count": total,
-        "topics_with_message_count": [
-            {"topic_metadata": {"name": t.name, "type": t.msgtype, "serialization_format": "cdr",
-                                "offered_qos_profiles": [qos_to_v9(q) for q in t.offered_qos],
-                                "type_description_hash": t.rihs01},
-             "message_count": counts.get(t.name, 0)}
-            for t in topics],
-        "compression_format": "",
-        "compression_mode": "",
-        "relative_file_paths": [s.path for s in segments],
-        "files": [{"path": s.path,
-                   "starting_time": {"nanoseconds_since_epoch": s.starting_time},
-                   "duration": {"nanoseconds": s.duration},
-                   "message_count": s.message_count} for s in segments],
-        "custom_data": None,
-        "ros_distro": ROS_DISTRO,
-    }}
+    return {
+        "rosbag2_bagfile_information": {
+            "version": BAG_VERSION,
+            "storage_identifier": "mcap",
+            "duration": {"nanoseconds": end - start},
+            "starting_time": {"nanoseconds_since_epoch": start},
+            "message_count": total,
+            "topics_with_message_count": [
+                {
+                    "topic_metadata": {
+                        "name": t.name,
+                        "type": t.msgtype,
+                        "serialization_format": "cdr",
+                        "offered_qos_profiles": [qos_to_v9(q) for q in t.offered_qos],
+                        "type_description_hash": t.rihs01,
+                    },
+                    "message_count": counts.get(t.name, 0),
+                }
+                for t in topics
+            ],
+            "compression_format": "",
+            "compression_mode": "",
+            "relative_file_paths": [s.path for s in segments],
+            "files": [
+                {
+                    "path": s.path,
+                    "starting_time": {"nanoseconds_since_epoch": s.starting_time},
+                    "duration": {"nanoseconds": s.duration},
+                    "message_count": s.message_count,
+                }
+                for s in segments
+            ],
+            "custom_data": None,
+            "ros_distro": ROS_DISTRO,
+        }
+    }
 
 
 def _fsync(path: Path) -> None:
@@ -329,7 +359,7 @@ def check_output(path: Path) -> None:
 
 
 def _u(buf, off: int, n: int) -> int:
-    return int.from_bytes(buf[off:off + n], "little")
+    return int.from_bytes(buf[off : off + n], "little")
 
 
 def scan_partial_mcap(path: Path) -> tuple[int, dict[str, int]]:
@@ -351,27 +381,28 @@ def scan_partial_mcap(path: Path) -> tuple[int, dict[str, int]]:
         op, length = data[pos], _u(data, pos + 1, 8)
         body = pos + 9
         if body + length > len(data):
-            break                                   # cut inside this record
-        if op == 0x06:                              # chunk
+            break  # cut inside this record
+        if op == 0x06:  # chunk
             clen = _u(data, body + 28, 4)
-            compression = data[body + 32:body + 32 + clen]
+            compression = data[body + 32 : body + 32 + clen]
             rec_len = _u(data, body + 32 + clen, 8)
             q = body + 40 + clen
-            if compression:                         # not written here: cannot count, keep the file
+            if compression:  # not written here: cannot count, keep the file
                 counts["?"] = counts.get("?", 0) + 1
             else:
                 stop = min(q + rec_len, body + length)
                 while q + 9 <= stop:
                     iop, ilen = data[q], _u(data, q + 1, 8)
                     ib = q + 9
-                    if iop == 0x04:                 # channel: id, schema id, topic
-                        topics[_u(data, ib, 2)] = data[ib + 8:ib + 8 + _u(data, ib + 4, 4)].decode(
-                            "utf-8", "replace")
-                    elif iop == 0x05:               # message: channel id first
+                    if iop == 0x04:  # channel: id, schema id, topic
+                        topics[_u(data, ib, 2)] = data[ib + 8 : ib + 8 + _u(data, ib + 4, 4)].decode(
+                            "utf-8", "replace"
+                        )
+                    elif iop == 0x05:  # message: channel id first
                         t = topics.get(_u(data, ib, 2), "?")
                         counts[t] = counts.get(t, 0) + 1
                     q = ib + ilen
-        elif op == 0x02:                            # footer: a closed file
+        elif op == 0x02:  # footer: a closed file
             end = body + length
             break
         pos = end = body + length
@@ -410,10 +441,15 @@ class SegmentedBag:
     paths or computed when asked.
     """
 
-    def __init__(self, path: str | Path, segment_s: float, *,
-                 clock: Callable[[], float] = time.monotonic,
-                 on_error: Callable[[str, str], None] | None = None,
-                 fsync: bool = True):
+    def __init__(
+        self,
+        path: str | Path,
+        segment_s: float,
+        *,
+        clock: Callable[[], float] = time.monotonic,
+        on_error: Callable[[str, str], None] | None = None,
+        fsync: bool = True,
+    ):
         if not segment_s > 0:
             raise ValueError(f"segment_s must be > 0, got {segment_s!r}")
         self.path = Path(path).absolute()
@@ -424,19 +460,19 @@ class SegmentedBag:
         self.fsync = fsync
         self.topics: dict[str, TopicInfo] = {}
         self.segments: list[SegmentInfo] = []
-        self.written: dict[str, int] = {}      # per topic, into any segment (closed or open)
-        self.lost: dict[str, int] = {}         # per topic, in segments that failed (to close or to write)
+        self.written: dict[str, int] = {}  # per topic, into any segment (closed or open)
+        self.lost: dict[str, int] = {}  # per topic, in segments that failed (to close or to write)
         self.write_errors: dict[str, int] = {}  # per topic, messages that could not be written
-        self.segments_failed = 0               # segments given up with messages in them
-        self.metadata_errors = 0               # metadata.yaml rewrites that failed
-        self.last_error = ""                   # text of the latest failure of any kind
-        self.reasons: dict[str, int] = {}      # why messages were lost or dropped -> how many
-        self.kept_partial: dict[str, dict[str, int]] = {}   # kept unclosed file -> recoverable per topic
-        self.segments_listed = 0               # closed segments the metadata.yaml on disk lists
-        self.last_metadata_error = ""          # why the latest metadata.yaml rewrite failed
-        self._metadata_size = 0                # bytes of the latest metadata.yaml written
-        self.bytes_closed = 0                  # bytes of the closed segment files
-        self._written_at_failure = -1          # sum(written) at the latest write error
+        self.segments_failed = 0  # segments given up with messages in them
+        self.metadata_errors = 0  # metadata.yaml rewrites that failed
+        self.last_error = ""  # text of the latest failure of any kind
+        self.reasons: dict[str, int] = {}  # why messages were lost or dropped -> how many
+        self.kept_partial: dict[str, dict[str, int]] = {}  # kept unclosed file -> recoverable per topic
+        self.segments_listed = 0  # closed segments the metadata.yaml on disk lists
+        self.last_metadata_error = ""  # why the latest metadata.yaml rewrite failed
+        self._metadata_size = 0  # bytes of the latest metadata.yaml written
+        self.bytes_closed = 0  # bytes of the closed segment files
+        self._written_at_failure = -1  # sum(written) at the latest write error
         self._index = 0
         self._writer: Writer | None = None
         self._conns: dict = {}
@@ -489,16 +525,22 @@ class SegmentedBag:
             conn = self._conns.get(topic)
             if conn is None:
                 conn = self._conns[topic] = self._writer.add_connection(
-                    info.name, info.msgtype, msgdef=info.msgdef, rihs01=info.rihs01,
-                    serialization_format="cdr", offered_qos_profiles=info.offered_qos)
+                    info.name,
+                    info.msgtype,
+                    msgdef=info.msgdef,
+                    rihs01=info.rihs01,
+                    serialization_format="cdr",
+                    offered_qos_profiles=info.offered_qos,
+                )
             self._writer.write(conn, timestamp, data)
         except Exception as e:
             index = self._index
-            if isinstance(e, OSError):         # the file may hold half a record now: give the segment up
+            if isinstance(e, OSError):  # the file may hold half a record now: give the segment up
                 w, self._writer = self._writer, None
                 self._give_up_segment(w, e)
             raise self._write_failed(
-                topic, f"{topic}: cannot write to segment {index} of {self.path}: {e}", _reason(e)) from None
+                topic, f"{topic}: cannot write to segment {index} of {self.path}: {e}", _reason(e)
+            ) from None
         self.written[topic] += 1
 
     def rotate_if_due(self) -> bool:
@@ -563,7 +605,7 @@ class SegmentedBag:
         """Per topic, messages given to the bag that it does not hold: lost with a segment, or
         not written (a closed segment the metadata does not list is counted by :meth:`report`)."""
         out: dict[str, int] = {}
-        for counts in (self.lost, self.write_errors):      # neither holds a zero
+        for counts in (self.lost, self.write_errors):  # neither holds a zero
             for t, n in counts.items():
                 out[t] = out.get(t, 0) + n
         return out
@@ -572,23 +614,29 @@ class SegmentedBag:
         """What the bag lacks and why, one line each; empty when it holds everything it got."""
         lines = []
         for f, counts in self.kept_partial.items():
-            lines.append(f"kept {f} (unclosed, not listed): {sum(counts.values())} of the lost messages "
-                         f"are in its complete chunks, `mcap recover` can salvage them")
-        unlisted = self.segments[self.segments_listed:]
+            lines.append(
+                f"kept {f} (unclosed, not listed): {sum(counts.values())} of the lost messages "
+                f"are in its complete chunks, `mcap recover` can salvage them"
+            )
+        unlisted = self.segments[self.segments_listed :]
         if unlisted:
-            lines.append(f"metadata.yaml could not be rewritten ({self.last_metadata_error}); the last "
-                         f"good one stays and lists {self.segments_listed} of {len(self.segments)} "
-                         f"segments: {', '.join(s.path for s in unlisted)} "
-                         f"({sum(s.message_count for s in unlisted)} messages) are complete but not "
-                         f"listed (`ros2 bag reindex` lists them)")
+            lines.append(
+                f"metadata.yaml could not be rewritten ({self.last_metadata_error}); the last "
+                f"good one stays and lists {self.segments_listed} of {len(self.segments)} "
+                f"segments: {', '.join(s.path for s in unlisted)} "
+                f"({sum(s.message_count for s in unlisted)} messages) are complete but not "
+                f"listed (`ros2 bag reindex` lists them)"
+            )
         missing = self.missing()
-        if missing:                            # last: the line a reader of the log sees first
+        if missing:  # last: the line a reader of the log sees first
             total = sum(missing.values())
             given = sum(self.written.values()) + sum(self.write_errors.values())
             why = "; ".join(f"{r} ({n})" for r, n in sorted(self.reasons.items(), key=lambda x: -x[1]))
-            lines.append(f"LOST {total} of {given} messages: "
-                         + ", ".join(f"{t} {n}" for t, n in sorted(missing.items()))
-                         + f"; why: {why or self.last_error}")
+            lines.append(
+                f"LOST {total} of {given} messages: "
+                + ", ".join(f"{t} {n}" for t, n in sorted(missing.items()))
+                + f"; why: {why or self.last_error}"
+            )
         return lines
 
     def health(self) -> tuple[str, str]:
@@ -596,13 +644,16 @@ class SegmentedBag:
         anything failed (a message, a segment or the metadata that could not be written)."""
         if not self._is_open:
             return "error", f"the bag {self.path} is closed" + (
-                f"; last error: {self.last_error}" if self.last_error else "")
+                f"; last error: {self.last_error}" if self.last_error else ""
+            )
         if self.failing:
             return "error", f"cannot write: {self.last_error}"
         if self.errors:
-            return "warn", (f"write errors: {sum(self.write_errors.values())}, segments lost: "
-                            f"{self.segments_failed}, metadata errors: {self.metadata_errors}; "
-                            f"last: {self.last_error}")
+            return "warn", (
+                f"write errors: {sum(self.write_errors.values())}, segments lost: "
+                f"{self.segments_failed}, metadata errors: {self.metadata_errors}; "
+                f"last: {self.last_error}"
+            )
         return "ok", f"{sum(self.written.values())} messages, {len(self.segments)} segments closed"
 
     # -- internals ---------------------------------------------------------
@@ -628,13 +679,13 @@ class SegmentedBag:
 
     def _open_segment(self) -> None:
         staging = self.path / STAGING_DIR / self._segment_name(self._index)
-        if staging.exists():                   # left by an earlier failure of this index
+        if staging.exists():  # left by an earlier failure of this index
             shutil.rmtree(staging, ignore_errors=True)
         w = Writer(staging, version=BAG_VERSION, storage_plugin=StoragePlugin.MCAP)
         try:
             w.open()
         except BaseException:
-            _remove(staging)                   # a full disk: not even the header fitted
+            _remove(staging)  # a full disk: not even the header fitted
             raise
         self._writer, self._conns, self._opened_at = w, {}, self.clock()
 
@@ -649,10 +700,10 @@ class SegmentedBag:
         counts = {c.topic: w.counts[c.id] for c in w.connections if w.counts[c.id]}
         try:
             w.abort()
-        except Exception:                      # its buffered bytes cannot be written either
+        except Exception:  # its buffered bytes cannot be written either
             pass
         n = sum(counts.values())
-        if not n:                              # nothing in it: nothing lost, its name is reused
+        if not n:  # nothing in it: nothing lost, its name is reused
             _remove(staging)
             return
         self._index += 1
@@ -662,10 +713,11 @@ class SegmentedBag:
         self.reasons[reason] = self.reasons.get(reason, 0) + n
         self.segments_failed += 1
         kept = self._keep_recoverable(staging / f"{name}.mcap")
-        self.last_error = (f"segment {name}.mcap of {self.path} could not be closed, "
-                           f"{n} messages lost: {e}"
-                           + (f"; {sum(kept.values())} of them kept in an unclosed file for "
-                              f"`mcap recover`" if kept else ""))
+        self.last_error = (
+            f"segment {name}.mcap of {self.path} could not be closed, "
+            f"{n} messages lost: {e}"
+            + (f"; {sum(kept.values())} of them kept in an unclosed file for `mcap recover`" if kept else "")
+        )
         self.on_error("segment", self.last_error)
 
     def _keep_recoverable(self, mcap: Path) -> dict[str, int]:
@@ -680,8 +732,8 @@ class SegmentedBag:
             _remove(staging)
             return {}
         try:
-            os.truncate(mcap, end)             # the half record is of no use and holds space
-            for p in staging.iterdir():        # rosbags' own metadata of it, if any
+            os.truncate(mcap, end)  # the half record is of no use and holds space
+            for p in staging.iterdir():  # rosbags' own metadata of it, if any
                 if p != mcap:
                     _remove(p)
         except OSError:
@@ -711,7 +763,7 @@ class SegmentedBag:
                 _fsync(src)
             os.replace(src, self.path / f"{name}.mcap")
         except Exception as e:
-            self._give_up_segment(w, e)        # as a failed write does
+            self._give_up_segment(w, e)  # as a failed write does
             return
         self._index += 1
         _remove(staging)
@@ -719,10 +771,15 @@ class SegmentedBag:
             self.bytes_closed += (self.path / f"{name}.mcap").stat().st_size
         except OSError:
             pass
-        self.segments.append(SegmentInfo(
-            path=f"{name}.mcap", starting_time=w.min_timestamp,
-            duration=max(0, w.max_timestamp - w.min_timestamp),
-            message_count=sum(counts.values()), topic_counts=counts))
+        self.segments.append(
+            SegmentInfo(
+                path=f"{name}.mcap",
+                starting_time=w.min_timestamp,
+                duration=max(0, w.max_timestamp - w.min_timestamp),
+                message_count=sum(counts.values()),
+                topic_counts=counts,
+            )
+        )
 
     def _update_metadata(self) -> None:
         """Rewrite metadata.yaml; on a full disk give the reserve up and retry once."""
@@ -743,8 +800,10 @@ class SegmentedBag:
     def _metadata_failed(self, e: OSError) -> None:
         self.metadata_errors += 1
         self.last_metadata_error = _reason(e)
-        self.last_error = (f"cannot write {self.path / 'metadata.yaml'}: {e}; it lists "
-                           f"{self.segments_listed} of {len(self.segments)} closed segments")
+        self.last_error = (
+            f"cannot write {self.path / 'metadata.yaml'}: {e}; it lists "
+            f"{self.segments_listed} of {len(self.segments)} closed segments"
+        )
         self.on_error("metadata", self.last_error)
 
     def _ensure_reserve(self, size: int) -> None:
@@ -756,7 +815,7 @@ class SegmentedBag:
             fd = os.open(reserve, os.O_WRONLY | os.O_CREAT, 0o644)
             try:
                 os.posix_fallocate(fd, 0, size)
-            except OSError:                    # no room (or no fallocate): written blocks count
+            except OSError:  # no room (or no fallocate): written blocks count
                 try:
                     os.ftruncate(fd, 0)
                     os.write(fd, b"\0" * size)
@@ -771,12 +830,12 @@ class SegmentedBag:
         """What close leaves: the metadata and the closed segments (and a kept partial segment).
         A failed metadata write removed its own temporary file (:meth:`_write_metadata`)."""
         staging = self.path / STAGING_DIR
-        kept = {Path(k).parts[1] for k in self.kept_partial}   # .open_segment/<name>/<name>.mcap
+        kept = {Path(k).parts[1] for k in self.kept_partial}  # .open_segment/<name>/<name>.mcap
         try:
             for p in staging.iterdir():
                 if p.name not in kept:
                     _remove(p)
-            staging.rmdir()                    # only if empty: a kept partial segment stays
+            staging.rmdir()  # only if empty: a kept partial segment stays
         except OSError:
             pass
 

@@ -18,19 +18,16 @@ import numpy as np
 
 @dataclass(frozen=True)
 class Allocation:
-    arm_length: float                 # L, m
-    yaw_coefficients: tuple           # (c1, c2, c3, c4), m
-    rotor_thrust_max: tuple           # (T1max..T4max), N
+    arm_length: float  # L, m
+    yaw_coefficients: tuple  # (c1, c2, c3, c4), m
+    rotor_thrust_max: tuple  # (T1max..T4max), N
 
     @cached_property
     def matrix(self) -> np.ndarray:
         """A of (9) (read-only)."""
         L = self.arm_length
         c1, c2, c3, c4 = self.yaw_coefficients
-        A = np.array([[1.0, 1.0, 1.0, 1.0],
-                      [L, -L, -L, L],
-                      [-L, -L, L, L],
-                      [c1, -c2, c3, -c4]])
+        A = np.array([[1.0, 1.0, 1.0, 1.0], [L, -L, -L, L], [-L, -L, L, L], [c1, -c2, c3, -c4]])
         A.flags.writeable = False
         return A
 
@@ -68,10 +65,19 @@ class Allocation:
         L = self.arm_length
         return [
             ("rotor_thrust: Tmax <= sum Ti,max", float(thrust_max), float(T.sum())),
-            ("rotor_roll: tau_phi,max <= L min(T1+T4, T2+T3)", float(torque_max[0]),
-             L * min(T[0] + T[3], T[1] + T[2])),
-            ("rotor_pitch: tau_theta,max <= L min(T1+T2, T3+T4)", float(torque_max[1]),
-             L * min(T[0] + T[1], T[2] + T[3])),
-            ("rotor_yaw: tau_psi,max <= min(c1 T1 + c3 T3, c2 T2 + c4 T4)", float(torque_max[2]),
-             min(c[0] * T[0] + c[2] * T[2], c[1] * T[1] + c[3] * T[3])),
+            (
+                "rotor_roll: tau_phi,max <= L min(T1+T4, T2+T3)",
+                float(torque_max[0]),
+                L * min(T[0] + T[3], T[1] + T[2]),
+            ),
+            (
+                "rotor_pitch: tau_theta,max <= L min(T1+T2, T3+T4)",
+                float(torque_max[1]),
+                L * min(T[0] + T[1], T[2] + T[3]),
+            ),
+            (
+                "rotor_yaw: tau_psi,max <= min(c1 T1 + c3 T3, c2 T2 + c4 T4)",
+                float(torque_max[2]),
+                min(c[0] * T[0] + c[2] * T[2], c[1] * T[1] + c[3] * T[3]),
+            ),
         ]

@@ -31,35 +31,50 @@ ATTITUDE_INTEGRALS = ("rate", "rate_mrp", "mrp")
 
 @dataclass(frozen=True)
 class AttitudeOutput:
-    torque: np.ndarray        # τ (47), N m, body frame
-    sigma_theta: np.ndarray   # σϑ(kϑ ϑ̃)
-    sigma_omega: np.ndarray   # σω(kω ω̃)
-    sigma_eps: np.ndarray     # σϵ(kϵ ϵ̃)
-    tau_f: np.ndarray         # τf (48)
-    omega_err: np.ndarray     # ω̃ (46), rad/s
-    omega_bar: np.ndarray     # ω̄ = R̃ᵀωd, rad/s
-    eps_dot: np.ndarray       # ϵ̃̇
+    torque: np.ndarray  # τ (47), N m, body frame
+    sigma_theta: np.ndarray  # σϑ(kϑ ϑ̃)
+    sigma_omega: np.ndarray  # σω(kω ω̃)
+    sigma_eps: np.ndarray  # σϵ(kϵ ϵ̃)
+    tau_f: np.ndarray  # τf (48)
+    omega_err: np.ndarray  # ω̃ (46), rad/s
+    omega_bar: np.ndarray  # ω̄ = R̃ᵀωd, rad/s
+    eps_dot: np.ndarray  # ϵ̃̇
 
 
-def attitude_law(theta, R_tilde, omega, omega_d, omega_d_dot, eps, J,
-                 k_theta, k_omega, k_eps, sat_theta: Saturation,
-                 sat_omega: Saturation, sat_eps: Saturation,
-                 attitude_integral: str = "rate", c_eps: float = 0.0) -> AttitudeOutput:
+def attitude_law(
+    theta,
+    R_tilde,
+    omega,
+    omega_d,
+    omega_d_dot,
+    eps,
+    J,
+    k_theta,
+    k_omega,
+    k_eps,
+    sat_theta: Saturation,
+    sat_omega: Saturation,
+    sat_eps: Saturation,
+    attitude_integral: str = "rate",
+    c_eps: float = 0.0,
+) -> AttitudeOutput:
     """Evaluate (46)–(48) for the MRP error ``theta`` of ``R_tilde = Rdᵀ R``."""
-    omega_bar = R_tilde.T @ omega_d                          # (46)
-    omega_err = omega - omega_bar                            # (46)
+    omega_bar = R_tilde.T @ omega_d  # (46)
+    omega_err = omega - omega_bar  # (46)
     Jd = np.diag(J)
-    tau_f = cross(Jd @ omega_bar, omega_bar) - Jd @ (R_tilde.T @ omega_d_dot)   # (48)
+    tau_f = cross(Jd @ omega_bar, omega_bar) - Jd @ (R_tilde.T @ omega_d_dot)  # (48)
     s_th = sat_theta(k_theta * theta)
     s_om = sat_omega(k_omega * omega_err)
     s_ep = sat_eps(k_eps * eps)
-    torque = -mrp_kinematics(theta).T @ s_th - s_om - s_ep - tau_f                 # (47)
+    torque = -mrp_kinematics(theta).T @ s_th - s_om - s_ep - tau_f  # (47)
     if attitude_integral == "rate":
-        eps_dot = k_theta * omega_err                        # paper: ϵ̃̇ = kϑ ω̃
+        eps_dot = k_theta * omega_err  # paper: ϵ̃̇ = kϑ ω̃
     elif attitude_integral == "rate_mrp":
         eps_dot = k_theta * (omega_err + c_eps * theta)
     elif attitude_integral == "mrp":
         eps_dot = k_theta * c_eps * theta
     else:
-        raise ValueError(f"unknown attitude_integral {attitude_integral!r}; choose one of {ATTITUDE_INTEGRALS}")
+        raise ValueError(
+            f"unknown attitude_integral {attitude_integral!r}; choose one of {ATTITUDE_INTEGRALS}"
+        )
     return AttitudeOutput(torque, s_th, s_om, s_ep, tau_f, omega_err, omega_bar, eps_dot)

@@ -51,9 +51,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..reference.trajectory import Envelope, certified_envelope, make_trajectory
 from .allocation import Allocation
 from .saturation import Saturation
-from ..reference.trajectory import Envelope, certified_envelope, make_trajectory
 
 
 @dataclass(frozen=True)
@@ -63,7 +63,7 @@ class Condition:
     name: str
     lhs: float
     rhs: float
-    relation: str            # '<' or '<='
+    relation: str  # '<' or '<='
     description: str
 
     @property
@@ -73,16 +73,22 @@ class Condition:
         return self.lhs < self.rhs if self.relation == "<" else self.lhs <= self.rhs * (1 + 1e-12)
 
     def as_dict(self) -> dict:
-        return {"name": self.name, "lhs": self.lhs, "rhs": self.rhs, "relation": self.relation,
-                "holds": self.holds, "description": self.description}
+        return {
+            "name": self.name,
+            "lhs": self.lhs,
+            "rhs": self.rhs,
+            "relation": self.relation,
+            "holds": self.holds,
+            "description": self.description,
+        }
 
 
 @dataclass(frozen=True)
 class Certificate:
     certified: bool
-    thrust_max: float                 # (40), N
-    torque_max: tuple                 # (60), N m per body axis
-    lambdas: dict                     # Λu̇, Λü, Λω, Λω̇ and the (10) constants
+    thrust_max: float  # (40), N
+    torque_max: tuple  # (60), N m per body axis
+    lambdas: dict  # Λu̇, Λü, Λω, Λω̇ and the (10) constants
     envelope: Envelope
     conditions: list = field(default_factory=list)
     lambda_ddot: str = "printed"
@@ -98,10 +104,15 @@ class Certificate:
         raise KeyError(name)
 
     def as_dict(self) -> dict:
-        return {"certified": self.certified, "thrust_max": self.thrust_max,
-                "torque_max": list(self.torque_max), "lambda_ddot": self.lambda_ddot,
-                "lambdas": self.lambdas, "envelope": self.envelope.as_dict(),
-                "conditions": [c.as_dict() for c in self.conditions]}
+        return {
+            "certified": self.certified,
+            "thrust_max": self.thrust_max,
+            "torque_max": list(self.torque_max),
+            "lambda_ddot": self.lambda_ddot,
+            "lambdas": self.lambdas,
+            "envelope": self.envelope.as_dict(),
+            "conditions": [c.as_dict() for c in self.conditions],
+        }
 
 
 def _sq(x: float) -> float:
@@ -129,8 +140,9 @@ def lemma5_constants(cfg, env: Envelope, lambda_ddot: str | None = None) -> dict
     lu = (kv * (sv.alpha + sv.sigma_M / 2 + kp * sp.alpha) + kz * sv.sigma_M + env.K_j) / D
     cc = sv.sigma_M / 2 + kp * sp.alpha
     T1 = _sq(kv) * (sv.beta + 2 * sv.phi * cc + _sq(cc) / c.M_v)
-    T2 = _sq(kp) * (c.M_v * max(2 * sp.phi, 1.0) + kv * max(sp.alpha, sp.beta)) \
-        + kp * _sq(c.M_v) / (2 * kv * c.M_p)
+    T2 = _sq(kp) * (c.M_v * max(2 * sp.phi, 1.0) + kv * max(sp.alpha, sp.beta)) + kp * _sq(c.M_v) / (
+        2 * kv * c.M_p
+    )
     T3 = (_sq(kv) + kv * kz) * (sv.alpha + cc) + kz * kv * sv.alpha
     T4 = _sq(kz) * _sq(sv.sigma_M) / c.M_zeta + kz * kv * (sz.alpha - c.M_zeta) + env.K_s
     mode = lambda_ddot or c.lambda_ddot
@@ -138,8 +150,7 @@ def lemma5_constants(cfg, env: Envelope, lambda_ddot: str | None = None) -> dict
     lu2 = (T1 + T2 + T3 + T4 + extra) / D
     lw = math.sqrt(3 * _sq(lu) + _sq(env.K_omega))
     lwd = math.sqrt(3 * _sq(lu2 + lu * env.K_omega) + _sq(env.K_omega_dot))
-    return {"D": D, "Lambda_u_dot": lu, "Lambda_u_ddot": lu2, "Lambda_omega": lw,
-            "Lambda_omega_dot": lwd}
+    return {"D": D, "Lambda_u_dot": lu, "Lambda_u_ddot": lu2, "Lambda_omega": lw, "Lambda_omega_dot": lwd}
 
 
 def certify(cfg, lambda_ddot: str | None = None) -> Certificate:
@@ -160,9 +171,14 @@ def certify(cfg, lambda_ddot: str | None = None) -> Certificate:
         conds.append(Condition(name, float(lhs), float(rhs), rel, desc))
 
     outside = env.covers(own)
-    add("envelope", float(len(outside)), 0.0, "<=",
+    add(
+        "envelope",
+        float(len(outside)),
+        0.0,
+        "<=",
         "the configured trajectory lies inside the certified envelope"
-        + (f" (exceeds: {', '.join(outside)})" if outside else ""))
+        + (f" (exceeds: {', '.join(outside)})" if outside else ""),
+    )
 
     # (10) trajectory feasibility, with the reconstructed Λ*u̇, Λ*ü
     Ds = g - env.K_a3 - 2 * bMp
@@ -171,56 +187,106 @@ def certify(cfg, lambda_ddot: str | None = None) -> Certificate:
     nu_w = (3 * _sq(lus) + _sq(env.K_omega)) / 2
     nu_wd = math.sqrt(3 * _sq(lu2s + lus * env.K_omega) + _sq(env.K_omega_dot))
     add("10a", 2 * bMp * rho, g - env.K_a3, "<", "2 bMp M/σ(M) < g - Ka3")
-    add("10b", m * (g + Ka + 2 * math.sqrt(3) * bMp * rho), veh.thrust_max, "<",
-        "m(g + (Ka12²+Ka3²)^½ + 2√3 bMp M/σ(M)) < Tmax (actuator)")
+    add(
+        "10b",
+        m * (g + Ka + 2 * math.sqrt(3) * bMp * rho),
+        veh.thrust_max,
+        "<",
+        "m(g + (Ka12²+Ka3²)^½ + 2√3 bMp M/σ(M)) < Tmax (actuator)",
+    )
     axes = ("phi", "theta", "psi")
     for i, (lbl, ax) in enumerate(zip(("10c", "10d", "10e"), axes)):
         j, k = [a for a in range(3) if a != i]
-        add(lbl, J[i] * nu_wd + abs(J[k] - J[j]) * nu_w + c.d_Mtheta, veh.torque_max[i], "<",
-            f"J{i+1} ν*ω̇ + |J{k+1} - J{j+1}| ν*ω + dMϑ < τ{ax},max (actuator)")
+        add(
+            lbl,
+            J[i] * nu_wd + abs(J[k] - J[j]) * nu_w + c.d_Mtheta,
+            veh.torque_max[i],
+            "<",
+            f"J{i + 1} ν*ω̇ + |J{k + 1} - J{j + 1}| ν*ω + dMϑ < τ{ax},max (actuator)",
+        )
 
     # (22) ISS of the position loop
     add("22a", c.M_p, c.M_v, "<", "Mp < Mv")
-    add("22b", 2 * max(bMp + c.M_zeta, c.k_p * (c.M_v / c.k_v + c.M_p)), sv.sigma_M, "<",
-        "2 max(bMp + Mζ, kp(Mv/kv + Mp)) < σv(Mv)")
-    add("22c", max(4 * c.k_p * _sq(c.M_p) / sp.sigma_M, c.M_v) / sp.sigma_M, c.k_v, "<",
-        "max(4 kp Mp²/σp(Mp), Mv)/σp(Mp) < kv")
-    add("22d_vertical", c.M_v + c.M_zeta, g - env.K_a3, "<",
-        "Mv + Mζ < ρa1 = g - Ka3 (positive vertical thrust)")
+    add(
+        "22b",
+        2 * max(bMp + c.M_zeta, c.k_p * (c.M_v / c.k_v + c.M_p)),
+        sv.sigma_M,
+        "<",
+        "2 max(bMp + Mζ, kp(Mv/kv + Mp)) < σv(Mv)",
+    )
+    add(
+        "22c",
+        max(4 * c.k_p * _sq(c.M_p) / sp.sigma_M, c.M_v) / sp.sigma_M,
+        c.k_v,
+        "<",
+        "max(4 kp Mp²/σp(Mp), Mv)/σp(Mp) < kv",
+    )
+    add(
+        "22d_vertical",
+        c.M_v + c.M_zeta,
+        g - env.K_a3,
+        "<",
+        "Mv + Mζ < ρa1 = g - Ka3 (positive vertical thrust)",
+    )
     rho_a2 = veh.thrust_max - m * (g + Ka)
-    add("22d_thrust", c.M_v + c.M_zeta, rho_a2 / (math.sqrt(3) * m), "<",
-        "Mv + Mζ < ρa2/(√3 m), ρa2 = Tmax - m(g + (Ka12²+Ka3²)^½)")
+    add(
+        "22d_thrust",
+        c.M_v + c.M_zeta,
+        rho_a2 / (math.sqrt(3) * m),
+        "<",
+        "Mv + Mζ < ρa2/(√3 m), ρa2 = Tmax - m(g + (Ka12²+Ka3²)^½)",
+    )
 
     # integral capacities
     dp = np.asarray(cfg.simulation.force_disturbance, float)
     dth = np.asarray(cfg.simulation.torque_disturbance, float)
-    add("zeta_capacity", float(np.max(np.abs(dp))) / m, c.M_zeta, "<",
-        "‖dp/m‖∞ < Mζ (the position integral absorbs the modelled force disturbance)")
+    add(
+        "zeta_capacity",
+        float(np.max(np.abs(dp))) / m,
+        c.M_zeta,
+        "<",
+        "‖dp/m‖∞ < Mζ (the position integral absorbs the modelled force disturbance)",
+    )
     add("eps_capacity", c.d_Mtheta, c.M_eps, "<", "dMϑ < Mϵ")
-    add("d_Mtheta_covers_model", float(np.max(np.abs(dth))), c.d_Mtheta, "<=",
-        "‖dϑ‖∞ of the modelled torque disturbance <= dMϑ")
+    add(
+        "d_Mtheta_covers_model",
+        float(np.max(np.abs(dth))),
+        c.d_Mtheta,
+        "<=",
+        "‖dϑ‖∞ of the modelled torque disturbance <= dMϑ",
+    )
 
     # Lemma 5 and the bounds (40), (60)
     lam = lemma5_constants(cfg, env, lambda_ddot)
     add("lemma5_denominator", 0.0, lam["D"], "<", "0 < D = g - Ka3 - σv(Mv) - σζ(Mζ)")
-    T_bound = thrust_bound(cfg, env)                                            # (40)
-    add("40_thrust", T_bound, veh.thrust_max, "<",
-        "m(g + √3(Mv + Mζ) + (Ka12²+Ka3²)^½) < Tmax (actuator)")
+    T_bound = thrust_bound(cfg, env)  # (40)
+    add("40_thrust", T_bound, veh.thrust_max, "<", "m(g + √3(Mv + Mζ) + (Ka12²+Ka3²)^½) < Tmax (actuator)")
     iota = (1 + _sq(1 + c.delta)) * c.M_theta / 4 + c.M_omega + c.M_eps
     torque_bound = []
     for i, (lbl, ax) in enumerate(zip(("51a", "51b", "51c"), axes)):
         j, k = [a for a in range(3) if a != i]
         b = J[i] * lam["Lambda_omega_dot"] + 0.5 * abs(J[k] - J[j]) * _sq(lam["Lambda_omega"]) + iota  # (60)
         torque_bound.append(b)
-        add(lbl, b, veh.torque_max[i], "<",
-            f"J{i+1} Λω̇ + ½|J{k+1} - J{j+1}| Λω² + ι < τ{ax},max (actuator)")
+        add(
+            lbl,
+            b,
+            veh.torque_max[i],
+            "<",
+            f"J{i + 1} Λω̇ + ½|J{k + 1} - J{j + 1}| Λω² + ι < τ{ax},max (actuator)",
+        )
 
     alloc = Allocation(veh.arm_length, tuple(veh.yaw_coefficients), tuple(veh.rotor_thrust_max))
     for name, lhs, rhs in alloc.sufficiency(veh.thrust_max, veh.torque_max):
         add(name.split(":")[0], lhs, rhs, "<=", name.split(": ", 1)[1])
 
-    lam.update({"iota": iota, "Lambda_u_dot_star": lus, "Lambda_u_ddot_star": lu2s,
-                "nu_omega_star": nu_w, "nu_omega_dot_star": nu_wd})
+    lam.update(
+        {
+            "iota": iota,
+            "Lambda_u_dot_star": lus,
+            "Lambda_u_ddot_star": lu2s,
+            "nu_omega_star": nu_w,
+            "nu_omega_dot_star": nu_wd,
+        }
+    )
     certified = all(cd.holds for cd in conds)
-    return Certificate(certified, T_bound, tuple(torque_bound), lam, env, conds,
-                       lambda_ddot or c.lambda_ddot)
+    return Certificate(certified, T_bound, tuple(torque_bound), lam, env, conds, lambda_ddot or c.lambda_ddot)

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..reference.trajectory import Reference
 from .allocation import Allocation
 from .attitude import attitude_law
 from .certifier import thrust_bound
@@ -30,7 +31,6 @@ from .hybrid_mrp import HybridMRP
 from .position import position_law
 from .rotation import E3, I3
 from .saturation import Saturation
-from ..reference.trajectory import Reference
 
 
 class InputError(ValueError):
@@ -47,10 +47,10 @@ class InputError(ValueError):
 
 @dataclass(frozen=True)
 class VehicleState:
-    position: np.ndarray           # p, world, m
-    velocity: np.ndarray           # v, world, m/s
-    rotation: np.ndarray           # R, body → world
-    angular_velocity: np.ndarray   # ω, body, rad/s
+    position: np.ndarray  # p, world, m
+    velocity: np.ndarray  # v, world, m/s
+    rotation: np.ndarray  # R, body → world
+    angular_velocity: np.ndarray  # ω, body, rad/s
 
 
 @dataclass(frozen=True)
@@ -66,34 +66,34 @@ class CheckedState(VehicleState):
 class Actuation:
     """What goes to the actuators: the wrench and the rotor thrusts it allocates to."""
 
-    thrust: float                  # T (16), N
-    torque: np.ndarray             # τ (47), N m, body
-    rotor_thrusts: np.ndarray      # allocation (9), clipped to [0, Ti,max], N
-    rotor_saturated: bool          # True when the clip changed a rotor thrust
+    thrust: float  # T (16), N
+    torque: np.ndarray  # τ (47), N m, body
+    rotor_thrusts: np.ndarray  # allocation (9), clipped to [0, Ti,max], N
+    rotor_saturated: bool  # True when the clip changed a rotor thrust
 
 
 @dataclass(frozen=True)
 class LawTerms:
     """The law's terms behind one command (diagnostics; nothing here is actuated)."""
 
-    sigma_p: np.ndarray            # σp(kp p̃) (13)
-    sigma_v: np.ndarray            # σv(kv z2) (14)
-    sigma_zeta: np.ndarray         # σζ(kζ ζ) (15)
-    sigma_theta: np.ndarray        # σϑ(kϑ ϑ̃) (47)
-    sigma_omega: np.ndarray        # σω(kω ω̃) (47)
-    sigma_eps: np.ndarray          # σϵ(kϵ ϵ̃) (47)
-    p_err: np.ndarray              # p̃, m, world
-    v_err: np.ndarray              # ṽ, m/s, world
-    theta_err: np.ndarray          # ϑ̃, the hybrid MRP error (45)
-    omega_err: np.ndarray          # ω̃, rad/s, body
-    mrp_set: int                   # m: +1 original, -1 shadow
-    jumps: int                     # hybrid jumps so far
-    R_d: np.ndarray                # Rd, body → world
-    omega_d: np.ndarray            # ωd, rad/s, body of Rd
-    omega_d_dot: np.ndarray        # ω̇d, rad/s², body of Rd
-    u_p: np.ndarray                # up (16), m/s², world
-    zeta: np.ndarray               # ζ, world
-    eps: np.ndarray                # ϵ̃, body
+    sigma_p: np.ndarray  # σp(kp p̃) (13)
+    sigma_v: np.ndarray  # σv(kv z2) (14)
+    sigma_zeta: np.ndarray  # σζ(kζ ζ) (15)
+    sigma_theta: np.ndarray  # σϑ(kϑ ϑ̃) (47)
+    sigma_omega: np.ndarray  # σω(kω ω̃) (47)
+    sigma_eps: np.ndarray  # σϵ(kϵ ϵ̃) (47)
+    p_err: np.ndarray  # p̃, m, world
+    v_err: np.ndarray  # ṽ, m/s, world
+    theta_err: np.ndarray  # ϑ̃, the hybrid MRP error (45)
+    omega_err: np.ndarray  # ω̃, rad/s, body
+    mrp_set: int  # m: +1 original, -1 shadow
+    jumps: int  # hybrid jumps so far
+    R_d: np.ndarray  # Rd, body → world
+    omega_d: np.ndarray  # ωd, rad/s, body of Rd
+    omega_d_dot: np.ndarray  # ω̇d, rad/s², body of Rd
+    u_p: np.ndarray  # up (16), m/s², world
+    zeta: np.ndarray  # ζ, world
+    eps: np.ndarray  # ϵ̃, body
 
 
 @dataclass(frozen=True)
@@ -102,7 +102,7 @@ class Command:
     diagnostics; ``cmd.thrust``, ``cmd.torque`` and ``cmd.rotor_thrusts`` read the first."""
 
     t: float
-    mode: str                      # 'tracking', 'attitude' (the law); the Supervisor's modes
+    mode: str  # 'tracking', 'attitude' (the law); the Supervisor's modes
     actuation: Actuation
     terms: LawTerms
 
@@ -158,29 +158,45 @@ def check_state(state: VehicleState) -> CheckedState:
     """``state`` as a :class:`CheckedState`; :class:`InputError` naming ``state.<field>``."""
     if isinstance(state, CheckedState):
         return state
-    p, v, R, w = _check_many((("state.position", state.position, (3,)),
-                              ("state.velocity", state.velocity, (3,)),
-                              ("state.rotation", state.rotation, (3, 3)),
-                              ("state.angular_velocity", state.angular_velocity, (3,))))
+    p, v, R, w = _check_many(
+        (
+            ("state.position", state.position, (3,)),
+            ("state.velocity", state.velocity, (3,)),
+            ("state.rotation", state.rotation, (3, 3)),
+            ("state.angular_velocity", state.angular_velocity, (3,)),
+        )
+    )
     err, det = _rotation_defect(R)
     if err > 1e-6 or det < 0.0:
-        raise InputError(f"state.rotation is not a rotation matrix (‖RᵀR - I‖max = {err:.3g})",
-                         field="state.rotation")
+        raise InputError(
+            f"state.rotation is not a rotation matrix (‖RᵀR - I‖max = {err:.3g})", field="state.rotation"
+        )
     return CheckedState(p, v, R, w)
 
 
-_REFERENCE_VECTORS = ("position", "velocity", "acceleration", "jerk", "snap", "angular_velocity",
-                      "angular_acceleration")
+_REFERENCE_VECTORS = (
+    "position",
+    "velocity",
+    "acceleration",
+    "jerk",
+    "snap",
+    "angular_velocity",
+    "angular_acceleration",
+)
 
 
 def check_reference(ref: Reference) -> Reference:
-    *vecs, R = _check_many([(f"reference.{f}", getattr(ref, f), (3,)) for f in _REFERENCE_VECTORS]
-                           + [("reference.rotation", ref.rotation, (3, 3))])
+    *vecs, R = _check_many(
+        [(f"reference.{f}", getattr(ref, f), (3,)) for f in _REFERENCE_VECTORS]
+        + [("reference.rotation", ref.rotation, (3, 3))]
+    )
     if _rotation_defect(R)[0] > 1e-6:
         raise InputError("reference.rotation is not a rotation matrix", field="reference.rotation")
     if R[2, 2] < 0.0:
-        raise InputError(f"reference.rotation violates Assumption 2: e3ᵀ Rr e3 = {R[2, 2]:.3g} < 0",
-                         field="reference.rotation")
+        raise InputError(
+            f"reference.rotation violates Assumption 2: e3ᵀ Rr e3 = {R[2, 2]:.3g} < 0",
+            field="reference.rotation",
+        )
     return Reference(rotation=R, **dict(zip(_REFERENCE_VECTORS, vecs)))
 
 
@@ -188,6 +204,7 @@ def check_reference(ref: Reference) -> Reference:
 class ControllerState:
     """What :meth:`TrackingController.snapshot` keeps: ζ and ϵ̃ with the rates they are
     integrated at (m/s², N m/s), the time of the last update (s), the hybrid state."""
+
     zeta: np.ndarray
     eps: np.ndarray
     zeta_dot: np.ndarray
@@ -203,15 +220,20 @@ class TrackingController:
         self.cfg = cfg
         c, v = cfg.controller, cfg.vehicle
         fam = c.saturation
-        self.sat_p, self.sat_v, self.sat_zeta = (Saturation(c.M_p, fam), Saturation(c.M_v, fam),
-                                                 Saturation(c.M_zeta, fam))
-        self.sat_theta, self.sat_omega, self.sat_eps = (Saturation(c.M_theta, fam),
-                                                        Saturation(c.M_omega, fam),
-                                                        Saturation(c.M_eps, fam))
+        self.sat_p, self.sat_v, self.sat_zeta = (
+            Saturation(c.M_p, fam),
+            Saturation(c.M_v, fam),
+            Saturation(c.M_zeta, fam),
+        )
+        self.sat_theta, self.sat_omega, self.sat_eps = (
+            Saturation(c.M_theta, fam),
+            Saturation(c.M_omega, fam),
+            Saturation(c.M_eps, fam),
+        )
         self.J = np.asarray(v.inertia, float)
         self.allocation = Allocation(v.arm_length, tuple(v.yaw_coefficients), tuple(v.rotor_thrust_max))
         self.hybrid = HybridMRP(c.delta, c.alpha_l)
-        self.thrust_bound = thrust_bound(cfg)          # (40), N
+        self.thrust_bound = thrust_bound(cfg)  # (40), N
         self.reset()
 
     def reset(self) -> None:
@@ -223,14 +245,20 @@ class TrackingController:
         self.t_last: float | None = None
         self.hybrid.reset()
 
-    def snapshot(self) -> "ControllerState":
+    def snapshot(self) -> ControllerState:
         """The controller's state (integrals, their rates, the time of the last update, the
         hybrid state), for :meth:`restore` on this or another controller (a re-configured
         one keeps flying where the old one was), as PX4's PositionControl exposes its integral."""
-        return ControllerState(self.zeta.copy(), self.eps.copy(), self._zeta_dot.copy(),
-                               self._eps_dot.copy(), self.t_last, self.hybrid.copy_state())
+        return ControllerState(
+            self.zeta.copy(),
+            self.eps.copy(),
+            self._zeta_dot.copy(),
+            self._eps_dot.copy(),
+            self.t_last,
+            self.hybrid.copy_state(),
+        )
 
-    def restore(self, state: "ControllerState") -> None:
+    def restore(self, state: ControllerState) -> None:
         """Continue from ``state`` (a :meth:`snapshot`): the next update is the one the
         controller that took it would have made, given the same config."""
         self.zeta, self.eps = state.zeta.copy(), state.eps.copy()
@@ -251,20 +279,34 @@ class TrackingController:
 
     def _attitude(self, state, R_d, omega_d, omega_d_dot, eps):
         c = self.cfg.controller
-        R_tilde = R_d.T @ state.rotation                                 # (45)
+        R_tilde = R_d.T @ state.rotation  # (45)
         saved = self.hybrid.copy_state()
         try:
             theta = self.hybrid.update(R_tilde)
-            att = attitude_law(theta, R_tilde, state.angular_velocity, omega_d, omega_d_dot, eps,
-                               self.J, c.k_theta, c.k_omega, c.k_eps, self.sat_theta,
-                               self.sat_omega, self.sat_eps, c.attitude_integral, c.c_eps)
+            att = attitude_law(
+                theta,
+                R_tilde,
+                state.angular_velocity,
+                omega_d,
+                omega_d_dot,
+                eps,
+                self.J,
+                c.k_theta,
+                c.k_omega,
+                c.k_eps,
+                self.sat_theta,
+                self.sat_omega,
+                self.sat_eps,
+                c.attitude_integral,
+                c.c_eps,
+            )
         except Exception:
             self.hybrid.restore_state(saved)
             raise
         return theta, att
 
     def _actuation(self, thrust: float, torque: np.ndarray) -> Actuation:
-        raw = self.allocation.rotors_from_wrench(thrust, torque)          # (9)
+        raw = self.allocation.rotors_from_wrench(thrust, torque)  # (9)
         rot = self.allocation.saturate(raw)
         return Actuation(thrust, torque, rot, bool(np.any(np.abs(rot - raw) > 1e-12)))
 
@@ -275,32 +317,77 @@ class TrackingController:
         ref = check_reference(ref)
         zeta, eps = self._advance(float(t))
         c, v = self.cfg.controller, self.cfg.vehicle
-        pos = position_law(state.position, state.velocity, zeta, ref.position, ref.velocity,
-                           ref.acceleration, ref.jerk, ref.snap, c.k_p, c.k_v, c.k_zeta,
-                           self.sat_p, self.sat_v, self.sat_zeta, v.mass, v.gravity)
+        pos = position_law(
+            state.position,
+            state.velocity,
+            zeta,
+            ref.position,
+            ref.velocity,
+            ref.acceleration,
+            ref.jerk,
+            ref.snap,
+            c.k_p,
+            c.k_v,
+            c.k_zeta,
+            self.sat_p,
+            self.sat_v,
+            self.sat_zeta,
+            v.mass,
+            v.gravity,
+        )
         if pos.u_p[2] <= 0.0:
-            raise InputError(f"up has no upward component ({pos.u_p.tolist()}): reference outside "
-                             "the feasible envelope (10a)/(22d)", field="u_p")
+            raise InputError(
+                f"up has no upward component ({pos.u_p.tolist()}): reference outside "
+                "the feasible envelope (10a)/(22d)",
+                field="u_p",
+            )
         try:
-            R_d, omega_d, omega_d_dot = desired_attitude(pos.u_p, pos.u_p_dot, pos.u_p_ddot,
-                                                         ref.rotation, ref.angular_velocity,
-                                                         ref.angular_acceleration,
-                                                         exact_yaw_rate=(c.yaw_rate == "exact"))
+            R_d, omega_d, omega_d_dot = desired_attitude(
+                pos.u_p,
+                pos.u_p_dot,
+                pos.u_p_ddot,
+                ref.rotation,
+                ref.angular_velocity,
+                ref.angular_acceleration,
+                exact_yaw_rate=(c.yaw_rate == "exact"),
+            )
         except ValueError as e:
             raise InputError(str(e), field="R_d") from None
         theta, att = self._attitude(state, R_d, omega_d, omega_d_dot, eps)
-        terms = LawTerms(sigma_p=pos.sigma_p, sigma_v=pos.sigma_v, sigma_zeta=pos.sigma_zeta,
-                         sigma_theta=att.sigma_theta, sigma_omega=att.sigma_omega,
-                         sigma_eps=att.sigma_eps, p_err=pos.p_err, v_err=pos.v_err,
-                         theta_err=theta, omega_err=att.omega_err, mrp_set=self.hybrid.m,
-                         jumps=self.hybrid.jumps, R_d=R_d, omega_d=omega_d,
-                         omega_d_dot=omega_d_dot, u_p=pos.u_p, zeta=zeta, eps=eps)
+        terms = LawTerms(
+            sigma_p=pos.sigma_p,
+            sigma_v=pos.sigma_v,
+            sigma_zeta=pos.sigma_zeta,
+            sigma_theta=att.sigma_theta,
+            sigma_omega=att.sigma_omega,
+            sigma_eps=att.sigma_eps,
+            p_err=pos.p_err,
+            v_err=pos.v_err,
+            theta_err=theta,
+            omega_err=att.omega_err,
+            mrp_set=self.hybrid.m,
+            jumps=self.hybrid.jumps,
+            R_d=R_d,
+            omega_d=omega_d,
+            omega_d_dot=omega_d_dot,
+            u_p=pos.u_p,
+            zeta=zeta,
+            eps=eps,
+        )
         cmd = Command(float(t), "tracking", self._actuation(pos.thrust, att.torque), terms)
         self._commit(t, zeta, eps, pos.zeta_dot, att.eps_dot)
         return cmd
 
-    def update_attitude(self, t: float, state: VehicleState, R_d, omega_d, omega_d_dot,
-                        thrust: float, ref: Reference | None = None) -> Command:
+    def update_attitude(
+        self,
+        t: float,
+        state: VehicleState,
+        R_d,
+        omega_d,
+        omega_d_dot,
+        thrust: float,
+        ref: Reference | None = None,
+    ) -> Command:
         """Attitude loop only (the position loop bypassed, ζ frozen), as in the flips.
 
         ``R_d`` body→world, ``omega_d`` and ``omega_d_dot`` in the body frame of
@@ -320,12 +407,26 @@ class TrackingController:
         thrust = float(min(max(thrust, 0.0), self.thrust_bound))
         p_err = state.position - ref.position if ref is not None else np.zeros(3)
         v_err = state.velocity - ref.velocity if ref is not None else np.zeros(3)
-        terms = LawTerms(sigma_p=np.zeros(3), sigma_v=np.zeros(3),
-                         sigma_zeta=self.sat_zeta(c.k_zeta * zeta), sigma_theta=att.sigma_theta,
-                         sigma_omega=att.sigma_omega, sigma_eps=att.sigma_eps, p_err=p_err,
-                         v_err=v_err, theta_err=theta, omega_err=att.omega_err,
-                         mrp_set=self.hybrid.m, jumps=self.hybrid.jumps, R_d=R_d, omega_d=omega_d,
-                         omega_d_dot=omega_d_dot, u_p=R_d @ E3 * thrust / v.mass, zeta=zeta, eps=eps)
+        terms = LawTerms(
+            sigma_p=np.zeros(3),
+            sigma_v=np.zeros(3),
+            sigma_zeta=self.sat_zeta(c.k_zeta * zeta),
+            sigma_theta=att.sigma_theta,
+            sigma_omega=att.sigma_omega,
+            sigma_eps=att.sigma_eps,
+            p_err=p_err,
+            v_err=v_err,
+            theta_err=theta,
+            omega_err=att.omega_err,
+            mrp_set=self.hybrid.m,
+            jumps=self.hybrid.jumps,
+            R_d=R_d,
+            omega_d=omega_d,
+            omega_d_dot=omega_d_dot,
+            u_p=R_d @ E3 * thrust / v.mass,
+            zeta=zeta,
+            eps=eps,
+        )
         cmd = Command(float(t), "attitude", self._actuation(thrust, att.torque), terms)
         self._commit(t, zeta, eps, np.zeros(3), att.eps_dot)
         return cmd

@@ -66,12 +66,12 @@ class HybridMRP:
             self.q_hat = q.copy()
             self.m = 1
         q = self.lift(q)
-        if 1.0 - self.q_hat @ q >= self.alpha_l:          # jump Dl
+        if 1.0 - self.q_hat @ q >= self.alpha_l:  # jump Dl
             self.q_hat = q.copy()
         limit = 1.0 + self.delta
         mq = self.m * q
         if mq[0] <= -1.0 + 1e-12 or math.sqrt(float(mq[1:] @ mq[1:])) >= limit * (1.0 + mq[0]):
-            self.m = -self.m                                # jump Dm, (49c)
+            self.m = -self.m  # jump Dm, (49c)
             self.jumps += 1
             mq = -mq
         return quat_to_mrp(mq)

@@ -48,18 +48,34 @@ def quat_multiply(a, b) -> np.ndarray:
 def quat_to_rot(q) -> np.ndarray:
     """R(q) = I + 2 q0 [q1]× + 2 [q1]×² for a unit quaternion."""
     w, x, y, z = (float(c) for c in q)
-    return np.array([[1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - w * z), 2.0 * (x * z + w * y)],
-                     [2.0 * (x * y + w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - w * x)],
-                     [2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)]])
+    return np.array(
+        [
+            [1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - w * z), 2.0 * (x * z + w * y)],
+            [2.0 * (x * y + w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - w * x)],
+            [2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)],
+        ]
+    )
 
 
 def quat_to_rot_many(q) -> np.ndarray:
     """:func:`quat_to_rot` of each row of an (N, 4) array of unit quaternions: (N, 3, 3)."""
     w, x, y, z = np.asarray(q, dtype=float).T
     R = np.empty((w.size, 3, 3))
-    R[:, 0, 0], R[:, 0, 1], R[:, 0, 2] = 1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - w * z), 2.0 * (x * z + w * y)
-    R[:, 1, 0], R[:, 1, 1], R[:, 1, 2] = 2.0 * (x * y + w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - w * x)
-    R[:, 2, 0], R[:, 2, 1], R[:, 2, 2] = 2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)
+    R[:, 0, 0], R[:, 0, 1], R[:, 0, 2] = (
+        1.0 - 2.0 * (y * y + z * z),
+        2.0 * (x * y - w * z),
+        2.0 * (x * z + w * y),
+    )
+    R[:, 1, 0], R[:, 1, 1], R[:, 1, 2] = (
+        2.0 * (x * y + w * z),
+        1.0 - 2.0 * (x * x + z * z),
+        2.0 * (y * z - w * x),
+    )
+    R[:, 2, 0], R[:, 2, 1], R[:, 2, 2] = (
+        2.0 * (x * z - w * y),
+        2.0 * (y * z + w * x),
+        1.0 - 2.0 * (x * x + y * y),
+    )
     return R
 
 
@@ -127,9 +143,13 @@ def mrp_kinematics(theta) -> np.ndarray:
     """T(ϑ) = ¼[(1-‖ϑ‖²) I + 2[ϑ]× + 2ϑϑᵀ], with ϑ̇ = T(ϑ) ω   (4)."""
     a, b, c = (float(x) for x in theta)
     d = 1.0 - (a * a + b * b + c * c)
-    return 0.25 * np.array([[d + 2.0 * a * a, 2.0 * (a * b - c), 2.0 * (a * c + b)],
-                            [2.0 * (a * b + c), d + 2.0 * b * b, 2.0 * (b * c - a)],
-                            [2.0 * (a * c - b), 2.0 * (b * c + a), d + 2.0 * c * c]])
+    return 0.25 * np.array(
+        [
+            [d + 2.0 * a * a, 2.0 * (a * b - c), 2.0 * (a * c + b)],
+            [2.0 * (a * b + c), d + 2.0 * b * b, 2.0 * (b * c - a)],
+            [2.0 * (a * c - b), 2.0 * (b * c + a), d + 2.0 * c * c],
+        ]
+    )
 
 
 def exp_so3(w) -> np.ndarray:
@@ -139,7 +159,7 @@ def exp_so3(w) -> np.ndarray:
     K = skew(w)
     if th < 1e-8:
         return I3 + K + 0.5 * K @ K
-    return I3 + math.sin(th) / th * K + (1.0 - math.cos(th)) / th ** 2 * K @ K
+    return I3 + math.sin(th) / th * K + (1.0 - math.cos(th)) / th**2 * K @ K
 
 
 def rot_x(a: float) -> np.ndarray:
@@ -220,7 +240,9 @@ def euler_zyx_rates_many(rpy, w_body) -> np.ndarray:
     with np.errstate(divide="ignore", invalid="ignore"):
         tp = np.tan(rpy[:, 1])
         yaw_rate = (sr * w[:, 1] + cr * w[:, 2]) / cp
-    return np.stack([w[:, 0] + tp * (sr * w[:, 1] + cr * w[:, 2]), cr * w[:, 1] - sr * w[:, 2], yaw_rate], axis=1)
+    return np.stack(
+        [w[:, 0] + tp * (sr * w[:, 1] + cr * w[:, 2]), cr * w[:, 1] - sr * w[:, 2], yaw_rate], axis=1
+    )
 
 
 def rotation_angle_many(R) -> np.ndarray:

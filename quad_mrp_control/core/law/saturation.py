@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cache
 
 import numpy as np
 
@@ -39,16 +39,17 @@ FAMILIES = ("tanh", "algebraic", "arctan")
 ARCTAN_STRETCH = 1.05
 
 
-@lru_cache(maxsize=None)
+@cache
 def _unit(family: str):
     """Return (f, f', f'') of the unit-level family (M = 1)."""
     return _unit_all(family)[:3]
 
 
-@lru_cache(maxsize=None)
+@cache
 def _unit_all(family: str):
     """(f, f', f'', x ↦ (f, f', f'')) of the unit-level family; the last shares the work."""
     if family == "tanh":
+
         def f(x):
             return np.tanh(x)
 
@@ -64,8 +65,10 @@ def _unit_all(family: str):
             c = np.cosh(np.clip(x, -350.0, 350.0))
             s1 = 1.0 / (c * c)
             return t, s1, -2.0 * t * s1
+
         return f, d1, d2, tanh012
     elif family == "algebraic":
+
         def f(x):
             return x / np.sqrt(1.0 + x * x)
 
@@ -94,6 +97,7 @@ def _unit_all(family: str):
 
     def f012(x):
         return f(x), d1(x), d2(x)
+
     return f, d1, d2, f012
 
 
@@ -114,13 +118,11 @@ def _maximise(fun) -> float:
     return float(max(y[i], fun(np.array(0.5 * (lo + hi)))))
 
 
-@lru_cache(maxsize=None)
+@cache
 def _unit_constants(family: str) -> tuple[float, float, float]:
     """(α/M, β/M, φ) of the unit family, so that α = M·α₁ etc."""
     if family == "tanh":
-        return (2.0 / (3.0 * math.sqrt(3.0)),
-                12.0 * math.sqrt(3.0) / (25.0 * math.sqrt(5.0)),
-                0.5)
+        return (2.0 / (3.0 * math.sqrt(3.0)), 12.0 * math.sqrt(3.0) / (25.0 * math.sqrt(5.0)), 0.5)
     f, d1, d2 = _unit(family)
     a1 = _maximise(lambda x: np.abs(d1(x) * f(x)))
     b1 = _maximise(lambda x: np.abs(d2(x) * f(x) ** 2))

@@ -50,15 +50,15 @@ ORTHONORMAL_TOL = 1e-6
 class ReferencePoints:
     """N reference points (SI units; see the module docstring for frames)."""
 
-    t: np.ndarray                     # (N,) absolute times, s, strictly increasing
-    position: np.ndarray              # (N,3) world, m
-    velocity: np.ndarray              # (N,3) world, m/s
-    acceleration: np.ndarray          # (N,3) world, m/s²
-    rotation: np.ndarray              # (N,3,3) Rr body→world
-    angular_velocity: np.ndarray      # (N,3) body frame of Rr, rad/s
+    t: np.ndarray  # (N,) absolute times, s, strictly increasing
+    position: np.ndarray  # (N,3) world, m
+    velocity: np.ndarray  # (N,3) world, m/s
+    acceleration: np.ndarray  # (N,3) world, m/s²
+    rotation: np.ndarray  # (N,3,3) Rr body→world
+    angular_velocity: np.ndarray  # (N,3) body frame of Rr, rad/s
     angular_acceleration: np.ndarray  # (N,3) body frame of Rr, rad/s²
 
-    def select(self, index) -> "ReferencePoints":
+    def select(self, index) -> ReferencePoints:
         """The points ``index`` (a slice or index array) of every field."""
         return _map(lambda f: np.asarray(getattr(self, f))[index])
 
@@ -79,7 +79,7 @@ def _fmt(x) -> str:
     """A one-line rendering of a scalar or array for error messages."""
     if not np.ndim(x):
         return f"{float(x):.6g}"
-    text = np.array2string(np.asarray(x), precision=6, separator=", ", max_line_width=10 ** 6)
+    text = np.array2string(np.asarray(x), precision=6, separator=", ", max_line_width=10**6)
     return text.replace("\n", "")
 
 
@@ -97,8 +97,9 @@ def _as_array(name: str, x, shape: tuple) -> np.ndarray:
     return a
 
 
-def check_points(pts: ReferencePoints, envelope: Envelope | None = None,
-                 tolerance: float = 0.05) -> ReferencePoints:
+def check_points(
+    pts: ReferencePoints, envelope: Envelope | None = None, tolerance: float = 0.05
+) -> ReferencePoints:
     """Validate ``pts``; return them as float arrays, or raise :class:`ReferenceError`.
 
     Checks shapes, N ≥ 1, finiteness, strictly increasing ``t``, rotation
@@ -125,16 +126,19 @@ def check_points(pts: ReferencePoints, envelope: Envelope | None = None,
     err = np.abs(np.einsum("nki,nkj->nij", R, R) - np.eye(3)).max(axis=(1, 2))
     if (err > ORTHONORMAL_TOL).any():
         i = int(np.argmax(err > ORTHONORMAL_TOL))
-        raise ReferenceError("rotation", i, R[i], f"is not a rotation matrix: max|RᵀR - I| = "
-                             f"{err[i]:.3g} > {ORTHONORMAL_TOL:g}")
+        raise ReferenceError(
+            "rotation",
+            i,
+            R[i],
+            f"is not a rotation matrix: max|RᵀR - I| = {err[i]:.3g} > {ORTHONORMAL_TOL:g}",
+        )
     det = np.linalg.det(R)
     if (det <= 0).any():
         i = int(np.argmax(det <= 0))
         raise ReferenceError("rotation", i, R[i], f"is not a rotation matrix: det = {det[i]:.6g} <= 0")
     if (R[:, 2, 2] < 0).any():
         i = int(np.argmax(R[:, 2, 2] < 0))
-        raise ReferenceError("rotation", i, R[i],
-                             f"violates Assumption 2: e3ᵀ Rr e3 = {R[i, 2, 2]:.6g} < 0")
+        raise ReferenceError("rotation", i, R[i], f"violates Assumption 2: e3ᵀ Rr e3 = {R[i, 2, 2]:.6g} < 0")
     out = ReferencePoints(t=t, rotation=R, **arrays)
     if envelope is not None:
         _check_envelope(out, envelope, tolerance)
@@ -147,15 +151,19 @@ def _check_envelope(pts: ReferencePoints, env: Envelope, tolerance: float) -> No
         ("acceleration", "horizontal norm {v:.6g}", np.hypot(a[:, 0], a[:, 1]), "K_a12"),
         ("acceleration", "vertical |a3| = {v:.6g}", np.abs(a[:, 2]), "K_a3"),
         ("angular_velocity", "norm {v:.6g}", np.linalg.norm(pts.angular_velocity, axis=1), "K_omega"),
-        ("angular_acceleration", "norm {v:.6g}", np.linalg.norm(pts.angular_acceleration, axis=1),
-         "K_omega_dot"),
+        (
+            "angular_acceleration",
+            "norm {v:.6g}",
+            np.linalg.norm(pts.angular_acceleration, axis=1),
+            "K_omega_dot",
+        ),
     ]
     if pts.t.size > 1:
         C = _segments(pts)[:, :6]
         h = np.diff(pts.t)
         for name, d, K in (("jerk", 3, "K_j"), ("snap", 4, "K_s")):
             worst = np.zeros(h.size)
-            for tau in (np.zeros_like(h), 0.5 * h, h):       # start, middle, end of each segment
+            for tau in (np.zeros_like(h), 0.5 * h, h):  # start, middle, end of each segment
                 worst = np.maximum(worst, np.linalg.norm(_derivative(C, d, tau), axis=1))
             checks.append((name, "norm {v:.6g} of the interpolant on [t[{i}], t[{j}]]", worst, K))
     for field, what, vals, K in checks:
@@ -163,8 +171,13 @@ def _check_envelope(pts: ReferencePoints, env: Envelope, tolerance: float) -> No
         bad = vals > bound * (1.0 + tolerance) + 1e-9
         if bad.any():
             i = int(np.argmax(bad))
-            raise ReferenceError(field, i, float(vals[i]), what.format(v=vals[i], i=i, j=i + 1)
-                                 + f" exceeds envelope {K} = {bound:.6g} (tolerance {tolerance:g})")
+            raise ReferenceError(
+                field,
+                i,
+                float(vals[i]),
+                what.format(v=vals[i], i=i, j=i + 1)
+                + f" exceeds envelope {K} = {bound:.6g} (tolerance {tolerance:g})",
+            )
 
 
 def _derivative(C: np.ndarray, d: int, tau: np.ndarray) -> np.ndarray:
@@ -178,11 +191,11 @@ def _derivative(C: np.ndarray, d: int, tau: np.ndarray) -> np.ndarray:
 def _log_so3(R: np.ndarray) -> np.ndarray:
     """Rotation vectors (M,3) of rotation matrices (M,3,3), angle in [0, π]."""
     w = 0.5 * np.stack([R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]], axis=1)
-    s = np.linalg.norm(w, axis=1)                          # sin θ
+    s = np.linalg.norm(w, axis=1)  # sin θ
     c = np.clip(0.5 * (np.trace(R, axis1=1, axis2=2) - 1.0), -1.0, 1.0)
     th = np.arctan2(s, c)
     axis = w / np.where(s > 0, s, 1.0)[:, None]
-    big = c < 0.0                                          # θ > π/2: axis from the symmetric part
+    big = c < 0.0  # θ > π/2: axis from the symmetric part
     if big.any():
         Rb, cb = R[big], c[big]
         nn = (0.5 * (Rb + Rb.transpose(0, 2, 1)) - cb[:, None, None] * np.eye(3)) / (1.0 - cb)[:, None, None]
@@ -200,8 +213,9 @@ def _inv_right_jacobian_apply(phi: np.ndarray, w: np.ndarray) -> np.ndarray:
     th = np.linalg.norm(phi, axis=1)
     small = th < 1e-4
     ts = np.where(small, 1.0, th)
-    beta = np.where(small, 1.0 / 12.0 + th ** 2 / 720.0,
-                    1.0 / ts ** 2 - np.cos(0.5 * ts) / (2.0 * ts * np.sin(0.5 * ts)))
+    beta = np.where(
+        small, 1.0 / 12.0 + th**2 / 720.0, 1.0 / ts**2 - np.cos(0.5 * ts) / (2.0 * ts * np.sin(0.5 * ts))
+    )
     pxw = np.cross(phi, w)
     return w + 0.5 * pxw + beta[:, None] * np.cross(phi, pxw)
 
@@ -217,7 +231,7 @@ def _segments(pts: ReferencePoints, lo: int = 0, hi: int | None = None) -> np.nd
     h = (pts.t[i1] - pts.t[i0])[:, None]
     p0, p1 = pts.position[i0], pts.position[i1]
     v0, v1 = pts.velocity[i0] * h, pts.velocity[i1] * h
-    a0, a1 = pts.acceleration[i0] * h ** 2, pts.acceleration[i1] * h ** 2
+    a0, a1 = pts.acceleration[i0] * h**2, pts.acceleration[i1] * h**2
     dp = p1 - p0
     w0, w1 = pts.angular_velocity[i0], pts.angular_velocity[i1]
     wd0, wd1 = pts.angular_acceleration[i0], pts.angular_acceleration[i1]
@@ -226,12 +240,12 @@ def _segments(pts: ReferencePoints, lo: int = 0, hi: int | None = None) -> np.nd
     s0, s1 = w0 * h, _inv_right_jacobian_apply(phi, w1) * h
     C = np.empty((h.shape[0], 13, 3))
     C[:, 0], C[:, 1], C[:, 2] = p0, pts.velocity[i0], 0.5 * pts.acceleration[i0]
-    C[:, 3] = (10 * dp - 6 * v0 - 4 * v1 - 1.5 * a0 + 0.5 * a1) / h ** 3
-    C[:, 4] = (-15 * dp + 8 * v0 + 7 * v1 + 1.5 * a0 - a1) / h ** 4
-    C[:, 5] = (6 * dp - 3 * v0 - 3 * v1 - 0.5 * a0 + 0.5 * a1) / h ** 5
+    C[:, 3] = (10 * dp - 6 * v0 - 4 * v1 - 1.5 * a0 + 0.5 * a1) / h**3
+    C[:, 4] = (-15 * dp + 8 * v0 + 7 * v1 + 1.5 * a0 - a1) / h**4
+    C[:, 5] = (6 * dp - 3 * v0 - 3 * v1 - 0.5 * a0 + 0.5 * a1) / h**5
     C[:, 6] = w0
-    C[:, 7] = (3 * phi - 2 * s0 - s1) / h ** 2
-    C[:, 8] = (-2 * phi + s0 + s1) / h ** 3
+    C[:, 7] = (3 * phi - 2 * s0 - s1) / h**2
+    C[:, 8] = (-2 * phi + s0 + s1) / h**3
     C[:, 9], C[:, 10] = w0, (w1 - w0) / h
     C[:, 11], C[:, 12] = wd0, (wd1 - wd0) / h
     return C
@@ -287,14 +301,20 @@ class ReferenceBuffer:
             m = min(t.size, old.t.size - i)
             if m <= 0 or old.t[i] != t[0]:
                 return 0
-            same = old.t[i:i + m] == t[:m]
-            for f in ("position", "velocity", "acceleration", "rotation", "angular_velocity",
-                      "angular_acceleration"):
+            same = old.t[i : i + m] == t[:m]
+            for f in (
+                "position",
+                "velocity",
+                "acceleration",
+                "rotation",
+                "angular_velocity",
+                "angular_acceleration",
+            ):
                 a = np.asarray(getattr(pts, f), dtype=float)
                 mine = getattr(old, f)
                 if a.shape[0] != t.size or a.shape[1:] != mine.shape[1:]:
                     return 0
-                same &= (mine[i:i + m] == a[:m]).reshape(m, -1).all(axis=1)
+                same &= (mine[i : i + m] == a[:m]).reshape(m, -1).all(axis=1)
         except (TypeError, ValueError):
             return 0
         return m if same.all() else int(np.argmin(same))
@@ -313,8 +333,9 @@ class ReferenceBuffer:
         else:
             left = int(np.searchsorted(old.t, new.t[0], side="left"))
             right = int(np.searchsorted(old.t, new.t[-1], side="right"))
-            merged = _map(lambda f: np.concatenate((getattr(old, f)[:left], getattr(new, f),
-                                                    getattr(old, f)[right:])))
+            merged = _map(
+                lambda f: np.concatenate((getattr(old, f)[:left], getattr(new, f), getattr(old, f)[right:]))
+            )
         n = merged.t.size
         lo, hi = max(left - 1, 0), min(left + new.t.size, n - 1)
         C = np.concatenate((self._C[:lo], _segments(merged, lo, hi), self._C[right:]))
@@ -339,7 +360,7 @@ class ReferenceBuffer:
         self._C = self._C[k:]
         self._t = self._t[k:]
 
-    def copy(self) -> "ReferenceBuffer":
+    def copy(self) -> ReferenceBuffer:
         """A buffer with the same points, in O(1): it shares the arrays and the time list,
         which no method changes in place (:meth:`insert`, :meth:`prune` and :meth:`clear`
         rebind them). So a copy can be merged into and pruned on one thread while the
@@ -348,8 +369,9 @@ class ReferenceBuffer:
         out.max_points, out._pts, out._t, out._C = self.max_points, self._pts, self._t, self._C
         return out
 
-    def merged(self, pts: ReferencePoints, envelope: Envelope | None = None,
-               tolerance: float = 0.05) -> "ReferenceBuffer":
+    def merged(
+        self, pts: ReferencePoints, envelope: Envelope | None = None, tolerance: float = 0.05
+    ) -> ReferenceBuffer:
         """A new buffer: this one with ``pts`` merged in; this one is unchanged (the
         controller node builds it off the control thread and swaps it in; the Supervisor's
         :meth:`on_reference` is this). The leading points held already bit for bit (:meth:`known_prefix`)
@@ -360,7 +382,7 @@ class ReferenceBuffer:
         out = self.copy()
         k = out.known_prefix(pts)
         if k == np.asarray(pts.t).size:
-            return out                          # nothing new (a moving window's repeat)
+            return out  # nothing new (a moving window's repeat)
         if k > 1:
             pts = pts.select(slice(k - 1, None))
         out.insert(check_points(pts, envelope, tolerance))
@@ -375,28 +397,46 @@ class ReferenceBuffer:
         if not math.isfinite(t):
             raise ValueError(f"sample() needs a finite time, got {t!r}")
         P = self._pts
-        assert P is not None                    # points come with every time
+        assert P is not None  # points come with every time
         if len(ts) == 1 and t >= ts[0]:
-            return Reference(P.position[0].copy(), P.velocity[0].copy(), P.acceleration[0].copy(),
-                             np.zeros(3), np.zeros(3), P.rotation[0].copy(),
-                             P.angular_velocity[0].copy(), P.angular_acceleration[0].copy())
+            return Reference(
+                P.position[0].copy(),
+                P.velocity[0].copy(),
+                P.acceleration[0].copy(),
+                np.zeros(3),
+                np.zeros(3),
+                P.rotation[0].copy(),
+                P.angular_velocity[0].copy(),
+                P.angular_acceleration[0].copy(),
+            )
         if t < ts[0] or t > ts[-1]:
             i = 0 if t < ts[0] else -1
-            return Reference(P.position[i].copy(), np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3),
-                             P.rotation[i].copy(), np.zeros(3), np.zeros(3))
+            return Reference(
+                P.position[i].copy(),
+                np.zeros(3),
+                np.zeros(3),
+                np.zeros(3),
+                np.zeros(3),
+                P.rotation[i].copy(),
+                np.zeros(3),
+                np.zeros(3),
+            )
         i = min(bisect_right(ts, t) - 1, len(ts) - 2)
         x = t - ts[i]
         x2, x3 = x * x, x * x * x
-        B = np.array([
-            [1.0, x, x2, x3, x2 * x2, x3 * x2, 0, 0, 0, 0, 0, 0, 0],
-            [0, 1.0, 2 * x, 3 * x2, 4 * x3, 5 * x2 * x2, 0, 0, 0, 0, 0, 0, 0],
-            [0, 0, 2.0, 6 * x, 12 * x2, 20 * x3, 0, 0, 0, 0, 0, 0, 0],
-            [0, 0, 0, 6.0, 24 * x, 60 * x2, 0, 0, 0, 0, 0, 0, 0],
-            [0, 0, 0, 0, 24.0, 120 * x, 0, 0, 0, 0, 0, 0, 0],
-            [0, 0, 0, 0, 0, 0, x, x2, x3, 0, 0, 0, 0],
-            [0, 0, 0, 0, 0, 0, 0, 0, 0, 1.0, x, 0, 0],
-            [0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 1.0, x],
-        ])
+        B = np.array(
+            [
+                [1.0, x, x2, x3, x2 * x2, x3 * x2, 0, 0, 0, 0, 0, 0, 0],
+                [0, 1.0, 2 * x, 3 * x2, 4 * x3, 5 * x2 * x2, 0, 0, 0, 0, 0, 0, 0],
+                [0, 0, 2.0, 6 * x, 12 * x2, 20 * x3, 0, 0, 0, 0, 0, 0, 0],
+                [0, 0, 0, 6.0, 24 * x, 60 * x2, 0, 0, 0, 0, 0, 0, 0],
+                [0, 0, 0, 0, 24.0, 120 * x, 0, 0, 0, 0, 0, 0, 0],
+                [0, 0, 0, 0, 0, 0, x, x2, x3, 0, 0, 0, 0],
+                [0, 0, 0, 0, 0, 0, 0, 0, 0, 1.0, x, 0, 0],
+                [0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 1.0, x],
+            ]
+        )
         out = B @ self._C[i]
-        return Reference(out[0], out[1], out[2], out[3], out[4], P.rotation[i] @ exp_so3(out[5]),
-                         out[6], out[7])
+        return Reference(
+            out[0], out[1], out[2], out[3], out[4], P.rotation[i] @ exp_so3(out[5]), out[6], out[7]
+        )

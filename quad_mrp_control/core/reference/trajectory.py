@@ -51,7 +51,7 @@ class Envelope:
     def as_dict(self) -> dict:
         return dict(self.__dict__)
 
-    def covers(self, other: "Envelope") -> list[str]:
+    def covers(self, other: Envelope) -> list[str]:
         """Names of the bounds of ``other`` that exceed this envelope."""
         return [k for k, v in other.__dict__.items() if v > getattr(self, k) * (1 + 1e-9) + 1e-12]
 
@@ -60,8 +60,14 @@ class Yaw:
     """ψd(t): 'constant', 'rate' (ψ0 + rate·t) or 'tanh_turn' (the paper's
     ``ψ0 - π(1 + tanh(k (t - t0)))``, one full turn around t0)."""
 
-    def __init__(self, profile: str, yaw0: float = 0.0, rate: float = 0.0,
-                 t0: float = 30.0, gain: float = 1.1 * math.pi):
+    def __init__(
+        self,
+        profile: str,
+        yaw0: float = 0.0,
+        rate: float = 0.0,
+        t0: float = 30.0,
+        gain: float = 1.1 * math.pi,
+    ):
         self.profile, self.yaw0, self.rate, self.t0, self.gain = profile, yaw0, rate, t0, gain
 
     def sample(self, t: float):
@@ -90,17 +96,16 @@ class Trajectory:
     def __init__(self, yaw: Yaw):
         self.yaw = yaw
 
-    def _position(self, t: float):   # -> 5 arrays: p, v, a, j, s
+    def _position(self, t: float):  # -> 5 arrays: p, v, a, j, s
         raise NotImplementedError
 
-    def _position_bounds(self):      # -> Ka12, Ka3, Kj, Ks
+    def _position_bounds(self):  # -> Ka12, Ka3, Kj, Ks
         raise NotImplementedError
 
     def sample(self, t: float) -> Reference:
         p, v, a, j, s = self._position(float(t))
         psi, dpsi, ddpsi = self.yaw.sample(float(t))
-        return Reference(p, v, a, j, s, rot_z(psi), np.array([0.0, 0.0, dpsi]),
-                         np.array([0.0, 0.0, ddpsi]))
+        return Reference(p, v, a, j, s, rot_z(psi), np.array([0.0, 0.0, dpsi]), np.array([0.0, 0.0, ddpsi]))
 
     def envelope(self) -> Envelope:
         Ka12, Ka3, Kj, Ks = self._position_bounds()
@@ -118,14 +123,14 @@ class PaperTrajectory(Trajectory):
     def _position(self, t):
         f, r = self.f, self.r
         c, s = math.cos(f * t), math.sin(f * t)
-        base = np.array([c, s, -c])        # the cosine-like pattern
-        dbase = np.array([-s, c, s])       # its derivative / f
+        base = np.array([c, s, -c])  # the cosine-like pattern
+        dbase = np.array([-s, c, s])  # its derivative / f
         p = r * base + np.array([0.0, 0.0, self.z_bar])
-        return (p, r * f * dbase, -r * f ** 2 * base, -r * f ** 3 * dbase, r * f ** 4 * base)
+        return (p, r * f * dbase, -r * f**2 * base, -r * f**3 * dbase, r * f**4 * base)
 
     def _position_bounds(self):
         f, r = self.f, self.r
-        return r * f ** 2, r * f ** 2, math.sqrt(2.0) * r * f ** 3, math.sqrt(2.0) * r * f ** 4
+        return r * f**2, r * f**2, math.sqrt(2.0) * r * f**3, math.sqrt(2.0) * r * f**4
 
 
 class HoverTrajectory(Trajectory):
@@ -155,12 +160,16 @@ class LissajousTrajectory(Trajectory):
         x = self.w * t + self.ph
         s, c = np.sin(x), np.cos(x)
         A, w = self.A, self.w
-        return (self.c + A * s, A * w * c, -A * w ** 2 * s, -A * w ** 3 * c, A * w ** 4 * s)
+        return (self.c + A * s, A * w * c, -A * w**2 * s, -A * w**3 * c, A * w**4 * s)
 
     def _position_bounds(self):
         A, w = np.abs(self.A), np.abs(self.w)
-        return (math.hypot(A[0] * w[0] ** 2, A[1] * w[1] ** 2), A[2] * w[2] ** 2,
-                float(np.linalg.norm(A * w ** 3)), float(np.linalg.norm(A * w ** 4)))
+        return (
+            math.hypot(A[0] * w[0] ** 2, A[1] * w[1] ** 2),
+            A[2] * w[2] ** 2,
+            float(np.linalg.norm(A * w**3)),
+            float(np.linalg.norm(A * w**4)),
+        )
 
 
 def make_trajectory(cfg) -> Trajectory:
@@ -180,6 +189,8 @@ def certified_envelope(cfg) -> Envelope:
     """The envelope the controller is certified for: the config's ``envelope``
     values where given, else the configured trajectory's own bounds."""
     own = make_trajectory(cfg).envelope()
-    vals = {k: (getattr(cfg.envelope, k) if getattr(cfg.envelope, k) is not None else v)
-            for k, v in own.as_dict().items()}
+    vals = {
+        k: (getattr(cfg.envelope, k) if getattr(cfg.envelope, k) is not None else v)
+        for k, v in own.as_dict().items()
+    }
     return Envelope(**vals)

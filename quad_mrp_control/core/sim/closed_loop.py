@@ -15,10 +15,10 @@ import math
 import numpy as np
 
 from ..law.controller import VehicleState
-from .dynamics import Quadrotor
-from ..supervisor import Supervisor
 from ..law.rotation import rot_to_euler_zyx, rotation_angle
 from ..reference.trajectory import make_trajectory
+from ..supervisor import Supervisor
+from .dynamics import Quadrotor
 
 
 def simulate(cfg, duration: float | None = None) -> dict:
@@ -36,12 +36,47 @@ def simulate(cfg, duration: float | None = None) -> dict:
     traj = make_trajectory(cfg)
     sup = Supervisor(cfg, trajectory=traj)
     flips = sorted(s.flip_times)
-    keys3 = ("p", "v", "w", "rpy", "p_meas", "pd", "vd", "p_err", "theta_err", "omega_err",
-             "torque", "sigma_p", "sigma_theta", "sigma_v", "sigma_omega", "sigma_zeta",
-             "sigma_eps", "omega_d", "omega_d_dot", "zeta", "eps", "rpy_d", "rpy_r")
+    keys3 = (
+        "p",
+        "v",
+        "w",
+        "rpy",
+        "p_meas",
+        "pd",
+        "vd",
+        "p_err",
+        "theta_err",
+        "omega_err",
+        "torque",
+        "sigma_p",
+        "sigma_theta",
+        "sigma_v",
+        "sigma_omega",
+        "sigma_zeta",
+        "sigma_eps",
+        "omega_d",
+        "omega_d_dot",
+        "zeta",
+        "eps",
+        "rpy_d",
+        "rpy_r",
+    )
     log: dict[str, np.ndarray] = {k: np.zeros((n, 3)) for k in keys3}
-    log.update({k: np.zeros(n) for k in ("t", "thrust", "mrp_set", "jumps", "mode", "yaw_err",
-                                          "att_err_angle", "rotor_saturated")})
+    log.update(
+        {
+            k: np.zeros(n)
+            for k in (
+                "t",
+                "thrust",
+                "mrp_set",
+                "jumps",
+                "mode",
+                "yaw_err",
+                "att_err_angle",
+                "rotor_saturated",
+            )
+        }
+    )
     log["rotors"] = np.zeros((n, 4))
     log["R"] = np.zeros((n, 3, 3))
     log["R_d"] = np.zeros((n, 3, 3))
@@ -50,9 +85,9 @@ def simulate(cfg, duration: float | None = None) -> dict:
         p, vel, R, w = quad.measure()
         x = quad.state
         cmd = sup.on_odometry(t, VehicleState(p, vel, R, w), t_received=t)
-        assert cmd is not None                  # every stamp is new and answered
+        assert cmd is not None  # every stamp is new and answered
         if flips and sup.flip is None and sup.flip_pending is None:
-            ok, why = sup.request_flip(start=flips[0])      # from the first step at or after it
+            ok, why = sup.request_flip(start=flips[0])  # from the first step at or after it
             if ok:
                 flips.pop(0)
             elif "exceeds" in why:
@@ -69,8 +104,20 @@ def simulate(cfg, duration: float | None = None) -> dict:
         log["p_meas"][k] = p
         log["pd"][k], log["vd"][k] = ref.position, ref.velocity
         log["p_err"][k] = x.p - ref.position
-        for f in ("theta_err", "omega_err", "sigma_p", "sigma_theta", "sigma_v", "sigma_omega",
-                  "sigma_zeta", "sigma_eps", "omega_d", "omega_d_dot", "zeta", "eps"):
+        for f in (
+            "theta_err",
+            "omega_err",
+            "sigma_p",
+            "sigma_theta",
+            "sigma_v",
+            "sigma_omega",
+            "sigma_zeta",
+            "sigma_eps",
+            "omega_d",
+            "omega_d_dot",
+            "zeta",
+            "eps",
+        ):
             log[f][k] = getattr(terms, f)
         log["torque"][k] = cmd.torque
         log["thrust"][k] = cmd.thrust

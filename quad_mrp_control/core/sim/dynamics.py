@@ -28,9 +28,9 @@ from ..law.rotation import euler_zyx_to_rot, quat_multiply, quat_to_rot, rot_to_
 class RigidBodyState:
     p: np.ndarray
     v: np.ndarray
-    q: np.ndarray        # scalar-first unit quaternion, body → world
-    w: np.ndarray        # body rate
-    rotors: np.ndarray   # actual rotor thrusts, N
+    q: np.ndarray  # scalar-first unit quaternion, body → world
+    w: np.ndarray  # body rate
+    rotors: np.ndarray  # actual rotor thrusts, N
 
     @property
     def R(self) -> np.ndarray:
@@ -46,10 +46,12 @@ def _exp_quat(rv) -> np.ndarray:
 
 def _alloc(r0, r1, r2, r3, A):
     """(T, τ1, τ2, τ3) = A [r0..r3] with A the row-major allocation matrix as 16 floats."""
-    return (A[0] * r0 + A[1] * r1 + A[2] * r2 + A[3] * r3,
-            A[4] * r0 + A[5] * r1 + A[6] * r2 + A[7] * r3,
-            A[8] * r0 + A[9] * r1 + A[10] * r2 + A[11] * r3,
-            A[12] * r0 + A[13] * r1 + A[14] * r2 + A[15] * r3)
+    return (
+        A[0] * r0 + A[1] * r1 + A[2] * r2 + A[3] * r3,
+        A[4] * r0 + A[5] * r1 + A[6] * r2 + A[7] * r3,
+        A[8] * r0 + A[9] * r1 + A[10] * r2 + A[11] * r3,
+        A[12] * r0 + A[13] * r1 + A[14] * r2 + A[15] * r3,
+    )
 
 
 def _body_deriv(vx, vy, vz, q0, q1, q2, q3, wx, wy, wz, T, t0, t1, t2, k):
@@ -59,24 +61,36 @@ def _body_deriv(vx, vy, vz, q0, q1, q2, q3, wx, wy, wz, T, t0, t1, t2, k):
     Jx = J0 * wx
     Jy = J1 * wy
     Jz = J2 * wz
-    return (2 * (q1 * q3 + q0 * q2) * Tm + g0,              # R e3 T/m - g e3 + dp/m
-            2 * (q2 * q3 - q0 * q1) * Tm + g1,
-            (1 - 2 * (q1 * q1 + q2 * q2)) * Tm + g2,
-            0.5 * (-q1 * wx - q2 * wy - q3 * wz),           # ½ q ⊗ (0, ω)
-            0.5 * (q0 * wx + q2 * wz - q3 * wy),
-            0.5 * (q0 * wy + q3 * wx - q1 * wz),
-            0.5 * (q0 * wz + q1 * wy - q2 * wx),
-            (Jy * wz - Jz * wy + t0 + e0) / J0,             # (Jω × ω + τ + dϑ) / J
-            (Jz * wx - Jx * wz + t1 + e1) / J1,
-            (Jx * wy - Jy * wx + t2 + e2) / J2)
+    return (
+        2 * (q1 * q3 + q0 * q2) * Tm + g0,  # R e3 T/m - g e3 + dp/m
+        2 * (q2 * q3 - q0 * q1) * Tm + g1,
+        (1 - 2 * (q1 * q1 + q2 * q2)) * Tm + g2,
+        0.5 * (-q1 * wx - q2 * wy - q3 * wz),  # ½ q ⊗ (0, ω)
+        0.5 * (q0 * wx + q2 * wz - q3 * wy),
+        0.5 * (q0 * wy + q3 * wx - q1 * wz),
+        0.5 * (q0 * wz + q1 * wy - q2 * wx),
+        (Jy * wz - Jz * wy + t0 + e0) / J0,  # (Jω × ω + τ + dϑ) / J
+        (Jz * wx - Jx * wz + t1 + e1) / J1,
+        (Jx * wy - Jy * wx + t2 + e2) / J2,
+    )
 
 
 class Quadrotor:
     """The simulated vehicle; see the module docstring."""
 
-    def __init__(self, mass, inertia, gravity=9.81, allocation: Allocation | None = None,
-                 rotor_time_constant=0.0, force_disturbance=(0, 0, 0), torque_disturbance=(0, 0, 0),
-                 physics_rate=1000.0, noise_std=(0.0, 0.0, 0.0, 0.0), seed=0):
+    def __init__(
+        self,
+        mass,
+        inertia,
+        gravity=9.81,
+        allocation: Allocation | None = None,
+        rotor_time_constant=0.0,
+        force_disturbance=(0, 0, 0),
+        torque_disturbance=(0, 0, 0),
+        physics_rate=1000.0,
+        noise_std=(0.0, 0.0, 0.0, 0.0),
+        seed=0,
+    ):
         self.m = float(mass)
         self.J = np.asarray(inertia, float)
         self.g = float(gravity)
@@ -85,32 +99,53 @@ class Quadrotor:
         self.dp = np.asarray(force_disturbance, float)
         self.dth = np.asarray(torque_disturbance, float)
         self.h_max = 1.0 / float(physics_rate)
-        self.noise_std = tuple(float(s) for s in noise_std)   # position, attitude, velocity, rate
+        self.noise_std = tuple(float(s) for s in noise_std)  # position, attitude, velocity, rate
         self.rng = np.random.default_rng(seed)
-        self.state = RigidBodyState(np.zeros(3), np.zeros(3), np.array([1.0, 0, 0, 0]),
-                                    np.zeros(3), np.zeros(4))
+        self.state = RigidBodyState(
+            np.zeros(3), np.zeros(3), np.array([1.0, 0, 0, 0]), np.zeros(3), np.zeros(4)
+        )
         self.t = 0.0
         self._A = allocation.matrix if allocation is not None else None
         self._refresh()
 
     @classmethod
-    def from_config(cls, cfg) -> "Quadrotor":
+    def from_config(cls, cfg) -> Quadrotor:
         v, s = cfg.vehicle, cfg.simulation
         alloc = Allocation(v.arm_length, tuple(v.yaw_coefficients), tuple(v.rotor_thrust_max))
-        noise = ((s.position_noise, s.attitude_noise, s.velocity_noise, s.angular_velocity_noise)
-                 if s.noise else (0.0, 0.0, 0.0, 0.0))
-        quad = cls(v.mass, v.inertia, v.gravity, alloc,
-                   v.rotor_time_constant if s.rotor_lag else 0.0,
-                   s.force_disturbance, s.torque_disturbance, s.physics_rate, noise, s.seed)
-        quad.reset(s.initial_position, s.initial_velocity,
-                   euler_zyx_to_rot(*np.radians(s.initial_rpy_deg)), s.initial_angular_velocity)
+        noise = (
+            (s.position_noise, s.attitude_noise, s.velocity_noise, s.angular_velocity_noise)
+            if s.noise
+            else (0.0, 0.0, 0.0, 0.0)
+        )
+        quad = cls(
+            v.mass,
+            v.inertia,
+            v.gravity,
+            alloc,
+            v.rotor_time_constant if s.rotor_lag else 0.0,
+            s.force_disturbance,
+            s.torque_disturbance,
+            s.physics_rate,
+            noise,
+            s.seed,
+        )
+        quad.reset(
+            s.initial_position,
+            s.initial_velocity,
+            euler_zyx_to_rot(*np.radians(s.initial_rpy_deg)),
+            s.initial_angular_velocity,
+        )
         return quad
 
     def reset(self, p, v, R, w, rotors=None) -> None:
         hover = self.m * self.g / 4.0
-        self.state = RigidBodyState(np.asarray(p, float).copy(), np.asarray(v, float).copy(),
-                                    rot_to_quat(R), np.asarray(w, float).copy(),
-                                    np.full(4, hover) if rotors is None else np.asarray(rotors, float))
+        self.state = RigidBodyState(
+            np.asarray(p, float).copy(),
+            np.asarray(v, float).copy(),
+            rot_to_quat(R),
+            np.asarray(w, float).copy(),
+            np.full(4, hover) if rotors is None else np.asarray(rotors, float),
+        )
         self.t = 0.0
 
     # -- dynamics -------------------------------------------------------
@@ -128,9 +163,16 @@ class Quadrotor:
         dp0, dp1, dp2 = np.asarray(self.dp, float).tolist()
         A = self._A
         # -g e3 + dp/m, exactly as the vector expression rounds it (-0.0 + x == x)
-        self._k = (m, *np.asarray(self.J, float).tolist(), *np.asarray(self.dth, float).tolist(),
-                   dp0 / m, dp1 / m, -g + dp2 / m,
-                   float(self.tau_r), None if A is None else np.asarray(A, float).ravel().tolist())
+        self._k = (
+            m,
+            *np.asarray(self.J, float).tolist(),
+            *np.asarray(self.dth, float).tolist(),
+            dp0 / m,
+            dp1 / m,
+            -g + dp2 / m,
+            float(self.tau_r),
+            None if A is None else np.asarray(A, float).ravel().tolist(),
+        )
 
     def _rk4(self, x, h: float, rotor_cmd, wrench) -> list:
         """One RK4 step of length ``h`` from the flat state ``x = (p, v, q, ω, rotors)``
@@ -164,7 +206,8 @@ class Quadrotor:
             d21 = (c2 - r2) / tau_r
             d31 = (c3 - r3) / tau_r
         ax1, ay1, az1, e01, e11, e21, e31, bx1, by1, bz1 = f(
-            vx, vy, vz, q0, q1, q2, q3, wx, wy, wz, T, t0, t1, t2, k)
+            vx, vy, vz, q0, q1, q2, q3, wx, wy, wz, T, t0, t1, t2, k
+        )
 
         # k2 at x + h/2 k1
         vx2 = vx + hh * ax1
@@ -181,9 +224,22 @@ class Quadrotor:
             d22 = (c2 - s2) / tau_r
             d32 = (c3 - s3) / tau_r
         ax2, ay2, az2, e02, e12, e22, e32, bx2, by2, bz2 = f(
-            vx2, vy2, vz2,
-            q0 + hh * e01, q1 + hh * e11, q2 + hh * e21, q3 + hh * e31,
-            wx + hh * bx1, wy + hh * by1, wz + hh * bz1, T, t0, t1, t2, k)
+            vx2,
+            vy2,
+            vz2,
+            q0 + hh * e01,
+            q1 + hh * e11,
+            q2 + hh * e21,
+            q3 + hh * e31,
+            wx + hh * bx1,
+            wy + hh * by1,
+            wz + hh * bz1,
+            T,
+            t0,
+            t1,
+            t2,
+            k,
+        )
 
         # k3 at x + h/2 k2
         vx3 = vx + hh * ax2
@@ -200,9 +256,22 @@ class Quadrotor:
             d23 = (c2 - s2) / tau_r
             d33 = (c3 - s3) / tau_r
         ax3, ay3, az3, e03, e13, e23, e33, bx3, by3, bz3 = f(
-            vx3, vy3, vz3,
-            q0 + hh * e02, q1 + hh * e12, q2 + hh * e22, q3 + hh * e32,
-            wx + hh * bx2, wy + hh * by2, wz + hh * bz2, T, t0, t1, t2, k)
+            vx3,
+            vy3,
+            vz3,
+            q0 + hh * e02,
+            q1 + hh * e12,
+            q2 + hh * e22,
+            q3 + hh * e32,
+            wx + hh * bx2,
+            wy + hh * by2,
+            wz + hh * bz2,
+            T,
+            t0,
+            t1,
+            t2,
+            k,
+        )
 
         # k4 at x + h k3
         vx4 = vx + h * ax3
@@ -219,9 +288,22 @@ class Quadrotor:
             d24 = (c2 - s2) / tau_r
             d34 = (c3 - s3) / tau_r
         ax4, ay4, az4, e04, e14, e24, e34, bx4, by4, bz4 = f(
-            vx4, vy4, vz4,
-            q0 + h * e03, q1 + h * e13, q2 + h * e23, q3 + h * e33,
-            wx + h * bx3, wy + h * by3, wz + h * bz3, T, t0, t1, t2, k)
+            vx4,
+            vy4,
+            vz4,
+            q0 + h * e03,
+            q1 + h * e13,
+            q2 + h * e23,
+            q3 + h * e33,
+            wx + h * bx3,
+            wy + h * by3,
+            wz + h * bz3,
+            T,
+            t0,
+            t1,
+            t2,
+            k,
+        )
 
         # x + h/6 (k1 + 2 k2 + 2 k3 + k4), evaluated left to right as numpy did
         h6 = h / 6
@@ -235,17 +317,25 @@ class Quadrotor:
             r1 = r1 + h6 * (d11 + 2 * d12 + 2 * d13 + d14)
             r2 = r2 + h6 * (d21 + 2 * d22 + 2 * d23 + d24)
             r3 = r3 + h6 * (d31 + 2 * d32 + 2 * d33 + d34)
-        return [px + h6 * (vx + 2 * vx2 + 2 * vx3 + vx4),
-                py + h6 * (vy + 2 * vy2 + 2 * vy3 + vy4),
-                pz + h6 * (vz + 2 * vz2 + 2 * vz3 + vz4),
-                vx + h6 * (ax1 + 2 * ax2 + 2 * ax3 + ax4),
-                vy + h6 * (ay1 + 2 * ay2 + 2 * ay3 + ay4),
-                vz + h6 * (az1 + 2 * az2 + 2 * az3 + az4),
-                q0 / nq, q1 / nq, q2 / nq, q3 / nq,
-                wx + h6 * (bx1 + 2 * bx2 + 2 * bx3 + bx4),
-                wy + h6 * (by1 + 2 * by2 + 2 * by3 + by4),
-                wz + h6 * (bz1 + 2 * bz2 + 2 * bz3 + bz4),
-                r0, r1, r2, r3]
+        return [
+            px + h6 * (vx + 2 * vx2 + 2 * vx3 + vx4),
+            py + h6 * (vy + 2 * vy2 + 2 * vy3 + vy4),
+            pz + h6 * (vz + 2 * vz2 + 2 * vz3 + vz4),
+            vx + h6 * (ax1 + 2 * ax2 + 2 * ax3 + ax4),
+            vy + h6 * (ay1 + 2 * ay2 + 2 * ay3 + ay4),
+            vz + h6 * (az1 + 2 * az2 + 2 * az3 + az4),
+            q0 / nq,
+            q1 / nq,
+            q2 / nq,
+            q3 / nq,
+            wx + h6 * (bx1 + 2 * bx2 + 2 * bx3 + bx4),
+            wy + h6 * (by1 + 2 * by2 + 2 * by3 + by4),
+            wz + h6 * (bz1 + 2 * bz2 + 2 * bz3 + bz4),
+            r0,
+            r1,
+            r2,
+            r3,
+        ]
 
     def step(self, dt: float, rotor_cmd=None, wrench=None) -> None:
         """Advance by ``dt`` s holding the rotor command (N, clipped to the
@@ -270,9 +360,13 @@ class Quadrotor:
         rk4 = self._rk4
         for _ in range(n):
             x = rk4(x, h, cmd, wrench)
-        self.state = RigidBodyState(np.array(x[0:3], float), np.array(x[3:6], float),
-                                    np.array(x[6:10], float), np.array(x[10:13], float),
-                                    np.array(x[13:17], float))
+        self.state = RigidBodyState(
+            np.array(x[0:3], float),
+            np.array(x[3:6], float),
+            np.array(x[6:10], float),
+            np.array(x[10:13], float),
+            np.array(x[13:17], float),
+        )
         self.t += dt
 
     # -- sensing ----------------------------------------------------------

@@ -41,9 +41,11 @@ class Flip:
         D = self.duration
         s = min(max((t - self.t0) / D, 0.0), 1.0)
         a = 2.0 * math.pi
-        return (a * (10 * s ** 3 - 15 * s ** 4 + 6 * s ** 5),
-                a / D * (30 * s ** 2 - 60 * s ** 3 + 30 * s ** 4),
-                a / D ** 2 * (60 * s - 180 * s ** 2 + 120 * s ** 3))
+        return (
+            a * (10 * s**3 - 15 * s**4 + 6 * s**5),
+            a / D * (30 * s**2 - 60 * s**3 + 30 * s**4),
+            a / D**2 * (60 * s - 180 * s**2 + 120 * s**3),
+        )
 
     def sample(self, t: float, mass: float, g: float):
         """(Rd, ωd, ω̇d, thrust) at time t."""
@@ -61,4 +63,4 @@ class Flip:
 
     @staticmethod
     def peak_acceleration(duration: float) -> float:
-        return 10.0 / math.sqrt(3.0) * 2.0 * math.pi / duration ** 2
+        return 10.0 / math.sqrt(3.0) * 2.0 * math.pi / duration**2

@@ -54,8 +54,8 @@ initial state at the current step: the clock goes on.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -63,33 +63,33 @@ from .dynamics import Quadrotor
 
 MODES = ("realtime", "lockstep")
 COMMAND_INPUTS = ("rotors", "wrench")
-RESEND_INTERVAL = 0.05      # wall s between re-sends of step 0 in lockstep, before the start
+RESEND_INTERVAL = 0.05  # wall s between re-sends of step 0 in lockstep, before the start
 
 
 @dataclass(frozen=True)
 class StepperParams:
     """How the simulation steps; a bad value raises ValueError naming the key."""
 
-    mode: str = "realtime"            # realtime | lockstep
-    odom_rate: float = 100.0          # Hz: steps per second of sim time
-    clock_rate: float = 100.0         # Hz of sim time: /clock on every round(odom_rate/clock_rate)-th step
-    lockstep_timeout: float = 0.5     # wall s to wait for a step's command in lockstep; 0 or inf: forever
-    wait_for_command: bool = True     # hold step 0 until the first command arrives
-    wait_for_start: bool = False      # hold step 0, sending nothing, until open_gate()
-    command_input: str = "rotors"     # rotors: thrusts (N, 4) | wrench: an ideal (T N, τ N m body FLU)
+    mode: str = "realtime"  # realtime | lockstep
+    odom_rate: float = 100.0  # Hz: steps per second of sim time
+    clock_rate: float = 100.0  # Hz of sim time: /clock on every round(odom_rate/clock_rate)-th step
+    lockstep_timeout: float = 0.5  # wall s to wait for a step's command in lockstep; 0 or inf: forever
+    wait_for_command: bool = True  # hold step 0 until the first command arrives
+    wait_for_start: bool = False  # hold step 0, sending nothing, until open_gate()
+    command_input: str = "rotors"  # rotors: thrusts (N, 4) | wrench: an ideal (T N, τ N m body FLU)
 
     def __post_init__(self):
         if self.mode not in MODES:
             raise ValueError(f"'mode' = {self.mode!r}: must be one of {list(MODES)}")
         if self.command_input not in COMMAND_INPUTS:
-            raise ValueError(f"'command_input' = {self.command_input!r}: "
-                             f"must be one of {list(COMMAND_INPUTS)}")
+            raise ValueError(
+                f"'command_input' = {self.command_input!r}: must be one of {list(COMMAND_INPUTS)}"
+            )
         for key in ("odom_rate", "clock_rate"):
             if not getattr(self, key) > 0:
                 raise ValueError(f"'{key}' = {getattr(self, key)!r}: must be > 0")
         if not self.lockstep_timeout >= 0:
-            raise ValueError(f"'lockstep_timeout' = {self.lockstep_timeout!r}: "
-                             "must be ≥ 0 (0: wait forever)")
+            raise ValueError(f"'lockstep_timeout' = {self.lockstep_timeout!r}: must be ≥ 0 (0: wait forever)")
 
 
 @dataclass(frozen=True, eq=False, slots=True)
@@ -110,12 +110,14 @@ class Step:
 @dataclass(frozen=True, slots=True)
 class SendStep:
     """Publish the step's odometry (measured) and ground truth: it is the current step."""
+
     step: Step
 
 
 @dataclass(frozen=True, slots=True)
 class SendClock:
     """Publish ``/clock`` at the step's time."""
+
     step: Step
 
 
@@ -123,12 +125,14 @@ class SendClock:
 class Prepared:
     """The next step is integrated and measured; a later :class:`SendStep` sends it
     (its messages may be built now, in the slack)."""
+
     step: Step
 
 
 @dataclass(frozen=True, slots=True)
 class Answered:
     """The command stamped with step ``k`` arrived ``latency`` wall s after step k went out."""
+
     k: int
     latency: float
 
@@ -136,12 +140,14 @@ class Answered:
 @dataclass(frozen=True, slots=True)
 class TimedOut:
     """Lockstep: no command for step ``k`` within the timeout; stepping on with the held one."""
+
     k: int
 
 
 @dataclass(frozen=True, slots=True)
 class Started:
     """The run started at step ``k`` (the gate is open and a command arrived)."""
+
     k: int
 
 
@@ -175,16 +181,16 @@ class SimStepper:
         self.have_command = not params.wait_for_command
         self.started = False
         self.halted = False
-        self.answered = False             # the current step got its command
-        self.sent_wall = -math.inf        # wall s the current step went out
+        self.answered = False  # the current step got its command
+        self.sent_wall = -math.inf  # wall s the current step went out
         self.started_wall: float | None = None
         self.missed = self.timeouts = self.late = 0
-        self._clock_due = False           # the current step's /clock is still to go out
+        self._clock_due = False  # the current step's /clock is still to go out
         self.step = self._measure(0)
         self.next: Step | None = None
 
     @classmethod
-    def from_config(cls, cfg, params: StepperParams = StepperParams()) -> "SimStepper":
+    def from_config(cls, cfg, params: StepperParams = StepperParams()) -> SimStepper:
         """The vehicle of ``cfg`` (a core :class:`~.config.Config`), reset to it by :meth:`reset`."""
         return cls(lambda: Quadrotor.from_config(cfg), params)
 
@@ -206,7 +212,7 @@ class SimStepper:
         """A command stamped ``stamp_ns`` arrived at ``wall``: rotor thrusts (N, 4) or an
         ideal wrench ``(T, τ)`` (N, N m, body FLU), as ``command_input`` says."""
         out: list = []
-        if stamp_ns >= self.applied_ns:    # an older command than the one held would undo it
+        if stamp_ns >= self.applied_ns:  # an older command than the one held would undo it
             self.held = value
             self.applied_ns = stamp_ns
         if not self.started:
@@ -233,7 +239,7 @@ class SimStepper:
         out: list = []
         if self.lockstep:
             if self.halted:
-                return out                  # no step is pending: nothing is late
+                return out  # no step is pending: nothing is late
             age = wall - self.sent_wall
             if not self.started:
                 if age > RESEND_INTERVAL:
@@ -243,7 +249,7 @@ class SimStepper:
                 out.append(TimedOut(self.k))
                 self._advance(out, wall)
         elif not self.started:
-            self._send(out, wall)           # step 0 again until the first command
+            self._send(out, wall)  # step 0 again until the first command
         else:
             self._advance(out, wall)
         return out
@@ -325,7 +331,7 @@ class SimStepper:
         self._send_clock(out)
         if self.next is None:
             self._prepare(out)
-        assert self.next is not None            # _prepare made it
+        assert self.next is not None  # _prepare made it
         self.k += 1
         self.step, self.next = self.next, None
         self._send(out, wall)
@@ -336,6 +342,6 @@ class SimStepper:
         self.started = True
         self.started_wall = wall
         out.append(Started(self.k))
-        self.answered = True                # the first command answers step 0
+        self.answered = True  # the first command answers step 0
         if self.lockstep:
             self._advance(out, wall)

@@ -11,5 +11,13 @@ The command line is :mod:`quad_mrp_control.analyze`.
 from .metrics import compute_metrics, derived, run_summary
 from .series import BagError, Channel, Series, series_from_bag, series_from_core_log
 
-__all__ = ["BagError", "Channel", "Series", "compute_metrics", "derived", "run_summary", "series_from_bag",
-           "series_from_core_log"]
+__all__ = [
+    "BagError",
+    "Channel",
+    "Series",
+    "compute_metrics",
+    "derived",
+    "run_summary",
+    "series_from_bag",
+    "series_from_core_log",
+]

@@ -31,30 +31,48 @@ from matplotlib.lines import Line2D
 from matplotlib.ticker import MaxNLocator, MultipleLocator
 
 DPI = 100
-FIGURES = {                    # name: (file, figsize in inches); pixels = figsize × DPI
+FIGURES = {  # name: (file, figsize in inches); pixels = figsize × DPI
     "fig5": ("fig5_position_attitude.png", (12.0, 7.5)),
     "fig6": ("fig6_saturations.png", (12.0, 9.0)),
     "fig7": ("fig7_thrust_torque.png", (12.0, 9.0)),
     "fig8": ("fig8_path3d.png", (9.0, 8.0)),
     "fig9": ("fig9_errors.png", (12.0, 5.0)),
 }
-COMP = ("C0", "C1", "C2")                 # x, y, z  /  1, 2, 3 components
-RUN_COLORS = ("C0", "C3")                 # run A, run B where a panel has one quantity
+COMP = ("C0", "C1", "C2")  # x, y, z  /  1, 2, 3 components
+RUN_COLORS = ("C0", "C3")  # run A, run B where a panel has one quantity
 RUN_STYLES = ("-", (0, (5, 1.5, 1.5, 1.5)))
 REF_STYLE = dict(color="k", ls="--", lw=1.1)
-MODE_COLORS = {"flip": "tab:orange", "hold": "0.6", "waiting": "0.8", "disarmed": "0.8",
-               "failsafe_hover": "tab:red", "failsafe_cut": "tab:red"}
+MODE_COLORS = {
+    "flip": "tab:orange",
+    "hold": "0.6",
+    "waiting": "0.8",
+    "disarmed": "0.8",
+    "failsafe_hover": "tab:red",
+    "failsafe_cut": "tab:red",
+}
 
-SIGMA_PANELS = (   # channel, title, level key, unit, component names
+SIGMA_PANELS = (  # channel, title, level key, unit, component names
     ("sigma_p", r"(a) $\sigma_p(k_p\tilde{p})$", "M_p", "m/s", ("x", "y", "z")),
-    ("sigma_theta", r"(b) $\sigma_\vartheta(k_\vartheta\tilde{\vartheta})$", "M_theta", "N m", ("1", "2", "3")),
+    (
+        "sigma_theta",
+        r"(b) $\sigma_\vartheta(k_\vartheta\tilde{\vartheta})$",
+        "M_theta",
+        "N m",
+        ("1", "2", "3"),
+    ),
     ("sigma_v", r"(c) $\sigma_v(k_v(\tilde{v}+\sigma_p(k_p\tilde{p})))$", "M_v", "m/s²", ("x", "y", "z")),
     ("sigma_omega", r"(d) $\sigma_\omega(k_\omega\tilde{\omega})$", "M_omega", "N m", ("1", "2", "3")),
     ("sigma_zeta", r"(e) $\sigma_\zeta(k_\zeta\zeta)$", "M_zeta", "m/s²", ("x", "y", "z")),
     ("sigma_eps", r"(f) $\sigma_\epsilon(k_\epsilon\tilde{\epsilon})$", "M_eps", "N m", ("1", "2", "3")),
 )
-LEVEL_TEX = {"M_p": r"M_p", "M_theta": r"M_\vartheta", "M_v": r"M_v", "M_omega": r"M_\omega",
-             "M_zeta": r"M_\zeta", "M_eps": r"M_\epsilon"}
+LEVEL_TEX = {
+    "M_p": r"M_p",
+    "M_theta": r"M_\vartheta",
+    "M_v": r"M_v",
+    "M_omega": r"M_\omega",
+    "M_zeta": r"M_\zeta",
+    "M_eps": r"M_\epsilon",
+}
 
 
 def _new(name: str) -> Figure:
@@ -100,7 +118,7 @@ def _shade(ax, runs, legend=False):
         for t0, t1, m in _mode_spans(s.modes, t_end):
             key = (round(t0, 1), round(t1, 1), m)
             if key in seen_spans or t1 - t0 < 0.002 * max(t_end - float(att[0][0]), 1e-9):
-                continue      # equal to one drawn, or too short to see (e.g. 'hold' until the first reference)
+                continue  # equal to one drawn, or too short to see (e.g. 'hold' until the first reference)
             if key in seen_spans:
                 continue
             seen_spans.add(key)
@@ -127,8 +145,11 @@ def _src_title(runs) -> str:
 
 def _time_range(runs):
     """The flight's span (the position's stamps) over every run, for the x axes."""
-    spans = [(d["position"][0][0], d["position"][0][-1]) for _, d, _ in runs
-             if d["position"] is not None and len(d["position"][0])]
+    spans = [
+        (d["position"][0][0], d["position"][0][-1])
+        for _, d, _ in runs
+        if d["position"] is not None and len(d["position"][0])
+    ]
     if not spans:
         return None
     lo, hi = min(a for a, _ in spans), max(b for _, b in spans)
@@ -141,9 +162,18 @@ def _top_legend(ax, handles=None, labels=None, ncol=4, fontsize=8):
     if handles is None:
         handles, labels = ax.get_legend_handles_labels()
     if handles:
-        ax.legend(handles, labels, loc="lower right", bbox_to_anchor=(1.0, 1.0), ncol=ncol,
-                  fontsize=fontsize, frameon=False, borderaxespad=0.1, handlelength=1.8,
-                  columnspacing=1.0)
+        ax.legend(
+            handles,
+            labels,
+            loc="lower right",
+            bbox_to_anchor=(1.0, 1.0),
+            ncol=ncol,
+            fontsize=fontsize,
+            frameon=False,
+            borderaxespad=0.1,
+            handlelength=1.8,
+            columnspacing=1.0,
+        )
 
 
 # -- Fig. 5 / 10 -------------------------------------------------------------------------------------
@@ -157,13 +187,24 @@ def fig_position_attitude(runs, out):
             ref = d["reference"]
             if ref is not None and (i == 0 or not _same_reference(runs[0][1]["reference"], ref)):
                 lab = f"${comp}_d$" + (f" ({s.label})" if i > 0 else "")
-                ax.plot(ref.t, ref["p"][:, j], label=lab, zorder=3,
-                        **(REF_STYLE if i == 0 else dict(REF_STYLE, color="0.45")))
+                ax.plot(
+                    ref.t,
+                    ref["p"][:, j],
+                    label=lab,
+                    zorder=3,
+                    **(REF_STYLE if i == 0 else dict(REF_STYLE, color="0.45")),
+                )
             if d["position"] is not None:
                 t, p = d["position"]
                 color = RUN_COLORS[i] if len(runs) > 1 else COMP[j]
-                ax.plot(t, p[:, j], color=color, lw=1.4, ls=RUN_STYLES[i],
-                        label=f"${comp}$" + (f" {s.label}" if len(runs) > 1 else f" ({d['attitude_source']})"))
+                ax.plot(
+                    t,
+                    p[:, j],
+                    color=color,
+                    lw=1.4,
+                    ls=RUN_STYLES[i],
+                    label=f"${comp}$" + (f" {s.label}" if len(runs) > 1 else f" ({d['attitude_source']})"),
+                )
         _shade(ax, runs, legend=(j == 0))
         ax.set_ylabel(f"${comp}$ [m]")
         ax.set_title(f"({'abc'[j]}) ${comp}$", loc="left")
@@ -177,8 +218,13 @@ def fig_position_attitude(runs, out):
             continue
         deg = np.degrees(att["rpy"])
         for k in range(2):
-            ax.plot(*_break_wraps(att.t, deg[:, k]), color=COMP[k], ls=RUN_STYLES[i], lw=1.3,
-                    label=names[k] if i == 0 else None)
+            ax.plot(
+                *_break_wraps(att.t, deg[:, k]),
+                color=COMP[k],
+                ls=RUN_STYLES[i],
+                lw=1.3,
+                label=names[k] if i == 0 else None,
+            )
         ref = d["reference"]
         psi = np.degrees(np.unwrap(att["rpy"][:, 2]))
         if ref is not None and len(ref):
@@ -190,7 +236,7 @@ def fig_position_attitude(runs, out):
             ax.plot(ref.t, np.degrees(ref["yaw"]), label=r"$\psi_d$", **REF_STYLE)
     _shade(ax, runs)
     lo, hi = ax.get_ylim()
-    if max(abs(lo), abs(hi)) > 120.0:          # large rotations (flips, turns): whole multiples of 90°
+    if max(abs(lo), abs(hi)) > 120.0:  # large rotations (flips, turns): whole multiples of 90°
         ax.set_ylim(min(lo, -190.0), max(hi, 190.0))
         ax.yaxis.set_major_locator(MultipleLocator(90.0))
     ax.set_ylabel("angle [deg]")
@@ -217,14 +263,22 @@ def fig_saturations(runs, out):
     no_levels = []
     for n_ax, (ax, (key, title, lvl, unit, comps)) in enumerate(zip(axs.flat, SIGMA_PANELS)):
         levels = []
-        distinct = len({(s.levels or {}).get(lvl) for s, _, _ in runs if (s.levels or {}).get(lvl) is not None}) > 1
-        for i, (s, d, _) in enumerate(runs):
+        distinct = (
+            len({(s.levels or {}).get(lvl) for s, _, _ in runs if (s.levels or {}).get(lvl) is not None}) > 1
+        )
+        for i, (s, _, _) in enumerate(runs):
             if not s.has(key):
                 continue
             c = s.channels[key]
             for k in range(3):
-                ax.plot(c.t, c["value"][:, k], color=COMP[k], ls=RUN_STYLES[i], lw=1.2,
-                        label=comps[k] if i == 0 else None)
+                ax.plot(
+                    c.t,
+                    c["value"][:, k],
+                    color=COMP[k],
+                    ls=RUN_STYLES[i],
+                    lw=1.2,
+                    label=comps[k] if i == 0 else None,
+                )
             M = (s.levels or {}).get(lvl)
             if M is not None and M not in levels:
                 levels.append(M)
@@ -247,8 +301,12 @@ def fig_saturations(runs, out):
     if xr is not None:
         axs[0, 0].set_xlim(*xr)
     if len(runs) > 1:
-        fig.legend([Line2D([], [], color="0.3", ls=RUN_STYLES[i]) for i in range(len(runs))],
-                   [r[0].label for r in runs], loc="outside lower center", ncol=len(runs))
+        fig.legend(
+            [Line2D([], [], color="0.3", ls=RUN_STYLES[i]) for i in range(len(runs))],
+            [r[0].label for r in runs],
+            loc="outside lower center",
+            ncol=len(runs),
+        )
     note = " (no config: the levels ±M are not drawn)" if len(no_levels) == len(SIGMA_PANELS) else ""
     fig.suptitle(f"Saturation terms — {_src_title(runs)}{note}")
     return _save(fig, out, "fig6"), None
@@ -264,60 +322,101 @@ def fig_thrust_torque(runs, out):
     fig = _new("fig7")
     ax_t, ax_q, ax_z = fig.subplots(3, 1, sharex=True, height_ratios=(1.0, 1.0, 0.8))
     drawn = set()
-    for i, (s, d, _) in enumerate(runs):
+    for i, (s, _, _) in enumerate(runs):
         if not s.has("wrench"):
             continue
         w = s.channels["wrench"]
-        ax_t.plot(w.t, w["thrust"], color=RUN_COLORS[i], lw=1.3, ls=RUN_STYLES[i],
-                  label="$T$" + (f" {s.label}" if len(runs) > 1 else ""))
+        ax_t.plot(
+            w.t,
+            w["thrust"],
+            color=RUN_COLORS[i],
+            lw=1.3,
+            ls=RUN_STYLES[i],
+            label="$T$" + (f" {s.label}" if len(runs) > 1 else ""),
+        )
         lv = s.levels or {}
         if lv.get("thrust_bound") is not None and ("Tb", lv["thrust_bound"]) not in drawn:
             drawn.add(("Tb", lv["thrust_bound"]))
-            ax_t.axhline(lv["thrust_bound"], color="k", ls="--", lw=1.1,
-                         label=f"certified bound (40) $T_{{max}}$ = {lv['thrust_bound']:.2f} N")
+            ax_t.axhline(
+                lv["thrust_bound"],
+                color="k",
+                ls="--",
+                lw=1.1,
+                label=f"certified bound (40) $T_{{max}}$ = {lv['thrust_bound']:.2f} N",
+            )
         if lv.get("thrust_limit") is not None and ("Tl", lv["thrust_limit"]) not in drawn:
             drawn.add(("Tl", lv["thrust_limit"]))
-            ax_t.axhline(lv["thrust_limit"], color="0.3", ls=":", lw=1.3,
-                         label=f"actuator limit {lv['thrust_limit']:.2f} N")
+            ax_t.axhline(
+                lv["thrust_limit"],
+                color="0.3",
+                ls=":",
+                lw=1.3,
+                label=f"actuator limit {lv['thrust_limit']:.2f} N",
+            )
         for ax in (ax_q, ax_z):
             for k in range(3):
-                ax.plot(w.t, w["torque"][:, k], color=COMP[k], lw=1.1, ls=RUN_STYLES[i],
-                        label=TORQUE_NAMES[k] if i == 0 else None)
+                ax.plot(
+                    w.t,
+                    w["torque"][:, k],
+                    color=COMP[k],
+                    lw=1.1,
+                    ls=RUN_STYLES[i],
+                    label=TORQUE_NAMES[k] if i == 0 else None,
+                )
         tb = lv.get("torque_bound")
         if tb is not None and ("tb", tuple(tb)) not in drawn:
             drawn.add(("tb", tuple(tb)))
             for k in range(3):
-                ax_q.axhline(tb[k], color=COMP[k], ls="--", lw=1.0,
-                             label=(rf"$\pm\tau_{{max}}$ (60) = ({', '.join(f'{x:.2f}' for x in tb)}) N m"
-                                    if k == 0 else None))
+                ax_q.axhline(
+                    tb[k],
+                    color=COMP[k],
+                    ls="--",
+                    lw=1.0,
+                    label=(
+                        rf"$\pm\tau_{{max}}$ (60) = ({', '.join(f'{x:.2f}' for x in tb)}) N m"
+                        if k == 0
+                        else None
+                    ),
+                )
                 ax_q.axhline(-tb[k], color=COMP[k], ls="--", lw=1.0)
         tl = lv.get("torque_limit")
         if tl is not None and ("tl", tuple(tl)) not in drawn:
             drawn.add(("tl", tuple(tl)))
             for k in range(3):
-                ax_q.axhline(tl[k], color=COMP[k], ls=":", lw=1.0,
-                             label=(f"actuator limits ({', '.join(f'{x:.2f}' for x in tl)}) N m"
-                                    if k == 0 else None))
+                ax_q.axhline(
+                    tl[k],
+                    color=COMP[k],
+                    ls=":",
+                    lw=1.0,
+                    label=(f"actuator limits ({', '.join(f'{x:.2f}' for x in tl)}) N m" if k == 0 else None),
+                )
                 ax_q.axhline(-tl[k], color=COMP[k], ls=":", lw=1.0)
     ax_t.set_ylim(bottom=0.0, top=1.08 * max([ax_t.get_ylim()[1]] + [v for k, v in drawn if k == "Tl"]))
     ax_t.set_ylabel("$T$ [N]")
     bounds_known = any((s.levels or {}).get("thrust_bound") is not None for s, _, _ in runs)
-    ax_t.set_title("(a) Thrust" + ("" if bounds_known else " — bounds unknown (no config, no diagnostics)"),
-                   loc="left")
+    ax_t.set_title(
+        "(a) Thrust" + ("" if bounds_known else " — bounds unknown (no config, no diagnostics)"), loc="left"
+    )
     ax_q.set_ylabel(r"$\tau$ [N m]")
     tq_known = any((s.levels or {}).get("torque_bound") is not None for s, _, _ in runs)
-    ax_q.set_title("(b) Torque (body)" + (" with its bounds" if tq_known else " — bounds unknown"), loc="left")
+    ax_q.set_title(
+        "(b) Torque (body)" + (" with its bounds" if tq_known else " — bounds unknown"), loc="left"
+    )
     ax_z.set_ylabel(r"$\tau$ [N m]")
     ax_z.set_title("(c) Torque, zoomed to the commands", loc="left")
     for ax in (ax_t, ax_q, ax_z):
         _shade(ax, runs, legend=(ax is ax_t))
     h, lab = ax_t.get_legend_handles_labels()
-    order = sorted(range(len(h)), key=lambda k: (not lab[k].startswith("$T$"), k))   # the thrusts first
+    order = sorted(range(len(h)), key=lambda k: (not lab[k].startswith("$T$"), k))  # the thrusts first
     _top_legend(ax_t, [h[k] for k in order], [lab[k] for k in order], ncol=4, fontsize=9)
     _top_legend(ax_q, ncol=5, fontsize=9)
     if len(runs) > 1:
-        _top_legend(ax_z, [Line2D([], [], color="0.3", ls=RUN_STYLES[i]) for i in range(len(runs))],
-                    [r[0].label for r in runs], fontsize=9)
+        _top_legend(
+            ax_z,
+            [Line2D([], [], color="0.3", ls=RUN_STYLES[i]) for i in range(len(runs))],
+            [r[0].label for r in runs],
+            fontsize=9,
+        )
     _finish_time_axis(ax_t, xlabel=False)
     _finish_time_axis(ax_q, xlabel=False)
     _finish_time_axis(ax_z)
@@ -345,10 +444,12 @@ def fig_path3d(runs, out):
         _, p = d["position"]
         lab = f"{s.label} ({d['attitude_source']})" if len(runs) > 1 else f"$p$ ({d['attitude_source']})"
         ax.plot(p[:, 0], p[:, 1], p[:, 2], color=RUN_COLORS[i], lw=1.3, ls=RUN_STYLES[i], label=lab)
-        ax.scatter(*p[0], color=RUN_COLORS[i], marker="o", s=40, depthshade=False,
-                   label="start" if i == 0 else None)
-        ax.scatter(*p[-1], color=RUN_COLORS[i], marker="s", s=40, depthshade=False,
-                   label="end" if i == 0 else None)
+        ax.scatter(
+            *p[0], color=RUN_COLORS[i], marker="o", s=40, depthshade=False, label="start" if i == 0 else None
+        )
+        ax.scatter(
+            *p[-1], color=RUN_COLORS[i], marker="s", s=40, depthshade=False, label="end" if i == 0 else None
+        )
         pts.append(p)
     allp = np.concatenate(pts)
     allp = allp[np.all(np.isfinite(allp), axis=1)]
@@ -376,24 +477,57 @@ def fig_errors(runs, out, threshold=None):
     for i, (s, d, m) in enumerate(runs):
         pe, th = d["position_error"], d["mrp_error"]
         if pe is not None:
-            ax_p.semilogy(pe["t"], np.maximum(pe["norm"], 1e-5), color=RUN_COLORS[i], lw=1.2, ls=RUN_STYLES[i],
-                          label=(s.label if len(runs) > 1 else r"$\|\tilde{p}\|$" + f" ({pe['source']})"))
+            ax_p.semilogy(
+                pe["t"],
+                np.maximum(pe["norm"], 1e-5),
+                color=RUN_COLORS[i],
+                lw=1.2,
+                ls=RUN_STYLES[i],
+                label=(s.label if len(runs) > 1 else r"$\|\tilde{p}\|$" + f" ({pe['source']})"),
+            )
             tc = ((m or {}).get("convergence") or {}).get("time_s")
             if tc is not None:
-                ax_p.axvline(tc, color=RUN_COLORS[i], ls=":", lw=1.2,
-                             label=(f"converged at {tc:.2f} s" if len(runs) == 1 else f"{s.label}: converged at {tc:.2f} s"))
+                ax_p.axvline(
+                    tc,
+                    color=RUN_COLORS[i],
+                    ls=":",
+                    lw=1.2,
+                    label=(
+                        f"converged at {tc:.2f} s"
+                        if len(runs) == 1
+                        else f"{s.label}: converged at {tc:.2f} s"
+                    ),
+                )
         if th is not None:
-            ax_m.semilogy(th["t"], np.maximum(th["norm"], 1e-5), color=RUN_COLORS[i], lw=1.2, ls=RUN_STYLES[i],
-                          label=r"$\|\tilde{\vartheta}\|$" + (f" {s.label}" if len(runs) > 1 else ""))
+            ax_m.semilogy(
+                th["t"],
+                np.maximum(th["norm"], 1e-5),
+                color=RUN_COLORS[i],
+                lw=1.2,
+                ls=RUN_STYLES[i],
+                label=r"$\|\tilde{\vartheta}\|$" + (f" {s.label}" if len(runs) > 1 else ""),
+            )
     if threshold is not None:
         ax_p.axhline(threshold, color="k", ls="--", lw=1.0, label=f"threshold {threshold:g} m")
-    for ax, title, yl, what in ((ax_p, r"(a) $\|\tilde{p}\|$", r"$\|\tilde{p}\|$ [m]",
-                                 "no position error: the bag has no reference\nand no controller_node/position_error"),
-                                (ax_m, r"(b) $\|\tilde{\vartheta}\|$", r"$\|\tilde{\vartheta}\|$ (MRP)",
-                                 "no MRP error: the bag has neither\ncontroller_node/mrp_error nor "
-                                 "controller_node/desired_attitude")):
+    for ax, title, yl, what in (
+        (
+            ax_p,
+            r"(a) $\|\tilde{p}\|$",
+            r"$\|\tilde{p}\|$ [m]",
+            "no position error: the bag has no reference\nand no controller_node/position_error",
+        ),
+        (
+            ax_m,
+            r"(b) $\|\tilde{\vartheta}\|$",
+            r"$\|\tilde{\vartheta}\|$ (MRP)",
+            "no MRP error: the bag has neither\ncontroller_node/mrp_error nor "
+            "controller_node/desired_attitude",
+        ),
+    ):
         if not ax.lines:
-            ax.text(0.5, 0.5, what, ha="center", va="center", transform=ax.transAxes, fontsize=10, color="0.3")
+            ax.text(
+                0.5, 0.5, what, ha="center", va="center", transform=ax.transAxes, fontsize=10, color="0.3"
+            )
             ax.set_yticks([])
         _shade(ax, runs, legend=(ax is ax_p))
         ax.set_title(title, loc="left")
@@ -402,7 +536,7 @@ def fig_errors(runs, out, threshold=None):
             ax.legend(loc="upper right", fontsize=9)
         _finish_time_axis(ax)
         ax.grid(True, which="minor", alpha=0.12)
-    if len(runs) > 1:     # one legend for both panels, below them (the run colours are shared)
+    if len(runs) > 1:  # one legend for both panels, below them (the run colours are shared)
         h, lab = ax_p.get_legend_handles_labels()
         if not h:
             h, lab = ax_m.get_legend_handles_labels()
@@ -417,8 +551,13 @@ def make_figures(runs, out, threshold: float | None = None) -> dict:
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     result = {"written": [], "skipped": {}}
-    jobs = (("fig5", fig_position_attitude), ("fig6", fig_saturations), ("fig7", fig_thrust_torque),
-            ("fig8", fig_path3d), ("fig9", lambda r, o: fig_errors(r, o, threshold)))
+    jobs = (
+        ("fig5", fig_position_attitude),
+        ("fig6", fig_saturations),
+        ("fig7", fig_thrust_torque),
+        ("fig8", fig_path3d),
+        ("fig9", lambda r, o: fig_errors(r, o, threshold)),
+    )
     for name, fn in jobs:
         path, why = fn(runs, out)
         if path is None:

@@ -56,12 +56,18 @@ import numpy as np
 
 from ...core.law.rotation import rotation_angle_many, wrap_angle
 
-LAST_S = 5.0                    # s: the "last 5 s" of each error signal, to its last sample
-ATTITUDE_RECOVERY_DEG = 10.0    # the attitude has recovered once R_dᵀR turns by less than this
+LAST_S = 5.0  # s: the "last 5 s" of each error signal, to its last sample
+ATTITUDE_RECOVERY_DEG = 10.0  # the attitude has recovered once R_dᵀR turns by less than this
 #: the blocks of :func:`tracking_metrics`: summary.json's ``tracking`` (scenario CLI, launcher),
 #: and the top level of analyze's metrics.json, by the same names
-TRACKING_BLOCKS = ("convergence", "position_error_m", "attitude_error_mrp", "attitude_error_angle_deg",
-                   "attitude_recovery", "yaw_error_deg")
+TRACKING_BLOCKS = (
+    "convergence",
+    "position_error_m",
+    "attitude_error_mrp",
+    "attitude_error_angle_deg",
+    "attitude_recovery",
+    "yaw_error_deg",
+)
 
 
 # -- small pure functions ------------------------------------------------------------------
@@ -95,8 +101,12 @@ def hermite(t, tk, yk, dyk=None, max_gap: float | None = None) -> np.ndarray:
         dyk = np.asarray(dyk, float)
         d0, d1 = dyk[i], dyk[i + 1]
         s2, s3 = s_ * s_, s_ * s_ * s_
-        val = ((2 * s3 - 3 * s2 + 1) * y0 + (s3 - 2 * s2 + s_) * h_ * d0
-               + (-2 * s3 + 3 * s2) * y1 + (s3 - s2) * h_ * d1)
+        val = (
+            (2 * s3 - 3 * s2 + 1) * y0
+            + (s3 - 2 * s2 + s_) * h_ * d0
+            + (-2 * s3 + 3 * s2) * y1
+            + (s3 - s2) * h_ * d1
+        )
     out[inside] = val[inside]
     return out
 
@@ -121,14 +131,22 @@ def error_stats(x) -> dict:
     x = np.abs(x[np.isfinite(x)])
     if not x.size:
         return {"rms": None, "max": None, "mean": None, "n": 0}
-    return {"rms": float(np.sqrt(np.mean(x * x))), "max": float(np.max(x)), "mean": float(np.mean(x)),
-            "n": int(x.size)}
+    return {
+        "rms": float(np.sqrt(np.mean(x * x))),
+        "max": float(np.max(x)),
+        "mean": float(np.mean(x)),
+        "n": int(x.size),
+    }
 
 
-SIMULATOR_LATENCY = ("measured by the simulator: wall time from its publishing odometry k to its "
-                     "receiving the command stamped k")
-RECORDER_LATENCY = ("recorder's view: command k receive time − odometry k receive time at the recorder, "
-                    "which includes the recorder's own queueing (not the loop latency)")
+SIMULATOR_LATENCY = (
+    "measured by the simulator: wall time from its publishing odometry k to its "
+    "receiving the command stamped k"
+)
+RECORDER_LATENCY = (
+    "recorder's view: command k receive time − odometry k receive time at the recorder, "
+    "which includes the recorder's own queueing (not the loop latency)"
+)
 
 
 def simulator_latency(sim: dict | None) -> dict | None:
@@ -141,17 +159,26 @@ def simulator_latency(sim: dict | None) -> dict | None:
     n = sim.get("answered")
     if min(vals) < 0 or n == 0:
         return None
-    return {"p50": float(vals[0]), "p99": float(vals[1]), "max": float(vals[2]),
-            "n": int(n) if isinstance(n, int) and not isinstance(n, bool) else None,
-            "steps": sim.get("steps")}
+    return {
+        "p50": float(vals[0]),
+        "p99": float(vals[1]),
+        "max": float(vals[2]),
+        "n": int(n) if isinstance(n, int) and not isinstance(n, bool) else None,
+        "steps": sim.get("steps"),
+    }
 
 
 def latency_stats(lat_s) -> dict | None:
     if lat_s is None or len(lat_s) == 0:
         return None
     ms = np.asarray(lat_s, float) * 1e3
-    return {"p50": float(np.percentile(ms, 50)), "p99": float(np.percentile(ms, 99)),
-            "max": float(np.max(ms)), "min": float(np.min(ms)), "n": int(ms.size)}
+    return {
+        "p50": float(np.percentile(ms, 50)),
+        "p99": float(np.percentile(ms, 99)),
+        "max": float(np.max(ms)),
+        "min": float(np.min(ms)),
+        "n": int(ms.size),
+    }
 
 
 def interval_stats(t, nominal: float | None = None, max_gaps: int = 20) -> dict:
@@ -159,17 +186,29 @@ def interval_stats(t, nominal: float | None = None, max_gaps: int = 20) -> dict:
     first ``max_gaps`` gaps (intervals > 2× nominal) are listed."""
     t = np.sort(np.asarray(t, float))
     if len(t) < 2:
-        return {"messages": int(len(t)), "rate_hz": None, "nominal_interval_s": None,
-                "max_interval_s": None, "max_interval_at_s": None, "gaps_over_2x_nominal": 0, "gaps": []}
+        return {
+            "messages": int(len(t)),
+            "rate_hz": None,
+            "nominal_interval_s": None,
+            "max_interval_s": None,
+            "max_interval_at_s": None,
+            "gaps_over_2x_nominal": 0,
+            "gaps": [],
+        }
     dt = np.diff(t)
     nom = float(np.median(dt)) if nominal is None else float(nominal)
     k = int(np.argmax(dt))
     span = float(t[-1] - t[0])
     big = np.nonzero(dt > 2.0 * nom)[0]
-    return {"messages": int(len(t)), "rate_hz": (len(t) - 1) / span if span > 0 else None,
-            "nominal_interval_s": nom, "max_interval_s": float(dt[k]), "max_interval_at_s": float(t[k]),
-            "gaps_over_2x_nominal": int(big.size),
-            "gaps": [{"after_s": float(t[j]), "interval_s": float(dt[j])} for j in big[:max_gaps]]}
+    return {
+        "messages": int(len(t)),
+        "rate_hz": (len(t) - 1) / span if span > 0 else None,
+        "nominal_interval_s": nom,
+        "max_interval_s": float(dt[k]),
+        "max_interval_at_s": float(t[k]),
+        "gaps_over_2x_nominal": int(big.size),
+        "gaps": [{"after_s": float(t[j]), "interval_s": float(dt[j])} for j in big[:max_gaps]],
+    }
 
 
 def match_nearest(t_query, t_src, tol: float) -> np.ndarray:
@@ -191,8 +230,12 @@ def margins(values, bound) -> dict | None:
     mx = np.nanmax(v, axis=0)
     b = np.asarray(bound, float)
     m = b - mx
-    return {"max_abs": mx.tolist() if m.ndim else float(mx), "bound": b.tolist() if b.ndim else float(b),
-            "margin": m.tolist() if m.ndim else float(m), "min_margin": float(np.min(m))}
+    return {
+        "max_abs": mx.tolist() if m.ndim else float(mx),
+        "bound": b.tolist() if b.ndim else float(b),
+        "margin": m.tolist() if m.ndim else float(m),
+        "min_margin": float(np.min(m)),
+    }
 
 
 # -- the shared derived signals ----------------------------------------------------------------
@@ -218,21 +261,33 @@ def derived(series) -> dict:
         e = att["p"] - pd
         ok = np.all(np.isfinite(e), axis=1)
         if ok.any():
-            pe = {"t": att.t[ok], "vec": e[ok], "norm": np.linalg.norm(e[ok], axis=1),
-                  "source": f"{out['attitude_source']} − reference"}
+            pe = {
+                "t": att.t[ok],
+                "vec": e[ok],
+                "norm": np.linalg.norm(e[ok], axis=1),
+                "source": f"{out['attitude_source']} − reference",
+            }
             if not ok.all():
                 out["notes"].append(f"{int((~ok).sum())} position samples outside the reference's span")
     if pe is None and series.has("position_error"):
         c = series.channels["position_error"]
-        pe = {"t": c.t, "vec": c["value"], "norm": np.linalg.norm(c["value"], axis=1),
-              "source": "controller ~/position_error (odometry − reference)"}
+        pe = {
+            "t": c.t,
+            "vec": c["value"],
+            "norm": np.linalg.norm(c["value"], axis=1),
+            "source": "controller ~/position_error (odometry − reference)",
+        }
     out["position_error"] = pe
     # attitude (MRP) error
     th = None
     if series.has("mrp_error"):
         c = series.channels["mrp_error"]
-        th = {"t": c.t, "vec": c["value"], "norm": np.linalg.norm(c["value"], axis=1),
-              "source": "controller ~/mrp_error"}
+        th = {
+            "t": c.t,
+            "vec": c["value"],
+            "norm": np.linalg.norm(c["value"], axis=1),
+            "source": "controller ~/mrp_error",
+        }
     ang = None
     if att is not None and series.has("desired_attitude"):
         d = series.channels["desired_attitude"]
@@ -243,8 +298,12 @@ def derived(series) -> dict:
             a = rotation_angle_many(Rerr)
             ang = {"t": d.t[ok], "angle": a, "source": f"R_dᵀR, R from the {out['attitude_source']}"}
             if th is None:
-                th = {"t": d.t[ok], "vec": None, "norm": np.tan(a / 4.0),
-                      "source": f"principal MRP of R_dᵀR ({out['attitude_source']})"}
+                th = {
+                    "t": d.t[ok],
+                    "vec": None,
+                    "norm": np.tan(a / 4.0),
+                    "source": f"principal MRP of R_dᵀR ({out['attitude_source']})",
+                }
     out["mrp_error"] = th
     out["attitude_angle_error"] = ang
     # yaw
@@ -304,9 +363,14 @@ def tracking_metrics(d: dict, converge_threshold: float = 0.1, after: float | No
     pe, th, ye, ang = d["position_error"], d["mrp_error"], d["yaw_error"], d["attitude_angle_error"]
     t_conv = convergence_time(pe["t"], pe["norm"], converge_threshold) if pe else None
     t_start = float(after) if after is not None else t_conv
-    out: dict = {"convergence": {"threshold_m": float(converge_threshold), "time_s": t_conv,
-                                 "window_start_s": t_start,
-                                 "window_from": "--after" if after is not None else "convergence time"}}
+    out: dict = {
+        "convergence": {
+            "threshold_m": float(converge_threshold),
+            "time_s": t_conv,
+            "window_start_s": t_start,
+            "window_from": "--after" if after is not None else "convergence time",
+        }
+    }
 
     def after_stats(sig, key, deg=False):
         if t_start is None:
@@ -316,18 +380,22 @@ def tracking_metrics(d: dict, converge_threshold: float = 0.1, after: float | No
 
     if pe is not None:
         n = pe["norm"]
-        out["position_error_m"] = dict(_stats_block(after_stats(pe, "norm")),
-                                       rms_whole_flight=float(np.sqrt(np.mean(n * n))),
-                                       max_whole_flight=float(np.max(n)),
-                                       mean_last_5s=float(np.mean(_last(pe, "norm"))),
-                                       max_last_5s=float(np.max(_last(pe, "norm"))))
+        out["position_error_m"] = dict(
+            _stats_block(after_stats(pe, "norm")),
+            rms_whole_flight=float(np.sqrt(np.mean(n * n))),
+            max_whole_flight=float(np.max(n)),
+            mean_last_5s=float(np.mean(_last(pe, "norm"))),
+            max_last_5s=float(np.max(_last(pe, "norm"))),
+        )
     else:
         out["position_error_m"] = None
     if th is not None:
-        out["attitude_error_mrp"] = dict(_stats_block(after_stats(th, "norm")),
-                                         max_whole_flight=float(np.max(th["norm"])),
-                                         mean_last_5s=float(np.mean(_last(th, "norm"))),
-                                         max_last_5s=float(np.max(_last(th, "norm"))))
+        out["attitude_error_mrp"] = dict(
+            _stats_block(after_stats(th, "norm")),
+            max_whole_flight=float(np.max(th["norm"])),
+            mean_last_5s=float(np.mean(_last(th, "norm"))),
+            max_last_5s=float(np.max(_last(th, "norm"))),
+        )
     else:
         out["attitude_error_mrp"] = None
     if ang is not None and t_start is not None:
@@ -337,15 +405,21 @@ def tracking_metrics(d: dict, converge_threshold: float = 0.1, after: float | No
         out["attitude_error_angle_deg"] = None
     if ang is not None:
         below = np.nonzero(ang["angle"] < math.radians(ATTITUDE_RECOVERY_DEG))[0]
-        out["attitude_recovery"] = {"threshold_deg": ATTITUDE_RECOVERY_DEG,
-                                    "time_s": float(ang["t"][below[0]]) if below.size else None,
-                                    "initial_error_deg": float(np.degrees(ang["angle"][0]))}
+        out["attitude_recovery"] = {
+            "threshold_deg": ATTITUDE_RECOVERY_DEG,
+            "time_s": float(ang["t"][below[0]]) if below.size else None,
+            "initial_error_deg": float(np.degrees(ang["angle"][0])),
+        }
     else:
         out["attitude_recovery"] = None
     if ye is not None:
         st = after_stats(ye, "err", deg=True)
-        out["yaw_error_deg"] = {"rms": st["rms"], "max": st["max"], "samples": st["n"],
-                                "max_last_5s": float(np.degrees(np.max(np.abs(_last(ye, "err")))))}
+        out["yaw_error_deg"] = {
+            "rms": st["rms"],
+            "max": st["max"],
+            "samples": st["n"],
+            "max_last_5s": float(np.degrees(np.max(np.abs(_last(ye, "err"))))),
+        }
     else:
         out["yaw_error_deg"] = None
     return out
@@ -367,8 +441,9 @@ def margin_metrics(series) -> dict | None:
         mg["thrust_actuator"] = margins(T, lv.get("thrust_limit"))
         mg["torque_actuator"] = margins(tau, lv.get("torque_limit"))
         if lv.get("thrust_bound") is not None and lv.get("torque_bound") is not None:
-            mg["within_certified_bounds"] = bool(np.all(T < lv["thrust_bound"]) and
-                                                 np.all(np.abs(tau) <= np.asarray(lv["torque_bound"])))
+            mg["within_certified_bounds"] = bool(
+                np.all(T < lv["thrust_bound"]) and np.all(np.abs(tau) <= np.asarray(lv["torque_bound"]))
+            )
         mg["all_finite"] = bool(np.all(np.isfinite(T)) and np.all(np.isfinite(tau)))
     if series.has("rotors") and lv.get("rotor_limit") is not None:
         mg["rotor_actuator"] = margins(series.channels["rotors"]["thrust"], lv["rotor_limit"])
@@ -385,15 +460,21 @@ def hybrid_jumps(series) -> tuple[int | None, str | None]:
     return None, None
 
 
-def run_summary(series, converge_threshold: float = 0.1, after: float | None = None,
-                d: dict | None = None) -> dict:
+def run_summary(
+    series, converge_threshold: float = 0.1, after: float | None = None, d: dict | None = None
+) -> dict:
     """The figures every summary of a run reports, by one key set: ``tracking``
     (:func:`tracking_metrics`), ``margins`` (:func:`margin_metrics`) and ``hybrid_jumps``.
     The scenario CLI and the launcher write them to summary.json; analyze's metrics.json
     holds the same blocks (:func:`compute_metrics`, the tracking blocks at its top level)."""
     d = derived(series) if d is None else d
-    return _clean({"tracking": tracking_metrics(d, converge_threshold, after),
-                   "margins": margin_metrics(series), "hybrid_jumps": hybrid_jumps(series)[0]})
+    return _clean(
+        {
+            "tracking": tracking_metrics(d, converge_threshold, after),
+            "margins": margin_metrics(series),
+            "hybrid_jumps": hybrid_jumps(series)[0],
+        }
+    )
 
 
 def flip_phases(flip_times, t_end: float) -> list[tuple[str, float, float]]:
@@ -425,13 +506,17 @@ def phase_metrics(series, d: dict, phases) -> dict:
     ``yaw_error_deg``, each rms, max, mean and samples (None for a signal the flight lacks)."""
     end = series_end(series)
     signals = []
-    for block, sig, key, deg in (("position_error_m", d["position_error"], "norm", False),
-                                 ("attitude_error_mrp", d["mrp_error"], "norm", False),
-                                 ("yaw_error_deg", d["yaw_error"], "err", True)):
+    for block, sig, key, deg in (
+        ("position_error_m", d["position_error"], "norm", False),
+        ("attitude_error_mrp", d["mrp_error"], "norm", False),
+        ("yaw_error_deg", d["yaw_error"], "err", True),
+    ):
         if sig is not None:
             mode = mode_at(series.modes, sig["t"])
             x = np.degrees(sig[key]) if deg else sig[key]
-            signals.append((block, sig["t"], x, np.ones(len(x), bool) if mode is None else mode == "tracking"))
+            signals.append(
+                (block, sig["t"], x, np.ones(len(x), bool) if mode is None else mode == "tracking")
+            )
         else:
             signals.append((block, None, None, None))
     out = {}
@@ -449,25 +534,32 @@ def series_end(series) -> float | None:
     return float(att.t[-1]) if att is not None and len(att) else None
 
 
-def compute_metrics(series, converge_threshold: float = 0.1, after: float | None = None,
-                    d: dict | None = None) -> dict:
+def compute_metrics(
+    series, converge_threshold: float = 0.1, after: float | None = None, d: dict | None = None
+) -> dict:
     """Every metric of one flight as a JSON-ready dict (see the module docstring); the blocks
     of :func:`run_summary` under the same names (its ``tracking`` ones at the top level)."""
     d = derived(series) if d is None else d
     att_name, att = series.attitude_channel()
     pe, th = d["position_error"], d["mrp_error"]
-    out: dict = {"label": series.label, "source": series.source, "run_dir": getattr(series, "run_dir", None),
-                 "namespace": series.namespace or "/",
-                 "duration_s": float(att.t[-1] - att.t[0]) if att is not None and len(att) else None,
-                 "position_error_source": pe["source"] if pe else None,
-                 "attitude_error_source": th["source"] if th else None,
-                 "attitude_source": d["attitude_source"], "levels_source": series.levels_source}
+    out: dict = {
+        "label": series.label,
+        "source": series.source,
+        "run_dir": getattr(series, "run_dir", None),
+        "namespace": series.namespace or "/",
+        "duration_s": float(att.t[-1] - att.t[0]) if att is not None and len(att) else None,
+        "position_error_source": pe["source"] if pe else None,
+        "attitude_error_source": th["source"] if th else None,
+        "attitude_source": d["attitude_source"],
+        "levels_source": series.levels_source,
+    }
     out.update(tracking_metrics(d, converge_threshold, after))
     notes_metrics = []
     if out["convergence"]["window_start_s"] is None and pe is not None:
         notes_metrics.append(
             f"‖p̃‖ does not stay below {converge_threshold} m: no after-convergence statistics "
-            "(raise --converge-threshold or give --after)")
+            "(raise --converge-threshold or give --after)"
+        )
     out["margins"] = margin_metrics(series)
     out["hybrid_jumps"], out["hybrid_jumps_source"] = hybrid_jumps(series)
     if series.has("mrp_set"):
@@ -483,17 +575,21 @@ def compute_metrics(series, converge_threshold: float = 0.1, after: float | None
         rec["negative"] = neg
         rec["measured"] = RECORDER_LATENCY
         if neg:
-            notes.append(f"{neg} commands were received by the recorder before the odometry they answer "
-                         "(delivery order differs per topic): the recorder's view of the latency is "
-                         "not the controller's")
+            notes.append(
+                f"{neg} commands were received by the recorder before the odometry they answer "
+                "(delivery order differs per topic): the recorder's view of the latency is "
+                "not the controller's"
+            )
     sim_lat = simulator_latency(sim)
     if sim_lat is not None:
         lat = dict(sim_lat, source="simulator", measured=SIMULATOR_LATENCY)
     elif rec is not None:
         lat = dict(rec, source="recorder")
         if sim:
-            notes.append("the simulator's diagnostics report no command latency: the command latency "
-                         "is the recorder's view")
+            notes.append(
+                "the simulator's diagnostics report no command latency: the command latency "
+                "is the recorder's view"
+            )
     else:
         lat = None
     out["command_latency_ms"] = lat
@@ -508,25 +604,53 @@ def compute_metrics(series, converge_threshold: float = 0.1, after: float | None
             out["odometry"]["max_receive_interval_s"] = float(np.max(np.diff(np.sort(series.odom_receive_t))))
     # diagnostics
     if ctrl:
-        out["rejected"] = {"total": ctrl.get("rejected_total"),
-                           "by_field": {k[len("rejected."):]: v for k, v in ctrl.items()
-                                        if k.startswith("rejected.")}}
-        out["controller"] = {k: ctrl[k] for k in ("mode", "certified", "flips", "hybrid_jumps",
-                                                  "compute_ms_p50", "compute_ms_max", "duplicates",
-                                                  "odometry_rate_hz", "commands_published") if k in ctrl}
+        out["rejected"] = {
+            "total": ctrl.get("rejected_total"),
+            "by_field": {k[len("rejected.") :]: v for k, v in ctrl.items() if k.startswith("rejected.")},
+        }
+        out["controller"] = {
+            k: ctrl[k]
+            for k in (
+                "mode",
+                "certified",
+                "flips",
+                "hybrid_jumps",
+                "compute_ms_p50",
+                "compute_ms_max",
+                "duplicates",
+                "odometry_rate_hz",
+                "commands_published",
+            )
+            if k in ctrl
+        }
         out["controller"]["worst_level"] = ctrl.get("_level_max")
     else:
         out["rejected"] = None
         out["controller"] = None
-    out["simulator"] = {k: sim[k] for k in ("latency_ms_p50", "latency_ms_p99", "latency_ms_max", "answered",
-                                             "missed_cycles", "late_commands", "lockstep_timeouts",
-                                             "rejected_commands", "real_time_factor", "steps") if k in sim} or None
+    out["simulator"] = {
+        k: sim[k]
+        for k in (
+            "latency_ms_p50",
+            "latency_ms_p99",
+            "latency_ms_max",
+            "answered",
+            "missed_cycles",
+            "late_commands",
+            "lockstep_timeouts",
+            "rejected_commands",
+            "real_time_factor",
+            "steps",
+        )
+        if k in sim
+    } or None
     out["modes"] = [{"t_s": t, "mode": m} for t, m in series.modes]
     out["messages_per_topic"] = dict(series.topic_counts)
     out["missing_topics"] = list(series.missing_topics)
     if out["odometry"] and out["odometry"]["gaps_over_2x_nominal"]:
         g = out["odometry"]["gaps"][0]
-        notes.append(f"odometry has {out['odometry']['gaps_over_2x_nominal']} gaps over twice the nominal "
-                     f"interval (first after t = {g['after_s']:.3f} s: {g['interval_s'] * 1e3:.0f} ms)")
+        notes.append(
+            f"odometry has {out['odometry']['gaps_over_2x_nominal']} gaps over twice the nominal "
+            f"interval (first after t = {g['after_s']:.3f} s: {g['interval_s'] * 1e3:.0f} ms)"
+        )
     out["notes"] = list(series.notes) + d["notes"] + notes_metrics + notes
     return _clean(out)

@@ -41,13 +41,29 @@ from pathlib import Path
 import numpy as np
 
 from ... import diagnostics
-from ...core.law.rotation import (euler_zyx_rates_many, euler_zyx_to_rot_many, quat_to_rot_many,
-                             rot_to_euler_zyx_many)
-from ...topics import (CLOCK, DIAGNOSTICS, INT8, JOINT_STATE, ODOMETRY, QUATERNION,  # noqa: F401
-                      RECORDED_TOPICS, SIGMAS, STRING, TRAJECTORY, UINT32, VECTOR3, WRENCH)
+from ...core.law.rotation import (
+    euler_zyx_rates_many,
+    euler_zyx_to_rot_many,
+    quat_to_rot_many,
+    rot_to_euler_zyx_many,
+)
 from ...topics import DEBUG_VECTORS as _DEBUG_TOPICS
+from ...topics import (
+    DIAGNOSTICS,
+    INT8,
+    JOINT_STATE,
+    ODOMETRY,
+    QUATERNION,  # noqa: F401
+    RECORDED_TOPICS,
+    SIGMAS,
+    STRING,
+    TRAJECTORY,
+    UINT32,
+    VECTOR3,
+    WRENCH,
+)
 
-DEBUG_VECTORS = tuple(_DEBUG_TOPICS)             # the ~/ vector topics, in order
+DEBUG_VECTORS = tuple(_DEBUG_TOPICS)  # the ~/ vector topics, in order
 LEVEL_KEYS = ("M_p", "M_theta", "M_v", "M_omega", "M_zeta", "M_eps")
 
 # Topics a full recording holds (the package's one table, quad_mrp_control/topics.py).
@@ -60,7 +76,7 @@ class BagError(Exception):
 
 @dataclass
 class Channel:
-    t: np.ndarray                       # s since Series.t0_ns
+    t: np.ndarray  # s since Series.t0_ns
     data: dict
 
     def __getitem__(self, key):
@@ -78,19 +94,19 @@ class Series:
     label: str
     source: str
     channels: dict = field(default_factory=dict)
-    modes: list = field(default_factory=list)          # [(t, mode)] at each change
+    modes: list = field(default_factory=list)  # [(t, mode)] at each change
     levels: dict = field(default_factory=dict)
     levels_source: str = "none"
-    diagnostics: dict = field(default_factory=dict)    # {"controller": {...}, "simulator": {...}} last values
+    diagnostics: dict = field(default_factory=dict)  # {"controller": {...}, "simulator": {...}} last values
     topic_counts: dict = field(default_factory=dict)
     missing_topics: list = field(default_factory=list)
     namespace: str = ""
-    latency: np.ndarray | None = None                  # s, command receive − odometry receive at the
-                                                       # recorder, per stamp (the recorder's view; the
-                                                       # simulator's own is in diagnostics["simulator"])
-    latency_unmatched: int = 0                         # commands whose stamp is no odometry's
-    odom_receive_t: np.ndarray | None = None           # s, receive time of each (deduplicated) odometry
-    odom_duplicates: int = 0                           # odometry messages re-sent with an earlier stamp
+    latency: np.ndarray | None = None  # s, command receive − odometry receive at the
+    # recorder, per stamp (the recorder's view; the
+    # simulator's own is in diagnostics["simulator"])
+    latency_unmatched: int = 0  # commands whose stamp is no odometry's
+    odom_receive_t: np.ndarray | None = None  # s, receive time of each (deduplicated) odometry
+    odom_duplicates: int = 0  # odometry messages re-sent with an earlier stamp
     t0_ns: int = 0
     config: object = None
     run_dir: str | None = None
@@ -122,10 +138,16 @@ def pose_channel(t, p, q_wxyz, v_body, w_body) -> Channel:
     positions ``p`` (n,3) world (ENU), attitudes ``q_wxyz`` (n,4) body (FLU) → world, and
     the twist in the body frame as the message carries it (``v_body``, ``w_body`` (n,3))."""
     R = _quats_to_rots(q_wxyz)
-    return Channel(np.asarray(t, float), {"p": np.asarray(p, float).reshape(-1, 3), "R": R,
-                                          "v": np.einsum("nij,nj->ni", R, np.asarray(v_body, float)),
-                                          "w": np.asarray(w_body, float).reshape(-1, 3),
-                                          "rpy": rot_to_euler_zyx_many(R)})
+    return Channel(
+        np.asarray(t, float),
+        {
+            "p": np.asarray(p, float).reshape(-1, 3),
+            "R": R,
+            "v": np.einsum("nij,nj->ni", R, np.asarray(v_body, float)),
+            "w": np.asarray(w_body, float).reshape(-1, 3),
+            "rpy": rot_to_euler_zyx_many(R),
+        },
+    )
 
 
 def reference_channel(t, p, v, a, R, w) -> Channel:
@@ -134,11 +156,18 @@ def reference_channel(t, p, v, a, R, w) -> Channel:
     R = np.asarray(R, float).reshape(-1, 3, 3)
     w = np.asarray(w, float).reshape(-1, 3)
     rpy = rot_to_euler_zyx_many(R)
-    return Channel(np.asarray(t, float), {"p": np.asarray(p, float).reshape(-1, 3),
-                                          "v": np.asarray(v, float).reshape(-1, 3),
-                                          "a": np.asarray(a, float).reshape(-1, 3), "R": R, "w": w,
-                                          "yaw": np.unwrap(rpy[:, 2]),
-                                          "yaw_rate": euler_zyx_rates_many(rpy, w)[:, 2]})
+    return Channel(
+        np.asarray(t, float),
+        {
+            "p": np.asarray(p, float).reshape(-1, 3),
+            "v": np.asarray(v, float).reshape(-1, 3),
+            "a": np.asarray(a, float).reshape(-1, 3),
+            "R": R,
+            "w": w,
+            "yaw": np.unwrap(rpy[:, 2]),
+            "yaw_rate": euler_zyx_rates_many(rpy, w)[:, 2],
+        },
+    )
 
 
 def merge_reference_points(messages) -> tuple[np.ndarray, dict]:
@@ -173,11 +202,22 @@ def levels_from_config(cfg) -> dict:
     cert = certify(cfg)
     c, v = cfg.controller, cfg.vehicle
     out = {k: float(getattr(c, k)) for k in LEVEL_KEYS}
-    out.update({"k_p": c.k_p, "k_v": c.k_v, "k_zeta": c.k_zeta, "k_theta": c.k_theta,
-                "k_omega": c.k_omega, "k_eps": c.k_eps,
-                "thrust_bound": float(cert.thrust_max), "torque_bound": [float(x) for x in cert.torque_max],
-                "thrust_limit": float(v.thrust_max), "torque_limit": [float(x) for x in v.torque_max],
-                "rotor_limit": [float(x) for x in v.rotor_thrust_max], "certified": bool(cert.certified)})
+    out.update(
+        {
+            "k_p": c.k_p,
+            "k_v": c.k_v,
+            "k_zeta": c.k_zeta,
+            "k_theta": c.k_theta,
+            "k_omega": c.k_omega,
+            "k_eps": c.k_eps,
+            "thrust_bound": float(cert.thrust_max),
+            "torque_bound": [float(x) for x in cert.torque_max],
+            "thrust_limit": float(v.thrust_max),
+            "torque_limit": [float(x) for x in v.torque_max],
+            "rotor_limit": [float(x) for x in v.rotor_thrust_max],
+            "certified": bool(cert.certified),
+        }
+    )
     return out
 
 
@@ -194,9 +234,16 @@ def levels_from_diagnostics(ctrl: dict) -> dict:
             return [float(a) for a in x]
         return None
 
-    out.update({"thrust_bound": num("thrust_bound_N"), "torque_bound": vec("torque_bound_Nm"),
-                "thrust_limit": num("thrust_limit_N"), "torque_limit": vec("torque_limit_Nm"),
-                "rotor_limit": None, "certified": ctrl.get("certified")})
+    out.update(
+        {
+            "thrust_bound": num("thrust_bound_N"),
+            "torque_bound": vec("torque_bound_Nm"),
+            "thrust_limit": num("thrust_limit_N"),
+            "torque_limit": vec("torque_limit_Nm"),
+            "rotor_limit": None,
+            "certified": ctrl.get("certified"),
+        }
+    )
     return out
 
 
@@ -218,35 +265,73 @@ def series_from_core_log(log: dict, cfg, label: str = "core") -> Series:
     """
     t = np.asarray(log["t"], float)
     rpy = np.asarray(log["rpy"], float)
-    truth = Channel(t, {"p": np.asarray(log["p"]), "R": np.asarray(log["R"]), "v": np.asarray(log["v"]),
-                        "w": np.asarray(log["w"]), "rpy": rpy})
-    odom = Channel(t, {"p": np.asarray(log.get("p_meas", log["p"])), "R": truth["R"], "v": truth["v"],
-                       "w": truth["w"], "rpy": rpy})
+    truth = Channel(
+        t,
+        {
+            "p": np.asarray(log["p"]),
+            "R": np.asarray(log["R"]),
+            "v": np.asarray(log["v"]),
+            "w": np.asarray(log["w"]),
+            "rpy": rpy,
+        },
+    )
+    odom = Channel(
+        t,
+        {
+            "p": np.asarray(log.get("p_meas", log["p"])),
+            "R": truth["R"],
+            "v": truth["v"],
+            "w": truth["w"],
+            "rpy": rpy,
+        },
+    )
     rpy_r = np.asarray(log["rpy_r"], float)
     yaw = np.unwrap(rpy_r[:, 2])
     Rr = euler_zyx_to_rot_many(rpy_r)
     yaw_rate = np.gradient(yaw, t) if len(t) > 1 else np.zeros(len(t))
-    ref = Channel(t, {"p": np.asarray(log["pd"]), "v": np.asarray(log["vd"]),
-                      "a": np.zeros((len(t), 3)), "R": Rr,
-                      "w": np.stack([np.zeros(len(t)), np.zeros(len(t)), yaw_rate], 1),
-                      "yaw": yaw, "yaw_rate": yaw_rate})
-    ch = {"truth": truth, "odom": odom, "reference": ref,
-          "wrench": Channel(t, {"thrust": np.asarray(log["thrust"]), "torque": np.asarray(log["torque"])}),
-          "rotors": Channel(t, {"thrust": np.asarray(log["rotors"])}),
-          "position_error": Channel(t, {"value": np.asarray(log["p_err"])}),
-          "mrp_error": Channel(t, {"value": np.asarray(log["theta_err"])}),
-          "desired_angular_velocity": Channel(t, {"value": np.asarray(log["omega_d"])}),
-          "desired_attitude": Channel(t, {"R": np.asarray(log["R_d"])}),
-          "mrp_set": Channel(t, {"value": np.asarray(log["mrp_set"])}),
-          "jumps": Channel(t, {"value": np.asarray(log["jumps"])})}
+    ref = Channel(
+        t,
+        {
+            "p": np.asarray(log["pd"]),
+            "v": np.asarray(log["vd"]),
+            "a": np.zeros((len(t), 3)),
+            "R": Rr,
+            "w": np.stack([np.zeros(len(t)), np.zeros(len(t)), yaw_rate], 1),
+            "yaw": yaw,
+            "yaw_rate": yaw_rate,
+        },
+    )
+    ch = {
+        "truth": truth,
+        "odom": odom,
+        "reference": ref,
+        "wrench": Channel(t, {"thrust": np.asarray(log["thrust"]), "torque": np.asarray(log["torque"])}),
+        "rotors": Channel(t, {"thrust": np.asarray(log["rotors"])}),
+        "position_error": Channel(t, {"value": np.asarray(log["p_err"])}),
+        "mrp_error": Channel(t, {"value": np.asarray(log["theta_err"])}),
+        "desired_angular_velocity": Channel(t, {"value": np.asarray(log["omega_d"])}),
+        "desired_attitude": Channel(t, {"R": np.asarray(log["R_d"])}),
+        "mrp_set": Channel(t, {"value": np.asarray(log["mrp_set"])}),
+        "jumps": Channel(t, {"value": np.asarray(log["jumps"])}),
+    }
     for k in SIGMAS:
         ch[k] = Channel(t, {"value": np.asarray(log[k])})
     modes = _mode_changes(t, ["tracking" if m == 0 else "flip" for m in np.asarray(log["mode"])])
-    s = Series(label=label, source="core log", channels=ch, modes=modes,
-               levels=levels_from_config(cfg), levels_source=f"config {cfg.name}",
-               topic_counts={}, missing_topics=[], config=cfg,
-               notes=["core log: odometry attitude and rates are the true ones (the log keeps only the "
-                      "measured position)"])
+    s = Series(
+        label=label,
+        source="core log",
+        channels=ch,
+        modes=modes,
+        levels=levels_from_config(cfg),
+        levels_source=f"config {cfg.name}",
+        topic_counts={},
+        missing_topics=[],
+        config=cfg,
+        notes=[
+            "core log: odometry attitude and rates are the true ones (the log keeps only the "
+            "measured position)"
+        ],
+    )
     return s
 
 
@@ -256,8 +341,10 @@ def resolve_input(path) -> tuple[Path, Path | None]:
     p = Path(path)
     if not p.exists():
         raise BagError(f"{p}: no such file or directory")
-    what = ("expected a rosbag2 directory (with metadata.yaml), a .mcap or .db3 file, "
-            "or a run directory holding bag/")
+    what = (
+        "expected a rosbag2 directory (with metadata.yaml), a .mcap or .db3 file, "
+        "or a run directory holding bag/"
+    )
     if p.is_file():
         if p.suffix in (".mcap", ".db3"):
             return p, (p.parent if (p.parent / "config.yaml").is_file() else None)
@@ -289,7 +376,7 @@ def default_label(bag: Path, run_dir: Path | None = None) -> str:
         return Path(run_dir).resolve().name
     b = Path(bag).resolve()
     if b.is_file():
-        if b.stem != b.parent.name:          # a bare file; rosbag2 names its files <dir>/<dir>.mcap
+        if b.stem != b.parent.name:  # a bare file; rosbag2 names its files <dir>/<dir>.mcap
             return b.stem
         b = b.parent
     return b.parent.name if b.name == "bag" else b.name
@@ -328,8 +415,24 @@ def _vec(v) -> list:
 def _row_odometry(m):
     pp, tw = m.pose.pose, m.twist.twist
     o = pp.orientation
-    return (_ns(m.header.stamp), (pp.position.x, pp.position.y, pp.position.z, o.w, o.x, o.y, o.z,
-                                  tw.linear.x, tw.linear.y, tw.linear.z, tw.angular.x, tw.angular.y, tw.angular.z))
+    return (
+        _ns(m.header.stamp),
+        (
+            pp.position.x,
+            pp.position.y,
+            pp.position.z,
+            o.w,
+            o.x,
+            o.y,
+            o.z,
+            tw.linear.x,
+            tw.linear.y,
+            tw.linear.z,
+            tw.angular.x,
+            tw.angular.y,
+            tw.angular.z,
+        ),
+    )
 
 
 def _row_reference(m):
@@ -389,9 +492,18 @@ def _row_diagnostics(m):
     return out
 
 
-_DECODERS = {ODOMETRY: _row_odometry, TRAJECTORY: _row_reference, WRENCH: _row_wrench,
-             JOINT_STATE: _row_rotors, VECTOR3: _row_vector, QUATERNION: _row_quaternion,
-             INT8: _row_data, UINT32: _row_data, STRING: _row_data, DIAGNOSTICS: _row_diagnostics}
+_DECODERS = {
+    ODOMETRY: _row_odometry,
+    TRAJECTORY: _row_reference,
+    WRENCH: _row_wrench,
+    JOINT_STATE: _row_rotors,
+    VECTOR3: _row_vector,
+    QUATERNION: _row_quaternion,
+    INT8: _row_data,
+    UINT32: _row_data,
+    STRING: _row_data,
+    DIAGNOSTICS: _row_diagnostics,
+}
 
 
 def _odometry_channel(rows, t0_ns) -> tuple[Channel, np.ndarray, int]:
@@ -420,8 +532,9 @@ def _reference_channel(rows, t0_ns) -> Channel:
     if not len(times):
         return Channel(np.zeros(0), {})
     a = merged["x"]
-    return reference_channel((times - t0_ns) * 1e-9, a[:, 0:3], a[:, 7:10], a[:, 13:16],
-                             _quats_to_rots(a[:, 3:7]), a[:, 10:13])
+    return reference_channel(
+        (times - t0_ns) * 1e-9, a[:, 0:3], a[:, 7:10], a[:, 13:16], _quats_to_rots(a[:, 3:7]), a[:, 10:13]
+    )
 
 
 def _stamped_channel(rows, t0_ns, split) -> Channel:
@@ -454,7 +567,7 @@ def _latencies(odom_rows, cmd_rows) -> tuple[np.ndarray, int]:
             unmatched += 1
             continue
         done.add(st)
-        i = bisect_right(logs, lg) - 1     # the latest (re-)send of that odometry before the command
+        i = bisect_right(logs, lg) - 1  # the latest (re-)send of that odometry before the command
         out.append((lg - logs[max(i, 0)]) * 1e-9)
     return np.asarray(out, float), unmatched
 
@@ -473,7 +586,7 @@ def series_from_bag(path, config=None, namespace: str | None = None, label: str 
     if isinstance(config, Config):
         cfg, levels_source = config, f"config {config.name}"
     elif config is not None:
-        cfg = load_config(config)           # ConfigError propagates: the user named this file
+        cfg = load_config(config)  # ConfigError propagates: the user named this file
         levels_source = f"config {config}"
     elif run_dir is not None and (run_dir / "config.yaml").is_file():
         try:
@@ -485,7 +598,7 @@ def series_from_bag(path, config=None, namespace: str | None = None, label: str 
     try:
         reader = AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_JAZZY))
         reader.open()
-    except Exception as e:   # rosbags raises several types for a file that is not a bag
+    except Exception as e:  # rosbags raises several types for a file that is not a bag
         raise BagError(f"{bag}: not a readable bag ({type(e).__name__}: {e})") from None
     try:
         topics = {}
@@ -493,8 +606,10 @@ def series_from_bag(path, config=None, namespace: str | None = None, label: str 
             topics.setdefault(c.topic, c.msgtype)
         ns, cands = (namespace.rstrip("/"), []) if namespace is not None else detect_namespace(topics)
         if ns is None:
-            raise BagError(f"{bag}: no odometry in the bag (no nav_msgs/msg/Odometry topic '.../odom'; "
-                           f"topics: {sorted(topics) or 'none'})")
+            raise BagError(
+                f"{bag}: no odometry in the bag (no nav_msgs/msg/Odometry topic '.../odom'; "
+                f"topics: {sorted(topics) or 'none'})"
+            )
         if ns and not ns.startswith("/"):
             ns = "/" + ns
         if len(cands) > 1:
@@ -502,7 +617,7 @@ def series_from_bag(path, config=None, namespace: str | None = None, label: str 
 
         def full(rel):
             if rel == "/clock" and ns and f"{ns}/clock" in topics:
-                return f"{ns}/clock"            # a namespaced vehicle's own clock (the launcher's remap)
+                return f"{ns}/clock"  # a namespaced vehicle's own clock (the launcher's remap)
             return rel if rel.startswith("/") else f"{ns}/{rel}"
 
         wanted = {full(rel): rel for rel in EXPECTED_TOPICS}
@@ -515,7 +630,7 @@ def series_from_bag(path, config=None, namespace: str | None = None, label: str 
             if rel is None or conn.msgtype != EXPECTED_TOPICS[rel]:
                 continue
             dec = _DECODERS.get(conn.msgtype)
-            if dec is None:                  # /clock: counted only
+            if dec is None:  # /clock: counted only
                 raw[rel].append((int(log_ns), None))
                 continue
             try:
@@ -568,8 +683,10 @@ def series_from_bag(path, config=None, namespace: str | None = None, label: str 
 
     def to_t(logs):
         x = (np.asarray(logs, np.int64) - base).astype(float)
-        return np.interp(x, (all_logs[order] - base).astype(float),
-                         (all_stamps[order] - t0_ns).astype(float)) * 1e-9
+        return (
+            np.interp(x, (all_logs[order] - base).astype(float), (all_stamps[order] - t0_ns).astype(float))
+            * 1e-9
+        )
 
     for k in ("mrp_set", "jumps"):
         rows = raw[f"controller_node/{k}"]
@@ -587,8 +704,13 @@ def series_from_bag(path, config=None, namespace: str | None = None, label: str 
             if role not in ("controller", "simulator") or (ns and not node.startswith(ns + "/")):
                 continue
             prev = diag.get(role, {})
-            vals = dict(vals, _level_max=max(level, prev.get("_level_max", 0)),
-                        _messages=prev.get("_messages", 0) + 1, _name=name, _message=message)
+            vals = dict(
+                vals,
+                _level_max=max(level, prev.get("_level_max", 0)),
+                _messages=prev.get("_messages", 0) + 1,
+                _name=name,
+                _message=message,
+            )
             diag[role] = vals
 
     if cfg is not None:
@@ -601,12 +723,27 @@ def series_from_bag(path, config=None, namespace: str | None = None, label: str 
         levels_source = "none"
         notes.append("no config and no controller diagnostics: figures drawn without levels or limits")
 
-    lat, unmatched = (_latencies(raw["odom"], raw["cmd_wrench"]) if raw["odom"] and raw["cmd_wrench"]
-                      else (None, 0))
+    lat, unmatched = (
+        _latencies(raw["odom"], raw["cmd_wrench"]) if raw["odom"] and raw["cmd_wrench"] else (None, 0)
+    )
     receive = (odom_logs - odom_logs.min()) * 1e-9 if len(odom_logs) else None
-    return Series(label=label or default_label(bag, run_dir),
-                  source=str(bag), channels={k: v for k, v in ch.items() if len(v)}, modes=modes,
-                  levels=levels, levels_source=levels_source, diagnostics=diag,
-                  topic_counts=dict(sorted(counts.items())), missing_topics=missing, namespace=ns,
-                  latency=lat, latency_unmatched=unmatched, odom_receive_t=receive, odom_duplicates=dup,
-                  t0_ns=int(t0_ns), config=cfg, run_dir=str(run_dir) if run_dir else None, notes=notes)
+    return Series(
+        label=label or default_label(bag, run_dir),
+        source=str(bag),
+        channels={k: v for k, v in ch.items() if len(v)},
+        modes=modes,
+        levels=levels,
+        levels_source=levels_source,
+        diagnostics=diag,
+        topic_counts=dict(sorted(counts.items())),
+        missing_topics=missing,
+        namespace=ns,
+        latency=lat,
+        latency_unmatched=unmatched,
+        odom_receive_t=receive,
+        odom_duplicates=dup,
+        t0_ns=int(t0_ns),
+        config=cfg,
+        run_dir=str(run_dir) if run_dir else None,
+        notes=notes,
+    )
