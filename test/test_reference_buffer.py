@@ -13,6 +13,7 @@ from hypothesis import strategies as st
 from quad_mrp_control.core.config import load_config
 from quad_mrp_control.core.law.rotation import cross, exp_so3, rot_x, rot_z, skew, vee
 from quad_mrp_control.core.reference.reference_buffer import (
+    MIN_KNOT_SPACING,
     ReferenceBuffer,
     ReferenceError,
     ReferencePoints,
@@ -289,7 +290,7 @@ def test_any_sequence_of_inserts_equals_a_fresh_buffer_of_the_merged_points(wind
         if kept is None:
             kept = new
         else:
-            keep = (kept.t < t[0]) | (kept.t > t[-1])
+            keep = (kept.t <= t[0] - MIN_KNOT_SPACING) | (kept.t >= t[-1] + MIN_KNOT_SPACING)
             merged = ReferencePoints(
                 *[
                     np.concatenate((np.asarray(getattr(kept, f))[keep], getattr(new, f)))
@@ -305,6 +306,23 @@ def test_any_sequence_of_inserts_equals_a_fresh_buffer_of_the_merged_points(wind
     assert len(buf) == kept.t.size and buf.span() == (kept.t[0], kept.t[-1])
     for t in np.linspace(kept.t[0] - 1, kept.t[-1] + 1, 97):
         assert same_reference(buf.sample(t), fresh.sample(t), atol=1e-9), t
+
+
+def test_knots_closer_than_the_minimum_spacing_are_one_knot_never_a_nan_segment():
+    """Found by hypothesis: one-point windows at 0 and 1e-244 s made a segment whose dt⁵
+    underflows, and every sample of it was NaN. Such a knot replaces the stored one, and
+    a message with two knots that close is refused by field."""
+    buf = ReferenceBuffer()
+    buf.insert(replace(random_points(0, 1), t=np.array([0.0])))
+    second = replace(random_points(1, 1), t=np.array([9.638292094936259e-245]))
+    buf.insert(second)
+    assert len(buf) == 1
+    assert np.array_equal(buf.sample(0.0).position, second.position[0])
+    buf.insert(replace(random_points(2, 1), t=np.array([2 * MIN_KNOT_SPACING])))
+    assert len(buf) == 2 and np.isfinite(buf.sample(MIN_KNOT_SPACING).position).all()
+    with pytest.raises(ReferenceError, match=r"t\[1\].*is not at least 1e-06 s after") as e:
+        check_points(replace(random_points(3, 2), t=np.array([1.0, 1.0 + 1e-9])))
+    assert e.value.field == "t"
 
 
 def test_prune_drops_old_points_but_keeps_the_bracketing_one():
@@ -411,7 +429,7 @@ def test_check_points_rejects_times_that_do_not_increase(dt):
     pts = paper_points(10)
     t = pts.t.copy()
     t[12] = t[11] + dt
-    with pytest.raises(ReferenceError, match=r"^t\[12\] = .* is not greater than t\[11\]"):
+    with pytest.raises(ReferenceError, match=r"^t\[12\] = .* is not at least 1e-06 s after t\[11\]"):
         check_points(replace(pts, t=t))
     t = pts.t.copy()
     t[3] = math.nan

@@ -28,7 +28,8 @@ from test_controller_node import (
     P_HOVER,
     T0,
     Harness,
-    hover_reference_msg,  # noqa: F401
+    harness,  # noqa: F401 (a fixture, used by name)
+    hover_reference_msg,
     make_odom,
     overrides,
     stamp_key,

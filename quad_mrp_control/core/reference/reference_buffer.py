@@ -44,6 +44,9 @@ from ..law.rotation import exp_so3
 from .trajectory import Envelope, Reference
 
 ORTHONORMAL_TOL = 1e-6
+# s: knots closer than this are one knot. The quintic segments divide by dt⁵, which
+# underflows for dt near 1e-62 s (NaN samples); no reference is sampled faster than 1 MHz.
+MIN_KNOT_SPACING = 1e-6
 
 
 @dataclass(frozen=True)
@@ -120,9 +123,14 @@ def check_points(
     arrays = {name: _as_array(name, getattr(pts, name), (n, 3)) for name in _VECTOR_FIELDS}
     R = _as_array("rotation", pts.rotation, (n, 3, 3))
     dt = np.diff(t)
-    if (dt <= 0).any():
-        i = int(np.argmax(dt <= 0)) + 1
-        raise ReferenceError("t", i, t[i], f"= {t[i]!r} s is not greater than t[{i - 1}] = {t[i - 1]!r} s")
+    if (dt < MIN_KNOT_SPACING).any():
+        i = int(np.argmax(dt < MIN_KNOT_SPACING)) + 1
+        raise ReferenceError(
+            "t",
+            i,
+            t[i],
+            f"= {t[i]!r} s is not at least {MIN_KNOT_SPACING:g} s after t[{i - 1}] = {t[i - 1]!r} s",
+        )
     err = np.abs(np.einsum("nki,nkj->nij", R, R) - np.eye(3)).max(axis=(1, 2))
     if (err > ORTHONORMAL_TOL).any():
         i = int(np.argmax(err > ORTHONORMAL_TOL))
@@ -320,7 +328,8 @@ class ReferenceBuffer:
         return m if same.all() else int(np.argmin(same))
 
     def insert(self, pts: ReferencePoints) -> None:
-        """Merge ``pts``: stored points with ``t`` in ``[pts.t[0], pts.t[-1]]`` are
+        """Merge ``pts``: stored points with ``t`` in ``[pts.t[0], pts.t[-1]]`` (widened by
+        just under MIN_KNOT_SPACING: a stored knot that close to an end is the same knot) are
         replaced, the others kept; beyond ``max_points`` the oldest are dropped.
 
         ``pts`` must pass :func:`check_points` (checked here without an envelope).
@@ -331,8 +340,8 @@ class ReferenceBuffer:
         if old is None:
             merged, left, right = new, 0, 0
         else:
-            left = int(np.searchsorted(old.t, new.t[0], side="left"))
-            right = int(np.searchsorted(old.t, new.t[-1], side="right"))
+            left = int(np.searchsorted(old.t, new.t[0] - MIN_KNOT_SPACING, side="right"))
+            right = int(np.searchsorted(old.t, new.t[-1] + MIN_KNOT_SPACING, side="left"))
             merged = _map(
                 lambda f: np.concatenate((getattr(old, f)[:left], getattr(new, f), getattr(old, f)[right:]))
             )
