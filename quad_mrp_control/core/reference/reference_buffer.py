@@ -310,14 +310,7 @@ class ReferenceBuffer:
             if m <= 0 or old.t[i] != t[0]:
                 return 0
             same = old.t[i : i + m] == t[:m]
-            for f in (
-                "position",
-                "velocity",
-                "acceleration",
-                "rotation",
-                "angular_velocity",
-                "angular_acceleration",
-            ):
+            for f in (*_VECTOR_FIELDS, "rotation"):
                 a = np.asarray(getattr(pts, f), dtype=float)
                 mine = getattr(old, f)
                 if a.shape[0] != t.size or a.shape[1:] != mine.shape[1:]:

@@ -20,6 +20,12 @@ from ..reference.trajectory import make_trajectory
 from ..supervisor import Supervisor
 from .dynamics import Quadrotor
 
+# the log's 3-vectors: of the state, the reference and the command; and of the law's terms
+_STATE3 = ("p", "v", "w", "rpy", "p_meas", "pd", "vd", "p_err", "torque", "rpy_d", "rpy_r")
+_TERMS3 = ("theta_err", "omega_err", "sigma_p", "sigma_theta", "sigma_v", "sigma_omega", "sigma_zeta",
+           "sigma_eps", "omega_d", "omega_d_dot", "zeta", "eps")  # fmt: skip
+_SCALARS = ("t", "thrust", "mrp_set", "jumps", "mode", "yaw_err", "att_err_angle", "rotor_saturated")
+
 
 def simulate(cfg, duration: float | None = None) -> dict:
     """Run the configured scenario; return the log as a dict of arrays.
@@ -36,47 +42,8 @@ def simulate(cfg, duration: float | None = None) -> dict:
     traj = make_trajectory(cfg)
     sup = Supervisor(cfg, trajectory=traj)
     flips = sorted(s.flip_times)
-    keys3 = (
-        "p",
-        "v",
-        "w",
-        "rpy",
-        "p_meas",
-        "pd",
-        "vd",
-        "p_err",
-        "theta_err",
-        "omega_err",
-        "torque",
-        "sigma_p",
-        "sigma_theta",
-        "sigma_v",
-        "sigma_omega",
-        "sigma_zeta",
-        "sigma_eps",
-        "omega_d",
-        "omega_d_dot",
-        "zeta",
-        "eps",
-        "rpy_d",
-        "rpy_r",
-    )
-    log: dict[str, np.ndarray] = {k: np.zeros((n, 3)) for k in keys3}
-    log.update(
-        {
-            k: np.zeros(n)
-            for k in (
-                "t",
-                "thrust",
-                "mrp_set",
-                "jumps",
-                "mode",
-                "yaw_err",
-                "att_err_angle",
-                "rotor_saturated",
-            )
-        }
-    )
+    log: dict[str, np.ndarray] = {k: np.zeros((n, 3)) for k in _STATE3 + _TERMS3}
+    log.update({k: np.zeros(n) for k in _SCALARS})
     log["rotors"] = np.zeros((n, 4))
     log["R"] = np.zeros((n, 3, 3))
     log["R_d"] = np.zeros((n, 3, 3))
@@ -104,20 +71,7 @@ def simulate(cfg, duration: float | None = None) -> dict:
         log["p_meas"][k] = p
         log["pd"][k], log["vd"][k] = ref.position, ref.velocity
         log["p_err"][k] = x.p - ref.position
-        for f in (
-            "theta_err",
-            "omega_err",
-            "sigma_p",
-            "sigma_theta",
-            "sigma_v",
-            "sigma_omega",
-            "sigma_zeta",
-            "sigma_eps",
-            "omega_d",
-            "omega_d_dot",
-            "zeta",
-            "eps",
-        ):
+        for f in _TERMS3:
             log[f][k] = getattr(terms, f)
         log["torque"][k] = cmd.torque
         log["thrust"][k] = cmd.thrust
