@@ -43,6 +43,7 @@ from quad_mrp_control.tools.recording import (
     requested_qos,
     scan_partial_mcap,
 )
+from quad_mrp_control.topics import RECORDED_TOPICS
 
 pytestmark = pytest.mark.dds  # nodes or processes on a DDS domain
 
@@ -512,7 +513,7 @@ def test_relative_topics_resolve_in_the_namespace(ros_context, tmp_path, monkeyp
     try:
         assert "/uav1/odom" in rec.wanted and "/uav1/controller_node/mode" in rec.wanted
         assert "/clock" in rec.wanted and "/diagnostics" in rec.wanted
-        assert len(rec.wanted) == len(recorder_node.DEFAULT_TOPICS)
+        assert len(rec.wanted) == len(RECORDED_TOPICS)
     finally:
         rec.destroy_node()
     (bag,) = tmp_path.iterdir()  # the default output: bag_<date>_<time>

@@ -96,11 +96,9 @@ from ..tools.recording import (
 )
 from ..topics import RECORDED_TOPICS
 
-DEFAULT_TOPICS = list(RECORDED_TOPICS)  # the package's one table (topics.py)
-
 # name: (default, description)
 PARAMETERS = {
-    "topics": (DEFAULT_TOPICS, "topics to record; relative names resolve in the node's namespace"),
+    "topics": (list(RECORDED_TOPICS), "topics to record; relative names resolve in the node's namespace"),
     "output": ("", "bag directory (absent or empty); default bag_<YYYYmmdd_HHMMSS> in the cwd"),
     "segment_s": (10.0, "s; the bag is closed and re-listed every segment_s (a hard kill loses at most one)"),
     "discovery_period": (0.25, "s between graph discoveries of the topics not yet recorded"),

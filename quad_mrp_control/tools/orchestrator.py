@@ -49,6 +49,7 @@ from .. import diagnostics
 from ..core.config import ConfigError, load_config
 from ..core.reference.trajectory import make_trajectory
 from ..scenario import find_config
+from ..topics import RECORDED_TOPICS
 from .analysis.metrics import run_summary
 from .analysis.series import Channel, Series, levels_from_config, pose_channel, reference_channel
 
@@ -442,10 +443,8 @@ class Monitor:
 
     def _recorded_topics(self) -> list[str]:
         """The recorder's default topics that have a publisher now."""
-        from ..nodes.recorder_node import DEFAULT_TOPICS
-
         out = []
-        for t in DEFAULT_TOPICS:
+        for t in RECORDED_TOPICS:
             if any(
                 i.node_name not in MONITOR_NAMES
                 for i in self.node.get_publishers_info_by_topic(self._resolve(t))

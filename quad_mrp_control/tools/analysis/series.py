@@ -67,7 +67,6 @@ DEBUG_VECTORS = tuple(_DEBUG_TOPICS)  # the ~/ vector topics, in order
 LEVEL_KEYS = ("M_p", "M_theta", "M_v", "M_omega", "M_zeta", "M_eps")
 
 # Topics a full recording holds (the package's one table, quad_mrp_control/topics.py).
-EXPECTED_TOPICS: dict[str, str] = RECORDED_TOPICS
 
 
 class BagError(Exception):
@@ -401,7 +400,7 @@ def detect_namespace(topics: dict) -> tuple[str | None, list[str]]:
         return None, []
 
     def score(ns):
-        return sum(1 for rel in EXPECTED_TOPICS if not rel.startswith("/") and f"{ns}/{rel}" in topics)
+        return sum(1 for rel in RECORDED_TOPICS if not rel.startswith("/") and f"{ns}/{rel}" in topics)
 
     best = max(cands, key=lambda ns: (score(ns), -len(ns)))
     return best, cands
@@ -620,14 +619,14 @@ def series_from_bag(path, config=None, namespace: str | None = None, label: str 
                 return f"{ns}/clock"  # a namespaced vehicle's own clock (the launcher's remap)
             return rel if rel.startswith("/") else f"{ns}/{rel}"
 
-        wanted = {full(rel): rel for rel in EXPECTED_TOPICS}
+        wanted = {full(rel): rel for rel in RECORDED_TOPICS}
         counts: dict[str, int] = {}
-        raw: dict[str, list] = {rel: [] for rel in EXPECTED_TOPICS}
+        raw: dict[str, list] = {rel: [] for rel in RECORDED_TOPICS}
         bad: dict[str, str] = {}
         for conn, log_ns, data in reader.messages():
             counts[conn.topic] = counts.get(conn.topic, 0) + 1
             rel = wanted.get(conn.topic)
-            if rel is None or conn.msgtype != EXPECTED_TOPICS[rel]:
+            if rel is None or conn.msgtype != RECORDED_TOPICS[rel]:
                 continue
             dec = _DECODERS.get(conn.msgtype)
             if dec is None:  # /clock: counted only
@@ -647,8 +646,8 @@ def series_from_bag(path, config=None, namespace: str | None = None, label: str 
     for topic, why in bad.items():
         notes.append(f"{topic}: messages that could not be decoded were skipped ({why})")
     for topic, rel in wanted.items():
-        if topic in topics and topics[topic] != EXPECTED_TOPICS[rel]:
-            notes.append(f"{topic} has type {topics[topic]}, expected {EXPECTED_TOPICS[rel]}: ignored")
+        if topic in topics and topics[topic] != RECORDED_TOPICS[rel]:
+            notes.append(f"{topic} has type {topics[topic]}, expected {RECORDED_TOPICS[rel]}: ignored")
     missing = [t for t, rel in wanted.items() if not raw[rel]]
     for lst in raw.values():
         lst.sort(key=lambda x: x[0])
