@@ -78,6 +78,7 @@ STATUS_KEYS: dict[str, dict[str, str]] = {
         "answered": INT,
         "missed_cycles": INT,
         "late_commands": INT,
+        "future_commands": INT,
         "lockstep_timeouts": INT,
         "rejected_commands": INT,
         "callback_errors": INT,
@@ -239,9 +240,21 @@ def parse(key: str, text: str):
         return text
 
 
-def format_values(values: dict) -> list[tuple[str, str]]:
-    """``[(key, text)]`` of a status's values, in their order."""
-    return [(str(k), format(str(k), v)) for k, v in values.items()]
+def format_values(values: dict, strict: bool = True) -> list[tuple[str, str]]:
+    """``[(key, text)]`` of a status's values, in their order. ``strict=False`` (the nodes,
+    from their control path) writes a value of the wrong type for its key by the value's
+    own type instead of raising: a status must never stop going out over one value
+    (test_diagnostics.py holds every key the nodes publish to the schema)."""
+    out = []
+    for k, v in values.items():
+        try:
+            text = format(str(k), v)
+        except TypeError:
+            if strict:
+                raise
+            text = _WRITE[_kind_of_value(v)](v) if v is not None else "None"
+        out.append((str(k), text))
+    return out
 
 
 def parse_values(key_values) -> dict:

@@ -57,6 +57,7 @@ from std_srvs.srv import Trigger
 from quad_mrp_control.core.law.controller import InputError
 from quad_mrp_control.core.sim.stepper import (
     Answered,
+    Ended,
     Prepared,
     SendClock,
     SendStep,
@@ -86,6 +87,10 @@ NODE_PARAMETERS = {
     ),
     "wait_for_command": (_SP.wait_for_command, "hold step 0 until the first command arrives"),
     "wait_for_start": (_SP.wait_for_start, "also hold step 0 until ~/start is called (the launcher's gate)"),
+    "end_time": (
+        _SP.end_time,
+        "sim s of the last step (the run's duration): then it stops as on ~/stop; 0: no end",
+    ),
     "world_frame": ("world", "frame_id of the odometry (world ENU)"),
     "body_frame": ("base_link", "child_frame_id of the odometry (body FLU)"),
     "diagnostics_rate": (1.0, "Hz of /diagnostics (wall time)"),
@@ -184,6 +189,10 @@ class SimNode(Node):
                 )
             elif kind is Started:
                 self.get_logger().info("simulation running")
+            elif kind is Ended:
+                self.get_logger().info(
+                    f"simulation ended at step {out.k}, t = {self.stepper.t:.3f} s (end_time)"
+                )
 
     def _messages(self, step):
         """(/clock, odometry, ground truth) of ``step``, built once: a re-send draws no
@@ -289,6 +298,7 @@ class SimNode(Node):
             "answered": h.n,
             "missed_cycles": st.missed,
             "late_commands": st.late,
+            "future_commands": st.future,
             "lockstep_timeouts": st.timeouts,
             "rejected_commands": self.rejected,
             "callback_errors": getattr(self, "callback_errors", 0),

@@ -1,5 +1,5 @@
-"""Bounds certifier (quad_mrp_control/core/certifier.py) and the trajectory
-envelope it relies on (quad_mrp_control/core/trajectory.py)."""
+"""Bounds certifier (quad_mrp_control/core/law/certifier.py) and the trajectory
+envelope it relies on (quad_mrp_control/core/reference/trajectory.py)."""
 
 from __future__ import annotations
 

@@ -20,7 +20,6 @@ from quad_mrp_control.core import config as config_module
 from quad_mrp_control.core.config import (
     KEYS,
     MAX_MAGNITUDE,
-    PARAMETER_DOCS,
     REQUIRED_KEYS,
     SECTIONS,
     TABLE,
@@ -473,7 +472,7 @@ def test_every_key_has_a_doc_a_unit_a_symbol_and_a_rule(key):
     assert isinstance(key.symbol, str) and "\n" not in key.symbol  # '' if the paper has none
     assert isinstance(key.rule, RULES) and key.rule.text
     assert key.section in SECTIONS and KEYS[key.name] is key
-    assert PARAMETER_DOCS[key.name] == key.description and key.doc in key.description
+    assert key.doc in key.description
     if key.unit:
         assert f"[{key.unit}]" in key.description
     if key.symbol:
@@ -505,7 +504,6 @@ def test_the_section_dataclasses_are_the_table():
         for f, k in zip(fields, rows):
             assert f.default == k.default and getattr(getattr(default, sec), f.name) == k.default
     assert set(REQUIRED_KEYS) == {k.name for k in TABLE if k.required}
-    assert list(PARAMETER_DOCS) == [k.name for k in TABLE]
     assert pickle.loads(pickle.dumps(default)) == default  # picklable (worker processes)
     with pytest.raises(dataclasses.FrozenInstanceError):
         default.controller.k_p = 1.0
@@ -630,7 +628,7 @@ def test_a_node_level_table_builds_its_keys_from_the_dataclass_and_checks_the_sa
     assert [k.section for k in keys] == ["", "", ""] and keys[0].field == "resync_count"
     with pytest.raises(ConfigError) as info:
         keys[0].check(keys[0].coerce(1))
-    assert str(info.value) == "config key 'resync_count' = 1: must be in [2, 100]"
+    assert str(info.value) == "'resync_count' = 1: must be in [2, 100]"  # a node's own, no config key
     with pytest.raises(ConfigError, match="must be an integer"):
         keys[0].coerce(2.5)
     assert config_module.markdown_rows(keys)[2].startswith(

@@ -35,6 +35,7 @@ from std_msgs.msg import String
 from std_srvs.srv import SetBool, Trigger
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
+from quad_mrp_control import diagnostics
 from quad_mrp_control.core import Reference, TrackingController, VehicleState, load_config, make_trajectory
 from quad_mrp_control.core.law.rotation import euler_zyx_to_rot, quat_to_rot, rot_to_quat, rot_x, rot_z
 from quad_mrp_control.core.reference.reference_buffer import ReferenceBuffer
@@ -403,7 +404,7 @@ def test_odometry_timeout_engages_hover_failsafe_then_cut_then_recovers(harness)
         "an ERROR diagnostic naming failsafe_cut",
     )
     err = next(s for s in h.diags if s.level == DiagnosticStatus.ERROR)
-    assert convert.diagnostic_values(err)["mode"].startswith("failsafe")
+    assert diagnostics.parse_values(err.values)["mode"].startswith("failsafe")
     h.wait(lambda: "failsafe_hover" in h.modes and "failsafe_cut" in h.modes, "failsafe modes on ~/mode")
     w, r = h.send_odom(make_odom(T0 + 0.7, P_HOVER))
     assert sup.mode == "tracking" and wrench_values(w)[0][2] == pytest.approx(MG, rel=1e-6)
@@ -497,7 +498,7 @@ def test_uncertified_parameters_are_refused_at_start(ros_context, harness, extra
     h.wait(lambda: bool(h.diags), "diagnostics")
     s = h.diags[-1]
     assert s.level == DiagnosticStatus.WARN and "UNCERTIFIED" in s.message
-    assert convert.diagnostic_values(s)["certified"] == "False"
+    assert diagnostics.parse_values(s.values)["certified"] is False
 
 
 @pytest.mark.parametrize(
@@ -766,7 +767,9 @@ def test_future_stamped_and_implausible_odometry_is_rejected_and_the_next_answer
     assert wrench_values(w)[0][2] == pytest.approx(MG, rel=1e-6)
     np.testing.assert_array_equal(sup.ctrl.eps, Z3)  # no spike reached ϵ̃
     h.wait(
-        lambda: any("rejected.odom.twist.twist.angular" in convert.diagnostic_values(s) for s in h.diags),
+        lambda: any(
+            "rejected.odom.twist.twist.angular" in diagnostics.parse_values(s.values) for s in h.diags
+        ),
         "the rejection counted on /diagnostics",
     )
 

@@ -94,10 +94,8 @@ def test_a_key_two_statuses_share_has_one_kind():
 
 # -- every key each node publishes (the nodes in process; no spinning, no peers) ------------------
 def _check_status(st, role):
-    from quad_mrp_control.ros import convert
-
     assert st.name.endswith(f": {role}")
-    text = convert.diagnostic_values(st)
+    text = {kv.key: kv.value for kv in st.values}
     unknown = [k for k in text if D.kind(k) is None]
     assert not unknown, f"{role} publishes keys the schema lacks: {unknown} (add them to diagnostics.py)"
     typed = D.parse_values(st.values)

@@ -1,5 +1,5 @@
 """Vehicle model (7) with rotor lag, clipping, disturbances and seeded noise
-(quad_mrp_control/core/dynamics.py, class Quadrotor)."""
+(quad_mrp_control/core/sim/dynamics.py, class Quadrotor)."""
 
 from __future__ import annotations
 

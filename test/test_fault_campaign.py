@@ -31,8 +31,8 @@ from test_controller_node import (
     stamp_key,
 )
 
+from quad_mrp_control import diagnostics
 from quad_mrp_control.core.law.certifier import certify
-from quad_mrp_control.ros import convert
 
 pytestmark = pytest.mark.dds  # nodes or processes on a DDS domain
 
@@ -139,8 +139,8 @@ def test_twenty_thousand_bad_and_good_odometry_each_answered_or_counted_by_field
         def reported():
             for s in reversed(h.diags):
                 if s.name.endswith("controller"):
-                    v = convert.diagnostic_values(s)
-                    return {k: int(x) for k, x in v.items() if k.startswith("rejected.odom.")}
+                    v = diagnostics.parse_values(s.values)
+                    return {k: x for k, x in v.items() if k.startswith("rejected.odom.")}
             return None
 
         expected = {f"rejected.{k}": v for k, v in sent_bad.items()}

@@ -156,6 +156,13 @@ def test_bad_parameters_refuse_to_start(ros_context):
         SimNode(context=ros_context, parameter_overrides=config_overrides("hover", lockstep_timeout=-1.0))
     with pytest.raises(StartupError, match="real_time_factor"):
         SimNode(context=ros_context, parameter_overrides=config_overrides("hover", real_time_factor=0.0))
+    # an integer for a double (-p lockstep_timeout:=0): one line naming it, not rclpy's exception
+    with pytest.raises(
+        StartupError, match=r"^parameter 'lockstep_timeout' = 0: must be a double \(write 1.0"
+    ):
+        SimNode(context=ros_context, parameter_overrides=config_overrides("hover", lockstep_timeout=0))
+    with pytest.raises(StartupError, match="'end_time' = -1.0"):
+        SimNode(context=ros_context, parameter_overrides=config_overrides("hover", end_time=-1.0))
     # 0: wait forever (the stepper's "no timeout")
     SimNode(
         context=ros_context,
@@ -237,3 +244,18 @@ def test_stop_ends_the_run_and_the_node_publishes_nothing_more(ros_context):
         assert not fut.result().success and "stopped" in fut.result().message
     finally:
         h.close()
+
+
+def test_an_absurd_finite_wrench_is_refused_by_field_not_integrated_to_nan():
+    """Injected fault: a 1e300 N m torque is finite, and integrated it made NaN odometry."""
+    from geometry_msgs.msg import WrenchStamped
+
+    from quad_mrp_control.core.law.controller import InputError
+
+    m = WrenchStamped()
+    m.wrench.force.z, m.wrench.torque.x = 4.5, 1e300
+    with pytest.raises(InputError, match=r"at most 1e\+06 in magnitude, got 1e\+300") as e:
+        convert.wrench_from_msg(m)
+    assert e.value.field == "wrench"
+    m.wrench.torque.x = 0.01
+    assert convert.wrench_from_msg(m)[0] == 4.5

@@ -1,4 +1,4 @@
-"""The simulator's stepping decisions (quad_mrp_control/core/stepper.py, SimStepper) on
+"""The simulator's stepping decisions (quad_mrp_control/core/sim/stepper.py, SimStepper) on
 plain values and a fake wall clock: no ROS, no DDS. sim_node carries out what it says
 (test_sim_node.py checks that wiring through DDS)."""
 
@@ -329,6 +329,37 @@ def test_stop_ends_the_run_no_step_and_no_output_after_it(mode):
     assert (s.missed, s.timeouts, s.late) == counts
 
 
+@pytest.mark.parametrize("mode", ["lockstep", "realtime"])
+def test_end_time_stops_the_run_at_its_step_whatever_the_wall_timing(mode):
+    """The run's duration is a step, not a wall time: a slow answer, a late tick, or a
+    clock cadence that skips the last step change nothing (the launcher used to stop it
+    by a service call, a few steps late under load)."""
+    s = running(mode, end_time=0.05, clock_rate=30.0)  # a clock on every 3rd step
+    outs, wall = [], 0.0
+    for _ in range(20):
+        wall += 0.37  # a loaded machine: every answer and tick late
+        outs += s.command(s.step.stamp_ns, thrust(1.0), wall)
+        outs += s.tick(wall)
+    assert s.halted and s.k == 5 and s.t == pytest.approx(0.05)
+    sent = [o.step.k for o in outs if type(o).__name__ == "SendStep"]
+    assert sent[-1] == 5 and ("Ended", 5) in kinds(outs)
+    clocks = [o.step.k for o in outs if type(o).__name__ == "SendClock"]
+    assert clocks[-1] == 5  # the last step's /clock goes out although 5 is no multiple of 3
+    assert s.tick(wall + 10.0) == [] and s.timeouts == 0
+
+
+def test_a_command_stamped_far_ahead_is_refused_and_does_not_pin_the_held_one():
+    """Injected fault: a command stamped 1e6 s ahead, once. Held, its stamp made every
+    later answer look older, so the run flew on that command to the end."""
+    s = running("lockstep")
+    assert s.command(ns(1) + int(1e15), thrust(9.9), 0.01) == [] and s.future == 1
+    assert kinds(s.command(ns(1), thrust(1.0), 0.02))[0] == ("Answered", 1)
+    assert np.array_equal(s.held, thrust(1.0)) and s.k == 2
+    ahead = ns(2) + int(0.5e9)  # within MAX_COMMAND_LEAD: held, answers nothing
+    assert s.command(ahead, thrust(2.0), 0.03) == [] and np.array_equal(s.held, thrust(2.0))
+    assert s.future == 1
+
+
 def test_reset_restores_the_initial_state_and_the_clock_goes_on():
     s = running("lockstep", cfg=CFG)
     for _ in range(30):
@@ -389,6 +420,8 @@ def test_wrench_input_integrates_the_ideal_wrench_from_hover():
         ("clock_rate", -1.0),
         ("lockstep_timeout", -0.1),
         ("lockstep_timeout", math.nan),
+        ("end_time", -1.0),
+        ("end_time", math.inf),
     ],
 )
 def test_bad_parameters_raise_naming_the_key(key, value):

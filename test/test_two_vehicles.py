@@ -7,9 +7,7 @@ vehicle runs on ``<ns>/clock`` and each launcher reads the statuses of its own n
 
 Lockstep is deterministic, so a vehicle flown beside another must match its solo run:
 the same true position at every step both bags hold (to 1e-3 m, so the same tracking
-error), the same command count (within a few: where the launcher stops the run varies
-by a step or two, which is also why the summaries' "last 5 s" errors are not compared
-to 1e-3), no failsafe, and its summary names its own simulator. The two vehicles fly different hovers, so that one
+error), the same command count (the simulator stops at the duration's step), no failsafe, and its summary names its own simulator. The two vehicles fly different hovers, so that one
 that followed the other's clock, odometry or reference would not match.
 """
 
@@ -155,10 +153,10 @@ def test_two_namespaced_vehicles_on_one_domain_fly_as_they_fly_alone(tmp_path):
             < 0.05
         ), where
         assert not [m for m in modes if m.startswith("failsafe")], modes
-        # the stop lands a few steps past the duration, as the monitor's polling and the call
-        # allow (6 steps apart seen on a loaded machine): the counts agree to a tenth of a second
-        assert abs(s["loop"]["commands"] - a["loop"]["commands"]) <= 10, (ns, s["loop"], a["loop"])
-        assert 5.0 <= s["sim_time_reached_s"] < 5.6, s["sim_time_reached_s"]
+        # the sim stops itself at the duration's step (end_time), however loaded the machine
+        # (it used to be stopped by a service call, 6 to 11 steps late under load)
+        assert s["loop"]["commands"] == a["loop"]["commands"] == 501, (ns, s["loop"], a["loop"])
+        assert s["sim_time_reached_s"] == a["sim_time_reached_s"] == 5.0, s["sim_time_reached_s"]
         # no failsafe, nothing rejected, no lost step
         assert s["controller"]["mode"] == "tracking" and s["controller"]["rejected_total"] == 0, s[
             "controller"

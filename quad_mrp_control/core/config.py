@@ -36,7 +36,9 @@ class ConfigError(ValueError):
         self.key, self.value, self.rule = key, value, rule
         self.path = None if path is None else str(path)  # the file, when one was read
         where = f" [in {self.path}]" if self.path and key != "<file>" else ""
-        super().__init__(f"config key '{key}' = {value!r}: {rule}{where}")
+        # a dotted name is a config key; an undotted one a node's own parameter (or '<file>')
+        what = "config key " if "." in key or key == "<file>" else ""
+        super().__init__(f"{what}'{key}' = {value!r}: {rule}{where}")
 
 
 TRAJECTORY_TYPES = ("paper", "hover", "lissajous")
@@ -442,8 +444,6 @@ if len(KEYS) != len(TABLE):
     raise ValueError("a key is in TABLE twice")
 
 REQUIRED_KEYS = tuple(k.name for k in TABLE if k.required)
-# One line per key, for ROS parameter descriptors and ``--help`` texts.
-PARAMETER_DOCS = {k.name: k.description for k in TABLE}
 
 
 _FIELDS = {sec: tuple(f.name for f in fields(cls)) for sec, cls in _SECTIONS.items()}

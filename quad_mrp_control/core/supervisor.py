@@ -12,7 +12,7 @@ Modes:
 ``hold``      odometry but no reference: hold the position and yaw of the
               first valid odometry (a hover reference).
 ``tracking``  the full law (13)–(19), (45)–(48) on the buffered reference.
-``flip``      the attitude loop alone on a 360° Rd (see :mod:`.flip`).
+``flip``      the attitude loop alone on a 360° Rd (see :mod:`.sim.flip`).
 ``failsafe_hover``  odometry older than ``odom_timeout``: hover thrust
               ``m g`` with zero torque (the attitude loop cannot close
               without attitude feedback; level flight needs the vehicle to be

@@ -25,7 +25,7 @@ from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import QuaternionStamped, Vector3Stamped, WrenchStamped
 from nav_msgs.msg import Odometry
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -42,7 +42,7 @@ from ..core.supervisor import SUPERVISOR_KEYS, Supervisor, SupervisorParams, hol
 from ..ros import convert
 from ..ros.cdr_trajectory import HEADER_BYTES, POINT_BYTES, bytes_for_points, peek_stamp_sec
 from ..ros.events import quiet_publisher
-from ..ros.params import changed_config, declare, declare_config, descriptor, is_config_key
+from ..ros.params import changed_config, declare, declare_config, declare_own, descriptor, is_config_key
 from ..ros.run import StartupError, run_node
 from ..ros.throttle import WarnThrottle
 from ..topics import DEBUG_VECTORS
@@ -101,9 +101,9 @@ def _failure(c) -> str:
 class ControllerNode(Node):
     def __init__(self, **node_kwargs):
         super().__init__("controller_node", **node_kwargs)
-        for name, (default, text, ro) in NODE_PARAMETERS.items():
-            self.declare_parameter(name, default, ParameterDescriptor(description=text, read_only=ro))
         try:
+            for name, (default, text, ro) in NODE_PARAMETERS.items():
+                declare_own(self, name, default, text, read_only=ro)
             for k in SUPERVISOR_KEYS:  # their ranges are refused by rclpy too
                 d = descriptor(k)
                 d.read_only = k.name == "start_enabled"

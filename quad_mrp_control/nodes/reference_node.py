@@ -95,7 +95,7 @@ class ReferenceNode(Node):
         the serialized message.
 
         The first (whole) message is built once and kept serialized; a window inside it
-        is published as bytes cut from it (:class:`~.ros.cdr_trajectory.TrajectoryWindows`),
+        is published as bytes cut from it (:class:`~quad_mrp_control.ros.cdr_trajectory.TrajectoryWindows`),
         one beyond it is built from points made once and shared by the messages that
         hold them (points before the window are forgotten)."""
         h = 1.0 / self.p["sample_rate"]

@@ -35,6 +35,7 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
 from .. import diagnostics
+from ..core.config import MAX_MAGNITUDE
 from ..core.law.controller import CheckedState, InputError
 from ..core.law.rotation import quat_to_rot, quat_to_rot_many, rot_to_quat
 from ..core.reference.reference_buffer import ReferenceError, ReferencePoints
@@ -325,6 +326,11 @@ def wrench_from_msg(msg: WrenchStamped):
     f, tau = np.array(_xyz(w.force)), np.array(_xyz(w.torque))
     if not (np.isfinite(f).all() and np.isfinite(tau).all()):
         raise InputError("wrench must be finite", field="wrench")
+    big = max(float(np.max(np.abs(f))), float(np.max(np.abs(tau))))
+    if big > MAX_MAGNITUDE:  # finite, but it would integrate the vehicle out of the doubles
+        raise InputError(
+            f"wrench components must be at most {MAX_MAGNITUDE:g} in magnitude, got {big:.6g}", field="wrench"
+        )
     return float(f[2]), tau
 
 
@@ -341,10 +347,5 @@ def diagnostic_status(name: str, hardware_id: str, level, message: str, values: 
     typed schema of :mod:`quad_mrp_control.diagnostics`."""
     s = DiagnosticStatus(name=name, hardware_id=hardware_id, message=message)
     s.level = level if isinstance(level, bytes) else bytes([level])
-    s.values = [KeyValue(key=k, value=text) for k, text in diagnostics.format_values(values)]
+    s.values = [KeyValue(key=k, value=text) for k, text in diagnostics.format_values(values, strict=False)]
     return s
-
-
-def diagnostic_values(status: DiagnosticStatus) -> dict:
-    """The status's values as text (:func:`quad_mrp_control.diagnostics.parse_values` types them)."""
-    return {kv.key: kv.value for kv in status.values}

@@ -182,15 +182,32 @@ def declare_config(node) -> Config:
     return config_from_node(node)
 
 
+_PY_TYPE_NAMES = {bool: "a bool", int: "an integer", float: "a double (write 1.0, not 1)", str: "a string"}
+
+
+def declare_own(node, name: str, default, description: str, read_only: bool = True):
+    """Declare one of the node's own parameters (not a config key); an override of the
+    wrong type (``-p lockstep_timeout:=0`` for a double) is a :class:`ConfigError` naming
+    it instead of rclpy's exception."""
+    try:
+        return node.declare_parameter(
+            name, default, ParameterDescriptor(description=description, read_only=read_only)
+        )
+    except InvalidParameterTypeException:
+        raise ConfigError(
+            name, override_value(node, name), f"must be {_PY_TYPE_NAMES.get(type(default), 'a list')}"
+        ) from None
+
+
 def declare_node(node, table: dict) -> Config:
     """The prologue of sim_node and reference_node: their own read-only parameters
     (``{name: (default, description)}``) and every config key; a bad value raises
     :class:`~quad_mrp_control.ros.run.StartupError` naming it."""
     from .run import StartupError
 
-    for name, (default, text) in table.items():
-        node.declare_parameter(name, default, ParameterDescriptor(description=text, read_only=True))
     try:
+        for name, (default, text) in table.items():
+            declare_own(node, name, default, text)
         return declare_config(node)
     except ConfigError as e:
         raise StartupError(f"parameter {e}") from None

@@ -186,6 +186,8 @@ def _ros_args(node: str, args, config: Path, duration: float) -> list[str]:
             f"real_time_factor:={float(args.real_time_factor)}",
             "-p",
             "wait_for_start:=true",
+            "-p",
+            f"end_time:={float(duration)}",  # the run ends at its duration, to the step
         ]
         if args.odom_rate:
             out += ["-p", f"odom_rate:={float(args.odom_rate)}"]
@@ -513,12 +515,12 @@ class Monitor:
         return self.call(self.flip_client)
 
     def end_run(self) -> str:
-        """Stop the simulation (``sim_node/stop``). The controller's wall-clock watchdog
-        would take the silence that follows (odometry and /clock both stop while the
-        recorder drains) for a dead input and fail safe into the bag: right after the stop
-        (the stop first, so that the run ends as close to its duration as the call allows;
-        the watchdog's default is seconds, the call milliseconds) it is given the longest
-        timeout it takes, longer than the drain."""
+        """Stop the simulation (``sim_node/stop``; a run that reached its duration has
+        stopped already, at the step of its ``end_time``; an interrupted or failed one stops
+        here). The controller's wall-clock watchdog would take the silence that follows
+        (odometry and /clock both stop while the recorder drains) for a dead input and fail
+        safe into the bag: right after the stop it is given the longest timeout it takes,
+        longer than the drain."""
         stop = self.call(self.stop_client)
         why = self.set_controller_double("wall_timeout", END_WALL_TIMEOUT_S)
         return stop if why is None else f"{stop} (controller {why})"
@@ -556,8 +558,8 @@ class Monitor:
         )
         cmds = np.asarray(cmd_rows) if cmd_rows else np.zeros((0, 6))
         if cmds.size:
-            span_sim = cmds[-1, 0] - cmds[0, 0]
-            span_wall = cmds[-1, 1] - cmds[0, 1]
+            span_sim = float(np.ptp(cmds[:, 0]))  # stamps: their spread, whatever the arrival order
+            span_wall = float(np.ptp(cmds[:, 1]))
             out["loop"] = {
                 "commands": int(len(cmds)),
                 "rate_hz_sim": float((len(cmds) - 1) / span_sim) if span_sim > 0 else None,
@@ -890,8 +892,9 @@ def main(argv=None) -> int:
             if time.monotonic() > wall_limit:
                 failed.append(f"sim time stuck at {monitor.t_sim:.3f} s")
                 break
-        # the run ends at its duration: the sim steps no further while the summary is made
-        # and the nodes are stopped (it stays up, so that the recorder gets what it sent)
+        # the run ends at its duration (the sim stopped itself at end_time): it steps no
+        # further while the summary is made and the nodes are stopped (it stays up, so that
+        # the recorder gets what it sent)
         sim_stop = monitor.end_run()
         monitor.wait_diagnostics(time.monotonic())
         summary = monitor.summary(cfg, duration)

@@ -3,7 +3,7 @@
 The controller runs at ``simulation.control_rate`` on noisy measurements; the
 vehicle integrates with RK4 at ``simulation.physics_rate`` holding the rotor
 commands in between. Flips at ``simulation.flip_times`` bypass the position
-loop (see :mod:`.flip`); the :class:`~.supervisor.Supervisor` decides each step, as in
+loop (see :mod:`.flip`); the :class:`~quad_mrp_control.core.supervisor.Supervisor` decides each step, as in
 the controller node. The log holds the true state, the measurement, the
 reference, the commands and the diagnostics at every control step.
 """
@@ -30,7 +30,7 @@ _SCALARS = ("t", "thrust", "mrp_set", "jumps", "mode", "yaw_err", "att_err_angle
 def simulate(cfg, duration: float | None = None) -> dict:
     """Run the configured scenario; return the log as a dict of arrays.
 
-    The :class:`~.supervisor.Supervisor` the controller node runs decides each step (the
+    The :class:`~quad_mrp_control.core.supervisor.Supervisor` the controller node runs decides each step (the
     law, the flips at ``simulation.flip_times``, the guard on the bounds); the odometry is
     the simulator's measurement, stamped and received at the step's time.
     """

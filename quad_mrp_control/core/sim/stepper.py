@@ -38,7 +38,9 @@ step 0.
 Commands act in stamp order: a command older than the one held does not replace
 it (the late answer to step k-1 after the answer to step k); a command answering
 a step older than the current one is counted late; one stamped ahead of the
-current step is held but answers nothing.
+current step is held but answers nothing, unless it is more than
+:data:`MAX_COMMAND_LEAD` ahead: then it is refused and counted in ``future`` (held,
+its stamp would make every later command look older and pin it for the run).
 
 ``/clock``. The steps whose index is a multiple of ``round(odom_rate /
 clock_rate)`` (at least 1: at most one clock per step) carry one. In lockstep,
@@ -47,7 +49,11 @@ answer to the step, or at the next tick without one, so that the nodes on sim
 time wake in the slack after the controller's answer.
 
 Stop ends the run: no step and no output but an :class:`Answered` after it
-(:meth:`SimStepper.open_gate` does nothing). Reset puts the vehicle back in its
+(:meth:`SimStepper.open_gate` does nothing). With ``end_time`` the stepper stops
+itself at the step of that sim time, once it is answered (lockstep) or at the
+next tick (real time), with an :class:`Ended`; that step carries a ``/clock``
+whatever the cadence, so a run ends at its duration to the step, however
+loaded the machine. Reset puts the vehicle back in its
 initial state at the current step: the clock goes on.
 """
 
@@ -64,6 +70,7 @@ from .dynamics import Quadrotor
 MODES = ("realtime", "lockstep")
 COMMAND_INPUTS = ("rotors", "wrench")
 RESEND_INTERVAL = 0.05  # wall s between re-sends of step 0 in lockstep, before the start
+MAX_COMMAND_LEAD = 1.0  # sim s a command's stamp may be ahead of the current step
 
 
 @dataclass(frozen=True)
@@ -77,6 +84,7 @@ class StepperParams:
     wait_for_command: bool = True  # hold step 0 until the first command arrives
     wait_for_start: bool = False  # hold step 0, sending nothing, until open_gate()
     command_input: str = "rotors"  # rotors: thrusts (N, 4) | wrench: an ideal (T N, τ N m body FLU)
+    end_time: float = 0.0  # sim s of the last step: the run stops after it; 0: no end
 
     def __post_init__(self):
         if self.mode not in MODES:
@@ -90,6 +98,8 @@ class StepperParams:
                 raise ValueError(f"'{key}' = {getattr(self, key)!r}: must be > 0")
         if not self.lockstep_timeout >= 0:
             raise ValueError(f"'lockstep_timeout' = {self.lockstep_timeout!r}: must be ≥ 0 (0: wait forever)")
+        if not (self.end_time >= 0 and math.isfinite(self.end_time)):
+            raise ValueError(f"'end_time' = {self.end_time!r}: must be finite and ≥ 0 (0: no end)")
 
 
 @dataclass(frozen=True, eq=False, slots=True)
@@ -145,6 +155,13 @@ class TimedOut:
 
 
 @dataclass(frozen=True, slots=True)
+class Ended:
+    """The run reached ``end_time`` at step ``k`` and stopped (as :meth:`SimStepper.stop`)."""
+
+    k: int
+
+
+@dataclass(frozen=True, slots=True)
 class Started:
     """The run started at step ``k`` (the gate is open and a command arrived)."""
 
@@ -161,7 +178,7 @@ class SimStepper:
     ``next`` (prepared, or None), ``held`` (the command held) and ``applied_ns``
     (its stamp), ``started``, ``answered``, ``gate_open``, ``halted``,
     ``started_wall`` (wall s of the start, or None), and the counters ``missed``
-    (steps left without their command), ``timeouts``, ``late``.
+    (steps left without their command), ``timeouts``, ``late``, ``future``.
     """
 
     def __init__(self, make_quad: Callable[[], Quadrotor], params: StepperParams = StepperParams()):
@@ -171,6 +188,7 @@ class SimStepper:
         self.dt = 1.0 / params.odom_rate
         self.clock_every = max(1, int(round(params.odom_rate / params.clock_rate)))
         self.timeout = params.lockstep_timeout if params.lockstep_timeout > 0 else math.inf
+        self.end_k = int(round(params.end_time * params.odom_rate)) if params.end_time > 0 else None
         self._make_quad = make_quad
         self.quad = make_quad()
         q = self.quad
@@ -184,14 +202,14 @@ class SimStepper:
         self.answered = False  # the current step got its command
         self.sent_wall = -math.inf  # wall s the current step went out
         self.started_wall: float | None = None
-        self.missed = self.timeouts = self.late = 0
+        self.missed = self.timeouts = self.late = self.future = 0
         self._clock_due = False  # the current step's /clock is still to go out
         self.step = self._measure(0)
         self.next: Step | None = None
 
     @classmethod
     def from_config(cls, cfg, params: StepperParams = StepperParams()) -> SimStepper:
-        """The vehicle of ``cfg`` (a core :class:`~.config.Config`), reset to it by :meth:`reset`."""
+        """The vehicle of ``cfg`` (a core :class:`~quad_mrp_control.core.config.Config`), reset to it by :meth:`reset`."""
         return cls(lambda: Quadrotor.from_config(cfg), params)
 
     @property
@@ -212,6 +230,9 @@ class SimStepper:
         """A command stamped ``stamp_ns`` arrived at ``wall``: rotor thrusts (N, 4) or an
         ideal wrench ``(T, τ)`` (N, N m, body FLU), as ``command_input`` says."""
         out: list = []
+        if stamp_ns - self.step.stamp_ns > MAX_COMMAND_LEAD * 1e9:
+            self.future += 1
+            return out
         if stamp_ns >= self.applied_ns:  # an older command than the one held would undo it
             self.held = value
             self.applied_ns = stamp_ns
@@ -303,7 +324,7 @@ class SimStepper:
             return
         self.sent_wall = wall
         out.append(SendStep(self.step))
-        self._clock_due = self.k % self.clock_every == 0
+        self._clock_due = self.k % self.clock_every == 0 or self.k == self.end_k
         if self.lockstep or not self.started:
             self._send_clock(out)
 
@@ -325,6 +346,11 @@ class SimStepper:
 
     def _advance(self, out: list, wall: float) -> None:
         if self.halted:
+            return
+        if self.end_k is not None and self.k >= self.end_k:
+            self._send_clock(out)  # real time: the last step's clock waited for its answer
+            self.stop()
+            out.append(Ended(self.k))
             return
         if not self.answered:
             self.missed += 1
