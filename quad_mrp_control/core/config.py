@@ -335,6 +335,15 @@ class ControllerParams:
     lambda_ddot: str = key("printed", "", OneOf(("printed", "complete")), "Λü",
         "reading of Lemma 5's Λü in the certifier: printed (the paper's figures) or complete "
         "(adds the omitted term)")
+    # se3_*: the gains of the geometric baseline (Lee et al. 2010, core/law/se3.py; nothing bounds
+    # it), matched to Table 1's loops on the paper's vehicle in their linear region: position
+    # s² + 6 s + 4.5 (kv, kv kp); attitude ωn = √(kϑ/(4 J1)) = 36.6 rad/s, critically damped
+    # (ζ = 1, as RotorPy's defaults: at Table 1's ζ = 0.3 it does not hold a hover within the
+    # rotor limits of hover.yaml from a 0.7 m offset)
+    se3_k_x: float = key(4.5, "1/s²", POSITIVE, "kx", "se3 position gain (f = m(−kx ep − kv ev + …))")
+    se3_k_v: float = key(6.0, "1/s", POSITIVE, "kv", "se3 velocity gain")
+    se3_k_R: float = key(1340.0, "1/s²", POSITIVE, "kR", "se3 attitude gain (τ = J(−kR eR − kω eω) + ω × Jω)")
+    se3_k_omega: float = key(73.0, "1/s", POSITIVE, "kω", "se3 body-rate gain")
 
 
 @dataclass(frozen=True)
