@@ -1,0 +1,181 @@
+"""A Monte Carlo campaign's runs, without the engine: their initial conditions and their records.
+
+Initial conditions come from one seed per run (``numpy.random.default_rng(seed)``,
+drawn in a fixed order), so any subset of the runs, any chunking and any worker count
+give the same runs bit for bit. Frames: world ENU, body FLU (REP-103); ``R`` body →
+world, ``ω`` body.
+
+A run starts on the configured trajectory's reference at t = 0, displaced by
+``offset`` (m, world), with the attitude ``R0 = Rr(0) Rerr`` where ``Rerr`` is the
+initial attitude error (uniform on SO(3), or one of :data:`HARD_CASES`), the rate
+``w0`` (rad/s, uniform in a ball) and the reference's velocity; optionally with
+constant disturbances drawn inside the capacities the certifier assumes
+(``‖dϑ‖∞ ≤ dMϑ``; ``‖dp‖`` up to ``m bMp``).
+
+Records (:func:`run_record`): ``converged`` when ``‖p̃‖`` and ``‖ϑ̃‖`` stay below
+their thresholds over the last ``window`` s; ``t_converge`` the first time from which
+they stay below them to the end; **unwinding** = the rotation travelled by the
+attitude error, ``∫ ‖ω - ωd‖ dt`` over the run (its path length on SO(3)), divided
+by the initial attitude error angle: about 1 for a recovery the short way, about
+``(2π - θ0)/θ0`` for one that unwinds.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..law.rotation import exp_so3, rotation_angle
+
+# 180° about each body axis, 179.9° and 180° about fixed oblique axes: the starts the
+# hybrid MRP exists for (runs 0..len-1 of a campaign start from these, in this order).
+_OBLIQUE = (np.array([1.0, 1.0, 0.0]), np.array([1.0, -2.0, 3.0]), np.array([-2.0, 1.0, 1.0]))
+HARD_CASES: tuple[tuple[np.ndarray, float], ...] = (
+    (np.array([1.0, 0.0, 0.0]), math.pi),
+    (np.array([0.0, 1.0, 0.0]), math.pi),
+    (np.array([0.0, 0.0, 1.0]), math.pi),
+    *((a / np.linalg.norm(a), math.pi) for a in _OBLIQUE),
+    *((a / np.linalg.norm(a), math.radians(179.9)) for a in _OBLIQUE),
+    (np.array([1.0, 0.0, 0.0]), math.radians(179.9)),
+)
+
+
+@dataclass(frozen=True)
+class InitialCondition:
+    """The start of one run; ``attitude_error`` is ``Rr(0)ᵀ R0``."""
+
+    seed: int
+    attitude_error: np.ndarray  # (3, 3)
+    rate: np.ndarray  # ω(0), rad/s, body
+    offset: np.ndarray  # p(0) - pd(0), m, world
+    force_disturbance: np.ndarray  # dp, N, world
+    torque_disturbance: np.ndarray  # dϑ, N m, body
+
+    @property
+    def angle(self) -> float:
+        """The initial attitude error angle, rad."""
+        return rotation_angle(self.attitude_error)
+
+    @property
+    def axis(self) -> np.ndarray:
+        """The unit axis of the initial attitude error (x if the angle is 0)."""
+        R = self.attitude_error
+        w = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+        n = np.linalg.norm(w)
+        if n > 1e-9:
+            return w / n
+        if self.angle < 1e-9:
+            return np.array([1.0, 0.0, 0.0])
+        B = (R + np.eye(3)) / 2.0  # a half turn: R = 2 a aᵀ - I
+        a = B[int(np.argmax(np.diag(B)))]
+        return a / np.linalg.norm(a)
+
+
+def _uniform_rotation(rng: np.random.Generator) -> np.ndarray:
+    """Uniform on SO(3): a unit quaternion from four normal draws (Shoemake)."""
+    q = rng.standard_normal(4)
+    q /= np.linalg.norm(q)
+    w, x, y, z = q
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+    ])  # fmt: skip
+
+
+def _in_ball(rng: np.random.Generator, radius: float) -> np.ndarray:
+    """Uniform in the ball of ``radius`` (direction, then radius ∝ u^(1/3))."""
+    d = rng.standard_normal(3)
+    d /= np.linalg.norm(d)
+    return d * radius * rng.random() ** (1.0 / 3.0)
+
+
+def initial_condition(
+    seed: int,
+    cfg,
+    max_rate: float = 3.0,
+    max_offset: float = 3.0,
+    disturbances: bool = False,
+    hard_case: int | None = None,
+) -> InitialCondition:
+    """The start of the run of ``seed``; with ``hard_case`` (an index of :data:`HARD_CASES`)
+    its attitude error is that case instead of a uniform draw (the other draws are the
+    same). Every draw is made, in the same order, whatever the options: a run's rate and
+    offset do not depend on whether disturbances are on."""
+    rng = np.random.default_rng(seed)
+    R_err = _uniform_rotation(rng)
+    rate = _in_ball(rng, max_rate)
+    offset = _in_ball(rng, max_offset)
+    unit_f, unit_t = rng.uniform(-1.0, 1.0, 3), rng.uniform(-1.0, 1.0, 3)
+    if hard_case is not None:
+        axis, angle = HARD_CASES[hard_case]
+        R_err = exp_so3(axis * angle)
+    c, v = cfg.controller, cfg.vehicle
+    dp = unit_f / max(float(np.linalg.norm(unit_f)), 1.0) * v.mass * c.b_Mp if disturbances else np.zeros(3)
+    dt = unit_t * c.d_Mtheta if disturbances else np.zeros(3)
+    return InitialCondition(int(seed), R_err, rate, offset, dp, dt)
+
+
+@dataclass(frozen=True)
+class Thresholds:
+    """Convergence: ``‖p̃‖ < position`` (m) and ``‖ϑ̃‖ < mrp`` over the last ``window`` s
+    (the paper's experimental bounds by default)."""
+
+    position: float = 0.08
+    mrp: float = 0.03
+    window: float = 2.0
+
+
+def run_record(
+    t: np.ndarray,
+    p_err: np.ndarray,
+    theta_err: np.ndarray,
+    omega_err: np.ndarray,
+    thrust: np.ndarray,
+    torque: np.ndarray,
+    rotor_saturated: np.ndarray,
+    jumps: np.ndarray,
+    initial_angle: float,
+    thrust_bound: float,
+    torque_bound,
+    thresholds: Thresholds = Thresholds(),
+) -> dict:
+    """The record of one run from its time series (``t`` (K,) s; ``p_err``, ``theta_err``,
+    ``omega_err``, ``torque`` (K, 3); ``thrust``, ``rotor_saturated``, ``jumps`` (K,));
+    the bounds are the certified ones ((40), (60)). A run with a non-finite value
+    anywhere is recorded as ``non_finite`` and not converged."""
+    series = (p_err, theta_err, omega_err, thrust, torque)
+    finite = all(np.isfinite(x).all() for x in series)
+    pe = np.linalg.norm(p_err, axis=1)
+    te = np.linalg.norm(theta_err, axis=1)
+    inside = (pe < thresholds.position) & (te < thresholds.mrp)
+    last = t >= t[-1] - thresholds.window
+    converged = bool(finite and inside[last].all())
+    t_converge = None
+    if converged:
+        outside = np.nonzero(~inside)[0]
+        t_converge = float(t[outside[-1] + 1]) if outside.size else float(t[0])
+    dt = np.diff(t)
+    wn = np.linalg.norm(omega_err, axis=1)
+    travelled = float(np.sum(0.5 * (wn[1:] + wn[:-1]) * dt))  # ∫ ‖ω̃‖ dt, trapezoidal
+    tmax = np.asarray(torque_bound, float)
+    peak_torque = np.max(np.abs(torque), axis=0) if finite else np.full(3, np.nan)
+    return {
+        "converged": converged,
+        "t_converge": t_converge,
+        "final_position_error": float(pe[-1]),
+        "final_mrp_error": float(te[-1]),
+        "peak_thrust": float(np.max(thrust)) if finite else math.nan,
+        "peak_torque_x": float(peak_torque[0]),
+        "peak_torque_y": float(peak_torque[1]),
+        "peak_torque_z": float(peak_torque[2]),
+        "bound_violation": bool(
+            not finite or np.any(thrust >= thrust_bound) or np.any(np.abs(torque) > tmax)
+        ),
+        "rotor_saturated_steps": int(np.sum(rotor_saturated)),
+        "hybrid_jumps": int(jumps[-1]),
+        "unwinding": travelled / initial_angle if initial_angle > 1e-9 else math.nan,
+        "non_finite": not finite,
+    }

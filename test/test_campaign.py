@@ -1,0 +1,122 @@
+"""A campaign's runs without the engine (quad_mrp_control/core/batch/campaign.py): initial
+conditions from one seed each, uniform on SO(3), the hard cases, and the record of a run."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from conftest import CONFIG_DIR
+
+from quad_mrp_control.core import load_config
+from quad_mrp_control.core.batch.campaign import HARD_CASES, Thresholds, initial_condition, run_record
+
+pytestmark = pytest.mark.core  # plain values, no ROS: the fast core run (-m core)
+
+CFG = load_config(CONFIG_DIR / "paper_sim.yaml")
+
+
+def test_a_run_is_a_function_of_its_seed_alone():
+    a, b = initial_condition(7, CFG, disturbances=True), initial_condition(7, CFG, disturbances=True)
+    for f in ("attitude_error", "rate", "offset", "force_disturbance", "torque_disturbance"):
+        assert np.array_equal(getattr(a, f), getattr(b, f))
+    c = initial_condition(8, CFG)
+    assert not np.array_equal(a.attitude_error, c.attitude_error)
+    off = initial_condition(7, CFG, disturbances=False)  # the options change no other draw
+    assert np.array_equal(off.rate, a.rate) and np.array_equal(off.offset, a.offset)
+    assert not off.force_disturbance.any() and not off.torque_disturbance.any()
+
+
+def test_attitudes_are_uniform_on_so3():
+    """The angle of a uniform rotation has the CDF (θ - sin θ)/π: Kolmogorov-Smirnov."""
+    angles = np.sort([initial_condition(s, CFG).angle for s in range(4000)])
+    cdf = (angles - np.sin(angles)) / math.pi
+    emp = np.arange(1, angles.size + 1) / angles.size
+    assert np.max(np.abs(emp - cdf)) < 1.63 / math.sqrt(angles.size)  # 1 % level
+    for s in range(50):
+        R = initial_condition(s, CFG).attitude_error
+        np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-12)
+        assert np.linalg.det(R) == pytest.approx(1.0, abs=1e-12)
+
+
+def test_rates_and_offsets_are_uniform_in_their_balls():
+    ics = [initial_condition(s, CFG, max_rate=2.0, max_offset=0.5) for s in range(4000)]
+    r = np.array([np.linalg.norm(ic.rate) for ic in ics]) / 2.0
+    o = np.array([np.linalg.norm(ic.offset) for ic in ics]) / 0.5
+    assert r.max() <= 1.0 and o.max() <= 1.0
+    for u in (np.sort(r**3), np.sort(o**3)):  # uniform in the ball: (radius/R)³ is uniform
+        assert np.max(np.abs(np.arange(1, u.size + 1) / u.size - u)) < 1.63 / math.sqrt(u.size)
+
+
+@pytest.mark.parametrize("case", range(len(HARD_CASES)))
+def test_hard_cases_start_at_their_angle_about_their_axis(case):
+    axis, angle = HARD_CASES[case]
+    ic = initial_condition(3, CFG, hard_case=case)
+    assert ic.angle == pytest.approx(angle, abs=1e-7)  # acos near π: √eps
+    assert abs(float(ic.axis @ axis)) == pytest.approx(1.0, abs=1e-6)  # ±: a half turn has both
+
+
+def test_disturbances_stay_inside_the_capacities_the_certifier_assumes():
+    c, m = CFG.controller, CFG.vehicle.mass
+    for s in range(500):
+        ic = initial_condition(s, CFG, disturbances=True)
+        assert np.max(np.abs(ic.torque_disturbance)) <= c.d_Mtheta
+        assert np.linalg.norm(ic.force_disturbance) <= m * c.b_Mp + 1e-15
+
+
+def _series(theta0: float, turn: float, converge: bool = True):
+    """An attitude error turning by ``turn`` rad (about one axis) at a constant rate over
+    5 s, then resting 5 s; the position error decays from 1 m (or stays, ``converge``)."""
+    t = np.linspace(0.0, 10.0, 1001)
+    w = np.where(t < 5.0, turn / 5.0, 0.0)
+    ang = theta0 - np.clip(t, 0, 5.0) * turn / 5.0  # for the short way; the MRP of the error:
+    theta = np.zeros((t.size, 3))
+    theta[:, 0] = np.tan(np.abs(np.remainder(ang + math.pi, 2 * math.pi) - math.pi) / 4.0)
+    pe = np.zeros((t.size, 3))
+    pe[:, 0] = np.exp(-t) if converge else 1.0
+    omega = np.zeros((t.size, 3))
+    omega[:, 0] = w
+    return t, pe, theta, omega
+
+
+def _record(t, pe, theta, omega, theta0, **kw):
+    n = t.size
+    return run_record(t, pe, theta, omega, np.full(n, 4.0), np.zeros((n, 3)), np.zeros(n), np.zeros(n),
+                      theta0, 9.0, (0.5, 0.5, 0.7), **kw)  # fmt: skip
+
+
+def test_a_recovery_the_short_way_has_unwinding_one_and_converges_when_both_errors_settle():
+    theta0 = math.radians(170.0)
+    rec = _record(*_series(theta0, theta0), theta0)
+    assert rec["unwinding"] == pytest.approx(1.0, rel=1e-3)
+    # inside both: ‖p̃‖ < 0.08 from ln(1/0.08) s, ‖ϑ̃‖ = tan(angle/4) < 0.03 near the turn's end
+    t_in = max(math.log(1 / 0.08), 5.0 * (1.0 - 4.0 * math.atan(0.03) / theta0))
+    assert rec["converged"] and rec["t_converge"] == pytest.approx(t_in, abs=0.011)
+    assert not rec["bound_violation"] and not rec["non_finite"]
+
+
+def test_a_recovery_the_long_way_shows_as_unwinding():
+    theta0 = math.radians(170.0)
+    rec = _record(*_series(theta0, 2 * math.pi - theta0), theta0)
+    assert rec["unwinding"] == pytest.approx((2 * math.pi - theta0) / theta0, rel=1e-3)
+
+
+def test_a_run_that_does_not_settle_or_is_not_finite_is_not_converged():
+    theta0 = 1.0
+    assert not _record(*_series(theta0, theta0, converge=False), theta0)["converged"]
+    t, pe, theta, omega = _series(theta0, theta0)
+    pe[500, 1] = math.nan
+    rec = _record(t, pe, theta, omega, theta0)
+    assert rec["non_finite"] and not rec["converged"] and rec["bound_violation"]
+    assert not _record(*_series(theta0, theta0), theta0, thresholds=Thresholds(position=1e-6))["converged"]
+
+
+def test_a_thrust_at_or_past_the_certified_bound_is_a_violation():
+    t, pe, theta, omega = _series(1.0, 1.0)
+    n = t.size
+    thrust = np.full(n, 4.0)
+    thrust[10] = 9.0  # the bound (40) is strict
+    rec = run_record(t, pe, theta, omega, thrust, np.zeros((n, 3)), np.zeros(n), np.zeros(n), 1.0, 9.0,
+                     (0.5, 0.5, 0.7))  # fmt: skip
+    assert rec["bound_violation"] and rec["peak_thrust"] == 9.0
