@@ -257,3 +257,62 @@ def wrap_angle(a):
     but for −π, which is π here."""
     a = np.asarray(a, dtype=float)
     return np.pi - np.mod(np.pi - a, 2.0 * np.pi)
+
+
+def cross_many(a, b) -> np.ndarray:
+    """:func:`cross` of each pair of rows of two (N, 3) arrays: (N, 3)."""
+    a0, a1, a2 = a[:, 0], a[:, 1], a[:, 2]
+    b0, b1, b2 = b[:, 0], b[:, 1], b[:, 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=1)
+
+
+def skew_many(x) -> np.ndarray:
+    """:func:`skew` of each row of an (N, 3) array: (N, 3, 3)."""
+    x0, x1, x2 = x[:, 0], x[:, 1], x[:, 2]
+    S = np.zeros((x.shape[0], 3, 3))
+    S[:, 0, 1], S[:, 0, 2] = -x2, x1
+    S[:, 1, 0], S[:, 1, 2] = x2, -x0
+    S[:, 2, 0], S[:, 2, 1] = -x1, x0
+    return S
+
+
+def rot_to_quat_many(R) -> np.ndarray:
+    """:func:`rot_to_quat` of each of (N, 3, 3) rotation matrices: (N, 4) unit quaternions
+    (w, x, y, z) with ``q0 ≥ 0``, each by the same Shepperd branch as the scalar function."""
+    R = np.asarray(R, dtype=float).reshape(-1, 3, 3)
+    r00, r11, r22 = R[:, 0, 0], R[:, 1, 1], R[:, 2, 2]
+    tr = r00 + r11 + r22
+    branch = np.argmax(np.stack([tr, r00, r11, r22], axis=1), axis=1)
+    q = np.empty((R.shape[0], 4))
+    for i in range(4):
+        sel = np.flatnonzero(branch == i)
+        if sel.size == 0:
+            continue
+        Ri, ti = R[sel], tr[sel]
+        d21, d02, d10 = Ri[:, 2, 1] - Ri[:, 1, 2], Ri[:, 0, 2] - Ri[:, 2, 0], Ri[:, 1, 0] - Ri[:, 0, 1]
+        s01, s02, s12 = Ri[:, 0, 1] + Ri[:, 1, 0], Ri[:, 0, 2] + Ri[:, 2, 0], Ri[:, 1, 2] + Ri[:, 2, 1]
+        if i == 0:
+            s = 2.0 * np.sqrt(np.maximum(1.0 + ti, 0.0))
+            q[sel] = np.stack([0.25 * s, d21 / s, d02 / s, d10 / s], axis=1)
+        elif i == 1:
+            s = 2.0 * np.sqrt(np.maximum(1.0 + 2.0 * Ri[:, 0, 0] - ti, 0.0))
+            q[sel] = np.stack([d21 / s, 0.25 * s, s01 / s, s02 / s], axis=1)
+        elif i == 2:
+            s = 2.0 * np.sqrt(np.maximum(1.0 + 2.0 * Ri[:, 1, 1] - ti, 0.0))
+            q[sel] = np.stack([d02 / s, s01 / s, 0.25 * s, s12 / s], axis=1)
+        else:
+            s = 2.0 * np.sqrt(np.maximum(1.0 + 2.0 * Ri[:, 2, 2] - ti, 0.0))
+            q[sel] = np.stack([d10 / s, s02 / s, s12 / s, 0.25 * s], axis=1)
+    q /= np.sqrt(np.sum(q * q, axis=1))[:, None]
+    return np.where(q[:, :1] >= 0.0, q, -q)
+
+
+def mrp_kinematics_many(theta) -> np.ndarray:
+    """:func:`mrp_kinematics` T(ϑ) (4) of each row of an (N, 3) array: (N, 3, 3)."""
+    a, b, c = theta[:, 0], theta[:, 1], theta[:, 2]
+    d = 1.0 - (a * a + b * b + c * c)
+    T = np.empty((theta.shape[0], 3, 3))
+    T[:, 0, 0], T[:, 0, 1], T[:, 0, 2] = d + 2.0 * a * a, 2.0 * (a * b - c), 2.0 * (a * c + b)
+    T[:, 1, 0], T[:, 1, 1], T[:, 1, 2] = 2.0 * (a * b + c), d + 2.0 * b * b, 2.0 * (b * c - a)
+    T[:, 2, 0], T[:, 2, 1], T[:, 2, 2] = 2.0 * (a * c - b), 2.0 * (b * c + a), d + 2.0 * c * c
+    return 0.25 * T

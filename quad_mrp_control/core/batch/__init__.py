@@ -1,0 +1,1 @@
+"""N vehicles at once: numpy arrays with a leading vehicle axis (law, dynamics, campaigns)."""
