@@ -1,0 +1,525 @@
+"""The vehicle model (7) of :mod:`..sim.dynamics` over N vehicles at once.
+
+:class:`BatchQuadrotor` is N :class:`~quad_mrp_control.core.sim.dynamics.Quadrotor`
+side by side, with a leading batch axis on every state, command, disturbance
+and measurement. Frames as in the scalar model: world ENU (z up, gravity
+``-g e3``), body FLU (REP-103), ``R`` body→world, ``ω`` in the body frame;
+quaternions scalar first, body→world.
+
+``ṗ = v``, ``v̇ = -g e3 + R e3 T/m + dp/m``, ``Ṙ = R[ω]×``,
+``J ω̇ = Jω × ω + τ + dϑ``, ``(T, τ) = A [T1..T4]`` (9); each rotor follows
+its command, clipped to ``[0, Ti,max]``, through ``Ṫi = (sat(Ti,cmd) - Ti)/τr``
+(or instantly with ``τr = 0``). Vehicle, allocation and rotor lag are shared
+by the batch; the initial states, the constant force (world) and torque
+(body) disturbances and the noise seeds are per vehicle.
+
+Integrators:
+
+* ``"rk4"`` (the default, the reference): the scalar model's RK4 at
+  ``physics_rate`` on the 17 states (p, v, q, ω, rotors), the quaternion
+  renormalised after every substep, with the very operations of
+  ``Quadrotor._rk4`` in the same order on arrays of N: vehicle i of the batch
+  is bit-identical to a scalar Quadrotor given the same initial state,
+  disturbances and commands.
+  A coarser ``physics_rate`` (say 4 substeps a control period) is the faster
+  option: over 10 s of config/paper_sim.yaml at 400 Hz the position stays within
+  0.005 mm of the 1 kHz run in the closed loop, 0.44 mm with the commands replayed
+  open loop, at 2-4x the speed (``benchmarks/bench_batch_dynamics.py``).
+* ``"exp-rk4"``: the exact rotor-lag solution ``Ti(t) = c + (Ti(0) - c) e^{-t/τr}``
+  over each held command and RK4 on the rigid body (13 states) with
+  ``coarse_substeps`` steps per :meth:`BatchQuadrotor.step`, the thrust and
+  torque evaluated at the exact rotor thrusts of each RK4 stage time. Fourth
+  order, but with a larger error than the coupled RK4 at the same step and cost
+  (paper_sim, 10 s, 4 substeps: 0.037 mm closed loop, 3.9 mm open loop): kept for
+  comparison; prefer ``"rk4"`` at a coarser ``physics_rate``.
+
+Measurements (:meth:`BatchQuadrotor.measure`) add the scalar model's seeded
+Gaussian noise with one ``numpy.random.Generator`` per vehicle, seeded as the
+scalar model is (``default_rng(seed)``) and consumed in its order (position,
+velocity, attitude, body rate, three draws each, for the non-zero standard
+deviations), so vehicle i's measurement sequence is the scalar one with
+seed i, whatever the batch it runs in. The draws are taken ``noise_block``
+measurements ahead per vehicle (one generator call per vehicle per block,
+the same stream: ``Generator.normal(0, s, 3)`` is ``0 + s·standard_normal(3)``
+drawn in sequence), so a vehicle's generator is ahead of the scalar one's
+between blocks; ``noise_block=1`` keeps them in step. The noisy attitude is
+composed as the scalar model composes it, its dot products and norms with
+numpy's own dot loop (``np.vecdot``, the kernel of the scalar ``@`` and
+``np.linalg.norm``, which may fuse multiply-adds) and its sine and cosine with
+``math``, so the measurements are bit-identical too.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ..law.allocation import Allocation
+from ..law.rotation import euler_zyx_to_rot, quat_to_rot_many, rot_to_quat
+from ..sim.dynamics import _alloc, _body_deriv
+
+INTEGRATORS = ("rk4", "exp-rk4")
+
+
+@dataclass
+class BatchState:
+    """The batch's state, a copy: p, v (N, 3) world; q (N, 4) scalar-first body→world;
+    w (N, 3) body rate; rotors (N, 4) actual rotor thrusts, N."""
+
+    p: np.ndarray
+    v: np.ndarray
+    q: np.ndarray
+    w: np.ndarray
+    rotors: np.ndarray
+
+    @property
+    def R(self) -> np.ndarray:
+        """(N, 3, 3) body→world."""
+        return quat_to_rot_many(self.q)
+
+
+def _rows(x, n: int, width: int, name: str) -> np.ndarray:
+    """``x`` as an (n, width) float array: one row for all vehicles or one per vehicle."""
+    a = np.asarray(x, float)
+    if a.shape == (width,):
+        return np.tile(a, (n, 1))
+    if a.shape != (n, width):
+        raise ValueError(f"{name}: shape ({width},) or ({n}, {width}) expected, got {a.shape}")
+    return a.copy()
+
+
+def _vdot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise ``a_i @ b_i`` with the kernel of the 1-D ``@`` (BLAS ddot, which may
+    fuse multiply-adds): what the scalar model's ``@`` and ``np.linalg.norm`` round to."""
+    a, b = np.ascontiguousarray(a), np.ascontiguousarray(b)
+    if hasattr(np, "vecdot"):  # numpy >= 2
+        return np.vecdot(a, b)
+    return np.matmul(a[:, None, :], b[:, :, None])[:, 0, 0]  # the same inner dot loop
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise ``a × b`` as :func:`..law.rotation.cross` rounds it."""
+    a0, a1, a2 = a[:, 0], a[:, 1], a[:, 2]
+    b0, b1, b2 = b[:, 0], b[:, 1], b[:, 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=1)
+
+
+def _noisy_quat(q: np.ndarray, rv: np.ndarray) -> np.ndarray:
+    """``quat_multiply(q, _exp_quat(rv))`` of :mod:`..sim.dynamics` row by row, rounded alike."""
+    a = np.sqrt(_vdot(rv, rv))
+    small = a < 1e-12
+    half = (a / 2).tolist()
+    c = np.array([math.cos(t) for t in half])  # the scalar model's libm, not numpy's SIMD
+    s = np.array([math.sin(t) for t in half])
+    safe = np.where(small, 1.0, a)
+    e0 = np.where(small, 1.0, c)
+    e1 = np.where(small[:, None], 0.5 * rv, s[:, None] * rv / safe[:, None])
+    a0, a1 = q[:, 0], q[:, 1:]
+    out = np.empty_like(q)
+    out[:, 0] = a0 * e0 - _vdot(a1, e1)
+    out[:, 1:] = a0[:, None] * e1 + e0[:, None] * a1 + _cross(a1, e1)
+    return out
+
+
+class BatchQuadrotor:
+    """N simulated vehicles; see the module docstring.
+
+    ``n`` vehicles of the same mass, inertia, allocation and rotor lag;
+    ``force_disturbance`` (world, N) and ``torque_disturbance`` (body, N m) as
+    (3,) for all or (n, 3) per vehicle; ``seeds`` one integer per vehicle (the
+    scalar model's ``seed``). All start at rest, level, at the origin with zero
+    rotor thrust (as the scalar model): set the initial states with :meth:`reset`.
+    """
+
+    def __init__(
+        self,
+        mass,
+        inertia,
+        n: int,
+        gravity=9.81,
+        allocation: Allocation | None = None,
+        rotor_time_constant=0.0,
+        force_disturbance=(0, 0, 0),
+        torque_disturbance=(0, 0, 0),
+        physics_rate=1000.0,
+        noise_std=(0.0, 0.0, 0.0, 0.0),
+        seeds=None,
+        integrator: str = "rk4",
+        coarse_substeps: int = 4,
+        noise_block: int = 64,
+    ):
+        if int(n) < 1:
+            raise ValueError(f"n must be >= 1, got {n!r}")
+        if integrator not in INTEGRATORS:
+            raise ValueError(f"integrator must be one of {INTEGRATORS}, got {integrator!r}")
+        if int(coarse_substeps) < 1 or int(noise_block) < 1:
+            raise ValueError("coarse_substeps and noise_block must be >= 1")
+        self.n = int(n)
+        self.m = float(mass)
+        self.J = np.asarray(inertia, float)
+        self.g = float(gravity)
+        self.alloc = allocation
+        self.tau_r = float(rotor_time_constant)
+        self.h_max = 1.0 / float(physics_rate)
+        self.integrator = integrator
+        self.coarse_substeps = int(coarse_substeps)
+        # position, attitude, velocity, rate; fixed for the run (the draws are buffered)
+        self.noise_std = tuple(float(s) for s in noise_std)
+        self.dp = force_disturbance
+        self.dth = torque_disturbance
+        seeds = list(range(self.n)) if seeds is None else [int(s) for s in seeds]
+        if len(seeds) != self.n:
+            raise ValueError(f"seeds: {self.n} expected, got {len(seeds)}")
+        self.seeds = seeds
+        self.rngs = [np.random.default_rng(s) for s in seeds]
+        self.noise_block = int(noise_block)
+        self._z: np.ndarray | None = None  # (n, block, draws per measurement)
+        self._zi = 0
+        self._A = None if allocation is None else np.asarray(allocation.matrix, float).ravel().tolist()
+        z3, z4 = np.zeros((self.n, 3)), np.zeros((self.n, 4))
+        q = np.zeros((self.n, 4))
+        q[:, 0] = 1.0
+        self._set(z3, z3, q, z3, z4)
+        self.t = 0.0
+
+    @classmethod
+    def from_config(cls, cfg, n: int, seeds=None, physics_rate=None, **kw) -> BatchQuadrotor:
+        """``n`` copies of ``Quadrotor.from_config(cfg)`` (initial state, disturbances,
+        lag and noise of ``cfg.simulation``); ``seeds`` default to
+        ``simulation.seed + i`` for vehicle i (so vehicle 0 is the scalar run);
+        ``physics_rate`` (Hz) defaults to ``simulation.physics_rate``.
+        ``kw``: ``integrator``, ``coarse_substeps``, ``noise_block``."""
+        v, s = cfg.vehicle, cfg.simulation
+        alloc = Allocation(v.arm_length, tuple(v.yaw_coefficients), tuple(v.rotor_thrust_max))
+        noise = (
+            (s.position_noise, s.attitude_noise, s.velocity_noise, s.angular_velocity_noise)
+            if s.noise
+            else (0.0, 0.0, 0.0, 0.0)
+        )
+        if seeds is None:
+            seeds = [int(s.seed) + i for i in range(int(n))]
+        quad = cls(
+            v.mass,
+            v.inertia,
+            n,
+            v.gravity,
+            alloc,
+            v.rotor_time_constant if s.rotor_lag else 0.0,
+            s.force_disturbance,
+            s.torque_disturbance,
+            s.physics_rate if physics_rate is None else physics_rate,
+            noise,
+            seeds,
+            **kw,
+        )
+        quad.reset(
+            s.initial_position,
+            s.initial_velocity,
+            euler_zyx_to_rot(*np.radians(s.initial_rpy_deg)),
+            s.initial_angular_velocity,
+        )
+        return quad
+
+    # -- state ------------------------------------------------------------
+    def _set(self, p, v, q, w, rotors) -> None:
+        # component-major (17, n): each state component a contiguous row of n
+        self._x = np.concatenate([p.T, v.T, q.T, w.T, rotors.T]).copy()
+
+    @property
+    def state(self) -> BatchState:
+        """A copy of the state (see :class:`BatchState`)."""
+        x = self._x
+        return BatchState(x[0:3].T.copy(), x[3:6].T.copy(), x[6:10].T.copy(), x[10:13].T.copy(),
+                          x[13:17].T.copy())  # fmt: skip
+
+    def reset(self, p, v, R=None, w=None, rotors=None, q=None) -> None:
+        """Initial states as ``Quadrotor.reset`` sets them, each argument (k,) for all
+        vehicles or (n, k) per vehicle: position and velocity (world), attitude as
+        ``R`` (3, 3) or (n, 3, 3) body→world (converted as the scalar model does) or
+        as ``q`` (scalar first, taken as given), body rate ``w`` (default zero) and
+        rotor thrusts (default hover, m g / 4 each). Resets ``t`` to 0."""
+        n = self.n
+        if (R is None) == (q is None):
+            raise ValueError("give exactly one of R and q")
+        if q is not None:
+            qq = _rows(q, n, 4, "q")
+        else:
+            Ra = np.asarray(R, float)
+            if Ra.shape == (3, 3):
+                qq = np.tile(rot_to_quat(Ra), (n, 1))
+            elif Ra.shape == (n, 3, 3):
+                qq = np.array([rot_to_quat(Ri) for Ri in Ra])
+            else:
+                raise ValueError(f"R: shape (3, 3) or ({n}, 3, 3) expected, got {Ra.shape}")
+        hover = self.m * self.g / 4.0
+        self._set(
+            _rows(p, n, 3, "p"),
+            _rows(v, n, 3, "v"),
+            qq,
+            _rows(np.zeros(3) if w is None else w, n, 3, "w"),
+            _rows(np.full(4, hover) if rotors is None else rotors, n, 4, "rotors"),
+        )
+        self.t = 0.0
+
+    @property
+    def dp(self) -> np.ndarray:
+        """Constant force disturbance (n, 3), world, N."""
+        return self._dp
+
+    @dp.setter
+    def dp(self, value) -> None:
+        self._dp = _rows(value, self.n, 3, "force_disturbance")
+
+    @property
+    def dth(self) -> np.ndarray:
+        """Constant torque disturbance (n, 3), body, N m."""
+        return self._dth
+
+    @dth.setter
+    def dth(self, value) -> None:
+        self._dth = _rows(value, self.n, 3, "torque_disturbance")
+
+    def _consts(self) -> tuple:
+        """The scalar model's ``_k`` with the disturbance terms as rows of n."""
+        m, g = self.m, self.g
+        dp, dth = self._dp, self._dth
+        J0, J1, J2 = np.asarray(self.J, float).tolist()
+        return (m, J0, J1, J2, dth[:, 0].copy(), dth[:, 1].copy(), dth[:, 2].copy(),
+                dp[:, 0] / m, dp[:, 1] / m, -g + dp[:, 2] / m, self.tau_r, self._A)  # fmt: skip
+
+    # -- dynamics -----------------------------------------------------------
+    def step(self, dt: float, rotor_cmd=None, wrench=None) -> None:
+        """Advance every vehicle by ``dt`` s holding its rotor command ``rotor_cmd``
+        (n, 4) or (4,), N, clipped to the rotor limits, or, with ``wrench=(T, τ)``
+        (T (n,) or scalar, τ (n, 3) or (3,)), an ideal thrust and body torque."""
+        if not dt > 0:
+            raise ValueError(f"dt must be > 0, got {dt!r}")
+        n = self.n
+        x = list(self._x)
+        k = self._consts()
+        cmd: list | None = None
+        wr: tuple | None = None
+        if wrench is None:
+            if self.alloc is None:
+                raise ValueError("rotor_cmd needs an allocation; give wrench=(T, τ)")
+            sat = self.alloc.saturate(_rows(rotor_cmd, n, 4, "rotor_cmd"))
+            if self.tau_r <= 0.0:
+                x[13:17] = [sat[:, i].copy() for i in range(4)]
+            cmd = [sat[:, i].copy() for i in range(4)]
+        else:
+            T = np.broadcast_to(np.asarray(wrench[0], float), (n,)).copy()
+            tau = _rows(wrench[1], n, 3, "torque")
+            wr = (T, tau[:, 0].copy(), tau[:, 1].copy(), tau[:, 2].copy())
+        if self.integrator == "rk4":
+            m = max(1, int(math.ceil(dt / self.h_max - 1e-9)))
+            h = dt / m
+            for _ in range(m):
+                x = _rk4(x, h, cmd, wr, k)
+        else:
+            x = _exp_rk4(x, dt, self.coarse_substeps, cmd, wr, k)
+        self._x = np.array(x)
+        self.t += dt
+
+    # -- sensing --------------------------------------------------------------
+    def _draws(self) -> np.ndarray:
+        """This measurement's standard normal draws, (n, 3 per non-zero deviation)."""
+        d = 3 * sum(1 for s in self.noise_std if s > 0)
+        if d == 0:
+            return np.zeros((self.n, 0))
+        if self._z is not None and self._z.shape[2] != d:
+            raise ValueError(
+                "noise_std changed which deviations are non-zero: the buffered draws no longer fit"
+            )
+        if self._z is None or self._zi == self.noise_block:
+            b = self.noise_block
+            self._z = np.stack([r.standard_normal(b * d).reshape(b, d) for r in self.rngs])
+            self._zi = 0
+        z = self._z[:, self._zi, :]
+        self._zi += 1
+        return z
+
+    def measure(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(p (n, 3), v (n, 3), R (n, 3, 3), ω (n, 3)) with the configured noise, vehicle
+        i as ``Quadrotor.measure`` with seed ``seeds[i]`` draws and rounds it."""
+        sp, sa, sv, sw = self.noise_std
+        x = self._x
+        p, v, q, w = x[0:3].T.copy(), x[3:6].T.copy(), x[6:10].T.copy(), x[10:13].T.copy()
+        z = self._draws()
+        j = 0
+        # the scalar model's draw order: position, velocity, attitude, body rate
+        if sp > 0:
+            p = p + (0.0 + sp * z[:, j : j + 3])
+            j += 3
+        if sv > 0:
+            v = v + (0.0 + sv * z[:, j : j + 3])
+            j += 3
+        if sa > 0:
+            q = _noisy_quat(q, 0.0 + sa * z[:, j : j + 3])
+            j += 3
+        if sw > 0:
+            w = w + (0.0 + sw * z[:, j : j + 3])
+        q = q / np.sqrt(_vdot(q, q))[:, None]
+        return p, v, quat_to_rot_many(q), w
+
+
+def _rk4(x: list, h: float, cmd, wrench, k: tuple) -> list:
+    """One RK4 step of ``Quadrotor._rk4`` on rows of n: ``x`` the 17 state rows
+    (p, v, q, ω, rotors), the same operations in the same order."""
+    px, py, pz, vx, vy, vz, q0, q1, q2, q3, wx, wy, wz, r0, r1, r2, r3 = x
+    tau_r, A = k[10], k[11]
+    f = _body_deriv
+    hh = h / 2
+    lag = False
+    if wrench is None:
+        T, t0, t1, t2 = _alloc(r0, r1, r2, r3, A)
+        if tau_r > 0:
+            lag = True
+            c0, c1, c2, c3 = cmd
+    else:
+        T, t0, t1, t2 = wrench
+
+    if lag:
+        d01 = (c0 - r0) / tau_r
+        d11 = (c1 - r1) / tau_r
+        d21 = (c2 - r2) / tau_r
+        d31 = (c3 - r3) / tau_r
+    ax1, ay1, az1, e01, e11, e21, e31, bx1, by1, bz1 = f(
+        vx, vy, vz, q0, q1, q2, q3, wx, wy, wz, T, t0, t1, t2, k
+    )
+
+    vx2 = vx + hh * ax1
+    vy2 = vy + hh * ay1
+    vz2 = vz + hh * az1
+    if lag:
+        s0 = r0 + hh * d01
+        s1 = r1 + hh * d11
+        s2 = r2 + hh * d21
+        s3 = r3 + hh * d31
+        T, t0, t1, t2 = _alloc(s0, s1, s2, s3, A)
+        d02 = (c0 - s0) / tau_r
+        d12 = (c1 - s1) / tau_r
+        d22 = (c2 - s2) / tau_r
+        d32 = (c3 - s3) / tau_r
+    ax2, ay2, az2, e02, e12, e22, e32, bx2, by2, bz2 = f(
+        vx2, vy2, vz2, q0 + hh * e01, q1 + hh * e11, q2 + hh * e21, q3 + hh * e31,
+        wx + hh * bx1, wy + hh * by1, wz + hh * bz1, T, t0, t1, t2, k,
+    )  # fmt: skip
+
+    vx3 = vx + hh * ax2
+    vy3 = vy + hh * ay2
+    vz3 = vz + hh * az2
+    if lag:
+        s0 = r0 + hh * d02
+        s1 = r1 + hh * d12
+        s2 = r2 + hh * d22
+        s3 = r3 + hh * d32
+        T, t0, t1, t2 = _alloc(s0, s1, s2, s3, A)
+        d03 = (c0 - s0) / tau_r
+        d13 = (c1 - s1) / tau_r
+        d23 = (c2 - s2) / tau_r
+        d33 = (c3 - s3) / tau_r
+    ax3, ay3, az3, e03, e13, e23, e33, bx3, by3, bz3 = f(
+        vx3, vy3, vz3, q0 + hh * e02, q1 + hh * e12, q2 + hh * e22, q3 + hh * e32,
+        wx + hh * bx2, wy + hh * by2, wz + hh * bz2, T, t0, t1, t2, k,
+    )  # fmt: skip
+
+    vx4 = vx + h * ax3
+    vy4 = vy + h * ay3
+    vz4 = vz + h * az3
+    if lag:
+        s0 = r0 + h * d03
+        s1 = r1 + h * d13
+        s2 = r2 + h * d23
+        s3 = r3 + h * d33
+        T, t0, t1, t2 = _alloc(s0, s1, s2, s3, A)
+        d04 = (c0 - s0) / tau_r
+        d14 = (c1 - s1) / tau_r
+        d24 = (c2 - s2) / tau_r
+        d34 = (c3 - s3) / tau_r
+    ax4, ay4, az4, e04, e14, e24, e34, bx4, by4, bz4 = f(
+        vx4, vy4, vz4, q0 + h * e03, q1 + h * e13, q2 + h * e23, q3 + h * e33,
+        wx + h * bx3, wy + h * by3, wz + h * bz3, T, t0, t1, t2, k,
+    )  # fmt: skip
+
+    h6 = h / 6
+    q0 = q0 + h6 * (e01 + 2 * e02 + 2 * e03 + e04)
+    q1 = q1 + h6 * (e11 + 2 * e12 + 2 * e13 + e14)
+    q2 = q2 + h6 * (e21 + 2 * e22 + 2 * e23 + e24)
+    q3 = q3 + h6 * (e31 + 2 * e32 + 2 * e33 + e34)
+    nq = np.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
+    if lag:
+        r0 = r0 + h6 * (d01 + 2 * d02 + 2 * d03 + d04)
+        r1 = r1 + h6 * (d11 + 2 * d12 + 2 * d13 + d14)
+        r2 = r2 + h6 * (d21 + 2 * d22 + 2 * d23 + d24)
+        r3 = r3 + h6 * (d31 + 2 * d32 + 2 * d33 + d34)
+    return [
+        px + h6 * (vx + 2 * vx2 + 2 * vx3 + vx4),
+        py + h6 * (vy + 2 * vy2 + 2 * vy3 + vy4),
+        pz + h6 * (vz + 2 * vz2 + 2 * vz3 + vz4),
+        vx + h6 * (ax1 + 2 * ax2 + 2 * ax3 + ax4),
+        vy + h6 * (ay1 + 2 * ay2 + 2 * ay3 + ay4),
+        vz + h6 * (az1 + 2 * az2 + 2 * az3 + az4),
+        q0 / nq,
+        q1 / nq,
+        q2 / nq,
+        q3 / nq,
+        wx + h6 * (bx1 + 2 * bx2 + 2 * bx3 + bx4),
+        wy + h6 * (by1 + 2 * by2 + 2 * by3 + by4),
+        wz + h6 * (bz1 + 2 * bz2 + 2 * bz3 + bz4),
+        r0,
+        r1,
+        r2,
+        r3,
+    ]
+
+
+def _exp_rk4(x: list, dt: float, substeps: int, cmd, wrench, k: tuple) -> list:
+    """``substeps`` RK4 steps of the rigid body over ``dt`` with the rotor thrusts on
+    their exact first-order path to the held command (the ``"exp-rk4"`` integrator)."""
+    p = x[0:3]
+    v = x[3:6]
+    q = x[6:10]
+    w = x[10:13]
+    r = x[13:17]
+    tau_r, A = k[10], k[11]
+    alloc: Any = _alloc  # called on unpacked lists below (mypy counts list items as arguments)
+    f: Any = _body_deriv
+    lag = wrench is None and tau_r > 0
+    if wrench is None and not lag:
+        wrench = alloc(*r, A)
+    h = dt / substeps
+
+    def wrench_at(t):
+        if not lag:
+            return wrench
+        e = math.exp(-t / tau_r)
+        return alloc(*(c + (ri - c) * e for c, ri in zip(cmd, r)), A)
+
+    t = 0.0
+    for _ in range(substeps):
+        w1, w2, w4 = wrench_at(t), wrench_at(t + h / 2), wrench_at(t + h)
+        k1 = f(*v, *q, *w, *w1, k)
+        y = [a + (h / 2) * b for a, b in zip(v + q + w, k1)]
+        k2 = f(*y, *w2, k)
+        y = [a + (h / 2) * b for a, b in zip(v + q + w, k2)]
+        k3 = f(*y, *w2, k)
+        y = [a + h * b for a, b in zip(v + q + w, k3)]
+        k4 = f(*y, *w4, k)
+        v1 = [vi + (h / 2) * ai for vi, ai in zip(v, k1[0:3])]
+        v2 = [vi + (h / 2) * ai for vi, ai in zip(v, k2[0:3])]
+        v3 = [vi + h * ai for vi, ai in zip(v, k3[0:3])]
+        p = [pi + (h / 6) * (a + 2 * b + 2 * c + d) for pi, a, b, c, d in zip(p, v, v1, v2, v3)]
+        new = [
+            a + (h / 6) * (b1 + 2 * b2 + 2 * b3 + b4) for a, b1, b2, b3, b4 in zip(v + q + w, k1, k2, k3, k4)
+        ]
+        v, q, w = new[0:3], new[3:7], new[7:10]
+        nq = np.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+        q = [qi / nq for qi in q]
+        t += h
+    if lag:
+        e = math.exp(-dt / tau_r)
+        r = [c + (ri - c) * e for c, ri in zip(cmd, r)]
+    return p + v + q + w + list(r)
