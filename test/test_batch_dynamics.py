@@ -14,7 +14,7 @@ from quad_mrp_control.core.law.allocation import Allocation
 from quad_mrp_control.core.law.rotation import quat_to_rot_many
 from quad_mrp_control.core.sim.dynamics import Quadrotor
 
-pytestmark = pytest.mark.core  # plain values, no ROS: the fast core run (-m core)
+pytestmark = pytest.mark.batch  # the batch engine against the scalar core: plain values, no ROS
 
 ROOT = Path(__file__).resolve().parents[1]
 N = 16

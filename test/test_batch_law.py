@@ -40,7 +40,7 @@ from quad_mrp_control.core.law.rotation import (
 from quad_mrp_control.core.reference.trajectory import Reference
 from quad_mrp_control.core.sim.dynamics import Quadrotor
 
-pytestmark = pytest.mark.core  # plain values, no ROS: the fast core run (-m core)
+pytestmark = pytest.mark.batch  # the batch engine against the scalar core: plain values, no ROS
 
 CONFIG = Path(__file__).resolve().parent.parent / "config"
 RTOL, ATOL = 1e-9, 1e-12

@@ -1,0 +1,116 @@
+"""N vehicles in closed loop on one reference, without ROS: the engine of a campaign.
+
+The batch law (:class:`~quad_mrp_control.core.batch.law.BatchController`) runs at
+``simulation.control_rate`` on each vehicle's noisy measurement; the batch plant
+(:class:`~quad_mrp_control.core.batch.dynamics.BatchQuadrotor`) integrates each with
+RK4 at ``physics_rate`` holding its rotor commands. Every vehicle flies the configured
+trajectory with the configured gains; what differs is its start, its disturbances and
+its noise seed (:class:`BatchStart`). No flips (the scalar closed loop,
+:mod:`quad_mrp_control.core.sim.closed_loop`, flies them), and no Supervisor guard: the
+law's commands go to the rotors as they are, which is what a campaign measures.
+
+Frames: world ENU, body FLU (REP-103); ``R`` body → world, ``ω`` body.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..law.rotation import euler_zyx_to_rot
+from ..reference.trajectory import make_trajectory
+from .campaign import InitialCondition
+from .dynamics import BatchQuadrotor
+from .law import BatchController, BatchReference
+
+
+@dataclass(frozen=True)
+class BatchStart:
+    """The start of N vehicles: position (m) and velocity (m/s) world, attitude body →
+    world, rate (rad/s) body, constant force (N, world) and torque (N m, body)
+    disturbances, and the noise seed of each."""
+
+    p: np.ndarray  # (N, 3)
+    v: np.ndarray  # (N, 3)
+    R: np.ndarray  # (N, 3, 3)
+    w: np.ndarray  # (N, 3)
+    force_disturbance: np.ndarray  # (N, 3)
+    torque_disturbance: np.ndarray  # (N, 3)
+    seeds: np.ndarray  # (N,)
+
+    @property
+    def n(self) -> int:
+        return int(self.p.shape[0])
+
+
+def start_of_configs(cfgs) -> BatchStart:
+    """The starts the scalar closed loop takes from each config's ``simulation`` section
+    (initial state, disturbances, seed): vehicle i is ``closed_loop.simulate(cfgs[i])``'s."""
+    s = [c.simulation for c in cfgs]
+
+    def rows(name):
+        return np.array([getattr(x, name) for x in s], float)
+
+    R = np.stack([euler_zyx_to_rot(*np.radians(x.initial_rpy_deg)) for x in s])
+    return BatchStart(rows("initial_position"), rows("initial_velocity"), R, rows("initial_angular_velocity"),
+                      rows("force_disturbance"), rows("torque_disturbance"),
+                      np.array([x.seed for x in s], np.int64))  # fmt: skip
+
+
+def start_of_campaign(cfg, ics: list[InitialCondition]) -> BatchStart:
+    """Each run of a campaign on the configured trajectory: the reference at t = 0 displaced
+    by the run's offset, its velocity, the attitude ``Rr(0) Rerr``, the run's rate and
+    disturbances; the noise seed is the run's seed."""
+    r0 = make_trajectory(cfg).sample(0.0)
+    n = len(ics)
+    return BatchStart(
+        r0.position + np.array([ic.offset for ic in ics]),
+        np.tile(r0.velocity, (n, 1)),
+        np.einsum("ij,njk->nik", r0.rotation, np.array([ic.attitude_error for ic in ics])),
+        np.array([ic.rate for ic in ics]),
+        np.array([ic.force_disturbance for ic in ics]),
+        np.array([ic.torque_disturbance for ic in ics]),
+        np.array([ic.seed for ic in ics], np.int64),
+    )
+
+
+LOGGED = ("p", "p_err", "theta_err", "omega_err", "thrust", "torque", "rotors", "rotor_saturated", "jumps",
+          "mrp_set")  # fmt: skip
+
+
+def simulate_batch(
+    cfg, start: BatchStart, duration: float | None = None, physics_rate: float | None = None
+) -> dict:
+    """Fly every vehicle of ``start`` for ``duration`` s (default ``simulation.duration``);
+    the log as arrays with a leading time axis (K,) then the vehicle axis: ``t`` (K,),
+    ``p`` true position, ``p_err`` (true position - reference), ``theta_err`` ϑ̃,
+    ``omega_err`` ω̃, ``thrust``, ``torque``, ``rotors``, ``rotor_saturated``, ``jumps``,
+    ``mrp_set``. ``physics_rate`` (Hz) overrides the config's RK4 rate (see the batch
+    dynamics for its accuracy)."""
+    s = cfg.simulation
+    duration = s.duration if duration is None else float(duration)
+    dt = 1.0 / s.control_rate
+    K, n = int(round(duration * s.control_rate)) + 1, start.n
+    quad = BatchQuadrotor.from_config(cfg, n, seeds=start.seeds, physics_rate=physics_rate)
+    quad.reset(start.p, start.v, R=start.R, w=start.w)
+    quad.dp, quad.dth = np.array(start.force_disturbance, float), np.array(start.torque_disturbance, float)
+    ctrl, traj = BatchController(cfg, n), make_trajectory(cfg)
+    log = {"t": np.arange(K) * dt}
+    for k in range(K):
+        t = k * dt
+        r = traj.sample(t)
+        ref = BatchReference(*(np.broadcast_to(np.asarray(getattr(r, f), float), (n, *np.shape(getattr(r, f))))
+                               for f in BatchReference.__dataclass_fields__))  # fmt: skip
+        p, v, R, w = quad.measure()
+        x = quad.state
+        cmd = ctrl.update(t, p, v, R, w, ref)
+        row = {"p": x.p, "p_err": x.p - r.position, "theta_err": cmd.theta_err, "omega_err": cmd.omega_err,
+               "thrust": cmd.thrust, "torque": cmd.torque, "rotors": cmd.rotor_thrusts,
+               "rotor_saturated": cmd.rotor_saturated, "jumps": cmd.jumps, "mrp_set": cmd.mrp_set}  # fmt: skip
+        for name, value in row.items():
+            if k == 0:
+                log[name] = np.zeros((K, *np.shape(value)), np.asarray(value).dtype)
+            log[name][k] = value
+        quad.step(dt, rotor_cmd=cmd.rotor_thrusts)
+    return log

@@ -1,0 +1,64 @@
+"""The batch engine in closed loop (quad_mrp_control/core/batch/closed_loop.py) against the
+scalar closed loop it must equal: 16 vehicles, 10 s of paper_sim, noise off and on from the
+same per-run seeds, within 1e-6 m and 1e-6 in ϑ̃ at every step."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import CONFIG_DIR
+
+from quad_mrp_control.core import load_config
+from quad_mrp_control.core.batch.campaign import initial_condition
+from quad_mrp_control.core.batch.closed_loop import simulate_batch, start_of_campaign, start_of_configs
+from quad_mrp_control.core.sim.closed_loop import simulate
+
+pytestmark = pytest.mark.batch  # the batch engine against the scalar core: plain values, no ROS
+
+BASE = load_config(CONFIG_DIR / "paper_sim.yaml").with_(simulation={"flip_times": []})  # no flips in a batch
+
+
+def _configs(noise: bool, n: int = 8, seed: int = 0):
+    """Vehicles from everywhere: any attitude (the first upside down), rates to 3 rad/s,
+    1 m around the paper's start, disturbances up to the config's, their own noise seeds."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for i in range(n):
+        rpy = [-179.0, 0.0, 100.0] if i == 0 else list(rng.uniform(-180.0, 180.0, 3))
+        out.append(BASE.with_(simulation={
+            "noise": noise, "seed": 1000 + i, "initial_rpy_deg": rpy,
+            "initial_angular_velocity": list(rng.uniform(-3.0, 3.0, 3)),
+            "initial_position": list(np.add(BASE.simulation.initial_position, rng.uniform(-1.0, 1.0, 3))),
+            "force_disturbance": list(rng.uniform(-1.0, 1.0) * np.asarray(BASE.simulation.force_disturbance)),
+        }))  # fmt: skip
+    return out
+
+
+@pytest.mark.parametrize("noise", [False, True])
+def test_sixteen_vehicles_fly_as_the_scalar_closed_loop_flies_each(noise):
+    cfgs = _configs(noise)
+    batch = simulate_batch(cfgs[0], start_of_configs(cfgs), duration=10.0)
+    for i, cfg in enumerate(cfgs):
+        one = simulate(cfg, duration=10.0)
+        assert np.max(np.abs(one["p"] - batch["p"][:, i])) < 1e-6, i
+        assert np.max(np.abs(one["theta_err"] - batch["theta_err"][:, i])) < 1e-6, i
+        np.testing.assert_allclose(batch["thrust"][:, i], one["thrust"], rtol=1e-9, atol=1e-9)
+        assert np.array_equal(batch["jumps"][:, i], one["jumps"]) and np.array_equal(
+            batch["mrp_set"][:, i], one["mrp_set"]
+        )
+    th = np.linalg.norm(batch["theta_err"][:, 0], axis=1)  # the upside-down start recovers
+    assert th[0] > 0.8 and th[-1] < 0.05, (th[0], th[-1])  # 0.83 (179° from the start's Rd), 0.025
+
+
+def test_a_campaign_start_is_on_the_reference_displaced_and_turned_by_the_run():
+    ics = [initial_condition(s, BASE, disturbances=True) for s in range(5)]
+    start = start_of_campaign(BASE, ics)
+    from quad_mrp_control.core import make_trajectory
+
+    r0 = make_trajectory(BASE).sample(0.0)
+    for i, ic in enumerate(ics):
+        np.testing.assert_allclose(start.p[i] - r0.position, ic.offset, atol=1e-15)
+        np.testing.assert_allclose(r0.rotation.T @ start.R[i], ic.attitude_error, atol=1e-14)
+        assert start.seeds[i] == ic.seed and np.array_equal(start.w[i], ic.rate)
+    log = simulate_batch(BASE, start, duration=0.5)
+    assert log["p"].shape == (51, 5, 3) and np.isfinite(log["torque"]).all()
