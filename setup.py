@@ -33,6 +33,7 @@ setup(
             "quad_mrp_launch = quad_mrp_control.tools.orchestrator:main",
             "recorder = quad_mrp_control.nodes.recorder_node:main",
             "analyze = quad_mrp_control.analyze:main",
+            "montecarlo = quad_mrp_control.montecarlo:main",
         ],
     },
 )
