@@ -12,6 +12,7 @@ import pytest
 from quad_mrp_control.core.config import load_config
 from quad_mrp_control.core.law.allocation import Allocation
 from quad_mrp_control.core.law.rotation import E3, rot_to_euler_zyx, rot_x, rot_y, rot_z
+from quad_mrp_control.core.sim import dynamics
 from quad_mrp_control.core.sim.dynamics import Quadrotor
 
 pytestmark = pytest.mark.core  # plain values, no ROS: the fast core run (-m core)
@@ -118,25 +119,28 @@ def torque_free_run():
     quad = make_quad()
     quad.reset(np.zeros(3), np.zeros(3), rot_z(0.3) @ rot_x(0.2), np.array([2.0, -3.0, 1.5]))
     n_rk4 = 0
-    rk4 = quad._rk4
+    rk4 = dynamics.rk4_step
 
-    def counting_rk4(*a):
+    def counting_rk4(*a, **kw):
         nonlocal n_rk4
         n_rk4 += 1
-        return rk4(*a)
+        return rk4(*a, **kw)
 
-    quad._rk4 = counting_rk4
+    dynamics.rk4_step = counting_rk4  # the step function Quadrotor.step calls, counted
     L0, E0 = _invariants(quad)
     times, dL, dE, orth, det = [], [], [], [], []
-    for _ in range(SPIN_CALLS):
-        quad.step(0.1, wrench=(0.0, np.zeros(3)))
-        L, E = _invariants(quad)
-        R = quad.state.R
-        times.append(quad.t)
-        dL.append(np.linalg.norm(L - L0) / np.linalg.norm(L0))
-        dE.append(abs(E - E0) / E0)
-        orth.append(np.linalg.norm(R.T @ R - np.eye(3)))
-        det.append(np.linalg.det(R))
+    try:
+        for _ in range(SPIN_CALLS):
+            quad.step(0.1, wrench=(0.0, np.zeros(3)))
+            L, E = _invariants(quad)
+            R = quad.state.R
+            times.append(quad.t)
+            dL.append(np.linalg.norm(L - L0) / np.linalg.norm(L0))
+            dE.append(abs(E - E0) / E0)
+            orth.append(np.linalg.norm(R.T @ R - np.eye(3)))
+            det.append(np.linalg.det(R))
+    finally:
+        dynamics.rk4_step = rk4
     return dict(
         t=np.array(times),
         dL=np.array(dL),
@@ -182,11 +186,11 @@ def test_attitude_stays_on_SO3_over_1e5_rk4_steps(torque_free_run):
     assert np.max(np.abs(r["det"] - 1.0)) < 1e-12
 
 
-def test_step_splits_dt_into_physics_substeps():
+def test_step_splits_dt_into_physics_substeps(monkeypatch):
     quad = make_quad(physics_rate=1000.0)
     calls = []
-    rk4 = quad._rk4
-    quad._rk4 = lambda x, h, c, w: calls.append(h) or rk4(x, h, c, w)
+    rk4 = dynamics.rk4_step
+    monkeypatch.setattr(dynamics, "rk4_step", lambda x, h, c, w, k: calls.append(h) or rk4(x, h, c, w, k))
     quad.reset(np.zeros(3), np.zeros(3), np.eye(3), np.zeros(3))
     quad.step(0.0105, wrench=(MASS * G, np.zeros(3)))
     assert len(calls) == 11 and all(h == pytest.approx(0.0105 / 11) for h in calls)

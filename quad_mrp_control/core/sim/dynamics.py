@@ -75,6 +75,174 @@ def _body_deriv(vx, vy, vz, q0, q1, q2, q3, wx, wy, wz, T, t0, t1, t2, k):
     )
 
 
+def rk4_step(x, h: float, rotor_cmd, wrench, k: tuple, sqrt=math.sqrt) -> list:
+    """One RK4 step of length ``h`` of model (7) from the flat state ``x = (p, v, q, ω,
+    rotors)`` (17 entries), q renormalised; returns the 17 entries. ``k`` the constants of
+    :meth:`Quadrotor._refresh`; ``rotor_cmd`` the 4 held rotor commands, or ``wrench``
+    ``(T, τ1, τ2, τ3)`` an ideal wrench.
+
+    The one home of the integration: :class:`Quadrotor` calls it on Python floats, the
+    batch plant (``core/batch/dynamics.py``) on arrays of N vehicles with ``sqrt=np.sqrt``
+    (every other operation is arithmetic, so each vehicle's numbers are the scalar ones).
+
+    Scalar-unrolled on Python floats (numpy's per-call overhead dominates
+    on 17 elements), with the operations of the vectorised form
+    ``x + h/6 (k1 + 2 k2 + 2 k3 + k4)`` in the same order; only the sums
+    inside ``A r`` and ``‖q‖`` may round differently from BLAS (an ulp).
+    With the rotor lag off or an ideal ``wrench`` the rotor thrusts, hence
+    (T, τ), are constant over the step and are evaluated once."""
+    px, py, pz, vx, vy, vz, q0, q1, q2, q3, wx, wy, wz, r0, r1, r2, r3 = x
+    tau_r, A = k[10], k[11]
+    f = _body_deriv
+    hh = h / 2
+    lag = False
+    if wrench is None:
+        T, t0, t1, t2 = _alloc(r0, r1, r2, r3, A)
+        if tau_r > 0:
+            lag = True
+            c0, c1, c2, c3 = rotor_cmd
+    else:
+        T, t0, t1, t2 = wrench
+
+    # k1 at x
+    if lag:
+        d01 = (c0 - r0) / tau_r
+        d11 = (c1 - r1) / tau_r
+        d21 = (c2 - r2) / tau_r
+        d31 = (c3 - r3) / tau_r
+    ax1, ay1, az1, e01, e11, e21, e31, bx1, by1, bz1 = f(
+        vx, vy, vz, q0, q1, q2, q3, wx, wy, wz, T, t0, t1, t2, k
+    )
+
+    # k2 at x + h/2 k1
+    vx2 = vx + hh * ax1
+    vy2 = vy + hh * ay1
+    vz2 = vz + hh * az1
+    if lag:
+        s0 = r0 + hh * d01
+        s1 = r1 + hh * d11
+        s2 = r2 + hh * d21
+        s3 = r3 + hh * d31
+        T, t0, t1, t2 = _alloc(s0, s1, s2, s3, A)
+        d02 = (c0 - s0) / tau_r
+        d12 = (c1 - s1) / tau_r
+        d22 = (c2 - s2) / tau_r
+        d32 = (c3 - s3) / tau_r
+    ax2, ay2, az2, e02, e12, e22, e32, bx2, by2, bz2 = f(
+        vx2,
+        vy2,
+        vz2,
+        q0 + hh * e01,
+        q1 + hh * e11,
+        q2 + hh * e21,
+        q3 + hh * e31,
+        wx + hh * bx1,
+        wy + hh * by1,
+        wz + hh * bz1,
+        T,
+        t0,
+        t1,
+        t2,
+        k,
+    )
+
+    # k3 at x + h/2 k2
+    vx3 = vx + hh * ax2
+    vy3 = vy + hh * ay2
+    vz3 = vz + hh * az2
+    if lag:
+        s0 = r0 + hh * d02
+        s1 = r1 + hh * d12
+        s2 = r2 + hh * d22
+        s3 = r3 + hh * d32
+        T, t0, t1, t2 = _alloc(s0, s1, s2, s3, A)
+        d03 = (c0 - s0) / tau_r
+        d13 = (c1 - s1) / tau_r
+        d23 = (c2 - s2) / tau_r
+        d33 = (c3 - s3) / tau_r
+    ax3, ay3, az3, e03, e13, e23, e33, bx3, by3, bz3 = f(
+        vx3,
+        vy3,
+        vz3,
+        q0 + hh * e02,
+        q1 + hh * e12,
+        q2 + hh * e22,
+        q3 + hh * e32,
+        wx + hh * bx2,
+        wy + hh * by2,
+        wz + hh * bz2,
+        T,
+        t0,
+        t1,
+        t2,
+        k,
+    )
+
+    # k4 at x + h k3
+    vx4 = vx + h * ax3
+    vy4 = vy + h * ay3
+    vz4 = vz + h * az3
+    if lag:
+        s0 = r0 + h * d03
+        s1 = r1 + h * d13
+        s2 = r2 + h * d23
+        s3 = r3 + h * d33
+        T, t0, t1, t2 = _alloc(s0, s1, s2, s3, A)
+        d04 = (c0 - s0) / tau_r
+        d14 = (c1 - s1) / tau_r
+        d24 = (c2 - s2) / tau_r
+        d34 = (c3 - s3) / tau_r
+    ax4, ay4, az4, e04, e14, e24, e34, bx4, by4, bz4 = f(
+        vx4,
+        vy4,
+        vz4,
+        q0 + h * e03,
+        q1 + h * e13,
+        q2 + h * e23,
+        q3 + h * e33,
+        wx + h * bx3,
+        wy + h * by3,
+        wz + h * bz3,
+        T,
+        t0,
+        t1,
+        t2,
+        k,
+    )
+
+    # x + h/6 (k1 + 2 k2 + 2 k3 + k4), evaluated left to right as numpy did
+    h6 = h / 6
+    q0 = q0 + h6 * (e01 + 2 * e02 + 2 * e03 + e04)
+    q1 = q1 + h6 * (e11 + 2 * e12 + 2 * e13 + e14)
+    q2 = q2 + h6 * (e21 + 2 * e22 + 2 * e23 + e24)
+    q3 = q3 + h6 * (e31 + 2 * e32 + 2 * e33 + e34)
+    nq = sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
+    if lag:
+        r0 = r0 + h6 * (d01 + 2 * d02 + 2 * d03 + d04)
+        r1 = r1 + h6 * (d11 + 2 * d12 + 2 * d13 + d14)
+        r2 = r2 + h6 * (d21 + 2 * d22 + 2 * d23 + d24)
+        r3 = r3 + h6 * (d31 + 2 * d32 + 2 * d33 + d34)
+    return [
+        px + h6 * (vx + 2 * vx2 + 2 * vx3 + vx4),
+        py + h6 * (vy + 2 * vy2 + 2 * vy3 + vy4),
+        pz + h6 * (vz + 2 * vz2 + 2 * vz3 + vz4),
+        vx + h6 * (ax1 + 2 * ax2 + 2 * ax3 + ax4),
+        vy + h6 * (ay1 + 2 * ay2 + 2 * ay3 + ay4),
+        vz + h6 * (az1 + 2 * az2 + 2 * az3 + az4),
+        q0 / nq,
+        q1 / nq,
+        q2 / nq,
+        q3 / nq,
+        wx + h6 * (bx1 + 2 * bx2 + 2 * bx3 + bx4),
+        wy + h6 * (by1 + 2 * by2 + 2 * by3 + by4),
+        wz + h6 * (bz1 + 2 * bz2 + 2 * bz3 + bz4),
+        r0,
+        r1,
+        r2,
+        r3,
+    ]
+
+
 class Quadrotor:
     """The simulated vehicle; see the module docstring."""
 
@@ -174,169 +342,6 @@ class Quadrotor:
             None if A is None else np.asarray(A, float).ravel().tolist(),
         )
 
-    def _rk4(self, x, h: float, rotor_cmd, wrench) -> list:
-        """One RK4 step of length ``h`` from the flat state ``x = (p, v, q, ω, rotors)``
-        (17 numbers), q renormalised; returns a list of 17 floats.
-
-        Scalar-unrolled on Python floats (numpy's per-call overhead dominates
-        on 17 elements), with the operations of the vectorised form
-        ``x + h/6 (k1 + 2 k2 + 2 k3 + k4)`` in the same order; only the sums
-        inside ``A r`` and ``‖q‖`` may round differently from BLAS (an ulp).
-        With the rotor lag off or an ideal ``wrench`` the rotor thrusts, hence
-        (T, τ), are constant over the step and are evaluated once."""
-        px, py, pz, vx, vy, vz, q0, q1, q2, q3, wx, wy, wz, r0, r1, r2, r3 = x
-        k = self._k
-        tau_r, A = k[10], k[11]
-        f = _body_deriv
-        hh = h / 2
-        lag = False
-        if wrench is None:
-            T, t0, t1, t2 = _alloc(r0, r1, r2, r3, A)
-            if tau_r > 0:
-                lag = True
-                c0, c1, c2, c3 = rotor_cmd
-        else:
-            T = wrench[0]
-            t0, t1, t2 = wrench[1]
-
-        # k1 at x
-        if lag:
-            d01 = (c0 - r0) / tau_r
-            d11 = (c1 - r1) / tau_r
-            d21 = (c2 - r2) / tau_r
-            d31 = (c3 - r3) / tau_r
-        ax1, ay1, az1, e01, e11, e21, e31, bx1, by1, bz1 = f(
-            vx, vy, vz, q0, q1, q2, q3, wx, wy, wz, T, t0, t1, t2, k
-        )
-
-        # k2 at x + h/2 k1
-        vx2 = vx + hh * ax1
-        vy2 = vy + hh * ay1
-        vz2 = vz + hh * az1
-        if lag:
-            s0 = r0 + hh * d01
-            s1 = r1 + hh * d11
-            s2 = r2 + hh * d21
-            s3 = r3 + hh * d31
-            T, t0, t1, t2 = _alloc(s0, s1, s2, s3, A)
-            d02 = (c0 - s0) / tau_r
-            d12 = (c1 - s1) / tau_r
-            d22 = (c2 - s2) / tau_r
-            d32 = (c3 - s3) / tau_r
-        ax2, ay2, az2, e02, e12, e22, e32, bx2, by2, bz2 = f(
-            vx2,
-            vy2,
-            vz2,
-            q0 + hh * e01,
-            q1 + hh * e11,
-            q2 + hh * e21,
-            q3 + hh * e31,
-            wx + hh * bx1,
-            wy + hh * by1,
-            wz + hh * bz1,
-            T,
-            t0,
-            t1,
-            t2,
-            k,
-        )
-
-        # k3 at x + h/2 k2
-        vx3 = vx + hh * ax2
-        vy3 = vy + hh * ay2
-        vz3 = vz + hh * az2
-        if lag:
-            s0 = r0 + hh * d02
-            s1 = r1 + hh * d12
-            s2 = r2 + hh * d22
-            s3 = r3 + hh * d32
-            T, t0, t1, t2 = _alloc(s0, s1, s2, s3, A)
-            d03 = (c0 - s0) / tau_r
-            d13 = (c1 - s1) / tau_r
-            d23 = (c2 - s2) / tau_r
-            d33 = (c3 - s3) / tau_r
-        ax3, ay3, az3, e03, e13, e23, e33, bx3, by3, bz3 = f(
-            vx3,
-            vy3,
-            vz3,
-            q0 + hh * e02,
-            q1 + hh * e12,
-            q2 + hh * e22,
-            q3 + hh * e32,
-            wx + hh * bx2,
-            wy + hh * by2,
-            wz + hh * bz2,
-            T,
-            t0,
-            t1,
-            t2,
-            k,
-        )
-
-        # k4 at x + h k3
-        vx4 = vx + h * ax3
-        vy4 = vy + h * ay3
-        vz4 = vz + h * az3
-        if lag:
-            s0 = r0 + h * d03
-            s1 = r1 + h * d13
-            s2 = r2 + h * d23
-            s3 = r3 + h * d33
-            T, t0, t1, t2 = _alloc(s0, s1, s2, s3, A)
-            d04 = (c0 - s0) / tau_r
-            d14 = (c1 - s1) / tau_r
-            d24 = (c2 - s2) / tau_r
-            d34 = (c3 - s3) / tau_r
-        ax4, ay4, az4, e04, e14, e24, e34, bx4, by4, bz4 = f(
-            vx4,
-            vy4,
-            vz4,
-            q0 + h * e03,
-            q1 + h * e13,
-            q2 + h * e23,
-            q3 + h * e33,
-            wx + h * bx3,
-            wy + h * by3,
-            wz + h * bz3,
-            T,
-            t0,
-            t1,
-            t2,
-            k,
-        )
-
-        # x + h/6 (k1 + 2 k2 + 2 k3 + k4), evaluated left to right as numpy did
-        h6 = h / 6
-        q0 = q0 + h6 * (e01 + 2 * e02 + 2 * e03 + e04)
-        q1 = q1 + h6 * (e11 + 2 * e12 + 2 * e13 + e14)
-        q2 = q2 + h6 * (e21 + 2 * e22 + 2 * e23 + e24)
-        q3 = q3 + h6 * (e31 + 2 * e32 + 2 * e33 + e34)
-        nq = math.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
-        if lag:
-            r0 = r0 + h6 * (d01 + 2 * d02 + 2 * d03 + d04)
-            r1 = r1 + h6 * (d11 + 2 * d12 + 2 * d13 + d14)
-            r2 = r2 + h6 * (d21 + 2 * d22 + 2 * d23 + d24)
-            r3 = r3 + h6 * (d31 + 2 * d32 + 2 * d33 + d34)
-        return [
-            px + h6 * (vx + 2 * vx2 + 2 * vx3 + vx4),
-            py + h6 * (vy + 2 * vy2 + 2 * vy3 + vy4),
-            pz + h6 * (vz + 2 * vz2 + 2 * vz3 + vz4),
-            vx + h6 * (ax1 + 2 * ax2 + 2 * ax3 + ax4),
-            vy + h6 * (ay1 + 2 * ay2 + 2 * ay3 + ay4),
-            vz + h6 * (az1 + 2 * az2 + 2 * az3 + az4),
-            q0 / nq,
-            q1 / nq,
-            q2 / nq,
-            q3 / nq,
-            wx + h6 * (bx1 + 2 * bx2 + 2 * bx3 + bx4),
-            wy + h6 * (by1 + 2 * by2 + 2 * by3 + by4),
-            wz + h6 * (bz1 + 2 * bz2 + 2 * bz3 + bz4),
-            r0,
-            r1,
-            r2,
-            r3,
-        ]
-
     def step(self, dt: float, rotor_cmd=None, wrench=None) -> None:
         """Advance by ``dt`` s holding the rotor command (N, clipped to the
         rotor limits) or, with ``wrench=(T, τ)``, an ideal thrust and torque."""
@@ -351,15 +356,15 @@ class Quadrotor:
             cmd: tuple | None = tuple(sat.tolist())
         else:
             cmd = None
-            wrench = (float(wrench[0]), tuple(np.asarray(wrench[1], float).tolist()))
+            wrench = (float(wrench[0]), *np.asarray(wrench[1], float).tolist())
         n = max(1, int(math.ceil(dt / self.h_max - 1e-9)))
         h = dt / n
         st = self.state
         x = st.p.tolist() + st.v.tolist() + st.q.tolist() + st.w.tolist() + st.rotors.tolist()
         self._refresh()
-        rk4 = self._rk4
+        k = self._k
         for _ in range(n):
-            x = rk4(x, h, cmd, wrench)
+            x = rk4_step(x, h, cmd, wrench, k)
         self.state = RigidBodyState(
             np.array(x[0:3], float),
             np.array(x[3:6], float),
