@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..law.allocation import Allocation
-from ..law.attitude import ATTITUDE_INTEGRALS
+from ..law.attitude import ATTITUDE_INTEGRALS, attitude_integral_rate
 from ..law.controller import ControllerState, InputError
 from ..law.rotation import E3, I3, cross_many, mrp_kinematics_many, rot_to_quat_many, skew_many
 from ..law.saturation import Saturation
@@ -280,16 +280,7 @@ def attitude_law_many(
     s_om = sat_omega(k_omega * omega_err)
     s_ep = sat_eps(k_eps * eps)
     torque = -_mtv(mrp_kinematics_many(theta), s_th) - s_om - s_ep - tau_f  # (47)
-    if attitude_integral == "rate":
-        eps_dot = k_theta * omega_err  # paper: ϵ̃̇ = kϑ ω̃
-    elif attitude_integral == "rate_mrp":
-        eps_dot = k_theta * (omega_err + c_eps * theta)
-    elif attitude_integral == "mrp":
-        eps_dot = k_theta * c_eps * theta
-    else:
-        raise ValueError(
-            f"unknown attitude_integral {attitude_integral!r}; choose one of {ATTITUDE_INTEGRALS}"
-        )
+    eps_dot = attitude_integral_rate(attitude_integral, k_theta, c_eps, omega_err, theta)
     return _Attitude(torque, s_th, s_om, s_ep, omega_err, eps_dot)
 
 

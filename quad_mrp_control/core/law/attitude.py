@@ -67,14 +67,17 @@ def attitude_law(
     s_om = sat_omega(k_omega * omega_err)
     s_ep = sat_eps(k_eps * eps)
     torque = -mrp_kinematics(theta).T @ s_th - s_om - s_ep - tau_f  # (47)
-    if attitude_integral == "rate":
-        eps_dot = k_theta * omega_err  # paper: ϵ̃̇ = kϑ ω̃
-    elif attitude_integral == "rate_mrp":
-        eps_dot = k_theta * (omega_err + c_eps * theta)
-    elif attitude_integral == "mrp":
-        eps_dot = k_theta * c_eps * theta
-    else:
-        raise ValueError(
-            f"unknown attitude_integral {attitude_integral!r}; choose one of {ATTITUDE_INTEGRALS}"
-        )
+    eps_dot = attitude_integral_rate(attitude_integral, k_theta, c_eps, omega_err, theta)
     return AttitudeOutput(torque, s_th, s_om, s_ep, tau_f, omega_err, omega_bar, eps_dot)
+
+
+def attitude_integral_rate(attitude_integral: str, k_theta, c_eps, omega_err, theta):
+    """ϵ̃̇ of the chosen integral (see the module docstring); elementwise, so ``omega_err``
+    and ``theta`` may be one vehicle's (3,) or a batch's (N, 3)."""
+    if attitude_integral == "rate":
+        return k_theta * omega_err  # paper: ϵ̃̇ = kϑ ω̃
+    if attitude_integral == "rate_mrp":
+        return k_theta * (omega_err + c_eps * theta)
+    if attitude_integral == "mrp":
+        return k_theta * c_eps * theta
+    raise ValueError(f"unknown attitude_integral {attitude_integral!r}; choose one of {ATTITUDE_INTEGRALS}")
