@@ -362,17 +362,25 @@ class Supervisor:
             return False, f"flip refused: mode is '{self.mode}' (needs 'tracking' or 'hold')"
         if self.flip is not None or self.flip_pending is not None:
             return False, "flip refused: a flip is already running or scheduled"
-        peak = Flip.peak_rate(s.flip_duration)
-        lam = self.certificate.lambdas["Lambda_omega"]
-        if peak > lam:
-            return False, (f"flip refused: peak rate {peak:.3g} rad/s of a {s.flip_duration} s flip "
-                           f"exceeds the certified Λω = {lam:.3g} rad/s (raise simulation.flip_duration)")
+        too_fast = self.flip_too_fast()
+        if too_fast:
+            return False, f"flip refused: {too_fast}"
         if start is not None and math.isfinite(start) and start > self._t_odom:
             self.flip_pending = float(start)
             return True, f"{s.flip_axis} flip of {s.flip_duration} s scheduled at t = {start:.3f} s"
         t0 = self._t_odom + 1e-9
         self.flip = Flip(t0, s.flip_duration, self._last_Rd.copy(), s.flip_axis)
         return True, f"{s.flip_axis} flip of {s.flip_duration} s started at t = {t0:.3f} s"
+
+    def flip_too_fast(self) -> str | None:
+        """Why a flip of the configured duration is outside the certificate (its peak rate
+        above the certified Λω), or None: the certifier's bounds hold only inside it."""
+        D = self.cfg.simulation.flip_duration
+        peak, lam = Flip.peak_rate(D), self.certificate.lambdas["Lambda_omega"]
+        if peak <= lam:
+            return None
+        return (f"peak rate {peak:.3g} rad/s of a {D} s flip exceeds the certified Λω = {lam:.3g} rad/s "
+                "(raise simulation.flip_duration)")
 
     def set_enabled(self, enabled: bool) -> str:
         """Arm or disarm. Publishes nothing by itself: disarmed, the next odometry is

@@ -42,6 +42,8 @@ def simulate(cfg, duration: float | None = None) -> dict:
     traj = make_trajectory(cfg)
     sup = Supervisor(cfg, trajectory=traj)
     flips = sorted(s.flip_times)
+    if flips and sup.flip_too_fast():
+        raise ValueError(f"simulation.flip_times: {sup.flip_too_fast()}")
     log: dict[str, np.ndarray] = {k: np.zeros((n, 3)) for k in _STATE3 + _TERMS3}
     log.update({k: np.zeros(n) for k in _SCALARS})
     log["rotors"] = np.zeros((n, 4))
@@ -54,11 +56,8 @@ def simulate(cfg, duration: float | None = None) -> dict:
         cmd = sup.on_odometry(t, VehicleState(p, vel, R, w), t_received=t)
         assert cmd is not None  # every stamp is new and answered
         if flips and sup.flip is None and sup.flip_pending is None:
-            ok, why = sup.request_flip(start=flips[0])  # from the first step at or after it
-            if ok:
+            if sup.request_flip(start=flips[0])[0]:  # from the first step at or after it
                 flips.pop(0)
-            elif "exceeds" in why:
-                raise ValueError(f"simulation.flip_times: {why}")
         ref = traj.sample(t)
         terms = cmd.terms
         Rtrue = x.R
