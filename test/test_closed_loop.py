@@ -100,3 +100,9 @@ def test_constant_disturbances_rejected_by_the_integrals(run):
         assert s["tracking"]["position_error_m"]["mean_last_5s"] < 0.035
         assert s["tracking"]["attitude_error_mrp"]["mean_last_5s"] < 0.035
         assert np.max(np.abs(log["sigma_eps"][last5])) > 0.9 * cfg.controller.M_eps
+
+
+def test_a_scenario_flip_faster_than_the_certificate_is_refused_before_it_runs():
+    hover = load_config("config/hover.yaml").with_(simulation={"flip_times": [1.0], "flip_duration": 1.0})
+    with pytest.raises(ValueError, match=r"simulation.flip_times: peak rate .* exceeds the certified Λω"):
+        simulate(hover, duration=2.0)
