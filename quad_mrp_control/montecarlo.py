@@ -87,7 +87,7 @@ def run_chunk(cfg, seeds, hard: list, args, cert) -> list[dict]:
     return rows
 
 
-def summarize(rows: list[dict], args, cfg, config_path, wall_s: float, partial: bool) -> dict:
+def summarize(rows: list[dict], args, config_path, wall_s: float, partial: bool) -> dict:
     n = len(rows)
     conv = sum(r["converged"] for r in rows)
 
@@ -236,7 +236,7 @@ def main(argv=None) -> int:
                       f"ETA {(args.runs - len(rows)) / rate:.0f} s", end="", file=sys.stderr)  # fmt: skip
     except KeyboardInterrupt:
         partial = True
-    summary = summarize(rows, args, cfg, path, time.perf_counter() - t0, partial)
+    summary = summarize(rows, args, path, time.perf_counter() - t0, partial)
     _write(out, rows, summary)
     print(f"\nmontecarlo: {summary['converged']} of {summary['runs']} runs converged"
           f"{' (partial: interrupted)' if partial else ''}; {summary['bound_violations']} bound violations, "

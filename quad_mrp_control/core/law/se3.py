@@ -82,7 +82,8 @@ def se3_law(p, v, R, w, pd, vd, ad, Rr, wr, mass, g, J, k_x, k_v, k_R, k_omega) 
 class SE3Controller:
     """The baseline for one vehicle, with the interface of ``TrackingController``:
     ``update(t, state, ref)`` returns a :class:`Command` (the law's terms it has no
-    counterpart for, the σ and the MRP set, are zero and +1)."""
+    counterpart for, the σ and the MRP set, are zero and +1). It has no state: no integral,
+    no hybrid set."""
 
     def __init__(self, cfg):
         self.cfg = cfg
@@ -90,11 +91,6 @@ class SE3Controller:
         self.gains = (c.se3_k_x, c.se3_k_v, c.se3_k_R, c.se3_k_omega)
         self.J = np.asarray(v.inertia, float)
         self.allocation = Allocation(v.arm_length, tuple(v.yaw_coefficients), tuple(v.rotor_thrust_max))
-        self.t_last: float | None = None
-
-    def reset(self) -> None:
-        """Nothing to clear: the law has no integral or hybrid state."""
-        self.t_last = None
 
     def update(self, t: float, state: VehicleState, ref) -> Command:
         state, ref = check_state(state), check_reference(ref)
@@ -113,5 +109,4 @@ class SE3Controller:
             R_d=out.R_d, omega_d=out.omega_d, omega_d_dot=z, u_p=out.force / v.mass, zeta=z, eps=z,
         )  # fmt: skip
         act = Actuation(float(out.thrust), out.torque, rotors, bool(np.any(np.abs(rotors - raw) > 1e-12)))
-        self.t_last = float(t)
         return Command(float(t), "tracking", act, terms)
