@@ -64,6 +64,12 @@ STATUS_KEYS: dict[str, dict[str, str]] = {
         "compute_ms_max": FLOAT,
         "resyncs": INT,
         "max_angular_rate_rad_s": FLOAT,
+        "late_odometry": INT,
+        "late_odometry_max_s": FLOAT,
+        "odometry_lost": INT,
+        "odometry_lost_fraction": FLOAT,
+        "odometry_period_s": FLOAT,
+        "parameter_changes": INT,
     },
     "simulator": {
         "mode": STRING,
