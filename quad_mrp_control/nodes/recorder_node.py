@@ -27,7 +27,14 @@ when it cannot start (a bad parameter, an output that is not empty);
 :data:`EXIT_INCOMPLETE` (3) when it ran but the bag lacks something: a
 message lost with a segment that could not be written (a full disk), a
 message that could not be written, or a closed segment that ``metadata.yaml``
-does not list because its rewrite failed. The last log line then says, at
+does not list because its rewrite failed, or a message a publisher sent
+that never reached the recorder: a gap in the publisher's sequence numbers
+(rmw's ``publication_sequence_number``; a recorder stalled past the writers'
+history, :mod:`quad_mrp_control.ros.qos`), counted per topic of one publisher
+(``MISSED 1700 messages the publishers sent, never received ...: /odom 170,
+...``) and written into the bag's ``metadata.yaml`` (``custom_data``:
+``quad_mrp_control.messages_missed``, ``quad_mrp_control.missed.<topic>``).
+The last log line then says, at
 ERROR, how many messages were lost per topic and why (``LOST 472 of 708
 messages: /big 236, /odom 236; why: No space left on device (472)``),
 preceded by what is kept for ``mcap recover`` and the complete segments the
@@ -40,7 +47,8 @@ change the status: nothing of theirs was given to the bag.
 Status: a DiagnosticArray on ``/diagnostics`` every ``1/diagnostics_rate``
 s (wall time), named ``<node>: recorder``, with the bag's own counts
 (:meth:`~quad_mrp_control.tools.recording.SegmentedBag.stats`): messages written
-(in total and ``written.<topic>``), in closed segments, lost, segments closed
+(in total and ``written.<topic>``), in closed segments, lost, missed (sent by
+a publisher, never received: ``messages_missed`` and ``missed.<topic>``), segments closed
 and failed, write errors (``write_errors.<topic>``) and the last error's
 text, bytes on disk, the bag path; topics that cannot be recorded as
 ``problem.<topic>``. OK; WARN once anything failed; ERROR while the bag cannot
@@ -83,6 +91,7 @@ from rclpy.signals import uninstall_signal_handlers
 
 from ..ros import convert
 from ..ros.events import quiet_publisher
+from ..ros.qos import STREAM_DEPTH
 from ..ros.run import StartupError, run_node
 from ..ros.throttle import WarnThrottle
 from ..tools.recording import (
@@ -103,11 +112,13 @@ PARAMETERS = {
     "output": ("", "bag directory (absent or empty); default bag_<YYYYmmdd_HHMMSS> in the cwd"),
     "segment_s": (10.0, "s; the bag is closed and re-listed every segment_s (a hard kill loses at most one)"),
     "discovery_period": (0.25, "s between graph discoveries of the topics not yet recorded"),
-    "depth": (1000, "queue depth of each subscription (KEEP_LAST)"),
+    "depth": (STREAM_DEPTH, "queue depth of each subscription (KEEP_LAST; the writers' history, ros/qos.py)"),
     "diagnostics_rate": (1.0, "Hz of the recorder's status on /diagnostics (wall time)"),
 }
 WARN_PERIOD = 10.0
-TAKE_PERIOD = 0.02  # s between the batches taken from the subscriptions (a depth of 1000 holds 2 s at 500 Hz)
+TAKE_PERIOD = (
+    0.02  # s between the batches taken from the subscriptions (a depth of 5000 holds 10 s at 500 Hz)
+)
 EXIT_INCOMPLETE = 3  # the recorder ran, but the bag lacks messages it received (module docstring)
 LEVELS = {"ok": DiagnosticStatus.OK, "warn": DiagnosticStatus.WARN, "error": DiagnosticStatus.ERROR}
 
@@ -248,6 +259,8 @@ class RecorderNode(Node):
             try:
                 if topic in self.subs:
                     self._check_types(topic, present[topic])
+                    if topic not in self.bag.unchecked and self.count_publishers(topic) > 1:
+                        self.bag.uncheck(topic, "more than one publisher")
                     continue
                 infos = self.get_publishers_info_by_topic(topic)
                 if infos:  # only subscribers so far: no offer to match yet
@@ -316,6 +329,8 @@ class RecorderNode(Node):
             callback_group=self._polled,  # taken in batches by _take, events by _discover
         )
         self.bag.add_topic(TopicInfo(topic, msgtype, msgdef, rihs01, offered))
+        if len(infos) > 1:  # sequence numbers are per writer: no count of what never arrived
+            self.bag.uncheck(topic, "more than one publisher")
         self.subs[topic] = sub  # no callback runs before this method returns
         self.problems.pop(topic, None)
         if req.note:
@@ -333,6 +348,7 @@ class RecorderNode(Node):
         if self._closed:
             return 0
         batch = []
+        see = self.bag.see
         for topic, sub in self.subs.items():
             handle, msg_type = sub.handle, sub.msg_type
             for _ in range(self.depth):
@@ -347,6 +363,8 @@ class RecorderNode(Node):
                     break
                 data, info = got
                 ts = info.get("received_timestamp", 0) if info else 0
+                if info:  # what the publisher sent that never came (a gap in its numbers)
+                    see(topic, info.get("publication_sequence_number"))
                 batch.append((ts if ts > 0 else time.time_ns(), topic, data))
         batch.sort(key=_by_time)
         write = self.bag.write
@@ -361,6 +379,8 @@ class RecorderNode(Node):
         # the middleware's arrival time (system clock, ns), not the callback's: a callback
         # that runs late (a busy executor) must not reorder a command before its odometry
         ts = info.get("received_timestamp", 0) if info else 0
+        if info:
+            self.bag.see(topic, info.get("publication_sequence_number"))
         try:
             self.bag.write(topic, ts if ts > 0 else time.time_ns(), data)  # counts, and errors
         except RecordingError as e:
@@ -388,7 +408,7 @@ class RecorderNode(Node):
         }
         for t, n in b.written.items():  # every topic of the bag (add_topic)
             values[f"written.{t}"] = n
-        for what, counts in (("lost", b.lost), ("write_errors", b.write_errors)):
+        for what, counts in (("lost", b.lost), ("write_errors", b.write_errors), ("missed", b.missed)):
             for t, n in counts.items():
                 values[f"{what}.{t}"] = n
         for t, text in self.problems.items():
@@ -462,6 +482,7 @@ class RecorderNode(Node):
                 extra = "".join(
                     f", {n} {what}"
                     for what, n in (
+                        ("missed (sent, never received)", b.missed.get(topic, 0)),
                         ("lost with a segment", b.lost.get(topic, 0)),
                         ("write errors", self.write_errors.get(topic, 0)),
                     )

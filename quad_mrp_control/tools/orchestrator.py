@@ -46,7 +46,8 @@ from pathlib import Path
 import numpy as np
 
 from .. import diagnostics
-from ..core.config import ConfigError, load_config
+from ..core.config import ConfigError, load_config, read_params_file, ros_parameters
+from ..core.law.certifier import certify
 from ..core.reference.trajectory import make_trajectory
 from ..scenario import find_config
 from ..topics import RECORDED_TOPICS
@@ -64,6 +65,16 @@ REFERENCE_HORIZON_MARGIN_S = 10.0  # s of reference past the run (the windows lo
 DRAIN_TIMEOUT_S = 20.0  # wall s the nodes stay up after the sim stops, for the recorder to catch up
 END_WALL_TIMEOUT_S = 60.0  # the controller's wall_timeout after the end of a run (its maximum; > the drain)
 
+
+CLOCK_TIMEOUT_S = 10.0  # wall s /clock may stand still while every node lives (--clock-timeout)
+MAX_MISSED_FRACTION = 0.01  # missed cycles beyond this share of the steps: a fault (--max-missed-fraction)
+PROGRESS_PERIOD_S = 60.0  # wall s between the launcher's progress lines in a long run
+WAIT_NOTICE_S = 10.0  # wall s of waiting (start-up, a still clock) before it says what for
+# the launcher's exit codes (docs/nodes.md, "Exit status")
+EXIT_OK, EXIT_FAILED, EXIT_REFUSED, EXIT_FAULTS = 0, 1, 2, 3
+RECORDER_EXIT_INCOMPLETE = 3  # the recorder's: it ran, but the bag lacks messages (recorder_node)
+# what the launcher writes into --out (--overwrite replaces these, and only these)
+RUN_OUTPUTS = ("bag", "logs", "summary.json", "config.yaml")
 
 DISCOVERY_RANGES = ("LOCALHOST", "SUBNET", "OFF", "SYSTEM_DEFAULT")
 NODE_NAMES = tuple(name for name, _ in NODES + (RECORDER,))
@@ -262,6 +273,57 @@ def _lock_domain(domain: int, exclusive: bool):
     return os.fdopen(fd, "rb")
 
 
+def vehicle_lock_path(domain: int, ns: str) -> Path:
+    """The lock file of one vehicle (namespace) on ``domain``: ``domain-42-vehicle-uav1.lock``
+    (``...-vehicle-root.lock`` for the root namespace)."""
+    name = (ns or "").strip("/").replace("/", "+") or "root"
+    return lock_dir() / f"domain-{domain}-vehicle-{name}.lock"
+
+
+def _lock_vehicle(domain: int, ns: str, who: str):
+    """(the open lock file, None) once this launcher holds the exclusive lock of its vehicle on
+    ``domain`` (it writes ``who`` into the file); (None, who holds it) when another process
+    does; (None, None) when the lock directory is not usable (discovery alone decides then).
+    Taken before any discovery and held for the run: of two launchers of one vehicle started
+    together on one domain exactly one gets it (each had seen the other's monitor in its
+    discovery, and both refused). The kernel drops it when this process ends."""
+    path = vehicle_lock_path(domain, ns)
+    try:
+        if not path.parent.is_dir():
+            path.parent.mkdir(parents=True, exist_ok=True)
+            try:
+                os.chmod(path.parent, 0o1777)
+            except OSError:
+                pass
+        try:
+            fd, writable = os.open(path, os.O_RDWR | os.O_CREAT, 0o666), True
+        except PermissionError:  # another user's file: lockable, not writable
+            fd, writable = os.open(path, os.O_RDONLY), False
+    except OSError:
+        return None, None
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        holder = ""
+        for _ in range(10):  # the holder writes its name right after its flock
+            try:
+                holder = os.pread(fd, 4096, 0).decode(errors="replace").strip()
+            except OSError:
+                break
+            if holder:
+                break
+            time.sleep(0.05)
+        os.close(fd)
+        return None, f"{holder or 'another process'} (lock file {path})"
+    if writable:
+        try:
+            os.ftruncate(fd, 0)
+            os.pwrite(fd, who.encode(), 0)
+        except OSError:
+            pass
+    return os.fdopen(fd, "rb"), None
+
+
 def _ros_args(node: str, args, config: Path, duration: float) -> list[str]:
     out = ["--ros-args", "--params-file", str(config)]
     if args.namespace:
@@ -337,6 +399,7 @@ class Monitor:
         self.truth: list = []
         self.cmds: list = []
         self.diag: dict = {}
+        self.errors_seen: dict = {}  # status name -> ERROR statuses received (count, first, last)
         self.traj = None  # the scenario's trajectory, made for the summary (not on the start's path)
         n = self.node
         self.clock_sub = n.create_subscription(Clock, self.clock_topic, self._on_clock, 10)
@@ -481,12 +544,19 @@ class Monitor:
             # simulator is "...sim_node: simulator"
             if s.name.split(": ", 1)[0].rsplit("/", 1)[0] != self.ns:
                 continue
+            level = int.from_bytes(s.level, "little") if isinstance(s.level, bytes) else int(s.level)
             self.diag[s.name] = {
-                "level": int.from_bytes(s.level, "little") if isinstance(s.level, bytes) else int(s.level),
+                "level": level,
                 "message": s.message,
                 "received": time.monotonic(),
                 **diagnostics.parse_values(s.values),
             }
+            if level >= 2:  # ERROR (and STALE): kept for the summary, however short it lasted
+                e = self.errors_seen.setdefault(
+                    s.name, {"count": 0, "first": s.message, "first_at_sim_s": getattr(self, "t_sim", -1.0)}
+                )
+                e["count"] += 1
+                e["last"] = s.message
 
     def wait_diagnostics(self, since: float, timeout: float = 3.0) -> None:
         """Until every node's status has been received after ``since`` (monotonic)."""
@@ -566,7 +636,14 @@ class Monitor:
         }
         pending = set(self.services) | {"reference_node"} | set(readers)
         recording = "recorder" in procs
+        notice = time.monotonic() + WAIT_NOTICE_S
         while pending:
+            if time.monotonic() > notice:  # a long start-up says what it waits for
+                notice = time.monotonic() + WAIT_NOTICE_S
+                print(
+                    f"quad_mrp_launch: waiting for the nodes to come up: {sorted(pending)} "
+                    f"({max(end - time.monotonic(), 0.0):.0f} s left of --startup-timeout {timeout:g} s)"
+                )
             for name, p in procs.items():
                 if p.poll() is not None:
                     raise LaunchError(f"{name} exited with code {p.returncode} during start-up")
@@ -687,6 +764,13 @@ class Monitor:
                         "real_time_factor",
                         "steps",
                         "callback_errors",
+                        "stopped",
+                        # the command stalls (sim_node's; absent from an older sim_node: None)
+                        "command_stalls",
+                        "command_stall_max_s",
+                        "command_stall_total_s",
+                        "command_stall_log",
+                        "loss_action",
                     )
                 },
             }
@@ -707,10 +791,19 @@ class Monitor:
                         "compute_ms_max",
                         "duplicates",
                         "callback_errors",
+                        "commands_published",
+                        "odometry_received",
+                        # late and lost odometry (the controller's; absent from an older one)
+                        "late_odometry",
+                        "late_odometry_max_s",
+                        "odometry_lost",
+                        "odometry_lost_fraction",
                     )
                     or k.startswith("rejected.")
                 },
             }
+        if self.errors_seen:
+            out["diagnostics_errors"] = {k: dict(v) for k, v in self.errors_seen.items()}
         return out
 
 
@@ -770,6 +863,149 @@ def stream_summary(cfg, truth_rows, cmd_rows, traj=None, controller_diagnostics:
     return out
 
 
+class ClockWatch:
+    """Whether the vehicle's sim time still advances, for the launcher's run loop: fed the
+    latest ``/clock`` time and the wall time (monotonic s, the caller's clock), it says
+    ``"stalled"`` once the clock has stood still for ``timeout`` s, ``"notice"`` once (per
+    standstill) after ``notice`` s of it, ``"progress"`` every ``progress`` s of a run that
+    advances, else ``"ok"``; with the seconds the clock has stood still."""
+
+    def __init__(self, timeout: float, now: float, notice: float = WAIT_NOTICE_S, progress=PROGRESS_PERIOD_S):
+        self.timeout = float(timeout)
+        self.notice = min(float(notice), self.timeout / 2)
+        self.progress = float(progress)
+        self.t_sim: float | None = None
+        self.since = now  # wall time of the last change of the clock
+        self._noticed = False
+        self._next_progress = now + self.progress
+
+    def update(self, t_sim: float, now: float) -> tuple[str, float]:
+        if t_sim != self.t_sim:
+            self.t_sim, self.since, self._noticed = t_sim, now, False
+        still = now - self.since
+        if still >= self.timeout:
+            return "stalled", still
+        if still >= self.notice and not self._noticed:
+            self._noticed = True
+            return "notice", still
+        if now >= self._next_progress:
+            self._next_progress = now + self.progress
+            return "progress", still
+        return "ok", still
+
+
+def recording_summary(bag: Path, recorder_status: dict | None, controller: dict | None, ns: str) -> dict:
+    """What the bag lacks of what the nodes sent (the summary's ``recording``):
+
+    - ``missed``: per topic, messages a publisher sent that the recorder never received
+      (the gaps in the publishers' sequence numbers it counted, from the bag's
+      ``metadata.yaml`` custom_data, else its last status);
+    - ``tail_missing``: commands the controller says it published (``commands_published``,
+      its last status) beyond what the bag holds and missed of ``cmd_wrench`` and
+      ``cmd_rotor_thrusts`` (a tail the recorder never got, which no gap shows);
+    - ``lost``: messages received but not in the bag (a segment or a write that failed);
+    - ``messages_missing``: all of these together; ``source`` says where the counts are from."""
+    import yaml
+
+    out: dict = {"bag": str(bag)}
+    meta = None
+    try:
+        meta = yaml.safe_load((bag / "metadata.yaml").read_text())
+    except (OSError, yaml.YAMLError):
+        pass
+    from .recording import read_missed
+
+    missed = read_missed(meta) if meta else None
+    st = recorder_status or {}
+    if missed is not None:
+        out["source"] = "bag metadata.yaml (custom_data)"
+    elif st:
+        missed = {k[len("missed.") :]: int(v) for k, v in st.items() if k.startswith("missed.")}
+        out["source"] = "the recorder's last status"
+    else:
+        out["source"] = "none: no metadata.yaml with counts and no status of the recorder"
+        missed = {}
+    counts: dict[str, int] = {}
+    if meta:
+        for t in (meta.get("rosbag2_bagfile_information") or {}).get("topics_with_message_count") or []:
+            counts[t["topic_metadata"]["name"]] = int(t["message_count"])
+    tail: dict[str, int] = {}
+    sent = (controller or {}).get("commands_published")
+    if meta and isinstance(sent, int):
+        for topic in (f"{ns}/cmd_wrench", f"{ns}/cmd_rotor_thrusts"):
+            have = counts.get(topic, 0) + missed.get(topic, 0)
+            if sent > have:
+                tail[topic] = sent - have
+    lost: dict[str, int] = {}
+    for what in ("lost.", "write_errors."):
+        for k, v in st.items():
+            if k.startswith(what):
+                lost[k[len(what) :]] = lost.get(k[len(what) :], 0) + int(v)
+    out.update(
+        {
+            "missed": missed,
+            "tail_missing": tail,
+            "lost": lost,
+            "messages_missing": sum(missed.values()) + sum(tail.values()) + sum(lost.values()),
+        }
+    )
+    return out
+
+
+def run_faults(s: dict, max_missed_fraction: float = MAX_MISSED_FRACTION) -> list[str]:
+    """What makes a run that went through a faulty one (exit 3), one line each naming the
+    node: a command stall past the simulator's timeout, odometry older than the controller's
+    ``odom_timeout`` when it was processed, missed cycles beyond ``max_missed_fraction`` of
+    the steps, messages the nodes sent that the bag lacks. Keys that are absent (an older
+    node) are no fault."""
+    faults = []
+    sm = s.get("simulator") or {}
+    who = str(sm.get("name", "sim_node")).split(": ")[0]
+    n = sm.get("command_stalls")
+    if isinstance(n, int) and n > 0:
+        faults.append(
+            f"{who}: {n} command stall{'s' if n != 1 else ''} past its timeout (longest "
+            f"{_fmt(sm.get('command_stall_max_s'))} s, {_fmt(sm.get('command_stall_total_s'))} s in all; "
+            f"loss action {sm.get('loss_action')}): {sm.get('command_stall_log') or ''}".rstrip(": ")
+        )
+    missed, steps = sm.get("missed_cycles"), sm.get("steps")
+    if (
+        isinstance(missed, int)
+        and isinstance(steps, int)
+        and steps > 0
+        and missed > max_missed_fraction * steps
+    ):
+        faults.append(
+            f"{who}: {missed} missed cycles of {steps} steps ({100 * missed / steps:.2f} % > "
+            f"{100 * max_missed_fraction:g} %, --max-missed-fraction)"
+        )
+    c = s.get("controller") or {}
+    n = c.get("late_odometry")
+    if isinstance(n, int) and n > 0:
+        faults.append(
+            f"{str(c.get('name', 'controller_node')).split(': ')[0]}: {n} odometry message"
+            f"{'s' if n != 1 else ''} older than odom_timeout when processed (oldest "
+            f"{_fmt(c.get('late_odometry_max_s'))} s)"
+        )
+    r = s.get("recording") or {}
+    if r.get("messages_missing"):
+        parts = [
+            f"{what} " + ", ".join(f"{t} {k}" for t, k in sorted(counts.items()))
+            for what, counts in (
+                ("sent but never received:", r.get("missed") or {}),
+                ("published by the controller beyond the bag's end:", r.get("tail_missing") or {}),
+                ("received but not written:", r.get("lost") or {}),
+            )
+            if counts
+        ]
+        faults.append(f"recorder: {r['messages_missing']} messages missing from the bag; " + "; ".join(parts))
+    return faults
+
+
+def _fmt(x) -> str:
+    return f"{x:.2f}" if isinstance(x, (int, float)) else "?"
+
+
 def _raise_interrupt(signum, frame):
     raise KeyboardInterrupt(f"signal {signum}")
 
@@ -825,9 +1061,91 @@ def _print_summary(s: dict) -> None:
             f"  controller: mode {c.get('mode')}, rejected {c.get('rejected_total')}, "
             f"hybrid jumps {c.get('hybrid_jumps')}, flips {c.get('flips')}"
         )
+    if sm and sm.get("command_stalls") is not None:
+        print(
+            f"  command stalls: {sm['command_stalls']} (longest {_fmt(sm.get('command_stall_max_s'))} s, "
+            f"{_fmt(sm.get('command_stall_total_s'))} s in all), loss action {sm.get('loss_action')}"
+            + (f": {sm['command_stall_log']}" if sm.get("command_stall_log") else "")
+        )
+    if c and c.get("late_odometry") is not None:
+        print(
+            f"  odometry: late {c['late_odometry']} (oldest {_fmt(c.get('late_odometry_max_s'))} s), "
+            f"lost {c.get('odometry_lost')} ({100 * float(c.get('odometry_lost_fraction') or 0.0):.2f} %)"
+        )
+    r = s.get("recording")
+    if r:
+        print(
+            f"  bag: {r['messages_missing']} messages missing"
+            + (
+                " ("
+                + ", ".join(f"{t} {n}" for t, n in sorted((r.get("missed") or {}).items()))
+                + " never received)"
+                if r.get("missed")
+                else ""
+            )
+        )
+    for name, e in sorted((s.get("diagnostics_errors") or {}).items()):
+        print(
+            f"  ERROR on /diagnostics from {name}: {e['count']} status(es), the first at t = "
+            f"{e.get('first_at_sim_s', -1.0):.2f} s: {e['first']}"
+        )
     for who, d in (("controller", c), ("simulator", sm)):
         if d and d.get("callback_errors"):
             print(f"  WARNING: {who}: {d['callback_errors']} callbacks failed (see its log)")
+
+
+def certification_refusal(cfg, config: Path, allow_option: bool) -> str | None:
+    """Why the launcher refuses ``cfg`` before it starts anything, or None: the core certifier
+    (what the controller runs at its start) fails, and neither ``--allow-uncertified`` nor the
+    file's ``allow_uncertified: true`` (the controller's parameter) lets it fly."""
+    cert = certify(cfg)
+    if cert.certified:
+        return None
+    allowed = allow_option
+    if not allowed:
+        try:
+            doc = read_params_file(config)
+            for node in ("controller_node", None):
+                try:
+                    allowed = allowed or ros_parameters(doc, node).get("allow_uncertified") is True
+                except ConfigError:
+                    pass
+        except ConfigError:
+            pass
+    if allowed:
+        return None
+    failing = "; ".join(
+        f"({c.name}) {c.description}: {c.lhs:.6g} {c.relation} {c.rhs:.6g} fails" for c in cert.failing
+    )
+    return f"--config {config}: not certified: {failing}; not starting (--allow-uncertified to fly it anyway)"
+
+
+def out_refusal(out: Path, overwrite: bool) -> str | None:
+    """Why ``--out`` is refused, or None: a file, or a directory that is not empty (a user's
+    summary.json and logs were overwritten without a word) unless ``overwrite``."""
+    if out.exists() and not out.is_dir():
+        return f"--out {out}: exists and is not a directory"
+    if overwrite or not out.is_dir():
+        return None
+    try:
+        held = sorted(p.name for p in out.iterdir())
+    except OSError as e:
+        return f"--out {out}: cannot be read ({e.strerror})"
+    if not held:
+        return None
+    shown = ", ".join(held[:4]) + (", ..." if len(held) > 4 else "")
+    return f"--out {out}: not empty ({shown}); choose a new directory, or --overwrite to replace its run"
+
+
+def _clear_outputs(out: Path) -> None:
+    """``--overwrite``: remove what an earlier run wrote into ``out`` (:data:`RUN_OUTPUTS`; a
+    summary.json or config.yaml only when it is a file), nothing else."""
+    for name in RUN_OUTPUTS:
+        path = out / name
+        if name in ("bag", "logs") and path.is_dir() and not path.is_symlink():
+            shutil.rmtree(path)
+        elif path.is_file() or path.is_symlink():
+            path.unlink()
 
 
 def main(argv=None) -> int:
@@ -849,6 +1167,32 @@ def main(argv=None) -> int:
         "--out",
         help="run directory: bag/, summary.json, config.yaml, logs/ "
         "(default runs/<scenario>-<YYYYmmdd-HHMMSS>)",
+    )
+    ap.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="run into an --out that is not empty: its bag/, logs/, summary.json and config.yaml "
+        "are replaced (other files stay); without it such an --out is refused (exit 2)",
+    )
+    ap.add_argument(
+        "--allow-uncertified",
+        action="store_true",
+        help="fly a config the certifier refuses (the controller's allow_uncertified; "
+        "also taken from the config file's allow_uncertified: true)",
+    )
+    ap.add_argument(
+        "--clock-timeout",
+        type=float,
+        default=CLOCK_TIMEOUT_S,
+        help=f"wall s the vehicle's /clock may stand still while every node runs before the run "
+        f"is ended as stopped (exit 1; default {CLOCK_TIMEOUT_S:g})",
+    )
+    ap.add_argument(
+        "--max-missed-fraction",
+        type=float,
+        default=MAX_MISSED_FRACTION,
+        help=f"missed cycles beyond this share of the steps make the run a faulty one (exit 3; "
+        f"default {MAX_MISSED_FRACTION:g})",
     )
     ap.add_argument(
         "--no-record", dest="record", action="store_false", help="do not start the recorder (no bag)"
@@ -888,6 +1232,12 @@ def main(argv=None) -> int:
     except ConfigError as e:
         print(f"quad_mrp_launch: {e}", file=sys.stderr)
         return 2
+    # the certifier first, as the controller would at its start: an uncertified config
+    # is refused before anything starts (it had started every node, and exited 1 after 10 s)
+    refusal = certification_refusal(cfg, config, args.allow_uncertified)
+    if refusal:
+        print(f"quad_mrp_launch: {refusal}", file=sys.stderr)
+        return 2
     duration = cfg.simulation.duration if args.duration is None else args.duration
     args.config_odom_rate = cfg.simulation.odom_rate  # sim_node steps at it without --odom-rate
     if not (math.isfinite(duration) and duration > 0):
@@ -901,6 +1251,18 @@ def main(argv=None) -> int:
         return 2
     if not (math.isfinite(args.preflight_s) and 0.0 < args.preflight_s <= 60.0):
         print(f"quad_mrp_launch: --preflight-s {args.preflight_s!r}: must be in (0, 60] s", file=sys.stderr)
+        return 2
+    if not (math.isfinite(args.clock_timeout) and 0.0 < args.clock_timeout <= 3600.0):
+        print(
+            f"quad_mrp_launch: --clock-timeout {args.clock_timeout!r}: must be in (0, 3600] s",
+            file=sys.stderr,
+        )
+        return 2
+    if not (math.isfinite(args.max_missed_fraction) and 0.0 <= args.max_missed_fraction <= 1.0):
+        print(
+            f"quad_mrp_launch: --max-missed-fraction {args.max_missed_fraction!r}: must be in [0, 1]",
+            file=sys.stderr,
+        )
         return 2
     domain, domain_from = args.domain_id, "--domain-id"
     if domain is None and os.environ.get("ROS_DOMAIN_ID", "").strip():
@@ -925,8 +1287,9 @@ def main(argv=None) -> int:
             f"{time.strftime('%Y%m%d-%H%M%S')}"
         )
     out = Path(args.out)
-    if args.record and (out / "bag").exists():
-        print(f"quad_mrp_launch: --out {out}: already holds a bag; choose a new directory", file=sys.stderr)
+    refusal = out_refusal(out, args.overwrite)
+    if refusal:
+        print(f"quad_mrp_launch: {refusal}", file=sys.stderr)
         return 2
     # Ctrl-C and SIGTERM (a `timeout`, a CI runner, systemd) stop the nodes. SIGINT is set
     # explicitly: a launcher started in the background of a script inherits it ignored.
@@ -975,6 +1338,8 @@ def main(argv=None) -> int:
         print(f"quad_mrp_launch: {refusal}", file=sys.stderr)
         return 2
     try:
+        if args.overwrite:
+            _clear_outputs(out)
         (out / "logs").mkdir(parents=True, exist_ok=True)
         shutil.copy(config, out / "config.yaml")
     except OSError as e:
@@ -1013,8 +1378,33 @@ def main(argv=None) -> int:
         print(f"quad_mrp_launch: all nodes up; sim_node/start: {monitor.call(monitor.start_client)}")
         flips = sorted(t for t in cfg.simulation.flip_times if t < duration)
         wall_limit = time.monotonic() + max(120.0, 20.0 * duration / args.real_time_factor)
+        # the clock must advance: a simulation stopped (its ~/stop called from outside, a
+        # stopped process) had kept the launcher silent up to its wall limit (80 min for 240 s)
+        clock_timeout = max(args.clock_timeout, 20 * 0.01 / args.real_time_factor)  # 20 clock periods
+        watch = ClockWatch(clock_timeout, time.monotonic())
         while monitor.t_sim < duration:
             monitor.spin(0.02)
+            state, still = watch.update(monitor.t_sim, time.monotonic())
+            if state != "ok":
+                sim_said = (monitor.diag.get(monitor.status_name("simulator")) or {}).get(
+                    "message", "no status"
+                )
+                if state == "stalled":
+                    failed.append(
+                        f"the simulation stopped advancing: /clock stood at t = {monitor.t_sim:.3f} s "
+                        f"of {duration:g} s for {still:.1f} s while every node ran (sim_node says: "
+                        f"{sim_said}); run ended (--clock-timeout {clock_timeout:g} s)"
+                    )
+                    print(f"quad_mrp_launch: {failed[-1]}", file=sys.stderr)
+                    break
+                if state == "notice":
+                    print(
+                        f"quad_mrp_launch: waiting for sim time to reach {duration:g} s: /clock at "
+                        f"t = {monitor.t_sim:.3f} s has not moved for {still:.0f} s (sim_node says: "
+                        f"{sim_said}); the run ends if it stands still for {clock_timeout:g} s"
+                    )
+                else:
+                    print(f"quad_mrp_launch: t = {monitor.t_sim:.1f} s of {duration:g} s (sim)")
             if flips and monitor.t_sim >= flips[0] - FLIP_LEAD_S:
                 tf = flips.pop(0)
                 res = monitor.flip(tf)
@@ -1061,9 +1451,25 @@ def main(argv=None) -> int:
         if "recorder" in procs:
             codes.update(_stop({"recorder": procs["recorder"]}, timeout=30.0))
         monitor.close()
+    recorder_incomplete = False
     for name, code in codes.items():
-        if code != 0 and not (interrupted and code in (-signal.SIGINT, 130)):
+        if name == "recorder" and code == RECORDER_EXIT_INCOMPLETE:
+            recorder_incomplete = True  # a bag with a hole: a fault, named below with its counts
+        elif code != 0 and not (interrupted and code in (-signal.SIGINT, 130)):
             failed.append(f"{name} exited with code {code}")
+    if args.record and "duration_s" in summary:
+        summary["recording"] = recording_summary(
+            out / "bag",
+            monitor.diag.get(monitor.status_name("recorder")),
+            summary.get("controller"),
+            args.namespace,
+        )
+    faults = run_faults(summary, args.max_missed_fraction) if "duration_s" in summary else []
+    if recorder_incomplete and not any(f.startswith("recorder:") for f in faults):
+        faults.append(
+            f"recorder: exited with code {RECORDER_EXIT_INCOMPLETE}: the bag lacks messages it was given "
+            "(see its log's last lines)"
+        )
     summary.update(
         {
             "scenario": args.scenario,
@@ -1080,6 +1486,7 @@ def main(argv=None) -> int:
             "commands": commands,
             "bag": str(out / "bag") if args.record else None,
             "failures": failed,
+            "faults": faults,
         }
     )
     # the terminal has the summary whatever the disk does (a full disk left a 0-byte file
@@ -1092,16 +1499,18 @@ def main(argv=None) -> int:
         failed.append(f"could not write {out / 'summary.json'}: {e}")
         if "duration_s" not in summary:
             print(json.dumps(summary, indent=2))
+    for f in faults:
+        print(f"quad_mrp_launch: FAULT: {f}", file=sys.stderr)
     for f in failed:
         print(f"quad_mrp_launch: FAILED: {f}", file=sys.stderr)
-    if failed:
+    if failed or recorder_incomplete:
         for name in procs:
             try:
                 text = (out / "logs" / f"{name}.log").read_text(errors="replace").splitlines()
             except OSError as e:
                 text = [f"(unreadable: {e})"]
             print(f"--- last lines of {name}.log ---\n" + "\n".join(text[-15:]), file=sys.stderr)
-    return 1 if failed else 0
+    return EXIT_FAILED if failed else EXIT_FAULTS if faults else EXIT_OK
 
 
 def _drain_recorder(monitor: Monitor, since: float) -> None:
@@ -1149,7 +1558,9 @@ def _probe(cfg, args, domain: int, any_node: bool):
 def _claim_domain(cfg, args, domain: int | None):
     """(monitor, domain, lock, refusal): the launcher's monitor on the domain it runs on.
 
-    Given a domain (``--domain-id``, ``$ROS_DOMAIN_ID``): its lock file shared (vehicles of
+    Given a domain (``--domain-id``, ``$ROS_DOMAIN_ID``): first the exclusive lock of its
+    vehicle there (:func:`_lock_vehicle`; refused, naming the holder, when another launcher
+    has it), then the domain's lock file shared (vehicles of
     other namespaces may fly there too), refused (text) if nodes of this launcher's names
     in its namespace, another launcher of it, or a publisher of its clock topic are there.
     Else the first of the domains 100-199 (in random order) whose lock file it can hold
@@ -1158,7 +1569,23 @@ def _claim_domain(cfg, args, domain: int | None):
     domain by discovery alone would both take it), discovery the processes that hold no
     lock (a test session, ``ros2`` tools, another host with SUBNET)."""
     if domain is not None:
-        lock = _lock_domain(domain, exclusive=False)
+        who = (
+            f"quad_mrp_launch pid {os.getpid()} (--out {args.out}, started "
+            f"{time.strftime('%Y-%m-%d %H:%M:%S')})"
+        )
+        vehicle, holder = _lock_vehicle(domain, args.namespace, who)
+        if holder:
+            return (
+                None,
+                domain,
+                None,
+                (
+                    f"ROS_DOMAIN_ID={domain}, namespace {args.namespace or '/'}: another launcher "
+                    f"of this vehicle holds it: {holder}; not starting (stop it, or use another "
+                    "--namespace or --domain-id)"
+                ),
+            )
+        lock = (_lock_domain(domain, exclusive=False), vehicle)
         monitor, found = _probe(cfg, args, domain, any_node=False)
         if found:
             return (

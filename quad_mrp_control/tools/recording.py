@@ -62,7 +62,9 @@ Why this design:
   ``history: unknown``/``depth: 0`` for remote endpoints, infinite durations
   as ``9223372036 s 854775807 ns``), ``type_description_hash`` per topic,
   per-file ``starting_time``/``duration``/``message_count``, empty
-  compression, ``custom_data: null``, ``ros_distro: jazzy``. Topics that got
+  compression, ``ros_distro: jazzy``; ``custom_data`` holds the count of messages the
+  publishers sent that the recorder never got (``quad_mrp_control.messages_missed``, and
+  ``quad_mrp_control.missed.<topic>`` per topic: :meth:`SegmentedBag.see`). Topics that got
   no message are listed with count 0, as rosbag2 lists subscribed topics.
 - Message definitions and RIHS01 hashes come from rosbags' Jazzy typestore
   (identical to rclpy's); a type missing there is parsed from its ``.msg``
@@ -295,8 +297,36 @@ class SegmentInfo:
     topic_counts: dict[str, int] = field(default_factory=dict)
 
 
-def bag_metadata(topics: Iterable[TopicInfo], segments: Sequence[SegmentInfo]) -> dict:
-    """The ``metadata.yaml`` document of a bag made of ``segments`` (rosbag2 Jazzy, version 9)."""
+MISSED_KEY = "quad_mrp_control.messages_missed"  # custom_data: the total missed (a string)
+MISSED_TOPIC_KEY = "quad_mrp_control.missed."  # custom_data: + topic name, its missed count
+
+
+def missed_custom_data(missed: dict[str, int]) -> dict[str, str]:
+    """The bag's ``custom_data`` entries of the messages the publishers sent that the recorder
+    never got (rosbag2's custom_data maps strings to strings): the total under
+    :data:`MISSED_KEY` and one entry per topic that missed any."""
+    out = {MISSED_KEY: str(sum(missed.values()))}
+    for t, n in sorted(missed.items()):
+        out[MISSED_TOPIC_KEY + t] = str(n)
+    return out
+
+
+def read_missed(metadata: dict) -> dict[str, int] | None:
+    """``{topic: missed}`` from a ``metadata.yaml`` document written here; None when it
+    carries no count (another recorder's bag)."""
+    info = (metadata or {}).get("rosbag2_bagfile_information") or {}
+    custom = info.get("custom_data") or {}
+    if MISSED_KEY not in custom:
+        return None
+    return {k[len(MISSED_TOPIC_KEY) :]: int(v) for k, v in custom.items() if k.startswith(MISSED_TOPIC_KEY)}
+
+
+def bag_metadata(
+    topics: Iterable[TopicInfo], segments: Sequence[SegmentInfo], missed: dict[str, int] | None = None
+) -> dict:
+    """The ``metadata.yaml`` document of a bag made of ``segments`` (rosbag2 Jazzy, version 9);
+    with ``missed`` (per topic, see :meth:`SegmentedBag.see`), its ``custom_data`` says how many
+    messages the publishers sent that are not in the bag because the recorder never got them."""
     counts: dict[str, int] = {}
     for s in segments:
         for t, n in s.topic_counts.items():
@@ -336,7 +366,7 @@ def bag_metadata(topics: Iterable[TopicInfo], segments: Sequence[SegmentInfo]) -
                 }
                 for s in segments
             ],
-            "custom_data": None,
+            "custom_data": None if missed is None else missed_custom_data(missed),
             "ros_distro": ROS_DISTRO,
         }
     }
@@ -478,6 +508,11 @@ class SegmentedBag:
         self._conns: dict = {}
         self._opened_at = 0.0
         self._is_open = False
+        # the publishers' sequence numbers (see): per topic the last one seen, the ones
+        # skipped, and the topics whose numbers are not one writer's (no count)
+        self.last_seq: dict[str, int] = {}
+        self.missed: dict[str, int] = {}
+        self.unchecked: dict[str, str] = {}
 
     # -- lifecycle ---------------------------------------------------------
     def open(self) -> None:
@@ -510,6 +545,38 @@ class SegmentedBag:
             raise RecordingError(f"topic {info.name} added twice")
         self.topics[info.name] = info
         self.written.setdefault(info.name, 0)
+
+    def see(self, topic: str, seq: int | None) -> int:
+        """Count the publisher's sequence number ``seq`` of a message of ``topic`` (the DDS
+        writer's, 1, 2, 3, ... per writer: rmw's ``publication_sequence_number``): numbers it
+        skipped since the last one seen are messages the publisher sent that never reached
+        the recorder (its writer history overwrote them before the recorder acknowledged
+        them, or the subscription's queue did), counted in ``missed``. What went before
+        the first message seen is not counted (a latched topic's older samples, or a
+        recorder started later). Only a topic of one writer can be checked: a number that
+        does not grow (a second writer, a restarted one) ends the check of that topic
+        (:meth:`uncheck`); so does the node on seeing a second publisher. The number of
+        messages it counted missed this time."""
+        if seq is None or seq <= 0 or topic in self.unchecked:
+            return 0
+        last = self.last_seq.get(topic)
+        if last is not None and seq <= last:
+            self.uncheck(topic, f"sequence number {seq} after {last}: more than one writer")
+            return 0
+        self.last_seq[topic] = seq
+        gap = 0 if last is None else seq - last - 1
+        if gap:
+            self.missed[topic] = self.missed.get(topic, 0) + gap
+            self.last_error = (
+                f"{topic}: {gap} messages the publisher sent never reached the recorder "
+                f"(sequence {last} -> {seq})"
+            )
+        return gap
+
+    def uncheck(self, topic: str, why: str) -> None:
+        """No further sequence check of ``topic`` (it has more than one writer); what it
+        counted missed so far stays."""
+        self.unchecked.setdefault(topic, why)
 
     def write(self, topic: str, timestamp: int, data: bytes) -> None:
         """Append one message to the open segment; :class:`RecordingError` (counted) if it cannot."""
@@ -559,7 +626,8 @@ class SegmentedBag:
         open segment included); ``messages_closed`` are in closed segments;
         ``messages_lost`` were in segments that failed (to close, or a write
         into them failed in the file); so ``messages_written = messages_closed
-        + messages_lost + open_segment_messages``. ``segments_unlisted``: closed
+        + messages_lost + open_segment_messages``. ``messages_missed``: sent by
+        the publishers, never received (:meth:`see`). ``segments_unlisted``: closed
         segments the ``metadata.yaml`` on disk does not list yet (its rewrite
         failed); what a hard kill now would leave is the listed ones.
         ``bytes_on_disk``: the closed segment files, plus the open one as far as
@@ -574,6 +642,7 @@ class SegmentedBag:
             "messages_written": written,
             "messages_closed": closed,
             "messages_lost": lost,
+            "messages_missed": sum(self.missed.values()),
             "open_segment_messages": written - closed - lost,
             "segments_closed": len(self.segments),
             "segments_failed": self.segments_failed,
@@ -587,7 +656,12 @@ class SegmentedBag:
     @property
     def errors(self) -> int:
         """Failures of any kind so far (messages not written, segments not closed, metadata)."""
-        return sum(self.write_errors.values()) + self.segments_failed + self.metadata_errors
+        return (
+            sum(self.write_errors.values())
+            + self.segments_failed
+            + self.metadata_errors
+            + sum(self.missed.values())
+        )
 
     @property
     def failing(self) -> bool:
@@ -597,9 +671,12 @@ class SegmentedBag:
 
     @property
     def incomplete(self) -> bool:
-        """The bag lacks something it was given: a message lost or not written, or a closed
-        segment its ``metadata.yaml`` does not list."""
-        return bool(self.lost or self.write_errors) or self.segments_listed < len(self.segments)
+        """The bag lacks something it was given or that was sent for it: a message lost or
+        not written, a message a publisher sent that never arrived (:meth:`see`), or a
+        closed segment its ``metadata.yaml`` does not list."""
+        return bool(self.lost or self.write_errors or self.missed) or self.segments_listed < len(
+            self.segments
+        )
 
     def missing(self) -> dict[str, int]:
         """Per topic, messages given to the bag that it does not hold: lost with a segment, or
@@ -627,6 +704,12 @@ class SegmentedBag:
                 f"({sum(s.message_count for s in unlisted)} messages) are complete but not "
                 f"listed (`ros2 bag reindex` lists them)"
             )
+        if self.missed:
+            lines.append(
+                f"MISSED {sum(self.missed.values())} messages the publishers sent, never received "
+                "(gaps in their sequence numbers; the writers' history overwrote them before the "
+                "recorder took them): " + ", ".join(f"{t} {n}" for t, n in sorted(self.missed.items()))
+            )
         missing = self.missing()
         if missing:  # last: the line a reader of the log sees first
             total = sum(missing.values())
@@ -650,8 +733,8 @@ class SegmentedBag:
             return "error", f"cannot write: {self.last_error}"
         if self.errors:
             return "warn", (
-                f"write errors: {sum(self.write_errors.values())}, segments lost: "
-                f"{self.segments_failed}, metadata errors: {self.metadata_errors}; "
+                f"missed: {sum(self.missed.values())}, write errors: {sum(self.write_errors.values())}, "
+                f"segments lost: {self.segments_failed}, metadata errors: {self.metadata_errors}; "
                 f"last: {self.last_error}"
             )
         return "ok", f"{sum(self.written.values())} messages, {len(self.segments)} segments closed"
@@ -840,7 +923,7 @@ class SegmentedBag:
             pass
 
     def _write_metadata(self) -> None:
-        doc = bag_metadata(self.topics.values(), self.segments)
+        doc = bag_metadata(self.topics.values(), self.segments, self.missed)
         target = self.path / "metadata.yaml"
         tmp = self.path / "metadata.yaml.tmp"
         text = yaml.safe_dump(doc, sort_keys=False, default_flow_style=False)
