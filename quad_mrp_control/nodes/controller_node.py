@@ -44,11 +44,11 @@ from ..ros import convert
 from ..ros.cdr_trajectory import HEADER_BYTES, POINT_BYTES, bytes_for_points, peek_stamp_sec
 from ..ros.events import quiet_publisher
 from ..ros.params import changed_config, declare, declare_config, declare_own, descriptor, is_config_key
+from ..ros.qos import STREAM_DEPTH  # history of the per-command topics (see __init__)
 from ..ros.run import StartupError, run_node
 from ..ros.throttle import WarnThrottle
 from ..topics import DEBUG_VECTORS
 
-STREAM_DEPTH = 200  # history of the per-command topics (see __init__)
 DEFER_WHILE_ODOM_AGE_BELOW = 0.05  # s: odometry that fresh is streaming; see _on_diagnostics_timer
 # reference intake (see _on_reference): points kept behind the last command's time, references
 # queued for the reference thread at most, and the GIL switch interval while it runs
