@@ -527,6 +527,10 @@ def test_runtime_parameter_changes_are_recertified(ros_context):
         sup = node.sup
         [res] = node.set_parameters([Parameter("controller.k_p", value=0.8)])
         assert res.successful, res.reason
+        # accepted and staged; the control thread swaps it in before its next step (the tick)
+        assert sup.staged and sup.cfg.controller.k_p != 0.8
+        node._on_tick()
+        assert not sup.staged
         assert sup.cfg.controller.k_p == 0.8 and sup.ctrl.cfg.controller.k_p == 0.8
         assert node.get_parameter("controller.k_p").value == 0.8
         tq = tuple(sup.cfg.vehicle.torque_max)
@@ -547,6 +551,7 @@ def test_runtime_parameter_changes_are_recertified(ros_context):
         assert sup.params.odom_timeout == 0.2
 
         [res] = node.set_parameters([Parameter("odom_timeout", value=0.3)])
+        node._on_tick()
         assert res.successful and sup.params.odom_timeout == 0.3
         assert sup.cfg is cfg_before  # no config key: not reconfigured
     finally:

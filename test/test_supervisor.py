@@ -659,3 +659,76 @@ def test_a_reconfigure_that_changes_the_law_starts_the_new_one_afresh():
     assert sup.mode == "tracking" and np.isfinite(cmd.thrust)
     sup.reconfigure(CFG)
     assert not np.any(sup.ctrl.zeta) and sup.ctrl.t_last is None
+
+
+# -- a change staged off the control thread, late and lost odometry ------------------------------
+def test_a_staged_change_is_swapped_in_at_the_next_odometry_and_flies_as_reconfigure():
+    """What the parameter thread stages (the law built there) is what the next step flies:
+    the same commands as a reconfigure between the same two steps, the law's state carried."""
+    a, b = Supervisor(CFG), Supervisor(CFG)
+    for s in (a, b):
+        s.on_reference(points(knots(0.0, 4.0)))
+    for k in range(5):
+        for s in (a, b):
+            s.on_odometry(k * DT, on_track(k * DT), k * DT)
+    new = CFG.with_(controller={"k_p": 2 * CFG.controller.k_p})
+    a.stage(SupervisorParams(odom_timeout=0.3), new)
+    assert a.staged and a.cfg.controller.k_p == CFG.controller.k_p  # nothing swapped yet
+    b.reconfigure(new)
+    b.set_params(SupervisorParams(odom_timeout=0.3))
+    for k in range(5, 10):
+        ca, cb = (s.on_odometry(k * DT, on_track(k * DT), k * DT) for s in (a, b))
+        assert ca.thrust == cb.thrust and np.array_equal(ca.torque, cb.torque)
+    assert not a.staged and a.cfg is new and a.params.odom_timeout == 0.3
+
+
+def test_a_second_staged_change_replaces_the_first_and_the_tick_swaps_it_in():
+    sup = Supervisor(CFG)
+    sup.stage(SupervisorParams(odom_timeout=0.3))
+    sup.stage(SupervisorParams(odom_timeout=0.4))
+    assert sup.on_tick(0.0) is None and not sup.staged and sup.params.odom_timeout == 0.4
+
+
+def test_a_bad_staged_parameter_is_refused_at_once_naming_it():
+    sup = Supervisor(CFG)
+    with pytest.raises(InputError, match="odom_timeout"):
+        sup.stage(SupervisorParams(odom_timeout=5.0))
+    assert not sup.staged
+
+
+def test_odometry_taken_later_than_the_odom_timeout_is_counted_as_late():
+    """A controller stalled 2 s takes odometry that old when it resumes: counted, with the
+    oldest age, and said in words."""
+    sup = Supervisor(CFG)
+    sup.on_reference(points(knots(0.0, 4.0)))
+    for k in range(10):
+        sup.on_odometry(k * DT, on_track(k * DT), k * DT + 0.01)  # 10 ms of latency: in time
+    assert sup.late_odometry == 0
+    t = 10 * DT
+    sup.on_odometry(t, on_track(t), t + 2.0)
+    assert sup.late_odometry == 1 and sup.late_odometry_max == pytest.approx(2.0)
+    assert "2.000 s after its stamp" in sup.last_late
+
+
+def test_odometry_never_seen_is_counted_and_refused_odometry_is_not():
+    sup = Supervisor(CFG, SupervisorParams(expected_odom_rate=100.0))
+    sup.on_reference(points(knots(0.0, 4.0)))
+    ks = [k for k in range(100) if k % 10 != 5]  # 10 never sent
+    for k in ks:
+        sup.on_odometry(k * DT, on_track(k * DT), k * DT)
+    assert sup.gaps.total == 10
+    bad = on_track(1.0)
+    bad.angular_velocity[:] = [100.0, 0.0, 0.0]  # a spike: seen and refused, not lost
+    with pytest.raises(InputError):
+        sup.on_odometry(1.0, bad, 1.0)
+    sup.on_odometry(1.01, on_track(1.01), 1.01)
+    assert sup.gaps.total == 10 + 0  # the 1.00 s one was refused, none missing
+
+
+def test_the_stamp_gaps_start_again_after_a_reset():
+    sup = Supervisor(CFG, SupervisorParams(expected_odom_rate=100.0))
+    sup.on_reference(points(knots(0.0, 4.0)))
+    sup.on_odometry(0.0, on_track(0.0), 0.0)
+    sup.reset()
+    sup.on_odometry(2.0, on_track(2.0), 2.0)
+    assert sup.gaps.total == 0

@@ -52,6 +52,7 @@ Frames: world ENU, body FLU (REP-103).
 from __future__ import annotations
 
 import math
+import threading
 from collections import Counter
 from dataclasses import dataclass, replace
 
@@ -72,6 +73,7 @@ from .law.rotation import E3, rot_z
 from .reference.reference_buffer import ReferenceBuffer, ReferencePoints
 from .reference.trajectory import Reference, Trajectory, certified_envelope
 from .sim.flip import Flip
+from .stamp_gaps import StampGaps
 
 FAILSAFES = ("hover_then_cut", "cut")
 
@@ -133,6 +135,11 @@ class SupervisorParams:
         "odometry |p| above this (from the world origin) is rejected")
     position_jump_margin: float = key(0.5, "m", Real(0.0, 100.0), "",
         "odometry farther than max_speed·dt + this from the last accepted position is rejected")
+    expected_odom_rate: float = key(0.0, "Hz", Real(0.0, 10000.0), "",
+        "the rig's odometry rate, for counting the odometry never seen from the gaps in the stamps; "
+        "0: learned from the stamps")
+    odom_loss_warn: float = key(0.05, "", Real(0.0, 1.0), "",
+        "the status warns when more than this fraction of the odometry of a status period was never seen")
     # fmt: on
 
     def check(self) -> None:
@@ -146,6 +153,15 @@ class SupervisorParams:
 
 
 SUPERVISOR_KEYS = keys_of(SupervisorParams)
+
+
+@dataclass(frozen=True)
+class _Staged:
+    """A change waiting for the control thread: parameters, and/or (cfg, certificate,
+    envelope, controller) built for a new config."""
+
+    params: SupervisorParams | None
+    built: tuple | None
 
 
 class Supervisor:
@@ -192,6 +208,15 @@ class Supervisor:
         self._last_Rd: np.ndarray | None = None
         self.last_command: Command | None = None
         self.mode = "waiting" if self.enabled else "disarmed"
+        # odometry never seen (gaps in the accepted stamps) and odometry processed late
+        self.gaps = StampGaps(1.0 / params.expected_odom_rate if params.expected_odom_rate else 0.0)
+        self._odom_rejects = self._odom_rejects_at_accept = 0  # odometry refused (seen, not lost)
+        self.late_odometry = 0                  # accepted odometry older than odom_timeout when taken
+        self.late_odometry_max = 0.0            # s: the oldest of them
+        self.last_late = ""                     # what the last one was (the node logs it)
+        # a change prepared off the control thread (stage), swapped in before the next update
+        self._staged: _Staged | None = None
+        self._staged_lock = threading.Lock()
 
     # -- configuration -----------------------------------------------------
     def reconfigure(self, cfg, certificate: Certificate | None = None) -> None:
@@ -209,12 +234,59 @@ class Supervisor:
 
     def set_params(self, params: SupervisorParams) -> None:
         params.check()
+        if params.expected_odom_rate != self.params.expected_odom_rate:
+            rate = params.expected_odom_rate
+            self.gaps.nominal = 1.0 / rate if rate else 0.0
+            self.gaps.period = self.gaps.nominal or self.gaps.period
         self.params = params
+
+    def stage(self, params: SupervisorParams | None = None, cfg=None,
+              certificate: Certificate | None = None) -> None:
+        """Prepare a change of the parameters and/or the config (already validated and
+        certified by the caller) for the next :meth:`on_odometry` or :meth:`on_tick`, which
+        swap it in before anything else: the costly part (the new law, its envelope) is
+        built here, on the caller's thread, so that the control thread only swaps. Safe to
+        call from another thread; a second change staged before the swap replaces the first
+        (the caller builds each from everything accepted so far)."""
+        if params is not None:
+            params.check()
+        built = None
+        if cfg is not None:
+            cert = certify(cfg) if certificate is None else certificate
+            built = (cfg, cert, certified_envelope(cfg), make_controller(cfg))
+        with self._staged_lock:
+            self._staged = _Staged(params, built)
+
+    @property
+    def staged(self) -> bool:
+        """A change waits to be swapped in."""
+        return self._staged is not None
+
+    def apply_staged(self) -> bool:
+        """Swap in the staged change, if any (O(1) but for the law's state, carried over as
+        :meth:`reconfigure` does); True if there was one. on_odometry and on_tick call this
+        first."""
+        if self._staged is None:
+            return False
+        with self._staged_lock:
+            staged, self._staged = self._staged, None
+        if staged is None:
+            return False
+        if staged.params is not None:
+            self.set_params(staged.params)
+        if staged.built is not None:
+            old = self.ctrl
+            self.cfg, self.certificate, self.envelope, self.ctrl = staged.built
+            if type(self.ctrl) is type(old):
+                self.ctrl.restore(old.snapshot())  # type: ignore[arg-type]  # same class, same state type
+        return True
 
     # -- inputs --------------------------------------------------------------
     def reject(self, err: Exception, source: str) -> None:
         """Count a rejected ``source`` message ('odom', 'reference', ...) by the field it names."""
         self.rejected[f"{source}.{getattr(err, 'field', None) or type(err).__name__}"] += 1
+        if source == "odom":
+            self._odom_rejects += 1
 
     def on_reference(self, pts: ReferencePoints) -> None:
         """Check and buffer reference points; raises :class:`ReferenceError` (buffer
@@ -241,6 +313,7 @@ class Supervisor:
         :meth:`on_tick` already sent (counted in ``unanswered``): its state is taken (the
         failsafe ends, the law runs) but an answer would repeat that stamp or go back in time.
         """
+        self.apply_staged()
         p = self.params
         if not math.isfinite(t):
             self._raise(InputError(f"header.stamp must be finite, got {t!r}", field="header.stamp"))
@@ -269,6 +342,15 @@ class Supervisor:
         self._resync = []
         if resync:
             self._resync_to(t)
+        self.gaps.note(t, self._odom_rejects - self._odom_rejects_at_accept)
+        self._odom_rejects_at_accept = self._odom_rejects
+        age = t_received - t
+        if age > p.odom_timeout:
+            self.late_odometry += 1
+            self.late_odometry_max = max(self.late_odometry_max, age)
+            self.last_late = (f"late: odometry stamped {t:.3f} s taken {age:.3f} s after its stamp "
+                              f"(odom_timeout {p.odom_timeout:g} s; the node was stalled or "
+                              "its clock is off)")
         self._stamp_floor = t
         self._p_last = state.position.copy()
         self._steady_recv = steady
@@ -303,6 +385,7 @@ class Supervisor:
                 self._last_Rd = cmd.terms.R_d
         except InputError as e:
             self.reject(e, "odom")
+            self._odom_rejects_at_accept = self._odom_rejects  # its stamp was taken: not a gap
             raise
         return self._answer(self._guard(cmd))
 
@@ -321,6 +404,7 @@ class Supervisor:
         While the odometry flows nothing is sent here: the next odometry's answer
         carries the change (zero thrust from the next stamp on after a disarm).
         """
+        self.apply_staged()
         if self._t_recv is None:
             return None                         # nothing was ever answered: nothing to stop
         p = self.params
@@ -480,6 +564,7 @@ class Supervisor:
     def _clear_stamp_history(self) -> None:
         self._stamp_floor = self._cmd_floor = self._p_last = None
         self._resync = []
+        self.gaps.restart()
 
     def _raise(self, err: InputError):
         self.reject(err, "odom")

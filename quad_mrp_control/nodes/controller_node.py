@@ -43,6 +43,7 @@ from ..core.supervisor import SUPERVISOR_KEYS, Supervisor, SupervisorParams, hol
 from ..ros import convert
 from ..ros.cdr_trajectory import HEADER_BYTES, POINT_BYTES, bytes_for_points, peek_stamp_sec
 from ..ros.events import quiet_publisher
+from ..ros.param_service import ParameterServiceThread
 from ..ros.params import changed_config, declare, declare_config, declare_own, descriptor, is_config_key
 from ..ros.qos import STREAM_DEPTH  # history of the per-command topics (see __init__)
 from ..ros.run import StartupError, run_node
@@ -101,7 +102,11 @@ def _failure(c) -> str:
 
 class ControllerNode(Node):
     def __init__(self, **node_kwargs):
-        super().__init__("controller_node", **node_kwargs)
+        # the parameter services run on a thread of their own (ParameterServiceThread, below)
+        self._rclpy_param_services = bool(node_kwargs.pop("start_parameter_services", False))
+        super().__init__(
+            "controller_node", start_parameter_services=self._rclpy_param_services, **node_kwargs
+        )
         try:
             for name, (default, text, ro) in NODE_PARAMETERS.items():
                 declare_own(self, name, default, text, read_only=ro)
@@ -205,8 +210,12 @@ class ControllerNode(Node):
         self._resyncs_logged = 0
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._mode_sent = None
+        self._late_logged = 0
+        self.parameter_changes = 0  # accepted changes (staged; swapped in before the next step)
         self._window_reset()
         self.n_odom = self.n_cmd = 0
+        # last: a request is served from here on, off the control thread
+        self._param_service = ParameterServiceThread(self) if not self._rclpy_param_services else None
         self.get_logger().info(
             f"ready: mode '{self.sup.mode}', {'event-driven' if rate <= 0 else f'{rate} Hz timer'}"
         )
@@ -223,6 +232,8 @@ class ControllerNode(Node):
 
     def _now(self) -> float:
         ns = self.get_clock().now().nanoseconds
+        if ns == 0 and self.epoch is None:
+            return 0.0  # use_sim_time before the first /clock: no epoch from a clock not yet set
         return (ns - self._epoch_of(ns // 1_000_000_000) * 1_000_000_000) * 1e-9
 
     def _supervisor_params(self, **changes) -> SupervisorParams:
@@ -252,6 +263,8 @@ class ControllerNode(Node):
         self._w_compute = []
         self._w_rejected = sum(self.sup.rejected.values())
         self._w_resyncs = self.sup.resyncs
+        self._w_lost, self._w_seen = self.sup.gaps.total, self.sup.gaps.received
+        self._w_late = self.sup.late_odometry
 
     # -- inputs ---------------------------------------------------------------
     def _on_odom(self, msg) -> None:
@@ -290,6 +303,9 @@ class ControllerNode(Node):
         if self.sup.resyncs != self._resyncs_logged:
             self._resyncs_logged = self.sup.resyncs
             self.get_logger().warning(self.sup.last_resync)
+        if self.sup.late_odometry != self._late_logged:
+            self._late_logged = self.sup.late_odometry
+            self.get_logger().warning(self.sup.last_late, throttle_duration_sec=1.0)
         if cmd is None:
             return
         self._publish(cmd, stamp)
@@ -450,6 +466,9 @@ class ControllerNode(Node):
                     self.get_logger().error(f"reference thread: {r!r}")
 
     def destroy_node(self):
+        if getattr(self, "_param_service", None) is not None:
+            self._param_service.close()
+            self._param_service = None
         if getattr(self, "_ref_thread", None) is not None:
             self._ref_jobs.put(None)
             self._ref_thread.join(timeout=1.0)
@@ -533,6 +552,11 @@ class ControllerNode(Node):
         comp = np.asarray(self._w_compute) * 1e3
         tq = np.asarray(cert.torque_max, float)
         act_tq = np.asarray(sup.cfg.vehicle.torque_max, float)
+        # odometry never seen in this status period, as a fraction of what was sent
+        lost = sup.gaps.total - self._w_lost
+        seen = sup.gaps.received - self._w_seen
+        lost_fraction = lost / (lost + seen) if lost + seen else 0.0
+        late = sup.late_odometry - self._w_late
         values = {
             "mode": mode,
             "enabled": sup.enabled,
@@ -561,11 +585,25 @@ class ControllerNode(Node):
             "compute_ms_max": float(np.max(comp)) if comp.size else 0.0,
             "resyncs": sup.resyncs,
             "max_angular_rate_rad_s": sup.max_angular_rate,
+            "late_odometry": sup.late_odometry,
+            "late_odometry_max_s": sup.late_odometry_max,
+            "odometry_lost": sup.gaps.total,
+            "odometry_lost_fraction": lost_fraction,
+            "odometry_period_s": -1.0 if sup.gaps.period is None else sup.gaps.period,
+            "parameter_changes": self.parameter_changes,
         }
         for k, n in sorted(sup.rejected.items()):
             values[f"rejected.{k}"] = n
         if mode.startswith("failsafe"):
             level, msg = DiagnosticStatus.ERROR, f"{mode}: {sup.failsafe_reason}"
+        elif late:
+            level, msg = DiagnosticStatus.ERROR, f"{mode}: {late} odometry {sup.last_late}"
+        elif lost_fraction > sup.params.odom_loss_warn:
+            level, msg = (
+                DiagnosticStatus.WARN,
+                f"{mode}: {lost} odometry never seen ({100 * lost_fraction:.1f} % of this period; "
+                f"odom_loss_warn {100 * sup.params.odom_loss_warn:g} %)",
+            )
         elif sup.resyncs > self._w_resyncs:
             level, msg = DiagnosticStatus.WARN, f"{mode}: {sup.last_resync}"
         elif not cert.certified:
@@ -650,11 +688,12 @@ class ControllerNode(Node):
             cert = certify(cfg)
             if not cert.certified and not allow:
                 return self._refuse("not certified: " + "; ".join(_failure(c) for c in cert.failing))
-        self.sup.set_params(sp)
+        # built here (the parameter thread), swapped in by the control thread before its next step
+        self.sup.stage(sp, cfg, cert)
+        self.parameter_changes += 1
         if dec is not None:
             self.debug_decimation = dec
         if cfg is not None:
-            self.sup.reconfigure(cfg, cert)
             self._log_certificate(cert)
         return SetParametersResult(successful=True)
 

@@ -1,0 +1,76 @@
+"""What a node takes of one parameter request, decided on plain values (no ROS).
+
+A ``SetParameters`` request (what ``ros2 param load`` and ``ros2 param set`` send) is taken
+as one change: its entries are checked and the configuration they give is certified once,
+not once per entry (a tuned file's ~90 keys were ~90 certifications on the control thread,
+about 1 s with no command). :func:`plan_request` decides, before anything is set:
+
+* a request with more entries than the node has parameters is refused as a whole by its
+  size: no configuration has that many keys (1000 entries of one key is a flood, not a
+  change);
+* an entry naming a parameter the node does not declare is refused, by name;
+* an entry for a read-only parameter that holds its current value is a no-op and succeeds
+  (a dump of the running node loaded back sets nothing it cannot), one with another value
+  is refused;
+* every other entry goes into one batch, set atomically: each of them gets the batch's
+  result. A name given twice takes its last value.
+"""
+
+from __future__ import annotations
+
+import array
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+
+
+@dataclass(frozen=True)
+class RequestPlan:
+    """The decision on one request: ``refused`` (a reason) refuses every entry; otherwise
+    ``outcomes[i]`` is ``"batch"``, ``"noop"`` or the reason entry ``i`` is refused, and
+    ``batch`` the entries to set atomically (index of the value taken for each name)."""
+
+    refused: str | None = None
+    outcomes: tuple = ()
+    batch: tuple = field(default_factory=tuple)
+
+
+def _same(a, b) -> bool:
+    seq = (list, tuple, array.array)
+    if isinstance(a, seq) and isinstance(b, seq):
+        return tuple(a) == tuple(b)
+    return type(a) is type(b) and a == b
+
+
+def plan_request(
+    entries: Iterable[tuple[str, object]],
+    declared: Mapping[str, tuple[object, bool]],
+    max_entries: int | None = None,
+) -> RequestPlan:
+    """``entries``: (name, value) in request order; ``declared``: name → (current value,
+    read_only) of every parameter the node has; ``max_entries``: the most entries a request
+    may hold (default: the number of declared parameters)."""
+    entries = list(entries)
+    cap = len(declared) if max_entries is None else max_entries
+    if len(entries) > cap:
+        return RequestPlan(
+            refused=f"request of {len(entries)} parameters refused: more than the "
+            f"{cap} this node has (no configuration has more)"
+        )
+    last: dict[str, int] = {}
+    outcomes: list[str] = []
+    for i, (name, value) in enumerate(entries):
+        if name not in declared:
+            outcomes.append(f"parameter '{name}' is not declared by this node")
+            continue
+        current, read_only = declared[name]
+        if read_only:
+            if _same(value, current):
+                outcomes.append("noop")
+            else:
+                outcomes.append(
+                    f"parameter '{name}' is read-only (it holds {current!r}, the request gives {value!r})"
+                )
+            continue
+        outcomes.append("batch")
+        last[name] = i
+    return RequestPlan(outcomes=tuple(outcomes), batch=tuple(sorted(last.values())))
