@@ -88,6 +88,11 @@ STATUS_KEYS: dict[str, dict[str, str]] = {
         "lockstep_timeouts": INT,
         "rejected_commands": INT,
         "callback_errors": INT,
+        "command_stalls": INT,
+        "command_stall_max_s": FLOAT,
+        "command_stall_total_s": FLOAT,
+        "command_stall_log": STRING,
+        "loss_action": STRING,
     },
     "recorder": {
         "bag": STRING,

@@ -66,7 +66,15 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
+from quad_mrp_control.core.config import ConfigError
 from quad_mrp_control.core.law.controller import InputError
+from quad_mrp_control.core.sim.command_loss import (
+    LOSS_KEYS,
+    ActionEngaged,
+    CommandLossParams,
+    StallBegan,
+    StallEnded,
+)
 from quad_mrp_control.core.sim.stepper import (
     Answered,
     Ended,
@@ -80,7 +88,7 @@ from quad_mrp_control.core.sim.stepper import (
 )
 from quad_mrp_control.ros import convert
 from quad_mrp_control.ros.events import quiet_publisher
-from quad_mrp_control.ros.params import declare_node
+from quad_mrp_control.ros.params import declare, declare_node, descriptor
 from quad_mrp_control.ros.run import StartupError, run_node
 from quad_mrp_control.ros.stats import LatencyHistogram
 
@@ -120,13 +128,23 @@ NODE_PARAMETERS = {
         "Hz (sim time) of /clock, at most one per step; every node with "
         "use_sim_time wakes for each, so 500 Hz odometry does not need a 500 Hz clock",
     ),
+    # the command-loss failsafe (core/sim/command_loss.py): declared with their ranges
+    **{k.name: (k.default, k.description) for k in LOSS_KEYS},
 }
+LOSS_NAMES = tuple(k.name for k in LOSS_KEYS)
 
 
 class SimNode(Node):
     def __init__(self, **node_kwargs):
         super().__init__("sim_node", **node_kwargs)
-        self.cfg = declare_node(self, NODE_PARAMETERS)
+        try:
+            for k in LOSS_KEYS:  # read-only like the others, with the ranges of their rules
+                d = descriptor(k)
+                d.read_only = True
+                declare(self, k, k.default, d)
+        except ConfigError as e:
+            raise StartupError(f"parameter {e}") from None
+        self.cfg = declare_node(self, {k: v for k, v in NODE_PARAMETERS.items() if k not in LOSS_NAMES})
         p = {k: self.get_parameter(k).value for k in NODE_PARAMETERS}
         sim = self.cfg.simulation
         # one name, one thing: the rate of the steps is the odometry's (the rig's) rate
@@ -137,6 +155,7 @@ class SimNode(Node):
                 odom_rate=float(rate),
                 odom_latency=sim.odom_latency,
             )
+            loss = CommandLossParams(**{k: p[k] for k in LOSS_NAMES})
         except ValueError as e:
             raise StartupError(f"parameter {e}") from None
         for k in ("real_time_factor", "diagnostics_rate"):
@@ -147,7 +166,7 @@ class SimNode(Node):
         self.p = p
         self.odom_rate = stepping.odom_rate  # Hz: the steps' (and the odometry's)
         self.world, self.body = p["world_frame"], p["body_frame"]
-        self.stepper = SimStepper.from_config(self.cfg, stepping)
+        self.stepper = SimStepper.from_config(self.cfg, stepping, loss)
         self.latency = LatencyHistogram()  # wall s from odometry k to the command stamped k
         self.rejected = 0
         self._built: tuple = ()  # ((step, its messages), ...): the current and the next
@@ -225,6 +244,33 @@ class SimNode(Node):
                 self.get_logger().info(
                     f"simulation ended at step {out.k}, t = {self.stepper.t:.3f} s (end_time)"
                 )
+        self._log_loss()
+
+    def _log_loss(self) -> None:
+        """A log line when a stall begins, when its action engages and when it ends."""
+        watch = self.stepper.watch
+        for n in watch.take_notices():
+            kind, stall = type(n), n.stall
+            if kind is StallBegan:
+                self.get_logger().error(f"{self._loss_text(n.age)} (since t = {stall.t:.2f} s)")
+            elif kind is ActionEngaged:
+                self.get_logger().error(
+                    f"command lost since t = {stall.t:.2f} s: {n.action} engaged at t = {self.t:.2f} s"
+                )
+            elif kind is StallEnded:
+                how = "a new command" if n.by_command else "the end of the run"
+                self.get_logger().warning(
+                    f"command stall ended by {how} at t = {self.t:.2f} s: {stall.text()}"
+                )
+
+    def _loss_text(self, age: float) -> str:
+        """``command lost: no command for 0.52 s (timeout 0.50 s): hover``."""
+        watch = self.stepper.watch
+        clock = "wall s" if watch.lockstep else "s"
+        return (
+            f"command lost: no command for {age:.2f} {clock} "
+            f"(timeout {self.p['command_timeout']:.2f} s): {watch.action}"
+        )
 
     def _messages(self, step):
         """(/clock, odometry or None, ground truth) of ``step``, built once: a re-send draws
@@ -316,6 +362,7 @@ class SimNode(Node):
         /clock); the node stays up, so that a recorder can still take what it sent (the
         launcher stops the run so at its duration). Final: ~/start is refused after it."""
         self.stepper.stop()
+        self._log_loss()  # a stall going on ends with the run
         resp.success, resp.message = True, f"stopped at step {self.stepper.k}, t = {self.t:.3f} s"
         self.get_logger().info(resp.message)
         return resp
@@ -335,6 +382,7 @@ class SimNode(Node):
 
     def stats(self) -> dict:
         h, st = self.latency, self.stepper
+        w = st.watch
         p50, p99 = h.percentiles((50, 99))
         wall = time.perf_counter() - st.started_wall if st.started_wall is not None else 0.0
         return {
@@ -354,22 +402,37 @@ class SimNode(Node):
             "lockstep_timeouts": st.timeouts,
             "rejected_commands": self.rejected,
             "callback_errors": getattr(self, "callback_errors", 0),
+            "command_stalls": w.stalls,
+            "command_stall_max_s": w.max_s,
+            "command_stall_total_s": w.total_s,
+            "command_stall_log": w.log_text(),
+            "loss_action": w.action,
         }
 
     def _publish_diagnostics(self) -> None:
         s = self.stats()
+        stall = self.stepper.watch.current
         level = (
-            DiagnosticStatus.OK
-            if (s["running"] or s["stopped"]) and not s["lockstep_timeouts"]
+            DiagnosticStatus.ERROR
+            if stall is not None
+            else DiagnosticStatus.OK
+            if (s["running"] or s["stopped"]) and not s["lockstep_timeouts"] and not s["command_stalls"]
             else DiagnosticStatus.WARN
         )
         msg = (
-            f"{s['mode']}: t = {s['sim_time_s']:.2f} s"
+            self._loss_text(stall.length)
+            if stall is not None
+            else f"{s['mode']}: t = {s['sim_time_s']:.2f} s"
             if s["running"]
             else f"stopped at t = {s['sim_time_s']:.2f} s"
             if s["stopped"]
             else "waiting for the first command"
         )
+        if stall is None and s["command_stalls"]:
+            n = s["command_stalls"]
+            msg += (
+                f" ({n} command stall{'' if n == 1 else 's'}, the longest {s['command_stall_max_s']:.2f} s)"
+            )
         self.pub_diag.publish(
             convert.diagnostic_array(
                 convert.sec_to_stamp(self.t),

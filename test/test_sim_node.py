@@ -376,3 +376,80 @@ def test_with_a_latency_the_lockstep_loop_with_the_controller_flies_the_core_clo
     diff = np.abs(p_ros - log["p"][2:n]).max()
     assert diff < 1e-9, f"ROS loop departs from the core run by {diff:.3g} m"
     assert np.linalg.norm(p_ros[-1] - p_ros[0]) > 0.1  # it flew (from the offset start)
+
+
+def test_a_controller_that_stops_is_a_command_stall_error_on_diagnostics_until_it_answers(ros_context):
+    """Injected fault: the command publisher stops (a controller stalled, as by SIGSTOP) in a
+    realtime run. /diagnostics goes ERROR naming the loss with the hover action engaged and
+    the stall counted; when the commands come back the action ends, the status leaves
+    ERROR, and the stall stays counted once, in the log. The old node held the last
+    command for ever and stayed OK."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+
+    from quad_mrp_control import diagnostics as D
+
+    ov = config_overrides(
+        "hover",
+        mode="realtime",
+        command_timeout=0.2,
+        command_loss_hold=0.1,
+        command_loss_action="hover",
+        diagnostics_rate=20.0,
+        **QUIET,
+    )
+    sim = SimNode(context=ros_context, parameter_overrides=ov)
+    drv = Driver(ros_context, lambda m: np.full(4, 0.46 * 9.81 / 4))
+    statuses: list = []  # (level, message, values) of the simulator's status, in order
+
+    def on_diag(msg):
+        for st in msg.status:
+            if st.name.endswith(": simulator"):
+                statuses.append((st.level, st.message, D.parse_values(st.values)))
+
+    drv.node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 50)
+    h = Harness(ros_context, sim, drv.node)
+    try:
+        assert h.spin_until(lambda: sim.stepper.k >= 30 and statuses, timeout=30.0), sim.stats()
+        assert statuses[-1][0] == DiagnosticStatus.OK and statuses[-1][2]["loss_action"] == "none"
+        drv.answer = False  # the publisher stops
+        lost = lambda: statuses and statuses[-1][2]["loss_action"] == "hover"  # noqa: E731
+        assert h.spin_until(lost, timeout=30.0), (sim.stats(), statuses[-3:])
+        level, message, v = statuses[-1]
+        assert level == DiagnosticStatus.ERROR, statuses[-1]
+        assert message.startswith("command lost: no command for ") and message.endswith(
+            " s (timeout 0.20 s): hover"
+        ), message
+        assert v["command_stalls"] == 1 and v["command_stall_max_s"] > 0.3, v
+        assert v["command_stall_log"].endswith(", hover"), v
+        drv.answer = True  # the controller is back
+        back = lambda: statuses and statuses[-1][2]["loss_action"] == "none"  # noqa: E731
+        assert h.spin_until(back, timeout=30.0), (sim.stats(), statuses[-3:])
+        level, message, v = statuses[-1]
+        assert level == DiagnosticStatus.WARN and "1 command stall, the longest" in message, statuses[-1]
+        assert v["command_stalls"] == 1 and v["command_stall_total_s"] == v["command_stall_max_s"] > 0.3
+        assert v["command_stall_log"].count("; ") == 0 and v["command_stall_log"].endswith(", hover"), v
+    finally:
+        h.close()
+
+
+def test_the_command_loss_parameters_are_ranged_and_refused_by_name(ros_context):
+    from rclpy.parameter import Parameter
+
+    from quad_mrp_control.ros.run import StartupError
+
+    with pytest.raises(StartupError, match=r"^parameter 'command_timeout' = -1.0: must be in \[0, 60\]"):
+        SimNode(context=ros_context, parameter_overrides=config_overrides("hover", command_timeout=-1.0))
+    with pytest.raises(StartupError, match=r"^parameter 'command_loss_action' = 'land': must be one of"):
+        SimNode(
+            context=ros_context, parameter_overrides=config_overrides("hover", command_loss_action="land")
+        )
+    sim = SimNode(context=ros_context, parameter_overrides=config_overrides("hover"))
+    try:
+        d = sim.describe_parameter("command_timeout")
+        assert d.floating_point_range[0].to_value == 60.0 and d.read_only and d.description
+        assert sim.get_parameter("command_timeout").value == 0.5
+        assert sim.get_parameter("command_loss_hold").value == 0.0
+        assert sim.get_parameter("command_loss_action").value == "hover"
+        assert not sim.set_parameters([Parameter("command_timeout", value=1.0)])[0].successful
+    finally:
+        sim.destroy_node()

@@ -13,6 +13,7 @@ import pytest
 from conftest import CONFIG_DIR
 
 from quad_mrp_control.core import load_config
+from quad_mrp_control.core.sim.command_loss import CommandLossParams, LevelHover
 from quad_mrp_control.core.sim.dynamics import Quadrotor
 from quad_mrp_control.core.sim.stepper import RESEND_INTERVAL, Answered, SimStepper, StepperParams
 
@@ -613,3 +614,152 @@ def test_a_latency_that_is_not_whole_steps_is_refused_naming_the_key(latency):
     ):
         StepperParams(odom_latency=latency)
     StepperParams(odom_latency=0.015, odom_rate=200.0)  # three steps at 200 Hz
+
+
+# -- command loss (core/sim/command_loss.py: the decisions; here, what the stepper flies) ----
+def make_lossy(cfg=QUIET, loss=None, **params) -> SimStepper:
+    return SimStepper.from_config(cfg, StepperParams(**params), CommandLossParams(**(loss or {})))
+
+
+@pytest.mark.parametrize("command_input", ["rotors", "wrench"])
+def test_realtime_a_silent_controller_gets_its_command_held_then_the_hover_then_its_own_again(
+    command_input,
+):
+    """Injected fault: the controller answers step 0, then nothing (a SIGSTOP). The sim
+    flies the last command for command_timeout + command_loss_hold (0.15 s), then the
+    hover action on the true state, step for step the core's Quadrotor with LevelHover;
+    the next command ends it. The old stepper held the last command for ever."""
+    s = make_lossy(
+        loss=dict(command_timeout=0.1, command_loss_hold=0.05, command_loss_action="hover"),
+        mode="realtime",
+        wait_for_command=False,
+        command_input=command_input,
+    )
+    s.begin(0.0)
+    quad = Quadrotor.from_config(QUIET)
+    c = thrust(1.0) if command_input == "rotors" else (4.4, np.array([0.002, 0.0, 0.0]))
+    s.command(ns(0), c, 0.001)
+    n = 150
+    for i in range(1, n + 1):  # tick i integrates from step i - 1, whose age decides
+        s.tick(0.01 * i)
+        assert s.watch.stalls == (1 if i > 11 else 0)  # beyond 0.10 s: a stall
+        assert s.watch.action == ("hover" if i > 16 else "hold" if i > 11 else "none")
+    law = LevelHover.of(quad, DT)
+    for k in range(n):  # the integration from step k flies what the watch said at age k dt
+        if k <= 15:
+            quad.step(DT, **({"rotor_cmd": c} if command_input == "rotors" else {"wrench": c}))
+        else:
+            rot = law.rotors(quad.state.R, quad.state.w)
+            quad.step(
+                DT, **({"rotor_cmd": rot} if command_input == "rotors" else {"wrench": quad.wrench(rot)})
+            )
+    np.testing.assert_array_equal(s.step.truth[0], quad.state.p)
+    np.testing.assert_array_equal(s.step.truth[3], quad.state.w)
+    assert LevelHover.tilt_error(s.step.truth[2])[0] < math.radians(3.0)  # from 30°: levelling
+    c2 = thrust(1.1) if command_input == "rotors" else (4.6, np.zeros(3))
+    out = s.command(ns(n), c2, 0.01 * n + 0.001)  # the controller is back
+    assert kinds(out)[0] == ("Answered", n)
+    assert (s.watch.stalls, s.watch.action, s.watch.current) == (1, "none", None)
+    assert s.watch.log_text() == "t=0.00 s: 1.50 s, hover"
+    assert s.watch.max_s == pytest.approx(1.5) and s.watch.total_s == pytest.approx(1.5)
+    quad.step(DT, **({"rotor_cmd": c2} if command_input == "rotors" else {"wrench": c2}))
+    np.testing.assert_array_equal(s.next.truth[0], quad.state.p)  # its command flies again
+
+
+def test_realtime_cut_drops_the_rotors_to_zero_after_the_timeout():
+    cfg = QUIET.with_(simulation={"initial_rpy_deg": [0.0, 0.0, 0.0]})
+    s = make_lossy(cfg, loss=dict(command_timeout=0.2, command_loss_action="cut"), mode="realtime")
+    s.begin(0.0)
+    s.command(ns(0), thrust(1.2), 0.001)  # the first command starts the run
+    for i in range(1, 61):
+        s.tick(0.01 * i)
+    quad = Quadrotor.from_config(cfg)
+    for k in range(60):
+        quad.step(DT, rotor_cmd=thrust(1.2) if k <= 20 else np.zeros(4))
+    np.testing.assert_array_equal(s.step.truth[0], quad.state.p)
+    assert s.watch.action == "cut" and s.watch.current.action == "cut" and s.missed == 59
+
+
+def test_lockstep_a_wait_beyond_the_timeout_is_a_stall_the_vehicle_unharmed():
+    """lockstep_timeout 0: the sim waits for ever at step 1. From command_timeout of wall
+    time on, that is a stall (action hold: nothing is integrated), ended by the answer."""
+    s = make_lossy(
+        loss=dict(command_timeout=0.2), mode="lockstep", lockstep_timeout=0.0, wait_for_command=False
+    )
+    s.begin(0.0)  # started at step 0 (wall 0), on to step 1
+    p = s.quad.state.p
+    assert s.tick(0.2) == [] and s.watch.stalls == 0
+    assert s.tick(0.3) == [] and s.watch.stalls == 1 and s.watch.action == "hold"
+    assert s.tick(50.0) == [] and s.watch.current.length == pytest.approx(50.0)  # wall s
+    assert s.k == 1 and s.quad.state.p is p  # nothing stepped, nothing integrated
+    assert kinds(s.command(ns(1), thrust(1.0), 50.5))[0] == ("Answered", 1)
+    assert s.watch.log_text() == "t=0.00 s: 50.50 s, hold" and s.watch.action == "none"
+    assert s.tick(50.6) == [] and s.watch.stalls == 1  # counted once
+
+
+def test_lockstep_steps_on_by_the_watchdog_fly_the_action_after_its_sim_time():
+    """lockstep_timeout 0.05 with no answers: each step times out and steps on with the held
+    command; beyond command_timeout + hold of sim time (0.1 s: step 11) the action flies."""
+    cfg = QUIET.with_(simulation={"initial_rpy_deg": [0.0, 0.0, 0.0]})
+    s = make_lossy(
+        cfg,
+        loss=dict(command_timeout=0.1, command_loss_action="cut"),
+        mode="lockstep",
+        lockstep_timeout=0.05,
+        wait_for_command=False,
+    )
+    s.begin(0.0)
+    for i in range(1, 30):
+        assert kinds(s.tick(0.06 * i))[0] == ("TimedOut", i)
+    quad = Quadrotor.from_config(cfg)
+    hover = quad.state.rotors.copy()
+    for k in range(30):
+        quad.step(DT, rotor_cmd=hover if k <= 10 else np.zeros(4))
+    np.testing.assert_array_equal(s.step.truth[0], quad.state.p)
+    assert s.watch.stalls == 1 and s.watch.action == "cut"
+    assert s.watch.current.length == pytest.approx(0.06 * 29)  # wall s without a command
+
+
+@pytest.mark.parametrize("mode", ["lockstep", "realtime"])
+def test_the_wait_for_the_first_command_and_the_end_of_the_run_are_no_stall(mode):
+    s = make_lossy(loss=dict(command_timeout=0.05), mode=mode, end_time=0.1)
+    s.begin(0.0)
+    for i in range(1, 2001):  # 20 s before the first command
+        s.tick(0.01 * i)
+    assert not s.started and s.watch.stalls == 0 and s.watch.check(s.k, 20.0) == "none"
+    wall = 20.0
+    s.command(ns(0), thrust(1.0), wall)
+    while not s.halted:
+        wall += 0.01
+        s.command(s.step.stamp_ns, thrust(1.0), wall)
+        s.tick(wall)
+    for i in range(1, 1001):  # 10 s after the end: nothing is due
+        s.tick(wall + 0.01 * i)
+    assert s.watch.stalls == 0 and s.watch.action == "none" and s.missed == 0
+
+
+def test_a_command_older_than_the_held_one_does_not_end_a_stall():
+    s = make_lossy(loss=dict(command_timeout=0.1), mode="realtime", wait_for_command=False)
+    s.begin(0.0)
+    for i in range(1, 6):
+        s.tick(0.01 * i)
+    s.command(ns(5), thrust(1.0), 0.051)  # the answer to step 5
+    for i in range(6, 40):
+        s.tick(0.01 * i)
+    assert s.watch.action == "hover"
+    s.command(ns(3), thrust(0.5), 0.395)  # older than the held one: not taken
+    s.command(ns(39) + int(5e9), thrust(0.5), 0.396)  # far ahead: refused
+    assert s.watch.action == "hover" and s.late == 1 and s.future == 1
+    s.command(ns(38), thrust(1.0), 0.397)  # newer than the held one, though late: taken
+    assert s.watch.action == "none" and s.watch.log_text() == "t=0.05 s: 0.34 s, hover"
+
+
+def test_stop_ends_a_stall_with_the_length_it_had():
+    s = make_lossy(loss=dict(command_timeout=0.1), mode="realtime", wait_for_command=False)
+    s.begin(0.0)
+    for i in range(1, 31):
+        s.tick(0.01 * i)
+    s.stop()
+    assert s.watch.current is None and s.watch.action == "none"
+    assert s.watch.log_text() == "t=0.00 s: 0.29 s, hover"
+    assert [type(n).__name__ for n in s.watch.take_notices()] == ["StallBegan", "ActionEngaged", "StallEnded"]

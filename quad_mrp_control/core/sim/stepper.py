@@ -64,6 +64,16 @@ and before the start, it goes out right after the step; in real time, after the
 answer to the step, or at the next tick without one, so that the nodes on sim
 time wake in the slack after the controller's answer.
 
+Command loss (:mod:`.command_loss`, ``CommandLossParams``): the stepper's
+:class:`~.command_loss.CommandWatch` (``watch``) measures the age of the newest command
+taken (a command that replaces the held one) and decides what flies each step: the held
+command while the age is within ``command_timeout + command_loss_hold``, then the
+vehicle's own failsafe (``hover``: :class:`~.command_loss.LevelHover` on the true state;
+``cut``: zero thrust) until a new command is taken. Realtime ages on the sim clock;
+lockstep also counts a wall-clock wait beyond ``command_timeout`` as a stall (the
+simulation waits: the vehicle is unharmed). No output is added for it: the node reads
+``watch`` (its counters and :meth:`~.command_loss.CommandWatch.take_notices`).
+
 Stop ends the run: no step and no output but an :class:`Answered` after it
 (:meth:`SimStepper.open_gate` does nothing). With ``end_time`` the stepper stops
 itself at the step of that sim time, once it is answered (lockstep) or at the
@@ -83,12 +93,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .command_loss import CommandLossParams, CommandWatch, LevelHover
 from .dynamics import Quadrotor
 
 MODES = ("realtime", "lockstep")
 COMMAND_INPUTS = ("rotors", "wrench")
 RESEND_INTERVAL = 0.05  # wall s between re-sends of step 0 in lockstep, before the start
 MAX_COMMAND_LEAD = 1.0  # sim s a command's stamp may be ahead of the current step
+DEFAULT_LOSS = CommandLossParams()  # the command-loss defaults (sim_node's)
 
 
 @dataclass(frozen=True)
@@ -231,11 +243,17 @@ class SimStepper:
     ``next`` (prepared, or None), ``held`` (the command held) and ``applied_ns``
     (its stamp), ``started``, ``answered`` (also true of a step that awaits nothing),
     ``gate_open``, ``halted``, ``lag`` (the latency in steps), ``started_wall`` (wall s
-    of the start, or None), and the counters ``missed``
-    (steps left without their command), ``timeouts``, ``late``, ``future``.
+    of the start, or None), the counters ``missed``
+    (steps left without their command), ``timeouts``, ``late``, ``future``, and ``watch``
+    (the command-loss decisions, a :class:`~.command_loss.CommandWatch`).
     """
 
-    def __init__(self, make_quad: Callable[[], Quadrotor], params: StepperParams = StepperParams()):
+    def __init__(
+        self,
+        make_quad: Callable[[], Quadrotor],
+        params: StepperParams = StepperParams(),
+        loss: CommandLossParams = DEFAULT_LOSS,
+    ):
         self.params = params
         self.lockstep = params.mode == "lockstep"
         self.rotor_input = params.command_input == "rotors"
@@ -263,11 +281,15 @@ class SimStepper:
         self.step = self._measure(0)
         self._taken.append(self.step.taken)
         self.next: Step | None = None
+        self.watch = CommandWatch(loss, self.dt, self.lockstep)  # the command-loss decisions
+        self._hover: LevelHover | None = None  # the hover action's law while it acts
 
     @classmethod
-    def from_config(cls, cfg, params: StepperParams = StepperParams()) -> SimStepper:
+    def from_config(
+        cls, cfg, params: StepperParams = StepperParams(), loss: CommandLossParams = DEFAULT_LOSS
+    ) -> SimStepper:
         """The vehicle of ``cfg`` (a core :class:`~quad_mrp_control.core.config.Config`), reset to it by :meth:`reset`."""
-        return cls(lambda: Quadrotor.from_config(cfg), params)
+        return cls(lambda: Quadrotor.from_config(cfg), params, loss)
 
     @property
     def t(self) -> float:
@@ -294,6 +316,7 @@ class SimStepper:
         if stamp_ns >= self.applied_ns:  # an older command than the one held would undo it
             self.held = value
             self.applied_ns = stamp_ns
+            self.watch.taken(self.k, wall)  # ends a stall
         if not self.started:
             self.have_command = True
             self._maybe_start(out, wall)
@@ -308,7 +331,7 @@ class SimStepper:
                 self._step_on(out, wall)
             elif not self.halted:
                 self._send_clock(out)
-                self._prepare(out)
+                self._prepare(out, wall)
         elif stamp_ns < awaited:
             self.late += 1
         return out
@@ -325,7 +348,9 @@ class SimStepper:
             if not self.started:
                 if age > RESEND_INTERVAL:
                     self._send(out, wall)
-            elif age > self.timeout:
+                return out
+            self.watch.check(self.k, wall)  # the wall-clock wait: a stall, the vehicle unharmed
+            if age > self.timeout:
                 self.timeouts += 1
                 out.append(TimedOut(self.k))
                 self._step_on(out, wall)
@@ -356,6 +381,7 @@ class SimStepper:
         final (:meth:`open_gate` does nothing after it)."""
         self.halted = True
         self.gate_open = False
+        self.watch.end()
 
     def reset(self) -> None:
         """The vehicle back in its initial state (a new ``make_quad()``: the noise sequence
@@ -364,6 +390,7 @@ class SimStepper:
         (a held wrench is kept). With a latency, the measurements taken before the reset
         still go out with the next n steps (they were taken)."""
         self.quad = self._make_quad()
+        self._hover = None
         if self.rotor_input:
             self.held = self.quad.state.rotors.copy()
         self.next = None
@@ -408,14 +435,30 @@ class SimStepper:
             self._clock_due = False
             out.append(SendClock(self.step))
 
-    def _prepare(self, out: list) -> None:
-        """Integrate k → k+1 with the command held now and measure step k+1. In real time
-        this runs as soon as step k is answered: the command cannot change before the tick
-        (one command per step), so the physics is that of integrating at the tick."""
-        if self.rotor_input:
-            self.quad.step(self.dt, rotor_cmd=self.held)
+    def _prepare(self, out: list, wall: float) -> None:
+        """Integrate k → k+1 with the command held now, or the command-loss action the
+        watch decides, and measure step k+1. In real time this runs as soon as step k is
+        answered: the command cannot change before the tick (one command per step), so the
+        physics is that of integrating at the tick."""
+        action = self.watch.check(self.k, wall)
+        if action == "hover" or action == "cut":
+            if action == "hover":
+                if self._hover is None:
+                    self._hover = LevelHover.of(self.quad, self.dt)
+                x = self.quad.state
+                rotors = self._hover.rotors(x.R, x.w)
+            else:
+                rotors = np.zeros(4)
+            if self.rotor_input:
+                self.quad.step(self.dt, rotor_cmd=rotors)
+            else:
+                self.quad.step(self.dt, wrench=self.quad.wrench(rotors))
         else:
-            self.quad.step(self.dt, wrench=self.held)
+            self._hover = None  # a new engagement starts the law afresh
+            if self.rotor_input:
+                self.quad.step(self.dt, rotor_cmd=self.held)
+            else:
+                self.quad.step(self.dt, wrench=self.held)
         self.next = self._measure(self.k + 1)
         out.append(Prepared(self.next))
 
@@ -431,7 +474,7 @@ class SimStepper:
             self.missed += 1
         self._send_clock(out)
         if self.next is None:
-            self._prepare(out)
+            self._prepare(out, wall)
         assert self.next is not None  # _prepare made it
         self.k += 1
         self.step, self.next = self.next, None
@@ -454,6 +497,7 @@ class SimStepper:
             return
         self.started = True
         self.started_wall = wall
+        self.watch.start(self.k, wall)
         out.append(Started(self.k))
         self.answered = True  # the first command answers the current step
         if self.lockstep:
