@@ -9,8 +9,10 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -193,3 +195,99 @@ def test_analysis_of_the_recorded_run_matches_the_core_run_and_draws_the_figures
         abs(mb["margins"]["thrust_certified"]["margin"] - mc["margins"]["thrust_certified"]["margin"]) < 1e-3
     )
     assert mb["margins"]["within_certified_bounds"] is True
+
+
+# -- a recorder that stalls --------------------------------------------------------------------
+
+STALL_DURATION = 20.0  # sim s of the run (lockstep, about 20-30 wall s here)
+PER_STEP = (
+    "/odom",
+    "/ground_truth/odom",
+    "/clock",
+    "/cmd_wrench",
+    "/cmd_rotor_thrusts",
+    "/controller_node/sigma_p",
+    "/controller_node/desired_attitude",
+)
+
+
+def _stamps(bag: Path) -> dict[str, list[int]]:
+    """The distinct stamps (ns) of each per-step topic in the bag (a Clock's is its clock)."""
+    from rosbags.highlevel import AnyReader
+
+    out: dict[str, set] = {t: set() for t in PER_STEP}
+    with AnyReader([bag]) as reader:
+        for conn, _, raw in reader.messages(
+            connections=[c for c in reader.connections if c.topic in PER_STEP]
+        ):
+            m = reader.deserialize(raw, conn.msgtype)
+            st = m.clock if conn.topic == "/clock" else m.header.stamp
+            out[conn.topic].add(_ns(st))
+    return {t: sorted(v) for t, v in out.items()}
+
+
+def test_a_recorder_stopped_for_5_s_loses_nothing_or_the_launcher_says_exactly_how_much(tmp_path):
+    """SIGSTOP of the recorder for 5 s in a lockstep run: 169-172 of 2001 steps were missing
+    from every per-step topic (the writers' history of 200 overran) while the recorder and
+    the launcher exited 0 and the summary still said 2001 commands. Now the bag holds every
+    step, or the launcher exits 3 with a FAULT line, and the summary and the bag's metadata
+    carry the exact count of every topic's missing steps."""
+    from proc_helpers import LineReader, children, clean_env, kill_all
+
+    from quad_mrp_control.tools.recording import read_missed
+
+    out = tmp_path / "run"
+    env = clean_env(PYTHONPATH=str(ROOT))
+    env.pop("ROS_DOMAIN_ID", None)
+    p = subprocess.Popen(
+        [sys.executable, "-m", "quad_mrp_control.tools.orchestrator", "--scenario", "hover"]
+        + ["--duration", str(STALL_DURATION), "--mode", "lockstep", "--out", str(out)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+        cwd=tmp_path,
+    )
+    stdout, stderr = LineReader(p.stdout), LineReader(p.stderr)
+    kids, recorder, stopped = [], None, False
+    try:
+        assert stdout.wait_for("all nodes up", timeout=120), stdout.text + stderr.rest(0.1)
+        kids = children(p.pid)
+        recorder = next(k for k in kids if b"recorder_node" in Path(f"/proc/{k}/cmdline").read_bytes())
+        time.sleep(1.0)  # the run is under way
+        os.kill(recorder, signal.SIGSTOP)
+        stopped = True
+        time.sleep(5.0)
+        os.kill(recorder, signal.SIGCONT)
+        stopped = False
+        p.wait(timeout=300)
+    finally:
+        if stopped:
+            os.kill(recorder, signal.SIGCONT)
+        if p.poll() is None:
+            p.kill()
+            p.wait(timeout=30)
+        kill_all(kids)
+    text = stdout.rest() + stderr.rest()
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["failures"] == [], text
+    stamps = _stamps(out / "bag")
+    dt = 10_000_000  # 100 Hz
+    steps = stamps["/odom"][-1] // dt + 1
+    # a step missing from a topic: a stamp between its first and last that is not there
+    missing = {t: (v[-1] - v[0]) // dt + 1 - len(v) for t, v in stamps.items()}
+    assert steps >= STALL_DURATION * 100
+    meta = yaml.safe_load((out / "bag" / "metadata.yaml").read_text())
+    missed = read_missed(meta)
+    for t, n in missing.items():  # exact, per topic, in the metadata and the summary (0 included)
+        assert missed.get(t, 0) == n, (t, n, missed)
+        assert summary["recording"]["missed"].get(t, 0) == n, (t, n, summary["recording"])
+    total = summary["recording"]["messages_missing"]
+    assert total >= sum(missing.values())
+    if total == 0:  # the recorder kept up
+        assert p.returncode == 0 and summary["faults"] == [], text
+        return
+    # (a latched topic of depth 1, the reference's windows, may miss some too: counted alike)
+    assert p.returncode == 3, text
+    assert any(f.startswith(f"recorder: {total} messages missing from the bag") for f in summary["faults"])
+    assert f"FAULT: recorder: {total} messages missing" in text

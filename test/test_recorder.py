@@ -40,6 +40,7 @@ from quad_mrp_control.tools.recording import (
     TypeCatalog,
     ament_prefixes,
     qos_from_profile,
+    read_missed,
     requested_qos,
     scan_partial_mcap,
 )
@@ -676,6 +677,49 @@ def test_bag_counts_what_it_wrote_and_what_it_could_not(tmp_path, monkeypatch):
     assert bag.stats()["write_errors"] == 3 and errors == []  # on_error: segments and metadata only
 
 
+def test_gaps_in_a_publishers_sequence_numbers_are_counted_missed_into_the_metadata(tmp_path):
+    """A writer's history overwrote what a stalled recorder had not taken: the gap in the
+    writer's sequence numbers is what never arrived, counted per topic, on the status, in
+    metadata.yaml's custom_data and in the report; the bag is incomplete (exit 3)."""
+    msgdef, rihs = TypeCatalog().resolve("std_msgs/msg/String")
+    bag = SegmentedBag(tmp_path / "gap", 10.0, clock=lambda: 0.0)
+    bag.open()
+    for t in ("/odom", "/diagnostics"):
+        bag.add_topic(TopicInfo(t, "std_msgs/msg/String", msgdef, rihs, (qos_from_profile(RELIABLE),)))
+    data = serialize_message(String(data="x"))
+    # /odom: 1..10 seen, 11..252 overwritten in the writer's history, then 253..260
+    for seq in [*range(5, 11), *range(253, 261)]:  # what went before 5 is not counted (a late start)
+        bag.see("/odom", seq)
+        bag.write("/odom", seq, data)
+    # /diagnostics: many writers, numbers that do not grow: not a gap, no count after it
+    for seq in (1, 2, 1, 7):
+        bag.see("/diagnostics", seq)
+    assert bag.missed == {"/odom": 242} and "/diagnostics" in bag.unchecked
+    assert bag.stats()["messages_missed"] == 242 and bag.incomplete
+    level, text = bag.health()
+    assert level == "warn" and "missed: 242" in text
+    bag.close()
+    meta = yaml.safe_load((tmp_path / "gap" / "metadata.yaml").read_text())
+    assert read_missed(meta) == {"/odom": 242}
+    custom = meta["rosbag2_bagfile_information"]["custom_data"]
+    assert custom == {"quad_mrp_control.messages_missed": "242", "quad_mrp_control.missed./odom": "242"}
+    assert any(line.startswith("MISSED 242 messages") and "/odom 242" in line for line in bag.report())
+    assert len(_read(tmp_path / "gap")["/odom"]) == 14  # the bag reads as before
+
+
+def test_a_complete_recording_says_it_missed_nothing(tmp_path):
+    msgdef, rihs = TypeCatalog().resolve("std_msgs/msg/String")
+    bag = SegmentedBag(tmp_path / "full", 10.0, clock=lambda: 0.0)
+    bag.open()
+    bag.add_topic(TopicInfo("/odom", "std_msgs/msg/String", msgdef, rihs, (qos_from_profile(RELIABLE),)))
+    for seq in range(1, 50):
+        bag.see("/odom", seq)
+        bag.write("/odom", seq, serialize_message(String(data="x")))
+    bag.close()
+    assert not bag.incomplete and bag.report() == []
+    assert read_missed(yaml.safe_load((tmp_path / "full" / "metadata.yaml").read_text())) == {}
+
+
 def test_requested_qos_follows_the_weakest_publisher():
     rel, be = qos_from_profile(LATCHED), qos_from_profile(BEST_EFFORT)
     assert (requested_qos([rel]).reliability, requested_qos([rel]).durability) == (
@@ -817,6 +861,45 @@ def test_sigkill_loses_at_most_the_open_segment(ros_context, tmp_path):
     stamps = [m.header.stamp.sec - 1000 for _, _, m in got]
     assert stamps == list(range(len(got))) and len(got) <= sent  # a prefix: no gaps
     assert [deserialize_message(raw, Odometry) for _, raw, _ in got[:5]] == [_odom(i) for i in range(5)]
+
+
+def test_a_stopped_recorder_counts_what_the_writers_history_overwrote_and_exits_3(ros_context, tmp_path):
+    """SIGSTOP the recorder while a reliable KEEP_LAST(5) writer publishes 3000 messages: the
+    writer overwrites what the recorder never acknowledged (it had kept quiet and exited 0).
+    The bag's metadata, the recorder's log and its exit code now say how many, exactly.
+    (3000: more than the shared-memory transport queues for a stopped reader; 100 all came.)"""
+    bag, N = tmp_path / "stall", 3000
+    src = rclpy.create_node("rec_test_stall", context=ros_context)
+    odom = src.create_publisher(Odometry, "odom", QoSProfile(depth=5, reliability=ReliabilityPolicy.RELIABLE))
+    proc = _start_recorder(tmp_path, bag)
+    h = Harness(ros_context, src)
+    stopped = False
+    try:
+        _wait_matched(h, [odom], timeout=60.0)
+        odom.publish(_odom(0))
+        assert odom.wait_for_all_acked(Duration(seconds=20))  # the recorder has seen number 1
+        proc.send_signal(signal.SIGSTOP)
+        stopped = True
+        for i in range(1, N):
+            odom.publish(_odom(i))
+        proc.send_signal(signal.SIGCONT)
+        stopped = False
+        assert odom.wait_for_all_acked(Duration(seconds=20))
+        h.spin_for(0.5)  # the recorder takes them (20 ms batches)
+        rc = _stop(proc, signal.SIGINT)
+    finally:
+        if stopped:
+            proc.send_signal(signal.SIGCONT)
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        h.close()
+    got = _read(bag)["/odom"]
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text())
+    assert 1 + 5 <= len(got) < N  # the first, the writer's last 5 at least; not all
+    assert read_missed(meta) == {"/odom": N - len(got)}, (len(got), _log(tmp_path))
+    assert rc == recorder_node.EXIT_INCOMPLETE, _log(tmp_path)
+    assert f"MISSED {N - len(got)} messages" in _log(tmp_path)
 
 
 @pytest.mark.parametrize("case", ["segment_s", "output"])
