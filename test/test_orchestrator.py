@@ -8,6 +8,7 @@ import os
 import re
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -67,17 +68,38 @@ def test_short_scenario_exits_cleanly_and_leaves_no_process(tmp_path):
     assert "tracking:" in r.stdout and "latency" in r.stdout
 
 
-def test_uncertified_config_fails_with_exit_code_1_and_the_reason(tmp_path):
+def _uncertified(tmp_path, **extra) -> Path:
     doc = yaml.safe_load((CONFIG_DIR / "hover.yaml").read_text())
     doc["/**"]["ros__parameters"]["vehicle"]["torque_max"] = [0.01, 0.01, 0.01]
+    doc["/**"]["ros__parameters"].update(extra)
     bad = tmp_path / "bad.yaml"
     bad.write_text(yaml.safe_dump(doc))
-    r = _launch(tmp_path, "--config", str(bad), "--duration", "2", "--out", str(tmp_path / "run"))
-    assert r.returncode == 1
-    assert "controller_node exited with code 1" in r.stderr
-    assert "not certified" in r.stderr  # the node's log tail names the reason
-    s = json.loads((tmp_path / "run" / "summary.json").read_text())
-    assert all(gone(pid) for pid in s["pids"].values())
+    return bad
+
+
+def test_an_uncertified_config_is_refused_with_exit_2_before_anything_starts(tmp_path):
+    """It had started every node and exited 1 after 10 s: one line, exit 2, nothing written."""
+    bad = _uncertified(tmp_path)
+    r = _launch(tmp_path, "--config", str(bad), "--duration", "2", "--out", str(tmp_path / "run"), timeout=60)
+    assert r.returncode == 2, r.stdout + r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "not certified" in lines[0] and "--allow-uncertified" in lines[0], r.stderr
+    assert str(bad) in lines[0] and "Traceback" not in r.stderr
+    assert not (tmp_path / "run").exists() and "all nodes up" not in r.stdout
+
+
+def test_the_certification_refusal_honours_the_option_and_the_files_allow_uncertified(tmp_path):
+    from quad_mrp_control.core.config import load_config
+    from quad_mrp_control.tools.orchestrator import certification_refusal
+
+    bad = _uncertified(tmp_path)
+    cfg = load_config(bad)
+    assert "not certified: (" in certification_refusal(cfg, bad, False)
+    assert certification_refusal(cfg, bad, True) is None
+    allowed = _uncertified(tmp_path, allow_uncertified=True)
+    assert certification_refusal(load_config(allowed), allowed, False) is None
+    good = CONFIG_DIR / "hover.yaml"
+    assert certification_refusal(load_config(good), good, False) is None
 
 
 def test_bad_arguments_exit_with_code_2(tmp_path):
@@ -373,7 +395,16 @@ def test_the_summary_is_printed_when_it_cannot_be_written(tmp_path):
     out = tmp_path / "run"
     (out / "summary.json").mkdir(parents=True)  # as unwritable as a full disk, even for root
     r = _launch(
-        tmp_path, "--scenario", "hover", "--duration", "1", "--no-record", "--out", str(out), timeout=120
+        tmp_path,
+        "--scenario",
+        "hover",
+        "--duration",
+        "1",
+        "--no-record",
+        "--overwrite",  # a directory summary.json is not the launcher's: it stays
+        "--out",
+        str(out),
+        timeout=120,
     )
     assert r.returncode == 1, r.stdout + r.stderr
     assert "tracking:" in r.stdout and "loop:" in r.stdout, r.stdout
@@ -425,3 +456,200 @@ def test_a_bad_preflight_time_exits_2_naming_it_before_anything_starts(tmp_path,
     )
     assert r.returncode == 2 and "--preflight-s" in r.stderr, r.stderr
     assert not (tmp_path / "run").exists()
+
+
+# -- the run's directory, its domain, a clock that stands still, the faults ----------------------
+
+
+def test_a_non_empty_out_is_refused_with_exit_2_unless_overwrite(tmp_path):
+    """--out had overwritten a user's summary.json and logs without a word."""
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "summary.json").write_text('{"mine": 1}')
+    r = _launch(tmp_path, "--scenario", "hover", "--duration", "1", "--out", str(out), timeout=60)
+    assert r.returncode == 2, r.stdout + r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "not empty (summary.json)" in lines[0] and "--overwrite" in lines[0], r.stderr
+    assert (out / "summary.json").read_text() == '{"mine": 1}' and sorted(os.listdir(out)) == ["summary.json"]
+    (tmp_path / "file").write_text("x")
+    r = _launch(tmp_path, "--scenario", "hover", "--out", str(tmp_path / "file"), timeout=60)
+    assert r.returncode == 2 and "not a directory" in r.stderr, r.stderr
+
+
+def test_overwrite_replaces_the_launchers_own_outputs_and_nothing_else(tmp_path):
+    from quad_mrp_control.tools.orchestrator import _clear_outputs, out_refusal
+
+    out = tmp_path / "run"
+    (out / "bag").mkdir(parents=True)
+    (out / "bag" / "bag_0.mcap").write_text("old")
+    (out / "logs").mkdir()
+    (out / "logs" / "sim_node.log").write_text("old")
+    for name in ("summary.json", "config.yaml", "notes.txt"):
+        (out / name).write_text("old")
+    assert out_refusal(out, overwrite=False) and out_refusal(out, overwrite=True) is None
+    assert out_refusal(tmp_path / "new", overwrite=False) is None
+    _clear_outputs(out)
+    assert sorted(os.listdir(out)) == ["notes.txt"]
+
+
+def test_two_launchers_of_one_vehicle_started_together_on_one_domain_exactly_one_runs(tmp_path):
+    """Both had refused (3 of 8 tries: each saw the other's monitor in its discovery). The
+    vehicle's lock is taken before discovery: one runs, the other refuses naming the holder."""
+    locks = tmp_path / "locks"
+    domain = os.environ["ROS_DOMAIN_ID"]
+    for attempt in range(3):
+        runs = [
+            _start(
+                tmp_path,
+                "--scenario",
+                "hover",
+                "--duration",
+                "1",
+                "--no-record",
+                "--namespace",
+                "/race",
+                "--domain-id",
+                domain,
+                "--out",
+                str(tmp_path / f"run{attempt}-{i}"),
+                env_extra={"QUAD_MRP_LAUNCH_LOCK_DIR": str(locks)},
+            )
+            for i in range(2)
+        ]
+        try:
+            for p, _, _ in runs:
+                p.wait(timeout=120)
+            texts = [o.rest() + e.rest() for _, o, e in runs]
+        finally:
+            for p, _, _ in runs:
+                _end(p, [])
+        codes = [p.returncode for p, _, _ in runs]
+        assert sorted(codes) == [0, 2], (attempt, codes, texts)
+        winner, loser = (0, 1) if codes[0] == 0 else (1, 0)
+        assert "another launcher of this vehicle holds it" in texts[loser], texts[loser]
+        assert f"quad_mrp_launch pid {runs[winner][0].pid}" in texts[loser], texts[loser]
+        assert not (tmp_path / f"run{attempt}-{loser}").exists()
+
+
+def test_a_simulation_stopped_from_outside_ends_the_run_with_a_line_saying_so(tmp_path):
+    """`ros2 service call /sim_node/stop` in a real-time run: the launcher had waited in
+    silence up to its wall limit (80 min for a 240 s run). Now it says it waits, then ends
+    the run (exit 1) once /clock has stood still for --clock-timeout."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from std_srvs.srv import Trigger
+
+    p, stdout, stderr = _start(
+        tmp_path,
+        "--scenario",
+        "hover",
+        "--duration",
+        "240",
+        "--mode",
+        "realtime",
+        "--no-record",
+        "--clock-timeout",
+        "4",
+        "--out",
+        str(tmp_path / "run"),
+    )
+    kids: list[int] = []
+    ctx = Context()
+    try:
+        assert stdout.wait_for("all nodes up", timeout=120), stdout.text + stderr.rest(0.1)
+        kids = children(p.pid)
+        rclpy.init(context=ctx, domain_id=_domain_of(stdout.text))
+        node = rclpy.create_node("stop_caller", context=ctx)
+        client = node.create_client(Trigger, "/sim_node/stop")
+        assert client.wait_for_service(timeout_sec=30)
+        time.sleep(1.0)  # it runs
+        ex = SingleThreadedExecutor(context=ctx)
+        ex.add_node(node)
+        fut = client.call_async(Trigger.Request())
+        end = time.monotonic() + 30
+        while not fut.done() and time.monotonic() < end:
+            ex.spin_once(timeout_sec=0.1)
+        assert fut.done() and fut.result().success, fut.result()
+        node.destroy_node()
+        p.wait(timeout=90)
+        out_text, err_text = stdout.rest(), stderr.rest()
+    finally:
+        rclpy.try_shutdown(context=ctx)
+        _end(p, kids)
+    assert p.returncode == 1, out_text + err_text
+    assert "waiting for sim time to reach 240 s" in out_text, out_text
+    assert "the simulation stopped advancing: /clock stood at t = " in err_text, err_text
+    assert "sim_node says: stopped at t =" in err_text, err_text
+    s = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert any(f.startswith("the simulation stopped advancing") for f in s["failures"]), s["failures"]
+    assert s["sim_time_reached_s"] < 60.0
+
+
+def test_the_clock_watch_notices_a_still_clock_then_calls_it_stalled():
+    from quad_mrp_control.tools.orchestrator import ClockWatch
+
+    w = ClockWatch(timeout=10.0, now=0.0, notice=3.0, progress=60.0)
+    assert w.update(0.0, 1.0)[0] == "ok"
+    assert w.update(0.5, 2.5)[0] == "ok"  # it moved at 2.5 s
+    assert w.update(0.5, 5.4)[0] == "ok"
+    assert w.update(0.5, 5.6) == ("notice", 5.6 - 2.5)  # once per standstill
+    assert w.update(0.5, 9.0)[0] == "ok"
+    assert w.update(0.5, 12.6)[0] == "stalled"
+    w = ClockWatch(timeout=10.0, now=0.0, notice=3.0, progress=60.0)
+    states = [w.update(0.01 * k, 0.5 * k)[0] for k in range(1, 250)]  # 124.5 s of a moving clock
+    assert states.count("progress") == 2 and "stalled" not in states and "notice" not in states
+
+
+def test_the_faults_name_the_node_and_an_older_nodes_missing_keys_are_none():
+    from quad_mrp_control.tools.orchestrator import run_faults
+
+    sim = {"name": "/uav1/sim_node: simulator", "steps": 1000, "missed_cycles": 10}
+    ctrl = {"name": "/uav1/controller_node: controller"}
+    assert run_faults({"simulator": sim, "controller": ctrl}) == []  # no stall keys: no fault
+    assert run_faults({}) == []
+    sim.update(
+        command_stalls=1,
+        command_stall_max_s=2.04,
+        command_stall_total_s=2.04,
+        command_stall_log="t=12.30 s: 2.04 s, hover",
+        loss_action="hover",
+        missed_cycles=11,
+    )
+    ctrl.update(late_odometry=3, late_odometry_max_s=0.4)
+    rec = {"messages_missing": 5, "missed": {"/uav1/odom": 4}, "tail_missing": {"/uav1/cmd_wrench": 1}}
+    faults = run_faults({"simulator": sim, "controller": ctrl, "recording": rec})
+    assert faults == [
+        "/uav1/sim_node: 1 command stall past its timeout (longest 2.04 s, 2.04 s in all; loss action "
+        "hover): t=12.30 s: 2.04 s, hover",
+        "/uav1/sim_node: 11 missed cycles of 1000 steps (1.10 % > 1 %, --max-missed-fraction)",
+        "/uav1/controller_node: 3 odometry messages older than odom_timeout when processed (oldest 0.40 s)",
+        "recorder: 5 messages missing from the bag; sent but never received: /uav1/odom 4; published by "
+        "the controller beyond the bag's end: /uav1/cmd_wrench 1",
+    ]
+    assert len(run_faults({"simulator": sim}, max_missed_fraction=0.02)) == 1  # 1.1 % is within 2 %
+
+
+def test_the_recording_summary_counts_a_tail_the_controller_published_beyond_the_bag(tmp_path):
+    from quad_mrp_control.tools.orchestrator import recording_summary
+    from quad_mrp_control.tools.recording import missed_custom_data
+
+    bag = tmp_path / "bag"
+    bag.mkdir()
+    topics = [
+        {"topic_metadata": {"name": n}, "message_count": c} for n, c in (("/cmd_wrench", 95), ("/odom", 99))
+    ]
+    doc = {
+        "rosbag2_bagfile_information": {
+            "topics_with_message_count": topics,
+            "custom_data": missed_custom_data({"/cmd_wrench": 3}),
+        }
+    }
+    (bag / "metadata.yaml").write_text(yaml.safe_dump(doc))
+    r = recording_summary(bag, {"lost./odom": 2}, {"commands_published": 100}, "")
+    assert r["missed"] == {"/cmd_wrench": 3} and r["source"].startswith("bag metadata.yaml")
+    assert r["tail_missing"] == {"/cmd_wrench": 2, "/cmd_rotor_thrusts": 100}
+    assert r["lost"] == {"/odom": 2} and r["messages_missing"] == 3 + 102 + 2
+    # no metadata (a killed recorder): its last status
+    r = recording_summary(tmp_path / "none", {"missed./odom": 7}, None, "")
+    assert r["missed"] == {"/odom": 7} and r["source"] == "the recorder's last status"
