@@ -794,3 +794,18 @@ def test_with_sim_time_and_the_clock_dead_the_node_still_fails_safe_and_says_err
     h.wait(lambda: sup.mode == "failsafe_cut" and wrench_values(h.wrenches[-1])[0][2] == 0.0, "failsafe_cut")
     keys = [stamp_key(w.header.stamp) for w in h.wrenches]
     assert keys == sorted(set(keys))  # one command per stamp
+
+
+def test_a_tick_before_the_first_clock_fixes_no_epoch(harness):
+    """With use_sim_time the steady tick can fire before the first /clock arrives: the
+    node's epoch is then not taken from a clock at 0 (it was, now and then, and every time
+    given to the core was off by the clock's start, T0 here)."""
+    h = harness(overrides("hover"))
+    assert h.node.get_clock().now().nanoseconds == 0
+    h.node._on_tick()
+    h.node.status()
+    assert h.node.epoch is None
+    h.set_clock(T0)
+    h.send_reference(hover_reference_msg())
+    h.send_odom(make_odom(T0 + 0.01, P_HOVER))
+    assert h.node.epoch == T0

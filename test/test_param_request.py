@@ -53,3 +53,10 @@ def test_an_array_value_compares_by_its_elements():
     ro = {"v": (array.array("d", [1.0, 2.0]), True)}
     assert plan_request([("v", [1.0, 2.0])], ro).outcomes == ("noop",)
     assert "read-only" in plan_request([("v", [1.0, 3.0])], ro).outcomes[0]
+
+
+def test_an_entry_of_another_type_is_refused_naming_both_types():
+    declared = {"controller.k_p": (0.5, False, "DOUBLE"), "free": (1, False, None)}
+    plan = plan_request([("controller.k_p", 1, "INTEGER"), ("free", "x", "STRING")], declared)
+    assert "controller.k_p" in plan.outcomes[0] and "DOUBLE" in plan.outcomes[0] and "INTEGER" in plan.outcomes[0]
+    assert plan.outcomes[1] == "batch"

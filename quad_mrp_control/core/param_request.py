@@ -12,6 +12,8 @@ about 1 s with no command). :func:`plan_request` decides, before anything is set
 * an entry for a read-only parameter that holds its current value is a no-op and succeeds
   (a dump of the running node loaded back sets nothing it cannot), one with another value
   is refused;
+* an entry whose type is not the parameter's (a statically typed one) is refused, naming
+  both types;
 * every other entry goes into one batch, set atomically: each of them gets the batch's
   result. A name given twice takes its last value.
 """
@@ -42,13 +44,15 @@ def _same(a, b) -> bool:
 
 
 def plan_request(
-    entries: Iterable[tuple[str, object]],
-    declared: Mapping[str, tuple[object, bool]],
+    entries: Iterable[tuple],
+    declared: Mapping[str, tuple],
     max_entries: int | None = None,
 ) -> RequestPlan:
-    """``entries``: (name, value) in request order; ``declared``: name → (current value,
-    read_only) of every parameter the node has; ``max_entries``: the most entries a request
-    may hold (default: the number of declared parameters)."""
+    """``entries``: (name, value) or (name, value, type) in request order; ``declared``:
+    name → (current value, read_only) or (current value, read_only, type) of every
+    parameter the node has (type None: any type); ``max_entries``: the most entries a
+    request may hold (default: the number of declared parameters). Types are names (the
+    caller's, compared as they are)."""
     entries = list(entries)
     cap = len(declared) if max_entries is None else max_entries
     if len(entries) > cap:
@@ -58,11 +62,16 @@ def plan_request(
         )
     last: dict[str, int] = {}
     outcomes: list[str] = []
-    for i, (name, value) in enumerate(entries):
+    for i, (name, value, *given) in enumerate(entries):
         if name not in declared:
             outcomes.append(f"parameter '{name}' is not declared by this node")
             continue
-        current, read_only = declared[name]
+        current, read_only, *typed = declared[name]
+        want = typed[0] if typed else None
+        got = given[0] if given else None
+        if want is not None and got is not None and got != want:
+            outcomes.append(f"parameter '{name}' must be of type {want}, got {got} ({value!r})")
+            continue
         if read_only:
             if _same(value, current):
                 outcomes.append("noop")

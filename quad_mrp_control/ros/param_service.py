@@ -35,6 +35,24 @@ from rclpy.qos import qos_profile_parameters
 from ..core.param_request import plan_request
 
 
+_ARRAYS = {
+    Parameter.Type.BOOL_ARRAY,
+    Parameter.Type.INTEGER_ARRAY,
+    Parameter.Type.DOUBLE_ARRAY,
+    Parameter.Type.STRING_ARRAY,
+    Parameter.Type.BYTE_ARRAY,
+}
+
+
+def _typed_like(param: Parameter, descriptor) -> Parameter:
+    """An empty array has no element type (a parameter file's ``[]`` reads as a bool
+    array): it takes the declared array type."""
+    if descriptor is None or descriptor.dynamic_typing or param.type_ not in _ARRAYS or len(param.value):
+        return param
+    want = Parameter.Type(descriptor.type)
+    return Parameter(param.name, want, []) if want in _ARRAYS else param
+
+
 class ParameterServiceThread:
     """Serves ``node``'s parameter services from a thread of their own (see the module).
     Build ``node`` with ``start_parameter_services=False``; :meth:`close` before destroying it."""
@@ -88,11 +106,15 @@ class ParameterServiceThread:
     # -- set ---------------------------------------------------------------------------
     def _plan(self, msgs):
         node = self._node
-        params = [Parameter.from_parameter_msg(m) for m in msgs]
         current = node.get_parameters_by_prefix("")
-        descriptors = node.describe_parameters(list(current))
-        declared = {name: (p.value, d.read_only) for (name, p), d in zip(current.items(), descriptors)}
-        return params, plan_request(((p.name, p.value) for p in params), declared)
+        descriptors = dict(zip(current, node.describe_parameters(list(current))))
+        params = [_typed_like(Parameter.from_parameter_msg(m), descriptors.get(m.name)) for m in msgs]
+        declared = {
+            name: (p.value, d.read_only, None if d.dynamic_typing else Parameter.Type(d.type).name)
+            for (name, p), d in zip(current.items(), descriptors.values())
+        }
+        entries = ((p.name, p.value, p.type_.name) for p in params)
+        return params, plan_request(entries, declared)
 
     def _set_batch(self, params, plan) -> SetParametersResult:
         self.requests += 1
