@@ -58,5 +58,9 @@ def test_an_array_value_compares_by_its_elements():
 def test_an_entry_of_another_type_is_refused_naming_both_types():
     declared = {"controller.k_p": (0.5, False, "DOUBLE"), "free": (1, False, None)}
     plan = plan_request([("controller.k_p", 1, "INTEGER"), ("free", "x", "STRING")], declared)
-    assert "controller.k_p" in plan.outcomes[0] and "DOUBLE" in plan.outcomes[0] and "INTEGER" in plan.outcomes[0]
+    assert (
+        "controller.k_p" in plan.outcomes[0]
+        and "DOUBLE" in plan.outcomes[0]
+        and "INTEGER" in plan.outcomes[0]
+    )
     assert plan.outcomes[1] == "batch"

@@ -67,7 +67,9 @@ class Client:
     def wait_sim_time(self, t: float) -> None:
         end = time.monotonic() + WAIT
         while self.t_sim < t:
-            assert time.monotonic() < end, f"simulated time {self.t_sim:.2f} s did not reach {t} s in {WAIT} s"
+            assert time.monotonic() < end, (
+                f"simulated time {self.t_sim:.2f} s did not reach {t} s in {WAIT} s"
+            )
             self.ex.spin_once(timeout_sec=0.05)
 
     def set(self, params: list[Parameter]):
@@ -90,7 +92,9 @@ def test_a_whole_config_and_a_flood_of_entries_in_flight_change_no_command_gap(t
     out = tmp_path / "run"
     cmd = [sys.executable, "-m", "quad_mrp_control.tools.orchestrator", "--scenario", "hover"]
     cmd += ["--mode", "realtime", "--duration", str(DURATION), "--out", str(out)]
-    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env, cwd=tmp_path)
+    p = subprocess.Popen(
+        cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env, cwd=tmp_path
+    )
     lines = LineReader(p.stdout)
     client = None
     try:

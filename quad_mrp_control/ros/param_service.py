@@ -34,7 +34,6 @@ from rclpy.qos import qos_profile_parameters
 
 from ..core.param_request import plan_request
 
-
 _ARRAYS = {
     Parameter.Type.BOOL_ARRAY,
     Parameter.Type.INTEGER_ARRAY,
