@@ -44,8 +44,17 @@ command that answers it (matched by stamp) and missed cycles are reported on
 ``/diagnostics``. ``~/reset`` restarts from the initial state (the clock goes on);
 ``~/stop`` ends the run: no step and no message after it, the node stays up.
 
+Command loss (as a vehicle's firmware does with a setpoint stream that stops): a
+command older than ``command_timeout`` (sim s in realtime; in lockstep also the wall
+s waited for an answer, the vehicle unharmed) is a stall, ERROR on ``/diagnostics``
+while it lasts and counted (``command_stalls``, ``command_stall_max_s``,
+``command_stall_total_s``, ``command_stall_log``, ``loss_action``); the last command
+is held ``command_loss_hold`` more, then ``command_loss_action`` flies (``hover``:
+levelling on the true state with m·g, or ``cut``) until a command returns
+(:mod:`quad_mrp_control.core.sim.command_loss`).
+
 The decisions (which step, when to integrate, which command holds, the gate,
-stop, reset, when a /clock is due) are :class:`quad_mrp_control.core.sim.stepper.SimStepper`'s;
+stop, reset, when a /clock is due, command loss) are :class:`quad_mrp_control.core.sim.stepper.SimStepper`'s;
 this node holds the ROS side: parameters, topics, timers, services, message
 conversion and diagnostics. It calls the stepper and publishes what it says.
 """
