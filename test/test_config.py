@@ -62,7 +62,7 @@ def _write(tmp_path, doc, name="variant.yaml"):
 
 def _variant(tmp_path, section, key, value):
     doc = _experiment_doc()
-    _params(doc)[section][key] = value
+    _params(doc).setdefault(section, {})[key] = value
     return _write(tmp_path, doc)
 
 
@@ -241,14 +241,14 @@ def test_unreadable_file_raises_config_error(tmp_path, monkeypatch):
     chmod 0: root (CI's containers) reads a mode-0 file."""
     path = tmp_path / "secret.yaml"
     path.write_text((CONFIG_DIR / "paper_experiment.yaml").read_text())
-    read_text = Path.read_text
+    open_ = Path.open
 
     def refuse(self, *args, **kwargs):
         if self == path:
             raise PermissionError(errno.EACCES, os.strerror(errno.EACCES), str(self))
-        return read_text(self, *args, **kwargs)
+        return open_(self, *args, **kwargs)
 
-    monkeypatch.setattr(Path, "read_text", refuse)
+    monkeypatch.setattr(Path, "open", refuse)
     err = _raises_config_error(path)
     _assert_names(err, "<file>", str(path))
     assert "cannot be read" in err.rule and os.strerror(errno.EACCES) in err.rule
@@ -527,7 +527,8 @@ def _breaking_values(rule):
         else:
             out += [(1.5, "must be an integer")]
         step = 1 if isinstance(rule, Integer) else 1.0
-        if rule.lo is not None:
+        # an optional key's negative value is unset, not a break (config.UNSET)
+        if rule.lo is not None and not (getattr(rule, "optional", False) and rule.lo == 0.0):
             out.append((rule.lo if rule.lo_open else rule.lo - step, f"must be {rule.bound}"))
         if rule.hi is not None:
             out.append((rule.hi if rule.hi_open else rule.hi + step, f"must be {rule.bound}"))
@@ -686,3 +687,225 @@ def test_a_measurement_latency_is_a_whole_number_of_control_periods(latency, ok)
     with pytest.raises(ConfigError) as e:
         config_module.validate(cfg.with_(simulation={"odom_latency": latency}))
     assert e.value.key == "simulation.odom_latency" and e.value.value == latency
+
+
+# ---------------------------------------------------------------------------
+# a ``ros2 param dump`` of a node: the "unset" sentinels, node-level names
+# ---------------------------------------------------------------------------
+OPTIONAL_KEYS = tuple(k.name for k in TABLE if getattr(k.rule, "optional", False))
+
+
+def _dump_like(cfg_path: Path, fqn: str) -> dict:
+    """A file shaped as ``ros2 param dump`` writes it for a node that declared every config
+    key from ``cfg_path`` (the keys it does not give at their defaults, an unset key at
+    the nodes' -1.0), its own parameters and rclpy's (qos_overrides nested, as a C++ node's)."""
+    given = config_module._flatten(config_module.ros_parameters(read_params_file(cfg_path)))
+    params: dict = {}
+    for k in TABLE:
+        value = given.get(k.name, k.default)
+        value = -1.0 if value is None else (list(value) if isinstance(value, tuple) else value)
+        params.setdefault(k.section, {})[k.field] = value
+    params.update(
+        {
+            "allow_uncertified": False,
+            "control_rate": 0.0,
+            "flip_start_time": -1.0,  # a node's own "unset" sentinel: not a config key
+            "max_angular_rate": 0.0,
+            "use_sim_time": False,
+            "start_type_description_service": True,
+            "qos_overrides": {
+                "/parameter_events": {
+                    "publisher": {"depth": 1000, "durability": "volatile", "history": "keep_last"}
+                }
+            },
+        }
+    )
+    return {fqn: {"ros__parameters": params}}
+
+
+def test_every_optional_key_is_declared_unset_by_the_nodes_with_the_cores_sentinel():
+    """The keys whose -1.0 means "unset" are exactly those the core holds None for."""
+    from quad_mrp_control.core.config import UNSET, is_unset
+
+    assert UNSET == -1.0
+    assert set(OPTIONAL_KEYS) == {k.name for k in TABLE if k.default is None}
+    assert "controller.min_delay_margin" in OPTIONAL_KEYS and "envelope.K_j" in OPTIONAL_KEYS
+    for name in OPTIONAL_KEYS:
+        assert is_unset(name, UNSET) and is_unset(name, -0.5) and not is_unset(name, 0.0)
+    for k in TABLE:  # no other key reads a negative number as unset
+        if k.name not in OPTIONAL_KEYS:
+            assert not is_unset(k.name, -1.0), k.name
+
+
+@pytest.mark.parametrize("fqn", ["/controller_node", "/ns/controller_node"])
+def test_a_dump_with_the_unset_sentinels_loads_as_the_file_it_came_from(tmp_path, fqn):
+    """``ros2 param dump`` writes every optional key as -1.0 (the nodes' "unset"), every
+    other key, the node's own and rclpy's parameters, keyed by the node's name: the core
+    reads it as the original file (it refused controller.min_delay_margin = -1.0)."""
+    from quad_mrp_control.core.law.certifier import certify
+
+    original = CONFIG_DIR / "paper_experiment.yaml"
+    path = tmp_path / "dump.yaml"
+    path.write_text(yaml.dump(_dump_like(original, fqn), default_flow_style=False))
+    cfg, want = load_config(path), load_config(original)
+    assert dataclasses.replace(cfg, name=want.name) == want
+    assert all(getattr(cfg.envelope, f.name) is None for f in dataclasses.fields(cfg.envelope))
+    assert cfg.controller.min_delay_margin is None
+    a, b = certify(cfg).as_dict(), certify(want).as_dict()
+    assert a == b and a["certified"]
+
+
+@pytest.mark.parametrize("value", [-1.0, -0.25, -1])
+def test_a_negative_optional_key_in_a_file_is_unset_as_at_the_node(tmp_path, value):
+    cfg = load_config(_variant(tmp_path, "envelope", "K_j", value))
+    assert cfg.envelope.K_j is None
+    cfg = load_config(_variant(tmp_path, "controller", "min_delay_margin", value))
+    assert cfg.controller.min_delay_margin is None
+
+
+@pytest.mark.parametrize("value, rule", [(-1.0e7, "magnitude"), (-math.inf, "finite"), ("unset", "number")])
+def test_a_sentinel_is_a_number_within_the_magnitude_bound(tmp_path, value, rule):
+    """Only a plausible number reads as unset: the type and magnitude rules come first."""
+    err = _raises_config_error(_variant(tmp_path, "envelope", "K_s", value))
+    assert err.key == "envelope.K_s" and rule in err.rule
+
+
+def test_a_set_optional_key_still_obeys_its_bound(tmp_path):
+    err = _raises_config_error(_variant(tmp_path, "controller", "min_delay_margin", 1.5))
+    assert err.key == "controller.min_delay_margin" and "must be in [0, 1]" in err.rule
+    assert load_config(_variant(tmp_path, "envelope", "K_j", 0.0)).envelope.K_j == 0.0
+
+
+# ---------------------------------------------------------------------------
+# a parameter file's size
+# ---------------------------------------------------------------------------
+def _padded(tmp_path, size: int) -> Path:
+    """paper_experiment.yaml with a comment line that brings it to exactly ``size`` bytes."""
+    text = (CONFIG_DIR / "paper_experiment.yaml").read_text()
+    pad = size - len(text.encode()) - 3
+    path = tmp_path / f"padded_{size}.yaml"
+    path.write_text(text + "#" + "x" * pad + "\n\n")
+    assert path.stat().st_size == size
+    return path
+
+
+def test_the_size_bound_is_far_beyond_every_shipped_config():
+    from quad_mrp_control.core.config import MAX_PARAMS_FILE_BYTES
+
+    largest = max(p.stat().st_size for p in CONFIG_DIR.rglob("*.yaml"))
+    assert 1000 < largest and 20 * largest < MAX_PARAMS_FILE_BYTES <= 4 * 1024 * 1024
+
+
+def test_a_file_at_the_size_bound_loads(tmp_path):
+    from quad_mrp_control.core.config import MAX_PARAMS_FILE_BYTES
+
+    assert load_config(_padded(tmp_path, MAX_PARAMS_FILE_BYTES)).controller.k_p == 0.75
+
+
+def test_a_file_larger_than_the_bound_is_refused_before_it_is_read(tmp_path, monkeypatch):
+    """One byte past the bound: one line naming the file, its size and the bound; the
+    YAML reader never sees it (a 100 MB file took 106 s and 2.4 GB before it was refused)."""
+    from quad_mrp_control.core.config import MAX_PARAMS_FILE_BYTES
+
+    path = _padded(tmp_path, MAX_PARAMS_FILE_BYTES + 1)
+    read = []
+    monkeypatch.setattr(config_module._Loader, "__init__", lambda *a: read.append(a) or 1 / 0)
+    err = _raises_config_error(path)
+    assert not read
+    _assert_names(err, "<file>", str(path))
+    assert f"is {MAX_PARAMS_FILE_BYTES + 1} bytes" in err.rule and str(MAX_PARAMS_FILE_BYTES) in err.rule
+    assert "\n" not in str(err)
+
+
+def test_a_100_mb_file_is_refused_by_its_size(tmp_path):
+    path = tmp_path / "huge.yaml"
+    with path.open("wb") as f:  # sparse: no 100 MB written
+        f.truncate(100 * 1024 * 1024)
+    with pytest.raises(ConfigError) as info:
+        read_params_file(path)
+    assert info.value.key == "<file>" and f"is {100 * 1024 * 1024} bytes" in info.value.rule
+
+
+def test_a_pipe_is_read_up_to_the_bound_only(tmp_path):
+    """A pipe (``certify /dev/stdin``) has no size until read: at most one byte past the
+    bound is read, then it is refused."""
+    import threading
+
+    from quad_mrp_control.core.config import MAX_PARAMS_FILE_BYTES
+
+    fifo = tmp_path / "pipe.yaml"
+    os.mkfifo(fifo)
+    written = []
+
+    def writer():
+        try:
+            with fifo.open("wb") as f:
+                for _ in range(4 * MAX_PARAMS_FILE_BYTES // 4096):
+                    f.write(b"#" * 4095 + b"\n")
+                    written.append(4096)
+        except BrokenPipeError:
+            pass  # the reader stopped at the bound
+
+    t = threading.Thread(target=writer, daemon=True)
+    t.start()
+    with pytest.raises(ConfigError) as info:
+        read_params_file(fifo)
+    t.join(30.0)
+    assert not t.is_alive(), "the writer is still blocked: the reader did not close the pipe"
+    assert f"more than {MAX_PARAMS_FILE_BYTES} bytes" in info.value.rule
+    assert sum(written) < 4 * MAX_PARAMS_FILE_BYTES  # it did not read to the end
+
+
+# ---------------------------------------------------------------------------
+# the reason of an unknown name: one useful line, never an empty "[]"
+# ---------------------------------------------------------------------------
+def test_an_unknown_node_parameter_of_a_node_with_none_of_its_own_says_so():
+    """A node that declares no parameter of its own: the reason says it has none (it
+    used to point at nothing), and lists rclpy's and the sections."""
+    with pytest.raises(ConfigError) as info:
+        check_keys({**_flatten_params(), "odom_timout": 0.2}, node_names=set(), where="probe", own=())
+    rule = info.value.rule
+    assert "[]" not in rule and "\n" not in rule
+    assert "probe" in rule and "its own: none" in rule and "use_sim_time" in rule
+    assert "controller, envelope, simulation, trajectory, vehicle" in rule
+
+
+def test_an_unknown_node_parameter_lists_the_nodes_own_and_the_likeliest():
+    with pytest.raises(ConfigError) as info:
+        check_keys(
+            {**_flatten_params(), "odom_timout": 0.2},
+            node_names={"odom_timeout", "failsafe"},
+            where="controller_node",
+            own=("odom_timeout", "failsafe"),
+        )
+    rule = info.value.rule
+    assert "did you mean 'odom_timeout'?" in rule and "its own: failsafe, odom_timeout" in rule
+
+
+@pytest.mark.parametrize(
+    "key, words",
+    [
+        ("controller.k_pp", ("unknown key in section 'controller'", "did you mean 'k_p'?", "known: M_eps,")),
+        ("controller.k_q", ("unknown key in section 'controller'", "known: M_eps,")),  # k_p or k_v: no guess
+        ("vehicle.mas", ("did you mean 'mass'?", "known: arm_length,")),
+        ("controler.k_p", ("no section 'controler'", "did you mean 'controller'?", "sections: controller,")),
+        ("gains.k_p", ("no section 'gains'", "sections: controller, envelope")),
+        ("controller.k_p.x", ("'controller.k_p' is a value, not a mapping",)),
+    ],
+)
+def test_an_unknown_config_key_says_what_is_known_in_one_line(key, words):
+    for where in (None, set()):  # certify's reading and a node's
+        with pytest.raises(ConfigError) as info:
+            check_keys({**_flatten_params(), key: 1.0}, node_names=where)
+        rule = info.value.rule
+        assert info.value.key == key and "[]" not in rule and "\n" not in rule
+        assert "did you mean" not in rule or any("did you mean" in w for w in words), rule
+        for w in words:
+            assert w in rule, rule
+
+
+@pytest.mark.parametrize("section, values", [("gains", {"k_p": 1.0}), ("controller", {"k_q": 1.0})])
+def test_with_names_what_is_known_for_an_unknown_key(experiment, section, values):
+    with pytest.raises(ConfigError) as info:
+        experiment.with_(**{section: values})
+    assert ("no section 'gains' (sections: " if section == "gains" else "known: M_eps,") in info.value.rule

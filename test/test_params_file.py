@@ -9,6 +9,8 @@ DDS traffic, so the children need no domain of their own beyond conftest's.
 
 from __future__ import annotations
 
+import dataclasses
+import json
 import os
 import signal
 import subprocess
@@ -18,6 +20,8 @@ from pathlib import Path
 import pytest
 import yaml
 from conftest import CONFIG_DIR, config_overrides
+from node_helpers import Harness
+from param_dump import dump_node, write_dump
 from proc_helpers import LineReader
 from rclpy.parameter import Parameter
 
@@ -110,6 +114,14 @@ def _open_bound(tmp):
     return _text_variant(tmp, "open_bound.yaml", "      alpha_l: 0.5", "      alpha_l: 1.5")
 
 
+def _too_large(tmp):
+    """100 MB (sparse: nothing written): it took 106 s and 2.4 GB before it was refused."""
+    p = tmp / "too_large.yaml"
+    with p.open("wb") as f:
+        f.truncate(100 * 1024 * 1024)
+    return p
+
+
 # name: (file builder, key, the value as printed (None: the file's path), a word of the rule)
 CASES = {
     "typo": (_typo, "controller.k_q", "1.0", "unknown key"),
@@ -124,6 +136,8 @@ CASES = {
     # refused by the descriptor's range at declaration, named by the key's own rule
     "negative_gain": (_negative_gain, "controller.k_v", "-6.0", "must be > 0"),
     "out_of_range": (_open_bound, "controller.alpha_l", "1.5", "must be in (0, 1)"),
+    # refused by its size before it is read, by the core's reader every tool uses
+    "too_large": (_too_large, "<file>", None, f"is {100 * 1024 * 1024} bytes, larger than"),
 }
 
 
@@ -386,5 +400,136 @@ def test_a_per_axis_level_is_a_double_or_three_and_a_bad_one_is_refused_naming_i
         assert node.sup.cfg.controller.M_theta == (0.3, 0.3, 0.2)
         (result,) = node.set_parameters([Parameter("controller.M_theta", value=0.25)])
         assert result.successful and node.sup.cfg.controller.M_theta == 0.25
+    finally:
+        node.destroy_node()
+
+
+# ---------------------------------------------------------------------------
+# a dump of a running node (``ros2 param dump /controller_node > d.yaml``)
+# ---------------------------------------------------------------------------
+def _run_tool(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", *args], capture_output=True, text=True, env=_env(), timeout=DEADLINE, cwd=ROOT
+    )
+
+
+def _dump_of_a_running_node(ctx, tmp_path: Path, namespace: str):
+    """Start a ControllerNode from paper_experiment.yaml and dump it as ``ros2 param dump``
+    does (over its parameter services): the file and the node's config."""
+    import rclpy
+
+    from quad_mrp_control.nodes.controller_node import ControllerNode
+
+    node = ControllerNode(
+        context=ctx, parameter_overrides=config_overrides("paper_experiment"), namespace=namespace
+    )
+    client = rclpy.create_node("param_dump_client", context=ctx)
+    h = Harness(ctx, node, client)
+    try:
+        fqn = node.get_fully_qualified_name()
+        doc = dump_node(h.ex, client, fqn)
+        cfg = node.sup.cfg
+    finally:
+        h.close()
+    return write_dump(tmp_path / "d.yaml", doc), fqn, cfg
+
+
+@pytest.mark.parametrize("namespace", ["", "ns"])
+def test_a_dump_of_a_running_controller_node_is_a_file_every_tool_takes(ros_context, tmp_path, namespace):
+    """The dump holds every declared parameter, "unset" sentinels (-1.0) included, keyed by
+    the node's name: certify gives the original file's certificate (it exited 2 on
+    controller.min_delay_margin = -1.0), the launcher's reader (load_config) gives its
+    config, and the dump loaded into a node again gives the same config and starts."""
+    import rclpy
+    from rclpy.context import Context
+
+    from quad_mrp_control.core.config import load_config
+    from quad_mrp_control.nodes.controller_node import ControllerNode
+
+    path, fqn, cfg = _dump_of_a_running_node(ros_context, tmp_path, namespace)
+    doc = yaml.safe_load(path.read_text())
+    assert list(doc) == [fqn] and fqn == ("/ns/controller_node" if namespace else "/controller_node")
+    params = doc[fqn]["ros__parameters"]
+    assert params["controller"]["min_delay_margin"] == -1.0 and set(params["envelope"].values()) == {-1.0}
+    assert {"use_sim_time", "start_type_description_service", "allow_uncertified", "odom_timeout"} <= set(
+        params
+    )
+
+    # certify: exit 0 and the original file's certificate
+    dumped, original = (
+        _run_tool("quad_mrp_control.certify", str(path), "--json"),
+        _run_tool("quad_mrp_control.certify", str(EXPERIMENT), "--json"),
+    )
+    assert dumped.returncode == 0, dumped.stderr
+    assert original.returncode == 0, original.stderr
+    assert json.loads(dumped.stdout) == json.loads(original.stdout)
+
+    # the launcher's reader of --config (tools/orchestrator.py: load_config)
+    want = load_config(EXPERIMENT)
+    assert dataclasses.replace(load_config(path), name=want.name) == want
+    assert dataclasses.replace(cfg, name=want.name) == want
+
+    # the dump loaded again: rcl parses it for a node of that name, in-process ...
+    ns_args = ["-r", f"__ns:=/{namespace}"] if namespace else []
+    ctx = Context()
+    rclpy.init(
+        args=["--ros-args", "--params-file", str(path), *ns_args],
+        context=ctx,
+        domain_id=int(os.environ["ROS_DOMAIN_ID"]),
+    )
+    try:
+        again = ControllerNode(context=ctx)
+        try:
+            assert again.get_fully_qualified_name() == fqn
+            assert again.sup.cfg == cfg and again.sup.certificate.certified
+        finally:
+            again.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)
+    # ... and a node started with --params-file d.yaml starts and certifies
+    out = _starts("quad_mrp_control.nodes.controller_node", path, *ns_args, ready="ready:")
+    assert "FATAL" not in out and "certifier: CERTIFIED" in out, out
+
+
+def test_every_tool_refuses_a_too_large_file_with_the_same_line(tmp_path):
+    """certify, scenario, the launcher and the tuner read --config with the core's reader:
+    one line naming the file, its size and the bound, exit 2, nothing else done."""
+    from quad_mrp_control.core.config import MAX_PARAMS_FILE_BYTES
+
+    path = _too_large(tmp_path)
+    verdict = f"'<file>' = {str(path)!r}: is {100 * 1024 * 1024} bytes, larger than a parameter file may be ({MAX_PARAMS_FILE_BYTES} bytes)"
+    for args in (
+        ("quad_mrp_control.certify", str(path)),
+        ("quad_mrp_control.scenario", "--config", str(path), "--out", str(tmp_path / "scenario")),
+        ("quad_mrp_control.launch", "--config", str(path), "--out", str(tmp_path / "run")),
+        ("quad_mrp_control.tune", str(path), "--out", str(tmp_path / "tuned.yaml")),
+    ):
+        proc = _run_tool(*args)
+        assert proc.returncode == 2, (args, proc.stdout, proc.stderr)
+        assert "Traceback" not in proc.stderr
+        (line,) = proc.stderr.strip().splitlines()
+        assert verdict in line, (args, line)
+    assert not (tmp_path / "scenario").exists() and not (tmp_path / "run").exists()
+
+
+def test_an_unknown_override_of_a_node_with_no_parameters_of_its_own_says_so(ros_context):
+    """declare_config on a node that declares nothing of its own: the reason says it has
+    none and lists rclpy's (no empty list)."""
+    import rclpy
+
+    from quad_mrp_control.core.config import ConfigError
+    from quad_mrp_control.ros.params import declare_config
+
+    node = rclpy.create_node(
+        "bare_probe",
+        context=ros_context,
+        parameter_overrides=config_overrides("paper_experiment", odom_timout=0.2),
+    )
+    try:
+        with pytest.raises(ConfigError) as info:
+            declare_config(node)
+        rule = info.value.rule
+        assert info.value.key == "odom_timout" and "[]" not in rule
+        assert "not a parameter of bare_probe (did you mean 'odom_timeout'? its own: none;" in rule, rule
     finally:
         node.destroy_node()

@@ -17,7 +17,9 @@ descriptors (``ros/params.py``) and the reference table ``docs/parameters.md``
 
 from __future__ import annotations
 
+import difflib
 import math
+import os
 import re
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
@@ -127,7 +129,11 @@ class Real(_Interval):
     @property
     def text(self) -> str:
         t = self.bound or "real"
-        return f"{t}, or unset: the trajectory's own (ROS: negative)" if self.optional else t
+        return (
+            f"{t}, or unset (in a parameter file: negative, -1.0 as the nodes declare it)"
+            if self.optional
+            else t
+        )
 
 
 @dataclass(frozen=True)
@@ -521,6 +527,21 @@ REQUIRED_KEYS = tuple(k.name for k in TABLE if k.required)
 
 _FIELDS = {sec: tuple(f.name for f in fields(cls)) for sec, cls in _SECTIONS.items()}
 
+# An optional key (``Real(optional=True)``: ``controller.min_delay_margin``, ``envelope.*``)
+# is None in the core, "unset": its default rule (the trajectory's own bound, latency +
+# one control period). ROS has no None, so the nodes declare these keys with UNSET and read
+# any negative value as unset (a negative bound or margin means nothing else); a parameter
+# file reads the same way, so that ``ros2 param dump`` of a node gives a file every tool
+# takes as the node does. No other key has a sentinel: a negative gain is refused.
+UNSET = -1.0
+
+
+def is_unset(key: str, value) -> bool:
+    """True if ``value`` of ``key`` in a parameter file or a node means "unset" (the core's
+    None): a negative number for an optional key (see :data:`UNSET`)."""
+    k = KEYS.get(key)
+    return k is not None and getattr(k.rule, "optional", False) and _is_number(value) and value < 0
+
 
 @dataclass(frozen=True)
 class Config:
@@ -540,7 +561,7 @@ class Config:
                 for k, v in values.items():
                     key = KEYS.get(f"{sec}.{k}")
                     if key is None:
-                        raise ConfigError(f"{sec}.{k}", v, f"unknown key in section '{sec}'")
+                        raise _unknown_key(f"{sec}.{k}", v)
                     checked[k] = (
                         None if (v is None and getattr(key.rule, "optional", False)) else key.coerce(v)
                     )
@@ -607,7 +628,45 @@ def _flatten(d: dict, prefix: str = "") -> dict:
     return out
 
 
-def check_keys(flat: dict, node_names=None, where: str = "") -> None:
+def _names(names, none: str = "none") -> str:
+    """``a, b, c`` (sorted), or ``none`` for no names: a reason never ends in ``[]``."""
+    return ", ".join(sorted(names)) or none
+
+
+def _did_you_mean(name: str, names) -> str:
+    """``did you mean 'k_p'? `` when one name of ``names`` is closer to ``name`` than any
+    other (``k_q`` is as close to ``k_p`` as to ``k_v``: no guess), else ''."""
+
+    def ratio(other: str) -> float:
+        return difflib.SequenceMatcher(None, name, other).ratio()
+
+    close = sorted((n for n in names if ratio(n) >= 0.6), key=ratio, reverse=True)
+    if close and (len(close) == 1 or ratio(close[0]) > ratio(close[1])):
+        return f"did you mean '{close[0]}'? "
+    return ""
+
+
+def _unknown_key(key: str, value) -> ConfigError:
+    """The error of a dotted name that is no config key: no such section, or no such key
+    in its section; one line that lists what is known and the likeliest name meant."""
+    sec, _, rest = key.partition(".")
+    if sec not in SECTIONS:
+        return ConfigError(
+            key,
+            value,
+            f"unknown key: no section '{sec}' ({_did_you_mean(sec, SECTIONS)}sections: {_names(SECTIONS)})",
+        )
+    head = rest.partition(".")[0]
+    if f"{sec}.{head}" in KEYS and head != rest:
+        return ConfigError(key, value, f"unknown key: '{sec}.{head}' is a value, not a mapping")
+    return ConfigError(
+        key,
+        value,
+        f"unknown key in section '{sec}' ({_did_you_mean(rest, _FIELDS[sec])}known: {_names(_FIELDS[sec])})",
+    )
+
+
+def check_keys(flat: dict, node_names=None, where: str = "", own=()) -> None:
     """The rules on the names of a parameter set, shared by :func:`load_config` and the
     nodes (``ros/params.py``): no unknown section, no unknown key in a section, every
     key of :data:`REQUIRED_KEYS` present. ``flat`` maps dotted names to values.
@@ -615,7 +674,9 @@ def check_keys(flat: dict, node_names=None, where: str = "") -> None:
     Undotted names are node-level parameters, not config keys: with ``node_names``
     None (a file read without a node, as ``certify`` does) any is allowed; otherwise
     each must be in ``node_names`` (the node's own and the other nodes' of the package)
-    or rclpy's. Raises :class:`ConfigError` on the first break.
+    or rclpy's. ``where`` names the node and ``own`` lists its own parameters, for the
+    reason of a refusal. Raises :class:`ConfigError` on the first break; its reason is
+    one line that says what is known (or that nothing is).
     """
     for key, value in flat.items():
         parts = key.split(".")
@@ -624,21 +685,19 @@ def check_keys(flat: dict, node_names=None, where: str = "") -> None:
         if len(parts) == 1:
             if node_names is None or key in node_names:
                 continue
+            node = where or "the node"
+            rclpy = _names(ROS_PARAMETER_NAMES + tuple(p + ".*" for p in _ROS_PREFIXES))
             raise ConfigError(
                 key,
                 value,
-                f"unknown parameter: not a config key (sections: {list(SECTIONS)})"
-                f" nor a parameter of {where or 'the node'}",
+                f"unknown parameter: not a parameter of {node} ({_did_you_mean(key, set(own) | set(node_names))}"
+                f"its own: {_names(own)}; rclpy's: {rclpy}) nor a config key (section.key,"
+                f" sections: {_names(SECTIONS)})",
             )
-        if parts[0] not in SECTIONS:
-            if node_names is None and parts[0] in _NODE_LEVEL:
-                continue
-            raise ConfigError(
-                key, value, f"unknown key: no section '{parts[0]}' (sections: {list(SECTIONS)})"
-            )
+        if parts[0] not in SECTIONS and node_names is None and parts[0] in _NODE_LEVEL:
+            continue
         if key not in KEYS:
-            known = sorted(_FIELDS[parts[0]])
-            raise ConfigError(key, value, f"unknown key in section '{parts[0]}' (known: {known})")
+            raise _unknown_key(key, value)
     for key in REQUIRED_KEYS:
         if key not in flat:
             raise ConfigError(key, None, "missing: this key is required")
@@ -653,7 +712,9 @@ def config_from_dict(params: dict, name: str = "config") -> Config:
         k = KEYS.get(key)
         if k is None:
             continue  # node-level parameters, not the core's (check_keys let them pass)
-        sections[k.section][k.field] = k.coerce(value)
+        value = k.coerce(value)  # the type, finite, the magnitude: for a sentinel too
+        # an optional key's negative value is unset (UNSET), as the nodes read it
+        sections[k.section][k.field] = None if is_unset(key, value) else value
     cfg = Config(**{sec: _SECTIONS[sec](**vals) for sec, vals in sections.items()}, name=name)
     validate(cfg)
     return cfg
@@ -717,14 +778,49 @@ def _yaml_problem(e: yaml.YAMLError) -> str:
     return f"{what} at line {mark.line + 1}, column {mark.column + 1}" if mark else what
 
 
+# The largest parameter file any reader takes, in bytes. The largest shipped config
+# (config/vehicles/crazyflie_2_1.yaml) has 6710 bytes and a ``ros2 param dump`` of a
+# controller_node about 4 kB: 256 KiB is 39 times the largest, room for any hand-written
+# or dumped config (12 000 flip times), while PyYAML's safe loader, the duplicate check
+# included, takes about 8 s and 60 MB of memory per MB of a long list (read_params_file
+# of paper_experiment.yaml padded with one list: 0.84 MB in 7.8 s, 74 MB maxrss; 3.4 MB
+# in 25.7 s, 209 MB; on the shared 2-core development machine), so that a 100 MB file
+# kept a node or certify busy for minutes before it said anything. Checked before reading.
+MAX_PARAMS_FILE_BYTES = 256 * 1024
+
+
+def _read_bounded(path: Path) -> bytes:
+    """The bytes of ``path``, refused before reading when larger than
+    :data:`MAX_PARAMS_FILE_BYTES` (a pipe or device, whose size is unknown until read,
+    is read up to one byte past the bound)."""
+    bound = MAX_PARAMS_FILE_BYTES
+    with path.open("rb") as f:
+        size = os.fstat(f.fileno()).st_size
+        if size > bound:
+            raise ConfigError(
+                "<file>",
+                str(path),
+                f"is {size} bytes, larger than a parameter file may be ({bound} bytes): not read",
+            )
+        data = f.read(bound + 1)
+    if len(data) > bound:
+        raise ConfigError(
+            "<file>",
+            str(path),
+            f"is more than {bound} bytes, larger than a parameter file may be ({bound} bytes): not read",
+        )
+    return data
+
+
 def read_params_file(path) -> dict:
     """The content of a ROS 2 parameter file, read with the rules every reader of it
-    shares (``load_config`` and the nodes before rcl parses the file): readable UTF-8
-    text, valid YAML (one line naming the problem and its place), not empty, no key
-    given twice, a mapping of node names. Raises :class:`ConfigError`."""
+    shares (``load_config`` and the nodes before rcl parses the file): at most
+    :data:`MAX_PARAMS_FILE_BYTES` (checked before reading), readable UTF-8 text, valid
+    YAML (one line naming the problem and its place), not empty, no key given twice, a
+    mapping of node names. Raises :class:`ConfigError`."""
     path = Path(path)
     try:
-        text = path.read_text()
+        text = _read_bounded(path).decode("utf-8")
     except OSError as e:
         raise ConfigError("<file>", str(path), f"cannot be read ({e.strerror})") from None
     except UnicodeDecodeError:

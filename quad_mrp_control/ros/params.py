@@ -2,8 +2,10 @@
 
 The parameter names are the dotted config keys (``controller.k_p``), so the
 files in ``config/`` load unchanged with ``--ros-args --params-file``. An
-``envelope.*`` value below zero means "the configured trajectory's own
-bound" (the core's ``None``).
+optional key (``envelope.*``, ``controller.min_delay_margin``) is declared with
+the core's ``UNSET`` (-1.0) and any negative value of it is the core's ``None``
+(the trajectory's own bound, the default margin rule): ``config.is_unset``, the
+rule a parameter file is read by too.
 """
 
 from __future__ import annotations
@@ -20,7 +22,9 @@ from rclpy.parameter import Parameter
 
 from ..core.config import (
     KEYS,
+    ROS_PARAMETER_NAMES,
     SECTIONS,
+    UNSET,
     Config,
     ConfigError,
     Flag,
@@ -87,8 +91,8 @@ def descriptor(key: str | Key) -> ParameterDescriptor:
 
 
 def _ros_default(k: Key):
-    """The declared default: an optional key's None is -1.0 (the trajectory's own)."""
-    return -1.0 if k.default is None else k.default
+    """The declared default: an optional key's None is the core's UNSET (-1.0)."""
+    return UNSET if k.default is None else k.default
 
 
 def declare(node, key: str | Key, default, desc: ParameterDescriptor):
@@ -172,10 +176,11 @@ def check_overrides(node) -> None:
     no unknown section or key, every required key given. The node's own parameters
     (declared before this is called) and the other nodes' are not config keys."""
     given = overrides(node)
+    declared = [n for n in node.list_parameters([], 1).names if n not in ROS_PARAMETER_NAMES]
     own = {name for name in given if "." not in name and node.has_parameter(name)}
     if any("." not in name and name not in own for name in given):
         own |= package_node_parameters()
-    check_keys(given, node_names=own, where=node.get_name())
+    check_keys(given, node_names=own, where=node.get_name(), own=declared)
 
 
 def declare_config(node) -> Config:
@@ -232,27 +237,15 @@ def config_values(node) -> dict:
 
 
 def config_from_values(values: dict, name: str = "ros_parameters") -> Config:
-    """:class:`Config` from dotted values (negative envelope bounds → the trajectory's own)."""
+    """:class:`Config` from dotted values, read as a parameter file is
+    (:func:`~quad_mrp_control.core.config.config_from_dict`: an optional key's negative
+    value is unset)."""
     flat = {}
     for key, v in values.items():
-        if _is_unset(key, v):
-            continue
         if isinstance(v, (list, tuple)) or type(v).__name__ == "array":
             v = [float(x) for x in v]
         flat[key] = v
     return config_from_dict(flat, name=name)
-
-
-def _is_unset(key: str, v) -> bool:
-    """A negative value of an optional key (``envelope.*``): the core's None."""
-    k = KEYS.get(key)
-    return (
-        k is not None
-        and getattr(k.rule, "optional", False)
-        and isinstance(v, (int, float))
-        and not isinstance(v, bool)
-        and v < 0
-    )
 
 
 def config_from_node(node) -> Config:
