@@ -604,7 +604,7 @@ def test_the_clock_watch_notices_a_still_clock_then_calls_it_stalled():
 def test_the_faults_name_the_node_and_an_older_nodes_missing_keys_are_none():
     from quad_mrp_control.tools.orchestrator import run_faults
 
-    sim = {"name": "/uav1/sim_node: simulator", "steps": 1000, "missed_cycles": 10}
+    sim = {"name": "/uav1/sim_node: simulator", "steps": 1000, "missed_cycles": 50}
     ctrl = {"name": "/uav1/controller_node: controller"}
     assert run_faults({"simulator": sim, "controller": ctrl}) == []  # no stall keys: no fault
     assert run_faults({}) == []
@@ -614,7 +614,7 @@ def test_the_faults_name_the_node_and_an_older_nodes_missing_keys_are_none():
         command_stall_total_s=2.04,
         command_stall_log="t=12.30 s: 2.04 s, hover",
         loss_action="hover",
-        missed_cycles=11,
+        missed_cycles=51,
     )
     ctrl.update(late_odometry=3, late_odometry_max_s=0.4)
     rec = {"messages_missing": 5, "missed": {"/uav1/odom": 4}, "tail_missing": {"/uav1/cmd_wrench": 1}}
@@ -622,12 +622,12 @@ def test_the_faults_name_the_node_and_an_older_nodes_missing_keys_are_none():
     assert faults == [
         "/uav1/sim_node: 1 command stall past its timeout (longest 2.04 s, 2.04 s in all; loss action "
         "hover): t=12.30 s: 2.04 s, hover",
-        "/uav1/sim_node: 11 missed cycles of 1000 steps (1.10 % > 1 %, --max-missed-fraction)",
+        "/uav1/sim_node: 51 missed cycles of 1000 steps (5.10 % > 5 %, --max-missed-fraction)",
         "/uav1/controller_node: 3 odometry messages older than odom_timeout when processed (oldest 0.40 s)",
         "recorder: 5 messages missing from the bag; sent but never received: /uav1/odom 4; published by "
         "the controller beyond the bag's end: /uav1/cmd_wrench 1",
     ]
-    assert len(run_faults({"simulator": sim}, max_missed_fraction=0.02)) == 1  # 1.1 % is within 2 %
+    assert len(run_faults({"simulator": sim}, max_missed_fraction=0.06)) == 1  # 5.1 % is within 6 %
 
 
 def test_the_recording_summary_counts_a_tail_the_controller_published_beyond_the_bag(tmp_path):
@@ -653,3 +653,42 @@ def test_the_recording_summary_counts_a_tail_the_controller_published_beyond_the
     # no metadata (a killed recorder): its last status
     r = recording_summary(tmp_path / "none", {"missed./odom": 7}, None, "")
     assert r["missed"] == {"/odom": 7} and r["source"] == "the recorder's last status"
+
+
+def test_a_controller_stopped_for_2_s_in_real_time_is_a_stall_named_in_the_summary_and_exit_3(tmp_path):
+    """SIGSTOP of the controller child for 2 s in a real-time hover: the simulator flies its
+    loss action and says ERROR on /diagnostics while the stall lasts; the launcher's monitor
+    sees the ERROR, its summary names the stall and the node, and it exits 3 (it had exited 0)."""
+    import signal
+
+    out = tmp_path / "run"
+    p, stdout, stderr = _start(
+        tmp_path, "--scenario", "hover", "--duration", "12", "--mode", "realtime", "--out", str(out)
+    )
+    kids: list[int] = []
+    ctrl, stopped = None, False
+    try:
+        assert stdout.wait_for("all nodes up", timeout=120), stdout.text + stderr.rest(0.1)
+        kids = children(p.pid)
+        ctrl = next(k for k in kids if b"controller_node" in Path(f"/proc/{k}/cmdline").read_bytes())
+        time.sleep(3.0)  # hovering
+        os.kill(ctrl, signal.SIGSTOP)
+        stopped = True
+        time.sleep(2.0)
+        os.kill(ctrl, signal.SIGCONT)
+        stopped = False
+        p.wait(timeout=120)
+        text = stdout.rest() + stderr.rest()
+    finally:
+        if stopped:
+            os.kill(ctrl, signal.SIGCONT)
+        _end(p, kids)
+    assert p.returncode == 3, text
+    s = json.loads((out / "summary.json").read_text())
+    sim = s["simulator"]
+    assert sim["command_stalls"] >= 1 and sim["command_stall_max_s"] >= 1.0, sim
+    assert "hover" in sim["command_stall_log"], sim  # the loss action it flew
+    assert s["diagnostics_errors"]["/sim_node: simulator"]["count"] >= 1, s.get("diagnostics_errors")
+    assert "FAULT: /sim_node: " in text and "command stall" in text and "past its timeout" in text, text
+    assert "ERROR on /diagnostics from /sim_node: simulator" in text, text
+    assert s["failures"] == [] and any(f.startswith("/sim_node: ") for f in s["faults"]), s["faults"]

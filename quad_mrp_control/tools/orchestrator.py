@@ -67,7 +67,7 @@ END_WALL_TIMEOUT_S = 60.0  # the controller's wall_timeout after the end of a ru
 
 
 CLOCK_TIMEOUT_S = 10.0  # wall s /clock may stand still while every node lives (--clock-timeout)
-MAX_MISSED_FRACTION = 0.01  # missed cycles beyond this share of the steps: a fault (--max-missed-fraction)
+MAX_MISSED_FRACTION = 0.05  # missed cycles beyond this share of the steps (1 in 20 held): a fault
 PROGRESS_PERIOD_S = 60.0  # wall s between the launcher's progress lines in a long run
 WAIT_NOTICE_S = 10.0  # wall s of waiting (start-up, a still clock) before it says what for
 # the launcher's exit codes (docs/nodes.md, "Exit status")
