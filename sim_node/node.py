@@ -258,11 +258,13 @@ class SimNode(Node):
     def _log_loss(self) -> None:
         """A log line when a stall begins, when its action engages and when it ends."""
         watch = self.stepper.watch
+        began = None
         for n in watch.take_notices():
             kind, stall = type(n), n.stall
             if kind is StallBegan:
+                began = stall
                 self.get_logger().error(f"{self._loss_text(n.age)} (since t = {stall.t:.2f} s)")
-            elif kind is ActionEngaged:
+            elif kind is ActionEngaged and stall is not began:  # else the line above named it
                 self.get_logger().error(
                     f"command lost since t = {stall.t:.2f} s: {n.action} engaged at t = {self.t:.2f} s"
                 )

@@ -453,3 +453,54 @@ def test_the_command_loss_parameters_are_ranged_and_refused_by_name(ros_context)
         assert not sim.set_parameters([Parameter("command_timeout", value=1.0)])[0].successful
     finally:
         sim.destroy_node()
+
+
+def test_a_sigstopped_controller_process_is_a_stall_and_the_hover_until_it_continues(ros_context):
+    """The real injection: controller_node in a child process, SIGSTOPped in a realtime run
+    until the simulator reports the hover action, then SIGCONTed: its commands end the
+    stall, counted once. Every wait has a deadline; the child is killed whatever happens."""
+    import os
+    import signal
+    import subprocess
+    import sys
+
+    from conftest import CONFIG_DIR as CFG_DIR
+    from proc_helpers import clean_env, kill_all
+
+    ov = config_overrides(
+        "hover", mode="realtime", command_timeout=0.2, command_loss_hold=0.1, diagnostics_rate=20.0
+    )
+    sim = SimNode(context=ros_context, parameter_overrides=ov)
+    h = Harness(ros_context, sim)
+    child = subprocess.Popen(
+        [sys.executable, "-m", "quad_mrp_control.nodes.controller_node", "--ros-args",
+         "--params-file", str(CFG_DIR / "hover.yaml"), "-p", "use_sim_time:=true"],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        env=clean_env(ROS_DOMAIN_ID=os.environ["ROS_DOMAIN_ID"]),
+    )  # fmt: skip
+    w = sim.stepper.watch
+    try:
+        assert h.spin_until(lambda: sim.latency.n >= 100, timeout=60.0), sim.stats()
+        assert w.stalls == 0 and w.action == "none"
+        os.kill(child.pid, signal.SIGSTOP)
+        assert h.spin_until(lambda: w.action == "hover", timeout=30.0), sim.stats()
+        st = sim.stats()
+        assert st["command_stalls"] == 1 and st["loss_action"] == "hover", st
+        os.kill(child.pid, signal.SIGCONT)
+        assert h.spin_until(lambda: w.action == "none", timeout=30.0), sim.stats()
+        st = sim.stats()
+        assert st["command_stalls"] == 1 and st["command_stall_max_s"] > 0.3, st
+        assert st["command_stall_log"].count("; ") == 0 and st["command_stall_log"].endswith(", hover"), st
+    finally:
+        try:
+            os.kill(child.pid, signal.SIGCONT)
+        except ProcessLookupError:
+            pass
+        child.terminate()
+        try:
+            child.wait(timeout=10.0)
+        except subprocess.TimeoutExpired:
+            kill_all([child.pid])
+            child.wait(timeout=5.0)
+        h.close()
