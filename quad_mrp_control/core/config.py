@@ -951,6 +951,10 @@ def markdown() -> str:
         f"Every number is finite and at most {MAX_MAGNITUDE:g} in magnitude;",
         "units are SI, angles ending in `_deg` are degrees.",
         "Keys marked **required** must be in every parameter file; the others take the default.",
+        f"An optional key (default `unset`) is unset by a negative number ({UNSET}, as the nodes",
+        "declare it and `ros2 param dump` writes it). A file is read for `/**`, or for its first",
+        "node (a dump's `/controller_node`), and is at most"
+        f" {MAX_PARAMS_FILE_BYTES} bytes ({MAX_PARAMS_FILE_BYTES // 1024} KiB).",
         "",
         "Rules across keys:",
         "",
