@@ -9,18 +9,30 @@ ROS_DOMAIN_ID of their own unless one is given (environment or
 ``--domain-id``; else a free one of 100-199: its lock file held for the run,
 no node seen there), each node dying with the launcher (the parent-death
 signal, even if the launcher is SIGKILLed). Before it starts anything it
-refuses (exit 2, naming them) nodes of its names in its namespace, or a
-publisher of its clock topic (``/clock``, ``<ns>/clock`` with ``--namespace``:
-every node of a namespaced vehicle runs on its own clock), already on the
-domain. It waits until each is up and the recorder has subscribed,
+certifies the config with the core certifier (refused, exit 2, unless
+``--allow-uncertified`` or the file's ``allow_uncertified: true``), refuses an
+``--out`` that is not empty (exit 2, unless ``--overwrite``), takes the
+exclusive lock of its vehicle on a given domain (another launcher of it holds
+it: exit 2, naming it), and refuses (exit 2, naming them) nodes of its names in
+its namespace, or a publisher of its clock topic (``/clock``, ``<ns>/clock``
+with ``--namespace``: every node of a namespaced vehicle runs on its own clock),
+already on the domain. It waits until each is up and the recorder has subscribed,
 runs the scenario for its duration on sim time (lockstep: as fast as the
 loop allows, deterministic; realtime: at ``--real-time-factor``), calls
-``controller_node/flip`` at the scenario's ``simulation.flip_times``, then
-stops every process with SIGINT (the recorder last) and waits. Exit status:
-0 when every node ran and exited cleanly, 1 when a node died, failed to start
-or did not stop, the run was interrupted (SIGINT, SIGTERM) or ``summary.json``
-could not be written (the summary is printed all the same), 2 for bad
-arguments, a bad config or a refusal to start. Prints a summary (tracking error from the ground
+``controller_node/flip`` at the scenario's ``simulation.flip_times``, ends the
+run when the vehicle's clock stands still for ``--clock-timeout`` wall seconds
+while every node lives (saying what it waits for before), then stops every
+process with SIGINT (the recorder last) and waits. Exit status: 0 when every
+node ran and exited cleanly and the run had no fault; 1 when a node died,
+failed to start or did not stop, the simulation stopped advancing, the run was
+interrupted (SIGINT, SIGTERM) or ``summary.json`` could not be written (the
+summary is printed all the same); 2 for bad arguments, a bad or uncertified
+config or a refusal to start; 3 when the run went through but had a fault,
+each named on a ``FAULT:`` line and in ``summary.json``'s ``faults``
+(:func:`run_faults`): a command stall past the simulator's timeout, odometry
+the controller processed older than its timeout, missed cycles beyond
+``--max-missed-fraction`` of the steps, messages the nodes sent that the bag
+lacks (:func:`recording_summary`). Prints a summary (tracking error from the ground
 truth, bound margins, loop rate and latency from the stamps) and writes the
 run directory (``--out``, default ``runs/<scenario>-<YYYYmmdd-HHMMSS>/``):
 ``bag/`` (rosbag2, MCAP; ``--no-record`` for none), ``summary.json``, the
