@@ -275,7 +275,7 @@ class SimNode(Node):
                 )
 
     def _loss_text(self, age: float) -> str:
-        """``command lost: no command for 0.52 s (timeout 0.50 s): hover``."""
+        """``command lost: no command for 0.52 s (timeout 0.20 s): hover``."""
         watch = self.stepper.watch
         clock = "wall s" if watch.lockstep else "s"
         return (

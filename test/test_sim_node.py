@@ -447,7 +447,7 @@ def test_the_command_loss_parameters_are_ranged_and_refused_by_name(ros_context)
     try:
         d = sim.describe_parameter("command_timeout")
         assert d.floating_point_range[0].to_value == 60.0 and d.read_only and d.description
-        assert sim.get_parameter("command_timeout").value == 0.5
+        assert sim.get_parameter("command_timeout").value == 0.2
         assert sim.get_parameter("command_loss_hold").value == 0.0
         assert sim.get_parameter("command_loss_action").value == "hover"
         assert not sim.set_parameters([Parameter("command_timeout", value=1.0)])[0].successful

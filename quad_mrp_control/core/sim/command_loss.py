@@ -54,11 +54,12 @@ _EPS = 1e-9  # s: an age equal to a timeout (steps of 1/odom_rate) is not beyond
 @dataclass(frozen=True)
 class CommandLossParams:
     """sim_node's command-loss parameters (undotted ROS parameter names), each with its
-    default, unit, range and doc. The defaults engage on a controller silent for 0.5 s of
-    sim time (50 steps at 100 Hz): a normal run, loaded or not, answers every step or
-    misses a few; half a second without any command is a fault."""
+    default, unit, range and doc. The default timeout is the controller's own
+    ``odom_timeout`` (0.2 s): the held command is rotor thrusts, flown open loop, so
+    every step of the hold tilts the vehicle further; a normal run, loaded or not,
+    answers every step or misses a few, not 20 steps in a row (0.2 s at 100 Hz)."""
 
-    command_timeout: float = key(0.5, "s", Real(0.0, 60.0), "",
+    command_timeout: float = key(0.2, "s", Real(0.0, 60.0), "",
         "a command older than this (realtime: sim s since the newest command; lockstep: also "
         "the wall s waited for one) is lost: a stall, ERROR on /diagnostics; 0: never (the last "
         "command is held for ever)")
