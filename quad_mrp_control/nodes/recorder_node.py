@@ -348,7 +348,7 @@ class RecorderNode(Node):
         if self._closed:
             return 0
         batch = []
-        see = self.bag.see
+        see = self._see
         for topic, sub in self.subs.items():
             handle, msg_type = sub.handle, sub.msg_type
             for _ in range(self.depth):
@@ -364,7 +364,7 @@ class RecorderNode(Node):
                 data, info = got
                 ts = info.get("received_timestamp", 0) if info else 0
                 if info:  # what the publisher sent that never came (a gap in its numbers)
-                    see(topic, info.get("publication_sequence_number"))
+                    see(topic, sub, info.get("publication_sequence_number"))
                 batch.append((ts if ts > 0 else time.time_ns(), topic, data))
         batch.sort(key=_by_time)
         write = self.bag.write
@@ -380,11 +380,25 @@ class RecorderNode(Node):
         # that runs late (a busy executor) must not reorder a command before its odometry
         ts = info.get("received_timestamp", 0) if info else 0
         if info:
-            self.bag.see(topic, info.get("publication_sequence_number"))
+            self._see(topic, self.subs.get(topic), info.get("publication_sequence_number"))
         try:
             self.bag.write(topic, ts if ts > 0 else time.time_ns(), data)  # counts, and errors
         except RecordingError as e:
             self.warn.warn(f"write {topic}", f"write error, message dropped: {e}")
+
+    def _see(self, topic: str, sub, seq) -> None:
+        """The publisher's sequence number ``seq`` to the bag (:meth:`SegmentedBag.see`). A
+        number that skips is first checked against the subscription's matched publishers: a
+        second writer (a node that joined since the last discovery) is no gap, and ends the
+        count of the topic."""
+        bag = self.bag
+        if seq is None or topic in bag.unchecked:
+            return
+        last = bag.last_seq.get(topic)
+        if last is not None and seq > last + 1 and sub is not None and sub.get_publisher_count() > 1:
+            bag.uncheck(topic, "more than one publisher")
+            return
+        bag.see(topic, seq)
 
     @property
     def write_errors(self) -> dict[str, int]:
