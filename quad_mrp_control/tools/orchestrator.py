@@ -1080,9 +1080,16 @@ def _print_summary(s: dict) -> None:
             + (f": {sm['command_stall_log']}" if sm.get("command_stall_log") else "")
         )
     if c and c.get("late_odometry") is not None:
+        lost, got = c.get("odometry_lost"), c.get("odometry_received")
+        # of the whole run (the status's odometry_lost_fraction is of its last period)
+        share = (
+            f" ({100 * lost / (lost + got):.2f} % of the run)"
+            if isinstance(lost, int) and isinstance(got, int) and lost + got > 0
+            else ""
+        )
         print(
             f"  odometry: late {c['late_odometry']} (oldest {_fmt(c.get('late_odometry_max_s'))} s), "
-            f"lost {c.get('odometry_lost')} ({100 * float(c.get('odometry_lost_fraction') or 0.0):.2f} %)"
+            f"lost {lost}{share}"
         )
     r = s.get("recording")
     if r:
