@@ -1,11 +1,12 @@
 """A Monte Carlo campaign of the law on the batch engine, without ROS.
 
     python3 -m quad_mrp_control.montecarlo CONFIG --runs N --duration S --seed K --out DIR
-        [--controller mrp|se3] [--workers W | --scheduler tcp://HOST:PORT] [--figures]
+        [--controller mrp|se3] [--workers W | --scheduler tcp://HOST:PORT] [--figures] [--overwrite]
     python3 -m quad_mrp_control.montecarlo CONFIG --replay SEED --duration S --seed K --out DIR
     python3 -m quad_mrp_control.montecarlo --compare DIR_A DIR_B [...] --out DIR
 
-``CONFIG`` is a scenario name (``paper_sim``) or a parameter file. Run ``i`` has the
+``CONFIG`` is a parameter file (a path that exists is read as one, whatever its name) or
+a scenario name (``paper_sim``: ``config/paper_sim.yaml``). Run ``i`` has the
 seed ``K + i`` and its start from that seed alone
 (:func:`quad_mrp_control.core.batch.campaign.initial_condition`): any subset, chunk
 size or order gives the same runs bit for bit. The first runs start from the hard
@@ -19,16 +20,26 @@ flips.
 paper's, or ``se3``, the geometric baseline, which nothing bounds; both are measured
 against the MRP law's certified bounds (40), (60) and the actuator limits of the config.
 Chunks of ``--chunk`` runs go to a Dask cluster: ``--workers W`` starts a local one of W
-processes, ``--scheduler tcp://HOST:PORT`` uses a running one (its workers need this
-package installed); without either, the chunks run in this process. The rows are the
-same whichever, bit for bit.
+processes (at most one a usable CPU: more is capped, with a warning), ``--scheduler
+tcp://HOST:PORT`` uses a running one (its workers need this package installed; one that
+does not answer within ``--connect-timeout`` s exits 2 naming it); without either, the
+chunks run in this process. The rows are the same whichever, bit for bit.
 
 Writes ``DIR/runs.csv`` (a row a run, columns :data:`COLUMNS`) and
 ``DIR/summary.json`` (counts, fractions, percentiles, the worst runs by seed, the
 bounds, the config, the machine); with ``--figures``, the campaign's figures
 (:mod:`quad_mrp_control.tools.analysis.campaign_figures`). A progress bar with rate and
-ETA goes to a terminal (tqdm). A Ctrl-C keeps the finished runs and writes a summary
-marked ``partial``.
+ETA goes to a terminal (tqdm); elsewhere, a line a finished chunk. An ``--out`` that holds
+a campaign already (``runs.csv`` or ``summary.json``) is refused unless ``--overwrite``.
+
+The end (:class:`quad_mrp_control.core.batch.campaign.Ending`): SIGINT (a Ctrl-C, or a
+SIGINT to a campaign started with it ignored, as ``montecarlo ... &`` in a script starts
+it) and SIGTERM stop the campaign; so does a lost Dask cluster (the scheduler gone, no
+worker for ``--no-workers-timeout`` s, or a chunk that killed its workers). Each keeps the
+chunks that finished: ``runs.csv`` has their rows and ``summary.json`` is marked
+``partial``, with ``ended``, ``ended_why`` and the runs and chunks done of those asked; one
+line says what happened. Exit 130 after SIGINT, 143 after SIGTERM, 3 for a lost cluster,
+1 (after writing, the traceback) for a chunk that raised; 0 when every run finished.
 
 ``--replay SEED`` flies the run of ``SEED`` (of the campaign of ``--seed K``, same
 options) again through the scalar core (:func:`quad_mrp_control.core.sim.closed_loop.simulate`,
@@ -40,8 +51,8 @@ the same seeds): the figures overlaid, and ``comparison.md`` / ``comparison.json
 the convergence, times, errors, peaks against the bounds and unwinding of each.
 
 Bad input (``--runs`` not in 1..10⁷, a config that does not load or does not certify
-without ``--allow-uncertified``, an ``--out`` that cannot be written) exits 2 with one
-line naming it, and writes nothing.
+without ``--allow-uncertified``, an ``--out`` that cannot be written or holds a campaign,
+a scheduler that does not answer) exits 2 with one line naming it, and writes nothing.
 
 The unwinding column is the angle the attitude error travels until it is within 10°
 (the total variation of the angle of ``Rdᵀ R``), plus what is left, over its initial
@@ -52,23 +63,39 @@ value: 1 for a recovery the short way, ``(2π - θ0)/θ0`` for one that unwinds
 from __future__ import annotations
 
 import argparse
+import concurrent.futures
 import csv
 import json
+import logging
 import math
 import os
 import platform
+import signal
 import sys
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from .core.batch.campaign import HARD_CASES, Thresholds, initial_condition, run_record
+from .core.batch.campaign import (
+    HARD_CASES,
+    Ending,
+    Interrupted,
+    Thresholds,
+    capped_workers,
+    end_fields,
+    end_line,
+    ending_of,
+    initial_condition,
+    run_record,
+    signal_exit_code,
+)
 from .core.batch.closed_loop import simulate_batch, start_of_campaign
 from .core.config import LAWS, ConfigError, load_config, params_file_text
 from .core.law.certifier import certify
 from .core.sim.closed_loop import simulate
-from .scenario import find_config
+from .scenario import find_config, scenario_names
 
 MAX_RUNS = 10_000_000
 # what a run's record reads of the batch log (the rest is not kept: a log is K × N of each)
@@ -192,7 +219,10 @@ def _brief(r: dict) -> dict:
     return {k: _finite_or_none(r[k]) for k in keys}
 
 
-def summarize(rows: list[dict], args, config_path, wall_s: float, partial: bool, bounds: dict) -> dict:
+def summarize(rows: list[dict], args, config_path, wall_s: float, end: dict, bounds: dict) -> dict:
+    """summary.json of ``rows``; ``end`` the fields of
+    :func:`~quad_mrp_control.core.batch.campaign.end_fields` (partial or not, how it ended,
+    the runs and chunks done of those asked)."""
     n = len(rows)
     conv = sum(r["converged"] for r in rows)
 
@@ -202,9 +232,7 @@ def summarize(rows: list[dict], args, config_path, wall_s: float, partial: bool,
 
     worst = sorted(rows, key=badness)[:10]
     return {
-        "runs": n,
-        "runs_asked": args.runs,
-        "partial": partial,
+        **end,
         "converged": conv,
         "converged_fraction": conv / n if n else None,
         "bound_violations": sum(r["bound_violation"] for r in rows),
@@ -261,6 +289,7 @@ def summarize(rows: list[dict], args, config_path, wall_s: float, partial: bool,
                 "physics_rate",
                 "chunk",
                 "workers",
+                "workers_asked",
                 "scheduler",
             )
         },  # fmt: skip
@@ -314,6 +343,13 @@ def _parser() -> argparse.ArgumentParser:
         "--workers", type=int, default=0, help="a local Dask cluster of W processes (0: in process)"
     )
     ap.add_argument("--scheduler", default=None, help="a running Dask scheduler, tcp://HOST:PORT")
+    ap.add_argument("--connect-timeout", type=float, default=20.0,
+                    help="s to wait for --scheduler to answer (default 20): then exit 2")  # fmt: skip
+    ap.add_argument("--no-workers-timeout", type=float, default=60.0,
+                    help="s the cluster may have no worker before the campaign counts it lost and "
+                         "writes what finished (default 60)")  # fmt: skip
+    ap.add_argument("--overwrite", action="store_true",
+                    help="replace the campaign (runs.csv, summary.json, mc_*.png) or comparison --out holds")  # fmt: skip
     ap.add_argument("--figures", action="store_true", help="draw the campaign's figures into --out")
     ap.add_argument("--allow-uncertified", action="store_true", help="run a config that does not certify")
     return ap
@@ -347,6 +383,10 @@ def _check(args) -> str | None:
         return f"--chunk {args.chunk}: must be >= 1"
     if args.workers < 0:
         return f"--workers {args.workers}: must be >= 0"
+    for name in ("connect_timeout", "no_workers_timeout"):
+        v = getattr(args, name)
+        if not (math.isfinite(v) and v > 0):
+            return f"--{name.replace('_', '-')} {v!r}: must be a finite number > 0"
     if args.workers and args.scheduler:
         return "--workers and --scheduler: give one (a local cluster, or a running one)"
     if args.scheduler is not None and not args.scheduler.startswith(("tcp://", "tls://", "inproc://")):
@@ -367,17 +407,158 @@ def _writable(out: Path) -> str | None:
     return None
 
 
-def _client(args):
-    """The Dask client of ``--workers`` or ``--scheduler`` (None: in process)."""
-    if not (args.workers or args.scheduler):
+# what a campaign or a comparison leaves in --out: another one there would replace it
+RESULT_FILES = ("runs.csv", "summary.json", "comparison.md", "comparison.json")
+FIGURES = "mc_*.png"
+
+
+def previous_results(names) -> list[str]:
+    """Of ``names`` (the entries of ``--out``), the rows, summary or tables of a campaign or
+    a comparison, which a new one there would replace (its figures too)."""
+    return sorted(n for n in names if n in RESULT_FILES)
+
+
+def _out_problem(out: Path, overwrite: bool) -> str | None:
+    """Why ``--out`` cannot take a campaign or a comparison (None: it can)."""
+    if overwrite or not out.is_dir():
         return None
+    held = previous_results(p.name for p in out.iterdir())
+    if not held:
+        return None
+    return (f"--out {out}: holds a campaign or a comparison already ({', '.join(held)}); choose a new "
+            f"directory, or --overwrite to replace it")  # fmt: skip
+
+
+def _clear(out: Path) -> None:
+    """Remove what a campaign or a comparison left in ``out`` (``--overwrite``): no file of
+    the old one outlives it beside the new one's."""
+    for name in RESULT_FILES:
+        for p in (out / name, out / f"{name}.tmp"):
+            p.unlink(missing_ok=True)
+    for p in out.glob(FIGURES):
+        p.unlink()
+
+
+def config_path(name: str) -> Path:
+    """The parameter file CONFIG names: a path that exists, whatever its name (a directory is
+    refused), else a scenario's ``config/NAME.yaml``; ConfigError naming CONFIG otherwise."""
+    p = Path(name)
+    if p.exists():
+        if p.is_dir():
+            raise ConfigError("CONFIG", name, "is a directory, not a parameter file")
+        return p
+    try:
+        return find_config(name)
+    except ConfigError:
+        raise ConfigError(
+            "CONFIG", name, f"no such file, and not a scenario name (known: {', '.join(scenario_names())})"
+        ) from None
+
+
+def _usable_cpus() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
+
+
+# -- signals: SIGINT and SIGTERM stop the campaign, which writes what finished ----------
+
+
+def _raise_interrupted(signum, frame):
+    raise Interrupted(signum)
+
+
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+def _set_stop_signals(handler) -> dict:
+    """Set SIGINT's and SIGTERM's handler (main thread only); their previous handlers."""
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return {}
+    return {s: signal.signal(s, handler) for s in STOP_SIGNALS}
+
+
+def _restore_signals(previous: dict) -> None:
+    for s, h in previous.items():
+        signal.signal(s, h if h is not None else signal.SIG_DFL)
+
+
+class _OneLine(logging.Filter):
+    """Distributed's log records without their tracebacks (a lost scheduler logs one a
+    reconnection attempt): the message and the exception's type and text, on one line."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        if record.exc_info:
+            e = record.exc_info[1]
+            msg = record.getMessage()
+            record.msg = f"{msg} {type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''}".strip()
+            record.args = ()
+            record.exc_info = record.exc_text = record.stack_info = None
+        return True
+
+
+def _quiet_distributed() -> None:
+    from dask import distributed  # noqa: F401  (configures its loggers)
+
+    for h in logging.getLogger("distributed").handlers:
+        if not any(isinstance(f, _OneLine) for f in h.filters):
+            h.addFilter(_OneLine())
+
+
+def _one_line(e: BaseException) -> str:
+    text = str(e).strip().splitlines()
+    return f"{type(e).__name__}: {text[0]}" if text else type(e).__name__
+
+
+def _root_cause(e: BaseException) -> str:
+    """The reason under Dask's retries: the innermost system error (``Connection refused``),
+    else the exception's own line (``Timed out trying to connect ... after 20 s``)."""
+    chain, c = [], e
+    while c is not None and len(chain) < 20:
+        chain.append(c)
+        c = c.__cause__ or c.__context__
+    errs = [c for c in chain if isinstance(c, OSError) and c.strerror]
+    if errs:
+        return f"{errs[-1].strerror}; {str(e).splitlines()[0]}" if str(e) else errs[-1].strerror
+    return str(e).splitlines()[0] if str(e) else type(e).__name__
+
+
+def _connect(args):
+    """(a Client of ``--scheduler``, None) or (None, the one line saying why not)."""
+    from dask.distributed import Client
+
+    _quiet_distributed()
+    try:
+        return Client(args.scheduler, timeout=f"{args.connect_timeout}s"), None
+    except (OSError, TimeoutError, ValueError) as e:
+        return None, f"--scheduler {args.scheduler}: cannot connect ({_root_cause(e)})"
+
+
+def _local_client(args):
+    """A Client of a local cluster of ``args.workers`` single-threaded processes."""
     from dask.distributed import Client, LocalCluster
 
-    if args.scheduler:
-        return Client(args.scheduler, timeout="20s")
+    _quiet_distributed()
     cluster = LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True,
                            dashboard_address=None)  # fmt: skip
     return Client(cluster)
+
+
+def _close(client, local: bool) -> None:
+    """Close the client (and the local cluster); what is written is written, so a failure
+    here (a scheduler gone) is not reported again."""
+    logging.getLogger("distributed").setLevel(logging.CRITICAL)
+    cluster = client.cluster if local else None
+    for thing in (client, cluster):
+        if thing is None:
+            continue
+        try:
+            thing.close(timeout=10)
+        except Exception:  # noqa: BLE001 - the campaign's results are written already
+            pass
 
 
 def _chunks(args):
@@ -387,46 +568,122 @@ def _chunks(args):
         yield seeds[a : a + args.chunk], hard[a : a + args.chunk]
 
 
-def run_campaign(cfg, args, cert, progress) -> tuple[list[dict], bool]:
-    """(the rows, interrupted) of the campaign of ``args``, in process or on Dask; a Ctrl-C
-    keeps the chunks that finished."""
-    rows: list[dict] = []
+class _Progress:
+    """A tqdm bar with rate and ETA on a terminal; elsewhere (a log, a test) a line a
+    finished chunk."""
+
+    def __init__(self, total: int, chunks: int):
+        from tqdm import tqdm
+
+        self.total, self.chunks, self.done, self.chunks_done = total, chunks, 0, 0
+        self.bar = (tqdm(total=total, unit="run", desc="montecarlo", smoothing=0.1)
+                    if sys.stderr.isatty() else None)  # fmt: skip
+
+    def chunk(self, runs: int) -> None:
+        self.done += runs
+        self.chunks_done += 1
+        if self.bar is not None:
+            self.bar.update(runs)
+        else:
+            print(f"montecarlo: chunk {self.chunks_done} of {self.chunks} done: {self.done} of "
+                  f"{self.total} runs", file=sys.stderr, flush=True)  # fmt: skip
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+@dataclass
+class Campaign:
+    """What ran: the rows of the chunks that finished, and what stopped it (``stop``, an
+    :class:`~quad_mrp_control.core.batch.campaign.Ending`; ``error`` the exception of a
+    chunk that raised)."""
+
+    rows: list = field(default_factory=list)
+    chunks_done: int = 0
+    chunks: int = 0
+    stop: Ending = field(default_factory=Ending)
+    error: BaseException | None = None
+
+
+def _lost(e: BaseException, where: str) -> str | None:
+    """What a Dask exception says was lost (None: not a loss of the cluster)."""
+    from distributed.scheduler import KilledWorker
+
+    if isinstance(e, KilledWorker):
+        return (f"a chunk killed the workers that ran it ({type(e).__name__}); out of memory? a "
+                f"smaller --chunk")  # fmt: skip
+    if isinstance(e, concurrent.futures.CancelledError):
+        return f"the scheduler {where} went away; the chunks in flight were cancelled"
+    if isinstance(e, (OSError, TimeoutError)):
+        return f"the scheduler {where} does not answer ({_one_line(e)})"
+    return None
+
+
+def run_campaign(cfg, args, cert, progress, client=None) -> Campaign:
+    """The campaign of ``args``, in process (``client`` None) or on Dask. SIGINT, SIGTERM
+    (:class:`Interrupted`), a lost cluster or a chunk that raises stop it; the chunks that
+    finished are kept."""
+    chunks = list(_chunks(args))
+    camp = Campaign(chunks=len(chunks))
     opts = _options(args)
-    client = _client(args)
+
+    def took(part):
+        camp.rows += part
+        camp.chunks_done += 1
+        progress.chunk(len(part))
+
     try:
         if client is None:
-            for seeds, hard in _chunks(args):
-                rows += run_chunk(cfg, seeds, hard, opts, cert)
-                progress.update(len(seeds))
+            for seeds, hard in chunks:
+                took(run_chunk(cfg, seeds, hard, opts, cert))
         else:
-            from dask.distributed import as_completed
-
-            cfg_f, cert_f = client.scatter(cfg, broadcast=True), client.scatter(cert, broadcast=True)
-            futures = [client.submit(run_chunk, cfg_f, seeds, hard, opts, cert_f, pure=False)
-                       for seeds, hard in _chunks(args)]  # fmt: skip
-            try:
-                for fut in as_completed(futures):
-                    part = fut.result()
-                    rows += part
-                    progress.update(len(part))
-            except KeyboardInterrupt:
-                client.cancel(futures)
-                raise
+            _on_dask(client, cfg, cert, opts, chunks, args, took, camp)
+    except Interrupted as e:
+        camp.stop = Ending("interrupted", e.signum)
     except KeyboardInterrupt:
-        return rows, True
-    finally:
-        if client is not None:
-            cluster = client.cluster
-            client.close()
-            if cluster is not None and args.workers:
-                cluster.close()
-    return rows, False
+        camp.stop = Ending("interrupted", int(signal.SIGINT))
+    except Exception as e:  # noqa: BLE001 - written as partial, then raised again
+        where = args.scheduler or "of the local cluster"
+        why = _lost(e, where) if client is not None else None
+        if why is not None:
+            camp.stop = Ending("cluster_lost", why=why)
+        else:
+            camp.stop, camp.error = Ending("error", why=_one_line(e)), e
+    return camp
 
 
-def _progress(total: int):
-    from tqdm import tqdm
+def _on_dask(client, cfg, cert, opts, chunks, args, took, camp) -> None:
+    """The chunks on the cluster of ``client``, each result taken (and released) as it
+    finishes; a cluster without a worker for ``--no-workers-timeout`` s is lost."""
+    from dask.distributed import wait
 
-    return tqdm(total=total, unit="run", desc="montecarlo", disable=not sys.stderr.isatty(), smoothing=0.1)
+    # cfg and cert go with each task (8 kB), not scattered: scattered data dies with the
+    # workers that hold it, and the scheduler then cancels every task that needs it
+    pending = {client.submit(run_chunk, cfg, seeds, hard, opts, cert, pure=False) for seeds, hard in chunks}
+    poll = min(1.0, args.no_workers_timeout / 2.0)
+    idle_since = None  # when the cluster was last seen without a worker
+    while pending:
+        try:
+            done, pending = wait(pending, timeout=poll, return_when="FIRST_COMPLETED")
+        except TimeoutError:
+            done = set()
+        for fut in done:
+            took(fut.result())
+            fut.release()  # the result off the worker
+        if done:
+            idle_since = None
+            continue
+        now = time.monotonic()
+        if client.nthreads():
+            idle_since = None
+        elif idle_since is None:
+            idle_since = now
+        elif now - idle_since >= args.no_workers_timeout:
+            where = args.scheduler or "local"
+            camp.stop = Ending("cluster_lost", why=(f"no worker on the scheduler {where} for "
+                                                   f"{args.no_workers_timeout:g} s"))  # fmt: skip
+            return
 
 
 def _replay(cfg, args, cert, out: Path) -> int:
@@ -518,19 +775,34 @@ def compare(dirs: list[Path], out: Path) -> int:
 
 def main(argv=None) -> int:
     args = _parser().parse_args(argv)
+    # SIGINT and SIGTERM stop a campaign, which writes what finished. SIGINT is set
+    # explicitly: a campaign started in the background of a script inherits it ignored.
+    previous = _set_stop_signals(_raise_interrupted)
+    try:
+        return _main(args)
+    except Interrupted as e:  # before the first chunk ran, or while loading
+        print(f"montecarlo: interrupted by {e} before the campaign ran; nothing written", file=sys.stderr)
+        return signal_exit_code(e.signum)
+    finally:
+        _restore_signals(previous)
+
+
+def _main(args) -> int:
     if args.compare:
         out = Path(args.out)
-        problem = _writable(out)
-        return _bad(problem) if problem else compare([Path(d) for d in args.compare], out)
+        problem = _out_problem(out, args.overwrite) or _writable(out)
+        if problem:
+            return _bad(problem)
+        if args.overwrite:
+            _clear(out)
+        return compare([Path(d) for d in args.compare], out)
     if args.config is None:
         return _bad("give a CONFIG (or --compare DIR ...)")
     problem = _check(args)
     if problem:
         return _bad(problem)
     try:
-        path = (
-            Path(args.config) if Path(args.config).suffix in (".yaml", ".yml") else find_config(args.config)
-        )
+        path = config_path(args.config)
         cfg = load_config(path)
     except ConfigError as e:
         return _bad(f"bad config: {e}")
@@ -541,27 +813,67 @@ def main(argv=None) -> int:
         names = ", ".join(c.name for c in cert.failing)
         return _bad(f"{path} does not certify ({names}); --allow-uncertified to run it anyway")
     out = Path(args.out)
-    problem = _writable(out)
+    if args.replay is not None:
+        problem = _writable(out)
+        return _bad(problem) if problem else _replay(cfg, args, cert, out)
+    problem = _out_problem(out, args.overwrite)
     if problem:
         return _bad(problem)
-    if args.replay is not None:
-        return _replay(cfg, args, cert, out)
+    args.workers_asked = args.workers
+    if args.workers:
+        args.workers, warning = capped_workers(args.workers, _usable_cpus())
+        if warning:
+            print(f"montecarlo: {warning}", file=sys.stderr)
+    client = None
+    if args.scheduler:
+        client, problem = _connect(args)
+        if problem:
+            return _bad(problem)
+    try:
+        problem = _writable(out)
+        if problem:
+            return _bad(problem)
+        if args.overwrite:
+            _clear(out)
+        if args.workers:
+            client = _local_client(args)
+        return _campaign(cfg, args, cert, path, out, client)
+    finally:
+        _set_stop_signals(signal.SIG_DFL)  # the results are written: a second signal ends it now
+        if client is not None:
+            _close(client, local=bool(args.workers))
+
+
+def _campaign(cfg, args, cert, path, out: Path, client) -> int:
+    """Run the campaign, write what finished (whatever stopped it), say so; the exit code."""
     bounds = bounds_of(cfg, cert)
     t0 = time.perf_counter()
-    with _progress(args.runs) as progress:
-        rows, partial = run_campaign(cfg, args, cert, progress)
-    summary = summarize(rows, args, path, time.perf_counter() - t0, partial, bounds)
+    progress = _Progress(args.runs, math.ceil(args.runs / args.chunk))
+    try:
+        camp = run_campaign(cfg, args, cert, progress, client)
+    finally:
+        _set_stop_signals(signal.SIG_IGN)  # nothing stops the writing of what finished
+        progress.close()
+    rows = camp.rows
+    ending = ending_of(camp.stop, len(rows), args.runs)
+    end = end_fields(ending, len(rows), args.runs, camp.chunks_done, camp.chunks)
+    summary = summarize(rows, args, path, time.perf_counter() - t0, end, bounds)
     _write(out, rows, summary)
-    if args.figures and rows:
+    if args.figures and rows and not end["partial"]:
         from .tools.analysis.campaign_figures import campaign_figures
 
         th = {"position_m": args.converged_position, "mrp": args.converged_mrp}
         campaign_figures({args.controller: rows}, bounds, out, th)
     print(f"montecarlo: {summary['converged']} of {summary['runs']} runs converged ({args.controller})"
-          f"{' (partial: interrupted)' if partial else ''}; {summary['bound_violations']} past the certified "
+          f"{' (partial)' if end['partial'] else ''}; {summary['bound_violations']} past the certified "
           f"bounds, {summary['non_finite']} non-finite; {summary['wall_s']:.1f} s; {out / 'runs.csv'}, "
           f"{out / 'summary.json'}")  # fmt: skip
-    return 130 if partial else 0
+    line = end_line(ending, len(rows), args.runs)
+    if line:
+        print(f"montecarlo: {line}", file=sys.stderr)
+    if ending.how == "error" and camp.error is not None:
+        raise camp.error
+    return ending.exit_code
 
 
 if __name__ == "__main__":

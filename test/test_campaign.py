@@ -147,3 +147,48 @@ def test_a_thrust_at_or_past_the_certified_bound_is_a_violation():
     rec = run_record(t, pe, theta, omega, thrust, np.zeros((n, 3)), np.zeros(n), np.zeros(n), 1.0, 9.0,
                      (0.5, 0.5, 0.7))  # fmt: skip
     assert rec["bound_violation"] and rec["peak_thrust"] == 9.0
+
+
+def test_a_campaign_ends_with_a_code_naming_what_stopped_it():
+    from quad_mrp_control.core.batch.campaign import EXIT_CLUSTER_LOST, Ending
+
+    assert Ending().exit_code == 0 and Ending().label == "complete"
+    assert Ending("interrupted", 2).exit_code == 130 and Ending("interrupted", 2).label == "SIGINT"
+    assert Ending("interrupted", 15).exit_code == 143 and Ending("interrupted", 15).label == "SIGTERM"
+    assert Ending("cluster_lost", why="x").exit_code == EXIT_CLUSTER_LOST == 3
+    assert Ending("error", why="ValueError: x").exit_code == 1
+
+
+def test_a_stopped_campaign_is_partial_unless_every_run_finished():
+    from quad_mrp_control.core.batch.campaign import Ending, end_fields, end_line, ending_of
+
+    term = Ending("interrupted", 15)
+    assert ending_of(term, 2500, 10_000) == term
+    assert ending_of(term, 10_000, 10_000) == Ending()  # the signal came after the last chunk
+    f = end_fields(term, 2500, 10_000, 1, 4)
+    assert f == {"partial": True, "ended": "SIGTERM", "ended_why": None, "runs": 2500, "runs_asked": 10_000,
+                 "chunks_done": 1, "chunks": 4}  # fmt: skip
+    assert end_fields(Ending(), 4, 4, 2, 2)["partial"] is False
+    assert end_line(term, 2500, 10_000) == (
+        "interrupted by SIGTERM: 2500 of 10000 runs finished and written (partial), exit 143"
+    )
+    lost = Ending("cluster_lost", why="no worker on the scheduler tcp://h:8786 for 60 s")
+    assert end_line(lost, 0, 8) == (
+        "the Dask cluster was lost (no worker on the scheduler tcp://h:8786 for 60 s): 0 of 8 runs "
+        "finished and written (partial), exit 3"
+    )
+    assert end_line(Ending(), 8, 8) is None
+
+
+def test_local_workers_are_capped_at_one_a_cpu_with_one_warning():
+    from quad_mrp_control.core.batch.campaign import capped_workers
+
+    assert capped_workers(2, 2) == (2, None) and capped_workers(1, 8) == (1, None)
+    n, warning = capped_workers(64, 2)
+    assert (
+        n == 2 and warning == "--workers 64: this machine has 2 usable CPUs; starting 2 workers (one a CPU)"
+    )
+    assert capped_workers(3, 1) == (
+        1,
+        "--workers 3: this machine has 1 usable CPU; starting 1 worker (one a CPU)",
+    )

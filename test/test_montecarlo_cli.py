@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import csv
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -60,12 +61,92 @@ def test_a_campaign_writes_a_row_a_run_and_its_summary_the_same_whatever_the_chu
     (("--runs", 5, "--scheduler", "127.0.0.1:8786"), "expected tcp://HOST:PORT"),
     (("--runs", 5, "--physics-rate", 0), "--physics-rate 0.0: must be"),
     (("--replay", -3), "--replay -3: a seed is >= 0"),
+    (("--runs", 5, "--connect-timeout", 0), "--connect-timeout 0.0: must be"),
+    (("--runs", 5, "--no-workers-timeout", -1), "--no-workers-timeout -1.0: must be"),
 ])  # fmt: skip
 def test_bad_arguments_exit_2_naming_them_and_write_nothing(tmp_path, args, says):
     out = tmp_path / "out"
     r = _run("paper_sim", *args, "--out", out)
     assert r.returncode == 2 and says in r.stderr, r.stderr
     assert not out.exists()
+
+
+def test_an_unreachable_scheduler_exits_2_with_one_line_naming_it_and_why(tmp_path):
+    """Port 1 of the loopback refuses connections: one line, the address and the reason,
+    no traceback, nothing written."""
+    out = tmp_path / "out"
+    r = _run("paper_sim", "--runs", 2, "--duration", 2.5, "--out", out, "--scheduler", "tcp://127.0.0.1:1",
+             "--connect-timeout", 1)  # fmt: skip
+    assert r.returncode == 2, r.stderr
+    assert r.stderr.count("\n") == 1 and "Traceback" not in r.stderr, r.stderr
+    assert r.stderr.startswith(
+        "montecarlo: --scheduler tcp://127.0.0.1:1: cannot connect (Connection refused"
+    )
+    assert not out.exists()
+
+
+def _garbage(tmp_path):
+    p = tmp_path / "garbage.bin"
+    p.write_bytes(bytes(range(256)) * 4)
+    return p
+
+
+@pytest.mark.parametrize("config, says", [
+    (_garbage, "config key '<file>' = '{path}': is not UTF-8 text"),
+    (lambda d: d, "'CONFIG' = '{path}': is a directory, not a parameter file"),
+    (lambda d: d / "nothing.yaml", "'CONFIG' = '{path}': no such file, and not a scenario name (known: "),
+    (lambda d: "paper_simm", "'CONFIG' = 'paper_simm': no such file, and not a scenario name (known: "),
+], ids=["binary-file", "directory", "missing-yaml", "unknown-name"])  # fmt: skip
+def test_a_config_that_is_not_a_parameter_file_is_refused_by_name_and_why(tmp_path, config, says):
+    path = config(tmp_path)
+    r = _run(path, "--runs", 2, "--duration", 2.5, "--out", tmp_path / "out")
+    assert r.returncode == 2 and r.stderr.count("\n") == 1, r.stderr
+    assert says.format(path=path) in r.stderr, r.stderr
+    assert "paper_sim" in r.stderr or "known" not in says  # the known names are listed
+    assert not (tmp_path / "out").exists()
+
+
+def test_an_existing_file_is_read_as_the_config_whatever_its_name(tmp_path):
+    conf = tmp_path / "my_vehicle.conf"  # not .yaml: still a path that exists
+    conf.write_text((CONFIG_DIR / "paper_sim.yaml").read_text())
+    r = _run(conf, "--runs", 2, "--duration", 2.5, "--out", tmp_path / "out")
+    assert r.returncode == 0, r.stderr
+    assert json.loads((tmp_path / "out" / "summary.json").read_text())["config"] == str(conf)
+
+
+def test_an_out_holding_a_campaign_is_refused_unless_overwrite(tmp_path):
+    out = tmp_path / "out"
+    campaign = ("paper_sim", "--runs", 2, "--duration", 2.5, "--out", out)
+    assert _run(*campaign, "--seed", 1).returncode == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    (out / "mc_final_error_cdf.png").write_bytes(b"an old figure")
+    r = _run(*campaign, "--seed", 7)
+    assert r.returncode == 2 and r.stderr.count("\n") == 1, r.stderr
+    assert f"--out {out}: holds a campaign or a comparison already (runs.csv, summary.json)" in r.stderr
+    assert all((out / name).read_bytes() == data for name, data in before.items())  # untouched
+    r = _run(*campaign, "--seed", 7, "--overwrite")
+    assert r.returncode == 0, r.stderr
+    assert [int(x["seed"]) for x in csv.DictReader((out / "runs.csv").open())] == [7, 8]
+    assert not (out / "mc_final_error_cdf.png").exists()  # no figure of the old campaign stays
+    r = _run("--compare", out, out, "--out", out)  # a comparison would draw over its figures
+    assert r.returncode == 2 and "holds a campaign or a comparison already" in r.stderr, r.stderr
+
+
+@pytest.mark.timeout(240)
+def test_local_workers_beyond_the_usable_cpus_are_capped_with_one_warning(tmp_path):
+    """The child may run on one CPU only (its affinity): --workers 3 starts one worker."""
+    out = tmp_path / "out"
+    r = subprocess.run(
+        [sys.executable, "-m", "quad_mrp_control.montecarlo", "paper_sim", "--runs", "2", "--duration", "2.5",
+         "--out", str(out), "--workers", "3"],
+        capture_output=True, text=True, timeout=200, cwd=ROOT, env=clean_env(PYTHONPATH=str(ROOT)),
+        preexec_fn=lambda: os.sched_setaffinity(0, {min(os.sched_getaffinity(0))}),
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    said = [ln for ln in r.stderr.splitlines() if "usable CPU" in ln]
+    assert said == ["montecarlo: --workers 3: this machine has 1 usable CPU; starting 1 worker (one a CPU)"]
+    options = json.loads((out / "summary.json").read_text())["options"]
+    assert options["workers"] == 1 and options["workers_asked"] == 3
 
 
 def test_an_unwritable_out_exits_2(tmp_path):

@@ -212,3 +212,105 @@ def run_record(
         "passed_180": bool(peak_angle >= math.radians(179.0) and initial_angle < math.radians(175.0)),
         "non_finite": not finite,
     }
+
+
+# -- How a campaign (or a search) ends ---------------------------------------------------
+#
+# An interrupted or broken campaign keeps the chunks that finished: the shell writes their
+# rows and a summary marked partial, with the fields of :func:`end_fields`, and exits with
+# :attr:`Ending.exit_code`. These are the decisions, as plain functions of plain values.
+
+SIGNAL_NAMES = {2: "SIGINT", 15: "SIGTERM"}  # the stop signals the shells catch (Linux numbers)
+EXIT_CLUSTER_LOST = 3  # the cluster was lost: the finished chunks are written, the rest is not
+EXIT_ERROR = 1  # a chunk raised: the finished chunks are written, then the traceback
+
+
+class Interrupted(KeyboardInterrupt):
+    """SIGINT or SIGTERM, raised in the main thread by the shells' handlers; ``signum`` the
+    signal's number (a KeyboardInterrupt, so that code that stops on Ctrl-C stops on both)."""
+
+    def __init__(self, signum: int):
+        super().__init__(SIGNAL_NAMES.get(signum, f"signal {signum}"))
+        self.signum = int(signum)
+
+
+def signal_exit_code(signum: int) -> int:
+    """The exit status after the stop signal ``signum``: 128 + its number, as a shell reports
+    a process that signal killed (SIGINT 130, SIGTERM 143)."""
+    return 128 + int(signum)
+
+
+@dataclass(frozen=True)
+class Ending:
+    """How a campaign ended: ``how`` is ``complete``, ``interrupted`` (``signum`` the signal),
+    ``cluster_lost`` or ``error``; ``why`` one line saying what happened."""
+
+    how: str = "complete"
+    signum: int | None = None
+    why: str = ""
+
+    @property
+    def exit_code(self) -> int:
+        if self.how == "complete":
+            return 0
+        if self.how == "interrupted":
+            return signal_exit_code(self.signum if self.signum is not None else 2)
+        return EXIT_CLUSTER_LOST if self.how == "cluster_lost" else EXIT_ERROR
+
+    @property
+    def label(self) -> str:
+        """``complete``, ``SIGINT``, ``SIGTERM``, ``cluster_lost`` or ``error``."""
+        if self.how == "interrupted":
+            return SIGNAL_NAMES.get(self.signum or 2, f"signal {self.signum}")
+        return self.how
+
+
+def ending_of(stop: Ending, runs_done: int, runs_asked: int) -> Ending:
+    """The ending a campaign reports: ``stop`` (what stopped it), except that a campaign whose
+    every run finished is complete whatever arrived after its last chunk."""
+    return Ending() if runs_done >= runs_asked else stop
+
+
+def end_fields(ending: Ending, runs_done: int, runs_asked: int, chunks_done: int, chunks: int) -> dict:
+    """The fields of a summary that say how much of the campaign it covers: ``partial``,
+    ``ended`` (:attr:`Ending.label`), ``ended_why``, runs and chunks done of those asked."""
+    partial = ending.how != "complete"
+    return {
+        "partial": partial,
+        "ended": ending.label,
+        "ended_why": ending.why or None,
+        "runs": int(runs_done),
+        "runs_asked": int(runs_asked),
+        "chunks_done": int(chunks_done),
+        "chunks": int(chunks),
+    }
+
+
+def end_line(ending: Ending, runs_done: int, runs_asked: int) -> str | None:
+    """The one line a partial campaign prints about its end (None when complete)."""
+    if ending.how == "complete":
+        return None
+    what = {
+        "interrupted": f"interrupted by {ending.label}",
+        "cluster_lost": "the Dask cluster was lost",
+        "error": "a chunk failed",
+    }[ending.how]
+    why = f" ({ending.why})" if ending.why else ""
+    return (
+        f"{what}{why}: {runs_done} of {runs_asked} runs finished and written (partial), "
+        f"exit {ending.exit_code}"
+    )
+
+
+def capped_workers(asked: int, cpus: int) -> tuple[int, str | None]:
+    """(the local Dask workers to start, the warning to print or None) for ``--workers
+    asked`` on a machine with ``cpus`` usable CPUs: at most one worker a CPU (a process a
+    chunk, single-threaded: more only add memory, about 0.6 GB a 2500-run chunk of 20 s,
+    and contention)."""
+    cpus = max(int(cpus), 1)
+    if asked <= cpus:
+        return asked, None
+    return cpus, (
+        f"--workers {asked}: this machine has {cpus} usable CPU{'s' if cpus > 1 else ''}; "
+        f"starting {cpus} worker{'s' if cpus > 1 else ''} (one a CPU)"
+    )
