@@ -30,6 +30,7 @@ setup(
             "scenario = quad_mrp_control.scenario:main",
             "controller_node = quad_mrp_control.nodes.controller_node:main",
             "reference_node = quad_mrp_control.nodes.reference_node:main",
+            "reference_relay = quad_mrp_control.nodes.reference_relay:main",
             "sim_node = sim_node.node:main",
             "quad_mrp_launch = quad_mrp_control.tools.orchestrator:main",
             "recorder = quad_mrp_control.nodes.recorder_node:main",

@@ -17,7 +17,7 @@ VECTOR     ``[a, b, c]``, each ``.6g``             ``list`` of ``float``
 
 :data:`KEYS` names every key the nodes publish, by status (``controller``:
 controller_node, ``simulator``: sim_node, ``recorder``: recorder_node,
-``reference``: reference_node); :data:`PREFIXES` the per-field and per-topic
+``reference``: reference_node, ``relay``: reference_relay); :data:`PREFIXES` the per-field and per-topic
 families (``rejected.<field>``, ``written.<topic>`` ...). A key the schema
 lacks is written from its value's Python type and read back as text
 (test/test_diagnostics.py checks that every key each node publishes is here).
@@ -101,6 +101,7 @@ STATUS_KEYS: dict[str, dict[str, str]] = {
         "messages_written": INT,
         "messages_closed": INT,
         "messages_lost": INT,
+        "messages_missed": INT,
         "open_segment_messages": INT,
         "segments_closed": INT,
         "segments_failed": INT,
@@ -130,6 +131,12 @@ STATUS_KEYS: dict[str, dict[str, str]] = {
         "subscribers": INT,
         "callback_errors": INT,
     },
+    "relay": {
+        "forwarded": INT,
+        "rejected_total": INT,
+        "largest_bytes": INT,
+        "max_reference_bytes": INT,
+    },
 }
 
 #: key families: ``<prefix><field or topic>`` → kind
@@ -137,6 +144,7 @@ PREFIXES: dict[str, str] = {
     "rejected.": INT,  # controller: inputs rejected, per message field
     "written.": INT,  # recorder: messages written, per topic
     "lost.": INT,  # recorder: messages in failed segments, per topic
+    "missed.": INT,  # recorder: messages never received (gaps in a writer's sequence), per topic
     "write_errors.": INT,  # recorder: messages that could not be written, per topic
     "problem.": STRING,  # recorder: why a topic is not recorded
 }

@@ -106,9 +106,9 @@ def wrench_values(w: WrenchStamped):
 class Harness:
     """A ControllerNode, a test node with the topics around it, and one executor."""
 
-    def __init__(self, ctx, params, clock=True):
+    def __init__(self, ctx, params, clock=True, **node_kwargs):
         self.ctx = ctx
-        self.node = ControllerNode(context=ctx, parameter_overrides=params)
+        self.node = ControllerNode(context=ctx, parameter_overrides=params, **node_kwargs)
         self.io = rclpy.create_node("controller_node_test_io", context=ctx)
         self.ex = SingleThreadedExecutor(context=ctx)
         self.ex.add_node(self.node)

@@ -144,6 +144,12 @@ def test_every_key_each_node_publishes_is_in_the_schema(ros_context, tmp_path):
         )
         nodes.append(rec)
         _check_status(rec.status(), "recorder")
+        from quad_mrp_control.nodes.reference_relay import ReferenceRelay
+
+        relay = ReferenceRelay(context=ros_context)
+        nodes.append(relay)
+        relay.on_reference(b"\x00" * 10)
+        _check_status(relay.status(), "relay")
     finally:
         for n in reversed(nodes):
             n.destroy_node()  # the recorder's closes its bag
