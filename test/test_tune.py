@@ -139,3 +139,56 @@ def test_a_vehicle_nothing_certifies_on_is_told_which_conditions_bind(tmp_path, 
     assert not out.exists()
     report = json.loads(out.with_suffix(".report.json").read_text())
     assert report["chosen"] is None and report["binding"]["failing_counts"]
+
+
+def _rec(gen, index, score, certified=True, u=None):
+    return {"generation": gen, "index": index, "u": u or [0.5] * len(tuning.SPACE), "score": score,
+            "certified": certified}  # fmt: skip
+
+
+def test_a_reports_generations_replay_in_the_order_they_were_asked():
+    records = [_rec(0, 1, None, False), _rec(0, 0, 3.0), _rec(1, 0, 1500.0, False), _rec(1, 1, 2.0)]
+    gens = tuning.generations_of(records)
+    assert len(gens) == 2 and [s for _, s in gens] == [[3.0, tuning.REFUSED_SCORE], [1500.0, 2.0]]
+    assert gens[0][0].shape == (2, len(tuning.SPACE))
+    with pytest.raises(ValueError, match="generation 1: not whole"):
+        tuning.generations_of([_rec(0, 0, 1.0), _rec(1, 1, 1.0)])
+    with pytest.raises(ValueError, match="candidate 0 given twice"):
+        tuning.generations_of([_rec(0, 0, 1.0), _rec(0, 0, 2.0)])
+    with pytest.raises(ValueError, match="points of 3 coordinates"):
+        tuning.generations_of([_rec(0, 0, 1.0, u=[0.1, 0.2, 0.3])])
+
+
+def test_the_best_of_a_report_is_its_least_certified_score_the_earliest_of_equals():
+    records = [_rec(1, 0, 2.0), _rec(0, 1, 2.0), _rec(0, 0, 0.5, certified=False), _rec(0, 2, 7.0)]
+    assert tuning.best_of(records) is records[1]  # generation 0 before generation 1
+    assert tuning.best_of([_rec(0, 0, 1.0, certified=False)]) is None
+
+
+def test_a_report_resumes_only_with_its_own_settings():
+    settings = {"seed": 5, "popsize": 4, "duration": 2.0, "config_sha256": "ab", "space": list(tuning.NAMES)}
+    report = {"resume": dict(settings), "records": [_rec(0, 0, 1.0), _rec(0, 1, 2.0)]}
+    assert tuning.resume_problem(report, settings) is None
+    assert tuning.resume_problem(report, {**settings, "seed": 0}) == "it searched with --seed 5, not 0"
+    assert "config file has changed" in tuning.resume_problem(report, {**settings, "config_sha256": "cd"})
+    assert "search space" in tuning.resume_problem(report, {**settings, "space": ["k_p"]})
+    assert "not a tune report" in tuning.resume_problem({"records": []}, settings)
+    broken = {**report, "records": [_rec(0, 1, 1.0)]}
+    assert "do not replay (generation 0: not whole" in tuning.resume_problem(broken, settings)
+
+
+def test_a_resume_that_cannot_continue_exits_2_with_one_line(tmp_path, capsys):
+    path = _write(tmp_path, ROOMY)
+    out = tmp_path / "tuned.yaml"
+    assert main([str(path), "--out", str(out), "--resume", str(tmp_path / "none.json")]) == 2
+    assert "cannot be read (No such file or directory)" in capsys.readouterr().err
+    report = tmp_path / "r.json"
+    report.write_text(json.dumps({"config": str(path), "resume": {"seed": 5, "popsize": 4, "duration": 2.0,
+                      "config_sha256": "0" * 64, "space": list(tuning.NAMES)}, "records": []}))  # fmt: skip
+    assert main(["--resume", str(report), "--out", str(out), "--seed", "6"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "it searched with --seed 5, not 6" in err, err
+    assert main(["--resume", str(report), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "config file has changed" in err, err
+    assert not out.exists()

@@ -326,3 +326,76 @@ def _flown(t, pe, ang, duration, dm, pm) -> Evaluation:
     return Evaluation(
         True, float(total), [], 0.0, rms, t_recover, worst, lost, dm, pm, t_converge, final_flipped
     )
+
+
+# -- Resuming a search from its report ------------------------------------------------------
+#
+# A search's report lists every candidate of every generation it finished, with its point
+# ``u`` of the unit cube, its place ``index`` in its generation and its score. That is
+# enough to continue it: a new CMA-ES of the same seed, asked and told those generations
+# again (without flying them), is in the state the interrupted one was in, bit for bit
+# (its random draws are the same, in the same order), and asks the same next generation.
+
+REFUSED_SCORE = UNCERTIFIED * 10.0  # told to CMA-ES for a point whose config is refused
+RESUMED = ("seed", "popsize", "duration", "config_sha256", "space")  # a resume must match these
+
+
+def told_score(record: dict) -> float:
+    """The score CMA-ES was told for a candidate's record (a refused config has none)."""
+    return REFUSED_SCORE if record.get("score") is None else float(record["score"])
+
+
+def generations_of(records: list) -> list[tuple[np.ndarray, list[float]]]:
+    """(the points ``(P, len(SPACE))``, their told scores) of each generation of ``records``,
+    in order; ValueError naming the generation when one is not whole (a candidate missing
+    or given twice, a point of another space)."""
+    by_gen: dict[int, dict[int, dict]] = {}
+    for r in records:
+        if "u" not in r or "index" not in r:
+            raise ValueError(f"generation {r.get('generation')}: a record without its point ('u', 'index')")
+        by_gen.setdefault(int(r["generation"]), {})
+        if int(r["index"]) in by_gen[int(r["generation"])]:
+            raise ValueError(f"generation {r['generation']}: candidate {r['index']} given twice")
+        by_gen[int(r["generation"])][int(r["index"])] = r
+    out = []
+    for g in range(len(by_gen)):
+        gen = by_gen.get(g)
+        if gen is None or sorted(gen) != list(range(len(gen))):
+            raise ValueError(f"generation {g}: not whole (candidates {sorted(gen or {})})")
+        rows = [gen[i] for i in range(len(gen))]
+        U = np.array([r["u"] for r in rows], float)
+        if U.ndim != 2 or U.shape[1] != len(SPACE):
+            raise ValueError(f"generation {g}: points of {U.shape[-1]} coordinates, not {len(SPACE)}")
+        out.append((U, [told_score(r) for r in rows]))
+    return out
+
+
+def best_of(records: list) -> dict | None:
+    """The certified record with the least score (the earliest of equal ones, in the order
+    of generation and index: the search's own order), or None."""
+    best = None
+    for r in sorted(records, key=lambda r: (int(r["generation"]), int(r.get("index", 0)))):
+        if r.get("certified") and r.get("score") is not None and (best is None or r["score"] < best["score"]):
+            best = r
+    return best
+
+
+def resume_problem(report: dict, settings: dict) -> str | None:
+    """Why the search of ``report`` cannot be continued with ``settings`` (the values of
+    :data:`RESUMED`: seed, popsize, duration, the config's SHA-256 and the space's names),
+    or None. The report's ``resume`` section must hold the same values."""
+    saved = report.get("resume") if isinstance(report, dict) else None
+    if not isinstance(saved, dict) or not isinstance(report.get("records"), list):
+        return "not a tune report (no 'resume' section and records)"
+    for k in RESUMED:
+        if saved.get(k) != settings.get(k):
+            if k == "config_sha256":
+                return "its config file has changed since (SHA-256 differs)"
+            if k == "space":
+                return "its search space is another (coordinates differ)"
+            return f"it searched with --{k} {saved.get(k)!r}, not {settings.get(k)!r}"
+    try:
+        generations_of(report["records"])
+    except (ValueError, TypeError, KeyError) as e:
+        return f"its records do not replay ({e})"
+    return None
