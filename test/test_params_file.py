@@ -533,3 +533,30 @@ def test_an_unknown_override_of_a_node_with_no_parameters_of_its_own_says_so(ros
         assert "not a parameter of bare_probe (did you mean 'odom_timeout'? its own: none;" in rule, rule
     finally:
         node.destroy_node()
+
+
+def test_a_dump_of_a_running_controller_node_flies_through_the_launcher(ros_context, tmp_path):
+    """The launcher gives its config file to every node: a dump is keyed by the controller's
+    name, where sim_node and reference_node find no entry of theirs (reference_node refused
+    it, "missing"); the run's config.yaml holds the dump under '/**' and every node starts."""
+    path, _, cfg = _dump_of_a_running_node(ros_context, tmp_path, "")
+    env = dict(_env())
+    env.pop("ROS_DOMAIN_ID", None)  # the launcher picks a domain of its own
+    out = tmp_path / "run"
+    r = subprocess.run(
+        [sys.executable, "-m", "quad_mrp_control.launch", "--config", str(path), "--duration", "2"]
+        + ["--mode", "lockstep", "--out", str(out)],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=4 * DEADLINE,
+        cwd=tmp_path,
+    )
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
+    s = json.loads((out / "summary.json").read_text())
+    assert s["failures"] == [] and set(s["exit_codes"].values()) == {0}
+    run_cfg = yaml.safe_load((out / "config.yaml").read_text())
+    assert list(run_cfg) == ["/**"]
+    from quad_mrp_control.core.config import load_config
+
+    assert dataclasses.replace(load_config(out / "config.yaml"), name=cfg.name) == cfg

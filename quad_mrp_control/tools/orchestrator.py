@@ -56,6 +56,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import yaml
 
 from .. import diagnostics
 from ..core.config import ConfigError, load_config, read_params_file, ros_parameters
@@ -70,9 +71,13 @@ NODES = (
     ("sim_node", "sim_node.node"),
     ("controller_node", "quad_mrp_control.nodes.controller_node"),
     ("reference_node", "quad_mrp_control.nodes.reference_node"),
+    # the controller's references come through it: a reference too large for the controller
+    # is dropped in this process, never delivered to the controller's participant
+    ("reference_relay", "quad_mrp_control.nodes.reference_relay"),
 )
 RECORDER = ("recorder", "quad_mrp_control.nodes.recorder_node")
 FLIP_LEAD_S = 0.5  # sim s before a flip time at which the launcher schedules it
+RELAYED_REFERENCE = "reference_relay/reference"  # the controller's reference topic (the relay's output)
 REFERENCE_HORIZON_MARGIN_S = 10.0  # s of reference past the run (the windows look 3 s ahead)
 DRAIN_TIMEOUT_S = 20.0  # wall s the nodes stay up after the sim stops, for the recorder to catch up
 END_WALL_TIMEOUT_S = 60.0  # the controller's wall_timeout after the end of a run (its maximum; > the drain)
@@ -367,12 +372,30 @@ def _ros_args(node: str, args, config: Path, duration: float) -> list[str]:
             f"odom_reliability:={'reliable' if args.mode == 'lockstep' else 'best_effort'}",
             "-p",
             f"debug_decimation:={debug_decimation(args)}",
+            "-r",
+            f"reference:={RELAYED_REFERENCE}",
         ]
     if node == "reference_node":
         # the whole run in the first message: the node then cuts every moving window from
         # its serialized bytes (a window past the horizon is built point by point)
         out += ["-p", f"horizon:={float(duration) + REFERENCE_HORIZON_MARGIN_S}"]
     return out
+
+
+def run_config_text(config: Path) -> str:
+    """The run's parameter file, given to every node: the file itself, or, for a file
+    without a ``/**`` entry (``ros2 param dump`` of a running node, keyed by its name), that
+    entry under ``/**``, so that every node of the run reads it (a node finds no entry of its
+    own in another node's dump). The node-level parameters of the dump then reach every node
+    of the package, which accept each other's names; rclpy's own (``use_sim_time``) are set on
+    the command line, which wins."""
+    text = config.read_text()
+    doc = read_params_file(config)
+    if "/**" in doc or len(doc) != 1:
+        return text
+    (entry,) = doc.values()
+    head = f"# {config} re-keyed from {next(iter(doc))!r} to '/**' by quad_mrp_launch\n"
+    return head + yaml.safe_dump({"/**": entry}, sort_keys=False, allow_unicode=True)
 
 
 def debug_decimation(args) -> int:
@@ -458,6 +481,7 @@ class Monitor:
             "simulator": "sim_node",
             "controller": "controller_node",
             "reference": "reference_node",
+            "relay": "reference_relay",
             "recorder": "recorder",
         }[kind]
         return f"{self.ns}/{node}: {kind}"
@@ -664,7 +688,10 @@ class Monitor:
                     if self.recorder_has(name.split(":", 1)[1]):
                         pending.discard(name)
                 elif name == "reference_node":
-                    if self.node.count_publishers(f"{self.ns}/reference") > 0:
+                    if (
+                        self.node.count_publishers(f"{self.ns}/reference") > 0
+                        and self.node.count_publishers(f"{self.ns}/{RELAYED_REFERENCE}") > 0
+                    ):
                         pending.discard(name)
                 elif name in readers:
                     # the monitor's own reader matched to its writer (the graph shows a
@@ -785,6 +812,13 @@ class Monitor:
                         "loss_action",
                     )
                 },
+            }
+        d = self.diag.get(self.status_name("relay"))
+        if d is not None:
+            out["reference_relay"] = {
+                "name": self.status_name("relay"),
+                **{k: v for k, v in d.items() if k in ("forwarded", "rejected_total", "largest_bytes")},
+                **{k: v for k, v in d.items() if k.startswith("rejected.")},
             }
         d = self.diag.get(self.status_name("controller"))
         if d is not None:
@@ -1091,6 +1125,12 @@ def _print_summary(s: dict) -> None:
             f"  odometry: late {c['late_odometry']} (oldest {_fmt(c.get('late_odometry_max_s'))} s), "
             f"lost {lost}{share}"
         )
+    rr = s.get("reference_relay")
+    if rr and rr.get("rejected_total"):
+        print(
+            f"  reference relay: {rr.get('forwarded')} forwarded, {rr['rejected_total']} dropped "
+            f"(largest {rr.get('largest_bytes')} bytes)"
+        )
     r = s.get("recording")
     if r:
         print(
@@ -1360,7 +1400,7 @@ def main(argv=None) -> int:
         if args.overwrite:
             _clear_outputs(out)
         (out / "logs").mkdir(parents=True, exist_ok=True)
-        shutil.copy(config, out / "config.yaml")
+        (out / "config.yaml").write_text(run_config_text(config))
     except OSError as e:
         early.abort()
         monitor.close()
