@@ -656,14 +656,27 @@ def run_campaign(cfg, args, cert, progress, client=None) -> Campaign:
 def _on_dask(client, cfg, cert, opts, chunks, args, took, camp) -> None:
     """The chunks on the cluster of ``client``, each result taken (and released) as it
     finishes; a cluster without a worker for ``--no-workers-timeout`` s is lost."""
-    from dask.distributed import wait
-
     # cfg and cert go with each task (8 kB), not scattered: scattered data dies with the
     # workers that hold it, and the scheduler then cancels every task that needs it
     pending = {client.submit(run_chunk, cfg, seeds, hard, opts, cert, pure=False) for seeds, hard in chunks}
     poll = min(1.0, args.no_workers_timeout / 2.0)
+    # a stop signal is noted here and acted on between two waits (within `poll` s): raised
+    # inside Dask's wait, it would break the client's event loop in the middle of a call
+    noted: list[int] = []
+    previous = _set_stop_signals(lambda signum, frame: noted.append(signum))
+    try:
+        _wait_all(client, pending, poll, args, took, camp, noted)
+    finally:
+        _restore_signals(previous)
+
+
+def _wait_all(client, pending: set, poll: float, args, took, camp, noted: list) -> None:
+    from dask.distributed import wait
+
     idle_since = None  # when the cluster was last seen without a worker
     while pending:
+        if noted:
+            raise Interrupted(noted[0])
         try:
             done, pending = wait(pending, timeout=poll, return_when="FIRST_COMPLETED")
         except TimeoutError:

@@ -55,13 +55,18 @@ def _assert_whole_chunks_of_the_campaign(rows: list[dict], summary: dict) -> Non
 
 @pytest.mark.timeout(180)
 @pytest.mark.parametrize(
-    "sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)], ids=["SIGINT", "SIGTERM"]
+    "sig, code, extra",
+    [(signal.SIGINT, 130, ()), (signal.SIGTERM, 143, ()), (signal.SIGINT, 130, ("--workers", "1"))],
+    ids=["SIGINT", "SIGTERM", "SIGINT-local-cluster"],
 )
-def test_a_stop_signal_after_the_first_chunk_writes_its_rows_and_a_partial_summary(tmp_path, sig, code):
+def test_a_stop_signal_after_the_first_chunk_writes_its_rows_and_a_partial_summary(
+    tmp_path, sig, code, extra
+):
     """The child is started with SIGINT ignored (what `montecarlo ... &` in a script
-    inherits): SIGINT must stop it all the same."""
+    inherits): SIGINT must stop it all the same, in process and on a local cluster (where
+    the signal is acted on between two waits for the cluster)."""
     out = tmp_path / "mc"
-    p = _start(out, ignore_sigint=True)
+    p = _start(out, *extra, ignore_sigint=True)
     try:
         err = LineReader(p.stderr)
         assert err.wait_for(FIRST_CHUNK, timeout=120), err.text
