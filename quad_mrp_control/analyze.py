@@ -163,6 +163,12 @@ def metric_rows(m: dict) -> list[tuple[str, str]]:
             f"{_f(od.get('gaps_over_2x_nominal'), '{}')}",
         ),
         (
+            "odometry the controller never saw / took late (diagnostics)",
+            "–"
+            if (m.get("controller") or {}).get("odometry_lost") is None
+            else f"{m['controller']['odometry_lost']} / {m['controller'].get('late_odometry', '–')}",
+        ),
+        (
             "rejected inputs (diagnostics)",
             "–"
             if not rej

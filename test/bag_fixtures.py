@@ -183,6 +183,7 @@ def write_bag(
     reference_rate: float = 50.0,
     sim_latency_ms: tuple | None = SIM_LATENCY_MS,
     sim_mode: str = "realtime",
+    controller_extra: dict | None = None,
 ) -> Path:
     """Write ``log`` as a rosbag2 (version 9) bag at ``path``; returns the bag directory.
 
@@ -191,7 +192,8 @@ def write_bag(
     step 0 (0: sim time; a Unix time: a rig's clock); ``latency_s``: the
     recorder's receive-time gap odometry → command; ``sim_latency_ms``: the
     (p50, p99, max) the simulator reports (None: no latency keys); ``sim_mode``:
-    the simulator's reported mode.
+    the simulator's reported mode; ``controller_extra``: more values of the controller's
+    status (its late and lost odometry counts, say).
     """
     from rosbags.rosbag2 import StoragePlugin, Writer
 
@@ -350,6 +352,7 @@ def write_bag(
                 "compute_ms_max": 1.9,
             }
             ctrl.update({f"rejected.{a}": b for a, b in sorted(rejected.items())})
+            ctrl.update(controller_extra or {})
             sim = {
                 "mode": sim_mode,
                 "running": True,

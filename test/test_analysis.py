@@ -499,3 +499,23 @@ def test_the_scenario_summary_has_the_phases_between_the_flips(paper):
         assert close(ph["position_error_m"]["rms"], np.sqrt(np.mean(pe[m] ** 2)))
         assert close(ph["yaw_error_deg"]["max"], np.degrees(np.max(np.abs(log["yaw_err"][m]))))
     assert s["certified"] is True and s["margins"]["within_certified_bounds"] is True
+
+
+def test_odometry_the_controller_never_saw_or_took_late_is_shown(hover, tmp_path):
+    """The controller's counts of odometry lost (gaps in the stamps) and taken late reach
+    metrics.json, its notes and the table of metrics.md."""
+    cfg, log = hover
+    bag = write_bag(
+        tmp_path / "lossy",
+        log,
+        cfg,
+        controller_extra={"odometry_lost": 37, "late_odometry": 2, "late_odometry_max_s": 1.9},
+    )
+    out = tmp_path / "out"
+    assert analyze.main([str(bag), "--out", str(out)]) == 0
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["controller"]["odometry_lost"] == 37 and m["controller"]["late_odometry"] == 2
+    assert any("never saw 37 odometry" in n for n in m["notes"])
+    assert any("took 2 odometry messages later than its odom_timeout" in n for n in m["notes"])
+    table = (out / "metrics.md").read_text()
+    assert "| odometry the controller never saw / took late (diagnostics) | 37 / 2 |" in table

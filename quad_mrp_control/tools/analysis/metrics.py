@@ -620,10 +620,24 @@ def compute_metrics(
                 "duplicates",
                 "odometry_rate_hz",
                 "commands_published",
+                "odometry_received",
+                "odometry_lost",
+                "late_odometry",
+                "late_odometry_max_s",
             )
             if k in ctrl
         }
         out["controller"]["worst_level"] = ctrl.get("_level_max")
+        lost, got = ctrl.get("odometry_lost"), ctrl.get("odometry_received")
+        if isinstance(lost, int) and lost > 0:
+            share = f" ({100 * lost / (lost + got):.2f} %)" if isinstance(got, int) and lost + got else ""
+            notes.append(f"the controller never saw {lost} odometry messages{share} (gaps in their stamps)")
+        late = ctrl.get("late_odometry")
+        if isinstance(late, int) and late > 0:
+            notes.append(
+                f"the controller took {late} odometry messages later than its odom_timeout "
+                f"(the oldest {ctrl.get('late_odometry_max_s', float('nan')):.3f} s after its stamp)"
+            )
     else:
         out["rejected"] = None
         out["controller"] = None
