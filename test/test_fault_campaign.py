@@ -18,6 +18,8 @@ from collections import Counter
 
 import numpy as np
 import pytest
+from rcl_interfaces.srv import SetParameters
+from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
 from test_controller_node import (
@@ -32,6 +34,7 @@ from test_controller_node import (
 )
 
 from quad_mrp_control import diagnostics
+from quad_mrp_control.core.config import parameter_items
 from quad_mrp_control.core.law.certifier import certify
 
 pytestmark = pytest.mark.dds  # nodes or processes on a DDS domain
@@ -74,7 +77,13 @@ def _odometry_cases(rng: random.Random):
     ]
     out = []
     while len(out) < N_ODOM:
-        if rng.random() < 0.45:
+        if out and out[-1][0] is None and rng.random() < 0.01:
+            # 1-3 samples of the stream never sent (lost on the way): counted from the gap
+            k = rng.randint(1, 3)
+            out.append(("never_sent", k))
+            t_good += (k + 1) * 1e-4
+            out.append((None, make_odom(t_good, P_HOVER, e)))
+        elif rng.random() < 0.45:
             t_good += 1e-4
             out.append((None, make_odom(t_good, P_HOVER, e)))
         elif rng.random() < 0.05 and t_good > T0 + 0.01:
@@ -87,6 +96,13 @@ def _odometry_cases(rng: random.Random):
             key, build = rng.choice(kinds)
             out.append((key, build(bad_t)))
     return out[:N_ODOM]
+
+
+def _odometry_wire(cases):
+    """The cases' serialized messages, the samples never sent aside: (wire, never sent)."""
+    never = sum(m for k, m in cases if k == "never_sent")
+    msgs = [m for k, m in cases if k != "never_sent"]
+    return [m if isinstance(m, bytes) else serialize_message(m) for m in msgs], never
 
 
 def test_twenty_thousand_bad_and_good_odometry_each_answered_or_counted_by_field(ros_context):
@@ -102,11 +118,24 @@ def test_twenty_thousand_bad_and_good_odometry_each_answered_or_counted_by_field
         h.wait(lambda: pub.get_subscription_count() > 0, "discovery")
         h.set_clock(T0)
         cases = _odometry_cases(rng)
-        sent_bad = Counter(f"odom.{k}" for k, _ in cases if k is not None)
+        sent_bad = Counter(f"odom.{k}" for k, _ in cases if k not in (None, "never_sent"))
         good_stamps = [stamp_key(m.header.stamp) for k, m in cases if k is None]
-        wire = [m if isinstance(m, bytes) else serialize_message(m) for _, m in cases]
+        wire, never_sent = _odometry_wire(cases)
+        # halfway, every key of the config in one parameter request, not waited for: the
+        # loop goes on answering while the parameter thread certifies it
+        params = [
+            Parameter(name, value=list(v) if isinstance(v, tuple) else v)
+            for name, v, _ in parameter_items(HOVER)
+            if v is not None
+        ]
+        set_client = h.io.create_client(SetParameters, "/controller_node/set_parameters")
+        assert set_client.wait_for_service(timeout_sec=10.0)
+        request = SetParameters.Request(parameters=[p.to_parameter_msg() for p in params])
+        answer = None
         n0, t0 = node.n_odom, time.perf_counter()
         for i in range(0, len(wire), BURST):
+            if answer is None and i >= len(wire) // 2:
+                answer = set_client.call_async(request)
             burst = wire[i : i + BURST]
             for raw in burst:
                 pub.publish(raw)
@@ -121,7 +150,11 @@ def test_twenty_thousand_bad_and_good_odometry_each_answered_or_counted_by_field
         )
         got = {k: v for k, v in sup.rejected.items() if k.startswith("odom.")}
         assert got == dict(sent_bad), (got, dict(sent_bad))
-        assert sup.duplicates == 0 and node.n_odom - n0 == N_ODOM
+        assert sup.duplicates == 0 and node.n_odom - n0 == len(wire)
+        # the samples never sent are counted from the gaps in the stamps, exactly
+        assert never_sent > 10 and sup.gaps.total == never_sent
+        h.wait(lambda: answer.done(), "the answer to the parameter request")
+        assert all(r.successful for r in answer.result().results) and node.parameter_changes == 1
         # each good odometry answered once, in order; nothing else answered
         assert [stamp_key(w.header.stamp) for w in h.wrenches] == good_stamps
         cert = certify(HOVER)
@@ -145,10 +178,12 @@ def test_twenty_thousand_bad_and_good_odometry_each_answered_or_counted_by_field
 
         expected = {f"rejected.{k}": v for k, v in sent_bad.items()}
         h.wait(lambda: reported() == expected, f"/diagnostics to report {expected}", timeout=15.0)
+        assert diagnostics.parse_values(node.status().values)["odometry_lost"] == never_sent
         print(
-            f"\nfault campaign: {N_ODOM} odometry ({sum(sent_bad.values())} bad in "
-            f"{len(sent_bad)} fields, {len(good_stamps)} good) in {elapsed:.1f} s "
-            f"({N_ODOM / elapsed:.0f} msg/s)"
+            f"\nfault campaign: {len(wire)} odometry ({sum(sent_bad.values())} bad in "
+            f"{len(sent_bad)} fields, {len(good_stamps)} good, {never_sent} never sent and "
+            f"counted, one request of {len(params)} parameters) in {elapsed:.1f} s "
+            f"({len(wire) / elapsed:.0f} msg/s)"
         )
     finally:
         h.close()

@@ -121,7 +121,7 @@ def test_sigterm_stops_every_node_and_reports_the_interruption(tmp_path):
     with _hover_running(tmp_path, out) as (p, stdout, stderr_reader, kids):
         # what it said about discovery is what its nodes run with
         assert "discovery LOCALHOST (default for a simulation)" in stdout.text, stdout.text
-        assert len(kids) == 4, kids
+        assert len(kids) == 5, kids  # four nodes and the reference relay
         for pid in kids:
             e = environ_of(pid)
             assert e["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST", (pid, e)
@@ -136,7 +136,13 @@ def test_sigterm_stops_every_node_and_reports_the_interruption(tmp_path):
     assert "interrupted" in stderr
     s = json.loads((out / "summary.json").read_text())
     assert all(gone(pid) for pid in s["pids"].values())
-    assert set(s["exit_codes"]) == {"sim_node", "controller_node", "reference_node", "recorder"}
+    assert set(s["exit_codes"]) == {
+        "sim_node",
+        "controller_node",
+        "reference_node",
+        "reference_relay",
+        "recorder",
+    }
     assert s["discovery_range"] == "LOCALHOST"
 
 
@@ -248,7 +254,7 @@ def test_a_sigkilled_launcher_takes_its_nodes_with_it(tmp_path):
     import signal
 
     with _hover_running(tmp_path, tmp_path / "run") as (p, _, _, kids):
-        assert len(kids) == 4, kids
+        assert len(kids) == 5, kids  # four nodes and the reference relay
         p.send_signal(signal.SIGKILL)
         p.wait(timeout=10)
         left = wait_gone(kids, timeout=30)
@@ -273,12 +279,13 @@ def test_a_second_launcher_of_the_same_vehicle_and_domain_refuses_naming_the_nod
         assert p.poll() is None  # the first run goes on
     assert r.returncode == 2, r.stdout + r.stderr
     # it names what it found in its 1.5 s of discovery: on a loaded machine not always all
-    # of the first run's six nodes (CI once saw only /sim_node and the first launcher's two),
+    # of the first run's seven nodes (CI once saw only /sim_node and the first launcher's two),
     # but at least one, and only the first run's
     first_run = {
         "/sim_node",
         "/controller_node",
         "/reference_node",
+        "/reference_relay",
         "/recorder",
         "/quad_mrp_launch",
         "/quad_mrp_launch_streams",
@@ -339,7 +346,13 @@ def test_a_launcher_started_with_sigint_ignored_still_stops_on_sigint(tmp_path):
     assert p.returncode == 1, err
     s = json.loads((out / "summary.json").read_text())
     assert s["failures"] == ["interrupted"], s["failures"]  # every node stopped on SIGINT
-    assert set(s["exit_codes"]) == {"sim_node", "controller_node", "reference_node", "recorder"}
+    assert set(s["exit_codes"]) == {
+        "sim_node",
+        "controller_node",
+        "reference_node",
+        "reference_relay",
+        "recorder",
+    }
     assert wait_gone(kids, timeout=5) == []
 
 
