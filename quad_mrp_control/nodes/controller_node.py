@@ -160,7 +160,7 @@ class ControllerNode(Node):
             depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
         )
         # reliable KEEP_LAST writers overwrite what a slow reader has not acknowledged: a
-        # history of STREAM_DEPTH (1 s at 200 Hz) keeps a recorder that lags from losing samples
+        # history of STREAM_DEPTH (ros/qos.py: a 10 s stall budget) keeps a recorder that lags from losing samples
         self.pub_wrench = self.create_publisher(WrenchStamped, "cmd_wrench", STREAM_DEPTH)
         self.pub_rotors = self.create_publisher(JointState, "cmd_rotor_thrusts", STREAM_DEPTH)
         self.msg_wrench, self.msg_rotors = WrenchStamped(), JointState()  # refilled per command
