@@ -526,6 +526,32 @@ def _root_cause(e: BaseException) -> str:
     return str(e).splitlines()[0] if str(e) else type(e).__name__
 
 
+def _tcp_probe(address: str, timeout: float) -> str | None:
+    """Why a plain TCP connection to a ``tcp://HOST:PORT`` address fails (``Connection
+    refused``, a name that does not resolve, no answer), or None (it connects, or the
+    address is not TCP): the reason Dask's retries can hide, as the one that ended its
+    wait may be a back-off sleep."""
+    import socket
+    from urllib.parse import urlsplit
+
+    try:
+        u = urlsplit(address)
+        host, port = u.hostname, u.port
+    except ValueError as e:
+        return str(e)
+    if u.scheme != "tcp" or host is None or port is None:
+        return None
+    try:
+        socket.create_connection((host, port), timeout=timeout).close()
+    except socket.gaierror as e:
+        return f"{host}: {e.strerror}"
+    except TimeoutError:
+        return f"no answer from {host}:{port} in {timeout:g} s"
+    except OSError as e:
+        return e.strerror or type(e).__name__
+    return None
+
+
 def _connect(args):
     """(a Client of ``--scheduler``, None) or (None, the one line saying why not)."""
     from dask.distributed import Client
@@ -533,8 +559,16 @@ def _connect(args):
     _quiet_distributed()
     try:
         return Client(args.scheduler, timeout=f"{args.connect_timeout}s"), None
-    except (OSError, TimeoutError, ValueError) as e:
-        return None, f"--scheduler {args.scheduler}: cannot connect ({_root_cause(e)})"
+    except Exception as e:  # noqa: BLE001 - whatever it is, the address gives no scheduler
+        why = _tcp_probe(args.scheduler, min(args.connect_timeout, 5.0))
+        line = str(e).splitlines()[0] if str(e) else type(e).__name__
+        if why:
+            why = f"{why}; {line}"
+        elif isinstance(e, (OSError, TimeoutError)):
+            why = _root_cause(e)
+        else:  # a port that answers, but not with Dask's protocol
+            why = f"it answers, but not as a Dask scheduler: {type(e).__name__}"
+        return None, f"--scheduler {args.scheduler}: cannot connect ({why})"
 
 
 def _local_client(args):

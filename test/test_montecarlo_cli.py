@@ -73,12 +73,11 @@ def test_bad_arguments_exit_2_naming_them_and_write_nothing(tmp_path, args, says
 
 def test_an_unreachable_scheduler_exits_2_with_one_line_naming_it_and_why(tmp_path):
     """Port 1 of the loopback refuses connections: one line, the address and the reason,
-    no traceback, nothing written. (The timeout covers the client's start too: on a loaded
-    machine 1 s passed before a first attempt was refused, and the line said only that it
-    timed out; 5 s leaves room for the attempts that name the reason.)"""
+    no traceback, nothing written. (Dask's own error may carry only its timeout, when its
+    wait ended in a back-off sleep between two refused attempts: the reason is probed.)"""
     out = tmp_path / "out"
     r = _run("paper_sim", "--runs", 2, "--duration", 2.5, "--out", out, "--scheduler", "tcp://127.0.0.1:1",
-             "--connect-timeout", 5)  # fmt: skip
+             "--connect-timeout", 1)  # fmt: skip
     assert r.returncode == 2, r.stderr
     assert r.stderr.count("\n") == 1 and "Traceback" not in r.stderr, r.stderr
     assert r.stderr.startswith(
