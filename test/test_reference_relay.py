@@ -16,7 +16,7 @@ import time
 from pathlib import Path
 
 import pytest
-from proc_helpers import LineReader
+from proc_helpers import LineReader, stop
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from test_controller_node import (
     P_HOVER,
@@ -102,16 +102,6 @@ def _child(args, env):
     return subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
 
 
-def _end(p):
-    if p.poll() is None:
-        p.terminate()
-        try:
-            p.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            p.kill()
-            p.wait(timeout=10)
-
-
 def test_a_1e6_point_reference_never_reaches_the_controller_and_its_odometry_is_answered(ros_context):
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     relay = _child([sys.executable, "-m", "quad_mrp_control.nodes.reference_relay"], env)
@@ -163,7 +153,7 @@ def test_a_1e6_point_reference_never_reaches_the_controller_and_its_odometry_is_
     finally:
         for p in (planner, relay):
             if p is not None:
-                _end(p)
+                stop(p)
         h.close()
     assert "reference.points" not in rejected, rejected  # the controller never received it
     # the two processes copy 184 MB on the machine's two cores beside this one, so the count
