@@ -1,10 +1,12 @@
-"""Parameter requests in flight: a realtime hover through the launcher keeps its loop while
-the controller takes every key of its config in one request, and refuses one of 1000 entries.
+"""Parameter requests in flight: a hover through the launcher keeps its loop while the
+controller takes every key of its config in one request, and refuses one of 1000 entries.
 
-The command gaps are read from the recorded commands' stamps (the odometry stamps they
-answer), not from wall time: a loaded machine delays answers, a frozen control thread loses
-them (its odometry reader keeps 5), so a stamp gap of more than two control periods is a
-step the loop did not answer.
+In lockstep the simulator waits for every answer, so a frozen control thread shows as a
+stall (a wall-clock wait past ``command_timeout``), lockstep timeouts, and commands that
+differ from the same hover flown without the requests; all three are checked, exactly.
+The same flight in real time (command-stamp gaps around the requests, against a flight
+without them in the same run) is a measurement on a shared machine, not a pass/fail:
+``python benchmarks/bench_reconfigure.py``.
 """
 
 from __future__ import annotations
@@ -28,15 +30,14 @@ from rosgraph_msgs.msg import Clock
 
 from quad_mrp_control.core import load_config
 from quad_mrp_control.core.config import params_file_text
-from quad_mrp_control.tools.analysis.metrics import derived
 from quad_mrp_control.tools.analysis.series import series_from_bag
 
 pytestmark = pytest.mark.dds  # nodes or processes on a DDS domain
 
 ROOT = Path(__file__).resolve().parent.parent
 WAIT = 60.0  # s: wall deadline of each wait (a loaded 2-core machine starts four processes slowly)
-DURATION = 12.0  # s of simulated (here: wall) time
-PERIOD = 1.0 / load_config(CONFIG_DIR / "hover.yaml").simulation.control_rate
+DURATION_LOCKSTEP = 8.0  # s of simulated time of each run
+T_ALL, T_FLOOD = 5.0, 7.0  # s of simulated time of the two requests
 
 
 def _every_key_of(config: str, tmp_path: Path) -> list[Parameter]:
@@ -86,32 +87,33 @@ class Client:
         rclpy.try_shutdown(context=self.ctx)
 
 
-def test_a_whole_config_and_a_flood_of_entries_in_flight_change_no_command_gap(tmp_path):
+def _fly(tmp_path: Path, mode: str, requests: bool, duration: float):
+    """One hover through the launcher on this session's domain; with ``requests``, every
+    key of the config in one request at T_ALL and 1000 entries at T_FLOOD (simulated s).
+    Returns (summary, the recorded series, the answers to the two requests)."""
+    import json
+
     domain = int(os.environ["ROS_DOMAIN_ID"])
     env = dict(os.environ, PYTHONPATH=str(ROOT), ROS_DOMAIN_ID=str(domain))
-    out = tmp_path / "run"
+    out = tmp_path / f"run-{mode}-{'requests' if requests else 'quiet'}"
     cmd = [sys.executable, "-m", "quad_mrp_control.tools.orchestrator", "--scenario", "hover"]
-    cmd += ["--mode", "realtime", "--duration", str(DURATION), "--out", str(out)]
+    cmd += ["--mode", mode, "--duration", str(duration), "--out", str(out)]
     p = subprocess.Popen(
         cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env, cwd=tmp_path
     )
     lines = LineReader(p.stdout)
-    client = None
+    client, answers = None, {}
     try:
-        client = Client(domain)
-        client.wait_sim_time(3.0)
-        every = _every_key_of("hover", tmp_path)
-        assert len(every) > 60  # every key hover.yaml sets, with the defaults it does not
-        t_all, results = client.set(every)
-        assert len(results) == len(every)
-        assert all(r.successful for r in results), [r.reason for r in results if not r.successful][:3]
-        client.wait_sim_time(6.0)
-        t_flood, results = client.set([Parameter("controller.k_p", value=0.5)] * 1000)
-        assert results and not any(r.successful for r in results)
-        assert "request of 1000 parameters refused" in results[0].reason
-        p.wait(timeout=WAIT + 2 * DURATION)
+        if requests:
+            client = Client(domain)
+            client.wait_sim_time(T_ALL)
+            every = _every_key_of("hover", tmp_path)
+            assert len(every) > 60  # every key hover.yaml sets, with the defaults it does not
+            answers["all"] = client.set(every)
+            client.wait_sim_time(T_FLOOD)
+            answers["flood"] = client.set([Parameter("controller.k_p", value=0.5)] * 1000)
+        p.wait(timeout=WAIT + 4 * duration)
         log = lines.rest()
-        assert p.returncode == 0, log[-3000:]
     finally:
         if client is not None:
             client.close()
@@ -121,15 +123,40 @@ def test_a_whole_config_and_a_flood_of_entries_in_flight_change_no_command_gap(t
                 p.wait(timeout=30)
             except subprocess.TimeoutExpired:
                 p.kill()  # its nodes die with it (parent-death signal)
-    series = series_from_bag(out / "bag")
-    t = np.asarray(series.channels["wrench"].t)
-    for t_req in (t_all, t_flood):
-        t_rel = t_req - series.t0_ns * 1e-9  # the channel's times count from t0_ns
-        near = t[(t > t_rel - 0.5) & (t < t_rel + 2.0)]
-        assert near.size > 100, f"no commands around the request at {t_req:.2f} s"
-        assert np.max(np.diff(near)) <= 2 * PERIOD + 1e-6, (
-            f"a command gap of {np.max(np.diff(near)):.3f} s around the request at {t_req:.2f} s"
-        )
-    pe = derived(series)["position_error"]
-    after = np.asarray(pe["t"]) > 1.0
-    assert np.max(np.asarray(pe["norm"])[after]) < 0.05
+    assert p.returncode == 0, log[-3000:]
+    summary = json.loads((out / "summary.json").read_text())
+    return summary, series_from_bag(out / "bag"), answers
+
+
+def _check_answers(answers, n_all: int) -> None:
+    t_all, results = answers["all"]
+    assert len(results) == n_all and all(r.successful for r in results), [
+        r.reason for r in results if not r.successful
+    ][:3]
+    _, results = answers["flood"]
+    assert len(results) == 1000 and not any(r.successful for r in results)
+    assert "request of 1000 parameters refused" in results[0].reason
+
+
+def _commands(series) -> np.ndarray:
+    w = series.channels["wrench"]
+    return np.column_stack([w.t, w["thrust"], w["torque"]])
+
+
+def test_in_lockstep_a_whole_config_and_a_flood_of_entries_change_no_command(tmp_path):
+    """Deterministic: a lockstep hover that takes every key of its config in one request and
+    refuses one of 1000 entries commands exactly what the same hover without them does, with
+    no stall and no lockstep timeout (each entry certified on the control thread, ~11 ms,
+    the whole config froze the loop for about a second: a stall past command_timeout, 0.2 s
+    of wall time in lockstep, and lockstep timeouts, 0.5 s)."""
+    quiet, q_series, _ = _fly(tmp_path, "lockstep", False, DURATION_LOCKSTEP)
+    loud, l_series, answers = _fly(tmp_path, "lockstep", True, DURATION_LOCKSTEP)
+    _check_answers(answers, len(_every_key_of("hover", tmp_path)))
+    for s in (quiet, loud):
+        sim = s["simulator"]
+        assert sim["lockstep_timeouts"] == 0 and sim["command_stalls"] == 0, sim
+        assert s["failures"] == [] and not s.get("faults"), s.get("faults")
+    assert loud["controller"].get("rejected_total") == 0
+    a, b = _commands(q_series), _commands(l_series)
+    assert a.shape == b.shape and a.shape[0] >= 100 * DURATION_LOCKSTEP
+    np.testing.assert_array_equal(a, b)

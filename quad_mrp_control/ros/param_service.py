@@ -106,6 +106,8 @@ class ParameterServiceThread:
     def _plan(self, msgs):
         node = self._node
         current = node.get_parameters_by_prefix("")
+        if len(msgs) > len(current):  # a flood: refused by its size before anything is built
+            return [], plan_request([("", None)] * len(msgs), {k: (None, False) for k in current})
         descriptors = dict(zip(current, node.describe_parameters(list(current))))
         params = [_typed_like(Parameter.from_parameter_msg(m), descriptors.get(m.name)) for m in msgs]
         declared = {
@@ -133,7 +135,7 @@ class ParameterServiceThread:
         params, plan = self._plan(request.parameters)
         if plan.refused:
             r = self._refuse(plan.refused)
-            response.results = [r] * len(params)
+            response.results = [r] * len(request.parameters)
             return response
         batch = self._set_batch(params, plan) if "batch" in plan.outcomes else None
         ok = SetParametersResult(successful=True)
