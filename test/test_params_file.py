@@ -393,12 +393,14 @@ def test_a_per_axis_level_is_a_double_or_three_and_a_bad_one_is_refused_naming_i
         assert node.sup.cfg.controller.M_theta == 0.3
         (result,) = node.set_parameters([Parameter("controller.M_theta", value=[0.3, 0.3, 0.2])])
         assert result.successful, result.reason
+        node.sup.apply_staged()  # what the control thread does before its next step
         assert node.sup.cfg.controller.M_theta == (0.3, 0.3, 0.2)
         (result,) = node.set_parameters([Parameter("controller.M_theta", value=[0.3, 0.2])])
         assert not result.successful
         assert "controller.M_theta" in result.reason and "3 elements" in result.reason, result.reason
         assert node.sup.cfg.controller.M_theta == (0.3, 0.3, 0.2)
         (result,) = node.set_parameters([Parameter("controller.M_theta", value=0.25)])
+        node.sup.apply_staged()
         assert result.successful and node.sup.cfg.controller.M_theta == 0.25
     finally:
         node.destroy_node()
