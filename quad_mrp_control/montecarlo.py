@@ -466,6 +466,11 @@ def _usable_cpus() -> int:
 
 
 def _raise_interrupted(signum, frame):
+    # the first stop signal stops the campaign; one more right behind it (``timeout`` sends
+    # its child the SIGTERM it was sent itself, so `pkill -f` of both delivers two) must not
+    # interrupt the writing of what finished: it came out of the except clause as "nothing
+    # written" with 28 chunks done
+    _set_stop_signals(signal.SIG_IGN)
     raise Interrupted(signum)
 
 

@@ -84,6 +84,48 @@ def test_a_stop_signal_after_the_first_chunk_writes_its_rows_and_a_partial_summa
     assert "Traceback" not in text
 
 
+@pytest.mark.timeout(180)
+def test_a_campaign_under_timeout_signalled_with_it_writes_its_rows(tmp_path):
+    """`timeout 600 montecarlo ...` ended as `pkill -f` ends it: the signal reaches both,
+    and timeout sends it on to its child, so the campaign gets two SIGTERMs together. The
+    second came out of the first one's except clause: "interrupted before the campaign
+    ran; nothing written", with chunks done. The first stops it; the rest is written."""
+    import os
+    import shutil
+
+    out = tmp_path / "mc"
+    cmd = [shutil.which("timeout") or "timeout", "600", sys.executable, "-m", "quad_mrp_control.montecarlo"]
+    p = subprocess.Popen(
+        [*cmd, *CAMPAIGN, "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        cwd=ROOT, env=clean_env(PYTHONPATH=str(ROOT)), start_new_session=True,
+    )  # fmt: skip
+    try:
+        err = LineReader(p.stderr)
+        assert err.wait_for(FIRST_CHUNK, timeout=120), err.text
+        os.killpg(p.pid, signal.SIGTERM)  # timeout and its child, at once
+        p.wait(timeout=60)
+        text = err.rest()
+    finally:
+        kill_all([p.pid])
+    assert "nothing written" not in text, text
+    rows, summary = _partial(out)
+    _assert_whole_chunks_of_the_campaign(rows, summary)
+    assert summary["ended"] == "SIGTERM"
+
+
+def test_the_first_stop_signal_leaves_the_next_ones_ignored_until_the_rows_are_written():
+    from quad_mrp_control import montecarlo
+
+    previous = montecarlo._set_stop_signals(montecarlo._raise_interrupted)
+    try:
+        with pytest.raises(montecarlo.Interrupted):
+            montecarlo._raise_interrupted(signal.SIGTERM, None)
+        assert signal.getsignal(signal.SIGTERM) is signal.SIG_IGN
+        assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+    finally:
+        montecarlo._restore_signals(previous)
+
+
 def _wait_file(path: Path, timeout: float) -> bool:
     end = time.monotonic() + timeout
     while not path.is_file() or not path.read_text().strip():
