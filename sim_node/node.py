@@ -98,7 +98,6 @@ from quad_mrp_control.core.sim.stepper import (
 from quad_mrp_control.ros import convert
 from quad_mrp_control.ros.events import quiet_publisher
 from quad_mrp_control.ros.params import declare, declare_node, descriptor
-from quad_mrp_control.ros.qos import STREAM_DEPTH
 from quad_mrp_control.ros.run import StartupError, run_node
 from quad_mrp_control.ros.stats import LatencyHistogram
 
@@ -181,13 +180,15 @@ class SimNode(Node):
         self.rejected = 0
         self._built: tuple = ()  # ((step, its messages), ...): the current and the next
 
-        # a history of STREAM_DEPTH (ros/qos.py: a 10 s stall budget): a reliable KEEP_LAST
-        # writer overwrites what a slow reader (a recorder) has not acknowledged yet, and a
-        # stopped reader never blocks it; subscriptions keep their own depth
-        reliable = QoSProfile(depth=STREAM_DEPTH, reliability=ReliabilityPolicy.RELIABLE)
+        # a history of 200 (1 s at 200 Hz): a reliable KEEP_LAST writer overwrites what a slow
+        # reader (a recorder) has not acknowledged yet; subscriptions keep their own depth.
+        # Not STREAM_DEPTH (ros/qos.py) as the controller's: with 5000 here a recorder stopped
+        # for 5 s in lockstep held the loop up for 2.6 s once (a command stall, through DDS);
+        # what a longer recorder stall loses is counted exactly instead
+        reliable = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE)
         # "/clock", global like rclpy's time source subscription: a namespaced vehicle remaps
         # both to "<ns>/clock" (-r /clock:=<ns>/clock), so that its nodes hear its clock only
-        self.pub_clock = quiet_publisher(self, ClockMsg, "/clock", STREAM_DEPTH)
+        self.pub_clock = quiet_publisher(self, ClockMsg, "/clock", 200)
         self.pub_odom = self.create_publisher(Odometry, "odom", reliable)
         self.pub_truth = quiet_publisher(self, Odometry, "ground_truth/odom", reliable)
         self.pub_diag = quiet_publisher(self, DiagnosticArray, "/diagnostics", 10)

@@ -1,8 +1,10 @@
 """The history of the recorded per-step streams, defined once (no rclpy import).
 
-Every per-step writer (sim_node's ``odom``, ``ground_truth/odom``, ``/clock``; the
-controller's ``cmd_wrench``, ``cmd_rotor_thrusts`` and ``~/`` debug topics) is reliable
-KEEP_LAST(:data:`STREAM_DEPTH`), and the recorder subscribes with the same depth.
+The controller's per-step writers (``cmd_wrench``, ``cmd_rotor_thrusts`` and the ``~/``
+debug topics) are reliable KEEP_LAST(:data:`STREAM_DEPTH`), and the recorder subscribes with
+the same depth. sim_node's (``odom``, ``ground_truth/odom``, ``/clock``) keep 200: with this
+depth there, a recorder stopped for 5 s in lockstep once held the loop up for 2.6 s (a
+command stall, through DDS; not yet understood).
 
 Why KEEP_LAST and not KEEP_ALL: a KEEP_ALL writer whose history is full blocks
 ``publish()`` (Fast DDS), so a stopped recorder would stall the controller and the
