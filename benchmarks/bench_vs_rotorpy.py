@@ -1,6 +1,6 @@
 """Batch engine throughput against RotorPy's batched simulator, measured in the same run.
 
-The anchor of issue 12's throughput target (ours >= 8x RotorPy's batched simulator: torch on
+The anchor of the campaign throughput target (ours >= 8x RotorPy's batched simulator: torch on
 the CPU, rk4, its batched SE3 law). Runs in the PROJECT venv:
 
 * ours: ``simulate_batch`` (core/batch/closed_loop.py) on config/paper_sim.yaml, N campaign

@@ -75,7 +75,7 @@ def margins_table(cert, cfg) -> list[str]:
     if drift:
         lines.append(
             "  the ϵ̃ memory mode (integral of ω̃) grows in the linear model until σϵ saturates "
-            "(set aside; EQUATIONS.md weak point 2): " + ", ".join(drift)
+            "(set aside; docs/certifier.md, the rate integral's drift): " + ", ".join(drift)
         )
     return lines
 

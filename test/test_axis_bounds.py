@@ -1,4 +1,4 @@
-"""Per-component bounds on ωd and ω̇d (quad_mrp_control/core/law/axis_bounds.py, issue 13;
+"""Per-component bounds on ωd and ω̇d (quad_mrp_control/core/law/axis_bounds.py;
 derivation in docs/per_axis_bounds.md).
 
 The identities the derivation rests on are checked against the package's own

@@ -114,7 +114,7 @@ def test_a_measurement_latency_holds_the_rotors_then_answers_late_and_costs_trac
     """simulation.odom_latency: nothing is commanded until the first measurement arrives
     (the rotors hold their initial thrust); a larger latency tracks worse (Table 1's
     attitude loop has little phase to spare: 0.044 / 0.107 / 0.168 peak ‖ϑ̃‖ at 0 / 10 /
-    20 ms from this start, and the vehicle is lost at 50 ms: issue 13); a run without
+    20 ms from this start, and the vehicle is lost at 50 ms); a run without
     it is the default's."""
     base = load_config(Path(__file__).resolve().parent.parent / "config" / "hover.yaml").with_(
         simulation={"noise": False, "initial_rpy_deg": [30.0, -20.0, 0.0]}

@@ -339,7 +339,7 @@ def test_with_applies_the_same_type_length_and_finiteness_rules_as_the_loader(
 
 
 # ---------------------------------------------------------------------------
-# read as rcl reads a parameter file (issue 10, item 6)
+# read as rcl reads a parameter file
 # ---------------------------------------------------------------------------
 def _text_variant(tmp_path, old, new, name="variant.yaml"):
     text = (CONFIG_DIR / "paper_experiment.yaml").read_text()
@@ -461,7 +461,7 @@ def test_shipped_configs_read_the_same_with_the_strict_reader(name):
 
 
 # ---------------------------------------------------------------------------
-# the one table of keys (issue 11): every key described once, checked by its rule
+# the one table of keys: every key described once, checked by its rule
 # ---------------------------------------------------------------------------
 RULES = (Real, Integer, Flag, OneOf, Vector, PerAxis)
 

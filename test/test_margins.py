@@ -357,7 +357,7 @@ def test_min_delay_margin_defaults_to_latency_plus_one_period(table1):
 def test_rate_integral_memory_is_neutral_with_rd_held_and_drifts_with_the_position_loop(table1):
     """ϵ̃̇ = kϑ ω̃ with Rd held leaves an eigenvalue at exactly z = 1; with the position loop
     closed ϵ̃ also integrates ωd, which exceeds the rate of Rd by kv(φ − φd): the mode grows
-    (weak point 2). The mrp integral has no such mode; rate_mrp drifts unless cϵ/4 > kv."""
+    (docs/certifier.md). The mrp integral has no such mode; rate_mrp drifts unless cϵ/4 > kv."""
     spectra = closed_loop_spectra(table1)
     for loop in ("roll", "pitch", "yaw"):
         assert abs(spectra[loop][1] - 1.0) < 1e-12

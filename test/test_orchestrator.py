@@ -206,7 +206,7 @@ def test_drain_waits_until_the_recorder_counts_stand_still_but_for_diagnostics()
     assert not Monitor.recorder_drained(_FakeMonitor(behind), since=0.0, timeout=0.3)
 
 
-# -- issue 10: the launcher's processes, domains and namespaces --------------------------------
+# -- the launcher's processes, domains and namespaces --------------------------------
 
 
 def _start(tmp_path, *args, env_extra=None, **popen):

@@ -1,6 +1,6 @@
 """One parameter file, one verdict: ``certify`` (exit 2) and the nodes started with
 ``--ros-args --params-file F`` (exit 1, "cannot start") refuse the same bad files with
-one line that names the key, the value and the file (issue 10, item 6).
+one line that names the key, the value and the file.
 
 Every case runs ``python -m quad_mrp_control.nodes.controller_node`` as a child process with
 a deadline; sim_node and reference_node run one case each. A refused start makes no
@@ -268,7 +268,7 @@ def test_a_1e300_gain_at_run_time_is_refused_with_an_answer(ros_context):
 
 
 # ---------------------------------------------------------------------------
-# the ROS descriptors come from the core's table (issue 11)
+# the ROS descriptors come from the core's table
 # ---------------------------------------------------------------------------
 def _table():
     from quad_mrp_control.core.config import TABLE

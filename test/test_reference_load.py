@@ -1,4 +1,4 @@
-"""controller_node under reference load (issue 10, items 8 and 9), over real DDS topics.
+"""controller_node under reference load, over real DDS topics.
 
 * A reference at the size cap (``max_reference_bytes``, default 20000 points) is taken in
   on the node's reference thread: the odometry keeps being answered within a bound while it

@@ -345,7 +345,7 @@ def test_with_a_latency_the_lockstep_loop_with_the_controller_flies_the_core_clo
         context=ros_context,
         parameter_overrides=config_overrides("hover", mode="lockstep", lockstep_timeout=0.0, **lat),
     )
-    # the certifier's delay margins refuse Table 1's attitude loop with 20 ms (issue 13's
+    # the certifier's delay margins refuse Table 1's attitude loop with 20 ms (the tuned vehicles'
     # premise); the loop is what is tested here, so the controller flies it uncertified, as
     # the core's simulate does
     ctl = ControllerNode(

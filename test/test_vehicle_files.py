@@ -1,4 +1,4 @@
-"""The real-vehicle parameter files of config/vehicles/ (issue 13): each loads, its vehicle can
+"""The real-vehicle parameter files of config/vehicles/: each loads, its vehicle can
 hover with the thrust-to-weight ratio its sources give, its actuator limits are within what its
 rotors can give (Allocation.sufficiency), and every vehicle number carries a cited source.
 

@@ -1,4 +1,4 @@
-r"""Per-component bounds on ωd and ω̇d (issue 13; derivation in docs/per_axis_bounds.md).
+r"""Per-component bounds on ωd and ω̇d (derivation in docs/per_axis_bounds.md).
 
 Lemma 5 bounds the whole vectors, ``‖ωd‖ ≤ Λω`` and ``‖ω̇d‖ ≤ Λω̇``, and (51)/(60)
 charge every body axis with them. This module bounds each component of ωd and ω̇d

@@ -3,7 +3,7 @@ r"""Loop margins of the law linearised about hover: gain, phase and delay margin
 The certificate's bounds (40), (60) say nothing about phase: with Table 1's light
 attitude damping (kω = Mω = 0.05) a rotor lag of a few tens of ms, a measurement
 latency or a slow control rate make the loop oscillate long before any bound is
-reached (EQUATIONS.md, weak point 3). This module linearises the closed loop about
+reached (docs/certifier.md). This module linearises the closed loop about
 hover in the saturations' linear region and reports, per loop, the gain margin,
 the phase margin, the delay margin and the crossover frequency;
 :func:`margin_conditions` turns them into the certifier's ``margin_*`` conditions.
@@ -88,7 +88,7 @@ has no margin: −inf phase and delay margins, nan gain margin.
 
 The ϵ̃ memory mode. An integral of ω̃ (``rate``, ``rate_mrp``) leaves, with Rd held,
 one eigenvalue at exactly z = 1 that the torque does not drive: the memory of the
-rotation travelled (weak point 1 of EQUATIONS.md). With the position loop closed
+rotation travelled (docs/certifier.md). With the position loop closed
 the mode drifts off z = 1 and, for Table 1, grows at 0.13–0.14 /s until σϵ
 saturates (weak point 2; :func:`closed_loop_spectra`). It is the same for every
 lag, latency and rate, so it says nothing about phase: the margins set it aside

@@ -1,4 +1,4 @@
-"""The README's figure of issue 13: what limits the yaw axis, and what a motor lag costs.
+"""The README's tuning figure: what limits the yaw axis, and what a motor lag costs.
 
     python3 -m quad_mrp_control.tools.analysis.tuning_figures --vehicles A.yaml B.yaml ...
         --lag-sweep LAG_DIR --out FIG.png
