@@ -43,6 +43,15 @@ def _same(a, b) -> bool:
     return type(a) is type(b) and a == b
 
 
+def too_large(n_entries: int, cap: int) -> str | None:
+    """Why a request of ``n_entries`` is refused whole by its size (more than ``cap``, the
+    node's parameters: no configuration has more), or None. A node asks this before it
+    converts a single entry."""
+    if n_entries <= cap:
+        return None
+    return f"request of {n_entries} parameters refused: more than the {cap} this node has (no configuration has more)"
+
+
 def plan_request(
     entries: Iterable[tuple],
     declared: Mapping[str, tuple],
@@ -54,12 +63,9 @@ def plan_request(
     request may hold (default: the number of declared parameters). Types are names (the
     caller's, compared as they are)."""
     entries = list(entries)
-    cap = len(declared) if max_entries is None else max_entries
-    if len(entries) > cap:
-        return RequestPlan(
-            refused=f"request of {len(entries)} parameters refused: more than the "
-            f"{cap} this node has (no configuration has more)"
-        )
+    refused = too_large(len(entries), len(declared) if max_entries is None else max_entries)
+    if refused:
+        return RequestPlan(refused=refused)
     last: dict[str, int] = {}
     outcomes: list[str] = []
     for i, (name, value, *given) in enumerate(entries):

@@ -32,7 +32,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import qos_profile_parameters
 
-from ..core.param_request import plan_request
+from ..core.param_request import RequestPlan, plan_request, too_large
 
 _ARRAYS = {
     Parameter.Type.BOOL_ARRAY,
@@ -106,8 +106,9 @@ class ParameterServiceThread:
     def _plan(self, msgs):
         node = self._node
         current = node.get_parameters_by_prefix("")
-        if len(msgs) > len(current):  # a flood: refused by its size before anything is built
-            return [], plan_request([("", None)] * len(msgs), {k: (None, False) for k in current})
+        flood = too_large(len(msgs), len(current))  # before a single entry is converted
+        if flood:
+            return [], RequestPlan(refused=flood)
         descriptors = dict(zip(current, node.describe_parameters(list(current))))
         params = [_typed_like(Parameter.from_parameter_msg(m), descriptors.get(m.name)) for m in msgs]
         declared = {
