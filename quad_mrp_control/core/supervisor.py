@@ -224,13 +224,9 @@ class Supervisor:
         keeping ζ, ϵ̃, the hybrid state and the time of the last update; a change of
         ``controller.law`` starts the new law afresh (one law's state means nothing to the
         other)."""
-        old = self.ctrl
-        self.cfg = cfg
-        self.certificate = certify(cfg) if certificate is None else certificate
-        self.envelope = certified_envelope(cfg)
-        self.ctrl = make_controller(cfg)
-        if type(self.ctrl) is type(old):
-            self.ctrl.restore(old.snapshot())  # type: ignore[arg-type]  # same class, same state type
+        self.apply_staged()  # what was staged before comes first
+        self.stage(cfg=cfg, certificate=certificate)
+        self.apply_staged()
 
     def set_params(self, params: SupervisorParams) -> None:
         params.check()
