@@ -119,7 +119,15 @@ def fly(tmp: Path, name: str, requests: bool, duration: float, domain: int) -> d
         if p.poll() is None:
             p.kill()
     s = json.loads((out / "summary.json").read_text())
-    t = np.asarray(series_from_bag(out / "bag").channels["wrench"].t)
+    series = series_from_bag(out / "bag")
+    t = np.asarray(series.channels["wrench"].t)
+    pe = series.channels["position_error"] if series.has("position_error") else None
+    if pe is not None:
+        after = np.asarray(pe.t) > T_ALL - 0.5
+        err = np.linalg.norm(np.asarray(pe["value"])[after], axis=1)
+        err_max = float(err.max()) if err.size else float("nan")
+    else:
+        err_max = float("nan")
     gaps = {}
     for key, t_req in (("all", T_ALL), ("flood", T_FLOOD)):
         near = t[(t > t_req - 0.5) & (t < t_req + 2.0)]
@@ -127,6 +135,7 @@ def fly(tmp: Path, name: str, requests: bool, duration: float, domain: int) -> d
     ok = {k: sum(r.successful for r in v) for k, v in answers.items()}
     return {
         "gaps_ms": {k: 1e3 * v for k, v in gaps.items()},
+        "err_cm": 1e2 * err_max,
         "odometry_lost": s.get("controller", {}).get("odometry_lost"),
         "missed_cycles": s.get("simulator", {}).get("missed_cycles"),
         "accepted": ok,
@@ -141,7 +150,11 @@ def main(argv=None) -> int:
     domain = random.randint(150, 199)
     print(f"realtime hover, {args.duration} s, ROS_DOMAIN_ID={domain}: largest command-stamp gap in the 2 s")
     print(f"after {T_ALL} s (every key, one request) and {T_FLOOD} s (1000 entries)")
-    print(f"{'flight':>10} {'gap@all ms':>11} {'gap@flood ms':>13} {'odom lost':>10} {'missed':>7} accepted")
+    print("and the largest position error from 0.5 s before the first request to the end")
+    print(
+        f"{'flight':>10} {'gap@all ms':>11} {'gap@flood ms':>13} {'err cm':>7} {'odom lost':>10} "
+        f"{'missed':>7} accepted"
+    )
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
         for i in range(args.pairs):
@@ -150,11 +163,12 @@ def main(argv=None) -> int:
                 r = rows[name] = fly(tmp, f"{name}-{i}", req, args.duration, domain)
                 g = r["gaps_ms"]
                 print(
-                    f"{name:>10} {g['all']:11.0f} {g['flood']:13.0f} {r['odometry_lost']!s:>10} "
+                    f"{name:>10} {g['all']:11.0f} {g['flood']:13.0f} {r['err_cm']:7.2f} {r['odometry_lost']!s:>10} "
                     f"{r['missed_cycles']!s:>7} {r['accepted'] or ''}"
                 )
             q, w = rows["quiet"]["gaps_ms"], rows["requests"]["gaps_ms"]
-            print(f"{'ratio':>10} {w['all'] / q['all']:11.2f} {w['flood'] / q['flood']:13.2f}")
+            e = rows["requests"]["err_cm"] / rows["quiet"]["err_cm"]
+            print(f"{'ratio':>10} {w['all'] / q['all']:11.2f} {w['flood'] / q['flood']:13.2f} {e:7.2f}")
     return 0
 
 

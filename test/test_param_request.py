@@ -64,3 +64,17 @@ def test_an_entry_of_another_type_is_refused_naming_both_types():
         and "INTEGER" in plan.outcomes[0]
     )
     assert plan.outcomes[1] == "batch"
+
+
+def test_list_names_answers_prefixes_and_depths_as_list_parameters_does():
+    from quad_mrp_control.core.param_request import list_names
+
+    names = ["a", "b.c", "b.d.e", "bb.f"]
+    assert list_names(names, [], 0) == (names, ["b", "b.d", "bb"])  # everything
+    assert list_names(names, [], 1) == (["a"], [])  # depth 1: no separator
+    assert list_names(names, ["b"], 0) == (["b.c", "b.d.e"], ["b", "b.d"])  # not "bb"
+    assert list_names(names, ["b"], 1) == (["b.c"], ["b"])
+    assert list_names(names, ["b.c"], 1) == (["b.c"], ["b"])  # a name is its own prefix
+    assert list_names(names, ["x"], 0) == ([], [])
+    with pytest.raises(ValueError, match="depth = -1"):
+        list_names(names, [], -1)

@@ -89,3 +89,39 @@ def plan_request(
         outcomes.append("batch")
         last[name] = i
     return RequestPlan(outcomes=tuple(outcomes), batch=tuple(sorted(last.values())))
+
+
+SEPARATOR = "."  # between the parts of a parameter name (rclpy's PARAMETER_SEPARATOR_STRING)
+DEPTH_RECURSIVE = 0  # ListParameters.Request.DEPTH_RECURSIVE
+
+
+def list_names(names: Iterable[str], prefixes: list[str], depth: int) -> tuple[list[str], list[str]]:
+    """What a ``list_parameters`` request answers, from the node's parameter ``names`` (in
+    declaration order): the names under one of ``prefixes`` (all when empty) no more than
+    ``depth`` parts below it (any when ``depth`` is 0), and the prefixes of those names, as
+    rclpy's ``Node.list_parameters`` answers."""
+    if depth < 0:
+        raise ValueError(f"depth = {depth}: must be ≥ 0")
+
+    def shallow(s: str) -> bool:
+        return s.count(SEPARATOR) < depth
+
+    recursive = not prefixes and depth == DEPTH_RECURSIVE
+    out: list[str] = []
+    found: list[str] = []
+    for name in names:
+        if not recursive and not (not prefixes and shallow(name)):
+            if not any(
+                name == p
+                or (
+                    name.startswith(p + SEPARATOR)
+                    and (depth == DEPTH_RECURSIVE or shallow(name[len(p) + 1 :]))
+                )
+                for p in prefixes
+            ):
+                continue
+        out.append(name)
+        cut = name.rfind(SEPARATOR)
+        if cut != -1 and name[:cut] not in found:
+            found.append(name[:cut])
+    return out, found

@@ -15,6 +15,7 @@ messages, holds the parameters, timers and QoS.
 
 from __future__ import annotations
 
+import functools
 import queue
 import sys
 import threading
@@ -43,7 +44,7 @@ from ..core.supervisor import SUPERVISOR_KEYS, Supervisor, SupervisorParams, hol
 from ..ros import convert
 from ..ros.cdr_trajectory import HEADER_BYTES, POINT_BYTES, bytes_for_points, peek_stamp_sec
 from ..ros.events import quiet_publisher
-from ..ros.param_service import ParameterServiceThread
+from ..ros.param_service import ParameterServiceProcess, ParameterServiceThread
 from ..ros.params import changed_config, declare, declare_config, declare_own, descriptor, is_config_key
 from ..ros.qos import STREAM_DEPTH  # history of the per-command topics (see __init__)
 from ..ros.run import StartupError, run_node
@@ -100,10 +101,24 @@ def _failure(c) -> str:
     return f"({c.name}) {c.description}: {c.lhs:.6g} {c.relation} {c.rhs:.6g} fails"
 
 
+PARAMETER_SERVICES_WAIT = 10.0  # s "ready" waits for the parameter services' process
+_PARAMETER_HOSTS = {"thread": ParameterServiceThread, "process": ParameterServiceProcess, "rclpy": None}
+
+
 class ControllerNode(Node):
-    def __init__(self, **node_kwargs):
-        # the parameter services run on a thread of their own (ParameterServiceThread, below)
-        self._rclpy_param_services = bool(node_kwargs.pop("start_parameter_services", False))
+    """``parameter_services``: who serves the six parameter services (ros/param_service.py):
+    ``"process"`` (a child process: what ``ros2 run`` starts, a request of any size never
+    holds the control thread), ``"thread"`` (a thread of this process: the in-process
+    default, no child to start) or ``"rclpy"`` (rclpy's own, on the node's executor)."""
+
+    def __init__(self, parameter_services: str = "thread", **node_kwargs):
+        if parameter_services not in _PARAMETER_HOSTS:
+            raise ValueError(
+                f"parameter_services = {parameter_services!r}: must be one of {sorted(_PARAMETER_HOSTS)}"
+            )
+        if node_kwargs.pop("start_parameter_services", False):
+            parameter_services = "rclpy"
+        self._rclpy_param_services = parameter_services == "rclpy"
         super().__init__(
             "controller_node", start_parameter_services=self._rclpy_param_services, **node_kwargs
         )
@@ -215,7 +230,12 @@ class ControllerNode(Node):
         self._window_reset()
         self.n_odom = self.n_cmd = 0
         # last: a request is served from here on, off the control thread
-        self._param_service = ParameterServiceThread(self) if not self._rclpy_param_services else None
+        host = _PARAMETER_HOSTS[parameter_services]
+        self._param_service = host(self) if host is not None else None
+        if self._param_service is not None and not self._param_service.wait_ready(PARAMETER_SERVICES_WAIT):
+            self.get_logger().warning(
+                f"parameter services not up after {PARAMETER_SERVICES_WAIT:g} s: they start late"
+            )
         self.get_logger().info(
             f"ready: mode '{self.sup.mode}', {'event-driven' if rate <= 0 else f'{rate} Hz timer'}"
         )
@@ -591,6 +611,7 @@ class ControllerNode(Node):
             "odometry_lost_fraction": lost_fraction,
             "odometry_period_s": -1.0 if sup.gaps.period is None else sup.gaps.period,
             "parameter_changes": self.parameter_changes,
+            "parameter_service_restarts": getattr(self._param_service, "restarts", 0),
         }
         for k, n in sorted(sup.rejected.items()):
             values[f"rejected.{k}"] = n
@@ -703,7 +724,7 @@ class ControllerNode(Node):
 
 
 def main(args=None) -> int:
-    return run_node(ControllerNode, "controller_node", args)
+    return run_node(functools.partial(ControllerNode, parameter_services="process"), "controller_node", args)
 
 
 if __name__ == "__main__":
