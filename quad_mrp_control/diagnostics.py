@@ -70,6 +70,7 @@ STATUS_KEYS: dict[str, dict[str, str]] = {
         "odometry_lost_fraction": FLOAT,
         "odometry_period_s": FLOAT,
         "parameter_changes": INT,
+        "parameter_service_restarts": INT,
     },
     "simulator": {
         "mode": STRING,

@@ -660,7 +660,8 @@ class Monitor:
         )
 
     def wait_up(self, procs, timeout: float) -> None:
-        """Until every node answers (services, the reference publisher), the monitor's
+        """Until every node answers (services, the reference publisher, a status of the
+        controller), the monitor's
         subscriptions have matched their publishers and the recorder (if any) has
         subscribed (the simulator's ~/start then waits until its writers have matched
         every subscription it sees: sim_node ``_srv_start``)."""
@@ -670,7 +671,12 @@ class Monitor:
             "cmd_wrench": self.streams[1][0],
             "clock": self.clock_sub,
         }
-        pending = set(self.services) | {"reference_node"} | set(readers)
+        # a status from the controller: its node spins. Its services are in the graph
+        # before it does (it starts its parameter process first): a simulation started on
+        # the services alone sent odometry to a controller not yet taking it (a command
+        # stall at start, or a first odometry answered in "hold" before the reference was
+        # taken, and a lockstep run that differed from the same run started later)
+        pending = set(self.services) | {"reference_node", "controller:status"} | set(readers)
         recording = "recorder" in procs
         notice = time.monotonic() + WAIT_NOTICE_S
         while pending:
@@ -692,6 +698,9 @@ class Monitor:
                         self.node.count_publishers(f"{self.ns}/reference") > 0
                         and self.node.count_publishers(f"{self.ns}/{RELAYED_REFERENCE}") > 0
                     ):
+                        pending.discard(name)
+                elif name == "controller:status":
+                    if self.status_name("controller") in self.diag:
                         pending.discard(name)
                 elif name in readers:
                     # the monitor's own reader matched to its writer (the graph shows a
