@@ -27,6 +27,7 @@ from .core.config import LAWS, ConfigError, load_config, params_file_text
 from .core.law.certifier import certify
 from .core.law.controller import InputError
 from .core.sim.closed_loop import simulate
+from .core.sim.plant import describe, plant_changes
 from .tools.analysis.metrics import derived, flip_phases, phase_metrics, run_summary
 from .tools.analysis.series import series_from_core_log
 
@@ -63,7 +64,8 @@ def summarize_log(cfg, log: dict, converge_threshold: float = 0.1) -> dict:
     """summary.json of a closed-loop log: the figures of
     :func:`quad_mrp_control.tools.analysis.metrics.run_summary` (``tracking``, ``margins``,
     ``hybrid_jumps``: the launcher's and analyze's, by the same keys), the phases between
-    the flips (:func:`~quad_mrp_control.tools.analysis.metrics.phase_metrics`), the certificate."""
+    the flips (:func:`~quad_mrp_control.tools.analysis.metrics.phase_metrics`), the certificate,
+    and the ``plant`` keys that make the flown vehicle differ from the model."""
     series = series_from_core_log(log, cfg, label=cfg.name)
     d = derived(series)
     cert = certify(cfg)
@@ -73,6 +75,7 @@ def summarize_log(cfg, log: dict, converge_threshold: float = 0.1) -> dict:
         "duration_s": t_end,
         "certified": bool(cert.certified),
         "lambda_ddot": cert.lambda_ddot,
+        "plant": plant_changes(cfg.plant),  # where the flown vehicle is not the model ({}: it is)
     }
     out.update(run_summary(series, converge_threshold, d=d))
     out["phases"] = phase_metrics(series, d, flip_phases(cfg.simulation.flip_times, t_end))
@@ -141,6 +144,8 @@ def main(argv=None) -> int:
         f"attitude recovered (<{rec.get('threshold_deg', 10):g}°) at {rec.get('time_s')} s, "
         f"hybrid jumps {summary['hybrid_jumps']}"
     )
+    if plant_changes(cfg.plant):
+        print(f"  plant (not the controller's model): {describe(cfg.plant)}")
     for name, ph in summary["phases"].items():
         pe, th = ph["position_error_m"], ph["attitude_error_mrp"]
         if pe["rms"] is not None:

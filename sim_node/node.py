@@ -84,6 +84,7 @@ from quad_mrp_control.core.sim.command_loss import (
     StallBegan,
     StallEnded,
 )
+from quad_mrp_control.core.sim.plant import describe, plant_changes
 from quad_mrp_control.core.sim.stepper import (
     Answered,
     Ended,
@@ -216,6 +217,8 @@ class SimNode(Node):
             f"{p['mode']} at {self.odom_rate:g} Hz{late}, commands from "
             f"{'cmd_rotor_thrusts' if p['command_input'] == 'rotors' else 'cmd_wrench'}"
         )
+        if plant_changes(self.cfg.plant):
+            self.get_logger().info(f"the plant is not the controller's model: {describe(self.cfg.plant)}")
 
     @property
     def t(self) -> float:

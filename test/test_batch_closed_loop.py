@@ -90,3 +90,26 @@ def test_with_a_measurement_latency_the_batch_flies_as_the_scalar_loop_does(
         np.testing.assert_allclose(log["att_err_angle"][:, i], ref["att_err_angle"], atol=1e-9)
         np.testing.assert_allclose(log["rotors"][:, i], ref["rotors"], atol=1e-9)
         assert (ref["mode"][:waiting] == 1).all() and ref["mode"][waiting] == 0
+
+
+def test_each_vehicle_flies_its_own_plant_as_the_scalar_loop_flies_that_config():
+    """A plant per vehicle (mass, inertia, centre of mass, rotors, drag, wind): vehicle i
+    of the batch is the scalar loop of the config with plant i, the law's model the same."""
+    from quad_mrp_control.core.sim.plant import Plant
+
+    plants = [
+        {},
+        {"mass_factor": 1.1, "inertia_factor": (1.2, 0.9, 1.3), "com_offset": (0.005, -0.004, 0.0)},
+        {"rotor_thrust_factor": (0.95, 1.0, 1.02, 0.98), "rotor_time_constant_factor": 1.5},
+        {"parasitic_drag": (0.01, 0.01, 0.02), "rotor_drag": 0.005, "wind": (1.0, 0.5, 0.0),
+         "gust_intensity": (0.4, 0.4, 0.1), "gust_seed": 9},
+    ]  # fmt: skip
+    cfgs = [c.with_(plant=p) for c, p in zip(_configs(True, n=len(plants), seed=3), plants)]
+    batch = simulate_batch(cfgs[0], start_of_configs(cfgs), duration=5.0, plants=[Plant.of(c) for c in cfgs])
+    for i, cfg in enumerate(cfgs):
+        one = simulate(cfg, duration=5.0)
+        assert np.max(np.abs(one["p"] - batch["p"][:, i])) < 1e-6, i
+        assert np.max(np.abs(one["theta_err"] - batch["theta_err"][:, i])) < 1e-6, i
+    # the plants differ: the same starts would not fly the same
+    model = simulate(cfgs[1].with_(plant={"mass_factor": 1.0}), duration=5.0)
+    assert np.max(np.abs(batch["p"][:, 1] - model["p"])) > 1e-3

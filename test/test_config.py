@@ -867,7 +867,7 @@ def test_an_unknown_node_parameter_of_a_node_with_none_of_its_own_says_so():
     rule = info.value.rule
     assert "[]" not in rule and "\n" not in rule
     assert "probe" in rule and "its own: none" in rule and "use_sim_time" in rule
-    assert "controller, envelope, simulation, trajectory, vehicle" in rule
+    assert "controller, envelope, plant, simulation, trajectory, vehicle" in rule
 
 
 def test_an_unknown_node_parameter_lists_the_nodes_own_and_the_likeliest():

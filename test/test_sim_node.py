@@ -96,6 +96,33 @@ def test_free_fall_matches_the_core_dynamics(ros_context):
     assert sim.stats()["lockstep_timeouts"] == 0
 
 
+def test_the_plant_parameters_reach_the_simulated_vehicle(ros_context):
+    """plant.* given to the node as parameters: it flies that plant (a heavier vehicle in a
+    wind, with drag), the core's Quadrotor of the same config to the bit."""
+    steps = 40
+    plant = {
+        "plant.mass_factor": 1.3,
+        "plant.parasitic_drag": [0.05, 0.05, 0.05],
+        "plant.wind": [2.0, 0.0, 0.0],
+    }
+    ov = config_overrides("hover", mode="lockstep", **QUIET, **plant)
+    hover = load_config(CONFIG_DIR / "hover.yaml").vehicle
+    cmd = np.full(4, hover.mass * hover.gravity / 4)  # the model's hover
+    sim, drv = _run(ros_context, ov, lambda m: cmd, steps)
+    _, p, _ = _truth_arrays(drv.truth[: steps + 1])
+    cfg = load_config(CONFIG_DIR / "hover.yaml").with_(
+        simulation={"noise": False, "rotor_lag": False},
+        plant={"mass_factor": 1.3, "parasitic_drag": (0.05, 0.05, 0.05), "wind": (2.0, 0.0, 0.0)},
+    )
+    quad = Quadrotor.from_config(cfg)
+    expect = [quad.state.p.copy()]
+    for _ in range(steps):
+        quad.step(0.01, rotor_cmd=cmd)
+        expect.append(quad.state.p.copy())
+    np.testing.assert_allclose(p, np.array(expect), atol=1e-12)
+    assert p[-1, 2] < p[0, 2] - 0.01 and p[-1, 0] > p[0, 0] + 0.01  # it sinks and drifts downwind
+
+
 def test_known_torque_response_matches_the_core(ros_context):
     steps = 40
     tau = np.array([0.004, 0.0, 0.0])

@@ -322,6 +322,7 @@ SECTIONS = {
     "trajectory": "The reference trajectory and its yaw profile.",
     "envelope": "Trajectory envelope of Assumption 2; ``None`` = from the trajectory.",
     "simulation": "Initial state, disturbances, noise and flips of the in-process simulation.",
+    "plant": "The simulated vehicle where it is not the controller's model: factors, aerodynamics, wind.",
 }
 
 _ENVELOPE = Real(0.0, optional=True)
@@ -500,6 +501,36 @@ class SimulationParams:
         "start times of the 360° flips of a scenario")
     flip_duration: float = key(1.5, "s", POSITIVE, "", "duration of a flip")
     flip_axis: str = key("roll", "", OneOf(("roll", "pitch")), "", "flip axis: roll or pitch")
+
+
+@dataclass(frozen=True)
+class PlantParams:
+    """The simulated vehicle where it is not the controller's model: factors, aerodynamics, wind.
+
+    The simulators fly this plant; the controller, the certifier and the tuner read only
+    ``vehicle``. Every default leaves the plant the model (core/sim/plant.py)."""
+
+    mass_factor: float = key(1.0, "", POSITIVE, "", "the plant's mass over vehicle.mass")
+    inertia_factor: tuple = key((1.0, 1.0, 1.0), "", Vector(3, POSITIVE), "",
+        "the plant's inertia diagonal over vehicle.inertia, per body axis")
+    com_offset: tuple = key((0.0, 0.0, 0.0), "m", Vector(3), "",
+        "the plant's centre of mass from the rotors' centre (body FLU): the thrust makes a torque")
+    rotor_thrust_factor: tuple = key((1.0, 1.0, 1.0, 1.0), "", Vector(4, POSITIVE), "",
+        "each rotor's thrust over its command (a thrust-coefficient error; limits as commanded)")
+    yaw_coefficient_factor: tuple = key((1.0, 1.0, 1.0, 1.0), "", Vector(4, POSITIVE), "",
+        "each rotor's torque-to-thrust ratio over vehicle.yaw_coefficients")
+    arm_length_factor: float = key(1.0, "", POSITIVE, "", "the plant's arm over vehicle.arm_length")
+    rotor_time_constant_factor: float = key(1.0, "", POSITIVE, "",
+        "the plant's motor time constant over vehicle.rotor_time_constant")
+    parasitic_drag: tuple = key((0.0, 0.0, 0.0), "N s²/m²", Vector(3, NONNEGATIVE), "",
+        "parasitic drag per body axis: F = −c ⊙ ‖va‖ va, va the body-frame airspeed")
+    rotor_drag: float = key(0.0, "N s/(m √N)", NONNEGATIVE, "",
+        "rotor (induced) drag: F = −k (Σ √Ti) (va,x, va,y, 0), linear in the in-plane airspeed")
+    wind: tuple = key((0.0, 0.0, 0.0), "m/s", Vector(3), "", "mean wind (world ENU)")
+    gust_intensity: tuple = key((0.0, 0.0, 0.0), "m/s", Vector(3, NONNEGATIVE), "σ",
+        "gust standard deviation per world axis (Dryden's first-order form)")
+    gust_length: float = key(10.0, "m", POSITIVE, "L", "gust scale length: correlation time L / V")
+    gust_seed: int = key(7, "", Integer(), "", "seed of the gust (its own stream, not the noise's)")
 # fmt: on
 
 _SECTIONS = {
@@ -508,6 +539,7 @@ _SECTIONS = {
     "trajectory": TrajectoryParams,
     "envelope": EnvelopeParams,
     "simulation": SimulationParams,
+    "plant": PlantParams,
 }  # in the order of SECTIONS
 
 
@@ -550,6 +582,7 @@ class Config:
     trajectory: TrajectoryParams = field(default_factory=TrajectoryParams)
     envelope: EnvelopeParams = field(default_factory=EnvelopeParams)
     simulation: SimulationParams = field(default_factory=SimulationParams)
+    plant: PlantParams = field(default_factory=PlantParams)
     name: str = "default"
 
     def with_(self, **sections) -> Config:
@@ -606,6 +639,17 @@ def validate(cfg: Config) -> None:
             f"must be a whole number of control periods (1/simulation.control_rate = {1 / s.control_rate:g} s)"
             " when simulation.odom_rate is 0 (with a rig rate, any latency >= 0)",
         )
+    pl = cfg.plant
+    drag = pl.rotor_drag > 0 or any(c > 0 for c in pl.parasitic_drag)
+    if not drag:
+        for name in ("wind", "gust_intensity"):
+            value = getattr(pl, name)
+            if any(w != 0 for w in value):
+                raise ConfigError(
+                    f"plant.{name}",
+                    value,
+                    "acts only through drag: give plant.parasitic_drag or plant.rotor_drag > 0",
+                )
 
 
 # The rules of validate that span keys, for docs/parameters.md.
@@ -614,6 +658,7 @@ CROSS_KEY_RULES = (
     "`controller.c_eps` > 0 when `controller.attitude_integral` is `rate_mrp` or `mrp`",
     "`simulation.physics_rate` >= `simulation.control_rate`",
     "`simulation.odom_latency` a whole number of control periods when `simulation.odom_rate` is 0",
+    "`plant.wind` and `plant.gust_intensity` zero unless `plant.parasitic_drag` or `plant.rotor_drag` > 0",
 )
 
 

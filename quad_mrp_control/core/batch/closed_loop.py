@@ -5,8 +5,8 @@ The batch law (:class:`~quad_mrp_control.core.batch.law.BatchController`, or wit
 ``simulation.control_rate`` on each vehicle's noisy measurement; the batch plant
 (:class:`~quad_mrp_control.core.batch.dynamics.BatchQuadrotor`) integrates each with
 RK4 at ``physics_rate`` holding its rotor commands. Every vehicle flies the configured
-trajectory with the configured gains; what differs is its start, its disturbances and
-its noise seed (:class:`BatchStart`). No flips (the scalar closed loop,
+trajectory with the configured gains; what differs is its start, its disturbances, its
+noise seed (:class:`BatchStart`) and, if given, its plant (``sim/plant.py``). No flips (the scalar closed loop,
 :mod:`quad_mrp_control.core.sim.closed_loop`, flies them), and no Supervisor guard: the
 law's commands go to the rotors as they are, which is what a campaign measures.
 The measurements are the scalar loop's (:class:`~quad_mrp_control.core.sim.closed_loop.Mocap`:
@@ -94,6 +94,7 @@ def simulate_batch(
     physics_rate: float | None = None,
     fields: tuple = LOGGED,
     controllers=None,
+    plants=None,
 ) -> dict:
     """Fly every vehicle of ``start`` for ``duration`` s (default ``simulation.duration``);
     the log as arrays with a leading time axis (K,) then the vehicle axis: ``t`` (K,),
@@ -104,12 +105,14 @@ def simulate_batch(
     dynamics for its accuracy); with ``simulation.odom_rate`` > 0 the measurements fall on
     its ticks. ``controllers``: a ``controller`` section per vehicle, differing from the
     config's in the gains and levels alone (``core/batch/law.PER_VEHICLE_KEYS``; a gain
-    search flies its candidates in one batch)."""
+    search flies its candidates in one batch). ``plants``: a
+    :class:`~quad_mrp_control.core.sim.plant.Plant` per vehicle (default: the config's,
+    ``Plant.of(cfg)``, for all): the vehicles each flies, whatever the law's model."""
     s = cfg.simulation
     duration = s.duration if duration is None else float(duration)
     dt = 1.0 / s.control_rate
     K, n = int(round(duration * s.control_rate)) + 1, start.n
-    quad = BatchQuadrotor.from_config(cfg, n, seeds=start.seeds, physics_rate=physics_rate)
+    quad = BatchQuadrotor.from_config(cfg, n, seeds=start.seeds, physics_rate=physics_rate, plants=plants)
     quad.reset(start.p, start.v, R=start.R, w=start.w)
     quad.dp, quad.dth = np.array(start.force_disturbance, float), np.array(start.torque_disturbance, float)
     ctrl, traj = make_batch_controller(cfg, n, controllers), make_trajectory(cfg)  # controller.law's

@@ -12,9 +12,12 @@ its command, clipped to ``[0, Ti,max]``, through the scalar model's motor model
 (``motor_model``): ``Ṫi = (sat(Ti,cmd) - Ti)/τr`` (``"thrust"``, the default) or
 ``ṡi = (sqrt(sat(Ti,cmd)) - si)/τr``, ``Ti = si²`` (``"rotor_speed"``, a first-order
 lag of the rotor speed ``ωi ∝ si``; the integrators carry ``si``, the state shows
-thrusts), or instantly with ``τr = 0``. Vehicle, allocation, motor model and rotor
-lag are shared by the batch; the initial states, the constant force (world) and
-torque (body) disturbances and the noise seeds are per vehicle.
+thrusts), or instantly with ``τr = 0``. The motor model, the gravity and the rotor
+limits are shared by the batch; the plant (mass, inertia, the rotors' wrench ``A``
+about the centre of mass, the motor time constant, the drag and the wind of
+``sim/plant.py``: one per vehicle or one for all, the lag on for all or off for
+all), the initial states, the constant force (world) and torque (body)
+disturbances and the noise seeds are per vehicle.
 
 Integrators:
 
@@ -26,7 +29,8 @@ Integrators:
   an expression per component (:class:`_Rk4Many`), so vehicle i of the batch is
   bit-identical to a scalar Quadrotor given the same initial state, disturbances
   and commands. ``scalar_rk4=True`` runs ``rk4_step`` itself on arrays of N
-  instead (the same bits, 1.3x slower).
+  instead (the same bits, 1.3x slower); a batch with drag always runs it (the
+  in-place form has no aerodynamics).
   A coarser ``physics_rate`` (say 4 substeps a control period) is the faster
   option: over 10 s of config/paper_sim.yaml at 400 Hz the position stays within
   0.005 mm of the 1 kHz run in the closed loop, 0.44 mm with the commands replayed
@@ -68,6 +72,7 @@ from ..config import MOTOR_MODELS
 from ..law.allocation import Allocation
 from ..law.rotation import euler_zyx_to_rot, quat_to_rot_many, rot_to_quat
 from ..sim.dynamics import _alloc, _alloc_sq, _body_deriv, rk4_step
+from ..sim.plant import Plant
 
 INTEGRATORS = ("rk4", "exp-rk4")
 
@@ -135,11 +140,16 @@ def _noisy_quat(q: np.ndarray, rv: np.ndarray) -> np.ndarray:
 class BatchQuadrotor:
     """N simulated vehicles; see the module docstring.
 
-    ``n`` vehicles of the same mass, inertia, allocation, rotor lag and motor model;
-    ``force_disturbance`` (world, N) and ``torque_disturbance`` (body, N m) as
-    (3,) for all or (n, 3) per vehicle; ``seeds`` one integer per vehicle (the
-    scalar model's ``seed``). All start at rest, level, at the origin with zero
-    rotor thrust (as the scalar model): set the initial states with :meth:`reset`.
+    ``n`` vehicles of one motor model and rotor limits (``allocation``); ``mass`` a
+    float or (n,), ``inertia`` (3,) or (n, 3), ``rotor_time_constant`` a float or (n,)
+    (all > 0 or all 0), ``plant_matrix`` (4, 4) or (n, 4, 4) (default the allocation's
+    own), ``parasitic_drag`` (3,) or (n, 3), ``rotor_drag`` a float or (n,) and
+    ``winds`` one :class:`~..sim.plant.Wind` (or None) per vehicle: the plant of each
+    (``sim/plant.py``); ``force_disturbance`` (world, N) and ``torque_disturbance``
+    (body, N m) as (3,) for all or (n, 3) per vehicle; ``seeds`` one integer per
+    vehicle (the scalar model's ``seed``). All start at rest, level, at the origin
+    with zero rotor thrust (as the scalar model): set the initial states with
+    :meth:`reset`.
     """
 
     def __init__(
@@ -160,6 +170,10 @@ class BatchQuadrotor:
         noise_block: int = 64,
         scalar_rk4: bool = False,
         motor_model: str = "thrust",
+        plant_matrix=None,
+        parasitic_drag=(0.0, 0.0, 0.0),
+        rotor_drag=0.0,
+        winds=None,
     ):
         if int(n) < 1:
             raise ValueError(f"n must be >= 1, got {n!r}")
@@ -170,11 +184,15 @@ class BatchQuadrotor:
         if motor_model not in MOTOR_MODELS:
             raise ValueError(f"motor_model must be one of {MOTOR_MODELS}, got {motor_model!r}")
         self.n = int(n)
-        self.m = float(mass)
-        self.J = np.asarray(inertia, float)
+        self.m = _per_vehicle(mass, self.n, "mass")
+        self.J = np.asarray(inertia, float) if np.ndim(inertia) == 1 else _rows(inertia, self.n, 3, "inertia")
         self.g = float(gravity)
         self.alloc = allocation
-        self.tau_r = float(rotor_time_constant)
+        self.tau_r = _per_vehicle(rotor_time_constant, self.n, "rotor_time_constant")
+        lagged = np.asarray(self.tau_r) > 0
+        if lagged.any() and not lagged.all():
+            raise ValueError("rotor_time_constant: > 0 for every vehicle or 0 for every vehicle")
+        self.lagged = bool(lagged.all())
         self.motor_model = motor_model  # shared; what lags by tau_r: "thrust" or "rotor_speed"
         self.h_max = 1.0 / float(physics_rate)
         self.integrator = integrator
@@ -193,7 +211,22 @@ class BatchQuadrotor:
         self.noise_block = int(noise_block)
         self._z: np.ndarray | None = None  # (n, block, draws per measurement)
         self._zi = 0
-        self._A = None if allocation is None else np.asarray(allocation.matrix, float).ravel().tolist()
+        A = plant_matrix if plant_matrix is not None else (None if allocation is None else allocation.matrix)
+        if A is None:
+            self._A = None
+        elif np.shape(A) == (4, 4):
+            self._A = np.asarray(A, float).ravel().tolist()
+        elif np.shape(A) == (self.n, 4, 4):  # one row of n per entry of A
+            self._A = [c.copy() for c in np.asarray(A, float).reshape(self.n, 16).T]
+        else:
+            raise ValueError(f"plant_matrix: shape (4, 4) or ({self.n}, 4, 4) expected, got {np.shape(A)}")
+        self.parasitic_drag = _rows(parasitic_drag, self.n, 3, "parasitic_drag")
+        self.rotor_drag = np.broadcast_to(np.asarray(rotor_drag, float), (self.n,)).copy()
+        self.aero = bool(np.any(self.parasitic_drag > 0) or np.any(self.rotor_drag > 0))
+        if winds is not None and len(winds) != self.n:
+            raise ValueError(f"winds: {self.n} expected, got {len(winds)}")
+        self.winds = list(winds) if winds is not None else [None] * self.n
+        self._wind = np.zeros((3, self.n))  # the wind over the current step, world, rows
         z3, z4 = np.zeros((self.n, 3)), np.zeros((self.n, 4))
         q = np.zeros((self.n, 4))
         q[:, 0] = 1.0
@@ -201,14 +234,25 @@ class BatchQuadrotor:
         self.t = 0.0
 
     @classmethod
-    def from_config(cls, cfg, n: int, seeds=None, physics_rate=None, **kw) -> BatchQuadrotor:
+    def from_config(cls, cfg, n: int, seeds=None, physics_rate=None, plants=None, **kw) -> BatchQuadrotor:
         """``n`` copies of ``Quadrotor.from_config(cfg)`` (initial state, disturbances,
-        lag and noise of ``cfg.simulation``, ``vehicle.motor_model``); ``seeds`` default to
-        ``simulation.seed + i`` for vehicle i (so vehicle 0 is the scalar run);
-        ``physics_rate`` (Hz) defaults to ``simulation.physics_rate``.
+        lag and noise of ``cfg.simulation``, ``vehicle.motor_model``, the plant of
+        ``cfg``); ``plants`` one :class:`~..sim.plant.Plant` per vehicle instead (vehicle
+        i then flies as ``Quadrotor.from_config`` of a config with that plant);
+        ``seeds`` default to ``simulation.seed + i`` for vehicle i (so vehicle 0 is the
+        scalar run); ``physics_rate`` (Hz) defaults to ``simulation.physics_rate``.
         ``kw``: ``integrator``, ``coarse_substeps``, ``noise_block``, ``scalar_rk4``."""
         v, s = cfg.vehicle, cfg.simulation
         alloc = Allocation.of(v)
+        if plants is None:
+            plants = [Plant.of(cfg)] * int(n)
+        if len(plants) != int(n):
+            raise ValueError(f"plants: {int(n)} expected, got {len(plants)}")
+        one = all(p is plants[0] for p in plants)
+
+        def per(get):
+            return get(plants[0]) if one else np.array([get(p) for p in plants], float)
+
         noise = (
             (s.position_noise, s.attitude_noise, s.velocity_noise, s.angular_velocity_noise)
             if s.noise
@@ -217,18 +261,22 @@ class BatchQuadrotor:
         if seeds is None:
             seeds = [int(s.seed) + i for i in range(int(n))]
         quad = cls(
-            v.mass,
-            v.inertia,
+            per(lambda p: p.mass),
+            per(lambda p: p.inertia),
             n,
             v.gravity,
             alloc,
-            v.rotor_time_constant if s.rotor_lag else 0.0,
+            per(lambda p: p.rotor_time_constant),
             s.force_disturbance,
             s.torque_disturbance,
             s.physics_rate if physics_rate is None else physics_rate,
             noise,
             seeds,
             motor_model=v.motor_model,
+            plant_matrix=per(lambda p: p.matrix),
+            parasitic_drag=per(lambda p: p.parasitic_drag),
+            rotor_drag=per(lambda p: p.rotor_drag),
+            winds=[p.air() for p in plants],
             **kw,
         )
         quad.reset(
@@ -270,14 +318,15 @@ class BatchQuadrotor:
                 qq = np.array([rot_to_quat(Ri) for Ri in Ra])
             else:
                 raise ValueError(f"R: shape (3, 3) or ({n}, 3, 3) expected, got {Ra.shape}")
-        hover = self.m * self.g / 4.0
+        hover = np.asarray(self.m * self.g / 4.0)  # per vehicle, or one for all
         self._set(
             _rows(p, n, 3, "p"),
             _rows(v, n, 3, "v"),
             qq,
             _rows(np.zeros(3) if w is None else w, n, 3, "w"),
-            _rows(np.full(4, hover) if rotors is None else rotors, n, 4, "rotors"),
-        )
+            (np.repeat(np.broadcast_to(hover, (n,))[:, None], 4, axis=1) if rotors is None
+             else _rows(rotors, n, 4, "rotors")),
+        )  # fmt: skip
         self.t = 0.0
 
     @property
@@ -302,12 +351,27 @@ class BatchQuadrotor:
         """The scalar model's ``_k`` with the disturbance terms as rows of n."""
         m, g = self.m, self.g
         dp, dth = self._dp, self._dth
-        J0, J1, J2 = np.asarray(self.J, float).tolist()
+        J = np.asarray(self.J, float)
+        J0, J1, J2 = J.tolist() if J.ndim == 1 else (J[:, 0].copy(), J[:, 1].copy(), J[:, 2].copy())
         if self.motor_model not in MOTOR_MODELS:
             raise ValueError(f"motor_model must be one of {MOTOR_MODELS}, got {self.motor_model!r}")
-        al = _alloc_sq if self.motor_model == "rotor_speed" and self.tau_r > 0 else _alloc
+        al = _alloc_sq if self.motor_model == "rotor_speed" and self.lagged else _alloc
+        aero = None
+        if self.aero:
+            c, w = self.parasitic_drag, self._wind
+            aero = (
+                c[:, 0].copy(),
+                c[:, 1].copy(),
+                c[:, 2].copy(),
+                self.rotor_drag,
+                w[0],
+                w[1],
+                w[2],
+                np.sqrt,
+            )
         return (m, J0, J1, J2, dth[:, 0].copy(), dth[:, 1].copy(), dth[:, 2].copy(),
-                dp[:, 0] / m, dp[:, 1] / m, -g + dp[:, 2] / m, self.tau_r, self._A, al)  # fmt: skip
+                dp[:, 0] / m, dp[:, 1] / m, -g + dp[:, 2] / m, self.tau_r if self.lagged else None,
+                self._A, al, aero)  # fmt: skip
 
     # -- dynamics -----------------------------------------------------------
     def step(self, dt: float, rotor_cmd=None, wrench=None) -> None:
@@ -318,6 +382,10 @@ class BatchQuadrotor:
             raise ValueError(f"dt must be > 0, got {dt!r}")
         n = self.n
         x = self._x
+        if self.aero:  # each vehicle's wind over this step, as Quadrotor.step takes it
+            for i, air in enumerate(self.winds):
+                if air is not None:
+                    self._wind[:, i] = air.advance(dt)
         k = self._consts()
         cmd: list | None = None
         wr: tuple | None = None
@@ -325,7 +393,7 @@ class BatchQuadrotor:
             if self.alloc is None:
                 raise ValueError("rotor_cmd needs an allocation; give wrench=(T, τ)")
             sat = self.alloc.saturate(_rows(rotor_cmd, n, 4, "rotor_cmd"))
-            if self.tau_r <= 0.0:
+            if not self.lagged:
                 x[13:17] = sat.T
             cmd = [sat[:, i].copy() for i in range(4)]
         else:
@@ -340,7 +408,7 @@ class BatchQuadrotor:
         if self.integrator == "rk4":
             m = max(1, int(math.ceil(dt / self.h_max - 1e-9)))
             h = dt / m
-            if self.scalar_rk4:
+            if self.scalar_rk4 or self.aero:
                 xs = list(self._x)
                 for _ in range(m):
                     xs = rk4_step(xs, h, cmd, wr, k, sqrt=np.sqrt)
@@ -351,6 +419,10 @@ class BatchQuadrotor:
                 for _ in range(m):
                     work.step(self._x, h)
         else:
+            if self.aero or np.ndim(self.tau_r) > 0:
+                raise ValueError(
+                    "the exp-rk4 integrator takes one plant without drag for the batch: use integrator='rk4'"
+                )
             self._x = np.array(_exp_rk4(list(self._x), dt, self.coarse_substeps, cmd, wr, k))
         if speed:
             r = self._x[13:17]
@@ -409,6 +481,16 @@ class BatchQuadrotor:
         )
 
 
+def _per_vehicle(x, n: int, name: str):
+    """A float for all vehicles, or an (n,) array, one per vehicle."""
+    a = np.asarray(x, float)
+    if a.ndim == 0:
+        return float(a)
+    if a.shape != (n,):
+        raise ValueError(f"{name}: a number or shape ({n},) expected, got {a.shape}")
+    return a.copy()
+
+
 class _Rk4Many:
     """``sim/dynamics.rk4_step`` on the component-major (17, n) state, in place.
 
@@ -437,18 +519,18 @@ class _Rk4Many:
     def prepare(self, k: tuple, cmd, wrench, x: np.ndarray) -> None:
         """The constants of the step: ``k`` as ``BatchQuadrotor._consts``; ``cmd`` the held
         rotor commands (4 rows) or ``wrench`` ``(T, τ1, τ2, τ3)``."""
-        m, J0, J1, J2, e0, e1, e2, g0, g1, g2, tau_r, A, al = k
+        m, J0, J1, J2, e0, e1, e2, g0, g1, g2, tau_r, A, al, _ = k
         self.m, self.tau_r = m, tau_r
-        self.J3 = np.array([[J0], [J1], [J2]])
+        self.J3 = np.array([J0, J1, J2], float).reshape(3, -1)  # (3, 1), or (3, n) per vehicle
         self.g = np.array([g0, g1, g2])  # -g e3 + dp/m
         self.dth = np.array([e0, e1, e2])
-        self.lag = wrench is None and tau_r > 0
+        self.lag = wrench is None and tau_r is not None
         self.speed = self.lag and al is _alloc_sq  # the rotor rows hold si = sqrt(Ti)
         self.rows = 17 if self.lag else 13  # the rotor rows only move with the lag
         if wrench is not None:
             self.wrench[:] = wrench
         else:
-            self.cols = [np.array(A[j::4])[:, None] for j in range(4)]  # the columns of A
+            self.cols = [np.array(A[j::4], float).reshape(4, -1) for j in range(4)]  # A's columns
             self.cmd = np.array(cmd)
             if not self.lag:
                 self._alloc(x[13:17])
@@ -548,7 +630,7 @@ def _exp_rk4(x: list, dt: float, substeps: int, cmd, wrench, k: tuple) -> list:
     tau_r, A = k[10], k[11]
     alloc: Any = k[12]  # called on unpacked lists below (mypy counts list items as arguments)
     f: Any = _body_deriv
-    lag = wrench is None and tau_r > 0
+    lag = wrench is None and tau_r is not None
     if wrench is None and not lag:
         wrench = alloc(*r, A)
     h = dt / substeps
@@ -562,13 +644,13 @@ def _exp_rk4(x: list, dt: float, substeps: int, cmd, wrench, k: tuple) -> list:
     t = 0.0
     for _ in range(substeps):
         w1, w2, w4 = wrench_at(t), wrench_at(t + h / 2), wrench_at(t + h)
-        k1 = f(*v, *q, *w, *w1, k)
+        k1 = f(*v, *q, *w, *w1, 0.0, k)  # no drag here: S unread
         y = [a + (h / 2) * b for a, b in zip(v + q + w, k1)]
-        k2 = f(*y, *w2, k)
+        k2 = f(*y, *w2, 0.0, k)
         y = [a + (h / 2) * b for a, b in zip(v + q + w, k2)]
-        k3 = f(*y, *w2, k)
+        k3 = f(*y, *w2, 0.0, k)
         y = [a + h * b for a, b in zip(v + q + w, k3)]
-        k4 = f(*y, *w4, k)
+        k4 = f(*y, *w4, 0.0, k)
         v1 = [vi + (h / 2) * ai for vi, ai in zip(v, k1[0:3])]
         v2 = [vi + (h / 2) * ai for vi, ai in zip(v, k2[0:3])]
         v3 = [vi + h * ai for vi, ai in zip(v, k3[0:3])]

@@ -1,8 +1,11 @@
 """Vehicle dynamics (7) with rotor lag, saturation, disturbances and noise.
 
-``ṗ = v``, ``v̇ = -g e3 + R e3 T/m + dp/m``, ``Ṙ = R[ω]×``,
+``ṗ = v``, ``v̇ = -g e3 + R e3 T/m + dp/m + R F_aero/m``, ``Ṙ = R[ω]×``,
 ``J ω̇ = Jω × ω + τ + dϑ`` (world ENU, body FLU, R body→world, ω body).
-``(T, τ) = A [T1..T4]`` from the rotor thrusts (9). Each rotor follows its
+``(T, τ) = A [T1..T4]`` from the rotor thrusts (9). Mass, inertia, ``A``, the
+motor time constant and the drag ``F_aero`` (body, on the airspeed in the wind)
+are the plant's (``sim/plant.py``: the model's own unless the config's ``plant``
+section says otherwise; no drag by default). Each rotor follows its
 command, clipped to ``[0, Ti,max]``, through the motor model
 (``vehicle.motor_model``) with time constant ``τr`` (``vehicle.rotor_time_constant``),
 or instantly with the lag off:
@@ -38,6 +41,7 @@ import numpy as np
 from ..config import MOTOR_MODELS
 from ..law.allocation import Allocation
 from ..law.rotation import euler_zyx_to_rot, quat_multiply, quat_to_rot, rot_to_quat
+from .plant import Plant, Wind
 
 
 @dataclass
@@ -85,17 +89,24 @@ def _alloc_sq(s0, s1, s2, s3, A):
     )
 
 
-def _body_deriv(vx, vy, vz, q0, q1, q2, q3, wx, wy, wz, T, t0, t1, t2, k):
-    """(v̇, q̇, ω̇) of (7) on floats; ``k`` is ``Quadrotor._k`` (m, J, dϑ, -g e3 + dp/m, ...)."""
-    m, J0, J1, J2, e0, e1, e2, g0, g1, g2, _, _, _ = k
+def _body_deriv(vx, vy, vz, q0, q1, q2, q3, wx, wy, wz, T, t0, t1, t2, S, k):
+    """(v̇, q̇, ω̇) of (7) on floats; ``k`` is ``Quadrotor._k`` (m, J, dϑ, -g e3 + dp/m, ...).
+    ``S = Σ √Ti`` of the stage's rotor thrusts, read only with the plant's drag
+    (``k[13]``: c_D (3), k_r, the wind (3), sqrt; see ``sim/plant.py``)."""
+    m, J0, J1, J2, e0, e1, e2, g0, g1, g2, _, _, _, aero = k
     Tm = T / m
     Jx = J0 * wx
     Jy = J1 * wy
     Jz = J2 * wz
+    ax = 2 * (q1 * q3 + q0 * q2) * Tm + g0  # R e3 T/m - g e3 + dp/m
+    ay = 2 * (q2 * q3 - q0 * q1) * Tm + g1
+    az = (1 - 2 * (q1 * q1 + q2 * q2)) * Tm + g2
+    if aero is not None:
+        ax, ay, az = _drag(ax, ay, az, vx, vy, vz, q0, q1, q2, q3, S, m, aero)
     return (
-        2 * (q1 * q3 + q0 * q2) * Tm + g0,  # R e3 T/m - g e3 + dp/m
-        2 * (q2 * q3 - q0 * q1) * Tm + g1,
-        (1 - 2 * (q1 * q1 + q2 * q2)) * Tm + g2,
+        ax,
+        ay,
+        az,
         0.5 * (-q1 * wx - q2 * wy - q3 * wz),  # ½ q ⊗ (0, ω)
         0.5 * (q0 * wx + q2 * wz - q3 * wy),
         0.5 * (q0 * wy + q3 * wx - q1 * wz),
@@ -106,11 +117,49 @@ def _body_deriv(vx, vy, vz, q0, q1, q2, q3, wx, wy, wz, T, t0, t1, t2, k):
     )
 
 
+def _drag(ax, ay, az, vx, vy, vz, q0, q1, q2, q3, S, m, aero):
+    """The accelerations plus the plant's drag over m (``sim/plant.py``): the body airspeed
+    ``va = Rᵀ(v - w)``, ``F = -c_D ⊙ ‖va‖ va - k_r S (va_x, va_y, 0)``, ``R F / m``."""
+    cx, cy, cz, kr, w0, w1, w2, sqrt = aero
+    ux, uy, uz = vx - w0, vy - w1, vz - w2
+    r00 = 1 - 2 * (q2 * q2 + q3 * q3)
+    r01 = 2 * (q1 * q2 - q0 * q3)
+    r02 = 2 * (q1 * q3 + q0 * q2)
+    r10 = 2 * (q1 * q2 + q0 * q3)
+    r11 = 1 - 2 * (q1 * q1 + q3 * q3)
+    r12 = 2 * (q2 * q3 - q0 * q1)
+    r20 = 2 * (q1 * q3 - q0 * q2)
+    r21 = 2 * (q2 * q3 + q0 * q1)
+    r22 = 1 - 2 * (q1 * q1 + q2 * q2)
+    bx = r00 * ux + r10 * uy + r20 * uz  # Rᵀ (v - w)
+    by = r01 * ux + r11 * uy + r21 * uz
+    bz = r02 * ux + r12 * uy + r22 * uz
+    sp = sqrt(bx * bx + by * by + bz * bz)
+    rd = kr * S
+    fx = -(cx * sp + rd) * bx / m
+    fy = -(cy * sp + rd) * by / m
+    fz = -(cz * sp) * bz / m
+    return (
+        ax + r00 * fx + r01 * fy + r02 * fz,
+        ay + r10 * fx + r11 * fy + r12 * fz,
+        az + r20 * fx + r21 * fy + r22 * fz,
+    )
+
+
+def _rotor_sum(r0, r1, r2, r3, al, sqrt):
+    """``Σ √Ti`` of the rotor state: the state itself in the rotor_speed model with the lag
+    (``al`` is ``_alloc_sq``: ``si = √Ti``), else of the thrusts."""
+    if al is _alloc_sq:
+        return r0 + r1 + r2 + r3
+    return sqrt(abs(r0)) + sqrt(abs(r1)) + sqrt(abs(r2)) + sqrt(abs(r3))
+
+
 def rk4_step(x, h: float, rotor_cmd, wrench, k: tuple, sqrt=math.sqrt) -> list:
     """One RK4 step of length ``h`` of model (7) from the flat state ``x = (p, v, q, ω,
     rotors)`` (17 entries), q renormalised; returns the 17 entries. ``k`` the constants of
-    :meth:`Quadrotor._refresh`; ``rotor_cmd`` the 4 held rotor commands, or ``wrench``
-    ``(T, τ1, τ2, τ3)`` an ideal wrench.
+    :meth:`Quadrotor._refresh` (``k[10]`` the motor time constant, None without the lag;
+    ``k[13]`` the drag, None without); ``rotor_cmd`` the 4 held rotor commands, or
+    ``wrench`` ``(T, τ1, τ2, τ3)`` an ideal wrench.
 
     The rotor entries of ``x`` and ``rotor_cmd`` are the state of the motor model, which
     ``k[12]`` (the allocation of that state) names: the thrusts (N) with ``_alloc`` (the
@@ -129,17 +178,22 @@ def rk4_step(x, h: float, rotor_cmd, wrench, k: tuple, sqrt=math.sqrt) -> list:
     With the rotor lag off or an ideal ``wrench`` the rotor thrusts, hence
     (T, τ), are constant over the step and are evaluated once."""
     px, py, pz, vx, vy, vz, q0, q1, q2, q3, wx, wy, wz, r0, r1, r2, r3 = x
-    tau_r, A, al = k[10], k[11], k[12]
+    tau_r, A, al, aero = k[10], k[11], k[12], k[13]
     f = _body_deriv
     hh = h / 2
     lag = False
+    S = 0.0  # Σ √Ti, for the rotor drag (read only with aero)
     if wrench is None:
         T, t0, t1, t2 = al(r0, r1, r2, r3, A)
-        if tau_r > 0:
+        if aero is not None:
+            S = _rotor_sum(r0, r1, r2, r3, al, sqrt)
+        if tau_r is not None:
             lag = True
             c0, c1, c2, c3 = rotor_cmd
     else:
         T, t0, t1, t2 = wrench
+        if aero is not None:  # the rotors as they stand (hover from a reset)
+            S = _rotor_sum(r0, r1, r2, r3, al, sqrt)
 
     # k1 at x
     if lag:
@@ -148,7 +202,7 @@ def rk4_step(x, h: float, rotor_cmd, wrench, k: tuple, sqrt=math.sqrt) -> list:
         d21 = (c2 - r2) / tau_r
         d31 = (c3 - r3) / tau_r
     ax1, ay1, az1, e01, e11, e21, e31, bx1, by1, bz1 = f(
-        vx, vy, vz, q0, q1, q2, q3, wx, wy, wz, T, t0, t1, t2, k
+        vx, vy, vz, q0, q1, q2, q3, wx, wy, wz, T, t0, t1, t2, S, k
     )
 
     # k2 at x + h/2 k1
@@ -161,6 +215,8 @@ def rk4_step(x, h: float, rotor_cmd, wrench, k: tuple, sqrt=math.sqrt) -> list:
         s2 = r2 + hh * d21
         s3 = r3 + hh * d31
         T, t0, t1, t2 = al(s0, s1, s2, s3, A)
+        if aero is not None:
+            S = _rotor_sum(s0, s1, s2, s3, al, sqrt)
         d02 = (c0 - s0) / tau_r
         d12 = (c1 - s1) / tau_r
         d22 = (c2 - s2) / tau_r
@@ -180,6 +236,7 @@ def rk4_step(x, h: float, rotor_cmd, wrench, k: tuple, sqrt=math.sqrt) -> list:
         t0,
         t1,
         t2,
+        S,
         k,
     )
 
@@ -193,6 +250,8 @@ def rk4_step(x, h: float, rotor_cmd, wrench, k: tuple, sqrt=math.sqrt) -> list:
         s2 = r2 + hh * d22
         s3 = r3 + hh * d32
         T, t0, t1, t2 = al(s0, s1, s2, s3, A)
+        if aero is not None:
+            S = _rotor_sum(s0, s1, s2, s3, al, sqrt)
         d03 = (c0 - s0) / tau_r
         d13 = (c1 - s1) / tau_r
         d23 = (c2 - s2) / tau_r
@@ -212,6 +271,7 @@ def rk4_step(x, h: float, rotor_cmd, wrench, k: tuple, sqrt=math.sqrt) -> list:
         t0,
         t1,
         t2,
+        S,
         k,
     )
 
@@ -225,6 +285,8 @@ def rk4_step(x, h: float, rotor_cmd, wrench, k: tuple, sqrt=math.sqrt) -> list:
         s2 = r2 + h * d23
         s3 = r3 + h * d33
         T, t0, t1, t2 = al(s0, s1, s2, s3, A)
+        if aero is not None:
+            S = _rotor_sum(s0, s1, s2, s3, al, sqrt)
         d04 = (c0 - s0) / tau_r
         d14 = (c1 - s1) / tau_r
         d24 = (c2 - s2) / tau_r
@@ -244,6 +306,7 @@ def rk4_step(x, h: float, rotor_cmd, wrench, k: tuple, sqrt=math.sqrt) -> list:
         t0,
         t1,
         t2,
+        S,
         k,
     )
 
@@ -296,6 +359,10 @@ class Quadrotor:
         noise_std=(0.0, 0.0, 0.0, 0.0),
         seed=0,
         motor_model: str = "thrust",
+        plant_matrix=None,
+        parasitic_drag=(0.0, 0.0, 0.0),
+        rotor_drag=0.0,
+        wind: Wind | None = None,
     ):
         self.m = float(mass)
         self.J = np.asarray(inertia, float)
@@ -312,30 +379,46 @@ class Quadrotor:
             np.zeros(3), np.zeros(3), np.array([1.0, 0, 0, 0]), np.zeros(3), np.zeros(4)
         )
         self.t = 0.0
-        self._A = allocation.matrix if allocation is not None else None
+        # the rotors' wrench about the centre of mass: the plant's (sim/plant.py) or the model's
+        self._A = (
+            plant_matrix
+            if plant_matrix is not None
+            else (allocation.matrix if allocation is not None else None)
+        )
+        self.parasitic_drag = tuple(float(c) for c in parasitic_drag)
+        self.rotor_drag = float(rotor_drag)
+        self.air = wind  # the wind process (with drag), or None: still air
+        self.wind = (0.0, 0.0, 0.0)  # the wind over the current step, world
         self._refresh()
 
     @classmethod
     def from_config(cls, cfg) -> Quadrotor:
+        """The plant of ``cfg`` (:class:`~.plant.Plant`: its vehicle as its ``plant``
+        section changes it; the model itself by default), in the initial state of
+        ``cfg.simulation``; rotor commands saturate at ``vehicle.rotor_thrust_max``."""
         v, s = cfg.vehicle, cfg.simulation
-        alloc = Allocation.of(v)
+        plant = Plant.of(cfg)
         noise = (
             (s.position_noise, s.attitude_noise, s.velocity_noise, s.angular_velocity_noise)
             if s.noise
             else (0.0, 0.0, 0.0, 0.0)
         )
         quad = cls(
-            v.mass,
-            v.inertia,
+            plant.mass,
+            plant.inertia,
             v.gravity,
-            alloc,
-            v.rotor_time_constant if s.rotor_lag else 0.0,
+            Allocation.of(v),
+            plant.rotor_time_constant,
             s.force_disturbance,
             s.torque_disturbance,
             s.physics_rate,
             noise,
             s.seed,
             v.motor_model,
+            plant_matrix=plant.matrix,
+            parasitic_drag=plant.parasitic_drag,
+            rotor_drag=plant.rotor_drag,
+            wind=plant.air(),
         )
         quad.reset(
             s.initial_position,
@@ -358,8 +441,9 @@ class Quadrotor:
 
     # -- dynamics -------------------------------------------------------
     def wrench(self, rotors):
-        """(T, τ) produced by the rotor thrusts ``rotors`` (N), by (9)."""
-        return self.alloc.wrench_from_rotors(rotors)
+        """(T, τ) produced by the rotor thrusts ``rotors`` (N), by (9) (the plant's)."""
+        w = np.asarray(self._A, float) @ np.asarray(rotors, float)
+        return float(w[0]), w[1:]
 
     def _refresh(self) -> None:
         """Cache the model constants as Python floats for the scalar RK4.
@@ -381,10 +465,18 @@ class Quadrotor:
             dp0 / m,
             dp1 / m,
             -g + dp2 / m,
-            float(self.tau_r),
+            float(self.tau_r) if self.tau_r > 0 else None,  # None: no lag
             None if A is None else np.asarray(A, float).ravel().tolist(),
             _alloc_sq if self.motor_model == "rotor_speed" and self.tau_r > 0 else _alloc,
+            self._aero(),
         )
+
+    def _aero(self):
+        """``k[13]``: the drag and the wind of the step with ``math.sqrt``, or None (no drag)."""
+        c, kr = self.parasitic_drag, self.rotor_drag
+        if kr <= 0 and not any(ci > 0 for ci in c):
+            return None
+        return (*c, kr, *self.wind, math.sqrt)
 
     def step(self, dt: float, rotor_cmd=None, wrench=None) -> None:
         """Advance by ``dt`` s holding the rotor command (N, clipped to the
@@ -406,6 +498,8 @@ class Quadrotor:
             wrench = (float(wrench[0]), *np.asarray(wrench[1], float).tolist())
         n = max(1, int(math.ceil(dt / self.h_max - 1e-9)))
         h = dt / n
+        if self.air is not None:
+            self.wind = self.air.advance(dt)
         st = self.state
         x = st.p.tolist() + st.v.tolist() + st.q.tolist() + st.w.tolist() + st.rotors.tolist()
         self._refresh()
