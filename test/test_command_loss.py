@@ -127,6 +127,19 @@ def test_lockstep_a_wall_clock_wait_beyond_the_timeout_is_a_stall_the_vehicle_un
     assert (w.stalls, w.max_s) == (1, pytest.approx(31.5)) and w.log_text() == "t=0.00 s: 31.50 s, hold"
 
 
+def test_lockstep_a_wall_clock_wait_within_the_runs_own_wait_is_no_stall():
+    w = CommandWatch(CommandLossParams(command_timeout=0.2), DT, lockstep=True, wait=0.5)
+    w.start(0, 0.0)
+    assert w.check(1, 0.45) == "none" and w.stalls == 0
+    assert w.check(1, 0.55) == "hold" and w.stalls == 1
+    w2 = CommandWatch(CommandLossParams(command_timeout=0.8), DT, lockstep=True, wait=0.5)
+    w2.start(0, 0.0)
+    assert w2.check(1, 0.7) == "none" and w2.check(1, 0.85) == "hold"  # the larger of the two
+    w3 = CommandWatch(CommandLossParams(command_timeout=0.2), DT, lockstep=True, wait=math.inf)
+    w3.start(0, 0.0)
+    assert w3.check(1, 0.25) == "hold"  # no wait: command_timeout alone
+
+
 def test_lockstep_steps_on_by_the_watchdog_count_on_the_sim_clock_for_the_action():
     """lockstep_timeout steps on with no command: the sim clock's age grows a step each,
     and beyond timeout + hold the action flies those steps."""

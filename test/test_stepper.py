@@ -697,6 +697,21 @@ def test_lockstep_a_wait_beyond_the_timeout_is_a_stall_the_vehicle_unharmed():
     assert s.tick(50.6) == [] and s.watch.stalls == 1  # counted once
 
 
+def test_lockstep_a_wait_within_the_lockstep_timeout_is_no_stall():
+    """lockstep_timeout 0.5, command_timeout 0.2: a node paused 0.35 s (a loaded machine)
+    is the wait the run allows each answer, nothing flown differs: no stall. A wait past
+    the lockstep timeout is one (the watchdog steps on without the command)."""
+    s = make_lossy(
+        loss=dict(command_timeout=0.2), mode="lockstep", lockstep_timeout=0.5, wait_for_command=False
+    )
+    s.begin(0.0)
+    assert s.tick(0.35) == [] and s.watch.stalls == 0 and s.watch.action == "none"
+    assert kinds(s.command(ns(1), thrust(1.0), 0.36))[0] == ("Answered", 1)
+    assert s.watch.stalls == 0
+    out = s.tick(0.36 + 0.55)  # step 2 unanswered past the lockstep timeout
+    assert kinds(out)[0] == ("TimedOut", 2) and s.watch.stalls == 1
+
+
 def test_lockstep_steps_on_by_the_watchdog_fly_the_action_after_its_sim_time():
     """lockstep_timeout 0.05 with no answers: each step times out and steps on with the held
     command; beyond command_timeout + hold of sim time (0.1 s: step 11) the action flies."""

@@ -24,10 +24,13 @@ Ages. A command is *taken* when it replaces the held one (a newer stamp: see
 * lockstep: the simulation does not advance while it waits for a step's answer,
   so the sim clock's age grows only over steps the ``lockstep_timeout`` watchdog
   steps on (with the held command, then the action, by the same sim-clock rule).
-  A stall is a wall-clock wait without a command beyond ``command_timeout`` (wall
-  s), or a sim-clock age beyond it; its length is counted in wall seconds. While
-  the simulation waits the vehicle is unharmed: the action is ``hold`` (the last
-  command is held should the watchdog step on).
+  A stall is a wall-clock wait without a command beyond ``command_timeout`` and
+  beyond ``lockstep_timeout`` (wall s; the run was told to wait that long for each
+  answer, and a wait within it changes nothing that is flown: a loaded machine
+  pauses a node a few tenths of a second), or a sim-clock age beyond
+  ``command_timeout``; its length is counted in wall seconds. While the simulation
+  waits the vehicle is unharmed: the action is ``hold`` (the last command is held
+  should the watchdog step on).
 
 A new command ends the stall and the action; each stall is counted once, when it
 begins. Stopping the run ends a stall too, with the length it had.
@@ -61,8 +64,8 @@ class CommandLossParams:
 
     command_timeout: float = key(0.2, "s", Real(0.0, 60.0), "",
         "a command older than this (realtime: sim s since the newest command; lockstep: also "
-        "the wall s waited for one) is lost: a stall, ERROR on /diagnostics; 0: never (the last "
-        "command is held for ever)")
+        "the wall s waited for one, beyond lockstep_timeout too) is lost: a stall, ERROR on "
+        "/diagnostics; 0: never (the last command is held for ever)")
     command_loss_hold: float = key(0.0, "s", Real(0.0, 60.0), "",
         "sim s the last command is still held after command_timeout, before command_loss_action")
     command_loss_action: str = key("hover", "", OneOf(LOSS_ACTIONS), "",
@@ -124,7 +127,9 @@ class StallEnded:
 class CommandWatch:
     """The command-loss decisions of one simulated vehicle; see the module docstring.
 
-    ``dt``: the simulation step, s; ``lockstep``: the stepper's mode. Call :meth:`start`
+    ``dt``: the simulation step, s; ``lockstep``: the stepper's mode; ``wait``: the
+    stepper's ``lockstep_timeout`` (wall s, 0 or inf: none), the wait a lockstep run is
+    told to allow each answer, never a stall. Call :meth:`start`
     when the run starts, :meth:`taken` when a command replaces the held one,
     :meth:`check` at each integration (its answer is what acts over the step) and, in
     lockstep, at each watchdog tick; :meth:`end` when the run stops. Read-only:
@@ -133,11 +138,13 @@ class CommandWatch:
     :meth:`take_notices` (what began, escalated or ended since the last call).
     """
 
-    def __init__(self, params: CommandLossParams, dt: float, lockstep: bool):
+    def __init__(self, params: CommandLossParams, dt: float, lockstep: bool, wait: float = 0.0):
         self.params = params
         self.dt = float(dt)
         self.lockstep = lockstep
         self.timeout = params.command_timeout if params.command_timeout > 0 else math.inf
+        # lockstep: a wall-clock wait within the run's own wait for an answer is no stall
+        self.wall_timeout = max(self.timeout, wait) if math.isfinite(wait) and wait > 0 else self.timeout
         self.act_after = self.timeout + params.command_loss_hold  # sim s of age: the action
         self.k_taken: int | None = None  # step at which the newest command was taken
         self.wall_taken = 0.0
@@ -177,7 +184,7 @@ class CommandWatch:
         else:
             action = "none"
         wall_age = wall - self.wall_taken
-        if self.lockstep and action == "none" and wall_age > self.timeout:
+        if self.lockstep and action == "none" and wall_age > self.wall_timeout:
             action = "hold"  # the simulation waits: the vehicle is unharmed
         if action == "none":
             return action

@@ -281,7 +281,7 @@ class SimStepper:
         self.step = self._measure(0)
         self._taken.append(self.step.taken)
         self.next: Step | None = None
-        self.watch = CommandWatch(loss, self.dt, self.lockstep)  # the command-loss decisions
+        self.watch = CommandWatch(loss, self.dt, self.lockstep, params.lockstep_timeout)  # command loss
         self._hover: LevelHover | None = None  # the hover action's law while it acts
 
     @classmethod
