@@ -428,6 +428,17 @@ class VehicleParams:
     motor_model: str = key("thrust", "", OneOf(MOTOR_MODELS), "",
         "motor model: thrust (Ṫi = (Ti,cmd − Ti)/τm) or rotor_speed (ω̇i = (ωi,cmd − ωi)/τm with "
         "Ti = kT ωi², as RotorPy; the same τm about hover, slower to spin up from rest and faster to spin down)")
+    mass_uncertainty: float = key(0.0, "", Real(0.0, 0.5, hi_open=True), "",
+        "declared: the real mass lies within mass (1 ± this); certify checks the robust_* "
+        "conditions for it (0: the model is exact)")
+    inertia_uncertainty: float = key(0.0, "", Real(0.0, 0.5, hi_open=True), "",
+        "declared: each real inertia lies within inertia (1 ± this)")
+    parasitic_drag_max: tuple = key((0.0, 0.0, 0.0), "N s²/m²", Vector(3, NONNEGATIVE), "",
+        "declared: the largest parasitic drag per body axis the vehicle may have (plant.parasitic_drag)")
+    rotor_drag_max: float = key(0.0, "N s/(m √N)", NONNEGATIVE, "",
+        "declared: the largest rotor drag the vehicle may have (plant.rotor_drag)")
+    wind_max: float = key(0.0, "m/s", NONNEGATIVE, "",
+        "declared: the largest wind the vehicle is certified for, mean and gust (3σ) together")
 
 
 @dataclass(frozen=True)

@@ -7,7 +7,8 @@ evaluates every inequality by name with both sides:
 - (10a)–(10e) trajectory feasibility; (22a)–(22d) ISS of the position loop;
   the capacity of the integrals (``‖dp/m‖∞ < Mζ``, ``Mϵ > dMϑ``);
   Lemma 5's denominator; (40) thrust and (51a)–(51c) torque against the
-  actuator limits; rotor sufficiency.
+  actuator limits; rotor sufficiency; the ``robust_*`` conditions of the
+  vehicle's declared uncertainty (``core/law/robust.py``).
 - the bounds the law guarantees: ``thrust_max`` of (40) and ``torque_max``
   of (60), and Lemma 5's ``Λu̇, Λü, Λω, Λω̇``.
 
@@ -55,6 +56,7 @@ from ..reference.trajectory import Envelope, certified_envelope, make_trajectory
 from .allocation import Allocation
 from .axis_bounds import omega_d_component_bounds
 from .margins import loop_margins, margin_conditions
+from .robust import robust_conditions
 from .saturation import Saturation, per_axis
 
 
@@ -314,6 +316,10 @@ def certify(cfg, lambda_ddot: str | None = None) -> Certificate:
     alloc = Allocation.of(veh)
     for name, lhs, rhs in alloc.sufficiency(veh.thrust_max, veh.torque_max):
         add(name.split(":")[0], lhs, rhs, "<=", name.split(": ", 1)[1])
+
+    # the vehicle's declared uncertainty and aerodynamics (core/law/robust.py); none declared: none
+    for name, lhs, rhs, rel, desc in robust_conditions(cfg, env, T_bound):
+        add(name, lhs, rhs, rel, desc)
 
     lam.update(
         {

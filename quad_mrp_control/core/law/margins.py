@@ -346,9 +346,10 @@ class DiscreteLoop:
         return -z_n[:, None] * self.controller_response(w) * self.plant_response(w)
 
 
-def _plant(kind: str, J: float, g: float, tau_m: float, sign: float = 1.0):
+def _plant(kind: str, J: float, g: float, tau_m: float, sign: float = 1.0, gain: float = 1.0):
     """(A, B, C) of the continuous plant of a loop: ``attitude`` (φ, ω, torque),
-    ``horizontal`` (p, v, φ, ω, torque; v̇ = sign g φ), ``vertical`` (p, v, thrust/m)."""
+    ``horizontal`` (p, v, φ, ω, torque; v̇ = sign g φ), ``vertical`` (p, v, thrust/m);
+    ``gain`` scales the actuator (the model's mass over the plant's, for the thrust)."""
     lag = -1.0 / tau_m
     if kind == "attitude":
         A = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0 / J], [0.0, 0.0, lag]])
@@ -359,19 +360,23 @@ def _plant(kind: str, J: float, g: float, tau_m: float, sign: float = 1.0):
         A = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [0.0, 0.0, lag]])
     d = len(A)
     B = np.zeros((d, 1))
-    B[-1, 0] = -lag
+    B[-1, 0] = -lag * gain
     C = np.eye(d)[: d - 1]  # every state but the lagged actuator
     return A, B, C
 
 
-def _plants(cfg) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
-    """(Ad, Bd, C) of the zero-order-hold plant of each loop of :func:`discrete_loops`."""
+def _plants(
+    cfg, inertia_factor: float = 1.0, mass_factor: float = 1.0
+) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """(Ad, Bd, C) of the zero-order-hold plant of each loop of :func:`discrete_loops`: the
+    model's, or a vehicle with ``inertia_factor`` times its inertia and ``mass_factor`` times
+    its mass (the law keeps the model's: the thrust reaches ``p̈z`` scaled by ``1/mass_factor``)."""
     veh, T = cfg.vehicle, 1.0 / cfg.simulation.control_rate
     g, tau_m = float(veh.gravity), float(veh.rotor_time_constant)
-    J1, J2, J3 = (float(j) for j in veh.inertia)
+    J1, J2, J3 = (float(j) * inertia_factor for j in veh.inertia)
 
     def held(kind, J, sign=1.0):
-        A, B, C = _plant(kind, J, g, tau_m, sign)
+        A, B, C = _plant(kind, J, g, tau_m, sign, 1.0 / mass_factor if kind == "vertical" else 1.0)
         return (*zoh(A, B, T), C)
 
     return {
@@ -426,7 +431,9 @@ def loop_response(name: str, loop: DiscreteLoop) -> Callable[[np.ndarray], np.nd
     return at_position if name.startswith("horizontal") else at_command
 
 
-def closed_loop_spectra(cfg, law: LinearLaw | None = None) -> dict[str, tuple[np.ndarray, complex | None]]:
+def closed_loop_spectra(
+    cfg, law: LinearLaw | None = None, plants=None
+) -> dict[str, tuple[np.ndarray, complex | None]]:
     """Per loop of :func:`discrete_loops`: the closed-loop eigenvalues, less the ϵ̃ memory
     mode, and that mode (None without one).
 
@@ -441,7 +448,7 @@ def closed_loop_spectra(cfg, law: LinearLaw | None = None) -> dict[str, tuple[np
     matrices; the latency moves this slow mode by far less than its distance to the
     next one); the eigenvalue of the latent loop nearest it is set aside."""
     law = linear_law(cfg) if law is None else law
-    plants = _plants(cfg)
+    plants = _plants(cfg) if plants is None else plants
     final = {
         name: np.linalg.eigvals(lp.closed_loop_matrix())
         for name, lp in discrete_loops(cfg, law, plants=plants).items()
@@ -619,13 +626,23 @@ def latency_periods(cfg) -> int:
     return int(round(s.odom_latency * s.control_rate))
 
 
-def _loop_margins(cfg) -> dict[str, LoopMargins]:
+def plant_margins(cfg, inertia_factor: float, mass_factor: float) -> dict[str, LoopMargins]:
+    """:func:`loop_margins` of the model's law on a vehicle with ``inertia_factor`` times the
+    model's inertia and ``mass_factor`` times its mass (the certifier's robust corners)."""
+    return _loop_margins(cfg, _plants(cfg, inertia_factor, mass_factor))
+
+
+def _loop_margins(cfg, plants=None) -> dict[str, LoopMargins]:
     if latency_periods(cfg) > MAX_LATENCY_PERIODS:  # the delay line would make the eigenproblem huge
         none = LoopMargins(math.nan, -math.inf, -math.inf, math.nan, False, math.nan)
         return dict.fromkeys(LOOPS, none)
     law = linear_law(cfg)
-    spectra = closed_loop_spectra(cfg, law)
-    m = {name: _margins_of(name, lp, spectra[name]) for name, lp in discrete_loops(cfg, law).items()}
+    plants = _plants(cfg) if plants is None else plants
+    spectra = closed_loop_spectra(cfg, law, plants)
+    m = {
+        name: _margins_of(name, lp, spectra[name])
+        for name, lp in discrete_loops(cfg, law, plants=plants).items()
+    }
     return {
         "roll": m["roll"],
         "pitch": m["pitch"],

@@ -102,6 +102,10 @@ class Trajectory:
     def _position_bounds(self):  # -> Ka12, Ka3, Kj, Ks
         raise NotImplementedError
 
+    def top_speed(self) -> float:
+        """A bound on ‖ṗd‖ over all time, m/s (the airspeed the drag sees in still air)."""
+        raise NotImplementedError
+
     def sample(self, t: float) -> Reference:
         p, v, a, j, s = self._position(float(t))
         psi, dpsi, ddpsi = self.yaw.sample(float(t))
@@ -132,6 +136,9 @@ class PaperTrajectory(Trajectory):
         f, r = self.f, self.r
         return r * f**2, r * f**2, math.sqrt(2.0) * r * f**3, math.sqrt(2.0) * r * f**4
 
+    def top_speed(self) -> float:
+        return math.sqrt(2.0) * abs(self.r * self.f)  # ‖r f (−s, c, s)‖ ≤ √2 |r f|
+
 
 class HoverTrajectory(Trajectory):
     def __init__(self, position, yaw: Yaw):
@@ -144,6 +151,9 @@ class HoverTrajectory(Trajectory):
 
     def _position_bounds(self):
         return 0.0, 0.0, 0.0, 0.0
+
+    def top_speed(self) -> float:
+        return 0.0
 
 
 class LissajousTrajectory(Trajectory):
@@ -170,6 +180,9 @@ class LissajousTrajectory(Trajectory):
             float(np.linalg.norm(A * w**3)),
             float(np.linalg.norm(A * w**4)),
         )
+
+    def top_speed(self) -> float:
+        return float(np.linalg.norm(np.abs(self.A) * np.abs(self.w)))
 
 
 def make_trajectory(cfg) -> Trajectory:

@@ -1,0 +1,137 @@
+r"""What the certificate is robust to: the vehicle's declared uncertainty as conditions.
+
+A vehicle file may declare how far the real vehicle may be from its model
+(``vehicle.mass_uncertainty``, ``vehicle.inertia_uncertainty`` as fractions) and
+the aerodynamics it may meet (``vehicle.parasitic_drag_max``,
+``vehicle.rotor_drag_max``, ``vehicle.wind_max``; the plant of ``sim/plant.py``
+flies the same forms). The law is built on the model; the rest reaches the
+position loop as a force it must absorb with its integral, and the loops as a
+gain and an inertia they were not tuned for. :func:`robust_conditions` turns the
+declaration into named conditions, ``(name, lhs, rhs, relation, description)``,
+which the certifier adds to the certificate (nothing is declared: none):
+
+``robust_zeta``
+    In steady tracking the law commands ``T = m̂ ‖up‖`` with ``‖up‖ ≤ g + Ka``
+    (``Ka = (Ka12² + Ka3²)^½``). A vehicle of mass ``m = m̂ (1 + e)``, ``|e| ≤ u``,
+    accelerates by ``T/m`` instead of ``T/m̂``: an error of at most
+    ``u/(1 - u) (g + Ka)``. The drag at the largest airspeed ``V = vtop + wmax``
+    (the reference's top speed, :meth:`~..reference.trajectory.Trajectory.top_speed`,
+    plus the declared wind) is at most ``max(c_D) V² + k_r (Σ √Ti) V`` with
+    ``Σ √Ti ≤ 2 √T`` (Cauchy-Schwarz) at the heaviest vehicle's steady thrust
+    ``T = m̂ (1 + u)(g + Ka)``, over the lightest mass. With the modelled force
+    disturbance ``‖dp‖∞`` their sum (a bound on every world component) must fit
+    in :data:`LEVEL_MARGIN` of ``Mζ``: the integral must hold it with room left to
+    move.
+``robust_thrust``
+    The heaviest vehicle's steady thrust plus the drag, ``m̂ (1 + u)(g + Ka) + F``,
+    below the thrust the law can command, (40)'s ``m̂(g + √3(Mv + Mζ) + Ka)``
+    (which the certificate holds below ``Tmax`` and the rotors).
+``robust_<corner>_phase``, ``robust_<corner>_delay``
+    The loop margins (``core/law/margins.py``) of the model's law on the two
+    corners of the declared range: ``heavy`` (mass and inertia ``× (1 + u)``, the
+    loops slowest) and ``light`` (``× (1 - u)``, the loops fastest); the worst loop
+    of each against ``controller.min_phase_margin`` and the required delay margin.
+"""
+
+from __future__ import annotations
+
+import math
+
+from ..reference.trajectory import make_trajectory
+from .margins import _TITLES, LOOPS, plant_margins, required_delay_margin
+
+LEVEL_MARGIN = 0.9  # the worst steady disturbance fits in this much of Mζ
+
+
+def declared(veh) -> bool:
+    """True if the vehicle declares any uncertainty or aerodynamics to be certified for."""
+    return (
+        veh.mass_uncertainty > 0
+        or veh.inertia_uncertainty > 0
+        or veh.rotor_drag_max > 0
+        or veh.wind_max > 0
+        or any(c > 0 for c in veh.parasitic_drag_max)
+    )
+
+
+def airspeed_max(cfg) -> float:
+    """``V = vtop + wmax``: the reference's top speed and the declared wind, m/s."""
+    return make_trajectory(cfg).top_speed() + cfg.vehicle.wind_max
+
+
+def drag_max(veh, airspeed: float, thrust: float) -> float:
+    """A bound on the drag force, N: ``max(c_D) V² + k_r 2 √T V`` (module docstring)."""
+    return max(veh.parasitic_drag_max) * airspeed**2 + veh.rotor_drag_max * 2.0 * math.sqrt(thrust) * airspeed
+
+
+def robust_conditions(cfg, env, thrust_bound: float) -> list[tuple]:
+    """The ``robust_*`` conditions of the module docstring for ``cfg``'s declared
+    uncertainty, with the certified envelope ``env`` and (40)'s bound ``thrust_bound``
+    (N); ``[]`` when nothing is declared."""
+    veh, c = cfg.vehicle, cfg.controller
+    if not declared(veh):
+        return []
+    m, g, u = veh.mass, veh.gravity, veh.mass_uncertainty
+    Ka = math.hypot(env.K_a12, env.K_a3)
+    V = airspeed_max(cfg)
+    T_heavy = m * (1 + u) * (g + Ka)
+    F = drag_max(veh, V, T_heavy)
+    m_light = m * (1 - u)
+    dp = max(abs(x) for x in cfg.simulation.force_disturbance)
+    d_mass = u / (1 - u) * (g + Ka)
+    d = dp / m_light + d_mass + F / m_light
+    out = [
+        (
+            "robust_zeta",
+            d,
+            LEVEL_MARGIN * c.M_zeta,
+            "<",
+            f"‖dp‖∞/m(1-u) + u/(1-u)(g + Ka) + drag/m(1-u) < {LEVEL_MARGIN:g} Mζ (mass ±{100 * u:g} %, "
+            f"drag at {V:.3g} m/s: {F:.3g} N; the position integral absorbs the declared vehicle)",
+        ),
+        (
+            "robust_thrust",
+            T_heavy + F,
+            thrust_bound,
+            "<",
+            "m(1+u)(g + Ka) + drag < (40)'s thrust bound (the heaviest declared vehicle can be held up)",
+        ),
+    ]
+    pm_min, dm_min = float(c.min_phase_margin), float(required_delay_margin(cfg))
+    uj = veh.inertia_uncertainty
+    for corner, sign in (("heavy", 1.0), ("light", -1.0)):
+        fm, fj = 1 + sign * u, 1 + sign * uj
+        margins = plant_margins(cfg, fj, fm)
+        where = f"mass × {fm:g}, inertia × {fj:g}"
+        worst_pm = min(LOOPS, key=lambda n: _pm(margins[n]))
+        worst_dm = min(LOOPS, key=lambda n: _dm(margins[n]))
+        out.append(
+            (
+                f"robust_{corner}_phase",
+                pm_min,
+                _pm(margins[worst_pm]),
+                "<=",
+                f"min_phase_margin <= phase margin, deg, of the {_TITLES[worst_pm]} (the worst) on {where}",
+            )
+        )
+        out.append(
+            (
+                f"robust_{corner}_delay",
+                dm_min,
+                _dm(margins[worst_dm]),
+                "<=",
+                f"required <= delay margin, s, of the {_TITLES[worst_dm]} (the worst) on {where}",
+            )
+        )
+    return out
+
+
+_BIG = 1e300  # an infinite margin (no crossover) holds: a finite rhs
+
+
+def _pm(m) -> float:
+    return min(m.phase_margin_deg, _BIG) if m.stable else -math.inf
+
+
+def _dm(m) -> float:
+    return min(m.delay_margin_s, _BIG) if m.stable else -math.inf
