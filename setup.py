@@ -37,6 +37,7 @@ setup(
             "analyze = quad_mrp_control.analyze:main",
             "montecarlo = quad_mrp_control.montecarlo:main",
             "tune = quad_mrp_control.tune:main",
+            "ensemble = quad_mrp_control.ensemble:main",
         ],
     },
 )
