@@ -68,6 +68,7 @@ from .core.config import (
 )
 from .core.law.certifier import certify
 from .core.tuning import (
+    ENSEMBLE_PLANTS,
     N_RANDOM,
     NAMES,
     REFUSED_SCORE,
@@ -306,6 +307,9 @@ def _header(args, report: dict, figures: dict, c, partial: str | None, rate: flo
         f"{args.duration / 3:.0f} s, from upside down upright in {_num(f['t_recover'], '.2f')} s and on the "
         f"track (< 0.1 m) in {_num(f['t_converge'], '.1f')} s, worst final error of {N_RANDOM} random starts "
         f"{_num(f['worst_final'], '.2f', 100)} cm\n"
+        f"over {ENSEMBLE_PLANTS} plants inside the declared uncertainty at twice the latency: tracking RMS "
+        f"median {_num(f.get('ensemble_rms_median'), '.2f', 100)} cm, worst "
+        f"{_num(f.get('ensemble_rms_max'), '.2f', 100)} cm, lost {f.get('ensemble_lost', 'n/a')}\n"
         f"least phase margin {_num(f['phase_margin'], '.1f')} deg, least delay margin "
         f"{_num(f['delay_margin'], '.1f', 1e3)} ms; certified with lambda_ddot {c.lambda_ddot}, iota {c.iota}"
     )

@@ -192,3 +192,63 @@ def test_a_resume_that_cannot_continue_exits_2_with_one_line(tmp_path, capsys):
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "config file has changed" in err, err
     assert not out.exists()
+
+
+def _plant_section(cfg, p) -> dict:
+    v = cfg.vehicle
+    return {
+        "mass_factor": p.mass / v.mass,
+        "inertia_factor": tuple(j / j0 for j, j0 in zip(p.inertia, v.inertia)),
+        "rotor_time_constant_factor": p.rotor_time_constant / v.rotor_time_constant,
+        "parasitic_drag": p.parasitic_drag,
+        "rotor_drag": p.rotor_drag,
+        "wind": p.wind,
+        "gust_intensity": p.gust_intensity,
+        "gust_seed": p.gust_seed,
+    }
+
+
+def test_a_candidate_is_scored_on_the_family_at_twice_the_latency():
+    """The ensemble: plants inside the declaration flown from the reference with twice the
+    rig's latency; the worst member's RMS is the scalar loop's of that plant, and it and
+    the members lost add to the score."""
+    from quad_mrp_control.core import make_trajectory
+    from quad_mrp_control.core.law.rotation import rot_to_euler_zyx
+    from quad_mrp_control.core.sim.closed_loop import simulate
+
+    declared = {"mass_uncertainty": 0.1, "inertia_uncertainty": 0.1, "parasitic_drag_max": (0.01, 0.01, 0.02),
+                "wind_max": 1.0}  # fmt: skip
+    base = ROOMY.with_(
+        vehicle=declared,
+        controller={"attitude_integral": "mrp", "c_eps": 0.5, "min_phase_margin": 20.0},
+        simulation={"odom_latency": 0.01},
+    )
+    cfg = tuning.sound(tuning.candidate_config(base, tuning.start_point(base)))
+    duration = 3.0
+    ev = tuning.evaluate(cfg, duration, seed=2, physics_rate=200.0)
+    assert ev.certified and ev.ensemble_lost == 0
+    assert ev.ensemble_rms_max >= ev.ensemble_rms_median > 0
+    rest = (
+        tuning.distance_cost(ev.rms)
+        + tuning.RECOVERY_WEIGHT * min(ev.t_recover, duration)
+        + tuning.distance_cost(ev.final_flipped)
+        + tuning.distance_cost(ev.worst_final)
+        + tuning.LOST * ev.lost
+    )
+    assert ev.score == pytest.approx(rest + tuning.distance_cost(ev.ensemble_rms_max), rel=1e-12)
+    # each member is the scalar loop of its plant, from the reference, twice as late
+    late = tuning.late_rig(cfg)
+    assert late.simulation.odom_latency == 2 * cfg.simulation.odom_latency > 0
+    r0 = make_trajectory(cfg).sample(0.0)
+    ref = tuning.starts(cfg, 2)[0]
+    sim = {"initial_position": tuple(r0.position), "initial_velocity": tuple(r0.velocity),
+           "initial_rpy_deg": tuple(np.degrees(rot_to_euler_zyx(r0.rotation))), "seed": int(ref.seed),
+           "initial_angular_velocity": (0.0, 0.0, 0.0), "physics_rate": 200.0,
+           "force_disturbance": (0.0, 0.0, 0.0), "torque_disturbance": (0.0, 0.0, 0.0)}  # fmt: skip
+    rms = []
+    for p in tuning.ensemble_plants(cfg, 2):
+        log = simulate(late.with_(simulation=sim, plant=_plant_section(cfg, p)), duration=duration)
+        after = log["t"] >= duration / 3.0
+        rms.append(math.sqrt(np.mean(np.sum(log["p_err"][after] ** 2, axis=1))))
+    assert ev.ensemble_rms_max == pytest.approx(max(rms), rel=1e-5)
+    assert ev.ensemble_rms_median == pytest.approx(float(np.median(rms)), rel=1e-5)

@@ -34,10 +34,17 @@ Score (lower is better), of one config:
   and ‖p̃‖ at the end: the fall while it rights itself, and the climb back), and random
   starts (:func:`~quad_mrp_control.core.batch.campaign.initial_condition` with seeds
   ``seed..``): the worst final ‖p̃‖. ``score = d(rms) + RECOVERY_WEIGHT · t_recover +
-  d(final_flipped) + d(worst_final) + LOST · lost`` where :func:`distance_cost` ``d`` is a
-  distance up to 1 m and grows as its logarithm beyond (so that a shorter fall still
-  scores better when none is back on the track), and ``lost`` counts the starts that end
-  more than :data:`LOST_M` off the track, or not finite.
+  d(final_flipped) + d(worst_final) + LOST · lost + d(ensemble_rms_max) + LOST ·
+  ensemble_lost`` where :func:`distance_cost` ``d`` is a distance up to 1 m and grows as
+  its logarithm beyond (so that a shorter fall still scores better when none is back on
+  the track), and ``lost`` counts the starts that end more than :data:`LOST_M` off the
+  track, or not finite;
+- the family, not the point: :data:`ENSEMBLE_PLANTS` plants drawn inside the vehicle's
+  declared uncertainty (:func:`~quad_mrp_control.core.batch.ensemble.draw_plants`: mass,
+  inertia, drag, wind, the motor lag ±50 %; the same plants for every candidate of a
+  search, from its seed) fly from the reference with twice the rig's latency:
+  ``ensemble_rms_max`` is the worst member's RMS after ``duration/3`` (the tail of the
+  family), ``ensemble_lost`` the members lost.
 """
 
 from __future__ import annotations
@@ -49,6 +56,7 @@ import numpy as np
 
 from .batch.campaign import HARD_CASES, initial_condition
 from .batch.closed_loop import simulate_batch, start_of_campaign
+from .batch.ensemble import draw_plants
 from .law.certifier import certify
 from .law.rotation import exp_so3
 from .law.saturation import per_axis
@@ -59,6 +67,8 @@ LOST_M = 1.0  # m: a start this far from the track at the end did not recover
 CONVERGED_M = 0.1  # m: back on the track (t_converge)
 RECOVERY_WEIGHT = 0.1  # m per s of recovery time
 N_RANDOM = 6  # random starts per candidate
+ENSEMBLE_PLANTS = 4  # plants inside the declared uncertainty per candidate, from the reference
+ENSEMBLE_SEED = 1000  # the plants' seed: the search's seed plus this
 
 
 @dataclass(frozen=True)
@@ -195,6 +205,9 @@ class Evaluation:
     phase_margin: float = math.nan  # deg, the least of the loops'
     t_converge: float = math.nan  # s, from upside down until ‖p̃‖ < CONVERGED_M and upright
     final_flipped: float = math.nan  # m, ‖p̃‖ at the end from upside down
+    ensemble_rms_max: float = math.nan  # m, the worst plant's tracking RMS (twice the latency)
+    ensemble_rms_median: float = math.nan  # m, the median plant's
+    ensemble_lost: int = 0  # plants of the ensemble lost
 
     def as_dict(self) -> dict:
         return {
@@ -284,9 +297,49 @@ def evaluate_many(cfg, candidates, duration: float, seed: int = 0, physics_rate:
                              fields=("p_err", "att_err_angle"), controllers=controllers)  # fmt: skip
         t = log["t"]
         pe_all, ang_all = np.linalg.norm(log["p_err"], axis=2), log["att_err_angle"]
+        ens = _ensemble(cfg, [candidates[i] for i, _, _ in flown], duration, seed, physics_rate)
         for j, (i, dm, pm) in enumerate(flown):
             cols = slice(j * m, (j + 1) * m)
-            out[i] = _flown(t, pe_all[:, cols], ang_all[:, cols], duration, dm, pm)
+            out[i] = _flown(t, pe_all[:, cols], ang_all[:, cols], duration, dm, pm, ens[j])
+    return out
+
+
+def ensemble_plants(cfg, seed: int) -> list:
+    """The :data:`ENSEMBLE_PLANTS` plants every candidate of a search flies (module docstring)."""
+    return draw_plants(cfg, ENSEMBLE_PLANTS, seed + ENSEMBLE_SEED)
+
+
+def late_rig(cfg):
+    """``cfg`` with twice its measurement latency (a whole number of periods stays whole)."""
+    return cfg.with_(simulation={"odom_latency": 2.0 * cfg.simulation.odom_latency})
+
+
+def _ensemble(cfg, candidates, duration: float, seed: int, physics_rate) -> list[tuple]:
+    """(worst RMS m, median RMS m, lost) over :func:`ensemble_plants` for each candidate, from
+    the reference with twice the latency, all in one batch."""
+    plants = ensemble_plants(cfg, seed)
+    k = len(plants)
+    late = late_rig(cfg)
+    ref = starts(cfg, seed)[0]
+    log = simulate_batch(
+        late,
+        start_of_campaign(late, [ref] * (k * len(candidates))),
+        duration=duration,
+        physics_rate=physics_rate,
+        fields=("p_err",),
+        controllers=[c.controller for c in candidates for _ in range(k)],
+        plants=plants * len(candidates),
+    )
+    pe = np.linalg.norm(log["p_err"], axis=2)
+    after = log["t"] >= duration / 3.0
+    out = []
+    for j in range(len(candidates)):
+        cols = pe[:, j * k : (j + 1) * k]
+        finite = np.isfinite(cols).all(axis=0)
+        with np.errstate(invalid="ignore", over="ignore"):
+            rms = np.where(finite, np.sqrt(np.mean(cols[after] ** 2, axis=0)), math.inf)
+        lost = int(np.sum(~finite | ~(cols[-1] <= LOST_M)))
+        out.append((float(np.max(rms)), float(np.median(rms)), lost))
     return out
 
 
@@ -298,9 +351,10 @@ def distance_cost(d: float) -> float:
     return d if d <= 1.0 else 1.0 + math.log(d)
 
 
-def _flown(t, pe, ang, duration, dm, pm) -> Evaluation:
+def _flown(t, pe, ang, duration, dm, pm, ens=(math.nan, math.nan, 0)) -> Evaluation:
     """The :class:`Evaluation` of one certified candidate from its starts' ‖p̃‖ and error
-    angles ((K, 2 + N_RANDOM), in the order of :func:`starts`)."""
+    angles ((K, 2 + N_RANDOM), in the order of :func:`starts`) and its ensemble's
+    (worst RMS, median RMS, lost)."""
     finite = np.isfinite(pe).all(axis=0) & np.isfinite(ang).all(axis=0)
     after = t >= duration / 3.0
     rms = float(np.sqrt(np.mean(pe[after, 0] ** 2))) if finite[0] else math.inf
@@ -323,9 +377,13 @@ def _flown(t, pe, ang, duration, dm, pm) -> Evaluation:
         + distance_cost(worst)
         + LOST * lost
     )
+    ens_max, ens_median, ens_lost = ens
+    if math.isfinite(ens_max) or ens_lost:
+        total += distance_cost(ens_max) + LOST * ens_lost
     return Evaluation(
-        True, float(total), [], 0.0, rms, t_recover, worst, lost, dm, pm, t_converge, final_flipped
-    )
+        True, float(total), [], 0.0, rms, t_recover, worst, lost, dm, pm, t_converge, final_flipped,
+        ens_max, ens_median, ens_lost,
+    )  # fmt: skip
 
 
 # -- Resuming a search from its report ------------------------------------------------------
