@@ -45,7 +45,7 @@ def test_the_mass_error_is_a_steady_force_the_position_integral_must_hold():
         "robust_light_delay",
     }
     g = HOVER.vehicle.gravity
-    assert r["robust_zeta"].lhs == pytest.approx(u / (1 - u) * g)  # a hover: Ka = 0, no dp, no drag
+    assert r["robust_zeta"].lhs == pytest.approx(u * g)  # a hover: Ka = 0, no dp, no drag
     assert r["robust_zeta"].rhs == pytest.approx(LEVEL_MARGIN * HOVER.controller.M_zeta)
     m = HOVER.vehicle.mass
     assert r["robust_thrust"].lhs == pytest.approx(m * (1 + u) * g)
@@ -63,7 +63,7 @@ def test_drag_at_the_top_airspeed_adds_to_the_force():
     F = 0.03 * V**2 + 0.004 * 2 * math.sqrt(T) * V
     assert drag_max(cfg.vehicle, V, T) == pytest.approx(F)
     dp = max(abs(x) for x in cfg.simulation.force_disturbance)
-    assert robust(certify(cfg))["robust_zeta"].lhs == pytest.approx((dp + F) / cfg.vehicle.mass)
+    assert robust(certify(cfg))["robust_zeta"].lhs == pytest.approx((dp + F) / cfg.vehicle.mass)  # u = 0
 
 
 def test_a_file_whose_integral_cannot_absorb_what_it_declares_is_refused_by_name():

@@ -11,17 +11,18 @@ declaration into named conditions, ``(name, lhs, rhs, relation, description)``,
 which the certifier adds to the certificate (nothing is declared: none):
 
 ``robust_zeta``
-    In steady tracking the law commands ``T = m̂ ‖up‖`` with ``‖up‖ ≤ g + Ka``
-    (``Ka = (Ka12² + Ka3²)^½``). A vehicle of mass ``m = m̂ (1 + e)``, ``|e| ≤ u``,
-    accelerates by ``T/m`` instead of ``T/m̂``: an error of at most
-    ``u/(1 - u) (g + Ka)``. The drag at the largest airspeed ``V = vtop + wmax``
-    (the reference's top speed, :meth:`~..reference.trajectory.Trajectory.top_speed`,
-    plus the declared wind) is at most ``max(c_D) V² + k_r (Σ √Ti) V`` with
-    ``Σ √Ti ≤ 2 √T`` (Cauchy-Schwarz) at the heaviest vehicle's steady thrust
-    ``T = m̂ (1 + u)(g + Ka)``, over the lightest mass. With the modelled force
-    disturbance ``‖dp‖∞`` their sum (a bound on every world component) must fit
-    in :data:`LEVEL_MARGIN` of ``Mζ``: the integral must hold it with room left to
-    move.
+    The law commands ``T = m̂ ‖up‖`` (``m̂`` the model's mass): a force ``m̂ up`` in
+    its units, which the position integral adjusts. A vehicle of mass
+    ``m = m̂ (1 + e)``, ``|e| ≤ u``, on the reference needs ``m (g e3 + p̈d)``: the
+    integral must add ``e (g e3 + p̈d)``, at most ``u (g + Ka)``
+    (``Ka = (Ka12² + Ka3²)^½``). A force ``F`` on the vehicle needs ``F/m̂`` of it:
+    the modelled disturbance ``‖dp‖∞`` and the drag at the largest airspeed
+    ``V = vtop + wmax`` (the reference's top speed,
+    :meth:`~..reference.trajectory.Trajectory.top_speed`, plus the declared wind),
+    at most ``max(c_D) V² + k_r (Σ √Ti) V`` with ``Σ √Ti ≤ 2 √T`` (Cauchy-Schwarz) at
+    the heaviest vehicle's steady thrust ``T = m̂ (1 + u)(g + Ka)``. Their sum (a bound
+    on every world component) must fit in :data:`LEVEL_MARGIN` of ``Mζ``: the
+    integral must hold it with room left to move.
 ``robust_thrust``
     The heaviest vehicle's steady thrust plus the drag, ``m̂ (1 + u)(g + Ka) + F``,
     below the thrust the law can command, (40)'s ``m̂(g + √3(Mv + Mζ) + Ka)``
@@ -76,17 +77,15 @@ def robust_conditions(cfg, env, thrust_bound: float) -> list[tuple]:
     V = airspeed_max(cfg)
     T_heavy = m * (1 + u) * (g + Ka)
     F = drag_max(veh, V, T_heavy)
-    m_light = m * (1 - u)
     dp = max(abs(x) for x in cfg.simulation.force_disturbance)
-    d_mass = u / (1 - u) * (g + Ka)
-    d = dp / m_light + d_mass + F / m_light
+    d = u * (g + Ka) + (dp + F) / m
     out = [
         (
             "robust_zeta",
             d,
             LEVEL_MARGIN * c.M_zeta,
             "<",
-            f"‖dp‖∞/m(1-u) + u/(1-u)(g + Ka) + drag/m(1-u) < {LEVEL_MARGIN:g} Mζ (mass ±{100 * u:g} %, "
+            f"u(g + Ka) + (‖dp‖∞ + drag)/m < {LEVEL_MARGIN:g} Mζ (mass ±{100 * u:g} %, "
             f"drag at {V:.3g} m/s: {F:.3g} N; the position integral absorbs the declared vehicle)",
         ),
         (
