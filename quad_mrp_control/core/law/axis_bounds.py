@@ -37,9 +37,33 @@ from __future__ import annotations
 import math
 
 from ..reference.trajectory import Envelope
+from .saturation import per_axis
 
 _SQRT2 = math.sqrt(2.0)
 _SQRT3 = math.sqrt(3.0)
+
+
+def sq(x: float) -> float:
+    """x², inf rather than OverflowError (``**`` raises; ``*`` does not): an extreme but
+    finite config (a level of 1e-300 divides to 1e300) must still get an answer, NOT
+    CERTIFIED, not a traceback (the controller_node's start and its set_parameters)."""
+    return x * x
+
+
+def iota_bound(c) -> tuple:
+    """ι of (60) per body axis: the bound on ``|(T(ϑ̃)ᵀσϑ + σω + σϵ)i|`` with ‖ϑ̃‖ ≤ 1 + δ.
+
+    ``printed`` (``controller.iota``, the default): ``(1 + (1+δ)²) Mϑ,i/4 + Mω,i + Mϵ,i``,
+    the paper's. It is not a bound: T(ϑ̃)ᵀ (4) mixes the axes, and ``|(T(ϑ̃)ᵀσϑ)i|`` reaches
+    0.915 Mϑ at equal levels against the printed 0.531 Mϑ (docs/per_axis_bounds.md).
+    ``sound``: ``(1 + (1+δ)²) ‖Mϑ‖/4 + Mω,i + Mϵ,i``; each column of T(ϑ̃) has the norm
+    ``(1 + ‖ϑ̃‖²)/4`` (T is a multiple of a rotation), and ``|σϑ,j| < Mϑ,j``."""
+    M_theta, M_omega, M_eps = (per_axis(x) for x in (c.M_theta, c.M_omega, c.M_eps))
+    t = (1 + sq(1 + c.delta)) / 4
+    if c.iota == "sound":
+        s = t * math.sqrt(sum(sq(m) for m in M_theta))
+        return tuple(s + w + e for w, e in zip(M_omega, M_eps))
+    return tuple(t * m + w + e for m, w, e in zip(M_theta, M_omega, M_eps))
 
 
 def thrust_tilt_bound(cfg, env: Envelope) -> float:
@@ -203,8 +227,6 @@ def per_axis_torque_bounds(
     Returns the three left sides ``Ji·|R̃ᵀω̇d|i + |Jk − Jj| |ω̄j ω̄k| + ιi`` (N m).
     """
     if iota is None:
-        from .certifier import iota_bound  # here: the certifier may come to import this module
-
         iota = iota_bound(cfg.controller)
     J = [float(x) for x in cfg.vehicle.inertia]
     w, wd = comp["Lambda_omega_i"], comp["Lambda_omega_dot_i"]

@@ -54,37 +54,12 @@ import numpy as np
 
 from ..reference.trajectory import Envelope, certified_envelope, make_trajectory
 from .allocation import Allocation
-from .axis_bounds import omega_d_component_bounds
+from .axis_bounds import iota_bound, omega_d_component_bounds
+from .axis_bounds import sq as _sq
+from .condition import Condition
 from .margins import loop_margins, margin_conditions
 from .robust import robust_conditions
 from .saturation import Saturation, per_axis
-
-
-@dataclass(frozen=True)
-class Condition:
-    """One inequality ``lhs <relation> rhs``."""
-
-    name: str
-    lhs: float
-    rhs: float
-    relation: str  # '<' or '<='
-    description: str
-
-    @property
-    def holds(self) -> bool:
-        if not (math.isfinite(self.lhs) and math.isfinite(self.rhs)):
-            return False
-        return self.lhs < self.rhs if self.relation == "<" else self.lhs <= self.rhs * (1 + 1e-12)
-
-    def as_dict(self) -> dict:
-        return {
-            "name": self.name,
-            "lhs": self.lhs,
-            "rhs": self.rhs,
-            "relation": self.relation,
-            "holds": self.holds,
-            "description": self.description,
-        }
 
 
 @dataclass(frozen=True)
@@ -123,34 +98,11 @@ class Certificate:
         }
 
 
-def _sq(x: float) -> float:
-    """x², inf rather than OverflowError (``**`` raises; ``*`` does not): an extreme but
-    finite config (a level of 1e-300 divides to 1e300) must still get an answer, NOT
-    CERTIFIED, not a traceback (the controller_node's start and its set_parameters)."""
-    return x * x
-
-
 def thrust_bound(cfg, env: Envelope | None = None) -> float:
     """(40): ``T < m(g + √3(Mv + Mζ) + (Ka12² + Ka3²)^½)`` for the certified envelope."""
     c, veh = cfg.controller, cfg.vehicle
     env = certified_envelope(cfg) if env is None else env
     return veh.mass * (veh.gravity + math.sqrt(3) * (c.M_v + c.M_zeta) + math.hypot(env.K_a12, env.K_a3))
-
-
-def iota_bound(c) -> tuple:
-    """ι of (60) per body axis: the bound on ``|(T(ϑ̃)ᵀσϑ + σω + σϵ)i|`` with ‖ϑ̃‖ ≤ 1 + δ.
-
-    ``printed`` (``controller.iota``, the default): ``(1 + (1+δ)²) Mϑ,i/4 + Mω,i + Mϵ,i``,
-    the paper's. It is not a bound: T(ϑ̃)ᵀ (4) mixes the axes, and ``|(T(ϑ̃)ᵀσϑ)i|`` reaches
-    0.915 Mϑ at equal levels against the printed 0.531 Mϑ (docs/per_axis_bounds.md).
-    ``sound``: ``(1 + (1+δ)²) ‖Mϑ‖/4 + Mω,i + Mϵ,i``; each column of T(ϑ̃) has the norm
-    ``(1 + ‖ϑ̃‖²)/4`` (T is a multiple of a rotation), and ``|σϑ,j| < Mϑ,j``."""
-    M_theta, M_omega, M_eps = (per_axis(x) for x in (c.M_theta, c.M_omega, c.M_eps))
-    t = (1 + _sq(1 + c.delta)) / 4
-    if c.iota == "sound":
-        s = t * math.sqrt(sum(_sq(m) for m in M_theta))
-        return tuple(s + w + e for w, e in zip(M_omega, M_eps))
-    return tuple(t * m + w + e for m, w, e in zip(M_theta, M_omega, M_eps))
 
 
 def lemma5_constants(cfg, env: Envelope, lambda_ddot: str | None = None) -> dict:

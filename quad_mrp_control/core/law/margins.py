@@ -108,14 +108,11 @@ import math
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, replace
 from functools import lru_cache
-from typing import TYPE_CHECKING
 
 import numpy as np
 
+from .condition import Condition
 from .saturation import Saturation, per_axis
-
-if TYPE_CHECKING:
-    from .certifier import Condition
 
 #: the loops of :func:`loop_margins`, in the order the certificate lists them
 LOOPS = ("roll", "pitch", "yaw", "horizontal", "vertical")
@@ -673,8 +670,6 @@ def margin_conditions(cfg, margins: dict[str, LoopMargins] | None = None) -> lis
     ``margin_<loop>_delay`` (DM ≥ :func:`required_delay_margin`) for each loop, as the
     certifier's conditions ``min <= margin``; ``margins`` from :func:`loop_margins` (computed
     when None). An unstable loop fails both, saying so."""
-    from .certifier import Condition  # the certifier imports this module
-
     margins = loop_margins(cfg) if margins is None else margins
     s, veh = cfg.simulation, cfg.vehicle
     where = (
