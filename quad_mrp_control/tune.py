@@ -156,28 +156,49 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _figure(records, chosen, path: Path) -> None:
+    """The report's figure: left, the certified candidates' tracking RMS against their least
+    delay margin; right, the same RMS against their family's worst (the ensemble, twice the
+    latency): the spread between the point and the family. The chosen one starred."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     cert = [r for r in records if r["certified"] and r["rms"] is not None and r["delay_margin"] is not None]
-    fig, ax = plt.subplots(figsize=(6.4, 4.4))
+    fam = [r for r in cert if r.get("ensemble_rms_max") is not None]
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(11.0, 4.4))
     if cert:
         ax.scatter([1e3 * r["delay_margin"] for r in cert], [100 * r["rms"] for r in cert], s=12, c="0.5",
                    label=f"certified candidates ({len(cert)})")  # fmt: skip
+    if fam:
+        bx.scatter([100 * r["rms"] for r in fam], [100 * r["ensemble_rms_max"] for r in fam], s=12, c="0.5",
+                   label=f"certified candidates ({len(fam)})")  # fmt: skip
+        lo = min(min(100 * r["rms"] for r in fam), min(100 * r["ensemble_rms_max"] for r in fam))
+        hi = max(max(100 * r["rms"] for r in fam), max(100 * r["ensemble_rms_max"] for r in fam))
+        bx.plot([lo, hi], [lo, hi], c="0.8", lw=1, label="family = point")
     if chosen is not None and chosen.get("delay_margin") is not None and chosen.get("rms") is not None:
         ax.scatter([1e3 * chosen["delay_margin"]], [100 * chosen["rms"]], s=120, marker="*", c="C3",
                    label="chosen", zorder=3)  # fmt: skip
+        if chosen.get("ensemble_rms_max") is not None:
+            bx.scatter([100 * chosen["rms"]], [100 * chosen["ensemble_rms_max"]], s=120, marker="*", c="C3",
+                       label="chosen", zorder=3)  # fmt: skip
     ax.set_xlabel("least delay margin of the loops [ms]")
     ax.set_ylabel("tracking RMS after the transient [cm]")
-    ax.set_yscale("log")
-    ax.grid(True, alpha=0.3)
+    bx.set_xlabel("tracking RMS on the model [cm]")
+    bx.set_ylabel("worst of the family, twice the latency [cm]")
+    for a, some in ((ax, cert), (bx, fam)):
+        a.grid(True, alpha=0.3)
+        if some:
+            a.legend(loc="best", fontsize=9)
+        else:
+            a.text(0.5, 0.5, "no certified candidate", ha="center", va="center", transform=a.transAxes)
     if cert:
-        ax.legend(loc="best", fontsize=9)
-    else:
-        ax.text(0.5, 0.5, "no certified candidate", ha="center", va="center", transform=ax.transAxes)
+        ax.set_yscale("log")
+    if fam and hi > 10 * lo > 0:  # log scales only where the figures span a decade
+        bx.set_xscale("log")
+        bx.set_yscale("log")
     ax.set_title(f"tune: {path.stem.removesuffix('.report')}", loc="left")
+    bx.set_title("the point and the family", loc="left")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -309,7 +330,8 @@ def _header(args, report: dict, figures: dict, c, partial: str | None, rate: flo
         f"{_num(f['worst_final'], '.2f', 100)} cm\n"
         f"over {ENSEMBLE_PLANTS} plants inside the declared uncertainty at twice the latency: tracking RMS "
         f"median {_num(f.get('ensemble_rms_median'), '.2f', 100)} cm, worst "
-        f"{_num(f.get('ensemble_rms_max'), '.2f', 100)} cm, lost {f.get('ensemble_lost', 'n/a')}\n"
+        f"{_num(f.get('ensemble_rms_max'), '.2f', 100)} cm; from upside down worst final error "
+        f"{_num(f.get('ensemble_flipped_worst'), '.2f', 100)} cm; lost {f.get('ensemble_lost', 'n/a')}\n"
         f"least phase margin {_num(f['phase_margin'], '.1f')} deg, least delay margin "
         f"{_num(f['delay_margin'], '.1f', 1e3)} ms; certified with lambda_ddot {c.lambda_ddot}, iota {c.iota}"
     )

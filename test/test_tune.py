@@ -209,9 +209,10 @@ def _plant_section(cfg, p) -> dict:
 
 
 def test_a_candidate_is_scored_on_the_family_at_twice_the_latency():
-    """The ensemble: plants inside the declaration flown from the reference with twice the
-    rig's latency; the worst member's RMS is the scalar loop's of that plant, and it and
-    the members lost add to the score."""
+    """The ensemble: plants inside the declaration flown from the reference and upside down
+    with twice the rig's latency; the worst member's RMS is the scalar loop's of that
+    plant, and it, the worst final error from upside down and the members lost add to
+    the score."""
     from quad_mrp_control.core import make_trajectory
     from quad_mrp_control.core.law.rotation import rot_to_euler_zyx
     from quad_mrp_control.core.sim.closed_loop import simulate
@@ -226,7 +227,9 @@ def test_a_candidate_is_scored_on_the_family_at_twice_the_latency():
     cfg = tuning.sound(tuning.candidate_config(base, tuning.start_point(base)))
     duration = 3.0
     ev = tuning.evaluate(cfg, duration, seed=2, physics_rate=200.0)
-    assert ev.certified and ev.ensemble_lost == 0
+    assert (
+        ev.certified and 0 <= ev.ensemble_lost <= 2 * tuning.ENSEMBLE_PLANTS
+    )  # 3 s: not back from upside down
     assert ev.ensemble_rms_max >= ev.ensemble_rms_median > 0
     rest = (
         tuning.distance_cost(ev.rms)
@@ -235,7 +238,13 @@ def test_a_candidate_is_scored_on_the_family_at_twice_the_latency():
         + tuning.distance_cost(ev.worst_final)
         + tuning.LOST * ev.lost
     )
-    assert ev.score == pytest.approx(rest + tuning.distance_cost(ev.ensemble_rms_max), rel=1e-12)
+    family = (
+        tuning.distance_cost(ev.ensemble_rms_max)
+        + tuning.distance_cost(ev.ensemble_flipped_worst)
+        + tuning.LOST * ev.ensemble_lost
+    )
+    assert ev.score == pytest.approx(rest + family, rel=1e-12)
+    assert math.isfinite(ev.ensemble_flipped_worst) and ev.ensemble_flipped_worst > 0
     # each member is the scalar loop of its plant, from the reference, twice as late
     late = tuning.late_rig(cfg)
     assert late.simulation.odom_latency == 2 * cfg.simulation.odom_latency > 0

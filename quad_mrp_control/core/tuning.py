@@ -42,9 +42,11 @@ Score (lower is better), of one config:
 - the family, not the point: :data:`ENSEMBLE_PLANTS` plants drawn inside the vehicle's
   declared uncertainty (:func:`~quad_mrp_control.core.batch.ensemble.draw_plants`: mass,
   inertia, drag, wind, the motor lag ±50 %; the same plants for every candidate of a
-  search, from its seed) fly from the reference with twice the rig's latency:
-  ``ensemble_rms_max`` is the worst member's RMS after ``duration/3`` (the tail of the
-  family), ``ensemble_lost`` the members lost.
+  search, from its seed) fly with twice the rig's latency from the reference and upside
+  down: ``ensemble_rms_max`` is the worst member's RMS after ``duration/3`` from the
+  reference, ``ensemble_flipped_worst`` the worst final ‖p̃‖ from upside down (the tail of
+  the family, ``+ d(ensemble_flipped_worst)`` in the score), ``ensemble_lost`` the
+  members lost, of both starts.
 """
 
 from __future__ import annotations
@@ -207,7 +209,8 @@ class Evaluation:
     final_flipped: float = math.nan  # m, ‖p̃‖ at the end from upside down
     ensemble_rms_max: float = math.nan  # m, the worst plant's tracking RMS (twice the latency)
     ensemble_rms_median: float = math.nan  # m, the median plant's
-    ensemble_lost: int = 0  # plants of the ensemble lost
+    ensemble_lost: int = 0  # members of the ensemble lost (from the reference or upside down)
+    ensemble_flipped_worst: float = math.nan  # m, the worst plant's final ‖p̃‖ from upside down
 
     def as_dict(self) -> dict:
         return {
@@ -315,31 +318,34 @@ def late_rig(cfg):
 
 
 def _ensemble(cfg, candidates, duration: float, seed: int, physics_rate) -> list[tuple]:
-    """(worst RMS m, median RMS m, lost) over :func:`ensemble_plants` for each candidate, from
-    the reference with twice the latency, all in one batch."""
+    """(worst RMS m, median RMS m, lost, worst final ‖p̃‖ from upside down m) over
+    :func:`ensemble_plants` for each candidate, with twice the latency, all in one batch:
+    per candidate the plants from the reference, then the plants upside down."""
     plants = ensemble_plants(cfg, seed)
     k = len(plants)
     late = late_rig(cfg)
-    ref = starts(cfg, seed)[0]
+    ref, flipped = starts(cfg, seed)[:2]
     log = simulate_batch(
         late,
-        start_of_campaign(late, [ref] * (k * len(candidates))),
+        start_of_campaign(late, ([ref] * k + [flipped] * k) * len(candidates)),
         duration=duration,
         physics_rate=physics_rate,
         fields=("p_err",),
-        controllers=[c.controller for c in candidates for _ in range(k)],
-        plants=plants * len(candidates),
+        controllers=[c.controller for c in candidates for _ in range(2 * k)],
+        plants=(plants + plants) * len(candidates),
     )
     pe = np.linalg.norm(log["p_err"], axis=2)
     after = log["t"] >= duration / 3.0
     out = []
     for j in range(len(candidates)):
-        cols = pe[:, j * k : (j + 1) * k]
+        cols = pe[:, 2 * j * k : 2 * (j + 1) * k]
         finite = np.isfinite(cols).all(axis=0)
-        with np.errstate(invalid="ignore", over="ignore"):
-            rms = np.where(finite, np.sqrt(np.mean(cols[after] ** 2, axis=0)), math.inf)
         lost = int(np.sum(~finite | ~(cols[-1] <= LOST_M)))
-        out.append((float(np.max(rms)), float(np.median(rms)), lost))
+        on, up = cols[:, :k], cols[:, k:]
+        with np.errstate(invalid="ignore", over="ignore"):
+            rms = np.where(finite[:k], np.sqrt(np.mean(on[after] ** 2, axis=0)), math.inf)
+        final = np.where(finite[k:], up[-1], math.inf)
+        out.append((float(np.max(rms)), float(np.median(rms)), lost, float(np.max(final))))
     return out
 
 
@@ -351,10 +357,10 @@ def distance_cost(d: float) -> float:
     return d if d <= 1.0 else 1.0 + math.log(d)
 
 
-def _flown(t, pe, ang, duration, dm, pm, ens=(math.nan, math.nan, 0)) -> Evaluation:
+def _flown(t, pe, ang, duration, dm, pm, ens=(math.nan, math.nan, 0, math.nan)) -> Evaluation:
     """The :class:`Evaluation` of one certified candidate from its starts' ‖p̃‖ and error
     angles ((K, 2 + N_RANDOM), in the order of :func:`starts`) and its ensemble's
-    (worst RMS, median RMS, lost)."""
+    (worst RMS, median RMS, lost, worst final from upside down)."""
     finite = np.isfinite(pe).all(axis=0) & np.isfinite(ang).all(axis=0)
     after = t >= duration / 3.0
     rms = float(np.sqrt(np.mean(pe[after, 0] ** 2))) if finite[0] else math.inf
@@ -377,12 +383,12 @@ def _flown(t, pe, ang, duration, dm, pm, ens=(math.nan, math.nan, 0)) -> Evaluat
         + distance_cost(worst)
         + LOST * lost
     )
-    ens_max, ens_median, ens_lost = ens
-    if math.isfinite(ens_max) or ens_lost:
-        total += distance_cost(ens_max) + LOST * ens_lost
+    ens_max, ens_median, ens_lost, ens_flipped = ens
+    if not math.isnan(ens_max):
+        total += distance_cost(ens_max) + distance_cost(ens_flipped) + LOST * ens_lost
     return Evaluation(
         True, float(total), [], 0.0, rms, t_recover, worst, lost, dm, pm, t_converge, final_flipped,
-        ens_max, ens_median, ens_lost,
+        ens_max, ens_median, ens_lost, ens_flipped,
     )  # fmt: skip
 
 
