@@ -292,8 +292,11 @@ def test_every_descriptor_is_generated_from_the_table(key):
         assert r.step == 0.0 and not d.integer_range
         assert r.from_value == (rule.lo if rule.lo is not None else -sys.float_info.max)
         assert r.to_value == (rule.hi if rule.hi is not None else sys.float_info.max)
-        if rule.lo_open or rule.hi_open:  # ROS ranges are closed: the open end is said
-            assert d.additional_constraints.startswith(("> ", "< ", "in ("))
+        text = d.additional_constraints  # ROS ranges are closed: the open end is said
+        if rule.lo_open:
+            assert text.startswith(("> ", "in ("))
+        if rule.hi_open:
+            assert text.startswith("< ") or (text.startswith("in ") and text.endswith(")"))
     else:
         assert not d.floating_point_range and not d.integer_range
     if isinstance(rule, OneOf):
