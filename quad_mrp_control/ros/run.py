@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import gc
+import os
 import sys
+import threading
 import time
 import traceback
 
@@ -16,6 +18,11 @@ from ..core.config import ConfigError, read_params_file
 # The exit status of a node that refuses to start (a bad parameter or file, an
 # uncertified configuration): the launcher and the tests read 1 as "cannot start".
 STARTUP_FAILED = 1
+# s a node's teardown (executor, node, rclpy) may take after its own finishing (``close``)
+# before the process exits anyway: the middleware has been seen to hang there (a
+# reference_node under load neither ended on SIGINT nor on SIGTERM 3 s later, and the
+# launcher had to SIGKILL it); shorter than the launcher's 10 s SIGINT budget
+TEARDOWN_DEADLINE = 5.0
 
 
 class StartupError(RuntimeError):
@@ -42,9 +49,15 @@ def _cannot_start(name: str, message: str) -> int:
     return STARTUP_FAILED
 
 
-def run_node(factory, name: str, args=None) -> int:
+def run_node(factory, name: str, args=None, teardown_deadline: float = TEARDOWN_DEADLINE) -> int:
     """Spin ``factory()`` until SIGINT/SIGTERM; 1 if it cannot start (logged), else the
     node's ``exit_code`` after it is destroyed (0 when it has none).
+
+    When the spin ends the node's own finishing runs first (its ``close()``, if it has one:
+    the recorder's bag), then the teardown (executor, node, rclpy) under a deadline of
+    ``teardown_deadline`` s: past it the process exits with the node's ``exit_code``,
+    saying so in one line (:func:`exit_after`), since its work is done and a hang there is
+    the middleware's.
 
     Every ``--params-file`` is read with the core's reader first (``read_params_file``:
     YAML syntax, empty file, a key given twice), before rcl parses it: rcl's error is a
@@ -84,12 +97,40 @@ def run_node(factory, name: str, args=None) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
-        executor.shutdown(timeout_sec=1.0)
-        node.destroy_node()
-        rclpy.try_shutdown()
+        close = getattr(node, "close", None)
+        if callable(close):
+            close()  # the node's own finishing, before the deadline
+        watchdog = exit_after(teardown_deadline, name, lambda: getattr(node, "exit_code", 0))
+        try:
+            executor.shutdown(timeout_sec=1.0)
+            node.destroy_node()
+            rclpy.try_shutdown()
+        finally:
+            watchdog.cancel()
     # a node that ran but ends short of its job says so after its destroy_node (the
     # recorder: a bag that lacks messages, 3)
     return getattr(node, "exit_code", 0)
+
+
+def exit_after(seconds: float, name: str, code) -> threading.Timer:
+    """A started daemon timer that, unless cancelled within ``seconds``, writes one line
+    to stderr and ends the process with ``code()`` (``os._exit``: no more Python, no
+    middleware teardown)."""
+
+    def fire() -> None:
+        status = int(code())
+        sys.stderr.write(
+            f"[WARN] [{name}]: teardown did not end within {seconds:g} s (the middleware's); "
+            f"exiting with {status}\n"
+        )
+        sys.stderr.flush()
+        sys.stdout.flush()
+        os._exit(status)
+
+    t = threading.Timer(seconds, fire)
+    t.daemon = True
+    t.start()
+    return t
 
 
 def spin_resilient(executor, node, log_period: float = 1.0) -> None:
