@@ -26,11 +26,12 @@ from pathlib import Path
 
 from .core.batch.ensemble import draw_plants, fly_ensemble, summary
 from .core.config import ConfigError, load_config
+from .core.sim.plant import has_drag
 
 
 def _declared(v) -> str:
     parts = [f"mass ±{100 * v.mass_uncertainty:g} %", f"inertia ±{100 * v.inertia_uncertainty:g} %"]
-    if any(c > 0 for c in v.parasitic_drag_max) or v.rotor_drag_max > 0:
+    if has_drag(v.parasitic_drag_max, v.rotor_drag_max):
         parts.append(f"parasitic drag ≤ {list(v.parasitic_drag_max)}, rotor drag ≤ {v.rotor_drag_max:g}")
     parts.append(f"wind ≤ {v.wind_max:g} m/s")
     return ", ".join(parts)

@@ -72,7 +72,7 @@ from ..config import MOTOR_MODELS
 from ..law.allocation import Allocation
 from ..law.rotation import euler_zyx_to_rot, quat_to_rot_many, rot_to_quat
 from ..sim.dynamics import _alloc, _alloc_sq, _body_deriv, rk4_step
-from ..sim.plant import Plant
+from ..sim.plant import Plant, has_drag
 
 INTEGRATORS = ("rk4", "exp-rk4")
 
@@ -222,7 +222,7 @@ class BatchQuadrotor:
             raise ValueError(f"plant_matrix: shape (4, 4) or ({self.n}, 4, 4) expected, got {np.shape(A)}")
         self.parasitic_drag = _rows(parasitic_drag, self.n, 3, "parasitic_drag")
         self.rotor_drag = np.broadcast_to(np.asarray(rotor_drag, float), (self.n,)).copy()
-        self.aero = bool(np.any(self.parasitic_drag > 0) or np.any(self.rotor_drag > 0))
+        self.aero = has_drag(self.parasitic_drag, self.rotor_drag)
         if winds is not None and len(winds) != self.n:
             raise ValueError(f"winds: {self.n} expected, got {len(winds)}")
         self.winds = list(winds) if winds is not None else [None] * self.n

@@ -29,7 +29,7 @@ from dataclasses import replace
 import numpy as np
 
 from ..law.certifier import certify
-from ..sim.plant import Plant
+from ..sim.plant import Plant, has_drag
 from .closed_loop import simulate_batch, start_of_configs
 
 GUST_FRACTION = 0.1  # gust σ per horizontal axis over wind_max
@@ -57,7 +57,7 @@ def draw_plants(cfg, n: int, seed: int = 0, lag_spread: float = 0.5) -> list[Pla
         speed = rng.uniform(0.0, 1.0) * (1 - 3 * GUST_FRACTION) * v.wind_max
         gust_seed = int(rng.integers(0, 2**31 - 1))
         sigma = GUST_FRACTION * v.wind_max
-        aero = bool(kr > 0 or np.any(cd > 0))
+        aero = has_drag(cd, kr)
         out.append(
             replace(
                 base,
@@ -82,11 +82,11 @@ def fly_ensemble(cfg, plants, duration: float | None = None, window: float = 10.
     outside ``[0, Ti,max]`` before the clip); and ``thrust_bound``, ``torque_bound`` (the
     certificate's (40), (60))."""
     n = len(plants)
-    s = cfg.simulation
-    cfgs = [cfg.with_(simulation={"seed": int(s.seed) + i}) for i in range(n)]
+    start = start_of_configs([cfg] * n)  # the config's start, with a noise seed each
+    start = replace(start, seeds=start.seeds + np.arange(n, dtype=start.seeds.dtype))
     log = simulate_batch(
         cfg,
-        start_of_configs(cfgs),
+        start,
         duration,
         fields=("p_err", "thrust", "torque", "rotor_saturated"),
         plants=list(plants),

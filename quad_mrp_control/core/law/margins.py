@@ -658,6 +658,17 @@ _TITLES = {
 }
 
 
+_BIG = float(np.finfo(float).max)  # an infinite margin (no crossover) holds: a finite rhs
+
+
+def compared(m: LoopMargins) -> tuple[float, float]:
+    """(phase margin deg, delay margin s) of one loop as the conditions compare them: an
+    infinite margin as the largest float, an unstable loop's as -inf."""
+    if not m.stable:
+        return -math.inf, -math.inf
+    return min(m.phase_margin_deg, _BIG), min(m.delay_margin_s, _BIG)
+
+
 def required_delay_margin(cfg) -> float:
     """``controller.min_delay_margin``, or when unset ``simulation.odom_latency`` plus one
     control period (s)."""
@@ -678,7 +689,6 @@ def margin_conditions(cfg, margins: dict[str, LoopMargins] | None = None) -> lis
     )
     pm_min, dm_min = float(cfg.controller.min_phase_margin), float(required_delay_margin(cfg))
     dm_src = "min_delay_margin" if cfg.controller.min_delay_margin is not None else "latency + one period"
-    big = float(np.finfo(float).max)  # an infinite margin (no crossover) holds: a finite rhs
     out = []
     for name in LOOPS:
         m, title = margins[name], _TITLES[name]
@@ -693,7 +703,7 @@ def margin_conditions(cfg, margins: dict[str, LoopMargins] | None = None) -> lis
             out.append(Condition(f"margin_{name}_phase", pm_min, -math.inf, "<=", why))
             out.append(Condition(f"margin_{name}_delay", dm_min, -math.inf, "<=", why))
             continue
-        pm, dm = min(m.phase_margin_deg, big), min(m.delay_margin_s, big)
+        pm, dm = compared(m)
         out.append(
             Condition(
                 f"margin_{name}_phase",

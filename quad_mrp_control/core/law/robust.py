@@ -39,7 +39,7 @@ from __future__ import annotations
 import math
 
 from ..reference.trajectory import make_trajectory
-from .margins import _TITLES, LOOPS, plant_margins, required_delay_margin
+from .margins import _TITLES, LOOPS, compared, plant_margins, required_delay_margin
 
 LEVEL_MARGIN = 0.9  # the worst steady disturbance fits in this much of Mζ
 
@@ -102,13 +102,13 @@ def robust_conditions(cfg, env, thrust_bound: float) -> list[tuple]:
         fm, fj = 1 + sign * u, 1 + sign * uj
         margins = plant_margins(cfg, fj, fm)
         where = f"mass × {fm:g}, inertia × {fj:g}"
-        worst_pm = min(LOOPS, key=lambda n: _pm(margins[n]))
-        worst_dm = min(LOOPS, key=lambda n: _dm(margins[n]))
+        worst_pm = min(LOOPS, key=lambda n: compared(margins[n])[0])
+        worst_dm = min(LOOPS, key=lambda n: compared(margins[n])[1])
         out.append(
             (
                 f"robust_{corner}_phase",
                 pm_min,
-                _pm(margins[worst_pm]),
+                compared(margins[worst_pm])[0],
                 "<=",
                 f"min_phase_margin <= phase margin, deg, of the {_TITLES[worst_pm]} (the worst) on {where}",
             )
@@ -117,20 +117,9 @@ def robust_conditions(cfg, env, thrust_bound: float) -> list[tuple]:
             (
                 f"robust_{corner}_delay",
                 dm_min,
-                _dm(margins[worst_dm]),
+                compared(margins[worst_dm])[1],
                 "<=",
                 f"required <= delay margin, s, of the {_TITLES[worst_dm]} (the worst) on {where}",
             )
         )
     return out
-
-
-_BIG = 1e300  # an infinite margin (no crossover) holds: a finite rhs
-
-
-def _pm(m) -> float:
-    return min(m.phase_margin_deg, _BIG) if m.stable else -math.inf
-
-
-def _dm(m) -> float:
-    return min(m.delay_margin_s, _BIG) if m.stable else -math.inf

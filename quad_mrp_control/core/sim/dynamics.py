@@ -41,7 +41,7 @@ import numpy as np
 from ..config import MOTOR_MODELS
 from ..law.allocation import Allocation
 from ..law.rotation import euler_zyx_to_rot, quat_multiply, quat_to_rot, rot_to_quat
-from .plant import Plant, Wind
+from .plant import Plant, Wind, has_drag
 
 
 @dataclass
@@ -473,10 +473,9 @@ class Quadrotor:
 
     def _aero(self):
         """``k[13]``: the drag and the wind of the step with ``math.sqrt``, or None (no drag)."""
-        c, kr = self.parasitic_drag, self.rotor_drag
-        if kr <= 0 and not any(ci > 0 for ci in c):
+        if not has_drag(self.parasitic_drag, self.rotor_drag):
             return None
-        return (*c, kr, *self.wind, math.sqrt)
+        return (*self.parasitic_drag, self.rotor_drag, *self.wind, math.sqrt)
 
     def step(self, dt: float, rotor_cmd=None, wrench=None) -> None:
         """Advance by ``dt`` s holding the rotor command (N, clipped to the

@@ -44,6 +44,12 @@ from ..law.allocation import Allocation
 GUST_MIN_SPEED = 1.0  # m/s: the speed that carries the gust past a vehicle in still air
 
 
+def has_drag(parasitic_drag, rotor_drag) -> bool:
+    """True if any drag coefficient (of one plant, or of a batch's rows) is positive: the
+    aerodynamics act, and the wind with them."""
+    return bool(np.any(np.asarray(parasitic_drag) > 0) or np.any(np.asarray(rotor_drag) > 0))
+
+
 @dataclass(frozen=True)
 class Plant:
     """The simulated vehicle: rigid body, rotors as they act about the centre of mass,
@@ -85,7 +91,7 @@ class Plant:
     @property
     def aero(self) -> bool:
         """True if the plant has any drag (and the wind acts on it)."""
-        return self.rotor_drag > 0 or any(c > 0 for c in self.parasitic_drag)
+        return has_drag(self.parasitic_drag, self.rotor_drag)
 
     def air(self) -> Wind | None:
         """The wind process of this plant (a fresh one, from its seed), or None without drag."""
