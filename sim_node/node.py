@@ -262,10 +262,13 @@ class SimNode(Node):
         self._log_loss()
 
     def _log_loss(self) -> None:
-        """A log line when a stall begins, when its action engages and when it ends."""
+        """A log line when a stall begins, when its action engages and when it ends, and the
+        status published at once: the timer's next one may come after a short stall has
+        ended (a stopped controller's reader backs up the writers, and the timer with them)."""
         watch = self.stepper.watch
         began = None
-        for n in watch.take_notices():
+        notices = watch.take_notices()
+        for n in notices:
             kind, stall = type(n), n.stall
             if kind is StallBegan:
                 began = stall
@@ -279,6 +282,8 @@ class SimNode(Node):
                 self.get_logger().warning(
                     f"command stall ended by {how} at t = {self.t:.2f} s: {stall.text()}"
                 )
+        if notices:
+            self._publish_diagnostics()
 
     def _loss_text(self, age: float) -> str:
         """``command lost: no command for 0.52 s (timeout 0.20 s): hover``."""

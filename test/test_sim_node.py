@@ -405,6 +405,33 @@ def test_with_a_latency_the_lockstep_loop_with_the_controller_flies_the_core_clo
     assert np.linalg.norm(p_ros[-1] - p_ros[0]) > 0.1  # it flew (from the offset start)
 
 
+def test_a_stall_is_on_diagnostics_when_it_begins_whatever_the_status_timer(ros_context):
+    """Injected fault: the status timer would come long after the stall (diagnostics_rate
+    0.05 Hz: every 20 s). Seen in a launcher run: a 2 s SIGSTOP of the controller, the
+    stall counted, and no ERROR ever reached /diagnostics. A stall's beginning and end are
+    published when they happen."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+
+    ov = config_overrides("hover", mode="realtime", command_timeout=0.2, diagnostics_rate=0.05, **QUIET)
+    sim = SimNode(context=ros_context, parameter_overrides=ov)
+    drv = Driver(ros_context, lambda m: np.full(4, 0.46 * 9.81 / 4))
+    levels: list = []
+
+    def on_diag(msg):
+        levels.extend(st.level for st in msg.status if st.name.endswith(": simulator"))
+
+    drv.node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 50)
+    h = Harness(ros_context, sim, drv.node)
+    try:
+        assert h.spin_until(lambda: sim.stepper.k >= 30, timeout=30.0), sim.stats()
+        drv.answer = False  # the publisher stops
+        assert h.spin_until(lambda: DiagnosticStatus.ERROR in levels, timeout=5.0), (sim.stats(), levels)
+        drv.answer = True
+        assert h.spin_until(lambda: levels[-1] != DiagnosticStatus.ERROR, timeout=5.0), levels
+    finally:
+        h.close()
+
+
 def test_a_controller_that_stops_is_a_command_stall_error_on_diagnostics_until_it_answers(ros_context):
     """Injected fault: the command publisher stops (a controller stalled, as by SIGSTOP) in a
     realtime run. /diagnostics goes ERROR naming the loss with the hover action engaged and
