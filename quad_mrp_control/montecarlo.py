@@ -581,8 +581,11 @@ def _local_client(args):
     from dask.distributed import Client, LocalCluster
 
     _quiet_distributed()
+    # silence_logs: the worker processes log at CRITICAL only (a chunk's failure reaches the
+    # client through its future; a worker's heartbeat to a scheduler already closing at a stop
+    # signal logged a traceback from the worker's own process, past _quiet_distributed)
     cluster = LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True,
-                           dashboard_address=None)  # fmt: skip
+                           dashboard_address=None, silence_logs=logging.CRITICAL)  # fmt: skip
     return Client(cluster)
 
 
