@@ -23,7 +23,11 @@
       yaw_rate: exact         # exact | paper (ωd3 = ωr3 as printed in (42))
       attitude_integral: mrp  # remedy: ϵ̇ = kϑ c_eps ϑ̃ (paper: rate)
       c_eps: 0.25             # 0.5 oscillates for some noise seeds, 1.0 always (docs/scenarios.md)
-      lambda_ddot: printed    # printed (paper's figures) | complete (adds the omitted term)
+      # flies under the paper's reading: its printed Λü and ι reproduce the paper's figures but are
+      # not bounds (docs/per_axis_bounds.md); certify prints the sound reading beside it, which
+      # refuses this file (51a-c, allocation_*): not a proof (docs/certifier.md, the two readings)
+      lambda_ddot: printed    # printed (paper's figures) | complete (a bound; the default)
+      iota: printed           # printed (paper's figures) | sound (a bound; the default)
     vehicle:
       mass: 0.46
       inertia: [2.24e-3, 2.90e-3, 5.30e-3]

@@ -6,7 +6,12 @@ Prints every condition with both sides (a table for a person, or JSON for a
 program), the margins of the loops linearised about hover (gain, phase, delay
 margin and crossover: ``core/law/margins.py``) and the thrust (40) and torque
 (60) bounds the law guarantees.
-Exit status: 0 certified, 1 not certified, 2 bad config.
+A file is certified only under the readings that are bounds (``lambda_ddot: complete``,
+``iota: sound``, the defaults; the allocation of the wrench included). A file that declares
+the paper's printed readings is evaluated under them, with the sound reading printed beside
+it: "paper's reading: holds; sound reading: refused by …" (docs/certifier.md).
+Exit status: 0 certified, 1 not certified (the file's own reading fails), 2 bad config,
+3 the paper's reading holds but the sound reading refuses the file (no proof).
 """
 
 from __future__ import annotations
@@ -21,7 +26,10 @@ from .core.law.certifier import certify
 
 
 def format_table(cert, cfg) -> str:
-    lines = [f"config: {cfg.name}   (Λü reading: {cert.lambda_ddot})", ""]
+    lines = [
+        f"config: {cfg.name}   (reading: {cert.reading}; Λü {cert.lambda_ddot}, ι {cert.iota})",
+        "",
+    ]
     w = max(len(c.name) for c in cert.conditions)
     lines.append(f"{'condition':<{w}}  {'lhs':>12}    {'rhs':>12}  holds  meaning")
     for c in cert.conditions:
@@ -42,9 +50,14 @@ def format_table(cert, cfg) -> str:
         "torque bounds (60): |τ| <= ("
         + ", ".join(f"{x:.4f}" for x in cert.torque_max)
         + f") N m   (actuator limits {tuple(cfg.vehicle.torque_max)} N m)",
-        "",
-        "CERTIFIED" if cert.certified else "NOT CERTIFIED: fails " + ", ".join(c.name for c in cert.failing),
     ]
+    if cert.reading == "paper" and cert.sound_failing:
+        lines += ["", "the sound reading (lambda_ddot complete, iota sound, the allocation) refuses:"]
+        lines += [
+            f"  {c.name:<{w}}  {c.lhs:12.5g} {c.relation:>2} {c.rhs:12.5g}  {c.description}"
+            for c in cert.sound_failing
+        ]
+    lines += ["", cert.verdict]
     return "\n".join(lines)
 
 
@@ -102,7 +115,14 @@ def main(argv=None) -> int:
         print(json.dumps(cert.as_dict(), indent=2))
     else:
         print(format_table(cert, cfg))
-    return 0 if cert.certified else 1
+    return exit_status(cert)
+
+
+def exit_status(cert) -> int:
+    """0 certified, 3 the paper's reading holds (not certified), 1 otherwise."""
+    if cert.certified:
+        return 0
+    return 3 if cert.reading == "paper" and cert.holds else 1
 
 
 if __name__ == "__main__":

@@ -185,7 +185,7 @@ def bounds_of(cfg, cert) -> dict:
     """The lines a campaign's peaks are read against: the MRP law's certified bounds (40),
     (60) and the config's actuator limits."""
     v = cfg.vehicle
-    return {"certified": bool(cert.certified), "thrust_certified": float(cert.thrust_max),
+    return {"certified": bool(cert.certified), "reading": cert.reading, "thrust_certified": float(cert.thrust_max),
             "torque_certified": [float(x) for x in cert.torque_max], "thrust_actuator": float(v.thrust_max),
             "torque_actuator": [float(x) for x in v.torque_max]}  # fmt: skip
 
@@ -864,7 +864,7 @@ def _main(args) -> int:
     args.controller = args.controller or cfg.controller.law
     cfg = cfg.with_(simulation={"flip_times": []}, controller={"law": args.controller})
     cert = certify(cfg)
-    if args.controller == "mrp" and not cert.certified and not args.allow_uncertified:
+    if args.controller == "mrp" and not cert.holds and not args.allow_uncertified:
         names = ", ".join(c.name for c in cert.failing)
         return _bad(f"{path} does not certify ({names}); --allow-uncertified to run it anyway")
     out = Path(args.out)

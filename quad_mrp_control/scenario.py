@@ -74,6 +74,8 @@ def summarize_log(cfg, log: dict, converge_threshold: float = 0.1) -> dict:
         "config": cfg.name,
         "duration_s": t_end,
         "certified": bool(cert.certified),
+        "reading": cert.reading,  # sound, or the paper's (the file's lambda_ddot, iota: printed)
+        "holds": bool(cert.holds),
         "lambda_ddot": cert.lambda_ddot,
         "plant": plant_changes(cfg.plant),  # where the flown vehicle is not the model ({}: it is)
     }
@@ -140,7 +142,8 @@ def main(argv=None) -> int:
     tr, mg = summary["tracking"], summary["margins"]
     rec = tr["attitude_recovery"] or {}
     print(
-        f"{cfg.name}: {summary['duration_s']:.1f} s, certified={summary['certified']}, "
+        f"{cfg.name}: {summary['duration_s']:.1f} s, certified={summary['certified']}"
+        f"{' (flown under the paper reading: not a proof)' if summary['reading'] == 'paper' else ''}, "
         f"attitude recovered (<{rec.get('threshold_deg', 10):g}°) at {rec.get('time_s')} s, "
         f"hybrid jumps {summary['hybrid_jumps']}"
     )

@@ -132,7 +132,7 @@ def search_physics_rate(cfg) -> float:
     return min(s.physics_rate, s.control_rate * math.ceil(need / s.control_rate))
 
 
-DEFAULTS = {"seed": 0, "popsize": 12, "duration": 30.0}  # (a resumed search: its report's)
+DEFAULTS = {"seed": 0, "popsize": 12, "duration": 30.0, "sigma0": 0.15}  # (a resumed search: its report's)
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -149,6 +149,9 @@ def _parser() -> argparse.ArgumentParser:
                     help="stop after this many generations, counted from the search's start")  # fmt: skip
     ap.add_argument("--popsize", type=int, default=None, help="candidates per generation (default 12)")
     ap.add_argument("--duration", type=float, default=None, help="flight of each candidate, s (default 30)")
+    ap.add_argument("--sigma0", type=float, default=None,
+                    help="the search's initial step in the unit cube (default 0.15; smaller stays "
+                         "near the start, for a start inside a thin certified set)")  # fmt: skip
     ap.add_argument("--resume", metavar="REPORT", default=None,
                     help="continue the search of REPORT (TUNED.report.json of an interrupted or finished "
                          "search): same config, seed, popsize and duration")  # fmt: skip
@@ -239,7 +242,7 @@ def search(cfg, args, progress=None, prior: list | None = None) -> Search:
     x0 = start_point(base)
     es = cma.CMAEvolutionStrategy(
         x0.tolist(),
-        0.15,
+        float(args.sigma0),
         {"bounds": [0.0, 1.0], "seed": args.seed + 1, "popsize": args.popsize, "verbose": -9},
     )
     es.inject([x0.tolist()])  # the start is the first candidate (its own figures, if it certifies)
@@ -389,7 +392,7 @@ def _main(args) -> int:
         saved = prior_report.get("resume") if isinstance(prior_report, dict) else None
         if not isinstance(saved, dict):
             return _bad(f"--resume {args.resume}: not a tune report (no 'resume' section)")
-        for k in ("seed", "popsize", "duration"):
+        for k in ("seed", "popsize", "duration", "sigma0"):
             if getattr(args, k) is None:
                 setattr(args, k, saved.get(k))
         args.config = args.config or prior_report.get("config")
@@ -402,11 +405,13 @@ def _main(args) -> int:
         return _bad(f"--budget-s = {args.budget_s!r}: must be > 0")
     if args.popsize < 2 or args.generations < 1 or not args.duration > 1.0:
         return _bad("--popsize must be >= 2, --generations >= 1 and --duration > 1 s")
+    if not 0.0 < args.sigma0 <= 1.0:
+        return _bad(f"--sigma0 = {args.sigma0!r}: must be in (0, 1]")
     try:
         cfg = load_vehicle(args.config)
     except ConfigError as e:
         return _bad(f"bad config: {e}")
-    settings = {"seed": args.seed, "popsize": args.popsize, "duration": args.duration,
+    settings = {"seed": args.seed, "popsize": args.popsize, "duration": args.duration, "sigma0": args.sigma0,
                 "config_sha256": hashlib.sha256(Path(args.config).read_bytes()).hexdigest(),
                 "space": list(NAMES)}  # fmt: skip
     if prior_report is not None:

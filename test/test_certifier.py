@@ -40,11 +40,20 @@ def failing_names(cert):
 # ---------------------------------------------------------------------------
 # the paper's figures (Table 1, experiment)
 # ---------------------------------------------------------------------------
-def test_experiment_config_is_certified(experiment):
+def test_experiment_config_holds_under_the_papers_reading_and_is_not_certified(experiment):
+    """The paper's file declares the printed readings: they hold (the paper's figures), the
+    sound ones refuse it, by name, and only the sound ones make a certificate."""
     cert = certify(experiment)
-    assert cert.certified is True
+    assert cert.reading == "paper" and cert.holds is True
     assert cert.failing == []
     assert all(c.holds for c in cert.conditions)
+    assert cert.certified is False
+    refused = {c.name for c in cert.sound_failing}
+    assert {"51a", "allocation_upper", "allocation_lower"} <= refused
+    assert cert.verdict.startswith(
+        "PAPER'S READING HOLDS: paper's reading: holds; sound reading: refused by 51a"
+    )
+    assert "allocation_upper" not in [c.name for c in cert.conditions]  # the paper checks each axis alone
 
 
 def test_experiment_thrust_bound_is_9_01_N(experiment):
@@ -129,7 +138,7 @@ def test_complete_lambda_ddot_raises_the_torque_bounds(experiment, how):
 
 def test_sim_config_is_certified_with_larger_torque_bounds(sim, experiment):
     cs, ce = certify(sim), certify(experiment)
-    assert cs.certified, [c.name for c in cs.failing]
+    assert cs.holds and cs.reading == "paper", [c.name for c in cs.failing]
     assert cs.envelope.K_omega == pytest.approx(1.1 * math.pi**2, rel=1e-12)
     assert cs.envelope.K_omega_dot == pytest.approx(
         math.pi * (1.1 * math.pi) ** 2 * 4 / (3 * math.sqrt(3)), rel=1e-12
@@ -139,9 +148,23 @@ def test_sim_config_is_certified_with_larger_torque_bounds(sim, experiment):
     assert round(cs.thrust_max, 2) == 9.01  # the yaw turn does not change (40)
 
 
-def test_hover_config_is_certified():
+def test_hover_config_holds_under_the_papers_reading():
     cert = certify(load_config(CONFIG_DIR / "hover.yaml"))
-    assert cert.certified, [c.name for c in cert.failing]
+    assert cert.holds and cert.reading == "paper", [c.name for c in cert.failing]
+
+
+def test_a_1_g_hover_is_refused_by_the_allocation():
+    """The paper's per-axis rotor sufficiency passes a 1 g vehicle whose rotors cannot make the
+    torques (60) at the thrust it can command: the sound reading refuses it, by name."""
+    cfg = load_config(CONFIG_DIR / "hover.yaml")
+    light = cfg.with_(vehicle={"mass": 1e-3})
+    cert = certify(light)
+    assert not cert.certified
+    assert {"allocation_upper", "allocation_lower"} <= {c.name for c in cert.sound_failing}
+    sound = certify(light.with_(controller={"lambda_ddot": "complete", "iota": "sound"}))
+    assert sound.reading == "sound" and not sound.holds
+    low = sound.condition("allocation_lower")
+    assert low.rhs < 0 and "controller.thrust_min" in low.description
 
 
 def test_certificate_lists_every_condition_once_with_both_sides(experiment):
@@ -174,7 +197,8 @@ def test_certificate_lists_every_condition_once_with_both_sides(experiment):
         assert math.isfinite(c.lhs) and math.isfinite(c.rhs) and isinstance(c.holds, bool)
     with pytest.raises(KeyError):
         cert.condition("no_such_condition")
-    assert cert.certified == all(c.holds for c in cert.conditions)
+    assert cert.holds == all(c.holds for c in cert.conditions)
+    assert cert.certified == (cert.holds and cert.reading == "sound")
 
 
 def test_condition_with_a_non_finite_side_does_not_hold():

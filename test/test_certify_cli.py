@@ -41,13 +41,13 @@ def _variant(tmp_path, section, key, value, name="variant.yaml"):
 @pytest.fixture(scope="module")
 def experiment_json():
     proc = run_cli(EXPERIMENT, "--json")
-    assert proc.returncode == 0, proc.stderr
+    assert proc.returncode == 3, proc.stderr  # the paper's reading holds, the sound one refuses
     return json.loads(proc.stdout)
 
 
-def test_table_for_a_certified_config_exits_0(tmp_path):
+def test_table_for_the_papers_reading_exits_3_and_prints_the_sound_reading_beside(tmp_path):
     proc = run_cli(EXPERIMENT, cwd=tmp_path)  # PYTHONPATH, not the cwd, finds the package
-    assert proc.returncode == 0, proc.stderr
+    assert proc.returncode == 3, proc.stderr
     out = proc.stdout
     for name in (
         "10a",
@@ -63,7 +63,10 @@ def test_table_for_a_certified_config_exits_0(tmp_path):
         "eps_capacity",
     ):
         assert name in out
-    assert "CERTIFIED" in out and "NOT CERTIFIED" not in out
+    assert "NOT CERTIFIED" not in out
+    assert "PAPER'S READING HOLDS: paper's reading: holds; sound reading: refused by 51a" in out
+    assert "the sound reading (lambda_ddot complete, iota sound, the allocation) refuses:" in out
+    assert "reading: paper" in out
     assert "9.0088" in out  # thrust bound (40)
     assert "0.4922" in out and "0.5685" in out and "0.7314" in out  # torque bounds (60)
     with pytest.raises(json.JSONDecodeError):
@@ -75,7 +78,7 @@ def test_json_has_the_documented_keys_and_types(experiment_json):
     assert isinstance(d["thrust_max"], float) and round(d["thrust_max"], 2) == 9.01
     assert isinstance(d["torque_max"], list) and len(d["torque_max"]) == 3
     assert [round(x, 2) for x in d["torque_max"]] == [0.49, 0.57, 0.73]
-    assert d["certified"] is True
+    assert d["certified"] is False and d["holds"] is True and d["reading"] == "paper"
     assert isinstance(d["conditions"], list) and d["conditions"]
     for c in d["conditions"]:
         assert {"name", "lhs", "rhs", "holds"} <= set(c)
@@ -98,10 +101,19 @@ def test_json_matches_the_library_certificate(experiment_json):
 
 
 @pytest.mark.parametrize("name", ["paper_sim.yaml", "hover.yaml"])
-def test_other_shipped_configs_are_certified(name):
+def test_other_paper_configs_hold_under_the_papers_reading_and_exit_3(name):
     proc = run_cli(CONFIG_DIR / name, "--json")
-    assert proc.returncode == 0, proc.stderr
-    assert json.loads(proc.stdout)["certified"] is True
+    assert proc.returncode == 3, proc.stderr
+    d = json.loads(proc.stdout)
+    assert d["certified"] is False and d["holds"] is True and d["reading"] == "paper"
+    assert "allocation_upper" in [c["name"] for c in d["sound_failing"]]
+
+
+@pytest.mark.parametrize("name", ["crazyflie_2_1.yaml", "x500.yaml", "ar_drone_2.yaml"])
+def test_vehicle_files_are_certified_under_the_sound_reading(name):
+    proc = run_cli(CONFIG_DIR / "vehicles" / name)
+    assert proc.returncode == 0, proc.stdout
+    assert proc.stdout.rstrip().endswith("CERTIFIED") and "reading: sound" in proc.stdout
 
 
 def test_uncertified_config_exits_1_and_names_the_failing_condition(tmp_path):

@@ -255,6 +255,7 @@ POSITIVE = Real(0.0, lo_open=True)
 NONNEGATIVE = Real(0.0)
 REAL = Real()
 AXES_POSITIVE = PerAxis(POSITIVE)
+AXES_NONNEGATIVE = PerAxis(NONNEGATIVE)
 
 
 @dataclass(frozen=True)
@@ -368,8 +369,9 @@ class ControllerParams:
         "lifting threshold of the memory quaternion")
     b_Mp: float = key(0.02, "m/s²", NONNEGATIVE, "bMp",
         "bound on the attitude interconnection Γ = (R − Rd)‖up‖e3 used by (10), (22b)")
-    d_Mtheta: float = key(0.017, "N m", NONNEGATIVE, "dMϑ",
-        "bound on the torque disturbance ‖dϑ‖∞ (the certifier checks dMϑ < Mϵ)")
+    d_Mtheta: float | tuple = key(0.017, "N m", AXES_NONNEGATIVE, "dMϑ",
+        "bound on the torque disturbance |dϑ,i|, one number or 3 for roll, pitch, yaw (a centre "
+        "of mass offset makes roll and pitch torque, hardly yaw; the certifier checks dMϑ,i < Mϵ,i)")
     yaw_rate: str = key("exact", "", OneOf(("exact", "paper")), "ωd3",
         "third component of ωd: exact (the twist of Rs) or paper (ωd3 = ωr3 as printed in (42))")
     attitude_integral: str = key("rate", "", OneOf(ATTITUDE_INTEGRALS), "ϵ̃",
@@ -377,8 +379,9 @@ class ControllerParams:
         "or mrp (kϑ cϵ ϑ̃), the remedies of docs/scenarios.md")
     c_eps: float = key(0.0, "rad/s", NONNEGATIVE, "cϵ",
         "MRP weight of the rate_mrp and mrp integrals (must be > 0 with them; not the paper's)")
-    lambda_ddot: str = key("printed", "", OneOf(("printed", "complete")), "Λü",
-        "reading of Lemma 5 in the certifier: printed (the paper's figures) or complete (adds the "
+    lambda_ddot: str = key("complete", "", OneOf(("printed", "complete")), "Λü",
+        "reading of Lemma 5 in the certifier: complete (default; a bound) or printed (the paper's "
+        "figures, not a bound: the file then flies under the paper's reading) (complete adds the "
         "omitted term of Λü, and bounds ‖ωd‖, ‖ω̇d‖ by the derivation of docs/per_axis_bounds.md, "
         "which counts the terms the printed Λω, Λω̇ omit)")
     min_phase_margin: float = key(30.0, "deg", Real(0.0, 90.0), "",
@@ -390,9 +393,15 @@ class ControllerParams:
         "thrust of the law: paper (T = m‖up‖, (16)) or projected (T = m‖up‖ max(0, (R e3)·(Rd e3)): "
         "no thrust pushes an inverted vehicle down while it rights itself; T ≤ m‖up‖, so (40) holds; "
         "not the paper's)")
-    iota: str = key("printed", "", OneOf(("printed", "sound")), "ι",
-        "reading of ι in the torque bound (60): printed ((1 + (1+δ)²) Mϑ,i/4 + Mω,i + Mϵ,i, the "
-        "paper's figures) or sound ((1 + (1+δ)²) ‖Mϑ‖/4 + Mω,i + Mϵ,i: T(ϑ̃)ᵀ mixes the axes, "
+    thrust_min: float = key(0.0, "N", NONNEGATIVE, "Tmin",
+        "least thrust the law commands, T = max(Tmin, ·) (not the paper's): with every rotor ≥ 0 a "
+        "torque needs thrust (with thrust: projected the law's own least thrust is 0); the "
+        "certifier's allocation condition takes the least thrust as max(Tmin, m D) (paper) or "
+        "Tmin (projected), and needs Tmin below (40)")
+    iota: str = key("sound", "", OneOf(("printed", "sound")), "ι",
+        "reading of ι in the torque bound (60): sound (default; (1 + (1+δ)²) ‖Mϑ‖/4 + Mω,i + Mϵ,i: "
+        "T(ϑ̃)ᵀ mixes the axes) or printed ((1 + (1+δ)²) Mϑ,i/4 + Mω,i + Mϵ,i, the paper's figures, "
+        "not a bound: the file then flies under the paper's reading) ("
         "docs/per_axis_bounds.md)")
     # se3_*: the gains of the geometric baseline (Lee et al. 2010, core/law/se3.py; nothing bounds
     # it), matched to Table 1's loops on the paper's vehicle in their linear region: position

@@ -59,7 +59,7 @@ import numpy as np
 from .batch.campaign import HARD_CASES, initial_condition
 from .batch.closed_loop import simulate_batch, start_of_campaign
 from .batch.ensemble import draw_plants
-from .law.certifier import certify
+from .law.certifier import certify, least_thrust
 from .law.rotation import exp_so3
 from .law.saturation import per_axis
 
@@ -71,6 +71,7 @@ RECOVERY_WEIGHT = 0.1  # m per s of recovery time
 N_RANDOM = 6  # random starts per candidate
 ENSEMBLE_PLANTS = 4  # plants inside the declared uncertainty per candidate, from the reference
 ENSEMBLE_SEED = 1000  # the plants' seed: the search's seed plus this
+THRUST_MIN_MARGIN = 1.02  # controller.thrust_min of a candidate: this times the least thrust
 
 
 @dataclass(frozen=True)
@@ -121,7 +122,9 @@ def point(x) -> dict:
 def candidate_config(cfg, x):
     """``cfg`` with the ``controller`` gains and levels of the point ``x`` (see the
     module docstring), ``law: mrp``. ``Mϵ`` is at least 1.05 ``dMϑ`` on every axis (the
-    integral must be able to hold the torque disturbance the certificate assumes)."""
+    integral must be able to hold the torque disturbance the certificate assumes);
+    ``thrust_min`` is :data:`THRUST_MIN_MARGIN` times the least thrust at which the
+    candidate's torque bound (60) allocates with every rotor ≥ 0 (``allocation_lower``)."""
     q = point(x)
     J = tuple(float(j) for j in cfg.vehicle.inertia)
     tmax = tuple(float(t) for t in cfg.vehicle.torque_max)
@@ -134,8 +137,8 @@ def candidate_config(cfg, x):
     }
     d = cfg.controller.d_Mtheta
     levels = {k: [f * t for f, t in zip(v, tmax)] for k, v in frac.items()}
-    levels["M_eps"] = [max(m, 1.05 * d) for m in levels["M_eps"]]
-    return cfg.with_(
+    levels["M_eps"] = [max(m, 1.05 * di) for m, di in zip(levels["M_eps"], per_axis(d))]
+    cand = cfg.with_(
         controller={
             "law": "mrp",
             "attitude_integral": "mrp",
@@ -151,6 +154,8 @@ def candidate_config(cfg, x):
             **levels,
         }
     )
+    # the least thrust at which the torques (60) stay realisable with every rotor ≥ 0
+    return cand.with_(controller={"thrust_min": THRUST_MIN_MARGIN * least_thrust(cand)})
 
 
 def start_point(cfg) -> np.ndarray:
@@ -401,7 +406,7 @@ def _flown(t, pe, ang, duration, dm, pm, ens=(math.nan, math.nan, 0, math.nan)) 
 # (its random draws are the same, in the same order), and asks the same next generation.
 
 REFUSED_SCORE = UNCERTIFIED * 10.0  # told to CMA-ES for a point whose config is refused
-RESUMED = ("seed", "popsize", "duration", "config_sha256", "space")  # a resume must match these
+RESUMED = ("seed", "popsize", "duration", "sigma0", "config_sha256", "space")  # a resume must match these
 
 
 def told_score(record: dict) -> float:

@@ -137,7 +137,7 @@ class ControllerNode(Node):
             raise StartupError(f"parameter {e}") from None
         cert = certify(cfg)
         self._log_certificate(cert)
-        if not cert.certified and not self._p("allow_uncertified"):
+        if not cert.holds and not self._p("allow_uncertified"):
             raise StartupError(
                 "not certified: "
                 + "; ".join(_failure(c) for c in cert.failing)
@@ -263,15 +263,14 @@ class ControllerNode(Node):
 
     def _log_certificate(self, cert) -> None:
         tq = ", ".join(f"{x:.3f}" for x in cert.torque_max)
-        text = (
-            f"certifier: {'CERTIFIED' if cert.certified else 'NOT CERTIFIED'}: "
-            f"thrust < {cert.thrust_max:.3f} N, |τ| ≤ ({tq}) N m"
-        )
+        bounds = f"thrust < {cert.thrust_max:.3f} N, |τ| ≤ ({tq}) N m"
         # one call site per severity: rclpy refuses a call site that changes its severity
         if cert.certified:
-            self.get_logger().info(text)
+            self.get_logger().info(f"certifier: CERTIFIED: {bounds}")
+        elif cert.holds:  # the file declares the paper's reading (lambda_ddot, iota: printed)
+            self.get_logger().warning(f"certifier: {cert.verdict}: {bounds}")
         else:
-            self.get_logger().error(text)
+            self.get_logger().error(f"certifier: NOT CERTIFIED: {bounds}")
         for c in cert.failing:
             self.get_logger().error(f"  fails {_failure(c)}")
 
@@ -581,6 +580,8 @@ class ControllerNode(Node):
             "mode": mode,
             "enabled": sup.enabled,
             "certified": cert.certified,
+            "reading": cert.reading,
+            "sound_refused_by": ", ".join(c.name for c in cert.sound_failing),
             "thrust_bound_N": cert.thrust_max,
             "torque_bound_Nm": list(tq),
             "thrust_limit_N": sup.cfg.vehicle.thrust_max,
@@ -627,8 +628,13 @@ class ControllerNode(Node):
             )
         elif sup.resyncs > self._w_resyncs:
             level, msg = DiagnosticStatus.WARN, f"{mode}: {sup.last_resync}"
-        elif not cert.certified:
+        elif not cert.holds:
             level, msg = DiagnosticStatus.WARN, f"{mode}: flying UNCERTIFIED (allow_uncertified)"
+        elif not cert.certified:
+            level, msg = (
+                DiagnosticStatus.WARN,
+                f"{mode}: flying under the paper's reading, not certified ({cert.verdict})",
+            )
         elif rejected > self._w_rejected:
             level, msg = DiagnosticStatus.WARN, f"{mode}: {rejected - self._w_rejected} inputs rejected"
         elif mode in ("waiting", "disarmed"):
@@ -707,7 +713,7 @@ class ControllerNode(Node):
         cert = None
         if cfg is not None:
             cert = certify(cfg)
-            if not cert.certified and not allow:
+            if not cert.holds and not allow:
                 return self._refuse("not certified: " + "; ".join(_failure(c) for c in cert.failing))
         # built here (the parameter thread), swapped in by the control thread before its next step
         self.sup.stage(sp, cfg, cert)

@@ -1167,7 +1167,7 @@ def certification_refusal(cfg, config: Path, allow_option: bool) -> str | None:
     (what the controller runs at its start) fails, and neither ``--allow-uncertified`` nor the
     file's ``allow_uncertified: true`` (the controller's parameter) lets it fly."""
     cert = certify(cfg)
-    if cert.certified:
+    if cert.holds:  # certified, or the paper's reading that the file declares (the node says so)
         return None
     allowed = allow_option
     if not allowed:

@@ -39,6 +39,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..law.rotation import exp_so3, rotation_angle
+from ..law.saturation import per_axis
 
 # 180° about each body axis, 179.9° and 180° about fixed oblique axes: the starts the
 # hybrid MRP exists for (runs 0..len-1 of a campaign start from these, in this order).
@@ -125,7 +126,7 @@ def initial_condition(
         R_err = exp_so3(axis * angle)
     c, v = cfg.controller, cfg.vehicle
     dp = unit_f / max(float(np.linalg.norm(unit_f)), 1.0) * v.mass * c.b_Mp if disturbances else np.zeros(3)
-    dt = unit_t * c.d_Mtheta if disturbances else np.zeros(3)
+    dt = unit_t * np.asarray(per_axis(c.d_Mtheta)) if disturbances else np.zeros(3)
     return InitialCondition(int(seed), R_err, rate, offset, dp, dt)
 
 

@@ -332,7 +332,7 @@ def attitude_law_many(
 
 # the keys of the controller section that may differ between the vehicles of one batch
 PER_VEHICLE_KEYS = ("k_p", "k_v", "k_zeta", "M_p", "M_v", "M_zeta", "k_theta", "k_omega", "k_eps",
-                    "M_theta", "M_omega", "M_eps", "c_eps")  # fmt: skip
+                    "M_theta", "M_omega", "M_eps", "c_eps", "thrust_min")  # fmt: skip
 
 
 class BatchController:
@@ -353,6 +353,7 @@ class BatchController:
             self.sat_p, self.sat_v, self.sat_zeta, self.sat_theta, self.sat_omega, self.sat_eps = sats
             self._k_p, self._k_v, self._k_zeta = c.k_p, c.k_v, c.k_zeta
             self._c_eps = c.c_eps
+            self._thrust_min = np.full(self.n, float(c.thrust_min))
             # the attitude gains per body axis, (3,) rows that broadcast over the (N, 3) terms
             self._k_theta, self._k_omega, self._k_eps = (
                 np.array(per_axis(k)) for k in (c.k_theta, c.k_omega, c.k_eps)
@@ -400,6 +401,7 @@ class BatchController:
         )
         self._k_p, self._k_v, self._k_zeta = col("k_p"), col("k_v"), col("k_zeta")
         self._c_eps = col("c_eps")
+        self._thrust_min = col("thrust_min")[:, 0]
         self._k_theta, self._k_omega, self._k_eps = axes("k_theta"), axes("k_omega"), axes("k_eps")
 
     @classmethod
@@ -540,6 +542,7 @@ class BatchController:
         thrust = pos.thrust
         if c.thrust == "projected":  # as TrackingController.update: T = m‖up‖ max(0, e3ᵀ R̃ e3)
             thrust = thrust * np.maximum(R_tilde[:, 2, 2], 0.0)
+        thrust = np.maximum(thrust, self._thrust_min)  # as TrackingController.update: T = max(Tmin, ·)
         rot, rotor_saturated = self.allocation.allocate_many(thrust, att.torque)
         cmd = BatchCommand(
             t=t,

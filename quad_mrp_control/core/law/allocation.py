@@ -1,4 +1,4 @@
-"""Rotor allocation (9) and rotor sufficiency (end of Section 5).
+"""Rotor allocation (9), rotor sufficiency (end of Section 5) and the joint wrench.
 
 ``[T; τ] = A [T1..T4]`` with rows ``[1 1 1 1]``, ``[L -L -L L]``,
 ``[-L -L L L]``, ``[c1 -c2 c3 -c4]``: body frame FLU, rotor 1 at
@@ -110,3 +110,24 @@ class Allocation:
                 min(c[0] * T[0] + c[2] * T[2], c[1] * T[1] + c[3] * T[3]),
             ),
         ]
+
+    def wrench_extremes(
+        self, thrust_lo: float, thrust_hi: float, torque_bound
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The least and the greatest thrust of each rotor, ``A⁻¹[T; τ]``, over every wrench with
+        ``T`` in ``[thrust_lo, thrust_hi]`` and ``|τi| ≤ torque_bound[i]``: exact, since each rotor
+        is affine in the wrench and the set a box (its extremes are at vertices).
+        Returns ``(least (4,), greatest (4,))``, N."""
+        Ai = self._inverse
+        a = Ai[:, 0]
+        spread = np.abs(Ai[:, 1:]) @ np.asarray(torque_bound, float)
+        lo = np.minimum(a * thrust_lo, a * thrust_hi) - spread
+        hi = np.maximum(a * thrust_lo, a * thrust_hi) + spread
+        return lo, hi
+
+    def least_thrust_for(self, torque_bound) -> float:
+        """The least thrust at which every torque ``|τi| ≤ torque_bound[i]`` allocates with
+        every rotor ≥ 0, N (``max_i Σj |A⁻¹ij| τj / A⁻¹i0``)."""
+        Ai = self._inverse
+        spread = np.abs(Ai[:, 1:]) @ np.asarray(torque_bound, float)
+        return float(np.max(spread / Ai[:, 0]))

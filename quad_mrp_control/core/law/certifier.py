@@ -48,7 +48,7 @@ the certificate of the torque bound is (51), which uses Lemma 5's constants.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -62,9 +62,32 @@ from .robust import robust_conditions
 from .saturation import Saturation, per_axis
 
 
+SOUND_READINGS = {"lambda_ddot": "complete", "iota": "sound"}  # the readings that are bounds
+
+
+def _sound(cfg):
+    """``cfg`` under the sound readings (not validated again: a config that breaks a cross-key
+    rule is still certified, and refused by name)."""
+    return replace(cfg, controller=replace(cfg.controller, **SOUND_READINGS))
+
+
+def reading_of(controller, lambda_ddot: str | None = None) -> str:
+    """``sound`` when the readings of Λü and ι are the ones that are bounds (Λü ``complete``,
+    ι ``sound``), else ``paper`` (the paper's printed forms, or a mix)."""
+    ld = lambda_ddot or controller.lambda_ddot
+    return "sound" if ld == "complete" and controller.iota == "sound" else "paper"
+
+
 @dataclass(frozen=True)
 class Certificate:
-    certified: bool
+    """A config's conditions and bounds. ``conditions``, the bounds and ``lambdas`` are
+    those of the file's own reading (what the law flies with); ``certified`` is whether the
+    sound readings hold, which alone is a proof; ``holds`` whether the file's own reading
+    holds (for a sound file the same). A file read as the paper's (``reading == "paper"``)
+    that holds reproduces the paper's figures; ``sound_failing`` names what the sound
+    reading refuses."""
+
+    certified: bool  # the sound readings hold, the allocation of the wrench included
     thrust_max: float  # (40), N
     torque_max: tuple  # (60), N m per body axis
     lambdas: dict  # Λu̇, Λü, Λω, Λω̇ and the (10) constants
@@ -73,6 +96,10 @@ class Certificate:
     lambda_ddot: str = "printed"
     iota: str = "printed"  # the reading of ι (controller.iota)
     margins: dict = field(default_factory=dict)  # loop -> LoopMargins (core/law/margins.py)
+    reading: str = "sound"  # the file's: sound or paper (reading_of)
+    holds: bool = False  # every condition of the file's own reading holds
+    sound_failing: tuple = ()  # reading paper: the Conditions the sound reading refuses
+    thrust_min: float = 0.0  # the least thrust the law commands, N (allocation_lower)
 
     @property
     def failing(self) -> list:
@@ -84,10 +111,31 @@ class Certificate:
                 return c
         raise KeyError(name)
 
+    @property
+    def verdict(self) -> str:
+        """One line: CERTIFIED, or the paper's reading beside the sound one, or what fails."""
+        if self.certified and self.reading == "sound":
+            return "CERTIFIED"
+        if self.reading == "paper":
+            sound = (
+                "holds" if self.certified else "refused by " + ", ".join(c.name for c in self.sound_failing)
+            )
+            own = "holds" if self.holds else "fails " + ", ".join(c.name for c in self.failing)
+            head = "PAPER'S READING HOLDS" if self.holds else "NOT CERTIFIED"
+            return (
+                f"{head}: paper's reading: {own}; sound reading: {sound} (only the sound reading is a proof)"
+            )
+        return "NOT CERTIFIED: fails " + ", ".join(c.name for c in self.failing)
+
     def as_dict(self) -> dict:
         return {
             "certified": self.certified,
+            "reading": self.reading,
+            "holds": self.holds,
+            "sound_failing": [c.as_dict() for c in self.sound_failing],
+            "verdict": self.verdict,
             "thrust_max": self.thrust_max,
+            "thrust_min": self.thrust_min,
             "torque_max": list(self.torque_max),
             "lambda_ddot": self.lambda_ddot,
             "iota": self.iota,
@@ -98,11 +146,46 @@ class Certificate:
         }
 
 
-def thrust_bound(cfg, env: Envelope | None = None) -> float:
-    """(40): ``T < m(g + √3(Mv + Mζ) + (Ka12² + Ka3²)^½)`` for the certified envelope."""
-    c, veh = cfg.controller, cfg.vehicle
+def thrust_bound(cfg, env: Envelope | None = None, reading: str | None = None) -> float:
+    """The thrust the law can command at most, N, for the certified envelope. The paper's
+    reading: (40), ``m(g + √3(Mv + Mζ) + (Ka12² + Ka3²)^½)``. The sound reading: the exact
+    largest ``m‖up‖`` over the box ``up = g e3 + p̈d − σv − σζ`` (19) ranges in (each
+    component of ``σv + σζ`` below ``S = Mv + Mζ``, ``‖p̈d,12‖ ≤ Ka12``, ``|p̈d,3| ≤ Ka3``),
+    ``m((Ka12 + √2 S)² + (g + Ka3 + S)²)^½``, which (40) bounds by the triangle inequality
+    and ``‖·‖ ≤ √3 ‖·‖∞``. ``reading``: the config's (:func:`reading_of`) when not given."""
+    c = cfg.controller
     env = certified_envelope(cfg) if env is None else env
-    return veh.mass * (veh.gravity + math.sqrt(3) * (c.M_v + c.M_zeta) + math.hypot(env.K_a12, env.K_a3))
+    return thrust_of_levels(cfg.vehicle, env, c.M_v + c.M_zeta, reading or reading_of(c))
+
+
+def thrust_of_levels(veh, env: Envelope, S: float, reading: str) -> float:
+    """:func:`thrust_bound` of the levels' sum ``S = Mv + Mζ`` (m/s²), N."""
+    if reading == "sound":
+        return veh.mass * math.hypot(env.K_a12 + math.sqrt(2) * S, veh.gravity + env.K_a3 + S)
+    return veh.mass * (veh.gravity + math.sqrt(3) * S + math.hypot(env.K_a12, env.K_a3))
+
+
+def torque_bounds(cfg, lam: dict) -> list:
+    """(60): ``|τi| ≤ Ji Λω̇ + ½|Jk − Jj| Λω² + ιi`` per body axis, N m, with Lemma 5's
+    constants ``lam`` (:func:`lemma5_constants`) and ι of the config's reading."""
+    J = np.asarray(cfg.vehicle.inertia, float)
+    iota = iota_bound(cfg.controller)
+    out = []
+    for i in range(3):
+        j, k = [a for a in range(3) if a != i]
+        # ½|Jk − Jj| Λω²: nothing for equal inertias, even with no bound on ωd (0 · inf)
+        gyro = 0.5 * abs(J[k] - J[j]) * _sq(lam["Lambda_omega"]) if J[k] != J[j] else 0.0
+        out.append(float(J[i] * lam["Lambda_omega_dot"] + gyro + iota[i]))
+    return out
+
+
+def least_thrust(cfg) -> float:
+    """The least thrust at which every torque the law can command under the sound readings,
+    (60), allocates with every rotor ≥ 0, N: the ``controller.thrust_min`` the allocation
+    condition needs (``Allocation.least_thrust_for``)."""
+    snd = _sound(cfg)
+    lam = lemma5_constants(snd, certified_envelope(snd))
+    return Allocation.of(cfg.vehicle).least_thrust_for(torque_bounds(snd, lam))
 
 
 def lemma5_constants(cfg, env: Envelope, lambda_ddot: str | None = None) -> dict:
@@ -139,7 +222,70 @@ def lemma5_constants(cfg, env: Envelope, lambda_ddot: str | None = None) -> dict
 
 
 def certify(cfg, lambda_ddot: str | None = None) -> Certificate:
-    """Evaluate every condition for ``cfg``; see the module docstring."""
+    """Evaluate every condition for ``cfg`` under its own reading (``lambda_ddot`` in place of
+    the config's when given), and under the sound readings when that is not them; see the
+    module docstring and :class:`Certificate`."""
+    reading = reading_of(cfg.controller, lambda_ddot)
+    own = _certify(cfg, lambda_ddot, reading)
+    if reading == "sound":
+        return own
+    sound = _certify(_sound(cfg), None, "sound")
+    return replace(
+        own,
+        certified=sound.certified,
+        reading="paper",
+        sound_failing=tuple(sound.failing),
+    )
+
+
+def allocation_conditions(cfg, thrust_hi: float, torque_bound, D_up: float) -> list[tuple]:
+    """The wrench the law can command, allocated (9): every rotor in ``[0, Ti,max]`` for every
+    thrust in ``[T_lo, T_hi]`` and torque ``|τi| ≤ (60)i`` together (``Allocation.wrench_extremes``:
+    exact over that box). ``T_hi`` is :func:`thrust_bound` (or ``Tmin`` above it); ``T_lo`` the
+    thrust the law can least command: ``max(Tmin, m D_up)`` with the paper's thrust
+    (``D_up = g − Ka3 − Mv − Mζ``, a lower bound on ``up3``),
+    ``Tmin`` with the projected one (0 when inverted). ``(name, lhs, rhs, relation, description)``."""
+    c, veh = cfg.controller, cfg.vehicle
+    alloc = Allocation.of(veh)
+    t_min = float(c.thrust_min)
+    # ‖up‖ ≥ up3 > g − Ka3 − Mv − Mζ (each |σ| below its level; Lemma 5's D has σ(M), a reading)
+    t_lo = t_min if c.thrust == "projected" else max(t_min, veh.mass * D_up)
+    t_hi = max(thrust_hi, t_min)
+    lo, hi = alloc.wrench_extremes(t_lo, t_hi, torque_bound)
+    cap = np.asarray(veh.rotor_thrust_max, float)
+    up = int(np.argmax(hi - cap))
+    down = int(np.argmin(lo))
+    need = alloc.least_thrust_for(torque_bound)
+    return [
+        (
+            "allocation_upper",
+            hi[up],
+            cap[up],
+            "<=",
+            f"rotor {up + 1} of A⁻¹[T; τ] <= T{up + 1},max for every T <= {t_hi:.4g} N ((40)) and "
+            f"|τ| <= (60) together",
+        ),
+        (
+            "allocation_lower",
+            0.0,
+            lo[down],
+            "<=",
+            f"0 <= rotor {down + 1} of A⁻¹[T; τ] for every T >= {t_lo:.4g} N and |τ| <= (60) together "
+            f"(the torques need T >= {need:.4g} N: controller.thrust_min"
+            + (", thrust: projected commands 0 when inverted)" if c.thrust == "projected" else ")"),
+        ),
+        (
+            "thrust_min_below_bound",
+            t_min,
+            thrust_hi,
+            "<=",
+            "controller.thrust_min <= (40)'s thrust bound",
+        ),
+    ]
+
+
+def _certify(cfg, lambda_ddot: str | None, reading: str) -> Certificate:
+    """:func:`certify` under one reading; the sound one adds the allocation of the wrench."""
     c, veh = cfg.controller, cfg.vehicle
     fam = c.saturation
     sp, sv = Saturation(c.M_p, fam), Saturation(c.M_v, fam)
@@ -184,7 +330,7 @@ def certify(cfg, lambda_ddot: str | None = None) -> Certificate:
         j, k = [a for a in range(3) if a != i]
         add(
             lbl,
-            J[i] * nu_wd + abs(J[k] - J[j]) * nu_w + c.d_Mtheta,
+            J[i] * nu_wd + abs(J[k] - J[j]) * nu_w + per_axis(c.d_Mtheta)[i],
             veh.torque_max[i],
             "<",
             f"J{i + 1} ν*ω̇ + |J{k + 1} - J{j + 1}| ν*ω + dMϑ < τ{ax},max (actuator)",
@@ -214,13 +360,14 @@ def certify(cfg, lambda_ddot: str | None = None) -> Certificate:
         "Mv + Mζ < ρa1 = g - Ka3 (positive vertical thrust)",
     )
     rho_a2 = veh.thrust_max - m * (g + Ka)
-    add(
-        "22d_thrust",
-        c.M_v + c.M_zeta,
-        rho_a2 / (math.sqrt(3) * m),
-        "<",
-        "Mv + Mζ < ρa2/(√3 m), ρa2 = Tmax - m(g + (Ka12²+Ka3²)^½)",
-    )
+    if reading == "paper":  # the sound reading checks the thrust the law can command: thrust_box
+        add(
+            "22d_thrust",
+            c.M_v + c.M_zeta,
+            rho_a2 / (math.sqrt(3) * m),
+            "<",
+            "Mv + Mζ < ρa2/(√3 m), ρa2 = Tmax - m(g + (Ka12²+Ka3²)^½)",
+        )
 
     # integral capacities
     dp = np.asarray(cfg.simulation.force_disturbance, float)
@@ -232,28 +379,45 @@ def certify(cfg, lambda_ddot: str | None = None) -> Certificate:
         "<",
         "‖dp/m‖∞ < Mζ (the position integral absorbs the modelled force disturbance)",
     )
-    add("eps_capacity", c.d_Mtheta, min(per_axis(c.M_eps)), "<", "dMϑ < Mϵ (on every axis)")
+    d_th = np.asarray(per_axis(c.d_Mtheta))
+    tight = int(np.argmax(d_th / np.asarray(per_axis(c.M_eps))))  # the axis with the least room
+    add(
+        "eps_capacity",
+        d_th[tight],
+        per_axis(c.M_eps)[tight],
+        "<",
+        f"dMϑ,i < Mϵ,i (on every axis; worst {axes[tight]})",
+    )
+    cover = int(np.argmax(np.abs(dth) - d_th))
     add(
         "d_Mtheta_covers_model",
-        float(np.max(np.abs(dth))),
-        c.d_Mtheta,
+        float(abs(dth[cover])),
+        float(d_th[cover]),
         "<=",
-        "‖dϑ‖∞ of the modelled torque disturbance <= dMϑ",
+        f"|dϑ,i| of the modelled torque disturbance <= dMϑ,i (worst {axes[cover]})",
     )
 
     # Lemma 5 and the bounds (40), (60)
     lam = lemma5_constants(cfg, env, lambda_ddot)
     add("lemma5_denominator", 0.0, lam["D"], "<", "0 < D = g - Ka3 - σv(Mv) - σζ(Mζ)")
-    T_bound = thrust_bound(cfg, env)  # (40)
-    add("40_thrust", T_bound, veh.thrust_max, "<", "m(g + √3(Mv + Mζ) + (Ka12²+Ka3²)^½) < Tmax (actuator)")
+    T_bound = thrust_bound(cfg, env, reading)  # (40), or its box form
+    if reading == "paper":
+        add(
+            "40_thrust", T_bound, veh.thrust_max, "<", "m(g + √3(Mv + Mζ) + (Ka12²+Ka3²)^½) < Tmax (actuator)"
+        )
+    else:
+        add(
+            "thrust_box",
+            T_bound,
+            veh.thrust_max,
+            "<",
+            "m((Ka12 + √2(Mv + Mζ))² + (g + Ka3 + Mv + Mζ)²)^½ < Tmax (actuator): the most the law "
+            "can command, (40) and (22d)'s ρa2 without the √3 of a box's norm",
+        )
     iota = iota_bound(c)
-    torque_bound = []
-    for i, (lbl, ax) in enumerate(zip(("51a", "51b", "51c"), axes)):
+    torque_bound = torque_bounds(cfg, lam)  # (60)
+    for i, (lbl, ax, b) in enumerate(zip(("51a", "51b", "51c"), axes, torque_bound)):
         j, k = [a for a in range(3) if a != i]
-        # ½|Jk − Jj| Λω²: nothing for equal inertias, even with no bound on ωd (0 · inf)
-        gyro = 0.5 * abs(J[k] - J[j]) * _sq(lam["Lambda_omega"]) if J[k] != J[j] else 0.0
-        b = J[i] * lam["Lambda_omega_dot"] + gyro + iota[i]  # (60)
-        torque_bound.append(b)
         add(
             lbl,
             b,
@@ -272,6 +436,10 @@ def certify(cfg, lambda_ddot: str | None = None) -> Certificate:
     # the vehicle's declared uncertainty and aerodynamics (core/law/robust.py); none declared: none
     for name, lhs, rhs, rel, desc in robust_conditions(cfg, env, T_bound):
         add(name, lhs, rhs, rel, desc)
+    if reading == "sound":  # the paper checks each axis alone (rotor_*), never the wrench
+        D_up = g - env.K_a3 - c.M_v - c.M_zeta
+        for name, lhs, rhs, rel, desc in allocation_conditions(cfg, T_bound, torque_bound, D_up):
+            add(name, lhs, rhs, rel, desc)
 
     lam.update(
         {
@@ -282,9 +450,9 @@ def certify(cfg, lambda_ddot: str | None = None) -> Certificate:
             "nu_omega_dot_star": nu_wd,
         }
     )
-    certified = all(cd.holds for cd in conds)
+    holds = all(cd.holds for cd in conds)
     return Certificate(
-        certified,
+        holds and reading == "sound",
         T_bound,
         tuple(torque_bound),
         lam,
@@ -293,4 +461,8 @@ def certify(cfg, lambda_ddot: str | None = None) -> Certificate:
         lambda_ddot or c.lambda_ddot,
         c.iota,
         margins,
+        reading,
+        holds,
+        (),
+        float(c.thrust_min),
     )

@@ -295,6 +295,7 @@ class TrackingController:
         )
         self._exact_yaw_rate = c.yaw_rate == "exact"
         self._projected = c.thrust == "projected"
+        self._thrust_min = float(c.thrust_min)
         self.reset()
 
     def reset(self) -> None:
@@ -445,6 +446,8 @@ class TrackingController:
         if self._projected:  # controller.thrust: projected, T = m‖up‖ max(0, e3ᵀ R̃ e3)
             c = R_d[0][2] * R[0][2] + R_d[1][2] * R[1][2] + R_d[2][2] * R[2][2]  # (Rd e3)·(R e3)
             thrust = thrust * c if c > 0.0 else 0.0
+        if thrust < self._thrust_min:  # controller.thrust_min: the torques stay realisable
+            thrust = self._thrust_min
         cmd = Command(float(t), "tracking", self._actuation(thrust, att.torque), terms)
         self._commit(t, zeta_a, eps_a, pos.zeta_dot, att.eps_dot)
         return cmd
@@ -463,7 +466,7 @@ class TrackingController:
 
         ``R_d`` body→world, ``omega_d`` and ``omega_d_dot`` in the body frame of
         ``R_d`` and exact (``Ṙd = Rd[ωd]×``); ``thrust`` in N is clipped to
-        ``[0, m(g + √3(Mv + Mζ) + Ka)]``, the bound (40). ``ref``, when given,
+        ``[Tmin, m(g + √3(Mv + Mζ) + Ka)]`` (``controller.thrust_min``, the bound (40)). ``ref``, when given,
         only fills the position-error diagnostics.
         """
         (p_a, v_a, _, _), (p, v, R, w) = _checked_state(state)
@@ -475,7 +478,7 @@ class TrackingController:
         zeta, eps = self._advance(float(t))
         R_d_rows = R_d.tolist()
         theta, att = self._attitude(R, w, R_d_rows, omega_d.tolist(), omega_d_dot.tolist(), eps)
-        thrust = float(min(max(thrust, 0.0), self.thrust_bound))
+        thrust = float(min(max(thrust, self._thrust_min), max(self.thrust_bound, self._thrust_min)))
         p_err = p_a - ref.position if ref is not None else np.zeros(3)
         v_err = v_a - ref.velocity if ref is not None else np.zeros(3)
         sigma_zeta = [self.sat_zeta.scalar(self.cfg.controller.k_zeta * z) for z in zeta]

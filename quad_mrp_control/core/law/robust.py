@@ -38,7 +38,7 @@ from __future__ import annotations
 
 import math
 
-from ..reference.trajectory import make_trajectory
+from ..reference.trajectory import certified_envelope, make_trajectory
 from .margins import _TITLES, LOOPS, compared, plant_margins, required_delay_margin
 
 LEVEL_MARGIN = 0.9  # the worst steady disturbance fits in this much of Mζ
@@ -123,3 +123,39 @@ def robust_conditions(cfg, env, thrust_bound: float) -> list[tuple]:
             )
         )
     return out
+
+
+def mass_headroom(cfg) -> float:
+    """The largest mass uncertainty ``u`` the vehicle's thrust margin allows under the
+    certificate, whatever the gains: ``robust_zeta`` sets the least ``Mζ`` for ``u`` (with the
+    declared drag and wind), (22b) the least ``Mv`` (``σv(Mv) > 2(bMp + Mζ)``), and the
+    thrust the law can then command (``thrust_box``, (22d)) must stay below ``Tmax`` and
+    ``Σ Ti,max`` with no torque at all (the allocation needs more). A bound from above:
+    the gains, the margins and the torques only take from it (``robust_thrust`` holds with
+    ``robust_zeta`` up to the envelope's shape). Bisection, to 1e-4."""
+    from .certifier import reading_of, thrust_of_levels  # the certifier imports this module
+    from .saturation import Saturation
+
+    veh, c = cfg.vehicle, cfg.controller
+    env = certified_envelope(cfg)
+    m, g = veh.mass, veh.gravity
+    Ka = math.hypot(env.K_a12, env.K_a3)
+    V = airspeed_max(cfg)
+    dp = max(abs(x) for x in cfg.simulation.force_disturbance)
+    ratio = Saturation(1.0, c.saturation).ratio  # M/σ(M) of the family
+    cap = min(veh.thrust_max, sum(veh.rotor_thrust_max))
+
+    def fits(u: float) -> bool:
+        F = drag_max(veh, V, m * (1 + u) * (g + Ka))
+        M_zeta = max((u * (g + Ka) + (dp + F) / m) / LEVEL_MARGIN, 1e-9)
+        M_v = 2 * (c.b_Mp + M_zeta) * ratio
+        T = thrust_of_levels(veh, env, M_v + M_zeta, reading_of(c))
+        return M_v + M_zeta < g - env.K_a3 and T < cap
+
+    lo, hi = 0.0, 0.5
+    if not fits(lo):
+        return 0.0
+    while hi - lo > 1e-4:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if fits(mid) else (lo, mid)
+    return lo
