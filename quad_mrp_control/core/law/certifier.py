@@ -61,7 +61,6 @@ from .margins import loop_margins, margin_conditions
 from .robust import robust_conditions
 from .saturation import Saturation, per_axis
 
-
 SOUND_READINGS = {"lambda_ddot": "complete", "iota": "sound"}  # the readings that are bounds
 
 
