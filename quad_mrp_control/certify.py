@@ -22,7 +22,8 @@ import math
 import sys
 
 from .core.config import ConfigError, load_config
-from .core.law.certifier import certify
+from .core.law.certifier import certify, least_thrust
+from .core.law.robust import mass_headroom
 
 
 def format_table(cert, cfg) -> str:
@@ -50,6 +51,11 @@ def format_table(cert, cfg) -> str:
         "torque bounds (60): |τ| <= ("
         + ", ".join(f"{x:.4f}" for x in cert.torque_max)
         + f") N m   (actuator limits {tuple(cfg.vehicle.torque_max)} N m)",
+        f"least thrust: controller.thrust_min = {cfg.controller.thrust_min:.4g} N; the torques (60) of the "
+        f"sound reading allocate with every rotor >= 0 from {least_thrust(cfg):.4g} N",
+        f"mass headroom: the thrust margin allows a mass uncertainty of at most ±{100 * mass_headroom(cfg):.1f} % "
+        f"(declared ±{100 * cfg.vehicle.mass_uncertainty:g} %; robust_zeta, 22b and the thrust the law can "
+        "command, whatever the gains, with no torque)",
     ]
     if cert.reading == "paper" and cert.sound_failing:
         lines += ["", "the sound reading (lambda_ddot complete, iota sound, the allocation) refuses:"]
@@ -112,7 +118,9 @@ def main(argv=None) -> int:
         return 2
     cert = certify(cfg, args.lambda_ddot)
     if args.json:
-        print(json.dumps(cert.as_dict(), indent=2))
+        d = cert.as_dict()
+        d["least_thrust"], d["mass_headroom"] = least_thrust(cfg), mass_headroom(cfg)
+        print(json.dumps(d, indent=2))
     else:
         print(format_table(cert, cfg))
     return exit_status(cert)

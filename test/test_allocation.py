@@ -228,3 +228,41 @@ def test_sufficiency_flags_each_violated_relation_separately(alloc):
         rel = alloc.sufficiency(limits[0], limits[1:])
         violated = [lhs > rhs for _, lhs, rhs in rel]
         assert violated == [j == i for j in range(4)]
+
+
+@given(
+    allocations(),
+    st.floats(0.0, 4.0),
+    st.floats(0.0, 8.0),
+    st.lists(st.floats(0.0, 0.3), min_size=3, max_size=3),
+)
+@fast
+def test_wrench_extremes_bound_every_wrench_of_the_box_and_are_reached(alloc, t_lo, dt, tau):
+    """Each rotor is affine in (T, τ): over T in [T_lo, T_hi], |τi| ≤ τ̄i its least and
+    greatest values are at vertices, which wrench_extremes finds; random wrenches of the box
+    stay between them."""
+    t_hi = t_lo + dt
+    lo, hi = alloc.wrench_extremes(t_lo, t_hi, tau)
+    rng = np.random.default_rng(0)
+    T = rng.uniform(t_lo, t_hi, 200)
+    taus = rng.uniform(-1.0, 1.0, (200, 3)) * np.asarray(tau)
+    rot = np.array([alloc.rotors_from_wrench(t, q) for t, q in zip(T, taus)])
+    assert np.all(rot >= lo - 1e-9) and np.all(rot <= hi + 1e-9)
+    corners = np.array(
+        [
+            alloc.rotors_from_wrench(t, np.asarray(s) * tau)
+            for t in (t_lo, t_hi)
+            for s in itertools.product([-1, 1], repeat=3)
+        ]
+    )
+    assert np.allclose(corners.min(axis=0), lo) and np.allclose(corners.max(axis=0), hi)
+
+
+@given(allocations(), st.lists(st.floats(0.0, 0.3), min_size=3, max_size=3))
+@fast
+def test_least_thrust_for_is_where_every_torque_allocates_with_rotors_at_least_0(alloc, tau):
+    t = alloc.least_thrust_for(tau)
+    lo, _ = alloc.wrench_extremes(t, t, tau)
+    assert np.min(lo) == pytest.approx(0.0, abs=1e-9)
+    lo_below, _ = alloc.wrench_extremes(0.99 * t, 0.99 * t, tau)
+    assert t == 0.0 or np.min(lo_below) < 0.0

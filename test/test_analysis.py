@@ -498,7 +498,7 @@ def test_the_scenario_summary_has_the_phases_between_the_flips(paper):
         assert ph["position_error_m"]["samples"] == int(m.sum())
         assert close(ph["position_error_m"]["rms"], np.sqrt(np.mean(pe[m] ** 2)))
         assert close(ph["yaw_error_deg"]["max"], np.degrees(np.max(np.abs(log["yaw_err"][m]))))
-    assert s["certified"] is True and s["margins"]["within_certified_bounds"] is True
+    assert s["holds"] is True and s["margins"]["within_certified_bounds"] is True
 
 
 def test_odometry_the_controller_never_saw_or_took_late_is_shown(hover, tmp_path):

@@ -70,8 +70,8 @@ CONFIGS["tanh-exact-rate_mrp-per_axis"] = _BASE.with_(
     controller={**PER_AXIS, "attitude_integral": "rate_mrp", "c_eps": 0.5}
 )
 CONFIGS["tanh-exact-mrp-projected"] = _BASE.with_(
-    controller={"attitude_integral": "mrp", "c_eps": 0.5, "thrust": "projected"}
-)
+    controller={"attitude_integral": "mrp", "c_eps": 0.5, "thrust": "projected", "thrust_min": 1.0}
+)  # the floor Tmin acts where the projection falls below it (tilted, inverted)
 # the consecutive steps: each family, each yaw_rate, each attitude_integral at least once
 STEP_CONFIGS = [
     "tanh-exact-rate",

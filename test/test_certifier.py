@@ -4,6 +4,7 @@ envelope it relies on (quad_mrp_control/core/reference/trajectory.py)."""
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 from pathlib import Path
 
@@ -433,3 +434,50 @@ def test_the_printed_iota_is_not_a_bound_and_the_sound_one_is(experiment):
         sound = np.asarray(iota_bound(per.with_(controller={"iota": "sound"}).controller)) - 2e-9
         assert np.all(worst <= sound), (worst, sound)
         assert np.any(worst > 1.5 * printed), (worst, printed)
+
+
+def test_thrust_box_is_the_largest_commanded_thrust_and_below_40(experiment):
+    """The sound reading's thrust bound is the exact maximum of m‖up‖ over the box (19) ranges
+    in; (40) bounds it from above by the triangle inequality and √3."""
+    snd = experiment.with_(controller={"lambda_ddot": "complete", "iota": "sound"})
+    cert = certify(snd)
+    c, env, m, g = snd.controller, cert.envelope, snd.vehicle.mass, snd.vehicle.gravity
+    box = cert.condition("thrust_box")
+    assert box.lhs == cert.thrust_max < certify(experiment).thrust_max
+    S = c.M_v + c.M_zeta
+    rng = np.random.default_rng(3)
+    w = rng.uniform(-S, S, (20000, 3))
+    w[:8] = np.array(list(itertools.product([-S, S], repeat=3)))
+    a = rng.uniform(-1, 1, (20000, 3))
+    a[:, :2] *= env.K_a12 / np.maximum(np.linalg.norm(a[:, :2], axis=1, keepdims=True), 1.0)
+    a[:, 2] *= env.K_a3
+    a[:8] = (env.K_a12 / math.sqrt(2), env.K_a12 / math.sqrt(2), env.K_a3)
+    up = a + w + (0.0, 0.0, g)
+    assert np.max(m * np.linalg.norm(up, axis=1)) <= cert.thrust_max * (1 + 1e-12)
+    assert np.max(m * np.linalg.norm(up, axis=1)) == pytest.approx(cert.thrust_max, rel=2e-3)
+
+
+def test_the_allocation_takes_the_least_thrust_of_the_thrust_law(experiment):
+    """With the paper's thrust the law commands at least m(g − Ka3 − Mv − Mζ); with the projected
+    one 0 (inverted) or controller.thrust_min: allocation_lower names the least thrust."""
+    snd = experiment.with_(controller={"lambda_ddot": "complete", "iota": "sound"})
+    c, m, g = snd.controller, snd.vehicle.mass, snd.vehicle.gravity
+    env = certify(snd).envelope
+    assert (
+        f"T >= {m * (g - env.K_a3 - c.M_v - c.M_zeta):.4g} N"
+        in certify(snd).condition("allocation_lower").description
+    )
+    proj = snd.with_(controller={"thrust": "projected"})
+    low = certify(proj).condition("allocation_lower")
+    assert "T >= 0 N" in low.description and "projected" in low.description
+    floor = certify(proj.with_(controller={"thrust_min": 0.5})).condition("allocation_lower")
+    assert "T >= 0.5 N" in floor.description and floor.rhs > low.rhs
+
+
+def test_d_mtheta_per_axis_is_checked_per_axis(experiment):
+    cfg = experiment.with_(controller={"d_Mtheta": [0.017, 0.017, 0.001]})
+    cert = certify(cfg)
+    assert cert.condition("eps_capacity").holds
+    bad = certify(cfg.with_(controller={"M_eps": [0.02, 0.02, 0.0009]}))
+    c = bad.condition("eps_capacity")
+    assert not c.holds and (c.lhs, c.rhs) == (0.001, 0.0009) and "psi" in c.description

@@ -31,9 +31,9 @@ def run(request):
     return request.param, cfg, log, summarize_log(cfg, log)
 
 
-def test_scenario_is_certified_and_long_enough(run):
+def test_scenario_holds_under_its_reading_and_is_long_enough(run):
     _, cfg, log, s = run
-    assert s["certified"]
+    assert s["holds"] and s["reading"] == "paper" and not s["certified"]
     assert log["t"][-1] >= 45.0
     assert list(cfg.simulation.flip_times) == [10.0, 20.0]
 

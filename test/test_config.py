@@ -752,7 +752,7 @@ def test_a_dump_with_the_unset_sentinels_loads_as_the_file_it_came_from(tmp_path
     assert all(getattr(cfg.envelope, f.name) is None for f in dataclasses.fields(cfg.envelope))
     assert cfg.controller.min_delay_margin is None
     a, b = certify(cfg).as_dict(), certify(want).as_dict()
-    assert a == b and a["certified"]
+    assert a == b and a["holds"]
 
 
 @pytest.mark.parametrize("value", [-1.0, -0.25, -1])

@@ -239,6 +239,22 @@ def test_each_axis_saturates_at_its_own_level_and_the_yaw_torque_at_its_bound(cf
     )
 
 
+def test_thrust_min_floors_the_thrust_upside_down_and_in_the_attitude_loop(cfg):
+    """controller.thrust_min: T = max(Tmin, ·), so that upside down (projected thrust 0) the
+    torques stay realisable with every rotor ≥ 0; upright it does not act."""
+    from quad_mrp_control.core.law.rotation import rot_x
+
+    floor = cfg.with_(controller={"thrust": "projected", "thrust_min": 1.2})
+    state, ref = at_reference(cfg)
+    up = TrackingController(floor).update(0.0, state, ref)
+    assert up.thrust == pytest.approx(TrackingController(cfg).update(0.0, state, ref).thrust, rel=1e-12)
+    inv = VehicleState(state.position, state.velocity, state.rotation @ rot_x(np.pi), state.angular_velocity)
+    cmd = TrackingController(floor).update(0.0, inv, ref)
+    assert cmd.thrust == 1.2
+    att = TrackingController(floor).update_attitude(0.0, inv, np.eye(3), np.zeros(3), np.zeros(3), 0.0)
+    assert att.thrust == 1.2
+
+
 def test_the_projected_thrust_is_none_upside_down_and_the_papers_upright(cfg):
     """controller.thrust: projected scales T = m‖up‖ by max(0, (R e3)·(Rd e3)): upside down
     nothing pushes the vehicle down; at the reference it is the paper's thrust; tilted by

@@ -119,7 +119,8 @@ def test_every_key_each_node_publishes_is_in_the_schema(ros_context, tmp_path):
         ctl = ControllerNode(context=ros_context, parameter_overrides=config_overrides("hover"))
         nodes.append(ctl)
         v = _check_status(ctl.status(), "controller")
-        assert v["certified"] is True and len(v["torque_bound_Nm"]) == 3
+        assert v["certified"] is False and v["reading"] == "paper" and len(v["torque_bound_Nm"]) == 3
+        assert "allocation_upper" in v["sound_refused_by"]  # hover.yaml: the paper's reading
         sim = SimNode(context=ros_context, parameter_overrides=config_overrides("hover"))
         nodes.append(sim)
         stats = sim.stats()

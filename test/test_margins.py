@@ -304,9 +304,10 @@ def test_every_margin_condition_is_in_the_certificate_by_name(table1):
 
 @pytest.mark.parametrize("path", CONFIGS, ids=[p.stem for p in CONFIGS])
 def test_every_shipped_config_certifies_with_its_margins(path, capsys):
-    assert certify_cli.main([str(path)]) == 0
+    paper = "paper" in path.stem or path.stem == "hover"  # the paper's reading: exit 3
+    assert certify_cli.main([str(path)]) == (3 if paper else 0)
     out = capsys.readouterr().out
-    assert "loop margins" in out and "CERTIFIED" in out
+    assert "loop margins" in out and ("PAPER'S READING HOLDS" if paper else "CERTIFIED") in out
     for loop in LOOPS:
         assert f"margin_{loop}_phase" in out and f"  {loop} " in out
 

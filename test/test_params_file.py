@@ -460,13 +460,13 @@ def test_a_dump_of_a_running_controller_node_is_a_file_every_tool_takes(ros_cont
         params
     )
 
-    # certify: exit 0 and the original file's certificate
+    # certify: the original file's certificate and exit status (3: the paper's reading holds)
     dumped, original = (
         _run_tool("quad_mrp_control.certify", str(path), "--json"),
         _run_tool("quad_mrp_control.certify", str(EXPERIMENT), "--json"),
     )
-    assert dumped.returncode == 0, dumped.stderr
-    assert original.returncode == 0, original.stderr
+    assert dumped.returncode == 3, dumped.stderr
+    assert original.returncode == 3, original.stderr
     assert json.loads(dumped.stdout) == json.loads(original.stdout)
 
     # the launcher's reader of --config (tools/orchestrator.py: load_config)
@@ -486,14 +486,14 @@ def test_a_dump_of_a_running_controller_node_is_a_file_every_tool_takes(ros_cont
         again = ControllerNode(context=ctx)
         try:
             assert again.get_fully_qualified_name() == fqn
-            assert again.sup.cfg == cfg and again.sup.certificate.certified
+            assert again.sup.cfg == cfg and again.sup.certificate.holds
         finally:
             again.destroy_node()
     finally:
         rclpy.try_shutdown(context=ctx)
     # ... and a node started with --params-file d.yaml starts and certifies
     out = _starts("quad_mrp_control.nodes.controller_node", path, *ns_args, ready="ready:")
-    assert "FATAL" not in out and "certifier: CERTIFIED" in out, out
+    assert "FATAL" not in out and "certifier: PAPER'S READING HOLDS" in out, out
 
 
 def test_every_tool_refuses_a_too_large_file_with_the_same_line(tmp_path):

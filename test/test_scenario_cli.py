@@ -38,7 +38,7 @@ def test_hover_scenario_writes_npz_log_and_summary(tmp_path):
     for key in ("thrust", "torque", "rotors", "pd", "sigma_theta", "theta_err", "mrp_set"):
         assert key in log.files
     s = json.loads((tmp_path / "h" / "summary.json").read_text())
-    assert s["certified"] and s["margins"]["within_certified_bounds"]
+    assert s["holds"] and s["margins"]["within_certified_bounds"]
     assert set(s["phases"]["start"]) >= {"position_error_m", "attitude_error_mrp", "yaw_error_deg"}
     assert set(s["tracking"]) == set(TRACKING_BLOCKS)
     assert "mean |p~| last 5 s" in r.stdout

@@ -16,6 +16,8 @@
 #           center-to-rotor, 0.10 m rotor radius; the AR.Drone: 0.46 kg, 0.175 m, ~0.1 m).
 # [std]     standard gravity 9.81 m/s², as every shipped config.
 # [derived] computed here from the values above (the formula is in the comment).
+# [declared] what the file is certified for, not a measurement (vehicle.*_uncertainty, *_drag_max,
+#            wind_max): certify turns it into the robust_* conditions; the comment says what it covers.
 #
 # No public source gives the AR.Drone 2.0's rotor drag (yaw) coefficient or its motor time constant
 # (the paper's rotor model is in Martins et al. 2021a, not public here): ci and tau_m are ESTIMATES,
@@ -44,7 +46,7 @@
       delta: 0.06
       alpha_l: 0.5
       b_Mp: 0.02
-      d_Mtheta: [0.009, 0.009, 0.0009]
+      d_Mtheta: [0.009, 0.009, 0.0003]
       yaw_rate: exact
       attitude_integral: mrp
       c_eps: 0.0755941558635872
@@ -67,11 +69,11 @@
       torque_max: [0.3834, 0.3834, 0.0756]    # N m [derived] per-axis rotor capacity: 2 L Ti,max = 0.3835 (roll, pitch), 2 ci Ti,max = 0.0756 (yaw), rounded down; about hover (T = m g) only L min(mg, 4Ti,max - mg) = 0.209 N m is left for roll/pitch
       rotor_time_constant: 0.005              # tau_m, s ESTIMATE [rotorpy] tau_m = 0.005 (Hummingbird); the least supported number of this file
       motor_model: rotor_speed                # [rotorpy] first-order lag of the rotor speed, Ti = k_eta wi²
-      mass_uncertainty: 0.03                  # declared: the real mass within ±3 %; certify: its thrust-to-weight of 1.37 allows at most ±4.3 % (mass headroom), the torques need the rest
-      inertia_uncertainty: 0.3                # declared: each inertia within ±30 % (indoor hull or outdoor)
-      parasitic_drag_max: [0.01, 0.01, 0.02]  # N s²/m², declared: ½ ρ C_D A of the hull, rounded up
-      rotor_drag_max: 0.03                    # N s/(m √N), declared: ESTIMATE, [rotorpy] Crazyflie k_d/√k_eta = 0.0068 scaled with the rotor radius (k_d/√k_eta ∝ R: 100 mm / 23 mm = 4.3), rounded up
-      wind_max: 0.2                           # m/s, declared: the draft of a motion-capture lab (mean and gust)
+      mass_uncertainty: 0.01                  # [declared] the real mass within ±3 %; certify: its thrust-to-weight of 1.37 allows at most ±4.3 % (mass headroom), the torques need the rest
+      inertia_uncertainty: 0.3                # [declared] each inertia within ±30 % (indoor hull or outdoor)
+      parasitic_drag_max: [0.01, 0.01, 0.02]  # N s²/m², [declared] ½ ρ C_D A of the hull, rounded up
+      rotor_drag_max: 0.03                    # N s/(m √N), [declared] ESTIMATE, [rotorpy] Crazyflie k_d/√k_eta = 0.0068 scaled with the rotor radius (k_d/√k_eta ∝ R: 100 mm / 23 mm = 4.3), rounded up
+      wind_max: 0.2                           # m/s, [declared] the draft of a motion-capture lab (mean and gust)
     trajectory:
       type: paper                             # [paper] Sec. 7: pd = (r cos ft, r sin ft, z_bar - r cos ft)
       frequency: 0.41887902047863906          # f = 2 pi / 15 rad/s [paper] Sec. 7

@@ -20,6 +20,8 @@
 #            "Data-Driven System Identification of Quadrotors Subject to Motor Delays").
 # [std]      standard gravity 9.81 m/s², as every shipped config.
 # [derived]  computed here from the values above (the formula is in the comment).
+# [declared] what the file is certified for, not a measurement (vehicle.*_uncertainty, *_drag_max,
+#            wind_max): certify turns it into the robust_* conditions; the comment says what it covers.
 /**:
   ros__parameters:
     controller:               # tuned by quad_mrp_control.tune (docs/tuning.md):
@@ -66,11 +68,11 @@
       torque_max: [0.007807, 0.007807, 0.001764]   # N m [derived] per-axis rotor capacity: 2 L Ti,max = 0.0078072 (roll, pitch), 2 ci Ti,max = 0.001764 (yaw), rounded down; about hover only L min(mg, 4Ti,max - mg) = 0.0064 N m is left for roll/pitch
       rotor_time_constant: 0.072              # tau_m, s [rotorpy] crazyflie_params.py tau_m (brushed motors: slow)
       motor_model: rotor_speed                # [rotorpy] first-order lag of the rotor speed, Ti = k_eta wi²
-      mass_uncertainty: 0.04                  # declared: the real mass within ±4 % (RotorPy's Crazyflie: 0.030 kg, +3.4 %); certify: the thrust margin allows at most ±9.5 % (mass headroom), the torques and the margins need the rest; ±10 % does not fit 0.12 N rotors
-      inertia_uncertainty: 0.35               # declared: each inertia within ±35 % ([cf-sim] and RotorPy's Izz 2.89e-5 are +35 % and +33 % of [foerster]'s)
-      parasitic_drag_max: [0.001, 0.001, 0.002]   # N s²/m², declared: ½ ρ C_D A of the 3 x 5 cm body, rounded up ([rotorpy] c_D = 0)
-      rotor_drag_max: 0.007                   # N s/(m √N), declared: [rotorpy] k_d/√k_eta = 1.025e-6/√2.3e-8 = 0.0068, rounded up (its induced inflow k_z/√k_eta = 0.0050 is vertical)
-      wind_max: 0.2                           # m/s, declared: the draft of a motion-capture lab (mean and gust)
+      mass_uncertainty: 0.04                  # [declared] the real mass within ±4 % (RotorPy's Crazyflie: 0.030 kg, +3.4 %); certify: the thrust margin allows at most ±9.5 % (mass headroom), the torques and the margins need the rest; ±10 % does not fit 0.12 N rotors
+      inertia_uncertainty: 0.35               # [declared] each inertia within ±35 % ([cf-sim] and RotorPy's Izz 2.89e-5 are +35 % and +33 % of [foerster]'s)
+      parasitic_drag_max: [0.001, 0.001, 0.002]   # N s²/m², [declared] ½ ρ C_D A of the 3 x 5 cm body, rounded up ([rotorpy] c_D = 0)
+      rotor_drag_max: 0.007                   # N s/(m √N), [declared] [rotorpy] k_d/√k_eta = 1.025e-6/√2.3e-8 = 0.0068, rounded up (its induced inflow k_z/√k_eta = 0.0050 is vertical)
+      wind_max: 0.2                           # m/s, [declared] the draft of a motion-capture lab (mean and gust)
     trajectory:
       type: paper                             # the paper's Sec. 7 experiment: pd = (r cos ft, r sin ft, z_bar - r cos ft)
       frequency: 0.41887902047863906          # f = 2 pi / 15 rad/s (paper, Sec. 7)

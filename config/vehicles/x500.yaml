@@ -12,6 +12,8 @@
 #           (NXP HoverGames kit), a frame of the same class.
 # [std]     standard gravity 9.81 m/s², as every shipped config.
 # [derived] computed here from the values above (the formula is in the comment).
+# [declared] what the file is certified for, not a measurement (vehicle.*_uncertainty, *_drag_max,
+#            wind_max): certify turns it into the robust_* conditions; the comment says what it covers.
 /**:
   ros__parameters:
     controller:               # tuned by quad_mrp_control.tune (docs/tuning.md):
@@ -58,11 +60,11 @@
       torque_max: [2.974, 2.974, 0.2735]      # N m [derived] per-axis rotor capacity: 2 L Ti,max = 2.9749 (roll, pitch), 2 ci Ti,max = 0.27356 (yaw), rounded down; about hover only L min(mg, 4Ti,max - mg) = 2.43 N m is left for roll/pitch
       rotor_time_constant: 0.025              # tau_m, s [px4-gz] timeConstantDown 0.025 (timeConstantUp 0.0125): the slower of the two, one lag for both directions
       motor_model: rotor_speed                # [px4-gz] the motor model lags the rotor speed (motorType velocity), T = motorConstant w²
-      mass_uncertainty: 0.03                  # declared: the real mass within ±8 % (±165 g of battery or payload); certify: the thrust margin allows at most ±10.4 % (mass headroom), the torques need the rest
-      inertia_uncertainty: 0.3                # declared: each inertia within ±30 % (battery placement)
-      parasitic_drag_max: [0.03, 0.03, 0.06]  # N s²/m², declared: ½ ρ C_D A of a 0.05 m² frame, rounded up
-      rotor_drag_max: 0.04                    # N s/(m √N), declared: ESTIMATE, [rotorpy] Crazyflie k_d/√k_eta = 0.0068 scaled with the rotor radius (k_d/√k_eta ∝ R: 127 mm / 23 mm = 5.5), rounded up
-      wind_max: 0.2                           # m/s, declared: the draft of a motion-capture lab (mean and gust)
+      mass_uncertainty: 0.03                  # [declared] the real mass within ±8 % (±165 g of battery or payload); certify: the thrust margin allows at most ±10.4 % (mass headroom), the torques need the rest
+      inertia_uncertainty: 0.3                # [declared] each inertia within ±30 % (battery placement)
+      parasitic_drag_max: [0.03, 0.03, 0.06]  # N s²/m², [declared] ½ ρ C_D A of a 0.05 m² frame, rounded up
+      rotor_drag_max: 0.04                    # N s/(m √N), [declared] ESTIMATE, [rotorpy] Crazyflie k_d/√k_eta = 0.0068 scaled with the rotor radius (k_d/√k_eta ∝ R: 127 mm / 23 mm = 5.5), rounded up
+      wind_max: 0.2                           # m/s, [declared] the draft of a motion-capture lab (mean and gust)
     trajectory:
       type: paper                             # the paper's Sec. 7 experiment: pd = (r cos ft, r sin ft, z_bar - r cos ft)
       frequency: 0.41887902047863906          # f = 2 pi / 15 rad/s (paper, Sec. 7)

@@ -123,8 +123,9 @@ def candidate_config(cfg, x):
     """``cfg`` with the ``controller`` gains and levels of the point ``x`` (see the
     module docstring), ``law: mrp``. ``Mϵ`` is at least 1.05 ``dMϑ`` on every axis (the
     integral must be able to hold the torque disturbance the certificate assumes);
-    ``thrust_min`` is :data:`THRUST_MIN_MARGIN` times the least thrust at which the
-    candidate's torque bound (60) allocates with every rotor ≥ 0 (``allocation_lower``)."""
+    with ``thrust: projected``, ``thrust_min`` is :data:`THRUST_MIN_MARGIN` times the least
+    thrust at which the candidate's torque bound (60) allocates with every rotor ≥ 0
+    (``allocation_lower``); with the paper's thrust, 0."""
     q = point(x)
     J = tuple(float(j) for j in cfg.vehicle.inertia)
     tmax = tuple(float(t) for t in cfg.vehicle.torque_max)
@@ -154,7 +155,10 @@ def candidate_config(cfg, x):
             **levels,
         }
     )
-    # the least thrust at which the torques (60) stay realisable with every rotor ≥ 0
+    # the least thrust at which the torques (60) stay realisable with every rotor ≥ 0; the
+    # paper's thrust has its own, m(g − Ka3 − Mv − Mζ), which the allocation condition checks
+    if cand.controller.thrust == "paper":
+        return cand.with_(controller={"thrust_min": 0.0})
     return cand.with_(controller={"thrust_min": THRUST_MIN_MARGIN * least_thrust(cand)})
 
 

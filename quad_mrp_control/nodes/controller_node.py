@@ -630,17 +630,14 @@ class ControllerNode(Node):
             level, msg = DiagnosticStatus.WARN, f"{mode}: {sup.last_resync}"
         elif not cert.holds:
             level, msg = DiagnosticStatus.WARN, f"{mode}: flying UNCERTIFIED (allow_uncertified)"
-        elif not cert.certified:
-            level, msg = (
-                DiagnosticStatus.WARN,
-                f"{mode}: flying under the paper's reading, not certified ({cert.verdict})",
-            )
         elif rejected > self._w_rejected:
             level, msg = DiagnosticStatus.WARN, f"{mode}: {rejected - self._w_rejected} inputs rejected"
         elif mode in ("waiting", "disarmed"):
             level, msg = DiagnosticStatus.WARN, mode
         else:
             level, msg = DiagnosticStatus.OK, mode
+        if cert.holds and not cert.certified:  # the file's declared reading: accepted, and said
+            msg += " (the paper's reading: not a proof; the sound reading refuses it)"
         return convert.diagnostic_status(
             f"{self.get_fully_qualified_name()}: controller", self.body, level, msg, values
         )

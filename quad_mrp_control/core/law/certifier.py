@@ -261,7 +261,7 @@ def allocation_conditions(cfg, thrust_hi: float, torque_bound, D_up: float) -> l
             hi[up],
             cap[up],
             "<=",
-            f"rotor {up + 1} of A⁻¹[T; τ] <= T{up + 1},max for every T <= {t_hi:.4g} N ((40)) and "
+            f"rotor {up + 1} of A⁻¹[T; τ] <= T{up + 1},max for every T <= {t_hi:.4g} N (thrust_box) and "
             f"|τ| <= (60) together",
         ),
         (
@@ -274,11 +274,12 @@ def allocation_conditions(cfg, thrust_hi: float, torque_bound, D_up: float) -> l
             + (", thrust: projected commands 0 when inverted)" if c.thrust == "projected" else ")"),
         ),
         (
-            "thrust_min_below_bound",
+            "thrust_min_below_tracking",
             t_min,
-            thrust_hi,
-            "<=",
-            "controller.thrust_min <= (40)'s thrust bound",
+            veh.mass * D_up,
+            "<",
+            "controller.thrust_min < m(g - Ka3 - Mv - Mζ), the least thrust (16) commands: the floor acts "
+            "only where the projection takes the thrust away (tilted, inverted), never on the paper's law",
         ),
     ]
 
