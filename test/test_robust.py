@@ -11,12 +11,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from quad_mrp_control.core.law.robust import mass_headroom
 from quad_mrp_control.core import load_config, make_trajectory
 from quad_mrp_control.core.config import ConfigError
 from quad_mrp_control.core.law.certifier import certify
 from quad_mrp_control.core.law.margins import loop_margins, plant_margins
-from quad_mrp_control.core.law.robust import LEVEL_MARGIN, airspeed_max, drag_max
+from quad_mrp_control.core.law.robust import LEVEL_MARGIN, airspeed_max, drag_max, mass_headroom
 from quad_mrp_control.core.sim.closed_loop import simulate
 
 ROOT = Path(__file__).resolve().parents[1]
