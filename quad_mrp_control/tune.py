@@ -502,7 +502,8 @@ def _main(args) -> int:
         return 1
     assert chosen is not None
     print(f"tune: wrote {out} ({report['certified']} of {report['candidates']} candidates certified; "
-          f"tracking RMS {100 * chosen['final']['rms']:.2f} cm, recovery {chosen['final']['t_recover']:.2f} s), "
+          f"tracking RMS {_num(chosen['final']['rms'], '.2f', 100)} cm, recovery "
+          f"{_num(chosen['final']['t_recover'], '.2f')} s), "
           f"{report_json} and {report_png}")  # fmt: skip
     return 0
 

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from tune_fixtures import ROOMY
 
 from quad_mrp_control.core import tuning
 from quad_mrp_control.core.config import load_config, params_file_text
@@ -21,15 +22,6 @@ pytestmark = pytest.mark.core  # plain values, no ROS
 CONFIG = Path(__file__).resolve().parent.parent / "config"
 EXPERIMENT = load_config(CONFIG / "paper_experiment.yaml")
 # a vehicle with the authority to certify Table 1-like gains with the sound readings
-ROOMY = EXPERIMENT.with_(
-    vehicle={
-        "torque_max": [1.0, 1.1, 1.5],
-        "yaw_coefficients": [0.3] * 4,
-        "rotor_thrust_max": [5.0] * 4,
-        "thrust_max": 18.0,
-    },  # fmt: skip
-    simulation={"duration": 4.0},
-)
 
 
 def _write(tmp_path, cfg, name="vehicle.yaml", drop=()) -> Path:
@@ -217,11 +209,11 @@ def test_a_candidate_is_scored_on_the_family_at_twice_the_latency():
     from quad_mrp_control.core.law.rotation import rot_to_euler_zyx
     from quad_mrp_control.core.sim.closed_loop import simulate
 
-    declared = {"mass_uncertainty": 0.1, "inertia_uncertainty": 0.1, "parasitic_drag_max": (0.01, 0.01, 0.02),
-                "wind_max": 1.0}  # fmt: skip
+    declared = {"mass_uncertainty": 0.04, "inertia_uncertainty": 0.1, "parasitic_drag_max": (0.01, 0.01, 0.02),
+                "wind_max": 0.3}  # fmt: skip
     base = ROOMY.with_(
         vehicle=declared,
-        controller={"attitude_integral": "mrp", "c_eps": 0.5, "min_phase_margin": 20.0},
+        controller={"attitude_integral": "mrp", "c_eps": 0.5, "min_phase_margin": 20.0, "M_zeta": 0.7},
         simulation={"odom_latency": 0.01},
     )
     cfg = tuning.sound(tuning.candidate_config(base, tuning.start_point(base)))

@@ -14,6 +14,7 @@ from pathlib import Path
 import pytest
 import yaml
 from proc_helpers import LineReader, clean_env, kill_all
+from tune_fixtures import ROOMY
 
 from quad_mrp_control.core.config import load_config, params_file_text
 from quad_mrp_control.core.law.certifier import certify
@@ -22,13 +23,6 @@ from quad_mrp_control.tune import main
 pytestmark = pytest.mark.batch  # the batch engine: plain values, no ROS
 
 ROOT = Path(__file__).resolve().parent.parent
-# a vehicle with the authority to certify Table 1-like gains with the sound readings (as
-# test_tune.py's): seed 5's first generation has a certified candidate
-ROOMY = load_config(ROOT / "config" / "paper_experiment.yaml").with_(
-    vehicle={"torque_max": [1.0, 1.1, 1.5], "yaw_coefficients": [0.3] * 4, "rotor_thrust_max": [5.0] * 4,
-             "thrust_max": 18.0},
-    simulation={"duration": 4.0},
-)  # fmt: skip
 SEARCH = ("--popsize", "4", "--duration", "2", "--seed", "5")
 
 

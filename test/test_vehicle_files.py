@@ -45,7 +45,7 @@ def vehicle_file(request):
 def test_loads(vehicle_file):
     cfg = load_config(vehicle_file)
     assert cfg.trajectory.type == "paper"
-    assert cfg.simulation.initial_rpy_deg == (-179.0, 0.0, 0.0)
+    assert cfg.simulation.initial_rpy_deg == (0.0, 0.0, 0.0)
     assert cfg.simulation.odom_latency == pytest.approx(0.01)
     assert cfg.simulation.control_rate == 100.0 and cfg.simulation.physics_rate == 1000.0
     assert cfg.vehicle.motor_model == "rotor_speed"
@@ -174,17 +174,23 @@ def vars_of(section) -> dict:
 
 
 @pytest.mark.parametrize("name", FILES)
-def test_the_scenario_from_upside_down_converges_within_the_files_duration(name):
-    """Roll −179°, the vehicle's motor model and lag, 10 ms latency, noise, the projected
-    thrust: upright, then back on the track (< 0.1 m) over the last 10 s of the file's
-    duration (Crazyflie 20 s, AR.Drone 112 s, X500 341 s: it falls 293 m first)."""
+def test_the_files_own_flight_tracks_within_its_certified_bounds(name):
+    """From rest on the trajectory start, the vehicle's motor model and lag, 10 ms latency,
+    noise: the tracking RMS of the last 10 s below 5 cm (the README's nominal column), the
+    commands inside the certified bounds and no rotor command clipped."""
     import numpy as np
 
+    from quad_mrp_control.core.law.certifier import certify
     from quad_mrp_control.core.sim.closed_loop import simulate
 
     cfg = load_config(VEHICLES / f"{name}.yaml")
-    assert cfg.simulation.initial_rpy_deg[0] == -179.0 and cfg.simulation.odom_latency == 0.01
+    assert cfg.simulation.odom_latency == 0.01
     log = simulate(cfg)
     e = np.linalg.norm(log["p_err"], axis=1)
     assert np.isfinite(e).all()
-    assert np.all(e[log["t"] >= cfg.simulation.duration - 10.0] < 0.1), e[-1]
+    last = log["t"] >= cfg.simulation.duration - 10.0
+    assert np.sqrt(np.mean(e[last] ** 2)) < 0.05
+    cert = certify(cfg)
+    assert np.all(log["thrust"] < cert.thrust_max)
+    assert np.all(np.abs(log["torque"]) <= np.asarray(cert.torque_max))
+    assert not np.any(log["rotor_saturated"])

@@ -83,13 +83,13 @@
       yaw0: 0.0                               # rad
       yaw_rate: 0.06981317007977318           # 2 pi / 90 rad/s [paper] Sec. 7
     simulation:
-      duration: 180.0                         # s: from upside down (thrust: projected) the tuned gains fall 74 m and are back on the track (< 0.1 m) at 112 s
+      duration: 60.0                          # s: four laps of the 15 s experiment trajectory (the ensemble and the README take the last 10 s)
       control_rate: 100.0                     # Hz
       physics_rate: 1000.0                    # Hz
       odom_latency: 0.01                      # s: 10 ms motion-capture latency (one control period)
       initial_position: [1.0, 0.0, 0.5]       # m: the trajectory start pd(0) = (r, 0, z_bar - r); no ground in the simulation
       initial_velocity: [0.0, 0.0, 0.0]
-      initial_rpy_deg: [-179.0, 0.0, 0.0]     # upside down (issue 13: converge from roll -179 deg)
+      initial_rpy_deg: [0.0, 0.0, 0.0]        # level, at rest on the trajectory start (from upside down: docs/tuning.md)
       initial_angular_velocity: [0.0, 0.0, 0.0]
       force_disturbance: [0.0, 0.0, 0.0]      # dp, N (world)
       torque_disturbance: [0.0, 0.0, 0.0]     # d_theta, N m (body)

@@ -411,6 +411,7 @@ def _flown(t, pe, ang, duration, dm, pm, ens=(math.nan, math.nan, 0, math.nan)) 
 
 REFUSED_SCORE = UNCERTIFIED * 10.0  # told to CMA-ES for a point whose config is refused
 RESUMED = ("seed", "popsize", "duration", "sigma0", "config_sha256", "space")  # a resume must match these
+RESUMED_DEFAULTS = {"sigma0": 0.15}  # what a report of a search before the key searched with
 
 
 def told_score(record: dict) -> float:
@@ -461,7 +462,7 @@ def resume_problem(report: dict, settings: dict) -> str | None:
     if not isinstance(saved, dict) or not isinstance(report.get("records"), list):
         return "not a tune report (no 'resume' section and records)"
     for k in RESUMED:
-        if saved.get(k) != settings.get(k):
+        if saved.get(k, RESUMED_DEFAULTS.get(k)) != settings.get(k, RESUMED_DEFAULTS.get(k)):
             if k == "config_sha256":
                 return "its config file has changed since (SHA-256 differs)"
             if k == "space":
