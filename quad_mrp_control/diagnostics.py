@@ -40,6 +40,8 @@ STATUS_KEYS: dict[str, dict[str, str]] = {
         "mode": STRING,
         "enabled": BOOL,
         "certified": BOOL,
+        "reading": STRING,
+        "sound_refused_by": STRING,
         "thrust_bound_N": FLOAT,
         "torque_bound_Nm": VECTOR,
         "thrust_limit_N": FLOAT,

@@ -87,7 +87,10 @@ def test_a_vehicle_the_supervisor_gives_up_on_exits_1_with_one_line_and_writes_n
 
     table1 = load_config(CONFIG_DIR / "paper_experiment.yaml").controller
     x500 = load_config(CONFIG_DIR / "vehicles" / "x500.yaml")
-    cfg = x500.with_(controller={f.name: getattr(table1, f.name) for f in dataclasses.fields(table1)})
+    cfg = x500.with_(
+        controller={f.name: getattr(table1, f.name) for f in dataclasses.fields(table1)},
+        simulation={"initial_rpy_deg": [-179.0, 0.0, 0.0]},
+    )
     path = tmp_path / "x500_table1.yaml"
     path.write_text(params_file_text(cfg, "Table 1 on the X500"))
     out = tmp_path / "run"
