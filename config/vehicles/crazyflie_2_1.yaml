@@ -25,33 +25,53 @@
 /**:
   ros__parameters:
     controller:               # tuned by quad_mrp_control.tune (docs/tuning.md):
-      # tuned by quad_mrp_control.tune from config/vehicles/crazyflie_2_1.yaml (seed 0, 1176 candidates, 365 certified, 602 s)
-      # score 0.2388: tracking RMS 0.56 cm after 10 s, from upside down upright in 1.26 s and on the track (< 0.1 m) in 25.7 s, worst final error of 6 random starts 5.81 cm
-      # least phase margin 34.0 deg, least delay margin 57.2 ms; certified with lambda_ddot complete, iota sound
+      # tuned by quad_mrp_control.tune from config/vehicles/crazyflie_2_1.yaml (from a hand-made start that certifies, --sigma0 0.05) (seed 0, 1656 candidates, 699 certified, 2461 s)
+      # score 1.814: tracking RMS 1.18 cm after 10 s, from upside down upright in 2.40 s and on the track (< 0.1 m) in n/a s, worst final error of 6 random starts 57.93 cm
+      # over 4 plants inside the declared uncertainty at twice the latency: tracking RMS median 16.65 cm, worst 26.08 cm; from upside down worst final error 21.58 cm; lost 0
+      # least phase margin 40.3 deg, least delay margin 165.1 ms; certified with lambda_ddot complete, iota sound
       law: mrp
       saturation: tanh
-      k_p: 0.2914083204007116
-      k_v: 3.019039572868012
-      k_zeta: 0.07751079616289153
-      k_theta: [0.0032288781702043945, 0.003323777098504309, 0.0045175271025971325]
-      k_omega: [6.472798182155387e-05, 6.663038128727696e-05, 0.0003127334861742775]
+      k_p: 0.21037500592032574
+      k_v: 1.464045344090913
+      k_zeta: 0.29142483980635864
+      k_theta:
+      - 0.002058528580346689
+      - 0.0021190301371884195
+      - 0.0027779639124960796
+      k_omega:
+      - 5.813085804628758e-05
+      - 5.9839363551590654e-05
+      - 0.00010487841741733042
       k_eps: 0.001
-      M_p: 2.0394561005110767
-      M_v: 2.166585229850695
-      M_zeta: 0.02422333537991033
-      M_theta: [0.0011504367551104413, 0.0011504367551104413, 4.689536238627731e-05]
-      M_omega: [0.002501361919479566, 0.002501361919479566, 1.5370541721019158e-05]
-      M_eps: [0.00031499999999999996, 0.00031499999999999996, 0.00031499999999999996]
+      M_p: 2.05861873113159
+      M_v: 2.163113419763933
+      M_zeta: 0.7580593131966643
+      M_theta:
+      - 0.00031345699068979305
+      - 0.00031345699068979305
+      - 1.3465734267069551e-05
+      M_omega:
+      - 0.00010971248327975799
+      - 0.00010971248327975799
+      - 2.430675004254056e-05
+      M_eps:
+      - 0.00021
+      - 0.00021
+      - 2.1000000000000002e-05
       delta: 0.06
       alpha_l: 0.5
       b_Mp: 0.02
-      d_Mtheta: [0.0002, 0.0002, 0.00002]
+      d_Mtheta:
+      - 0.0002
+      - 0.0002
+      - 2.0e-05
       yaw_rate: exact
       attitude_integral: mrp
-      c_eps: 0.8530903560063554
+      c_eps: 0.6560475928386771
       lambda_ddot: complete
-      thrust: projected
       min_phase_margin: 30.0
+      thrust: projected
+      thrust_min: 0.08667010754347745
       iota: sound
       se3_k_x: 4.5
       se3_k_v: 6.0

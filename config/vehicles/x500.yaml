@@ -17,33 +17,53 @@
 /**:
   ros__parameters:
     controller:               # tuned by quad_mrp_control.tune (docs/tuning.md):
-      # tuned by quad_mrp_control.tune from config/vehicles/x500.yaml (seed 1, 1344 candidates, 764 certified, 604 s)
-      # score 17.29: tracking RMS 0.66 cm after 10 s, from upside down upright in 4.17 s and on the track (< 0.1 m) in inf s, worst final error of 6 random starts 17917.31 cm
-      # least phase margin 39.4 deg, least delay margin 188.5 ms; certified with lambda_ddot complete, iota sound
+      # tuned by quad_mrp_control.tune from config/vehicles/x500.yaml (from a hand-made start that certifies, --sigma0 0.05) (seed 0, 1740 candidates, 604 certified, 2464 s)
+      # score 34.23: tracking RMS 1.12 cm after 10 s, from upside down upright in 6.39 s and on the track (< 0.1 m) in n/a s, worst final error of 6 random starts 417350.05 cm
+      # over 4 plants inside the declared uncertainty at twice the latency: tracking RMS median 16.82 cm, worst 36.11 cm; from upside down worst final error 25167.16 cm; lost 4
+      # least phase margin 46.6 deg, least delay margin 197.5 ms; certified with lambda_ddot complete, iota sound
       law: mrp
       saturation: tanh
-      k_p: 0.157746393573767
-      k_v: 1.5892715822711165
-      k_zeta: 0.19665809958566882
-      k_theta: [3.4405503342402874, 3.4405503342402874, 0.7246817658493363]
-      k_omega: [0.0649786808518402, 0.0649786808518402, 0.15801412821900562]
+      k_p: 0.13559130617943135
+      k_v: 1.396773598440301
+      k_zeta: 0.08677225270815195
+      k_theta:
+      - 3.6406335902132203
+      - 3.6406335902132203
+      - 1.929809414411082
+      k_omega:
+      - 0.08191801523630077
+      - 0.08191801523630077
+      - 0.1742234101006343
       k_eps: 0.001
-      M_p: 1.4522918826973097
-      M_v: 1.5966817375292608
-      M_zeta: 0.2535160564238189
-      M_theta: [0.15183560895857867, 0.15183560895857867, 0.004096529802500519]
-      M_omega: [0.043712783073820205, 0.043712783073820205, 0.0016588494394676058]
-      M_eps: [0.063, 0.063, 0.063]
+      M_p: 1.3363446239902723
+      M_v: 1.403163377838489
+      M_zeta: 0.5142030917331183
+      M_theta:
+      - 0.0644897267367469
+      - 0.0644897267367469
+      - 0.0005740502760689765
+      M_omega:
+      - 0.02006785825556816
+      - 0.02006785825556816
+      - 0.0005573472663612559
+      M_eps:
+      - 0.063
+      - 0.063
+      - 0.0063
       delta: 0.06
       alpha_l: 0.5
       b_Mp: 0.02
-      d_Mtheta: [0.06, 0.06, 0.006]
+      d_Mtheta:
+      - 0.06
+      - 0.06
+      - 0.006
       yaw_rate: exact
       attitude_integral: mrp
-      c_eps: 0.7379391289692531
+      c_eps: 0.274628720332697
       lambda_ddot: complete
-      thrust: projected
       min_phase_margin: 30.0
+      thrust: projected
+      thrust_min: 9.06704227268551
       iota: sound
       se3_k_x: 4.5
       se3_k_v: 6.0
