@@ -123,7 +123,7 @@ def main(argv=None) -> int:
     def g3(x) -> str:
         return "(" + ", ".join(f"{v:.3g}" for v in x) + ")"
 
-    print(f"  thrust max {thrust.max():.4f} / bound (40) {cert.thrust_max:.4f} N; |τ| max "
+    print(f"  thrust max {thrust.max():.4f} / certified bound {cert.thrust_max:.4f} N; |τ| max "
           f"{g3(tm)} / bounds (60) {g3(tb)} N m: inside the certificate: "
           f"{'yes' if inside else 'NO'} (certified: {cert.certified})")  # fmt: skip
     print(f"  control steps with a rotor command clipped to [0, Ti,max]: {clipped} of {n}; RotorPy's rotor "

@@ -47,7 +47,8 @@ def format_table(cert, cfg) -> str:
         f"Lemma 5: Λu̇={lam['Lambda_u_dot']:.4g} 1/s, Λü={lam['Lambda_u_ddot']:.4g} 1/s², "
         f"Λω={lam['Lambda_omega']:.4g} rad/s, Λω̇={lam['Lambda_omega_dot']:.4g} rad/s², "
         "ι=(" + ", ".join(f"{x:.4g}" for x in lam["iota"]) + f") N m ({cert.iota})",
-        f"thrust bound (40): T < {cert.thrust_max:.4f} N   (actuator limit {cfg.vehicle.thrust_max} N)",
+        f"thrust bound ({'40' if cert.reading == 'paper' else 'thrust_box'}): T < {cert.thrust_max:.4f} N   "
+        f"(actuator limit {cfg.vehicle.thrust_max} N)",
         "torque bounds (60): |τ| <= ("
         + ", ".join(f"{x:.4f}" for x in cert.torque_max)
         + f") N m   (actuator limits {tuple(cfg.vehicle.torque_max)} N m)",

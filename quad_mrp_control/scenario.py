@@ -31,6 +31,8 @@ from .core.sim.plant import describe, plant_changes
 from .tools.analysis.metrics import derived, flip_phases, phase_metrics, run_summary
 from .tools.analysis.series import series_from_core_log
 
+TRACKING_WINDOW_S = 10.0  # s: the window of tracking_rms_last_10s_m (as ensemble --window)
+
 
 def config_dirs() -> list[Path]:
     """Where the shipped configs are: the source tree, then installed share dirs."""
@@ -83,6 +85,10 @@ def summarize_log(cfg, log: dict, converge_threshold: float = 0.1) -> dict:
     out["phases"] = phase_metrics(series, d, flip_phases(cfg.simulation.flip_times, t_end))
     if "rotor_saturated" in log:
         out["rotor_saturated_steps"] = int(np.sum(log["rotor_saturated"]))
+    # the figure the ensemble and the README's vehicle table read: RMS of ‖p̃‖ over the last 10 s
+    t, pe = np.asarray(log["t"]), np.linalg.norm(np.asarray(log["p_err"]), axis=1)
+    last = t >= t_end - TRACKING_WINDOW_S
+    out["tracking_rms_last_10s_m"] = float(np.sqrt(np.mean(pe[last] ** 2)))
     return out
 
 
@@ -156,6 +162,10 @@ def main(argv=None) -> int:
                 f"  {name:<14} t {ph['t0_s']:5.1f}-{ph['t1_s']:5.1f} s  |p~| rms {pe['rms']:.3f} "
                 f"max {pe['max']:.3f} m  |theta~| rms {th['rms']:.4f}"
             )
+    print(
+        f"  |p~| RMS last {TRACKING_WINDOW_S:g} s {100 * summary['tracking_rms_last_10s_m']:.2f} cm; "
+        f"rotor commands clipped in {summary.get('rotor_saturated_steps', 0)} steps"
+    )
     print(
         f"  mean |p~| last 5 s {tr['position_error_m']['mean_last_5s']:.4f} m; "
         f"max thrust {mg['thrust_max_N']:.3f} < {mg['thrust_certified']['bound']:.3f} N; "

@@ -26,33 +26,53 @@
 /**:
   ros__parameters:
     controller:               # tuned by quad_mrp_control.tune (docs/tuning.md):
-      # tuned by quad_mrp_control.tune from config/vehicles/ar_drone_2.yaml (seed 0, 816 candidates, 265 certified, 604 s)
-      # score 16.34: tracking RMS 0.65 cm after 10 s, from upside down upright in 2.01 s and on the track (< 0.1 m) in inf s, worst final error of 6 random starts 13096.86 cm
-      # least phase margin 39.4 deg, least delay margin 92.2 ms; certified with lambda_ddot complete, iota sound
+      # tuned by quad_mrp_control.tune from config/vehicles/ar_drone_2.yaml (from a hand-made start that certifies, --sigma0 0.05) (seed 0, 1068 candidates, 350 certified, 2045 s)
+      # score 34.03: tracking RMS 1.28 cm after 10 s, from upside down upright in 4.83 s and on the track (< 0.1 m) in n/a s, worst final error of 6 random starts 348905.71 cm
+      # over 4 plants inside the declared uncertainty at twice the latency: tracking RMS median 19.66 cm, worst 33.14 cm; from upside down worst final error 25080.81 cm; lost 4
+      # least phase margin 62.5 deg, least delay margin 116.7 ms; certified with lambda_ddot complete, iota sound
       law: mrp
       saturation: tanh
-      k_p: 0.1173345195405393
-      k_v: 2.0106493768684324
-      k_zeta: 0.09342716009375024
-      k_theta: [0.33053599873310624, 0.4279260697883965, 3.524411433834536]
-      k_omega: [0.006304321858207137, 0.008161845262857455, 0.03614280701969269]
+      k_p: 0.10238669486374004
+      k_v: 1.51509871891602
+      k_zeta: 0.04888192173087739
+      k_theta:
+      - 0.9065919874486525
+      - 1.1737128408933448
+      - 1.196964942871412
+      k_omega:
+      - 0.020072708032714978
+      - 0.0259869880780685
+      - 0.033563848095376665
       k_eps: 0.001
-      M_p: 0.9965150144842455
-      M_v: 1.0579616410757737
-      M_zeta: 0.02018644571513119
-      M_theta: [0.0726006267688531, 0.0726006267688531, 0.0015385490658224542]
-      M_omega: [0.024400903379043673, 0.024400903379043673, 0.0005291638621344362]
-      M_eps: [0.00945, 0.00945, 0.00945]
+      M_p: 1.0791043005415286
+      M_v: 1.1662506645025699
+      M_zeta: 0.40103043142886013
+      M_theta:
+      - 0.0060576387202851785
+      - 0.0060576387202851785
+      - 0.000165090949391656
+      M_omega:
+      - 0.0019478492923940547
+      - 0.0019478492923940547
+      - 0.00036542686531191925
+      M_eps:
+      - 0.00945
+      - 0.00945
+      - 0.00041543758934403635
       delta: 0.06
       alpha_l: 0.5
       b_Mp: 0.02
-      d_Mtheta: [0.009, 0.009, 0.0003]
+      d_Mtheta:
+      - 0.009
+      - 0.009
+      - 0.0003
       yaw_rate: exact
       attitude_integral: mrp
-      c_eps: 0.0755941558635872
+      c_eps: 0.08337251487670652
       lambda_ddot: complete
-      thrust: projected
       min_phase_margin: 30.0
+      thrust: projected
+      thrust_min: 0.7800014875319794
       iota: sound
       se3_k_x: 4.5
       se3_k_v: 6.0
