@@ -58,23 +58,15 @@ from .axis_bounds import iota_bound, omega_d_component_bounds
 from .axis_bounds import sq as _sq
 from .condition import Condition
 from .margins import loop_margins, margin_conditions
+from .readings import SOUND_READINGS, reading_of, thrust_of_levels
 from .robust import robust_conditions
 from .saturation import Saturation, per_axis
-
-SOUND_READINGS = {"lambda_ddot": "complete", "iota": "sound"}  # the readings that are bounds
 
 
 def _sound(cfg):
     """``cfg`` under the sound readings (not validated again: a config that breaks a cross-key
     rule is still certified, and refused by name)."""
     return replace(cfg, controller=replace(cfg.controller, **SOUND_READINGS))
-
-
-def reading_of(controller, lambda_ddot: str | None = None) -> str:
-    """``sound`` when the readings of Λü and ι are the ones that are bounds (Λü ``complete``,
-    ι ``sound``), else ``paper`` (the paper's printed forms, or a mix)."""
-    ld = lambda_ddot or controller.lambda_ddot
-    return "sound" if ld == "complete" and controller.iota == "sound" else "paper"
 
 
 @dataclass(frozen=True)
@@ -155,13 +147,6 @@ def thrust_bound(cfg, env: Envelope | None = None, reading: str | None = None) -
     c = cfg.controller
     env = certified_envelope(cfg) if env is None else env
     return thrust_of_levels(cfg.vehicle, env, c.M_v + c.M_zeta, reading or reading_of(c))
-
-
-def thrust_of_levels(veh, env: Envelope, S: float, reading: str) -> float:
-    """:func:`thrust_bound` of the levels' sum ``S = Mv + Mζ`` (m/s²), N."""
-    if reading == "sound":
-        return veh.mass * math.hypot(env.K_a12 + math.sqrt(2) * S, veh.gravity + env.K_a3 + S)
-    return veh.mass * (veh.gravity + math.sqrt(3) * S + math.hypot(env.K_a12, env.K_a3))
 
 
 def torque_bounds(cfg, lam: dict) -> list:

@@ -40,6 +40,8 @@ import math
 
 from ..reference.trajectory import certified_envelope, make_trajectory
 from .margins import _TITLES, LOOPS, compared, plant_margins, required_delay_margin
+from .readings import reading_of, thrust_of_levels
+from .saturation import Saturation
 
 LEVEL_MARGIN = 0.9  # the worst steady disturbance fits in this much of Mζ
 
@@ -133,8 +135,6 @@ def mass_headroom(cfg) -> float:
     ``Σ Ti,max`` with no torque at all (the allocation needs more). A bound from above:
     the gains, the margins and the torques only take from it (``robust_thrust`` holds with
     ``robust_zeta`` up to the envelope's shape). Bisection, to 1e-4."""
-    from .certifier import reading_of, thrust_of_levels  # the certifier imports this module
-    from .saturation import Saturation
 
     veh, c = cfg.vehicle, cfg.controller
     env = certified_envelope(cfg)
