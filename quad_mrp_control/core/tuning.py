@@ -60,6 +60,7 @@ from .batch.campaign import HARD_CASES, initial_condition
 from .batch.closed_loop import simulate_batch, start_of_campaign
 from .batch.ensemble import draw_plants
 from .law.certifier import certify, least_thrust
+from .law.readings import SOUND_READINGS
 from .law.rotation import exp_so3
 from .law.saturation import per_axis
 
@@ -197,7 +198,7 @@ def start_point(cfg) -> np.ndarray:
 def sound(cfg):
     """``cfg`` with the certifier's readings that hold as bounds: Λü ``complete``, ι
     ``sound`` (the tuner certifies with these)."""
-    return cfg.with_(controller={"lambda_ddot": "complete", "iota": "sound"})
+    return cfg.with_(controller=SOUND_READINGS)
 
 
 @dataclass
