@@ -265,4 +265,4 @@ def test_least_thrust_for_is_where_every_torque_allocates_with_rotors_at_least_0
     lo, _ = alloc.wrench_extremes(t, t, tau)
     assert np.min(lo) == pytest.approx(0.0, abs=1e-9)
     lo_below, _ = alloc.wrench_extremes(0.99 * t, 0.99 * t, tau)
-    assert t == 0.0 or np.min(lo_below) < 0.0
+    assert t < 1e-300 or np.min(lo_below) < 0.0  # (a subnormal torque: 0.99 t rounds to t)

@@ -12,6 +12,8 @@
 #           (NXP HoverGames kit), a frame of the same class.
 # [std]     standard gravity 9.81 m/s², as every shipped config.
 # [derived] computed here from the values above (the formula is in the comment).
+# [rotorpy]  RotorPy (github spencerfolk/rotorpy), rotorpy/vehicles/crazyflie_params.py: k_d = 1.025e-6,
+#            k_eta = 2.3e-8 (the rotor drag of a Crazyflie, which the X500's estimate scales).
 # [declared] what the file is certified for, not a measurement (vehicle.*_uncertainty, *_drag_max,
 #            wind_max): certify turns it into the robust_* conditions; the comment says what it covers.
 /**:
