@@ -16,7 +16,13 @@ import yaml
 from conftest import CONFIG_DIR
 from proc_helpers import LineReader, children, clean_env, environ_of, gone, kill_all, wait_gone
 
-from quad_mrp_control.tools.orchestrator import DOMAIN_RANGE, Monitor, discovery_range
+from quad_mrp_control.tools.orchestrator import (
+    DOMAIN_RANGE,
+    UNKNOWN_NODE_NAME,
+    UNNAMED,
+    Monitor,
+    discovery_range,
+)
 
 pytestmark = pytest.mark.dds  # nodes or processes on a DDS domain
 
@@ -296,6 +302,47 @@ def test_a_second_launcher_of_the_same_vehicle_and_domain_refuses_naming_the_nod
     assert not (tmp_path / "second").exists()  # nothing started, nothing written
 
 
+class _Graph:
+    """A discovery that names the clock publisher's node only after ``named_after`` spins."""
+
+    def __init__(self, named_after: int):
+        self.spins, self.named_after = 0, named_after
+
+    def get_node_names_and_namespaces(self):
+        return [("sim_node", "/")] if self.spins >= self.named_after else []
+
+    def get_publishers_info_by_topic(self, topic):
+        from types import SimpleNamespace
+
+        named = self.spins >= self.named_after
+        return [SimpleNamespace(node_name="sim_node" if named else UNKNOWN_NODE_NAME,
+                                node_namespace="/" if named else "_NODE_NAMESPACE_UNKNOWN_")]  # fmt: skip
+
+
+def _preflight_on(graph, seconds):
+    from types import SimpleNamespace
+
+    fake = SimpleNamespace(node=graph, ns="", clock_topic="/clock")
+
+    def spin(dt):
+        time.sleep(dt)
+        graph.spins += 1
+
+    fake.spin = spin
+    fake._conflicts = lambda any_node: Monitor._conflicts(fake, any_node)
+    return Monitor.preflight(fake, seconds, False)
+
+
+def test_a_clock_publisher_discovery_has_not_named_keeps_the_preflight_listening_for_its_name():
+    """On a loaded machine the first run's clock publisher was found before its node's name:
+    the refusal named nobody. The preflight now listens on (up to NAMING_WAIT × its time) until
+    the name arrives, and says so when it never does."""
+    found = _preflight_on(_Graph(named_after=4), seconds=0.2)  # named after 0.4 s: past 0.2 s
+    assert "node /sim_node" in found and "a publisher of /clock: node /sim_node" in found, found
+    never = _preflight_on(_Graph(named_after=10**9), seconds=0.2)
+    assert never == [f"a publisher of /clock: {UNNAMED}"]
+
+
 def test_a_clock_publisher_the_launcher_did_not_start_is_refused(ros_context, tmp_path):
     """A second simulator (or a bag playing back) on the vehicle's clock topic: refused, named."""
     import rclpy
@@ -324,7 +371,7 @@ def test_a_clock_publisher_the_launcher_did_not_start_is_refused(ros_context, tm
     finally:
         node.destroy_node()
     assert r.returncode == 2, r.stdout + r.stderr
-    assert "a publisher of /uav3/clock: /other_sim" in r.stderr, r.stderr
+    assert "a publisher of /uav3/clock: node /other_sim" in r.stderr, r.stderr
     assert not (tmp_path / "run").exists()
 
 

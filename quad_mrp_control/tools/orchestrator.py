@@ -97,6 +97,9 @@ DISCOVERY_RANGES = ("LOCALHOST", "SUBNET", "OFF", "SYSTEM_DEFAULT")
 NODE_NAMES = tuple(name for name, _ in NODES + (RECORDER,))
 MONITOR_NAMES = ("quad_mrp_launch", "quad_mrp_launch_streams")
 PREFLIGHT_S = 1.5  # wall s of discovery before a launcher decides its domain is free for it
+NAMING_WAIT = 3.0  # a publisher found without its node's name: discovery goes on up to this × PREFLIGHT_S
+UNKNOWN_NODE_NAME = "_NODE_NAME_UNKNOWN_"  # rmw's node name of an endpoint whose node is not yet known
+UNNAMED = "a node discovery has not named yet"
 DOMAIN_RANGE = range(100, 200)  # the domains a launcher chooses from when none is given
 DOMAIN_PROBES = 5  # domains (free of lock) probed by discovery before giving up
 # one lock file per domain, held for the run; in /tmp, shared by every user of the host
@@ -491,12 +494,19 @@ class Monitor:
         nodes of its names in its namespace, another launcher of its namespace, another
         publisher of its clock topic (every node but its own when ``any_node``: a domain
         the launcher chose for itself must be empty, and the first node found settles it;
-        else the whole time, so that the refusal names all it found)."""
-        end = time.monotonic() + seconds
+        else the whole time, so that the refusal names all it found). A publisher whose node
+        discovery has not named yet (a loaded machine: the endpoint comes before the node's
+        name) keeps it listening up to ``NAMING_WAIT`` times as long, for the name."""
+        start = time.monotonic()
+        end, last = start + seconds, start + NAMING_WAIT * seconds
         while True:
             self.spin(0.1)
             found = self._conflicts(any_node)
-            if (found and any_node) or time.monotonic() >= end:
+            if found and any_node:
+                return found
+            now = time.monotonic()
+            unnamed = any(UNNAMED in f for f in found)
+            if now >= last or (now >= end and not unnamed):
                 return found
 
     def _conflicts(self, any_node: bool) -> list[str]:
@@ -513,8 +523,11 @@ class Monitor:
             if nsp == here and name in NODE_NAMES + MONITOR_NAMES
         ]
         for info in self.node.get_publishers_info_by_topic(self.clock_topic):
+            if info.node_name == UNKNOWN_NODE_NAME:
+                out.append(f"a publisher of {self.clock_topic}: {UNNAMED}")
+                continue
             who = f"{info.node_namespace.rstrip('/')}/{info.node_name}"
-            out.append(f"a publisher of {self.clock_topic}: {who}")
+            out.append(f"a publisher of {self.clock_topic}: node {who}")
         return sorted(set(out))
 
     def poll_streams(self) -> None:
