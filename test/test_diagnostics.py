@@ -121,7 +121,9 @@ def test_every_key_each_node_publishes_is_in_the_schema(ros_context, tmp_path):
         st = ctl.status()
         v = _check_status(st, "controller")
         assert v["certified"] is False and v["reading"] == "paper" and len(v["torque_bound_Nm"]) == 3
-        assert st.message.endswith("(the paper's reading: not a proof; the sound reading refuses it)"), st.message
+        assert st.message.endswith("(the paper's reading: not a proof; the sound reading refuses it)"), (
+            st.message
+        )
         assert "allocation_upper" in v["sound_refused_by"]  # hover.yaml: the paper's reading
         sim = SimNode(context=ros_context, parameter_overrides=config_overrides("hover"))
         nodes.append(sim)
