@@ -6,9 +6,11 @@ evaluates every inequality by name with both sides:
 
 - (10a)–(10e) trajectory feasibility; (22a)–(22d) ISS of the position loop;
   the capacity of the integrals (``‖dp/m‖∞ < Mζ``, ``Mϵ > dMϑ``);
-  Lemma 5's denominator; (40) thrust and (51a)–(51c) torque against the
-  actuator limits; rotor sufficiency; the ``robust_*`` conditions of the
-  vehicle's declared uncertainty (``core/law/robust.py``).
+  Lemma 5's denominator; (40) thrust (the paper's reading) or ``thrust_box``
+  (the sound one) and (51a)–(51c) torque against the actuator limits; rotor
+  sufficiency; under the sound reading the joint allocation of the wrench
+  (``allocation_*``); the ``robust_*`` conditions of the vehicle's declared
+  uncertainty (``core/law/robust.py``).
 - the bounds the law guarantees: ``thrust_max`` of (40) and ``torque_max``
   of (60), and Lemma 5's ``Λu̇, Λü, Λω, Λω̇``.
 
@@ -79,7 +81,7 @@ class Certificate:
     reading refuses."""
 
     certified: bool  # the sound readings hold, the allocation of the wrench included
-    thrust_max: float  # (40), N
+    thrust_max: float  # the thrust bound, N: thrust_box (sound reading) or (40) (the paper's)
     torque_max: tuple  # (60), N m per body axis
     lambdas: dict  # Λu̇, Λü, Λω, Λω̇ and the (10) constants
     envelope: Envelope
