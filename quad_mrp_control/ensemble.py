@@ -24,7 +24,7 @@ import json
 import sys
 from pathlib import Path
 
-from .core.batch.ensemble import draw_plants, fly_ensemble, summary
+from .core.batch.ensemble import RMS_TARGET, WINDOW_S, draw_plants, fly_ensemble, summary
 from .core.config import ConfigError, load_config
 from .core.sim.plant import has_drag
 
@@ -54,10 +54,16 @@ def main(argv=None) -> int:
     )
     ap.add_argument("--duration", type=float, default=None, help="s (default: simulation.duration)")
     ap.add_argument(
-        "--window", type=float, default=10.0, help="s at the end the RMS is taken over (default 10)"
+        "--window",
+        type=float,
+        default=WINDOW_S,
+        help=f"s at the end the RMS is taken over (default {WINDOW_S:g})",
     )
     ap.add_argument(
-        "--rms-max", type=float, default=0.05, help="m, the 95th percentile to meet (default 0.05)"
+        "--rms-max",
+        type=float,
+        default=RMS_TARGET,
+        help=f"m, the 95th percentile to meet (default {RMS_TARGET:g})",
     )
     ap.add_argument("--out", type=Path, default=None, help="directory for summary.json and plants.csv")
     args = ap.parse_args(argv)

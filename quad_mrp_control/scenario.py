@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .core.batch.ensemble import WINDOW_S, rms, window_errors
 from .core.config import LAWS, ConfigError, load_config, params_file_text
 from .core.law.certifier import certify
 from .core.law.controller import InputError
@@ -30,8 +31,6 @@ from .core.sim.closed_loop import simulate
 from .core.sim.plant import describe, plant_changes
 from .tools.analysis.metrics import derived, flip_phases, phase_metrics, run_summary
 from .tools.analysis.series import series_from_core_log
-
-TRACKING_WINDOW_S = 10.0  # s: the window of tracking_rms_last_10s_m (as ensemble --window)
 
 
 def config_dirs() -> list[Path]:
@@ -86,9 +85,7 @@ def summarize_log(cfg, log: dict, converge_threshold: float = 0.1) -> dict:
     if "rotor_saturated" in log:
         out["rotor_saturated_steps"] = int(np.sum(log["rotor_saturated"]))
     # the figure the ensemble and the README's vehicle table read: RMS of ‖p̃‖ over the last 10 s
-    t, pe = np.asarray(log["t"]), np.linalg.norm(np.asarray(log["p_err"]), axis=1)
-    last = t >= t_end - TRACKING_WINDOW_S
-    out["tracking_rms_last_10s_m"] = float(np.sqrt(np.mean(pe[last] ** 2)))
+    out["tracking_rms_last_10s_m"] = float(rms(window_errors(log["t"], log["p_err"], WINDOW_S)))
     return out
 
 
@@ -163,7 +160,7 @@ def main(argv=None) -> int:
                 f"max {pe['max']:.3f} m  |theta~| rms {th['rms']:.4f}"
             )
     print(
-        f"  |p~| RMS last {TRACKING_WINDOW_S:g} s {100 * summary['tracking_rms_last_10s_m']:.2f} cm; "
+        f"  |p~| RMS last {WINDOW_S:g} s {100 * summary['tracking_rms_last_10s_m']:.2f} cm; "
         f"rotor commands clipped in {summary.get('rotor_saturated_steps', 0)} steps"
     )
     print(

@@ -57,6 +57,7 @@ from pathlib import Path
 import numpy as np
 
 from .core.batch.campaign import SIGNAL_NAMES, Interrupted, signal_exit_code
+from .core.batch.ensemble import RMS_TARGET
 from .core.config import (
     KEYS,
     REQUIRED_KEYS,
@@ -132,7 +133,6 @@ def search_physics_rate(cfg) -> float:
     return min(s.physics_rate, s.control_rate * math.ceil(need / s.control_rate))
 
 
-FAMILY_RMS_TARGET = 0.05  # m: a family's worst member above this is said (ensemble measures 200)
 DEFAULTS = {"seed": 0, "popsize": 12, "duration": 30.0, "sigma0": 0.15}  # (a resumed search: its report's)
 
 
@@ -507,9 +507,9 @@ def _main(args) -> int:
           f"{_num(chosen['final']['t_recover'], '.2f')} s), "
           f"{report_json} and {report_png}")  # fmt: skip
     worst = chosen["final"].get("ensemble_rms_max")
-    if worst is None or worst > FAMILY_RMS_TARGET:
+    if worst is None or worst > RMS_TARGET:
         print(f"tune: the family's worst member tracks at {_num(worst, '.2f', 100)} cm RMS, above "
-              f"{100 * FAMILY_RMS_TARGET:g} cm: what the file declares is more than these rotors carry well; "
+              f"{100 * RMS_TARGET:g} cm: what the file declares is more than these rotors carry well; "
               f"measure it with: ensemble {out}", file=sys.stderr)  # fmt: skip
     return 0
 

@@ -60,7 +60,6 @@ from .batch.campaign import HARD_CASES, initial_condition
 from .batch.closed_loop import simulate_batch, start_of_campaign
 from .batch.ensemble import draw_plants
 from .law.certifier import certify, least_thrust
-from .law.readings import SOUND_READINGS
 from .law.rotation import exp_so3
 from .law.saturation import per_axis
 
@@ -193,12 +192,6 @@ def start_point(cfg) -> np.ndarray:
         "c_eps": c.c_eps if c.c_eps > 0 else 0.5,
     }
     return np.array([cs.unit_of(max(q[cs.name], 1e-12)) for cs in SPACE])
-
-
-def sound(cfg):
-    """``cfg`` with the certifier's readings that hold as bounds: Λü ``complete``, ι
-    ``sound`` (the tuner certifies with these)."""
-    return cfg.with_(controller=SOUND_READINGS)
 
 
 @dataclass

@@ -34,6 +34,22 @@ from .closed_loop import simulate_batch, start_of_configs
 
 GUST_FRACTION = 0.1  # gust σ per horizontal axis over wind_max
 LOST_ERROR = 1.0  # m: a plant whose error over the window exceeds this (or is not finite) is lost
+WINDOW_S = 10.0  # s: the tracking RMS is taken over the last this much of a flight
+RMS_TARGET = 0.05  # m: the 95th percentile a family must meet (ensemble --rms-max)
+
+
+def window_errors(t, p_err, window: float = WINDOW_S):
+    """‖p̃‖ over the last ``window`` s of a flight, its first sample included: ``t`` (K,),
+    ``p_err`` (K, 3) or (K, n, 3) -> (k,) or (k, n)."""
+    t = np.asarray(t)
+    last = t >= t[-1] - window - 1e-9
+    return np.linalg.norm(np.asarray(p_err)[last], axis=-1)
+
+
+def rms(err):
+    """The RMS over the first axis (samples) of :func:`window_errors`, m."""
+    with np.errstate(invalid="ignore", over="ignore"):
+        return np.sqrt(np.mean(err**2, axis=0))
 
 
 def draw_plants(cfg, n: int, seed: int = 0, lag_spread: float = 0.5) -> list[Plant]:
@@ -74,7 +90,7 @@ def draw_plants(cfg, n: int, seed: int = 0, lag_spread: float = 0.5) -> list[Pla
     return out
 
 
-def fly_ensemble(cfg, plants, duration: float | None = None, window: float = 10.0) -> dict:
+def fly_ensemble(cfg, plants, duration: float | None = None, window: float = WINDOW_S) -> dict:
     """Fly ``plants`` from ``cfg``'s start (vehicle i with noise seed ``simulation.seed + i``)
     for ``duration`` s (default ``simulation.duration``); per plant (arrays of n):
     ``rms`` (m, ‖p̃‖ over the last ``window`` s), ``lost``, ``thrust_max`` (N),
@@ -92,17 +108,14 @@ def fly_ensemble(cfg, plants, duration: float | None = None, window: float = 10.
         plants=list(plants),
     )
     t = log["t"]
-    last = t >= t[-1] - window - 1e-9  # the window with its first sample
-    err = np.linalg.norm(log["p_err"][last], axis=2)  # (K, n)
-    with np.errstate(invalid="ignore", over="ignore"):
-        rms = np.sqrt(np.mean(err**2, axis=0))
+    err = window_errors(t, log["p_err"], window)  # (K, n)
     finite = np.all(np.isfinite(log["p_err"]), axis=(0, 2))
     lost = ~finite | ~(np.max(err, axis=0) <= LOST_ERROR)
     cert = certify(cfg)
     return {
         "t_end": float(t[-1]),
         "window": float(window),
-        "rms": rms,
+        "rms": rms(err),
         "lost": lost,
         "thrust_max": np.max(log["thrust"], axis=0),
         "torque_max": np.max(np.abs(log["torque"]), axis=0),
@@ -112,12 +125,12 @@ def fly_ensemble(cfg, plants, duration: float | None = None, window: float = 10.
     }
 
 
-def summary(result: dict, rms_max: float = 0.05) -> dict:
+def summary(result: dict, rms_max: float = RMS_TARGET) -> dict:
     """The figures of one ensemble: RMS percentiles (m), plants lost, commands past the
     certified bounds, plants with a clipped rotor command, and ``meets`` (p95 RMS at most
     ``rms_max``, none lost, none past the bounds, none clipped)."""
-    rms, lost = result["rms"], result["lost"]
-    kept = rms[~lost]
+    rms_m, lost = result["rms"], result["lost"]
+    kept = rms_m[~lost]
     past = (result["thrust_max"] > result["thrust_bound"]) | np.any(
         result["torque_max"] > np.asarray(result["torque_bound"]), axis=1
     )
@@ -127,7 +140,7 @@ def summary(result: dict, rms_max: float = 0.05) -> dict:
         return float(np.percentile(kept, q)) if kept.size else math.nan
 
     out = {
-        "plants": int(rms.size),
+        "plants": int(rms_m.size),
         "rms_p50_m": pct(50),
         "rms_p95_m": pct(95),
         "rms_max_m": float(np.max(kept)) if kept.size else math.nan,

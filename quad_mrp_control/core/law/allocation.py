@@ -118,9 +118,7 @@ class Allocation:
         ``T`` in ``[thrust_lo, thrust_hi]`` and ``|τi| ≤ torque_bound[i]``: exact, since each rotor
         is affine in the wrench and the set a box (its extremes are at vertices).
         Returns ``(least (4,), greatest (4,))``, N."""
-        Ai = self._inverse
-        a = Ai[:, 0]
-        spread = np.abs(Ai[:, 1:]) @ np.asarray(torque_bound, float)
+        a, spread = self._inverse[:, 0], self._torque_spread(torque_bound)
         lo = np.minimum(a * thrust_lo, a * thrust_hi) - spread
         hi = np.maximum(a * thrust_lo, a * thrust_hi) + spread
         return lo, hi
@@ -128,6 +126,8 @@ class Allocation:
     def least_thrust_for(self, torque_bound) -> float:
         """The least thrust at which every torque ``|τi| ≤ torque_bound[i]`` allocates with
         every rotor ≥ 0, N (``max_i Σj |A⁻¹ij| τj / A⁻¹i0``)."""
-        Ai = self._inverse
-        spread = np.abs(Ai[:, 1:]) @ np.asarray(torque_bound, float)
-        return float(np.max(spread / Ai[:, 0]))
+        return float(np.max(self._torque_spread(torque_bound) / self._inverse[:, 0]))
+
+    def _torque_spread(self, torque_bound) -> np.ndarray:
+        """How far the torques ``|τi| ≤ torque_bound[i]`` move each rotor, ``Σj |A⁻¹ij| τj`` (4,), N."""
+        return np.abs(self._inverse[:, 1:]) @ np.asarray(torque_bound, float)

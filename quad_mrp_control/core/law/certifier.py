@@ -60,15 +60,10 @@ from .axis_bounds import iota_bound, omega_d_component_bounds
 from .axis_bounds import sq as _sq
 from .condition import Condition
 from .margins import loop_margins, margin_conditions
-from .readings import SOUND_READINGS, reading_of, thrust_of_levels
+from .readings import reading_of, thrust_of_levels
+from .readings import sound as _sound
 from .robust import robust_conditions
 from .saturation import Saturation, per_axis
-
-
-def _sound(cfg):
-    """``cfg`` under the sound readings (not validated again: a config that breaks a cross-key
-    rule is still certified, and refused by name)."""
-    return replace(cfg, controller=replace(cfg.controller, **SOUND_READINGS))
 
 
 @dataclass(frozen=True)
@@ -140,12 +135,10 @@ class Certificate:
 
 
 def thrust_bound(cfg, env: Envelope | None = None, reading: str | None = None) -> float:
-    """The thrust the law can command at most, N, for the certified envelope. The paper's
-    reading: (40), ``m(g + √3(Mv + Mζ) + (Ka12² + Ka3²)^½)``. The sound reading: the exact
-    largest ``m‖up‖`` over the box ``up = g e3 + p̈d − σv − σζ`` (19) ranges in (each
-    component of ``σv + σζ`` below ``S = Mv + Mζ``, ``‖p̈d,12‖ ≤ Ka12``, ``|p̈d,3| ≤ Ka3``),
-    ``m((Ka12 + √2 S)² + (g + Ka3 + S)²)^½``, which (40) bounds by the triangle inequality
-    and ``‖·‖ ≤ √3 ‖·‖∞``. ``reading``: the config's (:func:`reading_of`) when not given."""
+    """The thrust the law can command at most, N, for the certified envelope (``env``, default
+    the config's): (40) under the paper's reading, the box's exact maximum (``thrust_box``)
+    under the sound one (``readings.thrust_of_levels``); ``reading``: the config's when not
+    given (:func:`reading_of`)."""
     c = cfg.controller
     env = certified_envelope(cfg) if env is None else env
     return thrust_of_levels(cfg.vehicle, env, c.M_v + c.M_zeta, reading or reading_of(c))

@@ -9,10 +9,17 @@ certifier and the robust conditions.
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 from ..reference.trajectory import Envelope
 
 SOUND_READINGS = {"lambda_ddot": "complete", "iota": "sound"}  # the readings that are bounds
+
+
+def sound(cfg):
+    """``cfg`` under the sound readings (not validated again: a config that breaks a cross-key
+    rule is still certified, and refused by name)."""
+    return replace(cfg, controller=replace(cfg.controller, **SOUND_READINGS))
 
 
 def reading_of(controller, lambda_ddot: str | None = None) -> str:
