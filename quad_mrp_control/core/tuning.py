@@ -60,6 +60,7 @@ from .batch.campaign import HARD_CASES, initial_condition
 from .batch.closed_loop import simulate_batch, start_of_campaign
 from .batch.ensemble import draw_plants
 from .law.certifier import certify, least_thrust
+from .law.readings import sound as sound  # the readings the tuner certifies with (tuning.sound)
 from .law.rotation import exp_so3
 from .law.saturation import per_axis
 
